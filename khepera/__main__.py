@@ -1,0 +1,5 @@
+import sys
+
+from khepera.cli import main
+
+sys.exit(main())

@@ -1,0 +1,1 @@
+"""Keyboard teleoperation of a Khepera II: keys, key map, live HUD."""
