@@ -1,4 +1,4 @@
-"""Khepera II RS232 ASCII protocol: the command table (sans-I/O).
+"""Khepera II RS232 ASCII protocol: the command table and its codec (sans-I/O).
 
 This module is shared by the driver (which builds commands and parses
 replies) and the simulated firmware in :mod:`fakes` (which parses commands
@@ -14,7 +14,12 @@ Facts and sources: docs/protocol.md.
 
 from __future__ import annotations
 
+import numbers
+import re
 from dataclasses import dataclass
+from typing import Sequence, Union
+
+from khepera.errors import CommandRefused, ProtocolError, UnexpectedLine
 
 #: Terminator the driver sends after every command.
 COMMAND_TERMINATOR = b"\r"
@@ -156,3 +161,552 @@ COMMANDS: dict[str, CommandSpec] = {spec.letter: spec for spec in (
                 (Field("data", 0, 255), Field("address", 0, BUS_ADDRESS_MAX)), (),
                 "write the extension bus (data first, then address)"),
 )}
+
+
+# ---------------------------------------------------------------------------
+# The codec: typed replies, command builders, the reply parser, line framing
+# and in-order matching of pipelined replies. Still no I/O.
+# ---------------------------------------------------------------------------
+
+#: Range of the integer arguments and reply values of turret pass-through
+#: (``T``): the turrets' own tables are not in our sources, so only "fits a
+#: 32-bit signed integer" is checked.
+TURRET_VALUE_MIN, TURRET_VALUE_MAX = COUNTER_MIN, COUNTER_MAX
+TURRET_ID_MAX = 255
+#: Full-scale voltage of the A/D converter (``I``), volts, for 1024 counts.
+ADC_FULL_SCALE_VOLTS = 4.096
+
+LED_OFF, LED_ON, LED_TOGGLE = 0, 1, 2
+MODE_SPEED, MODE_POSITION = 0, 1
+
+# Only ASCII digits with an optional minus sign are numbers on this wire:
+# Python's int() would also take " 12", "+5", "1_000" and non-ASCII digits.
+_INTEGER = re.compile(rb"-?[0-9]+")
+_VERSION = re.compile(rb"[0-9]+(?:\.[0-9]+)*")
+_PRINTABLE = re.compile(rb"[\x20-\x7e]*")
+# A line shaped like a reply or an echoed command: one letter, then nothing
+# or a comma. Such a line is never taken for a banner.
+_REPLY_SHAPE = re.compile(rb"[A-Za-z](?:,.*)?", re.DOTALL)
+
+
+# --- typed replies ---------------------------------------------------------
+
+@dataclass(frozen=True)
+class Ack:
+    """A setter's bare acknowledgement (``d`` for ``D``); ``letter`` is the
+    upper-case command letter acknowledged."""
+
+    letter: str
+
+
+@dataclass(frozen=True)
+class Versions:
+    """``B``: software versions, as the robot prints them (e.g. "5.02")."""
+
+    bios: str
+    protocol: str
+
+
+@dataclass(frozen=True)
+class Speed:
+    """``E``: measured wheel speeds, pulses per 10 ms (1 unit ~ 8 mm/s)."""
+
+    left: int
+    right: int
+
+
+@dataclass(frozen=True)
+class Position:
+    """``H``: the wheel position counters, encoder pulses (~12 per mm)."""
+
+    left: int
+    right: int
+
+
+@dataclass(frozen=True)
+class Proximity:
+    """``N``: the eight IR proximity values, 0..1023, higher = closer.
+    Sensor order 0..7: left, front-left, front, front, front-right, right,
+    back, back."""
+
+    values: tuple[int, ...]
+
+
+@dataclass(frozen=True)
+class Ambient:
+    """``O``: the eight ambient-light values, 0..1023, lower = brighter
+    (about 500 in the dark)."""
+
+    values: tuple[int, ...]
+
+
+@dataclass(frozen=True)
+class MotionStatus:
+    """``K``: the motion controller of each wheel.
+
+    ``on_target_*``: the position-mode target is reached; ``mode_*``:
+    0 speed mode, 1 position mode; ``error_*``: position error, pulses.
+    """
+
+    on_target_left: bool
+    mode_left: int
+    error_left: int
+    on_target_right: bool
+    mode_right: int
+    error_right: int
+
+
+@dataclass(frozen=True)
+class AdcValue:
+    """``I``: one 10-bit A/D reading, counts 0..1023."""
+
+    value: int
+
+    @property
+    def volts(self) -> float:
+        """The reading in volts (0..4.096 V full scale)."""
+        return self.value * ADC_FULL_SCALE_VOLTS / (SENSOR_MAX + 1)
+
+
+@dataclass(frozen=True)
+class BusByte:
+    """``R``: one byte read from the extension bus, 0..255."""
+
+    value: int
+
+
+@dataclass(frozen=True)
+class TurretReply:
+    """``T``: a turret's answer: its id, the lower-case letter of the turret
+    command, and the integer values that followed."""
+
+    turret: int
+    letter: str
+    values: tuple[int, ...] = ()
+
+
+Reply = Union[Ack, Versions, Speed, Position, Proximity, Ambient, MotionStatus,
+              AdcValue, BusByte, TurretReply]
+
+# How the integer fields of each reading become its typed value.
+_READING_TYPES = {
+    "E": lambda v: Speed(*v),
+    "H": lambda v: Position(*v),
+    "I": lambda v: AdcValue(v[0]),
+    "K": lambda v: MotionStatus(bool(v[0]), v[1], v[2], bool(v[3]), v[4], v[5]),
+    "N": lambda v: Proximity(tuple(v)),
+    "O": lambda v: Ambient(tuple(v)),
+    "R": lambda v: BusByte(v[0]),
+}
+
+
+def _reading_fields(reply: Reply) -> tuple[str, tuple[int, ...]]:
+    """The command letter and integer fields of a reading (for encoding)."""
+    if isinstance(reply, Speed):
+        return "E", (reply.left, reply.right)
+    if isinstance(reply, Position):
+        return "H", (reply.left, reply.right)
+    if isinstance(reply, AdcValue):
+        return "I", (reply.value,)
+    if isinstance(reply, MotionStatus):
+        return "K", (int(reply.on_target_left), reply.mode_left, reply.error_left,
+                     int(reply.on_target_right), reply.mode_right, reply.error_right)
+    if isinstance(reply, Proximity):
+        return "N", tuple(reply.values)
+    if isinstance(reply, Ambient):
+        return "O", tuple(reply.values)
+    if isinstance(reply, BusByte):
+        return "R", (reply.value,)
+    raise TypeError(f"not a reading reply: {reply!r}")
+
+
+# --- commands ----------------------------------------------------------------
+
+def _show(data: bytes, limit: int = 60) -> str:
+    """Bytes for a message: Python's repr, cut to ``limit`` bytes."""
+    if len(data) > limit:
+        return repr(bytes(data[:limit]))[:-1] + "...'"
+    return repr(bytes(data))
+
+
+def _check_int(letter: str, field: Field, value: object) -> int:
+    # bool is an int subclass, but True as a wheel speed is a bug, not a 1.
+    if isinstance(value, bool) or not isinstance(value, numbers.Integral):
+        raise ValueError(f"command {letter}: {field.name} must be an integer in "
+                         f"{field.lo}..{field.hi}, not {value!r}")
+    number = int(value)
+    if not field.accepts(number):
+        raise ValueError(f"command {letter}: {field.name} = {number} is outside "
+                         f"{field.lo}..{field.hi}{' ' + field.unit if field.unit else ''}")
+    return number
+
+
+_TURRET_ARG = Field("turret argument", TURRET_VALUE_MIN, TURRET_VALUE_MAX)
+
+
+@dataclass(frozen=True)
+class Command:
+    """One command, checked on construction so that no invalid command can be
+    built, let alone sent. Build with :func:`build` or :func:`build_turret`.
+
+    ``letter``: upper-case command letter; ``args``: its integer arguments
+    (for ``T``: the turret id, then the turret command's arguments);
+    ``turret_letter``: the turret command letter (``T`` only).
+    """
+
+    letter: str
+    args: tuple[int, ...] = ()
+    turret_letter: str | None = None
+
+    def __post_init__(self) -> None:
+        spec = COMMANDS.get(self.letter) if isinstance(self.letter, str) else None
+        if spec is None:
+            raise ValueError(f"{self.letter!r} is not a command of the Khepera II "
+                             f"protocol (known: {' '.join(COMMANDS)})")
+        args = tuple(self.args)
+        if spec.reply_kind == "turret":
+            if len(args) < 1:
+                raise ValueError("command T: needs a turret id (0..255) and a turret command letter")
+            checked = [_check_int("T", spec.args[0], args[0])]
+            checked += [_check_int("T", _TURRET_ARG, a) for a in args[1:]]
+            turret_letter = self.turret_letter
+            if not (isinstance(turret_letter, str) and len(turret_letter) == 1
+                    and "A" <= turret_letter <= "Z"):
+                raise ValueError(f"command T: the turret command must be one upper-case "
+                                 f"letter A..Z, not {turret_letter!r}")
+        else:
+            if self.turret_letter is not None:
+                raise ValueError(f"command {self.letter}: only T takes a turret command letter")
+            if len(args) != len(spec.args):
+                names = ", ".join(f.name for f in spec.args) or "no arguments"
+                raise ValueError(f"command {self.letter} ({spec.name}) takes "
+                                 f"{len(spec.args)} argument(s) ({names}), not {len(args)}")
+            checked = [_check_int(self.letter, f, a) for f, a in zip(spec.args, args)]
+        object.__setattr__(self, "args", tuple(checked))
+
+    @property
+    def spec(self) -> CommandSpec:
+        return COMMANDS[self.letter]
+
+    def encode(self) -> bytes:
+        """The bytes to send, terminator included: ``b"D,5,-5\\r"``."""
+        if self.turret_letter is not None:
+            fields = [str(self.args[0]), self.turret_letter] + [str(a) for a in self.args[1:]]
+        else:
+            fields = [str(a) for a in self.args]
+        return ",".join([self.letter] + fields).encode("ascii") + COMMAND_TERMINATOR
+
+    def __str__(self) -> str:
+        return self.encode()[:-len(COMMAND_TERMINATOR)].decode("ascii")
+
+
+def build(letter: str, *args: object) -> Command:
+    """Build a command from its letter and integer arguments, range-checked.
+
+    Raises ValueError naming the command, the field and its range.
+    ``build("T", turret, "LETTER", *ints)`` is :func:`build_turret`.
+
+    >>> build("D", 5, -5).encode()
+    b'D,5,-5\\r'
+    """
+    if letter == "T":
+        if len(args) < 2:
+            raise ValueError("command T: needs a turret id (0..255) and a turret command letter")
+        return build_turret(args[0], args[1], *args[2:])  # type: ignore[arg-type]
+    return Command(letter, tuple(args))  # type: ignore[arg-type]
+
+
+def build_turret(turret: int, letter: str, *args: int) -> Command:
+    """``T,turret,LETTER[,args]``: pass a command to turret ``turret``
+    (1 gripper, 2 K213 camera, 4 radio)."""
+    return Command("T", (turret, *args), turret_letter=letter)
+
+
+# --- replies -----------------------------------------------------------------
+
+def _strip_terminator(line: bytes) -> bytes:
+    if line.endswith(b"\r\n"):
+        return line[:-2]
+    if line.endswith(b"\n") or line.endswith(b"\r"):
+        return line[:-1]
+    return line
+
+
+def _parse_int(token: bytes, field: Field, letter: str, line: bytes) -> int:
+    if not _INTEGER.fullmatch(token):
+        raise ProtocolError(f"the reply to {letter} has {field.name} = {_show(token)}, "
+                            f"which is not a decimal integer, in {_show(line)}", line=line)
+    value = int(token)
+    if not field.accepts(value):
+        raise ProtocolError(f"the reply to {letter} has {field.name} = {value}, outside "
+                            f"{field.lo}..{field.hi}, in {_show(line)}", line=line)
+    return value
+
+
+def _parse_own(spec: CommandSpec, fields: list[bytes], line: bytes,
+               command: Command | None) -> Reply:
+    """Parse a line whose first field is ``spec``'s reply letter."""
+    letter = spec.letter
+    values = fields[1:]
+    if spec.reply_kind == "versions":
+        if len(values) != 2 or not all(_VERSION.fullmatch(v) for v in values):
+            raise ProtocolError(f"the reply to B must be b,BIOS,PROTOCOL with dotted "
+                                f"version numbers, not {_show(line)}", line=line)
+        return Versions(values[0].decode("ascii"), values[1].decode("ascii"))
+    if spec.reply_kind == "turret":
+        if len(values) < 2 or len(values[1]) != 1 or not b"a" <= values[1] <= b"z":
+            raise ProtocolError(f"the reply to T must be t,ID,letter[,values], not "
+                                f"{_show(line)}", line=line)
+        turret = _parse_int(values[0], spec.args[0], letter, line)
+        numbers_ = tuple(_parse_int(v, _TURRET_ARG, letter, line) for v in values[2:])
+        reply = TurretReply(turret, values[1].decode("ascii"), numbers_)
+        if command is not None and (reply.turret != command.args[0]
+                                    or reply.letter != command.turret_letter.lower()):
+            raise UnexpectedLine(f"{_show(line)} answers another turret command, not "
+                                 f"{command}", line=line)
+        return reply
+    if len(values) != len(spec.reply):
+        raise ProtocolError(f"the reply to {letter} must have {len(spec.reply)} value(s), "
+                            f"not {len(values)}: {_show(line)}", line=line)
+    ints = [_parse_int(v, f, letter, line) for f, v in zip(spec.reply, values)]
+    if spec.is_setter:
+        return Ack(letter)
+    return _READING_TYPES[letter](ints)
+
+
+def _as_spec(expected: Command | CommandSpec | str) -> tuple[CommandSpec, Command | None]:
+    if isinstance(expected, Command):
+        return expected.spec, expected
+    if isinstance(expected, CommandSpec):
+        return expected, None
+    if isinstance(expected, str) and expected.upper() in COMMANDS:
+        return COMMANDS[expected.upper()], None
+    raise ValueError(f"{expected!r} is not a command of the Khepera II protocol")
+
+
+def is_banner(line: bytes) -> bool:
+    """True for a line of text that is no reply at all, such as the ROM's
+    reset banner ("ROM of minirobot KHEPERA ..."): printable ASCII with at
+    least one letter, and not shaped like a reply (one letter, then a comma
+    or nothing)."""
+    body = _strip_terminator(line)
+    return (bool(body) and _PRINTABLE.fullmatch(body) is not None
+            and re.search(rb"[A-Za-z]", body) is not None
+            and _REPLY_SHAPE.fullmatch(body) is None)
+
+
+def _well_formed_reply_to(line: bytes) -> str | None:
+    """The command letter ``line`` is a well-formed reply to, or None."""
+    body = _strip_terminator(line)
+    if not body or not b"a" <= body[:1] <= b"z":
+        return None
+    spec = COMMANDS.get(body[:1].decode("ascii").upper())
+    if spec is None:
+        return None
+    try:
+        _parse_own(spec, body.split(b","), line, None)
+    except ProtocolError:
+        return None
+    return spec.letter
+
+
+def parse_reply(expected: Command | CommandSpec | str, line: bytes) -> Reply:
+    """Parse one reply line (terminator optional) to the command ``expected``
+    (a :class:`Command`, a spec from :data:`COMMANDS`, or the letter).
+
+    Returns the typed value. Raises :class:`CommandRefused` for a ``z,...``
+    line, :class:`UnexpectedLine` for a well-formed reply to another command
+    or a line of text that is no reply (a banner), and :class:`ProtocolError`
+    for anything malformed: wrong letter shape, wrong field count, a field
+    that is not ``-?[0-9]+`` in ASCII, or a value out of range. Never returns
+    numbers from a line that was not a well-formed reply.
+    """
+    spec, command = _as_spec(expected)
+    body = _strip_terminator(bytes(line))
+    shown = str(command) if command is not None else spec.letter
+    sent = command.encode() if command is not None else None
+    try:
+        if body.startswith(REFUSAL_PREFIX):
+            text = body[len(REFUSAL_PREFIX):].decode("ascii", "replace")
+            raise CommandRefused(f"the robot refused {shown}: {text!r}", line=line)
+        if _PRINTABLE.fullmatch(body) is None:
+            raise ProtocolError(f"expected the reply to {shown} but got bytes that are not "
+                                f"text: {_show(body)}", line=line)
+        fields = body.split(b",")
+        if fields[0] == spec.reply_letter.encode("ascii"):
+            return _parse_own(spec, fields, line, command)
+        other = _well_formed_reply_to(body)
+        if other is not None:
+            raise UnexpectedLine(f"expected the reply to {shown} but got {_show(body)}, "
+                                 f"a reply to {other}", line=line)
+        if is_banner(body):
+            raise UnexpectedLine(f"expected the reply to {shown} but got {_show(body)}, "
+                                 f"a line that is no reply (a reset banner?)", line=line)
+        raise ProtocolError(f"expected the reply to {shown} but got {_show(body)}", line=line)
+    except ProtocolError as error:
+        error.command = sent
+        raise
+
+
+def format_reply(reply: Reply) -> bytes:
+    """The line a robot sends for ``reply``, CR LF included (the inverse of
+    :func:`parse_reply`; used by tests and scripted ports)."""
+    if isinstance(reply, Ack):
+        fields = [reply.letter.lower()]
+    elif isinstance(reply, Versions):
+        fields = ["b", reply.bios, reply.protocol]
+    elif isinstance(reply, TurretReply):
+        fields = ["t", str(reply.turret), reply.letter] + [str(v) for v in reply.values]
+    else:
+        letter, values = _reading_fields(reply)
+        fields = [letter.lower()] + [str(v) for v in values]
+    return ",".join(fields).encode("ascii") + REPLY_TERMINATOR
+
+
+def max_reply_length(command: Command) -> int:
+    """Upper bound of the reply's length in bytes, terminator included (for
+    deadlines that allow for the time on the wire)."""
+    spec = command.spec
+    if spec.reply_kind == "versions":
+        return 40
+    if spec.reply_kind == "turret":
+        return MAX_LINE_LENGTH
+    width = sum(1 + max(len(str(f.lo)), len(str(f.hi))) for f in spec.reply)
+    return 1 + width + len(REPLY_TERMINATOR)
+
+
+# --- framing -----------------------------------------------------------------
+
+class LineFramer:
+    """Receive buffer: feed bytes as they come, get complete lines back.
+
+    A line ends with LF (the robot sends CR LF; a bare LF is tolerated); the
+    terminator is removed. Empty lines are skipped. A line longer than
+    ``max_line_length`` bytes (wrong baud rate, noise) is discarded up to its
+    LF and counted in ``discarded_lines``.
+    """
+
+    def __init__(self, max_line_length: int = MAX_LINE_LENGTH):
+        self.max_line_length = max_line_length
+        self.discarded_lines = 0
+        self._buffer = bytearray()
+        self._skipping = False  # inside an over-long line, until its LF
+
+    @property
+    def pending(self) -> bytes:
+        """Bytes received after the last complete line (a partial line)."""
+        return bytes(self._buffer)
+
+    def feed(self, data: bytes) -> list[bytes]:
+        """Add received bytes; return the lines they complete, in order."""
+        lines: list[bytes] = []
+        self._buffer += data
+        while True:
+            end = self._buffer.find(b"\n")
+            if end < 0:
+                if len(self._buffer) > self.max_line_length:
+                    if not self._skipping:
+                        self.discarded_lines += 1
+                    self._skipping = True
+                    self._buffer.clear()
+                return lines
+            line = bytes(self._buffer[:end])
+            del self._buffer[:end + 1]
+            if self._skipping:
+                self._skipping = False
+                continue
+            if line.endswith(b"\r"):
+                line = line[:-1]
+            if len(line) > self.max_line_length:
+                self.discarded_lines += 1
+            elif line:
+                lines.append(line)
+
+    def clear(self) -> bytes:
+        """Drop the partial line (after draining the port); return it."""
+        dropped = bytes(self._buffer)
+        self._buffer.clear()
+        self._skipping = False
+        return dropped
+
+
+# --- pipelining --------------------------------------------------------------
+
+class ReplyMatcher:
+    """Matches reply lines to commands sent back to back, in order.
+
+    The robot answers one line per command, in command order. Feed each
+    received line; a reply to the command at the head of the queue is
+    taken, a ``z,`` line is the head's refusal, a reply to a command further
+    down the queue means the replies before it were lost. Garbage and banner
+    lines ("noise") are counted; the k-th noise line since the last match is
+    charged to the k-th unanswered command. Stray replies to commands not in
+    the queue (late answers to earlier ones) are skipped.
+
+    ``finished`` is true when every command has its reply, or when as many
+    noise lines arrived as commands remain unanswered (nothing more is due).
+    ``replies[i]`` is the reply to ``commands[i]`` or None;
+    ``failures[i]`` is the error that explains a missing reply, or None if
+    no line was seen for it (a timeout).
+    """
+
+    def __init__(self, commands: Sequence[Command]):
+        self.commands = tuple(commands)
+        self.replies: list[Reply | None] = [None] * len(self.commands)
+        self.failures: list[ProtocolError | None] = [None] * len(self.commands)
+        self.garbage_lines = 0
+        self.banner_lines = 0
+        self.stray_lines = 0
+        self.refusals = 0
+        self._head = 0
+        self._noise_since_match = 0
+
+    @property
+    def finished(self) -> bool:
+        remaining = len(self.commands) - self._head
+        return remaining == 0 or self._noise_since_match >= remaining
+
+    def unanswered(self) -> list[int]:
+        """Indices of the commands without a reply."""
+        return [i for i, r in enumerate(self.replies) if r is None]
+
+    def _advance_to(self, index: int) -> None:
+        self._head = index + 1
+        self._noise_since_match = 0
+
+    def feed(self, line: bytes) -> None:
+        """Account for one received line."""
+        if self._head >= len(self.commands):
+            self.stray_lines += 1
+            return
+        head = self._head
+        try:
+            self.replies[head] = parse_reply(self.commands[head], line)
+            self._advance_to(head)
+            return
+        except CommandRefused as refusal:
+            self.failures[head] = refusal
+            self.refusals += 1
+            self._advance_to(head)
+            return
+        except ProtocolError as error:
+            first_error = error
+        for later in range(head + 1, len(self.commands)):
+            try:
+                reply = parse_reply(self.commands[later], line)
+            except ProtocolError:
+                continue
+            self.replies[later] = reply
+            self._advance_to(later)
+            return
+        if isinstance(first_error, UnexpectedLine) and not is_banner(line):
+            self.stray_lines += 1
+            return
+        if is_banner(line):
+            self.banner_lines += 1
+        else:
+            self.garbage_lines += 1
+        charged = min(head + self._noise_since_match, len(self.commands) - 1)
+        if self.failures[charged] is None:
+            self.failures[charged] = first_error
+        self._noise_since_match += 1
