@@ -1,0 +1,595 @@
+"""Predictive Sequence Learning: the paper's Algorithms 1 and 2 over a context trie.
+
+The library lives in a trie of contexts keyed by the latest event first:
+``root[e_t][e_{t-1}]...``. The node reached by the keys ``e_t, ..., e_{t-L+1}``
+holds every hypothesis whose body is ``(e_{t-L+1}, ..., e_t)``, one per head,
+and keeps the best of them by (confidence, updated). So ``M_t`` is the set of
+nodes on the path the history spells, ``h_max`` is the best hypothesis of the
+deepest of them, and one learning step costs O(longest match), never O(|H|).
+
+A miss rescans the heads of one node (bounded by the alphabet, not by |H|);
+the ``"support"`` policy counts every matching hypothesis, so it costs
+O(|M_t|) by definition.
+
+Pure: no I/O here (files are in :mod:`psl.modelfile`).
+"""
+
+from __future__ import annotations
+
+from typing import Hashable, Iterable, Iterator
+
+COUNTING_POLICIES = ("paper", "reference", "support")
+
+#: The shared child table of every leaf. Never mutated: a node gets its own
+#: dict when its first child is added. It saves a dict per leaf (most nodes).
+_NO_KIDS: dict = {}
+#: The shared head table of a node that only carries deeper contexts (only a
+#: loaded library can have one). Never mutated either.
+_NO_HEADS: dict = {}
+
+
+class Hypothesis:
+    """One hypothesis ``body => head`` of a library. Read-only.
+
+    Attributes
+    ----------
+    id : int
+        Creation order in the library, from 0; stable, also across save/load.
+    body : tuple
+        The events ``X = (x_1, ..., x_L)``, oldest first; ``L >= 1``.
+    head : event
+        The predicted next event ``I``.
+    hits, misses : int
+        Counts of the times it was counted right and wrong (a new hypothesis
+        starts at 1 hit, 0 misses).
+    confidence : float
+        ``hits / (hits + misses)``, in (0, 1].
+    updated : int
+        The library-wide stamp of the last time it was created or counted;
+        the last tie-breaker of selection.
+    """
+
+    __slots__ = ("_id", "_node", "_head", "_hits", "_misses", "_updated")
+
+    def __init__(self, id: int, node: "_Node", head, hits: int, misses: int, updated: int):
+        self._id = id
+        self._node = node
+        self._head = head
+        self._hits = hits
+        self._misses = misses
+        self._updated = updated
+
+    @property
+    def id(self) -> int:
+        return self._id
+
+    @property
+    def body(self) -> tuple:
+        # Walking up from the node yields the keys oldest first: the deepest
+        # key is the oldest event of the body.
+        keys = []
+        node = self._node
+        while node.depth:
+            keys.append(node.key)
+            node = node.parent
+        return tuple(keys)
+
+    @property
+    def length(self) -> int:
+        """``|h|``, the number of events in the body."""
+        return self._node.depth
+
+    @property
+    def head(self):
+        return self._head
+
+    @property
+    def hits(self) -> int:
+        return self._hits
+
+    @property
+    def misses(self) -> int:
+        return self._misses
+
+    @property
+    def confidence(self) -> float:
+        return self._hits / (self._hits + self._misses)
+
+    @property
+    def updated(self) -> int:
+        return self._updated
+
+    def __repr__(self) -> str:
+        return (f"Hypothesis(id={self._id}, body={self.body!r}, head={self._head!r}, "
+                f"hits={self._hits}, misses={self._misses}, updated={self._updated})")
+
+
+class _Node:
+    """A context: ``depth`` events, reached from the root by the keys e_t, e_{t-1}, ..."""
+
+    __slots__ = ("key", "parent", "depth", "kids", "heads", "best")
+
+    def __init__(self, key, parent: "_Node | None", depth: int):
+        self.key = key
+        self.parent = parent
+        self.depth = depth
+        self.kids = _NO_KIDS
+        self.heads = _NO_HEADS
+        self.best: Hypothesis | None = None
+
+
+def _better(a: Hypothesis, b: Hypothesis) -> bool:
+    """True when ``a`` beats ``b`` by (confidence, updated).
+
+    Confidences are compared exactly, as fractions, so no rounding can tie or
+    untie two hypotheses.
+    """
+    left = a._hits * (b._hits + b._misses)
+    right = b._hits * (a._hits + a._misses)
+    return left > right or (left == right and a._updated > b._updated)
+
+
+def _rescan(node: _Node) -> None:
+    best = None
+    for hypothesis in node.heads.values():
+        if best is None or _better(hypothesis, best):
+            best = hypothesis
+    node.best = best
+
+
+def _deepest(root: _Node, history: list) -> _Node | None:
+    """The deepest node on the history's path that holds a hypothesis: h_max's."""
+    kids = root.kids
+    deepest = None
+    for event in reversed(history):
+        node = kids.get(event)
+        if node is None:
+            break
+        if node.best is not None:
+            deepest = node
+        kids = node.kids
+    return deepest
+
+
+def _best_correct(root: _Node, history: list, event) -> Hypothesis | None:
+    """Algorithm 3's b: the longest matching hypothesis whose head is ``event``.
+
+    There is at most one hypothesis per (body, head), so "the longest" is
+    already unique; the (confidence, updated) tie-break never has to act.
+    """
+    kids = root.kids
+    found = None
+    for past in reversed(history):
+        node = kids.get(past)
+        if node is None:
+            break
+        hypothesis = node.heads.get(event)
+        if hypothesis is not None:
+            found = hypothesis
+        kids = node.kids
+    return found
+
+
+def _levels(root: _Node, history: list) -> list[dict]:
+    """The head tables of the matching nodes, deepest first, empty ones left out."""
+    kids = root.kids
+    levels = []
+    for event in reversed(history):
+        node = kids.get(event)
+        if node is None:
+            break
+        if node.heads:
+            levels.append(node.heads)
+        kids = node.kids
+    levels.reverse()
+    return levels
+
+
+def backoff_proba(levels: Iterable[Iterable[tuple]]) -> dict:
+    """The predictive distribution built from the matching levels.
+
+    ``levels`` gives, deepest (longest body) first, each level's
+    ``(head, confidence)`` pairs in creation order. Each confidence is read as
+    the probability of its head in that context. A level gives its heads not
+    already placed by a longer level the share ``min(1, s)`` of the remaining
+    mass, split in proportion to their confidences (``s`` is the sum of those
+    confidences); what it leaves, ``1 - s`` when ``s < 1``, backs off to the
+    next shorter level. Mass left after the shortest level is spread by
+    normalizing, so the result sums to 1; it is empty when nothing matches.
+    """
+    proba: dict = {}
+    mass = 1.0
+    for level in levels:
+        fresh = [(head, confidence) for head, confidence in level if head not in proba]
+        total = sum(confidence for _, confidence in fresh)
+        if not fresh or total <= 0.0:
+            continue
+        share = min(1.0, total)
+        for head, confidence in fresh:
+            proba[head] = mass * share * confidence / total
+        mass *= 1.0 - share
+        if mass <= 0.0:
+            break
+    if proba:
+        norm = sum(proba.values())
+        for head in proba:
+            proba[head] /= norm
+    return proba
+
+
+def _proba(root: _Node, history: list) -> dict:
+    return backoff_proba(
+        [(head, h.confidence) for head, h in heads.items()] for heads in _levels(root, history)
+    )
+
+
+def _keep(depth: int) -> int:
+    """How many recent events a history keeps: enough for any match and body."""
+    return 2 * (depth + 1) + 64
+
+
+class PSL:
+    """Predictive Sequence Learning (Billing et al., Algorithm 1), online.
+
+    Parameters
+    ----------
+    counting : {"paper", "reference", "support"}
+        Which hypotheses a learning step counts. ``"paper"`` (Algorithm 1 line
+        20): h_max, and h_c with a hit when h_max was wrong. ``"reference"``:
+        only h_max (the authors' Java library). ``"support"``: every matching
+        hypothesis, hit when its head came next, so that confidence is
+        s(X, I) / s(X) over the transactions since its creation.
+    max_length : int or None
+        The longest body a hypothesis may have (events); a hypothesis that
+        would be longer is not created. None: no cap.
+
+    Events are any hashable values; to save a library they must be int, str
+    or (nested) tuples of them.
+
+    Examples
+    --------
+    >>> model = PSL().fit(["ABCCABCC"])
+    >>> sorted(f"{''.join(h.body)}=>{h.head}" for h in model)
+    ['A=>B', 'B=>C', 'BC=>C', 'C=>A', 'C=>C']
+    >>> for event in "ABC":
+    ...     model.learn_one(event)
+    >>> model.predict_one()
+    'C'
+    """
+
+    __slots__ = ("_counting", "_max_length", "_root", "_hypotheses", "_clock",
+                 "_history", "_depth", "_trim_at", "_fast_hits")
+
+    def __init__(self, counting: str = "paper", max_length: int | None = None):
+        if counting not in COUNTING_POLICIES:
+            raise ValueError(f"counting must be one of {', '.join(map(repr, COUNTING_POLICIES))}, "
+                             f"got {counting!r}")
+        if max_length is not None and (type(max_length) is not int or max_length < 1):
+            raise ValueError(f"max_length must be None or an integer >= 1 (events), got {max_length!r}")
+        self._counting = counting
+        self._max_length = max_length
+        self._root = _Node(None, None, 0)
+        self._hypotheses: list[Hypothesis] = []
+        self._clock = 0
+        self._history: list = []
+        self._depth = 0
+        self._trim_at = 4 * _keep(0)
+        # Under "paper" and "reference" a correct h_max is the only one counted.
+        self._fast_hits = counting != "support"
+
+    # -- parameters and inspection ------------------------------------------
+
+    @property
+    def counting(self) -> str:
+        return self._counting
+
+    @property
+    def max_length(self) -> int | None:
+        return self._max_length
+
+    @property
+    def clock(self) -> int:
+        """The library-wide stamp counter: the last ``updated`` handed out."""
+        return self._clock
+
+    def __len__(self) -> int:
+        return len(self._hypotheses)
+
+    def __iter__(self) -> Iterator[Hypothesis]:
+        return iter(self._hypotheses)
+
+    def __repr__(self) -> str:
+        return (f"PSL(counting={self._counting!r}, max_length={self._max_length!r}) "
+                f"with {len(self._hypotheses)} hypotheses")
+
+    def hypothesis(self, id: int) -> Hypothesis:
+        """The hypothesis with this id (creation order, from 0)."""
+        if type(id) is not int or not 0 <= id < len(self._hypotheses):
+            raise KeyError(f"no hypothesis with id {id!r}: this library has ids 0 to "
+                           f"{len(self._hypotheses) - 1}")
+        return self._hypotheses[id]
+
+    def counts_by_length(self) -> dict[int, int]:
+        """Number of hypotheses per body length (events), shortest first."""
+        counts: dict[int, int] = {}
+        for hypothesis in self._hypotheses:
+            length = hypothesis._node.depth
+            counts[length] = counts.get(length, 0) + 1
+        return dict(sorted(counts.items()))
+
+    # -- learning -------------------------------------------------------------
+
+    def learn_one(self, event: Hashable) -> None:
+        """Observe the next event of the current sequence and learn from it.
+
+        With a history ``e_1..e_t`` this is Algorithm 1's step at t with
+        ``e_{t+1} = event``; then ``event`` joins the history.
+        """
+        history = self._history
+        if history:
+            # The hot path: find h_max's node with no allocation but the iterator.
+            kids = self._root.kids
+            deepest = None
+            for past in reversed(history):
+                node = kids.get(past)
+                if node is None:
+                    break
+                if node.best is not None:
+                    deepest = node
+                kids = node.kids
+            if deepest is None:
+                self._add(1, event)
+            else:
+                best = deepest.best
+                if best._head == event and self._fast_hits:
+                    # Its confidence did not fall and its stamp is now the
+                    # newest: it stays the best of its node.
+                    clock = self._clock + 1
+                    self._clock = clock
+                    best._hits += 1
+                    best._updated = clock
+                elif self._fast_hits:
+                    self._miss(deepest, event)
+                else:
+                    self._count_all(deepest, event)
+        history.append(event)
+        if len(history) > self._trim_at:
+            self._trim()
+
+    def _path(self) -> list[_Node]:
+        """The matching nodes, shortest context first (path[d-1] has depth d)."""
+        kids = self._root.kids
+        path = []
+        for past in reversed(self._history):
+            node = kids.get(past)
+            if node is None:
+                break
+            path.append(node)
+            kids = node.kids
+        return path
+
+    def _miss(self, deepest: _Node, event) -> None:
+        """h_max was wrong ("paper" and "reference")."""
+        path = self._path()
+        best = deepest.best
+        # h_c before anything is counted: the deepest node with head ``event``.
+        correct = None
+        for node in reversed(path):
+            correct = node.heads.get(event)
+            if correct is not None:
+                break
+        clock = self._clock + 1
+        self._clock = clock
+        best._misses += 1
+        best._updated = clock
+        _rescan(deepest)
+        self._add(correct._node.depth + 1 if correct is not None else 1, event, path)
+        if correct is not None and self._counting == "paper":
+            clock = self._clock + 1
+            self._clock = clock
+            correct._hits += 1
+            correct._updated = clock
+            node = correct._node
+            # Newest stamp: it takes over its node unless strictly less confident.
+            if node.best is not correct and not _better(node.best, correct):
+                node.best = correct
+
+    def _count_all(self, deepest: _Node, event) -> None:
+        """The "support" policy: count every matching hypothesis, longest first."""
+        path = self._path()
+        right = deepest.best._head == event
+        correct = None
+        for node in reversed(path):
+            correct = node.heads.get(event)
+            if correct is not None:
+                break
+        clock = self._clock
+        for node in reversed(path):
+            if not node.heads:
+                continue
+            # Head tables keep insertion order, which is creation order.
+            for hypothesis in node.heads.values():
+                clock += 1
+                if hypothesis._head == event:
+                    hypothesis._hits += 1
+                else:
+                    hypothesis._misses += 1
+                hypothesis._updated = clock
+            _rescan(node)
+        self._clock = clock
+        if not right:
+            self._add(correct._node.depth + 1 if correct is not None else 1, event, path)
+
+    def _add(self, length: int, event, path: list[_Node] | None = None) -> None:
+        """Create ``(e_{t-length+1}, ..., e_t) => event``, if history and cap allow."""
+        history = self._history
+        if length > len(history) or (self._max_length is not None and length > self._max_length):
+            return
+        if path is not None and length <= len(path):
+            node = path[length - 1]
+        else:
+            # The parent context is on the path (it holds h_c) or is the root.
+            parent = path[length - 2] if length > 1 else self._root
+            key = history[-length]
+            if parent.kids is _NO_KIDS:
+                parent.kids = {}
+            node = parent.kids.get(key)
+            if node is None:
+                node = _Node(key, parent, length)
+                parent.kids[key] = node
+        clock = self._clock + 1
+        self._clock = clock
+        hypothesis = Hypothesis(len(self._hypotheses), node, event, 1, 0, clock)
+        if node.heads is _NO_HEADS:
+            node.heads = {}
+        node.heads[event] = hypothesis
+        # Confidence 1 and the newest stamp: nothing in its node beats it.
+        node.best = hypothesis
+        self._hypotheses.append(hypothesis)
+        if length > self._depth:
+            self._depth = length
+
+    def _trim(self) -> None:
+        # The depth grows by at most one per step, as does the history, so
+        # the kept events always cover the longest match and the next body.
+        keep = _keep(self._depth)
+        del self._history[:-keep]
+        self._trim_at = 4 * keep
+
+    def reset(self) -> None:
+        """Start a new sequence: forget the history, keep the library."""
+        self._history = []
+
+    def fit(self, sequences: Iterable[Iterable[Hashable]]) -> "PSL":
+        """Learn each sequence in turn, the history reset before each and after the last."""
+        if isinstance(sequences, (str, bytes)):
+            raise TypeError("fit takes an iterable of sequences, got a single "
+                            f"{type(sequences).__name__}: wrap it in a list")
+        learn_one = self.learn_one
+        for sequence in sequences:
+            self.reset()
+            for event in sequence:
+                learn_one(event)
+        self.reset()
+        return self
+
+    # -- prediction -----------------------------------------------------------
+
+    def predict_one(self):
+        """Algorithm 2: the head of h_max for the next event; None when nothing matches."""
+        node = _deepest(self._root, self._history)
+        return None if node is None else node.best._head
+
+    def predict_proba_one(self) -> dict:
+        """A distribution over the next event (see :func:`backoff_proba`); empty when nothing matches."""
+        return _proba(self._root, self._history)
+
+    def best_match(self) -> Hypothesis | None:
+        """h_max given the current history, or None."""
+        node = _deepest(self._root, self._history)
+        return None if node is None else node.best
+
+    def tracker(self) -> "Tracker":
+        """A read-only view of this library with its own history (recognition, control)."""
+        return Tracker(self)
+
+    # -- files (the code is in psl.modelfile) ----------------------------------
+
+    def to_dict(self) -> dict:
+        """The library as a JSON-able, versioned dict (the history is not kept)."""
+        from psl.modelfile import library_to_dict
+        return library_to_dict(self)
+
+    @classmethod
+    def from_dict(cls, data: dict, source: str = "the PSL library dict") -> "PSL":
+        """Rebuild a library from :meth:`to_dict`'s output; ModelFormatError names ``source``."""
+        from psl.modelfile import library_from_dict
+        return library_from_dict(data, source)
+
+    def save(self, path) -> None:
+        """Write the library as JSON, gzip-compressed when the name ends in ``.gz``."""
+        from psl.modelfile import save
+        save(self, path)
+
+    @classmethod
+    def load(cls, path) -> "PSL":
+        """Read a library written by :meth:`save`; ModelFormatError when it is not one."""
+        from psl.modelfile import load
+        return load(path)
+
+    # -- used by psl.modelfile to rebuild a library ----------------------------
+
+    def _insert(self, body: tuple, head, hits: int, misses: int, updated: int) -> Hypothesis:
+        node = self._root
+        for depth, key in enumerate(reversed(body), start=1):
+            if node.kids is _NO_KIDS:
+                node.kids = {}
+            child = node.kids.get(key)
+            if child is None:
+                child = _Node(key, node, depth)
+                node.kids[key] = child
+            node = child
+        if node.heads is _NO_HEADS:
+            node.heads = {}
+        if head in node.heads:
+            return node.heads[head]
+        hypothesis = Hypothesis(len(self._hypotheses), node, head, hits, misses, updated)
+        node.heads[head] = hypothesis
+        if node.best is None or _better(hypothesis, node.best):
+            node.best = hypothesis
+        self._hypotheses.append(hypothesis)
+        self._depth = max(self._depth, len(body))
+        return hypothesis
+
+
+class Tracker:
+    """A read-only view of a library, with its own history.
+
+    Recognizers and controllers push the events they observe and ask what the
+    library predicts; nothing is ever learned or counted through a tracker.
+    Every query costs O(longest match), independent of |H|. It reads the
+    library live: meant for a frozen one. It keeps the recent events only,
+    enough for any match of the library as deep as it was when it trimmed.
+    """
+
+    __slots__ = ("_model", "_history", "_trim_at")
+
+    def __init__(self, model: PSL):
+        self._model = model
+        self._history: list = []
+        self._trim_at = 4 * max(4096, _keep(model._depth))
+
+    def push(self, event: Hashable) -> None:
+        """Append an observed event to this tracker's history."""
+        history = self._history
+        history.append(event)
+        if len(history) > self._trim_at:
+            keep = max(4096, _keep(self._model._depth))
+            del history[:-keep]
+            self._trim_at = 4 * keep
+
+    def reset(self) -> None:
+        """Start a new sequence: forget the history."""
+        self._history = []
+
+    def predict(self):
+        """Algorithm 2: the head of h_max for the next event, or None."""
+        node = _deepest(self._model._root, self._history)
+        return None if node is None else node.best._head
+
+    def predict_proba(self) -> dict:
+        """The distribution of :func:`backoff_proba` for the next event; empty when nothing matches."""
+        return _proba(self._model._root, self._history)
+
+    def best_match(self) -> Hypothesis | None:
+        """h_max given this tracker's history, or None."""
+        node = _deepest(self._model._root, self._history)
+        return None if node is None else node.best
+
+    def best_correct(self, event: Hashable) -> Hypothesis | None:
+        """Algorithm 3's b(i) for the next event being ``event``, or None.
+
+        Among the hypotheses matching the history whose head is ``event``: the
+        longest, then most confident, then most recently updated.
+        """
+        return _best_correct(self._model._root, self._history, event)

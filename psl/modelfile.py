@@ -1,0 +1,207 @@
+"""Saving and loading PSL libraries: versioned JSON, gzip optional, never pickle.
+
+A model file from someone else must not run code, so the format is plain
+JSON, and everything read is checked before it becomes a library. Layout
+(version 1)::
+
+    {"format": "psl-library", "version": 1,
+     "counting": "paper", "max_length": null, "clock": 10,
+     "fields": ["id", "body", "head", "hits", "misses", "updated"],
+     "hypotheses": [[0, ["A"], "B", 2, 0, 6], ...]}
+
+Hypotheses are listed in creation order (``id`` is the index). Events are
+JSON integers and strings as themselves, and tuples as ``{"tuple": [...]}``
+(nested as deep as needed): int, str and tuples of them round-trip exactly;
+saving any other event is refused. The learner's history is not saved: a
+loaded library starts a new sequence.
+
+The same bytes come out of save, load, save: keys in a fixed order, no
+whitespace, ASCII only, and gzip with no name and a zero time stamp.
+"""
+
+from __future__ import annotations
+
+import gzip
+import json
+import os
+import zlib
+
+from psl.errors import ModelFormatError
+from psl.learner import COUNTING_POLICIES, PSL
+
+FORMAT = "psl-library"
+VERSION = 1
+FIELDS = ["id", "body", "head", "hits", "misses", "updated"]
+_GZIP_MAGIC = b"\x1f\x8b"
+
+
+def encode_event(event, where: str):
+    """An event as JSON: int and str as themselves, a tuple as ``{"tuple": [...]}``."""
+    kind = type(event)
+    if kind is str or kind is int:
+        return event
+    if kind is tuple:
+        return {"tuple": [encode_event(item, where) for item in event]}
+    raise TypeError(f"cannot save {where}: event {event!r} is a {kind.__name__}, and only "
+                    "int, str and tuples of them round-trip through a PSL library file")
+
+
+def decode_event(value, source: str, where: str):
+    kind = type(value)
+    if kind is str or kind is int:
+        return value
+    if kind is dict and len(value) == 1 and type(value.get("tuple")) is list:
+        return tuple(decode_event(item, source, where) for item in value["tuple"])
+    raise ModelFormatError(source, f"{where}: {_short(value)} is not an event "
+                                   "(an integer, a string or {\"tuple\": [...]})")
+
+
+def _short(value) -> str:
+    text = json.dumps(value) if _jsonable(value) else repr(value)
+    return text if len(text) <= 60 else text[:57] + "..."
+
+
+def _jsonable(value) -> bool:
+    try:
+        json.dumps(value)
+    except (TypeError, ValueError, RecursionError):
+        return False
+    return True
+
+
+def library_to_dict(model: PSL) -> dict:
+    hypotheses = []
+    for h in model:
+        where = f"hypothesis {h.id}"
+        hypotheses.append([h.id, [encode_event(e, where) for e in h.body],
+                           encode_event(h.head, where), h.hits, h.misses, h.updated])
+    return {
+        "format": FORMAT,
+        "version": VERSION,
+        "counting": model.counting,
+        "max_length": model.max_length,
+        "clock": model.clock,
+        "fields": list(FIELDS),
+        "hypotheses": hypotheses,
+    }
+
+
+def _count(value, source: str, where: str, minimum: int) -> int:
+    if type(value) is not int or value < minimum:
+        raise ModelFormatError(source, f"{where} must be an integer >= {minimum}, got {_short(value)}")
+    return value
+
+
+def library_from_dict(data, source: str) -> PSL:
+    try:
+        return _from_dict(data, source)
+    except RecursionError:
+        raise ModelFormatError(source, "events are nested too deeply to read") from None
+
+
+def _from_dict(data, source: str) -> PSL:
+    if type(data) is not dict:
+        raise ModelFormatError(source, f"a PSL library is a JSON object, got {type(data).__name__}")
+    if data.get("format") != FORMAT:
+        raise ModelFormatError(source, f"not a PSL library (format is {_short(data.get('format'))}, "
+                                       f"expected {FORMAT!r})")
+    version = data.get("version")
+    if version != VERSION or type(version) is not int:
+        raise ModelFormatError(source, f"PSL library version {_short(version)} is not supported "
+                                       f"(this program reads version {VERSION})")
+    expected = {"format", "version", "counting", "max_length", "clock", "fields", "hypotheses"}
+    if set(data) != expected:
+        extra = sorted(set(data) - expected)
+        missing = sorted(expected - set(data))
+        raise ModelFormatError(source, f"unexpected keys {extra} or missing keys {missing}")
+    counting = data["counting"]
+    if counting not in COUNTING_POLICIES or type(counting) is not str:
+        raise ModelFormatError(source, f"counting must be one of {list(COUNTING_POLICIES)}, "
+                                       f"got {_short(counting)}")
+    max_length = data["max_length"]
+    if max_length is not None:
+        max_length = _count(max_length, source, "max_length", 1)
+    clock = _count(data["clock"], source, "clock", 0)
+    if data["fields"] != FIELDS:
+        raise ModelFormatError(source, f"fields must be {FIELDS}, got {_short(data['fields'])}")
+    rows = data["hypotheses"]
+    if type(rows) is not list:
+        raise ModelFormatError(source, f"hypotheses must be a list, got {type(rows).__name__}")
+    model = PSL(counting=counting, max_length=max_length)
+    stamps = set()
+    for index, row in enumerate(rows):
+        where = f"hypothesis {index}"
+        if type(row) is not list or len(row) != len(FIELDS):
+            raise ModelFormatError(source, f"{where} must be a list of {len(FIELDS)} fields "
+                                           f"{FIELDS}, got {_short(row)}")
+        id_, body, head, hits, misses, updated = row
+        if type(id_) is not int or id_ != index:
+            raise ModelFormatError(source, f"{where} has id {_short(id_)}; ids must count from 0 "
+                                           "in creation order")
+        if type(body) is not list or not body:
+            raise ModelFormatError(source, f"{where}: body must be a non-empty list of events, "
+                                           f"got {_short(body)}")
+        if max_length is not None and len(body) > max_length:
+            raise ModelFormatError(source, f"{where}: body of {len(body)} events is longer than "
+                                           f"max_length {max_length}")
+        body = tuple(decode_event(event, source, f"{where} body") for event in body)
+        head = decode_event(head, source, f"{where} head")
+        hits = _count(hits, source, f"{where} hits", 1)
+        misses = _count(misses, source, f"{where} misses", 0)
+        updated = _count(updated, source, f"{where} updated", 1)
+        if updated > clock:
+            raise ModelFormatError(source, f"{where} was updated at {updated}, after the "
+                                           f"library's clock {clock}")
+        if updated in stamps:
+            raise ModelFormatError(source, f"{where} shares the stamp updated={updated} with "
+                                           "another hypothesis; stamps are unique")
+        stamps.add(updated)
+        before = len(model)
+        model._insert(body, head, hits, misses, updated)
+        if len(model) == before:
+            raise ModelFormatError(source, f"{where} repeats the body and head of an earlier "
+                                           "hypothesis")
+    model._clock = clock
+    return model
+
+
+def dumps(model: PSL) -> bytes:
+    """The file bytes of a library (uncompressed JSON)."""
+    return json.dumps(library_to_dict(model), ensure_ascii=True, allow_nan=False,
+                      separators=(",", ":")).encode("ascii")
+
+
+def save(model: PSL, path) -> None:
+    data = dumps(model)
+    if os.fspath(path).endswith(".gz"):
+        # No name and a zero time stamp: the same library gives the same bytes.
+        data = gzip.compress(data, mtime=0)
+    with open(path, "wb") as file:
+        file.write(data)
+
+
+def loads(raw: bytes, source: str) -> PSL:
+    """A library from file bytes (JSON, or gzip-compressed JSON, told by its magic)."""
+    if raw[:2] == _GZIP_MAGIC:
+        try:
+            raw = gzip.decompress(raw)
+        except (OSError, EOFError, zlib.error) as error:
+            raise ModelFormatError(source, f"not a readable gzip file ({error})") from None
+    try:
+        text = raw.decode("utf-8")
+    except UnicodeDecodeError as error:
+        raise ModelFormatError(source, f"not UTF-8 text (byte {error.start} is invalid)") from None
+    try:
+        data = json.loads(text)
+    except json.JSONDecodeError as error:
+        raise ModelFormatError(source, f"not valid JSON (line {error.lineno}, column "
+                                       f"{error.colno}: {error.msg}); truncated or corrupt?") from None
+    except (ValueError, RecursionError) as error:
+        raise ModelFormatError(source, f"not readable JSON ({error})") from None
+    return library_from_dict(data, source)
+
+
+def load(path) -> PSL:
+    with open(path, "rb") as file:
+        raw = file.read()
+    return loads(raw, os.fspath(path))
