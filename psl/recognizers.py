@@ -1,0 +1,864 @@
+"""Behaviour recognizers: the responsibility signal lambda of every skill, online.
+
+Section IV of Billing, Hellstrom and Janlert, "Behavior Recognition for
+Learning from Demonstration", plus the paper's AANN baseline and a recognizer
+of this project's own that does not lag a window behind. All share one online
+interface, in the style of river:
+
+- construct from trained state, or ``Recognizer.train(demos, **params)`` with
+  ``demos = {skill: [sequence, ...]}`` (each demonstration its own sequence);
+- ``update_one(event)`` for each event of the observed sequence;
+- ``lambdas() -> {skill: float}`` at any time: normalized over the skills
+  (lambda / sum of lambda; uniform when every lambda is 0), so every value lies
+  in [0, 1] and they sum to 1;
+- ``reset()`` before a new sequence; ``skills``; ``to_dict()`` /
+  ``from_dict()`` as versioned JSON-able dicts (never pickle).
+
+Events are hashable symbols; nothing here knows what they mean. The paper
+computes lambda at every stage, i.e. reads it after each observation event;
+``trace(sequence, read_after=...)`` does that. The window ``nu`` counts
+events, not stages (a stage is one action and one observation: nu events are
+nu / 2 stages); a caller that thinks in stages converts.
+
+Skills must be strings or integers so that the state is JSON.
+
+Bad parameters and bad saved state raise :class:`RecognizerError` (a
+ValueError) with one sentence saying what is wrong; ``psl`` is pure and does
+not know the driver's error types, so the command line wraps it.
+
+Examples
+--------
+>>> demos = {"ab": ["ABABABAB"], "cd": ["CDCDCDCD"]}
+>>> recognizer = PSLEComparison.train(demos, nu=4)
+>>> for event in "ABAB":
+...     recognizer.update_one(event)
+>>> recognizer.lambdas()
+{'ab': 1.0, 'cd': 0.0}
+"""
+
+from __future__ import annotations
+
+import abc
+import math
+from collections.abc import Callable, Hashable, Iterable, Mapping, Sequence
+from typing import Any, ClassVar
+
+import numpy as np
+
+import psl
+from psl.aann import AutoEncoder
+
+FORMAT = "khepera-psl.recognizer"
+FORMAT_VERSION = 1
+
+Skill = Hashable
+Event = Hashable
+
+
+class RecognizerError(ValueError):
+    """A recognizer parameter, training set or saved state is invalid."""
+
+
+# --------------------------------------------------------------------------
+# helpers shared by every recognizer
+
+
+def normalized(raw: Mapping[Skill, float]) -> dict[Skill, float]:
+    """lambda / sum of lambda over the skills; uniform when all are 0.
+
+    Raises RecognizerError on a negative or non-finite value: a wrong number
+    must not pass silently into a responsibility signal.
+    """
+    values = list(raw.values())
+    for skill, value in raw.items():
+        if not (math.isfinite(value) and value >= 0):
+            raise RecognizerError(f"raw lambda of skill {skill!r} is {value!r}; "
+                                  "it must be a finite number >= 0")
+    total = math.fsum(values)
+    if total <= 0:
+        return {skill: 1.0 / len(values) for skill in raw}
+    return {skill: value / total for skill, value in raw.items()}
+
+
+def _check_nu(nu: Any) -> int:
+    if isinstance(nu, bool) or not isinstance(nu, int) or nu < 1:
+        raise RecognizerError(f"the window nu must be a positive whole number of events, got {nu!r}")
+    return nu
+
+
+def _check_demos(demos: Any) -> dict[Skill, list[list[Event]]]:
+    """Validate {skill: [sequence, ...]}; return it with sequences as lists."""
+    if not isinstance(demos, Mapping) or not demos:
+        raise RecognizerError("demonstrations must be a non-empty mapping {skill: [sequence, ...]}")
+    checked: dict[Skill, list[list[Event]]] = {}
+    for skill, sequences in demos.items():
+        _check_skill_name(skill)
+        if isinstance(sequences, (str, bytes)) or not isinstance(sequences, Iterable):
+            raise RecognizerError(f"the demonstrations of skill {skill!r} must be a list of "
+                                  "sequences, got a single " + type(sequences).__name__)
+        as_lists = [list(sequence) for sequence in sequences]
+        if not as_lists or not any(as_lists):
+            raise RecognizerError(f"skill {skill!r} has no demonstration events to learn from")
+        checked[skill] = as_lists
+    return checked
+
+
+def _check_skill_name(skill: Any) -> None:
+    if isinstance(skill, bool) or not isinstance(skill, (str, int)):
+        raise RecognizerError(f"skill names must be strings or integers (to be saved as JSON), "
+                              f"got {skill!r}")
+
+
+def _field(state: Mapping[str, Any], key: str, kind: type | tuple[type, ...], where: str) -> Any:
+    if key not in state:
+        raise RecognizerError(f"{where} lacks the field {key!r}")
+    value = state[key]
+    if not isinstance(value, kind) or isinstance(value, bool) and kind is not bool:
+        raise RecognizerError(f"{where} field {key!r} is {type(value).__name__}, "
+                              "not what was expected")
+    return value
+
+
+def _skill_libraries(demos: dict[Skill, list[list[Event]]], counting: str,
+                     max_length: int | None) -> dict[Skill, "psl.PSL"]:
+    """One PSL library per skill, trained on that skill's demonstrations only
+    (the history is reset between demonstrations by ``fit``)."""
+    return {skill: psl.PSL(counting=counting, max_length=max_length).fit(sequences)
+            for skill, sequences in demos.items()}
+
+
+def _libraries_to_dict(libraries: Mapping[Skill, "psl.PSL"]) -> list[dict[str, Any]]:
+    return [libraries[skill].to_dict() for skill in libraries]
+
+
+def _libraries_from_dict(skills: Sequence[Skill], states: Any, where: str) -> dict[Skill, "psl.PSL"]:
+    if not isinstance(states, list) or len(states) != len(skills):
+        raise RecognizerError(f"{where} must hold one PSL library per skill ({len(skills)})")
+    return {skill: _library_from_dict(state, f"{where} library of skill {skill!r}")
+            for skill, state in zip(skills, states)}
+
+
+def _library_from_dict(state: Any, where: str) -> "psl.PSL":
+    try:
+        return psl.PSL.from_dict(state)
+    except (KeyError, TypeError, ValueError) as error:
+        raise RecognizerError(f"{where} is not a valid PSL library ({error})") from error
+
+
+class Recognizer(abc.ABC):
+    """The online interface every recognizer implements."""
+
+    kind: ClassVar[str]
+
+    def __init__(self, skills: Iterable[Skill]):
+        skills = tuple(skills)
+        if not skills:
+            raise RecognizerError("a recognizer needs at least one skill")
+        if len(set(skills)) != len(skills):
+            raise RecognizerError(f"skill names must be distinct, got {list(skills)!r}")
+        for skill in skills:
+            _check_skill_name(skill)
+        self._skills = skills
+
+    @property
+    def skills(self) -> tuple[Skill, ...]:
+        """The skills, in the order lambdas() and trace() list them."""
+        return self._skills
+
+    @abc.abstractmethod
+    def update_one(self, event: Event) -> None:
+        """Observe the next event of the current sequence."""
+
+    @abc.abstractmethod
+    def raw_lambdas(self) -> dict[Skill, float]:
+        """lambda of every skill before normalization over the skills (>= 0)."""
+
+    def lambdas(self) -> dict[Skill, float]:
+        """lambda of every skill, normalized: in [0, 1], summing to 1."""
+        return normalized(self.raw_lambdas())
+
+    @abc.abstractmethod
+    def reset(self) -> None:
+        """Forget the observed sequence (the trained state is kept)."""
+
+    @abc.abstractmethod
+    def _state(self) -> dict[str, Any]:
+        """The kind-specific part of to_dict()."""
+
+    def to_dict(self) -> dict[str, Any]:
+        """Versioned JSON-able state: lists, dicts, strings and numbers only."""
+        return {"format": FORMAT, "version": FORMAT_VERSION, "kind": self.kind,
+                "skills": list(self._skills), **self._state()}
+
+    @classmethod
+    def _check_header(cls, state: Any) -> list[Skill]:
+        if not isinstance(state, Mapping):
+            raise RecognizerError(f"recognizer state must be a JSON object, got {type(state).__name__}")
+        if state.get("format") != FORMAT:
+            raise RecognizerError(f"recognizer state has format {state.get('format')!r}, "
+                                  f"expected {FORMAT!r}")
+        if state.get("version") != FORMAT_VERSION:
+            raise RecognizerError(f"recognizer state has version {state.get('version')!r}, "
+                                  f"this program reads version {FORMAT_VERSION}")
+        if state.get("kind") != cls.kind:
+            raise RecognizerError(f"recognizer state is of kind {state.get('kind')!r}, "
+                                  f"expected {cls.kind!r}")
+        skills = _field(state, "skills", list, f"{cls.kind} state")
+        for skill in skills:
+            _check_skill_name(skill)
+        return skills
+
+    def trace(self, sequence: Iterable[Event],
+              read_after: Callable[[Event], bool] | None = None) -> np.ndarray:
+        """Reset, feed ``sequence`` and read lambdas() after every event for
+        which ``read_after(event)`` is true (every event when None).
+
+        Returns an array (readings, skills) in the order of ``skills``; the
+        paper reads after each observation, i.e. once per stage.
+        """
+        self.reset()
+        rows = []
+        for event in sequence:
+            self.update_one(event)
+            if read_after is None or read_after(event):
+                current = self.lambdas()
+                rows.append([current[skill] for skill in self._skills])
+        return np.asarray(rows, dtype=float).reshape(len(rows), len(self._skills))
+
+
+class _EventWindow:
+    """Ring buffer of the last ``nu`` per-event values with running sums.
+
+    Each value is a tuple of integers, one per skill; the running sum is
+    exact (integers), so no drift over long sequences.
+    """
+
+    def __init__(self, nu: int, width: int):
+        self.nu = nu
+        self._ring: list[tuple[int, ...] | None] = [None] * nu
+        self._next = 0
+        self.filled = 0
+        self.sums = [0] * width
+
+    def push(self, values: tuple[int, ...]) -> None:
+        old = self._ring[self._next]
+        if old is not None:
+            for i, value in enumerate(old):
+                self.sums[i] -= value
+        for i, value in enumerate(values):
+            self.sums[i] += value
+        self._ring[self._next] = values
+        self._next = (self._next + 1) % self.nu
+        self.filled = min(self.filled + 1, self.nu)
+
+
+# --------------------------------------------------------------------------
+# PSLE-Comparison
+
+
+class PSLEComparison(Recognizer):
+    """PSLE-Comparison, eq. 2-3: prediction performance of one library per skill.
+
+    Each skill beta has its own PSL library H_beta, trained on beta's
+    demonstrations and frozen. At position i, Delta_i = 0 when H_beta's
+    prediction of e_i (Algorithm 2, from the history of the observed sequence
+    before e_i) equals e_i, else 1. A position where H_beta makes no
+    prediction at all (no hypothesis matches) counts as wrong: the skill has
+    nothing to say there, which is evidence against it. The first event of a
+    sequence has no history, hence no prediction, hence counts as wrong for
+    every skill alike.
+
+    raw lambda_beta = (number of right predictions among the last nu events)
+    / nu, as eq. 2 (divided by nu also while fewer than nu events have been
+    seen; normalization over the skills makes that scale irrelevant).
+    O(1) per event and skill beyond the library's own prediction: a ring
+    buffer of Delta and a running sum.
+
+    Parameters
+    ----------
+    libraries : {skill: psl.PSL}
+        Trained libraries; each is only read (through ``tracker()``).
+    nu : int
+        Window length in events.
+    """
+
+    kind = "psle"
+
+    def __init__(self, libraries: Mapping[Skill, "psl.PSL"], *, nu: int):
+        super().__init__(libraries)
+        self.nu = _check_nu(nu)
+        self._libraries = dict(libraries)
+        self._trackers = [self._libraries[skill].tracker() for skill in self._skills]
+        self.reset()
+
+    @classmethod
+    def train(cls, demos: Mapping[Skill, Iterable[Sequence[Event]]], *, nu: int,
+              counting: str = "paper", max_length: int | None = None) -> "PSLEComparison":
+        """Train one library per skill (PSL parameters ``counting``, ``max_length``)."""
+        _check_nu(nu)
+        return cls(_skill_libraries(_check_demos(demos), counting, max_length), nu=nu)
+
+    @property
+    def libraries(self) -> dict[Skill, "psl.PSL"]:
+        """The frozen library of every skill."""
+        return dict(self._libraries)
+
+    def reset(self) -> None:
+        for tracker in self._trackers:
+            tracker.reset()
+        self._window = _EventWindow(self.nu, len(self._skills))
+
+    def update_one(self, event: Event) -> None:
+        right = []
+        for tracker in self._trackers:
+            prediction = tracker.predict()
+            right.append(1 if prediction is not None and prediction == event else 0)
+            tracker.push(event)
+        self._window.push(tuple(right))
+
+    def raw_lambdas(self) -> dict[Skill, float]:
+        return {skill: count / self.nu for skill, count in zip(self._skills, self._window.sums)}
+
+    def _state(self) -> dict[str, Any]:
+        return {"nu": self.nu, "libraries": _libraries_to_dict(self._libraries)}
+
+    @classmethod
+    def from_dict(cls, state: Mapping[str, Any]) -> "PSLEComparison":
+        skills = cls._check_header(state)
+        nu = _field(state, "nu", int, "psle state")
+        libraries = _libraries_from_dict(skills, state.get("libraries"), "psle state")
+        return cls(libraries, nu=nu)
+
+
+# --------------------------------------------------------------------------
+# PSLH-Comparison
+
+
+class PSLHComparison(Recognizer):
+    """PSLH-Comparison, eq. 4 and Algorithm 3: hypothesis activation match.
+
+    One PSL library H is trained on the demonstrations of every skill. At
+    position i of a sequence, b(i) is the best correct hypothesis: among the
+    hypotheses matching the history before e_i whose head is e_i, the
+    longest, then most confident, then most recently updated
+    (``tracker.best_correct``); None when there is none.
+
+    - a_beta(h) = (positions of beta's demonstrations with b(i) = h) / N_beta,
+      N_beta the number of all positions (events) of beta's demonstrations;
+    - a_t(h) = (positions of the window with b(i) = h) / nu;
+    - raw lambda_beta(t) = sum_h min(a_beta(h), a_t(h)) / sum_h a_t(h), and 0
+      when no position of the window has a b.
+
+    Positions with no b count in both denominators (N_beta and nu), as
+    Algorithm 3 divides by the length of the range whatever happened in it:
+    a skill whose demonstrations are often unexplained by H has smaller
+    shares. The window share divides by nu also while fewer than nu events
+    have been seen (as eq. 2), which keeps the update O(1).
+
+    Incremental and exact: with c_h the window count of h, B the number of
+    window positions with a b and n_beta(h) the demonstration count,
+    lambda_beta = S_beta / (N_beta * B) with the integer
+    S_beta = sum_h min(nu * n_beta(h), N_beta * c_h). An event changes one
+    c_h up and at most one down, so S_beta changes in at most two terms:
+    O(1) work per event and skill, independent of nu and |H|.
+
+    Parameters
+    ----------
+    library : psl.PSL
+        The library H, only read.
+    activations : {skill: {hypothesis id: count}}
+        n_beta(h), how often b(i) = h over beta's demonstrations.
+    positions : {skill: int}
+        N_beta, the number of positions (events) of beta's demonstrations.
+    nu : int
+        Window length in events.
+    """
+
+    kind = "pslh"
+
+    def __init__(self, library: "psl.PSL", activations: Mapping[Skill, Mapping[int, int]],
+                 positions: Mapping[Skill, int], *, nu: int):
+        super().__init__(activations)
+        self.nu = _check_nu(nu)
+        if set(positions) != set(activations):
+            raise RecognizerError("PSLH needs the position count of exactly the skills it has "
+                                  "activations for")
+        ids = {hypothesis.id for hypothesis in library}
+        for skill in self._skills:
+            n = positions[skill]
+            counts = activations[skill]
+            if isinstance(n, bool) or not isinstance(n, int) or n < 1:
+                raise RecognizerError(f"skill {skill!r} must have a positive number of "
+                                      f"demonstration positions, got {n!r}")
+            if any(isinstance(c, bool) or not isinstance(c, int) or c < 1 for c in counts.values()):
+                raise RecognizerError(f"activation counts of skill {skill!r} must be positive integers")
+            if sum(counts.values()) > n:
+                raise RecognizerError(f"skill {skill!r} has more activations ({sum(counts.values())}) "
+                                      f"than demonstration positions ({n})")
+            unknown = set(counts) - ids
+            if unknown:
+                raise RecognizerError(f"activations of skill {skill!r} name hypotheses "
+                                      f"{sorted(unknown)[:5]} that are not in the library")
+        self._library = library
+        self._activations = {skill: dict(activations[skill]) for skill in self._skills}
+        self._positions = {skill: positions[skill] for skill in self._skills}
+        # Per hypothesis id: the (skill index, nu * n_beta(h), N_beta) of every
+        # skill that activated it, so an update touches only those skills.
+        self._targets: dict[int, list[tuple[int, int, int]]] = {}
+        for index, skill in enumerate(self._skills):
+            n = self._positions[skill]
+            for hypothesis_id, count in self._activations[skill].items():
+                self._targets.setdefault(hypothesis_id, []).append((index, self.nu * count, n))
+        self._tracker = library.tracker()
+        self.reset()
+
+    @classmethod
+    def train(cls, demos: Mapping[Skill, Iterable[Sequence[Event]]], *, nu: int,
+              counting: str = "paper", max_length: int | None = None,
+              unlabeled: Iterable[Sequence[Event]] = ()) -> "PSLHComparison":
+        """Train H on every skill's demonstrations (and on ``unlabeled``
+        sequences, e.g. whole-task runs, which shape H but count for no skill),
+        then count b(i) over each skill's demonstrations."""
+        _check_nu(nu)
+        demos = _check_demos(demos)
+        extra = [list(sequence) for sequence in unlabeled]
+        library = psl.PSL(counting=counting, max_length=max_length)
+        library.fit([s for sequences in demos.values() for s in sequences] + extra)
+        activations, positions = activation_counts(library, demos)
+        return cls(library, activations, positions, nu=nu)
+
+    @property
+    def library(self) -> "psl.PSL":
+        """The shared library H."""
+        return self._library
+
+    @property
+    def activations(self) -> dict[Skill, dict[int, int]]:
+        """n_beta(h): per skill, hypothesis id -> count of b(i) = h."""
+        return {skill: dict(counts) for skill, counts in self._activations.items()}
+
+    @property
+    def positions(self) -> dict[Skill, int]:
+        """N_beta: per skill, the number of positions of its demonstrations."""
+        return dict(self._positions)
+
+    def reset(self) -> None:
+        self._tracker.reset()
+        self._ring: list[int | None] = [None] * self.nu
+        self._next = 0
+        self._window_counts: dict[int, int] = {}
+        self._explained = 0  # B: window positions with a b
+        self._sums = [0] * len(self._skills)  # S_beta, exact integers
+
+    def _change(self, hypothesis_id: int, step: int) -> None:
+        before = self._window_counts.get(hypothesis_id, 0)
+        after = before + step
+        if after:
+            self._window_counts[hypothesis_id] = after
+        else:
+            del self._window_counts[hypothesis_id]
+        for index, demo_term, n in self._targets.get(hypothesis_id, ()):
+            self._sums[index] += min(demo_term, n * after) - min(demo_term, n * before)
+
+    def update_one(self, event: Event) -> None:
+        best = self._tracker.best_correct(event)
+        self._tracker.push(event)
+        leaving = self._ring[self._next]
+        if leaving is not None:
+            self._change(leaving, -1)
+            self._explained -= 1
+        entering = None if best is None else best.id
+        if entering is not None:
+            self._change(entering, +1)
+            self._explained += 1
+        self._ring[self._next] = entering
+        self._next = (self._next + 1) % self.nu
+
+    def raw_lambdas(self) -> dict[Skill, float]:
+        if self._explained == 0:
+            return {skill: 0.0 for skill in self._skills}
+        return {skill: total / (self._positions[skill] * self._explained)
+                for skill, total in zip(self._skills, self._sums)}
+
+    def _state(self) -> dict[str, Any]:
+        return {"nu": self.nu, "library": self._library.to_dict(),
+                "positions": [self._positions[skill] for skill in self._skills],
+                "activations": [sorted([hid, count] for hid, count in self._activations[skill].items())
+                                for skill in self._skills]}
+
+    @classmethod
+    def from_dict(cls, state: Mapping[str, Any]) -> "PSLHComparison":
+        skills = cls._check_header(state)
+        nu = _field(state, "nu", int, "pslh state")
+        library = _library_from_dict(state.get("library"), "pslh state")
+        positions = _field(state, "positions", list, "pslh state")
+        activations = _field(state, "activations", list, "pslh state")
+        if len(positions) != len(skills) or len(activations) != len(skills):
+            raise RecognizerError("pslh state must hold positions and activations for every skill")
+        counts: dict[Skill, dict[int, int]] = {}
+        for skill, pairs in zip(skills, activations):
+            if not isinstance(pairs, list) or not all(
+                    isinstance(p, list) and len(p) == 2 and all(isinstance(v, int) for v in p)
+                    for p in pairs):
+                raise RecognizerError(f"pslh activations of skill {skill!r} must be a list of "
+                                      "[hypothesis id, count] pairs of integers")
+            counts[skill] = {hid: count for hid, count in pairs}
+        return cls(library, counts, dict(zip(skills, positions)), nu=nu)
+
+
+def activation_counts(library: "psl.PSL", demos: Mapping[Skill, Iterable[Sequence[Event]]]
+                      ) -> tuple[dict[Skill, dict[int, int]], dict[Skill, int]]:
+    """n_beta(h) and N_beta of PSLH: how often each hypothesis is the best
+    correct one b(i) over each skill's demonstrations (history reset between
+    demonstrations), and how many positions those demonstrations have."""
+    tracker = library.tracker()
+    activations: dict[Skill, dict[int, int]] = {}
+    positions: dict[Skill, int] = {}
+    for skill, sequences in demos.items():
+        counts: dict[int, int] = {}
+        n = 0
+        for sequence in sequences:
+            tracker.reset()
+            for event in sequence:
+                best = tracker.best_correct(event)
+                if best is not None:
+                    counts[best.id] = counts.get(best.id, 0) + 1
+                tracker.push(event)
+                n += 1
+        activations[skill] = counts
+        positions[skill] = n
+    tracker.reset()
+    return activations, positions
+
+
+# --------------------------------------------------------------------------
+# AANN-Comparison
+
+
+class AANNComparison(Recognizer):
+    """AANN-Comparison, the paper's baseline: one autoencoder per skill.
+
+    Stages (u_k, y_k) become vectors through ``featurize(action_event,
+    observation_event) -> 1-D array`` supplied by the caller (the robot side
+    knows what events mean; psl does not). Vectors are standardized with the
+    mean and standard deviation over every skill's training stages (shared,
+    so that the skills' errors are on one scale). Per skill beta, an
+    :class:`psl.aann.AutoEncoder` is trained on beta's stages; its mean
+    squared reconstruction error err on a stage becomes the similarity
+    exp(-err / scale_beta), scale_beta the mean reconstruction error over
+    beta's own training stages (at least ``min_scale``), so a stage as
+    familiar as beta's average training stage scores exp(-1).
+
+    Events in: an observation closes a stage with the action before it (the
+    last action since reset); an observation with no action before it closes
+    no stage. Which events are actions is told by ``is_action(event)``, or,
+    when that is None, by alternation: action, observation, action, ... from
+    each reset (the demonstration format eta = (u_1, y_1, u_2, y_2, ...)).
+
+    raw lambda_beta = mean similarity over the stages whose observation lies
+    among the last nu events (0 when there is none yet).
+
+    ``to_dict`` saves the networks and the standardization but not the
+    featurizer (code is never saved): pass ``featurize`` (and ``is_action``)
+    again to ``from_dict``.
+    """
+
+    kind = "aann"
+
+    def __init__(self, networks: Mapping[Skill, AutoEncoder], scales: Mapping[Skill, float],
+                 mean, std, *, nu: int, featurize: Callable[[Event, Event], Any],
+                 is_action: Callable[[Event], bool] | None = None):
+        super().__init__(networks)
+        self.nu = _check_nu(nu)
+        if not callable(featurize):
+            raise RecognizerError("AANN-Comparison needs a featurize(action, observation) callable")
+        self._networks = {skill: networks[skill] for skill in self._skills}
+        self._scales = {}
+        for skill in self._skills:
+            scale = scales[skill]
+            if not (isinstance(scale, (int, float)) and math.isfinite(scale) and scale > 0):
+                raise RecognizerError(f"the error scale of skill {skill!r} must be a positive "
+                                      f"number, got {scale!r}")
+            self._scales[skill] = float(scale)
+        self._mean = np.asarray(mean, dtype=float)
+        self._std = np.asarray(std, dtype=float)
+        width = self._mean.shape
+        if (self._mean.ndim != 1 or self._std.shape != width or np.any(self._std <= 0)
+                or not np.all(np.isfinite(self._mean)) or not np.all(np.isfinite(self._std))):
+            raise RecognizerError("AANN standardization must be two equal-length vectors of "
+                                  "finite numbers, with positive deviations")
+        for skill, network in self._networks.items():
+            if network.inputs != width[0]:
+                raise RecognizerError(f"the network of skill {skill!r} takes {network.inputs} "
+                                      f"inputs, the stage vectors have {width[0]}")
+        self._featurize = featurize
+        self._is_action = is_action
+        self._scale_vector = np.array([self._scales[s] for s in self._skills])
+        self.reset()
+
+    @classmethod
+    def train(cls, demos: Mapping[Skill, Iterable[Sequence[Event]]], *, nu: int,
+              featurize: Callable[[Event, Event], Any],
+              is_action: Callable[[Event], bool] | None = None, hidden: int = 8,
+              epochs: int = 300, learning_rate: float = 0.01, seed: int = 0,
+              min_scale: float = 1e-3) -> "AANNComparison":
+        """Train one autoencoder per skill on the stage vectors of its
+        demonstrations (``hidden`` tanh units, ``epochs`` full-batch Adam
+        steps at ``learning_rate``, seeded by ``seed``)."""
+        _check_nu(nu)
+        demos = _check_demos(demos)
+        if not callable(featurize):
+            raise RecognizerError("AANN-Comparison needs a featurize(action, observation) callable")
+        if not (min_scale > 0 and math.isfinite(min_scale)):
+            raise RecognizerError(f"min_scale must be a positive number, got {min_scale!r}")
+        vectors = {skill: stage_vectors(sequences, featurize, is_action)
+                   for skill, sequences in demos.items()}
+        for skill, x in vectors.items():
+            if len(x) == 0:
+                raise RecognizerError(f"the demonstrations of skill {skill!r} hold no stage "
+                                      "(an action followed by an observation)")
+        widths = {x.shape[1] for x in vectors.values()}
+        if len(widths) != 1:
+            raise RecognizerError(f"featurize returned vectors of different lengths {sorted(widths)}")
+        everything = np.concatenate(list(vectors.values()))
+        mean = everything.mean(axis=0)
+        std = everything.std(axis=0)
+        std[std == 0] = 1.0  # a constant feature carries no information; keep it harmless
+        networks, scales = {}, {}
+        for offset, (skill, x) in enumerate(vectors.items()):
+            z = (x - mean) / std
+            try:
+                network = AutoEncoder.fit(z, hidden=hidden, epochs=epochs,
+                                          learning_rate=learning_rate, seed=seed + offset)
+            except ValueError as error:
+                raise RecognizerError(f"cannot train the network of skill {skill!r}: {error}") from error
+            networks[skill] = network
+            scales[skill] = max(float(network.reconstruction_error(z).mean()), min_scale)
+        return cls(networks, scales, mean, std, nu=nu, featurize=featurize, is_action=is_action)
+
+    def reset(self) -> None:
+        self._last_action: Event | None = None
+        self._events_since_reset = 0
+        self._ring: list[np.ndarray | None] = [None] * self.nu
+        self._next = 0
+        self._stages = 0
+        self._sum = np.zeros(len(self._skills))
+        self._pushes = 0
+
+    def _event_is_action(self, event: Event) -> bool:
+        if self._is_action is not None:
+            return bool(self._is_action(event))
+        return self._events_since_reset % 2 == 0
+
+    def similarities(self, action: Event, observation: Event) -> np.ndarray:
+        """exp(-err_beta / scale_beta) of one stage, in the order of skills."""
+        x = np.asarray(self._featurize(action, observation), dtype=float)
+        if x.shape != self._mean.shape:
+            raise RecognizerError(f"featurize returned a vector of shape {x.shape} for "
+                                  f"({action!r}, {observation!r}); the networks take "
+                                  f"{self._mean.shape}")
+        if not np.all(np.isfinite(x)):
+            raise RecognizerError(f"featurize returned a non-finite number for "
+                                  f"({action!r}, {observation!r})")
+        z = (x - self._mean) / self._std
+        errors = np.array([self._networks[skill].reconstruction_error(z) for skill in self._skills])
+        return np.exp(-errors / self._scale_vector)
+
+    def update_one(self, event: Event) -> None:
+        entering = None
+        if self._event_is_action(event):
+            self._last_action = event
+        elif self._last_action is not None:
+            entering = self.similarities(self._last_action, event)
+        self._events_since_reset += 1
+        leaving = self._ring[self._next]
+        if leaving is not None:
+            self._sum -= leaving
+            self._stages -= 1
+        if entering is not None:
+            self._sum += entering
+            self._stages += 1
+        self._ring[self._next] = entering
+        self._next = (self._next + 1) % self.nu
+        self._pushes += 1
+        if self._pushes % self.nu == 0:
+            # Re-add from the ring once per window so float drift stays bounded.
+            present = [v for v in self._ring if v is not None]
+            self._sum = np.sum(present, axis=0) if present else np.zeros(len(self._skills))
+
+    def raw_lambdas(self) -> dict[Skill, float]:
+        if self._stages == 0:
+            return {skill: 0.0 for skill in self._skills}
+        means = np.clip(self._sum / self._stages, 0.0, 1.0)
+        return {skill: float(value) for skill, value in zip(self._skills, means)}
+
+    def _state(self) -> dict[str, Any]:
+        return {"nu": self.nu, "mean": self._mean.tolist(), "std": self._std.tolist(),
+                "scales": [self._scales[skill] for skill in self._skills],
+                "networks": [self._networks[skill].to_dict() for skill in self._skills]}
+
+    @classmethod
+    def from_dict(cls, state: Mapping[str, Any], *, featurize: Callable[[Event, Event], Any],
+                  is_action: Callable[[Event], bool] | None = None) -> "AANNComparison":
+        skills = cls._check_header(state)
+        nu = _field(state, "nu", int, "aann state")
+        scales = _field(state, "scales", list, "aann state")
+        states = _field(state, "networks", list, "aann state")
+        if len(scales) != len(skills) or len(states) != len(skills):
+            raise RecognizerError("aann state must hold a network and a scale for every skill")
+        networks = {}
+        for skill, network_state in zip(skills, states):
+            try:
+                networks[skill] = AutoEncoder.from_dict(network_state)
+            except ValueError as error:
+                raise RecognizerError(f"aann network of skill {skill!r}: {error}") from error
+        try:
+            mean = np.asarray(_field(state, "mean", list, "aann state"), dtype=float)
+            std = np.asarray(_field(state, "std", list, "aann state"), dtype=float)
+        except (TypeError, ValueError) as error:
+            raise RecognizerError(f"aann standardization is not numbers ({error})") from error
+        return cls(networks, dict(zip(skills, scales)), mean, std, nu=nu,
+                   featurize=featurize, is_action=is_action)
+
+
+def stage_vectors(sequences: Iterable[Sequence[Event]], featurize: Callable[[Event, Event], Any],
+                  is_action: Callable[[Event], bool] | None = None) -> np.ndarray:
+    """The stage vectors featurize(u_k, y_k) of ``sequences``, by the same
+    pairing rule as AANNComparison.update_one; an array (stages, d)."""
+    rows = []
+    for sequence in sequences:
+        last_action = None
+        for position, event in enumerate(sequence):
+            action = bool(is_action(event)) if is_action is not None else position % 2 == 0
+            if action:
+                last_action = event
+            elif last_action is not None:
+                rows.append(np.asarray(featurize(last_action, event), dtype=float))
+    if not rows:
+        return np.zeros((0, 0))
+    shapes = {row.shape for row in rows}
+    if len(shapes) != 1 or len(next(iter(shapes))) != 1:
+        raise RecognizerError(f"featurize must return 1-D vectors of one length, got shapes "
+                              f"{sorted(shapes)}")
+    x = np.stack(rows)
+    if not np.all(np.isfinite(x)):
+        raise RecognizerError("featurize returned a non-finite number for a training stage")
+    return x
+
+
+# --------------------------------------------------------------------------
+# Bayesian switching filter (beyond the paper)
+
+
+class BayesFilterComparison(Recognizer):
+    """A recursive Bayesian filter over skills: lambda without a window.
+
+    The paper's discussion notes that a windowed lambda lags nu events behind
+    the behaviour. Here the skill being performed is the hidden state of a
+    hidden Markov model, and lambda is its filtered posterior
+    P(skill at t | e_1..e_t), updated in O(skills) per event:
+
+    - transition (sticky): the skill stays with probability 1 - s and
+      switches to each other skill with probability s / (K - 1), s =
+      ``switch_probability``, K the number of skills (no switching when K = 1);
+    - emission: P(e_t | beta) = max(p_beta(e_t), epsilon) ** tempering, with
+      p_beta = skill beta's PSL library's predictive distribution of the next
+      event from the observed history (``tracker.predict_proba``). The floor
+      ``epsilon`` keeps an event that beta's library does not predict from
+      ruling beta out for good; ``tempering`` in (0, 1] flattens PSL's often
+      overconfident probabilities (1 = plain Bayes);
+    - the posterior is normalized at each step, starting from the uniform
+      prior at each reset.
+
+    Each library is trained like PSLE's: one per skill, on that skill's
+    demonstrations. lambdas() is the posterior itself.
+    """
+
+    kind = "bayes"
+
+    def __init__(self, libraries: Mapping[Skill, "psl.PSL"], *, switch_probability: float = 0.01,
+                 epsilon: float = 1e-3, tempering: float = 1.0):
+        super().__init__(libraries)
+        if not (isinstance(switch_probability, (int, float)) and 0 <= switch_probability <= 1):
+            raise RecognizerError(f"switch_probability must be a probability in [0, 1], "
+                                  f"got {switch_probability!r}")
+        if not (isinstance(epsilon, (int, float)) and 0 < epsilon <= 1):
+            raise RecognizerError(f"epsilon must be in (0, 1], got {epsilon!r}")
+        if not (isinstance(tempering, (int, float)) and 0 < tempering <= 1):
+            raise RecognizerError(f"tempering must be in (0, 1], got {tempering!r}")
+        self.switch_probability = float(switch_probability)
+        self.epsilon = float(epsilon)
+        self.tempering = float(tempering)
+        self._libraries = dict(libraries)
+        self._trackers = [self._libraries[skill].tracker() for skill in self._skills]
+        self.reset()
+
+    @classmethod
+    def train(cls, demos: Mapping[Skill, Iterable[Sequence[Event]]], *,
+              switch_probability: float = 0.01, epsilon: float = 1e-3, tempering: float = 1.0,
+              counting: str = "paper", max_length: int | None = None) -> "BayesFilterComparison":
+        """Train one library per skill; filter parameters as in the class."""
+        return cls(_skill_libraries(_check_demos(demos), counting, max_length),
+                   switch_probability=switch_probability, epsilon=epsilon, tempering=tempering)
+
+    @property
+    def libraries(self) -> dict[Skill, "psl.PSL"]:
+        """The frozen library of every skill."""
+        return dict(self._libraries)
+
+    def reset(self) -> None:
+        for tracker in self._trackers:
+            tracker.reset()
+        count = len(self._skills)
+        self._posterior = [1.0 / count] * count
+
+    def update_one(self, event: Event) -> None:
+        count = len(self._skills)
+        stay = 1.0 - self.switch_probability
+        move = self.switch_probability / (count - 1) if count > 1 else 0.0
+        if count == 1:
+            prior = [1.0]
+        else:
+            # P(beta_t) = stay * p_beta + move * (1 - p_beta), since the
+            # posterior sums to 1.
+            prior = [stay * p + move * (1.0 - p) for p in self._posterior]
+        weighted = []
+        for p, tracker in zip(prior, self._trackers):
+            likelihood = max(tracker.predict_proba().get(event, 0.0), self.epsilon)
+            weighted.append(p * likelihood ** self.tempering)
+            tracker.push(event)
+        total = math.fsum(weighted)
+        # total > 0: every prior term is > 0 unless s = 0 froze a skill at 0,
+        # and at least one skill keeps mass because the posterior sums to 1.
+        self._posterior = [w / total for w in weighted]
+
+    def raw_lambdas(self) -> dict[Skill, float]:
+        return dict(zip(self._skills, self._posterior))
+
+    def _state(self) -> dict[str, Any]:
+        return {"switch_probability": self.switch_probability, "epsilon": self.epsilon,
+                "tempering": self.tempering, "libraries": _libraries_to_dict(self._libraries)}
+
+    @classmethod
+    def from_dict(cls, state: Mapping[str, Any]) -> "BayesFilterComparison":
+        skills = cls._check_header(state)
+        params = {key: _field(state, key, (int, float), "bayes state")
+                  for key in ("switch_probability", "epsilon", "tempering")}
+        libraries = _libraries_from_dict(skills, state.get("libraries"), "bayes state")
+        return cls(libraries, **params)
+
+
+RECOGNIZERS: dict[str, type[Recognizer]] = {
+    cls.kind: cls for cls in (PSLEComparison, PSLHComparison, AANNComparison, BayesFilterComparison)
+}
+
+
+def from_dict(state: Mapping[str, Any], **kwargs: Any) -> Recognizer:
+    """Load any recognizer saved by ``to_dict`` by its ``kind``; ``kwargs``
+    go to that kind's from_dict (AANN needs ``featurize``)."""
+    if not isinstance(state, Mapping):
+        raise RecognizerError(f"recognizer state must be a JSON object, got {type(state).__name__}")
+    kind = state.get("kind")
+    if kind not in RECOGNIZERS:
+        raise RecognizerError(f"unknown recognizer kind {kind!r}; known: {sorted(RECOGNIZERS)}")
+    return RECOGNIZERS[kind].from_dict(state, **kwargs)
