@@ -1,0 +1,301 @@
+"""The timed wire between a host and the simulated robot, sans real I/O.
+
+:class:`Simulator` joins a :class:`fakes.firmware.Firmware` (and its body,
+usually a :class:`fakes.world.World`), a clock, the timing of an RS232 line
+and the faults of :mod:`fakes.faults`. The ``sim://`` port and the pty both
+sit on it.
+
+Timing, as on the real line (8N2, so 11 bit times per byte):
+
+* bytes the host writes at time t go out one after another, byte i of the
+  write arriving at the robot at ``max(t, line free) + (i + 1) * 11 / baud``;
+* a command executes when its terminator has arrived and the robot has
+  finished the previous command, plus ``latency`` seconds (the BIOS's
+  reaction time);
+* the reply's bytes become readable by the host one by one at the line rate;
+* the firmware and the world are advanced lazily to the clock's time on
+  every call, so idle time costs nothing.
+
+All times here are on the clock's scale (seconds); the firmware's ``time``
+and the fault spec's times count from the moment the simulator was made.
+"""
+
+from __future__ import annotations
+
+import re
+from bisect import bisect_right
+from collections import deque
+
+from khepera.clock import WallClock
+from khepera.protocol import BITS_PER_BYTE, DEFAULT_BAUD, MAX_LINE_LENGTH
+
+from fakes.clock import VirtualClock
+from fakes.faults import FaultInjector, FaultSpec, parse_faults
+from fakes.firmware import Firmware
+
+DEFAULT_LATENCY = 0.0005  # seconds per command
+
+_TERMINATOR = re.compile(rb"[\r\n]")
+# What a UART set to another baud rate makes of a byte: a framing-error
+# byte, never a printable character, a CR or an LF.
+_GARBLE = bytes(((b * 37 + 11) & 0x7F) | 0x80 for b in range(256))
+# What the robot's UART makes of the host's bytes at a wrong rate: garbage,
+# except that line ends still end lines (so the robot refuses the junk with
+# ``z,...`` and its refusal comes back garbled too).
+_GARBLE_KEEP_LINE_ENDS = bytes(b if b in (10, 13) else _GARBLE[b] for b in range(256))
+
+
+class Disconnected(Exception):
+    """The simulated robot was disconnected (the ``disconnect@T`` fault)."""
+
+
+class Simulator:
+    """Firmware + body + clock + line timing + faults.
+
+    ``target`` is a :class:`Firmware` or a body (wrapped in a Firmware).
+    ``baud`` is the robot's rate; :attr:`host_baud` is the host's (a port
+    sets it when its baudrate changes; bytes cross a mismatched line as
+    garbage). ``realtime`` picks a :class:`khepera.clock.WallClock`, else a
+    :class:`fakes.clock.VirtualClock`, unless ``clock`` is given. ``faults``
+    is a :class:`FaultSpec` or spec text; ``seed`` seeds the faults.
+    ``start_banner`` puts the power-on banner on the line at time 0 (default:
+    the robot was switched on before the port opened, so nobody saw it).
+    """
+
+    def __init__(self, target, *, baud: int = DEFAULT_BAUD, realtime: bool = False,
+                 latency: float = DEFAULT_LATENCY, faults: FaultSpec | str | None = None,
+                 clock=None, seed: int = 0, start_banner: bool = False):
+        if latency < 0:
+            raise ValueError(f"latency must be >= 0 seconds, got {latency!r}.")
+        if baud <= 0:
+            raise ValueError(f"baud must be a positive rate, got {baud!r}.")
+        self.firmware = target if isinstance(target, Firmware) else Firmware(target)
+        self.body = self.firmware.body
+        #: The world's control API (pose, teacher's hands), or None for a
+        #: world-less body.
+        self.world = self.body if hasattr(self.body, "pose") else None
+        self.realtime = realtime
+        self.clock = clock if clock is not None else (WallClock() if realtime else VirtualClock())
+        self.baud = baud
+        self.host_baud = baud
+        self.latency = latency
+        self.faults = faults if isinstance(faults, FaultSpec) else parse_faults(faults)
+        self._injector = FaultInjector(self.faults, seed)
+        self.origin = self.clock.now()
+        self.firmware.advance_to(0.0)
+        # host -> robot
+        self._host_line_free = self.origin
+        self._partial = bytearray()
+        self._commands: deque[tuple[float, bytes]] = deque()  # (arrival, line)
+        self._robot_free = self.origin
+        # robot -> host: readable time and value of each byte slot, oldest first
+        self._out_times: list[float] = []
+        self._out_bytes = bytearray()
+        self._out_head = 0
+        self._line_free = self.origin
+        # fault events, in time order
+        events = [(self.origin + at, 0, "stall", seconds) for at, seconds in self.faults.stalls]
+        events += [(self.origin + at, 1, "reset", None) for at in self.faults.resets]
+        if self.faults.disconnect is not None:
+            events.append((self.origin + self.faults.disconnect, 2, "disconnect", None))
+        self._events = sorted(events)
+        self._event_index = 0
+        self.disconnected_at: float | None = None
+        #: Wire statistics: commands executed, bytes each way, resets.
+        self.stats = {"commands": 0, "bytes_in": 0, "bytes_out": 0, "resets": 0}
+        if start_banner:
+            self._send(self.firmware.start(), self.origin, late=False)
+
+    # -- time ----------------------------------------------------------------
+
+    @property
+    def byte_time(self) -> float:
+        """Seconds one byte takes on the line at the robot's rate (8N2)."""
+        return BITS_PER_BYTE / self.baud
+
+    @property
+    def time(self) -> float:
+        """Simulated seconds since the simulator was made."""
+        return self.clock.now() - self.origin
+
+    def _next_command_time(self) -> float | None:
+        if not self._commands:
+            return None
+        return max(self._commands[0][0], self._robot_free) + self.latency
+
+    def _next_event_time(self) -> float | None:
+        if self._event_index < len(self._events):
+            return self._events[self._event_index][0]
+        return None
+
+    def run(self) -> None:
+        """Bring the robot up to the clock's now: execute the commands and
+        the fault events due, advance the firmware and the world."""
+        now = self.clock.now()
+        while self.disconnected_at is None:
+            command_time = self._next_command_time()
+            event_time = self._next_event_time()
+            if event_time is not None and event_time <= now and (
+                    command_time is None or event_time <= command_time):
+                self._event(*self._events[self._event_index])
+                self._event_index += 1
+            elif command_time is not None and command_time <= now:
+                self._execute(command_time)
+            else:
+                break
+        self.firmware.advance_to(now - self.origin)
+
+    def _execute(self, at: float) -> None:
+        _, line = self._commands.popleft()
+        self.firmware.advance_to(at - self.origin)
+        reply = self.firmware.receive(line)
+        self._robot_free = at
+        self.stats["commands"] += 1
+        if reply:
+            self._send(reply, at, late=True)
+
+    def _send(self, data: bytes, at: float, *, late: bool) -> None:
+        """Put the robot's bytes on the line from time ``at`` on."""
+        if self.host_baud != self.baud:
+            data = data.translate(_GARBLE)
+        start = max(at + (self._injector.reply_delay() if late else 0.0), self._line_free)
+        slots = self._injector.on_the_wire(data)
+        step = self.byte_time
+        times = self._out_times
+        out = self._out_bytes
+        for index, value in enumerate(slots, 1):
+            if value >= 0:
+                times.append(start + index * step)
+                out.append(value)
+        self._line_free = start + len(slots) * step
+        self.stats["bytes_out"] += len(slots)
+
+    def _event(self, at: float, _order: int, kind: str, argument) -> None:
+        if kind == "stall":
+            seconds = argument
+            # The robot freezes: its UART holds what it had not sent yet.
+            self._robot_free = max(self._robot_free, at) + seconds
+            first = bisect_right(self._out_times, at, self._out_head)
+            for i in range(first, len(self._out_times)):
+                self._out_times[i] += seconds
+            if self._line_free > at:
+                self._line_free += seconds
+        elif kind == "reset":
+            self.firmware.advance_to(at - self.origin)
+            banner = self.firmware.reset()
+            self.stats["resets"] += 1
+            while self._commands and self._commands[0][0] <= at:
+                self._commands.popleft()
+            self._partial.clear()
+            keep = bisect_right(self._out_times, at, self._out_head)
+            del self._out_times[keep:]
+            del self._out_bytes[keep:]
+            self._line_free = at
+            self._robot_free = max(self._robot_free, at)
+            self._send(banner, at, late=False)
+        elif kind == "disconnect":
+            self.firmware.advance_to(at - self.origin)
+            self.disconnected_at = at
+
+    # -- host side -------------------------------------------------------------
+
+    def check_connected(self) -> None:
+        """Raise :class:`Disconnected` once the ``disconnect`` fault struck."""
+        if self.disconnected_at is not None:
+            raise Disconnected(f"the simulated robot was disconnected at "
+                               f"{self.disconnected_at - self.origin:g} s (fault)")
+
+    def write(self, data: bytes) -> int:
+        """The host writes ``data`` now; returns the byte count."""
+        self.run()
+        self.check_connected()
+        if not data:
+            return 0
+        now = self.clock.now()
+        if self.host_baud != self.baud:
+            data = bytes(data).translate(_GARBLE_KEEP_LINE_ENDS)
+        step = BITS_PER_BYTE / self.host_baud
+        start = max(now, self._host_line_free)
+        begin = 0
+        for match in _TERMINATOR.finditer(data):
+            end = match.end()
+            self._partial += data[begin:end]
+            begin = end
+            line = bytes(self._partial)
+            self._partial.clear()
+            if len(line) > 1:  # a bare terminator is an empty line: ignored
+                self._commands.append((start + end * step, line))
+        self._partial += data[begin:]
+        if len(self._partial) > MAX_LINE_LENGTH + 1:
+            # The firmware refuses an over-long line whatever its tail is.
+            del self._partial[MAX_LINE_LENGTH + 1:]
+        self._host_line_free = start + len(data) * step
+        self.stats["bytes_in"] += len(data)
+        return len(data)
+
+    def _readable_end(self) -> int:
+        return bisect_right(self._out_times, self.clock.now(), self._out_head)
+
+    def in_waiting(self) -> int:
+        """Bytes readable now."""
+        self.run()
+        self.check_connected()
+        return self._readable_end() - self._out_head
+
+    def take(self, size: int) -> bytes:
+        """Up to ``size`` of the bytes readable now (call :meth:`run` first)."""
+        head = self._out_head
+        end = min(self._readable_end(), head + size)
+        if end == head:
+            return b""
+        data = bytes(self._out_bytes[head:end])
+        self._out_head = end
+        if end > 4096 and end * 2 > len(self._out_times):
+            del self._out_times[:end]
+            del self._out_bytes[:end]
+            self._out_head = 0
+        return data
+
+    def wake_time(self, wanted: int) -> float | None:
+        """The clock time at which something changes for a reader waiting for
+        ``wanted`` more bytes: the arrival of the last of them if it is
+        already on its way, or the next command or fault event; None if
+        nothing will ever come."""
+        candidates = []
+        index = self._readable_end() + wanted - 1
+        if index < len(self._out_times):
+            candidates.append(self._out_times[index])
+        for t in (self._next_command_time(), self._next_event_time()):
+            if t is not None:
+                candidates.append(t)
+        return min(candidates) if candidates else None
+
+    def next_byte_time(self) -> float | None:
+        """Clock time of the next byte to become readable, or of the next
+        command or fault event; None when nothing is due."""
+        return self.wake_time(1)
+
+    def reset_input(self) -> None:
+        """Discard the bytes readable now (those still on the line arrive
+        later, as with a real UART)."""
+        self.run()
+        self._out_head = self._readable_end()
+
+    def reset_output(self) -> None:
+        """Abort the host bytes not yet on the line."""
+        self.run()
+        now = self.clock.now()
+        while self._commands and self._commands[-1][0] > now:
+            self._commands.pop()
+        if self._host_line_free > now:
+            self._partial.clear()
+            self._host_line_free = now
+
+    def out_waiting(self) -> int:
+        """Host bytes not yet on the line."""
+        remaining = self._host_line_free - self.clock.now()
+        return max(0, round(remaining * self.host_baud / BITS_PER_BYTE))
+
+    def transmit_done_time(self) -> float:
+        """Clock time when the host's last written byte has left."""
+        return self._host_line_free
