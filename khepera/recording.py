@@ -1,0 +1,564 @@
+"""Demonstration files: JSON lines that survive a crash.
+
+A recording is a text file (``.jsonl``, pure ASCII) of one JSON object per
+line. Line 1 is the header; every further line is one stage. The format is
+specified in ``docs/recordings.md``; in short::
+
+    {"format": "khepera-recording", "version": 1, "port": "sim://", "baud": 38400,
+     "rate_hz": 10.0, "robot": {"bios": "5.02", "protocol": "5.01"},
+     "discretizer": {...}, "skill": "load", "start": "2026-12-13T01:00:00.000+00:00",
+     "metadata": {}}
+    {"k": 0, "t": 0.0, "action": [5, 5], "proximity": [12, ...], "marks": ["load"]}
+
+Writing (:class:`Recorder`, a :class:`~khepera.stage.StageSubscriber`): the
+header is written and fsynced when the file is created; each stage is written
+and flushed to the operating system as it arrives, so a killed process loses
+nothing it has recorded; the file is fsynced at least once a second of wall
+time (checked at each stage) and on close, so a power cut loses at most about
+the last second.
+
+Reading (:func:`open_recording`) never invents a stage: a file cut off in the
+middle of its last line (a crash) gives every complete stage and
+``truncated=True``; anything else that is not exactly the format (a corrupt
+line in the middle, another version, wrong types, out-of-range values, stage
+numbers or times that go backwards, a missing header, binary junk) is a
+:class:`~khepera.errors.RecordingError` naming the file, the line and the
+problem.
+"""
+
+from __future__ import annotations
+
+import json
+import math
+import os
+import time
+from dataclasses import dataclass, field
+from datetime import datetime, timezone
+from pathlib import Path
+from typing import Any, Callable, Iterable, Mapping
+
+from khepera.errors import ConfigError, RecordingError
+from khepera.events import Discretizer
+from khepera.protocol import (
+    COUNTER_MAX, COUNTER_MIN, MEASURED_SPEED_MAX, SENSOR_COUNT, SENSOR_MAX, SPEED_MAX,
+)
+from khepera.stage import Stage
+
+FORMAT = "khepera-recording"
+VERSION = 1
+#: File name suffix of recordings (what :func:`load_demonstrations` looks for).
+SUFFIX = ".jsonl"
+#: No line of a recording is longer: a longer "line" is not a recording
+#: (binary junk, another file), and reading stops before holding it in memory.
+MAX_LINE_BYTES = 1 << 20
+#: Wall-time seconds between fsyncs while recording.
+FSYNC_INTERVAL_S = 1.0
+
+_HEADER_REQUIRED = {"format", "version", "port", "baud", "rate_hz", "robot",
+                    "discretizer", "skill", "start", "metadata"}
+_STAGE_REQUIRED = {"k", "t", "action", "proximity", "marks"}
+_STAGE_OPTIONAL = {"ambient", "position", "speed"}
+
+
+class _Invalid(Exception):
+    """A problem found by a field check, before the file and line are known."""
+
+
+def _is_int(value: Any) -> bool:
+    return isinstance(value, int) and not isinstance(value, bool)
+
+
+def _is_number(value: Any) -> bool:
+    return (isinstance(value, (int, float)) and not isinstance(value, bool)
+            and math.isfinite(value))
+
+
+def _short(value: Any, limit: int = 40) -> str:
+    text = repr(value)
+    return text if len(text) <= limit else text[: limit - 3] + "..."
+
+
+def _int_list(value: Any, name: str, count: int, lo: int, hi: int, unit: str) -> tuple[int, ...]:
+    if not isinstance(value, (list, tuple)) or len(value) != count:
+        raise _Invalid(f"{name} is {_short(value)}, not a list of {count} integers")
+    for item in value:
+        if not _is_int(item):
+            raise _Invalid(f"{name} holds {_short(item)}, which is not an integer")
+        if not lo <= item <= hi:
+            raise _Invalid(f"{name} value {item} is outside {lo}..{hi} {unit}".rstrip())
+    return tuple(int(item) for item in value)
+
+
+# -- header -----------------------------------------------------------------------
+
+@dataclass(frozen=True)
+class RecordingHeader:
+    """The first line of a recording.
+
+    Attributes:
+        port: the pyserial URL of the robot (e.g. ``"sim://"``), or None.
+        rate_hz: the stage rate of the stream, stages per second.
+        discretizer: :meth:`Discretizer.settings` the recording is meant for.
+        baud: the serial line's baud rate, or None if not known (sim://).
+        robot: software versions reported by ``B``, e.g.
+            ``{"bios": "5.02", "protocol": "5.01"}``, or None if not known.
+        skill: the skill the whole file shows, or None (e.g. a full-task run).
+        start: when recording started, ISO 8601 with time zone, or None.
+        metadata: free JSON-able data (teacher, arena, notes, ...).
+    """
+
+    port: str | None
+    rate_hz: float
+    discretizer: dict
+    baud: int | None = None
+    robot: dict | None = None
+    skill: str | None = None
+    start: str | None = None
+    metadata: dict = field(default_factory=dict)
+
+    def to_dict(self) -> dict:
+        return {"format": FORMAT, "version": VERSION, "port": self.port, "baud": self.baud,
+                "rate_hz": self.rate_hz, "robot": self.robot, "discretizer": self.discretizer,
+                "skill": self.skill, "start": self.start, "metadata": self.metadata}
+
+    @classmethod
+    def from_dict(cls, data: Any) -> "RecordingHeader":
+        """Validate a decoded header; raises ``_Invalid`` (wrapped by callers)."""
+        if not isinstance(data, dict):
+            raise _Invalid(f"the header is {_short(data)}, not a JSON object")
+        if data.get("format") != FORMAT:
+            raise _Invalid(f"this is not a khepera recording (the header's format is "
+                           f"{_short(data.get('format'))}, expected {FORMAT!r})")
+        if not _is_int(data.get("version")) or data["version"] != VERSION:
+            raise _Invalid(f"format version {_short(data.get('version'))} is not supported "
+                           f"(this program reads version {VERSION})")
+        keys = set(data)
+        if keys != _HEADER_REQUIRED:
+            missing, extra = sorted(_HEADER_REQUIRED - keys), sorted(keys - _HEADER_REQUIRED)
+            raise _Invalid("the header " + " and ".join(
+                part for part in (missing and f"lacks {', '.join(missing)}",
+                                  extra and f"has unknown fields {', '.join(extra)}") if part))
+        port, baud, rate = data["port"], data["baud"], data["rate_hz"]
+        if port is not None and not isinstance(port, str):
+            raise _Invalid(f"port is {_short(port)}, not a URL string or null")
+        if baud is not None and not (_is_int(baud) and baud > 0):
+            raise _Invalid(f"baud is {_short(baud)}, not a positive integer or null")
+        if not (_is_number(rate) and rate > 0):
+            raise _Invalid(f"rate_hz is {_short(rate)}, not a positive number of stages per second")
+        robot = data["robot"]
+        if robot is not None and not (isinstance(robot, dict)
+                                      and all(isinstance(v, str) for v in robot.values())):
+            raise _Invalid(f"robot is {_short(robot)}, not an object of version strings or null")
+        try:
+            Discretizer.from_settings(data["discretizer"])
+        except ConfigError as error:
+            raise _Invalid(str(error).rstrip(".")) from None
+        skill = data["skill"]
+        if skill is not None and not (isinstance(skill, str) and skill):
+            raise _Invalid(f"skill is {_short(skill)}, not a non-empty string or null")
+        start = data["start"]
+        if start is not None:
+            if not isinstance(start, str):
+                raise _Invalid(f"start is {_short(start)}, not an ISO 8601 time or null")
+            try:
+                datetime.fromisoformat(start)
+            except ValueError:
+                raise _Invalid(f"start {_short(start)} is not an ISO 8601 time") from None
+        if not isinstance(data["metadata"], dict):
+            raise _Invalid(f"metadata is {_short(data['metadata'])}, not a JSON object")
+        return cls(port=port, rate_hz=float(rate), discretizer=data["discretizer"], baud=baud,
+                   robot=robot, skill=skill, start=start, metadata=data["metadata"])
+
+
+# -- stage lines ----------------------------------------------------------------
+
+def stage_to_dict(stage: Stage) -> dict:
+    """The JSON object of one stage line (absent optional values are left out)."""
+    line: dict[str, Any] = {"k": stage.k, "t": stage.t, "action": list(stage.action),
+                            "proximity": list(stage.proximity)}
+    for name in ("ambient", "position", "speed"):
+        value = getattr(stage, name)
+        if value is not None:
+            line[name] = list(value)
+    line["marks"] = sorted(stage.marks) if _all_str(stage.marks) else list(stage.marks)
+    return line
+
+
+def _all_str(items: Iterable) -> bool:
+    return all(isinstance(item, str) for item in items)
+
+
+def stage_from_dict(data: Any) -> Stage:
+    """Validate a decoded stage line; raises ``_Invalid`` (wrapped by callers)."""
+    if not isinstance(data, dict):
+        raise _Invalid(f"the line is {_short(data)}, not a JSON object")
+    keys = set(data)
+    if not _STAGE_REQUIRED <= keys or not keys <= _STAGE_REQUIRED | _STAGE_OPTIONAL:
+        missing = sorted(_STAGE_REQUIRED - keys)
+        extra = sorted(keys - _STAGE_REQUIRED - _STAGE_OPTIONAL)
+        raise _Invalid("the stage " + " and ".join(
+            part for part in (missing and f"lacks {', '.join(missing)}",
+                              extra and f"has unknown fields {', '.join(extra)}") if part))
+    k, t = data["k"], data["t"]
+    if not (_is_int(k) and k >= 0):
+        raise _Invalid(f"k is {_short(k)}, not a stage number >= 0")
+    if not (_is_number(t) and t >= 0):
+        raise _Invalid(f"t is {_short(t)}, not a finite number of seconds >= 0")
+    action = _int_list(data["action"], "action", 2, -SPEED_MAX, SPEED_MAX, "pulses/10 ms")
+    proximity = _int_list(data["proximity"], "proximity", SENSOR_COUNT, 0, SENSOR_MAX, "")
+    optional = {}
+    for name, count, lo, hi, unit in (
+            ("ambient", SENSOR_COUNT, 0, SENSOR_MAX, ""),
+            ("position", 2, COUNTER_MIN, COUNTER_MAX, "pulses"),
+            ("speed", 2, -MEASURED_SPEED_MAX, MEASURED_SPEED_MAX, "pulses/10 ms")):
+        value = data.get(name)
+        optional[name] = None if value is None else _int_list(value, name, count, lo, hi, unit)
+    marks = data["marks"]
+    if not isinstance(marks, list):
+        raise _Invalid(f"marks is {_short(marks)}, not a list of skill names")
+    for mark in marks:
+        if not (isinstance(mark, str) and mark):
+            raise _Invalid(f"marks holds {_short(mark)}, which is not a skill name")
+    if len(set(marks)) != len(marks):
+        raise _Invalid(f"marks {_short(marks)} names a skill twice")
+    return Stage(k=k, t=float(t), action=action, proximity=proximity,
+                 ambient=optional["ambient"], position=optional["position"],
+                 speed=optional["speed"], marks=frozenset(marks))
+
+
+class _Sequence:
+    """Stage numbers strictly increase and times never go back."""
+
+    def __init__(self, discretizer: Discretizer):
+        self.discretizer = discretizer
+        self.last: Stage | None = None
+
+    def check(self, stage: Stage) -> None:
+        if stage.action not in self.discretizer.actions:
+            raise _Invalid(f"action {list(stage.action)} is not in the header's action set")
+        last = self.last
+        if last is not None:
+            if stage.k <= last.k:
+                raise _Invalid(f"stage k={stage.k} follows k={last.k}: stage numbers must "
+                               "increase")
+            if stage.t < last.t:
+                raise _Invalid(f"stage k={stage.k} at t={stage.t!r} s is earlier than "
+                               f"k={last.k} at t={last.t!r} s")
+        self.last = stage
+
+
+def _json_line(obj: dict) -> bytes:
+    # ASCII only (ensure_ascii), no NaN: every line reads back exactly.
+    return (json.dumps(obj, separators=(",", ":"), allow_nan=False) + "\n").encode("ascii")
+
+
+def _reject_constant(name: str):
+    raise ValueError(f"{name} is not a number in this format")
+
+
+def _decode(raw: bytes) -> Any:
+    """bytes of one line -> JSON value; raises _Invalid."""
+    try:
+        text = raw.decode("utf-8")
+    except UnicodeDecodeError as error:
+        raise _Invalid(f"byte {error.start} is not UTF-8 text") from None
+    try:
+        return json.loads(text, parse_constant=_reject_constant)
+    except RecursionError:
+        raise _Invalid("the JSON is nested too deeply") from None
+    except ValueError as error:  # json.JSONDecodeError, over-long integers, NaN
+        raise _Invalid(f"it is not valid JSON ({str(error).split(':')[0]})") from None
+
+
+# -- writing ---------------------------------------------------------------------
+
+class Recorder:
+    """Write a recording as stages arrive: a :class:`StageSubscriber` and a
+    context manager.
+
+    Args:
+        path: the file to create (``.jsonl`` by convention).
+        port, rate_hz, baud, robot, skill, metadata: header fields, see
+            :class:`RecordingHeader`.
+        discretizer: a :class:`Discretizer` or its settings (default
+            ``Discretizer()``); stages whose action is not in its action set
+            are refused, so the file always discretizes.
+        start: when recording started (default: now, UTC).
+        overwrite: replace an existing file (default: refuse).
+        fsync_interval: wall-time seconds between fsyncs (default 1).
+        monotonic: the wall clock for the fsync interval, seconds.
+
+    Every ``on_stage`` writes one line and flushes it to the operating system
+    before returning. The fsync interval is checked when a stage arrives, so
+    it holds while stages keep coming (as they do from a running stream); a
+    stream that stops closes its subscribers, and ``close`` fsyncs.
+    """
+
+    def __init__(self, path: str | os.PathLike, *, port: str | None, rate_hz: float,
+                 discretizer: Discretizer | Mapping | None = None, baud: int | None = None,
+                 robot: Mapping[str, str] | None = None, skill: str | None = None,
+                 metadata: Mapping | None = None, start: datetime | str | None = None,
+                 overwrite: bool = False, fsync_interval: float = FSYNC_INTERVAL_S,
+                 monotonic: Callable[[], float] = time.monotonic):
+        self.path = Path(path)
+        if discretizer is None:
+            discretizer = Discretizer()
+        settings = (discretizer.settings() if isinstance(discretizer, Discretizer)
+                    else dict(discretizer))
+        if start is None:
+            start = datetime.now(timezone.utc)
+        if isinstance(start, datetime):
+            start = start.isoformat(timespec="milliseconds")
+        header = {"format": FORMAT, "version": VERSION, "port": port, "baud": baud,
+                  "rate_hz": rate_hz, "robot": None if robot is None else dict(robot),
+                  "discretizer": settings, "skill": skill, "start": start,
+                  "metadata": {} if metadata is None else dict(metadata)}
+        try:
+            self.header = RecordingHeader.from_dict(header)
+            header_line = _json_line(self.header.to_dict())
+        except _Invalid as error:
+            raise RecordingError(f"cannot record to {self.path}: {error}.") from None
+        except (TypeError, ValueError) as error:
+            raise RecordingError(f"cannot record to {self.path}: the metadata is not "
+                                 f"JSON-able ({error}).") from None
+        if len(header_line) > MAX_LINE_BYTES:
+            raise RecordingError(f"cannot record to {self.path}: the header is longer than "
+                                 f"{MAX_LINE_BYTES} bytes.")
+        self._sequence = _Sequence(Discretizer.from_settings(settings))
+        self._fsync_interval = fsync_interval
+        self._monotonic = monotonic
+        try:
+            self._file = open(self.path, "wb" if overwrite else "xb")
+        except FileExistsError:
+            raise RecordingError(f"cannot record to {self.path}: the file exists (a recording "
+                                 "is never overwritten unless asked).") from None
+        except OSError as error:
+            raise RecordingError(f"cannot record to {self.path}: "
+                                 f"{error.strerror or error}.") from None
+        self.stages_written = 0
+        try:
+            self._file.write(header_line)
+            self._sync()
+            _fsync_directory(self.path)
+        except OSError as error:
+            self._file.close()
+            raise RecordingError(f"cannot write the header of {self.path}: "
+                                 f"{error.strerror or error}.") from None
+
+    @property
+    def closed(self) -> bool:
+        return self._file.closed
+
+    def _sync(self) -> None:
+        self._file.flush()
+        os.fsync(self._file.fileno())
+        self._last_sync = self._monotonic()
+
+    def on_stage(self, stage: Stage) -> None:
+        """Write one stage, flushed; fsync when the interval has passed."""
+        if self._file.closed:
+            raise RecordingError(f"the recorder of {self.path} is closed; stage k={stage.k} "
+                                 "was not recorded.")
+        try:
+            record = stage_to_dict(stage)
+            # the reader's own checks, so nothing is written that reads back wrong.
+            self._sequence.check(stage_from_dict(record))
+            line = _json_line(record)
+        except _Invalid as error:
+            raise RecordingError(f"stage k={getattr(stage, 'k', '?')} cannot be recorded in "
+                                 f"{self.path}: {error}.") from None
+        except (TypeError, ValueError, AttributeError) as error:
+            raise RecordingError(f"stage {_short(stage)} cannot be recorded in {self.path}: "
+                                 f"{error}.") from None
+        try:
+            self._file.write(line)
+            self._file.flush()
+            if self._monotonic() - self._last_sync >= self._fsync_interval:
+                self._sync()
+        except OSError as error:
+            raise RecordingError(f"could not write stage k={stage.k} to {self.path}: "
+                                 f"{error.strerror or error}.") from None
+        self.stages_written += 1
+
+    def close(self) -> None:
+        """fsync and close; calling it again does nothing."""
+        if self._file.closed:
+            return
+        try:
+            self._sync()
+        except OSError as error:
+            raise RecordingError(f"could not finish {self.path}: "
+                                 f"{error.strerror or error}.") from None
+        finally:
+            self._file.close()
+
+    def __enter__(self) -> "Recorder":
+        return self
+
+    def __exit__(self, *exc_info) -> None:
+        self.close()
+
+
+def _fsync_directory(path: Path) -> None:
+    """Make the new file's directory entry durable too (POSIX only)."""
+    if not hasattr(os, "O_DIRECTORY"):
+        return
+    fd = os.open(path.parent if str(path.parent) else ".", os.O_RDONLY | os.O_DIRECTORY)
+    try:
+        os.fsync(fd)
+    finally:
+        os.close(fd)
+
+
+# -- reading ---------------------------------------------------------------------
+
+@dataclass(frozen=True)
+class Recording:
+    """A recording read back: its header, its complete stages, and whether
+    the file was cut off (``truncated``) with what was left out (``warnings``)."""
+
+    path: str | None
+    header: RecordingHeader
+    stages: tuple[Stage, ...]
+    truncated: bool = False
+    warnings: tuple[str, ...] = ()
+
+    @property
+    def skill(self) -> str | None:
+        return self.header.skill
+
+    @property
+    def discretizer(self) -> Discretizer:
+        return Discretizer.from_settings(self.header.discretizer)
+
+    @property
+    def duration(self) -> float:
+        """Seconds from the first stage to the last (0 with fewer than two)."""
+        return self.stages[-1].t - self.stages[0].t if len(self.stages) > 1 else 0.0
+
+    def events(self) -> list[str]:
+        """The event sequence (u_1, y_1, ...) with the header's discretizer."""
+        return self.discretizer.events(self.stages)
+
+    def __len__(self) -> int:
+        return len(self.stages)
+
+
+def open_recording(path: str | os.PathLike) -> Recording:
+    """Read a recording; :class:`RecordingError` for anything but a clean
+    file or one cut off in its last line."""
+    path = Path(path)
+    try:
+        handle = open(path, "rb")
+    except IsADirectoryError:
+        raise RecordingError(f"{path} is a directory, not a recording.") from None
+    except OSError as error:
+        raise RecordingError(f"cannot read {path}: {error.strerror or error}.") from None
+    with handle:
+        return _read(handle, str(path))
+
+
+def _read(handle, name: str) -> Recording:
+    header: RecordingHeader | None = None
+    sequence: _Sequence | None = None
+    stages: list[Stage] = []
+    warnings: list[str] = []
+    truncated = False
+    number = 0
+    while True:
+        try:
+            raw = handle.readline(MAX_LINE_BYTES + 1)
+        except OSError as error:
+            raise RecordingError(f"{name}: reading failed after line {number}: "
+                                 f"{error.strerror or error}.") from None
+        if not raw:
+            break
+        number += 1
+        if len(raw) > MAX_LINE_BYTES:
+            raise RecordingError(f"{name}, line {number}: the line is longer than "
+                                 f"{MAX_LINE_BYTES} bytes, so this is not a recording.")
+        cut = not raw.endswith(b"\n")
+        try:
+            value = _decode(raw[:-1] if not cut else raw)
+        except _Invalid as error:
+            if not cut:
+                raise RecordingError(f"{name}, line {number}: {error}.") from None
+            # A line without its newline at the end of the file is a write that
+            # a crash interrupted: keep what came before, say that it was cut.
+            if header is None:
+                raise RecordingError(f"{name}, line 1: the header is incomplete (the file "
+                                     "was cut off before the header was written).") from None
+            truncated = True
+            warnings.append(f"{name}, line {number}: the file was cut off in the middle of "
+                            f"this line ({len(raw)} bytes); the {len(stages)} complete stages "
+                            "before it were read.")
+            break
+        try:
+            if header is None:
+                header = RecordingHeader.from_dict(value)
+                sequence = _Sequence(Discretizer.from_settings(header.discretizer))
+            else:
+                stage = stage_from_dict(value)
+                sequence.check(stage)
+                stages.append(stage)
+        except _Invalid as error:
+            raise RecordingError(f"{name}, line {number}: {error}.") from None
+        if cut:
+            # A whole JSON object that only lacks its newline: the crash came
+            # between the line and its newline, the line itself is complete.
+            truncated = True
+            warnings.append(f"{name}, line {number}: the last line has no newline; it was "
+                            "complete and was read.")
+    if header is None:
+        raise RecordingError(f"{name}, line 1: the file is empty, there is no header.")
+    return Recording(path=name, header=header, stages=tuple(stages), truncated=truncated,
+                     warnings=tuple(warnings))
+
+
+def _recording_paths(source: str | os.PathLike | Iterable[str | os.PathLike]) -> list[Path]:
+    if isinstance(source, (str, os.PathLike)):
+        path = Path(source)
+        if path.is_dir():
+            paths = sorted(p for p in path.iterdir() if p.suffix == SUFFIX and p.is_file())
+            if not paths:
+                raise RecordingError(f"{path} holds no recordings (*{SUFFIX} files).")
+            return paths
+        return [path]
+    return [Path(p) for p in source]
+
+
+def load_demonstrations(source: str | os.PathLike | Iterable[str | os.PathLike],
+                        discretizer: Discretizer | None = None
+                        ) -> dict[str | None, list[Recording]]:
+    """Read demonstrations grouped by the header's skill.
+
+    Args:
+        source: a directory (every ``*.jsonl`` in it, by name), one file, or
+            an iterable of files.
+        discretizer: the settings every recording must have been made with;
+            default: those of the first file. Mixing settings is an error,
+            because the files would not discretize alike.
+
+    Returns:
+        ``{skill: [Recording, ...]}``, files without a skill (full-task runs)
+        under ``None``; keys in order of first appearance, files in order.
+    """
+    groups: dict[str | None, list[Recording]] = {}
+    for path in _recording_paths(source):
+        recording = open_recording(path)
+        if discretizer is None:
+            discretizer = recording.discretizer
+        else:
+            try:
+                discretizer.check_compatible(recording.discretizer, str(path))
+            except ConfigError as error:
+                raise RecordingError(str(error)) from None
+        groups.setdefault(recording.skill, []).append(recording)
+    if not groups:
+        raise RecordingError("no recordings were given.")
+    return groups
+
+
+__all__ = ["FORMAT", "VERSION", "SUFFIX", "MAX_LINE_BYTES", "RecordingHeader", "Recording",
+           "Recorder", "open_recording", "load_demonstrations", "stage_to_dict",
+           "stage_from_dict"]
