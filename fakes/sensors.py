@@ -1,0 +1,212 @@
+"""Sensor models of the simulated Khepera II: eight IR proximity sensors and
+the same eight sensors read as ambient light.
+
+Pure functions and small classes over numpy arrays; no I/O. The world
+(:mod:`fakes.world`) calls them lazily, only when a value is read, for the
+pose of the latest 20 ms refresh.
+
+IR proximity, per sensor:
+
+* Pose: the Pyro simulator / Player table (x forward, y left, mm), see
+  :data:`SENSOR_POSES`.
+* Cone: :data:`RAYS_PER_SENSOR` rays spread evenly over
+  +-:data:`CONE_HALF_ANGLE_DEG`, weighted 1, 2, 3, 2, 1 (a lobe that sees
+  best straight ahead), each cast against walls and free cylinders.
+* Range: measured from where the ray leaves the 70 mm body, because the
+  response curve gives the distance from the robot to the obstacle (a robot
+  20 mm from a wall reads about 450 on the sensors that face it).
+* Response: :data:`RESPONSE_CURVE` (RoadNarrows' default calibration, white
+  paper), linear in between, 1023 at contact, 0 beyond 120 mm. The cone's
+  value is the weighted mean of its rays' responses.
+* Floor: the reading with nothing in range, seeded per sensor in
+  :data:`FLOOR_RANGE`; an obstacle whose response is below the floor reads
+  the floor (real Khepera II logs show such floors, 20..150).
+* Noise: Gaussian, sigma = ``noise`` * (2 + 2 % of the value) counts; the
+  result is rounded and clipped to 0..1023.
+
+Ambient light, per sensor: 500 in the dark, towards 50 in bright light:
+``value = 50 + 450 / (1 + b)`` with brightness
+``b = sum over lights of intensity * max(0, cos(angle off the sensor axis)) / (1 + (d / 100 mm)^2)``
+(no shadows: walls do not block light), times a uniform noise factor in
+1 +- 5 % * ``noise``.
+
+Noise is a pure function of (seed, refresh index, sensor): each refresh draws
+from a counter-based generator (Philox) keyed by the seed with the refresh
+index as counter, so a value never depends on when, or how often, it is read.
+"""
+
+from __future__ import annotations
+
+import math
+from typing import Sequence
+
+import numpy as np
+
+from .arena import Light, ROBOT_RADIUS
+
+#: IR sensor poses in the robot frame: (x mm forward, y mm left, direction
+#: deg), sensors 0..7 (Pyro simulator robot.c, Player).
+SENSOR_POSES = (
+    (9.5, 23.0, 90.0),
+    (18.0, 17.5, 45.0),
+    (24.5, 5.5, 0.0),
+    (24.5, -5.5, 0.0),
+    (18.0, -17.5, -45.0),
+    (9.5, -23.0, -90.0),
+    (-23.0, -9.5, 180.0),
+    (-23.0, 9.5, 180.0),
+)
+SENSOR_COUNT = len(SENSOR_POSES)
+RAYS_PER_SENSOR = 5
+CONE_HALF_ANGLE_DEG = 15.0
+#: Weights of the rays across the cone, edge to edge.
+RAY_WEIGHTS = (1.0, 2.0, 3.0, 2.0, 1.0)
+#: IR response: (distance mm from the body, value). RoadNarrows' default
+#: calibration from 10 to 100 mm; 1023 at contact and 0 at 120 mm added.
+RESPONSE_CURVE = ((0.0, 1023.0), (10.0, 1000.0), (20.0, 450.0), (30.0, 275.0),
+                  (40.0, 190.0), (50.0, 150.0), (60.0, 125.0), (80.0, 100.0),
+                  (100.0, 80.0), (120.0, 0.0))
+#: Beyond this distance from the body an IR sensor sees nothing, mm.
+IR_RANGE = RESPONSE_CURVE[-1][0]
+#: Per-sensor floor (reading with nothing in range), inclusive range drawn
+#: from the seed.
+FLOOR_RANGE = (20, 60)
+#: IR noise: sigma = noise * (IR_NOISE_COUNTS + IR_NOISE_FRACTION * value).
+IR_NOISE_COUNTS = 2.0
+IR_NOISE_FRACTION = 0.02
+SENSOR_MAX = 1023
+AMBIENT_DARK = 500.0
+AMBIENT_BRIGHT = 50.0
+AMBIENT_NOISE_FRACTION = 0.05
+#: Distance at which a light's brightness halves, mm.
+LIGHT_FALLOFF_MM = 100.0
+
+_CURVE_D = np.array([d for d, _ in RESPONSE_CURVE])
+_CURVE_V = np.array([v for _, v in RESPONSE_CURVE])
+_STREAM_IR, _STREAM_AMBIENT = 0, 1
+
+
+def ir_response(distance_mm: np.ndarray | float) -> np.ndarray:
+    """IR value (0..1023, float) for a distance in mm from the body;
+    0 beyond :data:`IR_RANGE` (no obstacle = ``inf``)."""
+    return np.interp(distance_mm, _CURVE_D, _CURVE_V, right=0.0)
+
+
+def _ray_geometry() -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+    """Robot-frame ray origins (n, 2), unit directions (n, 2), the range at
+    which each ray leaves the body disc (n,), and normalized weights (n,)."""
+    offsets = np.linspace(-CONE_HALF_ANGLE_DEG, CONE_HALF_ANGLE_DEG, RAYS_PER_SENSOR)
+    origins, directions = [], []
+    for sx, sy, angle in SENSOR_POSES:
+        for off in offsets:
+            a = math.radians(angle + off)
+            origins.append((sx, sy))
+            directions.append((math.cos(a), math.sin(a)))
+    o = np.array(origins)
+    d = np.array(directions)
+    od = np.sum(o * d, axis=1)
+    exit_range = -od + np.sqrt(od * od - (np.sum(o * o, axis=1) - ROBOT_RADIUS**2))
+    w = np.tile(np.array(RAY_WEIGHTS) / sum(RAY_WEIGHTS), SENSOR_COUNT)
+    return o, d, exit_range, w
+
+
+RAY_ORIGINS, RAY_DIRECTIONS, RAY_EXIT_RANGE, _RAY_WEIGHT = _ray_geometry()
+
+
+def rays_in_world(x: float, y: float, theta: float) -> tuple[np.ndarray, np.ndarray]:
+    """World-frame ray origins and unit directions, (n, 2) each, for the
+    robot at (x, y) mm heading ``theta`` rad."""
+    c, s = math.cos(theta), math.sin(theta)
+    ox = x + c * RAY_ORIGINS[:, 0] - s * RAY_ORIGINS[:, 1]
+    oy = y + s * RAY_ORIGINS[:, 0] + c * RAY_ORIGINS[:, 1]
+    dx = c * RAY_DIRECTIONS[:, 0] - s * RAY_DIRECTIONS[:, 1]
+    dy = s * RAY_DIRECTIONS[:, 0] + c * RAY_DIRECTIONS[:, 1]
+    return np.stack([ox, oy], axis=1), np.stack([dx, dy], axis=1)
+
+
+def ray_hits(origins: np.ndarray, directions: np.ndarray, segments: np.ndarray,
+             circles: np.ndarray) -> np.ndarray:
+    """Range (mm) along each ray to the nearest wall or circle; ``inf`` if none.
+
+    ``origins``, ``directions``: (n, 2), directions of unit length.
+    ``segments``: (m, 4) rows x1, y1, x2, y2. ``circles``: (k, 3) rows x, y, r.
+    """
+    ox, oy = origins[:, 0:1], origins[:, 1:2]
+    dx, dy = directions[:, 0:1], directions[:, 1:2]
+    best = np.full(len(origins), np.inf)
+    if len(segments):
+        ax, ay = segments[:, 0], segments[:, 1]
+        ex, ey = segments[:, 2] - ax, segments[:, 3] - ay
+        denom = dx * ey - dy * ex                      # d x e, (n, m)
+        aox, aoy = ax - ox, ay - oy                    # a - o, (n, m)
+        with np.errstate(divide="ignore", invalid="ignore"):
+            t = (aox * ey - aoy * ex) / denom          # range along the ray
+            u = (aox * dy - aoy * dx) / denom          # position along the wall
+        hit = (np.abs(denom) > 1e-12) & (t >= 0) & (u >= 0) & (u <= 1)
+        best = np.min(np.where(hit, t, np.inf), axis=1)
+    if len(circles):
+        cx, cy, r = circles[:, 0], circles[:, 1], circles[:, 2]
+        ocx, ocy = ox - cx, oy - cy
+        b = ocx * dx + ocy * dy
+        disc = b * b - (ocx * ocx + ocy * ocy - r * r)
+        root = np.sqrt(np.maximum(disc, 0.0))
+        near = -b - root
+        t = np.where(near >= 0, near, np.where(-b + root >= 0, 0.0, np.inf))
+        t = np.where(disc >= 0, t, np.inf)
+        best = np.minimum(best, np.min(t, axis=1))
+    return best
+
+
+def noise_generator(seed: int, refresh_index: int, stream: int) -> np.random.Generator:
+    """The generator for one refresh: Philox keyed by ``seed`` with the refresh
+    index and stream in the high words of the counter, so every refresh has
+    its own block of the sequence whatever the reading order."""
+    counter = np.array([0, refresh_index % 2**64, stream, 0], dtype=np.uint64)
+    return np.random.Generator(np.random.Philox(key=seed % 2**64, counter=counter))
+
+
+def sensor_floors(seed: int) -> tuple[int, ...]:
+    """The eight per-sensor IR floors of robot ``seed``, in :data:`FLOOR_RANGE`."""
+    rng = noise_generator(seed, 0, 2)
+    lo, hi = FLOOR_RANGE
+    return tuple(int(v) for v in rng.integers(lo, hi + 1, SENSOR_COUNT))
+
+
+def ir_values(x: float, y: float, theta: float, segments: np.ndarray, circles: np.ndarray,
+              floors: Sequence[int], *, seed: int, refresh_index: int, noise: float) -> tuple[int, ...]:
+    """The eight IR proximity values (ints 0..1023) of a robot at (x, y) mm,
+    heading ``theta`` rad, among walls ``segments`` (m, 4) and free cylinders
+    ``circles`` (k, 3), at refresh ``refresh_index`` of robot ``seed``."""
+    origins, directions = rays_in_world(x, y, theta)
+    distance = ray_hits(origins, directions, segments, circles) - RAY_EXIT_RANGE
+    clean = (ir_response(np.maximum(distance, 0.0)) * _RAY_WEIGHT).reshape(
+        SENSOR_COUNT, RAYS_PER_SENSOR).sum(axis=1)
+    clean = np.maximum(clean, np.asarray(floors, dtype=float))
+    if noise:
+        z = noise_generator(seed, refresh_index, _STREAM_IR).standard_normal(SENSOR_COUNT)
+        clean = clean + z * noise * (IR_NOISE_COUNTS + IR_NOISE_FRACTION * clean)
+    return tuple(int(v) for v in np.clip(np.rint(clean), 0, SENSOR_MAX))
+
+
+def ambient_values(x: float, y: float, theta: float, lights: Sequence[Light], *,
+                   seed: int, refresh_index: int, noise: float) -> tuple[int, ...]:
+    """The eight ambient-light values (ints, lower = brighter, ~500 dark) of a
+    robot at (x, y) mm heading ``theta`` rad, at refresh ``refresh_index``."""
+    brightness = np.zeros(SENSOR_COUNT)
+    if lights:
+        c, s = math.cos(theta), math.sin(theta)
+        poses = np.array(SENSOR_POSES)
+        px = x + c * poses[:, 0] - s * poses[:, 1]
+        py = y + s * poses[:, 0] + c * poses[:, 1]
+        axis = theta + np.radians(poses[:, 2])
+        for light in lights:
+            vx, vy = light.x - px, light.y - py
+            d = np.hypot(vx, vy)
+            with np.errstate(divide="ignore", invalid="ignore"):
+                facing = np.where(d > 0, (vx * np.cos(axis) + vy * np.sin(axis)) / d, 1.0)
+            brightness += light.intensity * np.maximum(facing, 0.0) / (1.0 + (d / LIGHT_FALLOFF_MM) ** 2)
+    value = AMBIENT_BRIGHT + (AMBIENT_DARK - AMBIENT_BRIGHT) / (1.0 + brightness)
+    if noise:
+        u = noise_generator(seed, refresh_index, _STREAM_AMBIENT).uniform(-1.0, 1.0, SENSOR_COUNT)
+        value = value * (1.0 + AMBIENT_NOISE_FRACTION * noise * u)
+    return tuple(int(v) for v in np.clip(np.rint(value), 0, SENSOR_MAX))
