@@ -1,0 +1,379 @@
+"""Recognition error against templates, as in section V-A of the paper.
+
+For one test demonstration with S stages and K skills, a method's
+responsibility signal is an array ``lambdas`` (S, K) (row k: lambda_beta(k)
+read after observation y_k, normalized over the skills) and the teacher's
+template is an array ``template`` (S, K) of lambda'_beta(k), rows summing to 1.
+
+- recognition error lambda~_beta(k) = |lambda_beta(k) - lambda'_beta(k)|;
+- per test demonstration: the mean of lambda~ over its stages and skills;
+- the paper's lambda~ (``mean_error``): the mean of those over the test
+  demonstrations (each demonstration weighs the same, whatever its length);
+- per skill: the mean over stages of lambda~_beta, then over demonstrations;
+- ``variance``: see :data:`VARIANCE_DEFINITION` (the paper says only "the
+  total variance over lambda");
+- paired t-tests between methods over the test demonstrations
+  (``scipy.stats.ttest_rel`` on the per-demonstration mean errors; scipy is
+  the ``stats`` extra and is imported only when tests are asked for).
+
+:class:`Table` renders as text like the paper's Table I and as a JSON-able
+dict. :func:`choose_nu` picks the window on validation runs only. Pure: numpy
+and, lazily, scipy; no I/O.
+
+Examples
+--------
+>>> import numpy as np
+>>> template = np.array([[1.0, 0.0], [0.5, 0.5]])
+>>> perfect, muddled = template.copy(), np.full((2, 2), 0.5)
+>>> table = evaluate({"perfect": [perfect], "muddled": [muddled]}, [template], ["a", "b"])
+>>> table.method("muddled").mean_error
+0.25
+>>> table.method("muddled").per_skill
+{'a': 0.25, 'b': 0.25}
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Callable, Iterable, Mapping, Sequence
+from dataclasses import dataclass, field
+from typing import Any
+
+import numpy as np
+
+VARIANCE_DEFINITION = (
+    "variance = mean over the test demonstrations of the population variance "
+    "(ddof 0) of the recognition error |lambda - lambda'| over all stages and "
+    "skills of that demonstration (a guess at the paper's sigma^2_lambda)"
+)
+
+TEST_DEFINITION = (
+    "paired two-sided t-test (scipy.stats.ttest_rel) of the per-demonstration "
+    "mean errors of two methods over the same test demonstrations"
+)
+
+LABELS = {
+    "aann": "AANN-Comparison",
+    "s": "S-Comparison",
+    "psle": "PSLE-Comparison",
+    "pslh": "PSLH-Comparison",
+    "bayes": "Bayes filter",
+}
+
+PAPER_TABLE_I = {
+    # Billing, Hellstrom, Janlert, Table I: real Khepera II, 10 test runs.
+    "aann": {"mean_error": 0.405, "variance": 0.027,
+             "per_skill": {"load": 0.350, "corridor": 0.423, "unload": 0.442}},
+    "s": {"mean_error": 0.228, "variance": 0.030,
+          "per_skill": {"load": 0.231, "corridor": 0.298, "unload": 0.155}},
+    "psle": {"mean_error": 0.217, "variance": 0.050,
+             "per_skill": {"load": 0.234, "corridor": 0.310, "unload": 0.107}},
+    "pslh": {"mean_error": 0.147, "variance": 0.036,
+             "per_skill": {"load": 0.198, "corridor": 0.212, "unload": 0.032}},
+}
+
+
+class EvaluationError(ValueError):
+    """Signals and templates that do not fit together, or a bad parameter."""
+
+
+def _as_signal(values: Any, skills: int | None, what: str) -> np.ndarray:
+    array = np.asarray(values, dtype=float)
+    if array.ndim != 2:
+        raise EvaluationError(f"{what} must be a (stages, skills) array, got shape {array.shape}")
+    if skills is not None and array.shape[1] != skills:
+        raise EvaluationError(f"{what} has {array.shape[1]} skill columns, expected {skills}")
+    if array.shape[0] == 0:
+        raise EvaluationError(f"{what} has no stages")
+    if not np.all(np.isfinite(array)):
+        raise EvaluationError(f"{what} holds a non-finite number")
+    if np.any(array < -1e-9) or np.any(array > 1 + 1e-9):
+        raise EvaluationError(f"{what} holds a value outside [0, 1]")
+    return array
+
+
+def recognition_error(lambdas: Any, template: Any) -> np.ndarray:
+    """lambda~_beta(k) = |lambda_beta(k) - lambda'_beta(k)|, an array (S, K).
+
+    Both arrays are (stages, skills) with values in [0, 1]; shapes must agree.
+    """
+    template = _as_signal(template, None, "the template")
+    lambdas = _as_signal(lambdas, template.shape[1], "the responsibility signal")
+    if lambdas.shape != template.shape:
+        raise EvaluationError(f"the responsibility signal has {lambdas.shape[0]} stages, "
+                              f"the template {template.shape[0]}")
+    return np.abs(lambdas - template)
+
+
+def template_from_marks(marks: Iterable[Iterable[Any]], skills: Sequence[Any], *,
+                        unmarked: str = "error") -> np.ndarray:
+    """The template lambda' (S, K) from the teacher's skill marks per stage.
+
+    A stage marked with m skills gives each of them 1/m (the paper's
+    "overlapping periods are normalized such that the sum ... equals 1").
+    A stage with no mark is refused (``unmarked="error"``) or gets the
+    uniform 1/K (``unmarked="uniform"``); a mark naming an unknown skill is
+    refused.
+    """
+    if unmarked not in ("error", "uniform"):
+        raise EvaluationError(f"unmarked must be 'error' or 'uniform', got {unmarked!r}")
+    skills = list(skills)
+    column = {skill: i for i, skill in enumerate(skills)}
+    rows = []
+    for k, stage_marks in enumerate(marks):
+        present = set(stage_marks)
+        unknown = present - set(column)
+        if unknown:
+            raise EvaluationError(f"stage {k} is marked with unknown skill(s) "
+                                  f"{sorted(map(str, unknown))}; the skills are {skills}")
+        row = np.zeros(len(skills))
+        if present:
+            for skill in present:
+                row[column[skill]] = 1.0 / len(present)
+        elif unmarked == "uniform":
+            row[:] = 1.0 / len(skills)
+        else:
+            raise EvaluationError(f"stage {k} carries no skill mark, so it has no template")
+        rows.append(row)
+    if not rows:
+        raise EvaluationError("the marks hold no stage")
+    return np.stack(rows)
+
+
+@dataclass(frozen=True)
+class MethodResult:
+    """One method's errors over the test demonstrations.
+
+    Attributes
+    ----------
+    name : str
+    per_demonstration : tuple of float
+        Mean of lambda~ over stages and skills, per test demonstration.
+    per_skill : {skill: float}
+        Mean over demonstrations of the mean over stages of lambda~_beta.
+    mean_error : float
+        The paper's lambda~: the mean of ``per_demonstration``.
+    variance : float
+        As :data:`VARIANCE_DEFINITION`.
+    """
+
+    name: str
+    per_demonstration: tuple[float, ...]
+    per_skill: dict[Any, float]
+    mean_error: float
+    variance: float
+
+    def to_dict(self) -> dict[str, Any]:
+        return {"name": self.name, "mean_error": self.mean_error, "variance": self.variance,
+                "per_skill": {str(k): v for k, v in self.per_skill.items()},
+                "per_demonstration": list(self.per_demonstration)}
+
+
+def method_result(name: str, signals: Sequence[Any], templates: Sequence[Any],
+                  skills: Sequence[Any]) -> MethodResult:
+    """Errors of one method: ``signals[j]`` against ``templates[j]`` for every
+    test demonstration j."""
+    skills = list(skills)
+    if len(signals) != len(templates):
+        raise EvaluationError(f"method {name!r} has {len(signals)} signals for "
+                              f"{len(templates)} test demonstrations")
+    if not templates:
+        raise EvaluationError("there is no test demonstration to evaluate on")
+    per_demo, per_skill_rows, variances = [], [], []
+    for j, (signal, template) in enumerate(zip(signals, templates)):
+        try:
+            error = recognition_error(signal, template)
+        except EvaluationError as problem:
+            raise EvaluationError(f"method {name!r}, test demonstration {j}: {problem}") from None
+        if error.shape[1] != len(skills):
+            raise EvaluationError(f"test demonstration {j} has {error.shape[1]} skill columns "
+                                  f"for {len(skills)} skills")
+        per_demo.append(float(error.mean()))
+        per_skill_rows.append(error.mean(axis=0))
+        variances.append(float(error.var()))
+    per_skill = np.mean(per_skill_rows, axis=0)
+    return MethodResult(name=name, per_demonstration=tuple(per_demo),
+                        per_skill={skill: float(v) for skill, v in zip(skills, per_skill)},
+                        mean_error=float(np.mean(per_demo)), variance=float(np.mean(variances)))
+
+
+@dataclass(frozen=True)
+class PairedTest:
+    """A paired t-test of two methods' per-demonstration mean errors.
+
+    ``mean_difference`` = mean of (errors of ``first`` - errors of
+    ``second``): negative when ``first`` is better. ``statistic`` and
+    ``p_value`` are scipy's; both are None when every difference is the
+    same, which makes the statistic undefined (scipy gives nan or inf).
+    """
+
+    first: str
+    second: str
+    demonstrations: int
+    mean_difference: float
+    statistic: float | None
+    p_value: float | None
+
+    def to_dict(self) -> dict[str, Any]:
+        return {"first": self.first, "second": self.second,
+                "demonstrations": self.demonstrations, "mean_difference": self.mean_difference,
+                "statistic": self.statistic, "p_value": self.p_value}
+
+
+def paired_t_test(first: MethodResult, second: MethodResult) -> PairedTest:
+    """scipy.stats.ttest_rel over the test demonstrations (two-sided)."""
+    a = np.asarray(first.per_demonstration)
+    b = np.asarray(second.per_demonstration)
+    if a.shape != b.shape:
+        raise EvaluationError(f"methods {first.name!r} and {second.name!r} were evaluated on "
+                              f"{a.size} and {b.size} demonstrations; a paired test needs the same")
+    if a.size < 2:
+        raise EvaluationError("a paired t-test needs at least 2 test demonstrations, "
+                              f"got {a.size}")
+    from scipy import stats  # the "stats" extra, only when a test is asked for
+
+    difference = a - b
+    if np.all(difference == difference[0]):
+        statistic = p_value = None
+    else:
+        result = stats.ttest_rel(a, b)
+        statistic, p_value = float(result.statistic), float(result.pvalue)
+    return PairedTest(first.name, second.name, int(a.size), float(difference.mean()),
+                      statistic, p_value)
+
+
+@dataclass(frozen=True)
+class Table:
+    """Table I: every method's errors, and paired tests between methods.
+
+    ``str(table)`` (or :meth:`to_text`) is the paper-style text table;
+    :meth:`to_dict` is JSON-able, with the variance and test definitions.
+    """
+
+    skills: tuple[Any, ...]
+    methods: tuple[MethodResult, ...]
+    tests: tuple[PairedTest, ...]
+    demonstrations: int
+    labels: dict[str, str] = field(default_factory=dict)
+    nu: dict[str, int] = field(default_factory=dict)
+
+    def method(self, name: str) -> MethodResult:
+        """The result of the method called ``name``."""
+        for result in self.methods:
+            if result.name == name:
+                return result
+        raise KeyError(f"no method {name!r} in the table; it has "
+                       f"{[m.name for m in self.methods]}")
+
+    def to_dict(self) -> dict[str, Any]:
+        methods = {}
+        for result in self.methods:
+            entry = result.to_dict()
+            entry["label"] = self.labels.get(result.name, result.name)
+            if result.name in self.nu:
+                entry["nu"] = self.nu[result.name]
+            methods[result.name] = entry
+        return {"skills": [str(s) for s in self.skills], "demonstrations": self.demonstrations,
+                "methods": methods, "tests": [t.to_dict() for t in self.tests],
+                "variance_definition": VARIANCE_DEFINITION, "test_definition": TEST_DEFINITION}
+
+    def to_text(self) -> str:
+        label = {m.name: self.labels.get(m.name, m.name) for m in self.methods}
+        width = max([len("Algorithm")] + [len(v) for v in label.values()])
+        skill_heads = [f"err {s}" for s in self.skills]
+        heads = ["mean err", "variance"] + skill_heads
+        columns = [max(8, len(h)) for h in heads]
+        lines = [f"Recognition error over {self.demonstrations} test demonstrations"]
+        lines.append("  ".join(["Algorithm".ljust(width)] + [h.rjust(c) for h, c in zip(heads, columns)])
+                     + ("  nu" if self.nu else ""))
+        for result in self.methods:
+            values = [result.mean_error, result.variance] + [result.per_skill[s] for s in self.skills]
+            cells = [f"{v:.3f}".rjust(c) for v, c in zip(values, columns)]
+            nu = f"  {self.nu[result.name]}" if result.name in self.nu else ""
+            lines.append("  ".join([label[result.name].ljust(width)] + cells) + nu)
+        lines.append(f"({VARIANCE_DEFINITION}.)")
+        if self.tests:
+            lines.append(f"Paired t-tests ({TEST_DEFINITION}):")
+            for test in self.tests:
+                if test.p_value is None:
+                    stat = "t undefined (all differences equal)"
+                else:
+                    stat = f"t = {test.statistic:+.2f}, p = {_format_p(test.p_value)}"
+                lines.append(f"  {label[test.first]} vs {label[test.second]}: "
+                             f"mean difference {test.mean_difference:+.3f}, {stat}")
+        return "\n".join(lines)
+
+    def __str__(self) -> str:
+        return self.to_text()
+
+
+def _format_p(p: float) -> str:
+    return f"{p:.3g}" if p >= 1e-3 else f"{p:.1e}"
+
+
+def evaluate(signals: Mapping[str, Sequence[Any]], templates: Sequence[Any],
+             skills: Sequence[Any], *, tests: bool | None = None,
+             labels: Mapping[str, str] | None = None,
+             nu: Mapping[str, int] | None = None) -> Table:
+    """Table I from ``signals[method][j]`` (S_j, K) against ``templates[j]``.
+
+    ``tests``: run the paired t-tests between every pair of methods (in the
+    order given; needs scipy and at least 2 demonstrations). None: run them
+    when there are at least 2 demonstrations and 2 methods. ``labels`` maps
+    method names to display names (default :data:`LABELS`, else the name);
+    ``nu`` records the window chosen per method, for the table only.
+    """
+    if not signals:
+        raise EvaluationError("there is no method to evaluate")
+    results = tuple(method_result(name, runs, templates, skills) for name, runs in signals.items())
+    if tests is None:
+        tests = len(templates) >= 2 and len(results) >= 2
+    pairs = ()
+    if tests:
+        pairs = tuple(paired_t_test(a, b) for i, a in enumerate(results) for b in results[i + 1:])
+    shown = {name: LABELS[name] for name in signals if name in LABELS}
+    shown.update(labels or {})
+    return Table(skills=tuple(skills), methods=results, tests=pairs,
+                 demonstrations=len(templates), labels=shown, nu=dict(nu or {}))
+
+
+def mean_error(signals: Sequence[Any], templates: Sequence[Any]) -> float:
+    """The paper's lambda~ of one method: the mean over demonstrations of the
+    mean over stages and skills of |lambda - lambda'|."""
+    if len(signals) != len(templates) or not templates:
+        raise EvaluationError(f"{len(signals)} signals for {len(templates)} templates")
+    return float(np.mean([recognition_error(s, t).mean() for s, t in zip(signals, templates)]))
+
+
+@dataclass(frozen=True)
+class NuChoice:
+    """The window chosen on validation runs: ``nu`` and every candidate's score."""
+
+    nu: int
+    scores: dict[int, float]
+
+
+def choose_nu(candidates: Iterable[int], validation_runs: Any,
+              evaluate_fn: Callable[[int, Any], float]) -> NuChoice:
+    """Pick the window nu with the lowest ``evaluate_fn(nu, validation_runs)``.
+
+    ``evaluate_fn`` returns a mean error (e.g. :func:`mean_error` of the
+    recognizer's signals on the validation runs); it only ever sees
+    ``validation_runs``, so the test set cannot leak into the choice. Ties go
+    to the smallest nu (the least lag).
+    """
+    candidates = list(candidates)
+    if not candidates:
+        raise EvaluationError("choose_nu needs at least one candidate window")
+    for nu in candidates:
+        if isinstance(nu, bool) or not isinstance(nu, int) or nu < 1:
+            raise EvaluationError(f"candidate window {nu!r} is not a positive whole number of events")
+    scores: dict[int, float] = {}
+    for nu in sorted(set(candidates)):
+        score = evaluate_fn(nu, validation_runs)
+        if not isinstance(score, (int, float)) or not math.isfinite(score):
+            raise EvaluationError(f"the validation score of nu = {nu} is {score!r}, "
+                                  "not a finite number")
+        scores[nu] = float(score)
+    best = min(scores, key=lambda nu: (scores[nu], nu))
+    return NuChoice(nu=best, scores=scores)

@@ -1,0 +1,202 @@
+"""Section V-A statistics against literal loops, Table I rendering, choose_nu."""
+
+from __future__ import annotations
+
+import json
+import math
+
+import numpy as np
+import pytest
+from hypothesis import given, settings
+from hypothesis import strategies as st
+from hypothesis.extra import numpy as hnp
+
+from psl.evaluation import (
+    VARIANCE_DEFINITION,
+    EvaluationError,
+    choose_nu,
+    evaluate,
+    mean_error,
+    method_result,
+    paired_t_test,
+    recognition_error,
+    template_from_marks,
+)
+
+SKILLS = ["load", "corridor", "unload"]
+
+
+def random_rows(rng, stages, skills=3):
+    """Rows summing to 1, as normalized lambdas and templates do."""
+    rows = rng.random((stages, skills))
+    return rows / rows.sum(axis=1, keepdims=True)
+
+
+def literal_statistics(signals, templates):
+    """Mean error, per-skill errors and variance by plain loops."""
+    per_demo, per_skill, variances = [], [[] for _ in SKILLS], []
+    for signal, template in zip(signals, templates):
+        errors = [abs(signal[k][b] - template[k][b])
+                  for k in range(len(template)) for b in range(len(SKILLS))]
+        m = sum(errors) / len(errors)
+        per_demo.append(m)
+        variances.append(sum((e - m) ** 2 for e in errors) / len(errors))
+        for b in range(len(SKILLS)):
+            column = [abs(signal[k][b] - template[k][b]) for k in range(len(template))]
+            per_skill[b].append(sum(column) / len(column))
+    return (sum(per_demo) / len(per_demo), [sum(c) / len(c) for c in per_skill],
+            sum(variances) / len(variances), per_demo)
+
+
+@settings(max_examples=40)
+@given(seed=st.integers(0, 2**32 - 1), demos=st.integers(1, 5))
+def test_statistics_equal_literal_loops(seed, demos):
+    rng = np.random.default_rng(seed)
+    lengths = rng.integers(1, 30, size=demos)
+    templates = [random_rows(rng, n) for n in lengths]
+    signals = [random_rows(rng, n) for n in lengths]
+    result = method_result("m", signals, templates, SKILLS)
+    mean, per_skill, variance, per_demo = literal_statistics(signals, templates)
+    assert result.mean_error == pytest.approx(mean, abs=1e-12)
+    assert [result.per_skill[s] for s in SKILLS] == pytest.approx(per_skill, abs=1e-12)
+    assert result.variance == pytest.approx(variance, abs=1e-12)
+    assert list(result.per_demonstration) == pytest.approx(per_demo, abs=1e-12)
+    assert mean_error(signals, templates) == pytest.approx(mean, abs=1e-12)
+
+
+def test_each_demonstration_weighs_the_same_whatever_its_length():
+    short_template, long_template = np.array([[1.0, 0.0, 0.0]]), np.tile([0.0, 1.0, 0.0], (99, 1))
+    # Wrong on the one-stage run (error 2/3 per stage), right on the long one.
+    signals = [np.array([[0.0, 1.0, 0.0]]), long_template.copy()]
+    result = method_result("m", signals, [short_template, long_template], SKILLS)
+    assert result.mean_error == pytest.approx((2 / 3 + 0) / 2)
+    assert result.per_skill == pytest.approx({"load": 0.5, "corridor": 0.5, "unload": 0.0})
+
+
+@given(hnp.arrays(float, (4, 3), elements=st.floats(0, 1)),
+       hnp.arrays(float, (4, 3), elements=st.floats(0, 1)))
+def test_recognition_error_is_the_absolute_difference(a, b):
+    np.testing.assert_array_equal(recognition_error(a, b), np.abs(a - b))
+
+
+@pytest.mark.parametrize("signal, template, message", [
+    (np.zeros((3, 3)), np.zeros((4, 3)), "3 stages, the template 4"),
+    (np.zeros((3, 2)), np.zeros((3, 3)), "2 skill columns, expected 3"),
+    (np.full((3, 3), np.nan), np.zeros((3, 3)), "non-finite"),
+    (np.full((3, 3), 1.5), np.zeros((3, 3)), "outside \\[0, 1\\]"),
+    (np.zeros(3), np.zeros((3, 3)), "shape \\(3,\\)"),
+])
+def test_signals_that_do_not_fit_their_template_are_refused(signal, template, message):
+    with pytest.raises(EvaluationError, match=message):
+        recognition_error(signal, template)
+
+
+def test_a_bad_run_is_named_by_method_and_demonstration():
+    templates = [np.eye(3), np.eye(3)]
+    with pytest.raises(EvaluationError, match="method 'pslh', test demonstration 1: .*2 stages"):
+        method_result("pslh", [np.eye(3), np.eye(3)[:2]], templates, SKILLS)
+
+
+def test_template_from_marks_normalizes_overlaps():
+    template = template_from_marks([{"load"}, {"load", "corridor"}, {"unload"}], SKILLS)
+    np.testing.assert_array_equal(template, [[1, 0, 0], [0.5, 0.5, 0], [0, 0, 1]])
+
+
+def test_template_from_marks_refuses_unknown_and_missing_marks():
+    with pytest.raises(EvaluationError, match="stage 1 is marked with unknown skill"):
+        template_from_marks([{"load"}, {"lift"}], SKILLS)
+    with pytest.raises(EvaluationError, match="stage 0 carries no skill mark"):
+        template_from_marks([set()], SKILLS)
+    np.testing.assert_array_equal(template_from_marks([set()], SKILLS, unmarked="uniform"),
+                                  [[1 / 3, 1 / 3, 1 / 3]])
+
+
+def two_methods(demos=6, seed=0):
+    rng = np.random.default_rng(seed)
+    templates = [template_from_marks([{SKILLS[(k // 5) % 3]} for k in range(20)], SKILLS)
+                 for _ in range(demos)]
+    good = [np.clip(t * 0.8 + 0.2 / 3 + rng.normal(0, 0.01, t.shape), 0, 1) for t in templates]
+    bad = [random_rows(rng, len(t)) for t in templates]
+    return templates, {"pslh": good, "aann": bad}
+
+
+def test_paired_t_test_is_scipys_ttest_rel_on_per_demonstration_errors():
+    from scipy import stats
+
+    templates, signals = two_methods()
+    table = evaluate(signals, templates, SKILLS)
+    (test,) = table.tests
+    a = np.array(table.method("pslh").per_demonstration)
+    b = np.array(table.method("aann").per_demonstration)
+    d = a - b
+    t = d.mean() / (d.std(ddof=1) / math.sqrt(len(d)))
+    assert test.statistic == pytest.approx(t)
+    assert test.p_value == pytest.approx(2 * stats.t.sf(abs(t), len(d) - 1))
+    assert test.mean_difference < 0 and test.p_value < 0.01  # the good method is better
+
+
+def test_paired_t_test_needs_two_demonstrations_and_equal_counts():
+    templates, signals = two_methods(demos=1)
+    table = evaluate(signals, templates, SKILLS)
+    assert table.tests == ()  # not asked for: only one demonstration
+    with pytest.raises(EvaluationError, match="at least 2 test demonstrations"):
+        evaluate(signals, templates, SKILLS, tests=True)
+    longer_templates, longer = two_methods(demos=3)
+    one = method_result("a", signals["pslh"], templates, SKILLS)
+    three = method_result("b", longer["pslh"], longer_templates, SKILLS)
+    with pytest.raises(EvaluationError, match="same"):
+        paired_t_test(one, three)
+
+
+def test_identical_methods_have_no_t_statistic_rather_than_nan():
+    templates, signals = two_methods()
+    table = evaluate({"psle": signals["pslh"], "pslh": signals["pslh"]}, templates, SKILLS)
+    (test,) = table.tests
+    assert test.statistic is None and test.p_value is None and test.mean_difference == 0
+    assert "t undefined" in table.to_text()
+    json.dumps(table.to_dict(), allow_nan=False)
+
+
+def test_table_renders_like_table_i_and_as_json():
+    templates, signals = two_methods()
+    table = evaluate(signals, templates, SKILLS, nu={"pslh": 40, "aann": 10})
+    text = str(table)
+    assert "PSLH-Comparison" in text and "AANN-Comparison" in text
+    assert f"{table.method('pslh').mean_error:.3f}" in text
+    assert f"{table.method('aann').per_skill['unload']:.3f}" in text
+    assert VARIANCE_DEFINITION in text
+    data = json.loads(json.dumps(table.to_dict(), allow_nan=False))
+    assert data["methods"]["pslh"]["mean_error"] == table.method("pslh").mean_error
+    assert data["methods"]["aann"]["per_skill"].keys() == set(SKILLS)
+    assert data["methods"]["pslh"]["nu"] == 40
+    assert data["variance_definition"] == VARIANCE_DEFINITION
+    assert data["tests"][0]["p_value"] == table.tests[0].p_value
+    with pytest.raises(KeyError, match="no method 'psle'"):
+        table.method("psle")
+
+
+def test_choose_nu_sees_only_validation_runs_and_picks_the_lowest_error():
+    seen = []
+
+    def score(nu, runs):
+        seen.append(runs)
+        return abs(nu - 30) / 100
+
+    choice = choose_nu([10, 20, 30, 40], "validation", score)
+    assert choice.nu == 30
+    assert choice.scores == {10: 0.2, 20: 0.1, 30: 0.0, 40: 0.1}
+    assert seen == ["validation"] * 4
+
+
+def test_choose_nu_breaks_ties_towards_the_shorter_window():
+    assert choose_nu([40, 20, 60], None, lambda nu, runs: 0.1).nu == 20
+
+
+@pytest.mark.parametrize("candidates, score, message", [
+    ([], lambda nu, runs: 0.0, "at least one candidate"),
+    ([0, 10], lambda nu, runs: 0.0, "candidate window 0"),
+    ([10], lambda nu, runs: float("nan"), "nu = 10 is nan"),
+])
+def test_choose_nu_refuses_bad_candidates_and_scores(candidates, score, message):
+    with pytest.raises(EvaluationError, match=message):
+        choose_nu(candidates, None, score)
