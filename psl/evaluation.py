@@ -6,7 +6,8 @@ read after observation y_k, normalized over the skills) and the teacher's
 template is an array ``template`` (S, K) of lambda'_beta(k), rows summing to 1.
 
 - recognition error lambda~_beta(k) = |lambda_beta(k) - lambda'_beta(k)|;
-- per test demonstration: the mean of lambda~ over its stages and skills;
+- per test demonstration: the mean of lambda~ over its stages and skills
+  (stages whose template row is NaN, i.e. excluded, are left out);
 - the paper's lambda~ (``mean_error``): the mean of those over the test
   demonstrations (each demonstration weighs the same, whatever its length);
 - per skill: the mean over stages of lambda~_beta, then over demonstrations;
@@ -77,7 +78,8 @@ class EvaluationError(ValueError):
     """Signals and templates that do not fit together, or a bad parameter."""
 
 
-def _as_signal(values: Any, skills: int | None, what: str) -> np.ndarray:
+def _as_signal(values: Any, skills: int | None, what: str, *,
+               excluded_rows: bool = False) -> np.ndarray:
     array = np.asarray(values, dtype=float)
     if array.ndim != 2:
         raise EvaluationError(f"{what} must be a (stages, skills) array, got shape {array.shape}")
@@ -85,9 +87,18 @@ def _as_signal(values: Any, skills: int | None, what: str) -> np.ndarray:
         raise EvaluationError(f"{what} has {array.shape[1]} skill columns, expected {skills}")
     if array.shape[0] == 0:
         raise EvaluationError(f"{what} has no stages")
-    if not np.all(np.isfinite(array)):
+    finite = np.isfinite(array)
+    if excluded_rows:
+        # A row of NaN marks a stage left out of the error; anything else
+        # non-finite is a broken number.
+        bad = ~finite & ~np.isnan(array).all(axis=1, keepdims=True)
+        if np.any(bad):
+            raise EvaluationError(f"{what} holds a non-finite number outside a row of NaN "
+                                  f"(stage {int(np.argwhere(bad)[0][0])})")
+    elif not np.all(finite):
         raise EvaluationError(f"{what} holds a non-finite number")
-    if np.any(array < -1e-9) or np.any(array > 1 + 1e-9):
+    inside = array[finite]
+    if np.any(inside < -1e-9) or np.any(inside > 1 + 1e-9):
         raise EvaluationError(f"{what} holds a value outside [0, 1]")
     return array
 
@@ -96,48 +107,16 @@ def recognition_error(lambdas: Any, template: Any) -> np.ndarray:
     """lambda~_beta(k) = |lambda_beta(k) - lambda'_beta(k)|, an array (S, K).
 
     Both arrays are (stages, skills) with values in [0, 1]; shapes must agree.
+    A template row of NaN (``khepera.templates``' "exclude" policy) marks a
+    stage left out of the error: its error row is NaN too, and the
+    statistics below skip it.
     """
-    template = _as_signal(template, None, "the template")
+    template = _as_signal(template, None, "the template", excluded_rows=True)
     lambdas = _as_signal(lambdas, template.shape[1], "the responsibility signal")
     if lambdas.shape != template.shape:
         raise EvaluationError(f"the responsibility signal has {lambdas.shape[0]} stages, "
                               f"the template {template.shape[0]}")
     return np.abs(lambdas - template)
-
-
-def template_from_marks(marks: Iterable[Iterable[Any]], skills: Sequence[Any], *,
-                        unmarked: str = "error") -> np.ndarray:
-    """The template lambda' (S, K) from the teacher's skill marks per stage.
-
-    A stage marked with m skills gives each of them 1/m (the paper's
-    "overlapping periods are normalized such that the sum ... equals 1").
-    A stage with no mark is refused (``unmarked="error"``) or gets the
-    uniform 1/K (``unmarked="uniform"``); a mark naming an unknown skill is
-    refused.
-    """
-    if unmarked not in ("error", "uniform"):
-        raise EvaluationError(f"unmarked must be 'error' or 'uniform', got {unmarked!r}")
-    skills = list(skills)
-    column = {skill: i for i, skill in enumerate(skills)}
-    rows = []
-    for k, stage_marks in enumerate(marks):
-        present = set(stage_marks)
-        unknown = present - set(column)
-        if unknown:
-            raise EvaluationError(f"stage {k} is marked with unknown skill(s) "
-                                  f"{sorted(map(str, unknown))}; the skills are {skills}")
-        row = np.zeros(len(skills))
-        if present:
-            for skill in present:
-                row[column[skill]] = 1.0 / len(present)
-        elif unmarked == "uniform":
-            row[:] = 1.0 / len(skills)
-        else:
-            raise EvaluationError(f"stage {k} carries no skill mark, so it has no template")
-        rows.append(row)
-    if not rows:
-        raise EvaluationError("the marks hold no stage")
-    return np.stack(rows)
 
 
 @dataclass(frozen=True)
@@ -188,6 +167,7 @@ def method_result(name: str, signals: Sequence[Any], templates: Sequence[Any],
         if error.shape[1] != len(skills):
             raise EvaluationError(f"test demonstration {j} has {error.shape[1]} skill columns "
                                   f"for {len(skills)} skills")
+        error = _kept(error, f"method {name!r}, test demonstration {j}")
         per_demo.append(float(error.mean()))
         per_skill_rows.append(error.mean(axis=0))
         variances.append(float(error.var()))
@@ -195,6 +175,14 @@ def method_result(name: str, signals: Sequence[Any], templates: Sequence[Any],
     return MethodResult(name=name, per_demonstration=tuple(per_demo),
                         per_skill={skill: float(v) for skill, v in zip(skills, per_skill)},
                         mean_error=float(np.mean(per_demo)), variance=float(np.mean(variances)))
+
+
+def _kept(error: np.ndarray, where: str) -> np.ndarray:
+    """The rows of a recognition error that are not excluded (NaN)."""
+    kept = error[~np.isnan(error).any(axis=1)]
+    if kept.shape[0] == 0:
+        raise EvaluationError(f"{where}: every stage of the template is excluded")
+    return kept
 
 
 @dataclass(frozen=True)
@@ -342,7 +330,8 @@ def mean_error(signals: Sequence[Any], templates: Sequence[Any]) -> float:
     mean over stages and skills of |lambda - lambda'|."""
     if len(signals) != len(templates) or not templates:
         raise EvaluationError(f"{len(signals)} signals for {len(templates)} templates")
-    return float(np.mean([recognition_error(s, t).mean() for s, t in zip(signals, templates)]))
+    return float(np.mean([_kept(recognition_error(s, t), f"test demonstration {j}").mean()
+                          for j, (s, t) in enumerate(zip(signals, templates))]))
 
 
 @dataclass(frozen=True)

@@ -20,7 +20,6 @@ from psl.evaluation import (
     method_result,
     paired_t_test,
     recognition_error,
-    template_from_marks,
 )
 
 SKILLS = ["load", "corridor", "unload"]
@@ -97,24 +96,24 @@ def test_a_bad_run_is_named_by_method_and_demonstration():
         method_result("pslh", [np.eye(3), np.eye(3)[:2]], templates, SKILLS)
 
 
-def test_template_from_marks_normalizes_overlaps():
-    template = template_from_marks([{"load"}, {"load", "corridor"}, {"unload"}], SKILLS)
-    np.testing.assert_array_equal(template, [[1, 0, 0], [0.5, 0.5, 0], [0, 0, 1]])
-
-
-def test_template_from_marks_refuses_unknown_and_missing_marks():
-    with pytest.raises(EvaluationError, match="stage 1 is marked with unknown skill"):
-        template_from_marks([{"load"}, {"lift"}], SKILLS)
-    with pytest.raises(EvaluationError, match="stage 0 carries no skill mark"):
-        template_from_marks([set()], SKILLS)
-    np.testing.assert_array_equal(template_from_marks([set()], SKILLS, unmarked="uniform"),
-                                  [[1 / 3, 1 / 3, 1 / 3]])
+def test_excluded_stages_are_left_out_of_every_statistic():
+    template = np.array([[1.0, 0.0, 0.0], [np.nan] * 3, [0.0, 0.0, 1.0]])
+    signal = np.array([[1.0, 0.0, 0.0], [0.0, 1.0, 0.0], [0.0, 1.0, 0.0]])
+    result = method_result("m", [signal], [template], SKILLS)
+    assert result.mean_error == pytest.approx(2 / 6)
+    assert result.per_skill == pytest.approx({"load": 0.0, "corridor": 0.5, "unload": 0.5})
+    assert mean_error([signal], [template]) == pytest.approx(2 / 6)
+    with pytest.raises(EvaluationError, match="every stage of the template is excluded"):
+        method_result("m", [signal], [np.full((3, 3), np.nan)], SKILLS)
+    half = template.copy()
+    half[1, 0] = 0.5
+    with pytest.raises(EvaluationError, match="outside a row of NaN \\(stage 1\\)"):
+        method_result("m", [signal], [half], SKILLS)
 
 
 def two_methods(demos=6, seed=0):
     rng = np.random.default_rng(seed)
-    templates = [template_from_marks([{SKILLS[(k // 5) % 3]} for k in range(20)], SKILLS)
-                 for _ in range(demos)]
+    templates = [np.eye(3)[[(k // 5) % 3 for k in range(20)]] for _ in range(demos)]
     good = [np.clip(t * 0.8 + 0.2 / 3 + rng.normal(0, 0.01, t.shape), 0, 1) for t in templates]
     bad = [random_rows(rng, len(t)) for t in templates]
     return templates, {"pslh": good, "aann": bad}
