@@ -165,6 +165,7 @@ class Firmware:
         self.turrets = {1: RegisterTurret()} if turrets is None else dict(turrets)
         self.time = 0.0
         self._ticks = 0               # control ticks run; tick k is at k * 10 ms
+        self._measured_tick = -1      # the tick of the last speed measurement
         self._buffer = bytearray()
         self._overflowed = False
         self._power_on()
@@ -178,6 +179,7 @@ class Firmware:
         self.position_pid = DEFAULT_POSITION_PID
         self.profile = DEFAULT_PROFILE
         self.leds = [0, 0]
+        self._measured_tick = self._ticks - 1
         self.bus = bytearray(BUS_ADDRESS_MAX + 1)
         self._buffer.clear()
         self._overflowed = False
@@ -215,13 +217,27 @@ class Firmware:
 
     def advance(self, dt: float) -> None:
         """Let ``dt`` seconds pass: run the 10 ms control ticks due in that
-        time and advance the body between them."""
+        time and advance the body between them.
+
+        In steady speed mode (both wheels in speed mode, the motors already
+        at their commands) a tick changes nothing but the speed measurement,
+        so the ticks up to the last one due are merged into one body step and
+        ``E`` reports the average over them: the same motion for a fraction
+        of the cost (the body's own integration is exact per step).
+        """
         end = self.time + dt
         body = self.body
         while True:
             tick_time = self._ticks * CONTROL_PERIOD
             if tick_time >= end:
                 break
+            if self._steady():
+                last_due = math.ceil(end / CONTROL_PERIOD) - 1
+                if last_due * CONTROL_PERIOD >= end:  # float edge: end on a tick
+                    last_due -= 1
+                if last_due > self._ticks:
+                    self._ticks = last_due
+                    tick_time = last_due * CONTROL_PERIOD
             if tick_time > self.time:
                 body.advance(tick_time - self.time)
                 self.time = tick_time
@@ -231,6 +247,11 @@ class Firmware:
             body.advance(end - self.time)
             self.time = end
 
+    def _steady(self) -> bool:
+        left, right = self._wheels
+        return (left.mode == SPEED_MODE and right.mode == SPEED_MODE
+                and left.motor == left.speed_command and right.motor == right.speed_command)
+
     def advance_to(self, t: float) -> None:
         """Advance to simulated time ``t`` seconds (no-op if in the past)."""
         if t > self.time:
@@ -239,8 +260,11 @@ class Firmware:
     def _control_tick(self) -> None:
         pulses = self.body.wheel_pulses()
         left, right = self._wheels
+        # Ticks merged by advance() are measured as their average speed.
+        periods = max(self._ticks - self._measured_tick, 1)
+        self._measured_tick = self._ticks
         for wheel, p in ((left, pulses[0]), (right, pulses[1])):
-            wheel.measured = round(p - wheel.last_pulses)
+            wheel.measured = round((p - wheel.last_pulses) / periods)
             wheel.last_pulses = p
         for index, (wheel, p) in enumerate(((left, pulses[0]), (right, pulses[1]))):
             if wheel.mode == SPEED_MODE:

@@ -40,7 +40,7 @@ from khepera.protocol import BAUD_RATES, DEFAULT_BAUD
 
 from fakes.bodies import ConstantBody
 from fakes.faults import FaultSpecError, parse_faults
-from fakes.simulator import DEFAULT_LATENCY, Disconnected, Simulator
+from fakes.simulator import DEFAULT_LATENCY, Simulator
 
 DEFAULT_ARENA = "box"
 WORLDLESS_ARENA = "none"
@@ -113,8 +113,9 @@ def parse_sim_url(url: str) -> dict:
 
 
 def make_body(arena: str, *, seed: int = 0, noise: float = 1.0):
-    """The body for an arena name or path: a :class:`fakes.world.World`, or a
-    :class:`ConstantBody` for ``none`` (or while the world module is absent)."""
+    """The body for an arena name or path: a :class:`fakes.world.World` in
+    the arena varied by ``seed``, or a :class:`ConstantBody` for ``none`` (or
+    for the default while the world module is absent)."""
     if arena == WORLDLESS_ARENA:
         return ConstantBody()
     try:
@@ -127,7 +128,12 @@ def make_body(arena: str, *, seed: int = 0, noise: float = 1.0):
             raise SimOptionError(f"arena {arena!r} needs the simulated world "
                                  f"(fakes.world), which is not installed; use arena=none.") from None
         return ConstantBody()
-    return World(load_arena(arena), seed=seed, noise=noise)
+    try:
+        # The seed varies the arena too (walls, start pose, cylinders), as the
+        # paper's runs varied: the same seed gives the same world.
+        return World(load_arena(arena).varied(seed), seed=seed, noise=noise)
+    except ConfigError as error:
+        raise SimOptionError(f"sim:// URL option arena={arena!r}: {error}") from None
 
 
 class Serial(SerialBase):
@@ -169,11 +175,6 @@ class Serial(SerialBase):
     def _check(self) -> Simulator:
         if not self.is_open:
             raise PortNotOpenError()
-        try:
-            self.simulator.run()
-            self.simulator.check_connected()
-        except Disconnected as error:
-            raise SerialException(f"{self.portstr}: {error}.") from None
         return self.simulator
 
     @property
@@ -182,20 +183,20 @@ class Serial(SerialBase):
 
     @property
     def out_waiting(self) -> int:
-        return self._check().out_waiting()
+        simulator = self._check()
+        simulator.poll()
+        return simulator.out_waiting()
 
     def read(self, size: int = 1) -> bytes:
         """Read up to ``size`` bytes, waiting at most ``timeout`` seconds of
         the port's clock (forever for None)."""
         simulator = self._check()
+        simulator.poll()
         clock = self.clock
         timeout = self._timeout
         deadline = None if timeout is None else clock.now() + timeout
-        data = bytearray()
-        while True:
-            data += simulator.take(size - len(data))
-            if len(data) >= size or timeout == 0:
-                break
+        data = simulator.take(size)
+        while len(data) < size and timeout != 0:
             now = clock.now()
             if deadline is not None and now >= deadline:
                 break
@@ -209,11 +210,12 @@ class Serial(SerialBase):
                     wake = now + 0.05  # real time: block, as a port would
                 else:
                     wake = deadline
-            if deadline is not None:
-                wake = min(wake, deadline)
+            if deadline is not None and wake > deadline:
+                wake = deadline
             self._wait_until(wake)
-            simulator = self._check()
-        return bytes(data)
+            simulator.poll()
+            data += simulator.take(size - len(data))
+        return data
 
     def _wait_until(self, t: float) -> None:
         advance_to = getattr(self.clock, "advance_to", None)
@@ -223,12 +225,13 @@ class Serial(SerialBase):
             self.clock.sleep(t - self.clock.now())
 
     def write(self, data) -> int:
-        simulator = self._check()
-        return simulator.write(to_bytes(data))
+        return self._check().write(to_bytes(data))
 
     def flush(self) -> None:
         """Wait until the bytes written have left (in the port's time base)."""
-        self._wait_until(self._check().transmit_done_time())
+        simulator = self._check()
+        simulator.poll()
+        self._wait_until(simulator.transmit_done_time())
 
     def reset_input_buffer(self) -> None:
         self._check().reset_input()
@@ -237,7 +240,7 @@ class Serial(SerialBase):
         self._check().reset_output()
 
     def cancel_read(self) -> None:
-        pass
+        pass  # reads never block on another thread's behalf here
 
     def _update_break_state(self):
         pass
@@ -250,20 +253,20 @@ class Serial(SerialBase):
 
     @property
     def cts(self):
-        self._check()
+        self._check().poll()
         return True
 
     @property
     def dsr(self):
-        self._check()
+        self._check().poll()
         return True
 
     @property
     def ri(self):
-        self._check()
+        self._check().poll()
         return False
 
     @property
     def cd(self):
-        self._check()
+        self._check().poll()
         return True

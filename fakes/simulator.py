@@ -13,8 +13,11 @@ Timing, as on the real line (8N2, so 11 bit times per byte):
   finished the previous command, plus ``latency`` seconds (the BIOS's
   reaction time);
 * the reply's bytes become readable by the host one by one at the line rate;
-* the firmware and the world are advanced lazily to the clock's time on
-  every call, so idle time costs nothing.
+* the firmware and the world are advanced lazily, to the clock's time on
+  every write, to a command's time when it executes, and on
+  :meth:`Simulator.sync` (which :attr:`Simulator.world` does): idle time
+  costs nothing, and reading a reply's bytes does not step the world (its
+  state cannot be observed through those bytes).
 
 All times here are on the clock's scale (seconds); the firmware's ``time``
 and the fault spec's times count from the moment the simulator was made.
@@ -25,6 +28,8 @@ from __future__ import annotations
 import re
 from bisect import bisect_right
 from collections import deque
+
+from serial import SerialException
 
 from khepera.clock import WallClock
 from khepera.protocol import BITS_PER_BYTE, DEFAULT_BAUD, MAX_LINE_LENGTH
@@ -45,8 +50,9 @@ _GARBLE = bytes(((b * 37 + 11) & 0x7F) | 0x80 for b in range(256))
 _GARBLE_KEEP_LINE_ENDS = bytes(b if b in (10, 13) else _GARBLE[b] for b in range(256))
 
 
-class Disconnected(Exception):
-    """The simulated robot was disconnected (the ``disconnect@T`` fault)."""
+class Disconnected(SerialException):
+    """The simulated robot was disconnected (the ``disconnect@T`` fault):
+    what a pulled USB adapter gives, a :class:`serial.SerialException`."""
 
 
 class Simulator:
@@ -71,9 +77,7 @@ class Simulator:
             raise ValueError(f"baud must be a positive rate, got {baud!r}.")
         self.firmware = target if isinstance(target, Firmware) else Firmware(target)
         self.body = self.firmware.body
-        #: The world's control API (pose, teacher's hands), or None for a
-        #: world-less body.
-        self.world = self.body if hasattr(self.body, "pose") else None
+        self._world = self.body if hasattr(self.body, "pose") else None
         self.realtime = realtime
         self.clock = clock if clock is not None else (WallClock() if realtime else VirtualClock())
         self.baud = baud
@@ -128,11 +132,25 @@ class Simulator:
             return self._events[self._event_index][0]
         return None
 
-    def run(self) -> None:
-        """Bring the robot up to the clock's now: execute the commands and
-        the fault events due, advance the firmware and the world."""
+    @property
+    def world(self):
+        """The world's control API (pose, teacher's hands), brought up to the
+        clock's now; None for a world-less body."""
+        if self._world is not None:
+            self.sync()
+        return self._world
+
+    def sync(self) -> None:
+        """Bring the robot and its world up to the clock's now."""
+        self.run(advance_world=True)
+
+    def run(self, advance_world: bool = False) -> None:
+        """Execute the commands and fault events due by the clock's now
+        (advancing the firmware and world to each); with ``advance_world``,
+        advance them to now as well."""
         now = self.clock.now()
-        while self.disconnected_at is None:
+        while (self._commands or self._event_index < len(self._events)) \
+                and self.disconnected_at is None:
             command_time = self._next_command_time()
             event_time = self._next_event_time()
             if event_time is not None and event_time <= now and (
@@ -143,7 +161,8 @@ class Simulator:
                 self._execute(command_time)
             else:
                 break
-        self.firmware.advance_to(now - self.origin)
+        if advance_world:
+            self.firmware.advance_to(now - self.origin)
 
     def _execute(self, at: float) -> None:
         _, line = self._commands.popleft()
@@ -203,11 +222,11 @@ class Simulator:
         """Raise :class:`Disconnected` once the ``disconnect`` fault struck."""
         if self.disconnected_at is not None:
             raise Disconnected(f"the simulated robot was disconnected at "
-                               f"{self.disconnected_at - self.origin:g} s (fault)")
+                               f"{self.disconnected_at - self.origin:g} s (fault).")
 
     def write(self, data: bytes) -> int:
         """The host writes ``data`` now; returns the byte count."""
-        self.run()
+        self.run(advance_world=True)
         self.check_connected()
         if not data:
             return 0
@@ -236,10 +255,16 @@ class Simulator:
     def _readable_end(self) -> int:
         return bisect_right(self._out_times, self.clock.now(), self._out_head)
 
+    def poll(self) -> None:
+        """Run what is due and raise :class:`Disconnected` if the robot is
+        gone: what every host-side call does first."""
+        self.run()
+        if self.disconnected_at is not None:
+            self.check_connected()
+
     def in_waiting(self) -> int:
         """Bytes readable now."""
-        self.run()
-        self.check_connected()
+        self.poll()
         return self._readable_end() - self._out_head
 
     def take(self, size: int) -> bytes:
@@ -278,12 +303,12 @@ class Simulator:
     def reset_input(self) -> None:
         """Discard the bytes readable now (those still on the line arrive
         later, as with a real UART)."""
-        self.run()
+        self.poll()
         self._out_head = self._readable_end()
 
     def reset_output(self) -> None:
         """Abort the host bytes not yet on the line."""
-        self.run()
+        self.poll()
         now = self.clock.now()
         while self._commands and self._commands[-1][0] > now:
             self._commands.pop()
