@@ -670,6 +670,35 @@ class ReplyMatcher:
         """Indices of the commands without a reply."""
         return [i for i, r in enumerate(self.replies) if r is None]
 
+    def to_resend(self) -> list[int]:
+        """Indices of the commands to send again, in order, after this batch.
+
+        A reply does not name its command's arguments (``i,512`` answers
+        ``I,0`` as well as ``I,5``), so when the reply to one command with
+        letter X is missing, a reply matched to an earlier X command may
+        have been its neighbour's: those are resent too, unless every X
+        command of the batch is the same. And so that the robot ends in the
+        state the batch asked for, every setter after the first resent
+        command is resent as well (replaying ``D,1,1`` after ``D,2,2`` would
+        leave the wrong speed). The replies of commands resent are dropped.
+        """
+        unanswered = self.unanswered()
+        if not unanswered:
+            return []
+        failed = set(unanswered)
+        for u in unanswered:
+            letter = self.commands[u].letter
+            same = [k for k, c in enumerate(self.commands) if c.letter == letter]
+            if len({self.commands[k] for k in same}) > 1:
+                failed.update(k for k in same if k < u)
+        first = min(failed)
+        failed.update(k for k in range(first + 1, len(self.commands))
+                      if not self.commands[k].spec.reply)
+        resend = sorted(failed)
+        for k in resend:
+            self.replies[k] = None
+        return resend
+
     def _advance_to(self, index: int) -> None:
         self._head = index + 1
         self._noise_since_match = 0

@@ -357,3 +357,22 @@ def test_a_refusal_answers_the_head_command():
     assert matcher.finished
     assert isinstance(matcher.failures[0], CommandRefused)
     assert matcher.replies[1] == p.Speed(0, 0)
+
+
+def test_to_resend_keeps_good_reads_and_replays_later_setters():
+    matcher = p.ReplyMatcher([p.build("N"), p.build("E"), p.build("D", 1, 1), p.build("H")])
+    matcher.feed(b"n,1,2,3,4,5,6,7,8")
+    matcher.feed(b"d")       # e lost
+    matcher.feed(b"h,1,1")
+    assert matcher.to_resend() == [1, 2]
+    assert matcher.replies[0] == p.Proximity((1, 2, 3, 4, 5, 6, 7, 8))
+    assert matcher.replies[2] is None
+
+
+def test_to_resend_distrusts_replies_that_could_be_a_neighbours():
+    matcher = p.ReplyMatcher([p.build("I", 0), p.build("I", 1)])
+    matcher.feed(b"i,100")   # i,0 lost: this one is I,1's, but looks like I,0's
+    assert matcher.to_resend() == [0, 1]
+    same = p.ReplyMatcher([p.build("N"), p.build("N")])
+    same.feed(b"n,1,2,3,4,5,6,7,8")
+    assert same.to_resend() == [1]  # identical commands: either reply is right
