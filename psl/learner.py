@@ -328,15 +328,19 @@ class PSL:
         history = self._history
         if history:
             # The hot path: find h_max's node with no allocation but the iterator.
-            kids = self._root.kids
+            # Every node a learner makes holds a hypothesis (a body's parent
+            # context is h_c's body), so the deepest node reached is h_max's;
+            # only a loaded library can break that, and it pays a second walk.
             deepest = None
+            kids = self._root.kids
             for past in reversed(history):
                 node = kids.get(past)
                 if node is None:
                     break
-                if node.best is not None:
-                    deepest = node
+                deepest = node
                 kids = node.kids
+            if deepest is not None and deepest.best is None:
+                deepest = _deepest(self._root, history)
             if deepest is None:
                 self._add(1, event)
             else:
@@ -369,30 +373,74 @@ class PSL:
         return path
 
     def _miss(self, deepest: _Node, event) -> None:
-        """h_max was wrong ("paper" and "reference")."""
-        path = self._path()
-        best = deepest.best
-        # h_c before anything is counted: the deepest node with head ``event``.
+        """h_max was wrong ("paper" and "reference"). Inlined: this is half the time."""
+        history = self._history
+        # h_c, before anything is counted: the deepest node with head
+        # ``event``. Every node above h_max's is on the path, and h_c is
+        # usually close to it, so look upwards from there.
         correct = None
-        for node in reversed(path):
+        node = deepest
+        while node.depth:
             correct = node.heads.get(event)
             if correct is not None:
                 break
+            node = node.parent
         clock = self._clock + 1
-        self._clock = clock
+        best = deepest.best
         best._misses += 1
         best._updated = clock
-        _rescan(deepest)
-        self._add(correct._node.depth + 1 if correct is not None else 1, event, path)
+        # Its confidence fell: the node's best is whoever now leads by
+        # (confidence, updated), compared exactly as fractions.
+        top = None
+        top_hits = 0
+        top_total = 1
+        top_updated = 0
+        for candidate in deepest.heads.values():
+            hits = candidate._hits
+            total = hits + candidate._misses
+            left = hits * top_total
+            right = top_hits * total
+            if left > right or (left == right and candidate._updated > top_updated):
+                top = candidate
+                top_hits = hits
+                top_total = total
+                top_updated = candidate._updated
+        deepest.best = top
+        # h_new, one event longer than h_c, when the history and the cap allow.
+        if correct is None:
+            length = 1
+            parent = self._root
+        else:
+            parent = correct._node
+            length = parent.depth + 1
+        if length <= len(history) and (self._max_length is None or length <= self._max_length):
+            key = history[-length]
+            kids = parent.kids
+            if kids is _NO_KIDS:
+                kids = parent.kids = {}
+            node = kids.get(key)
+            if node is None:
+                node = kids[key] = _Node(key, parent, length)
+            clock += 1
+            hypothesis = Hypothesis(len(self._hypotheses), node, event, 1, 0, clock)
+            heads = node.heads
+            if heads is _NO_HEADS:
+                heads = node.heads = {}
+            heads[event] = hypothesis
+            # Confidence 1 and the newest stamp: nothing in its node beats it.
+            node.best = hypothesis
+            self._hypotheses.append(hypothesis)
+            if length > self._depth:
+                self._depth = length
         if correct is not None and self._counting == "paper":
-            clock = self._clock + 1
-            self._clock = clock
+            clock += 1
             correct._hits += 1
             correct._updated = clock
             node = correct._node
             # Newest stamp: it takes over its node unless strictly less confident.
             if node.best is not correct and not _better(node.best, correct):
                 node.best = correct
+        self._clock = clock
 
     def _count_all(self, deepest: _Node, event) -> None:
         """The "support" policy: count every matching hypothesis, longest first."""
