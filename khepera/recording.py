@@ -559,6 +559,47 @@ def load_demonstrations(source: str | os.PathLike | Iterable[str | os.PathLike],
     return groups
 
 
+def summarize(recording: Recording) -> dict:
+    """A JSON-able summary of a recording: what ``khepera inspect`` shows.
+
+    Counts are of stages; ``missing_stages`` counts the stage numbers absent
+    between the first and the last (dropped stages); ``measured_rate_hz`` is
+    stages per second of stage time.
+    """
+    stages = recording.stages
+    marks: dict[str, int] = {}
+    for stage in stages:
+        for mark in stage.marks:
+            marks[mark] = marks.get(mark, 0) + 1
+    discretizer = recording.discretizer
+    actions: dict[str, int] = {}
+    observations: set[str] = set()
+    for stage in stages:
+        action, observation = discretizer.stage_events(stage)
+        actions[action] = actions.get(action, 0) + 1
+        observations.add(observation)
+    span = stages[-1].k - stages[0].k + 1 if stages else 0
+    return {
+        "file": recording.path,
+        "truncated": recording.truncated,
+        "warnings": list(recording.warnings),
+        "header": recording.header.to_dict(),
+        "stages": len(stages),
+        "first_k": stages[0].k if stages else None,
+        "last_k": stages[-1].k if stages else None,
+        "missing_stages": span - len(stages),
+        "duration_s": recording.duration,
+        "measured_rate_hz": ((len(stages) - 1) / recording.duration
+                             if recording.duration > 0 else None),
+        "marks": dict(sorted(marks.items())),
+        "unmarked_stages": sum(1 for stage in stages if not stage.marks),
+        "overlapping_stages": sum(1 for stage in stages if len(stage.marks) > 1),
+        "actions": dict(sorted(actions.items(), key=lambda item: -item[1])),
+        "distinct_observations": len(observations),
+        "threshold_distances_mm": [round(d, 1) for d in discretizer.threshold_distances_mm()],
+    }
+
+
 __all__ = ["FORMAT", "VERSION", "SUFFIX", "MAX_LINE_BYTES", "RecordingHeader", "Recording",
            "Recorder", "open_recording", "load_demonstrations", "stage_to_dict",
-           "stage_from_dict"]
+           "stage_from_dict", "summarize"]
