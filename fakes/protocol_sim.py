@@ -125,15 +125,12 @@ def make_body(arena: str, *, seed: int = 0, noise: float = 1.0):
         if error.name not in ("fakes.world", "fakes.arena"):
             raise
         if arena != DEFAULT_ARENA:
-            raise SimOptionError(f"arena {arena!r} needs the simulated world "
-                                 f"(fakes.world), which is not installed; use arena=none.") from None
+            raise ConfigError(f"arena {arena!r} needs the simulated world (fakes.world), "
+                              f"which is not installed; use the arena 'none'.") from None
         return ConstantBody()
-    try:
-        # The seed varies the arena too (walls, start pose, cylinders), as the
-        # paper's runs varied: the same seed gives the same world.
-        return World(load_arena(arena).varied(seed), seed=seed, noise=noise)
-    except ConfigError as error:
-        raise SimOptionError(f"sim:// URL option arena={arena!r}: {error}") from None
+    # The seed varies the arena too (walls, start pose, cylinders), as the
+    # paper's runs varied: the same seed gives the same world.
+    return World(load_arena(arena).varied(seed), seed=seed, noise=noise)
 
 
 class Serial(SerialBase):
@@ -152,7 +149,10 @@ class Serial(SerialBase):
         if self._port is None:
             raise SerialException("Port must be configured before it can be used.")
         options = parse_sim_url(self.portstr)
-        body = make_body(options["arena"], seed=options["seed"], noise=options["noise"])
+        try:
+            body = make_body(options["arena"], seed=options["seed"], noise=options["noise"])
+        except ConfigError as error:
+            raise SimOptionError(f"sim:// URL option arena={options['arena']!r}: {error}") from None
         self.simulator = Simulator(
             body, baud=options["baud"], realtime=options["realtime"],
             latency=options["latency"], faults=options["faults"], seed=options["seed"],
