@@ -335,21 +335,48 @@ def mean_error(signals: Sequence[Any], templates: Sequence[Any]) -> float:
 
 
 @dataclass(frozen=True)
-class NuChoice:
-    """The window chosen on validation runs: ``nu`` and every candidate's score."""
+class Choice:
+    """A parameter chosen on validation runs: ``value`` and every candidate's score."""
 
-    nu: int
-    scores: dict[int, float]
+    value: Any
+    scores: dict[Any, float]
+
+    @property
+    def nu(self) -> Any:
+        """``value``, under the name :func:`choose_nu` callers expect."""
+        return self.value
+
+
+def choose(candidates: Iterable[Any], validation_runs: Any,
+           evaluate_fn: Callable[[Any, Any], float]) -> Choice:
+    """Pick the candidate with the lowest ``evaluate_fn(candidate, validation_runs)``.
+
+    Any sortable candidates (e.g. the Bayes filter's switch probability).
+    ``evaluate_fn`` returns a mean error and only ever sees
+    ``validation_runs``, so the test set cannot leak into the choice. Ties go
+    to the smallest candidate.
+    """
+    candidates = sorted(set(candidates))
+    if not candidates:
+        raise EvaluationError("choosing a parameter needs at least one candidate")
+    scores: dict[Any, float] = {}
+    for candidate in candidates:
+        score = evaluate_fn(candidate, validation_runs)
+        if (isinstance(score, bool) or not isinstance(score, (int, float, np.floating))
+                or not math.isfinite(score)):
+            raise EvaluationError(f"the validation score of candidate {candidate!r} is "
+                                  f"{score!r}, not a finite number")
+        scores[candidate] = float(score)
+    best = min(scores, key=lambda candidate: (scores[candidate], candidate))
+    return Choice(value=best, scores=scores)
 
 
 def choose_nu(candidates: Iterable[int], validation_runs: Any,
-              evaluate_fn: Callable[[int, Any], float]) -> NuChoice:
-    """Pick the window nu with the lowest ``evaluate_fn(nu, validation_runs)``.
-
-    ``evaluate_fn`` returns a mean error (e.g. :func:`mean_error` of the
-    recognizer's signals on the validation runs); it only ever sees
-    ``validation_runs``, so the test set cannot leak into the choice. Ties go
-    to the smallest nu (the least lag).
+              evaluate_fn: Callable[[int, Any], float]) -> Choice:
+    """Pick the window nu (events) with the lowest ``evaluate_fn(nu,
+    validation_runs)``, as :func:`choose`; ties go to the shortest window
+    (the least lag). ``choice.nu`` is the window, ``choice.scores`` every
+    candidate's validation error.
     """
     candidates = list(candidates)
     if not candidates:
@@ -357,12 +384,4 @@ def choose_nu(candidates: Iterable[int], validation_runs: Any,
     for nu in candidates:
         if isinstance(nu, bool) or not isinstance(nu, int) or nu < 1:
             raise EvaluationError(f"candidate window {nu!r} is not a positive whole number of events")
-    scores: dict[int, float] = {}
-    for nu in sorted(set(candidates)):
-        score = evaluate_fn(nu, validation_runs)
-        if not isinstance(score, (int, float)) or not math.isfinite(score):
-            raise EvaluationError(f"the validation score of nu = {nu} is {score!r}, "
-                                  "not a finite number")
-        scores[nu] = float(score)
-    best = min(scores, key=lambda nu: (scores[nu], nu))
-    return NuChoice(nu=best, scores=scores)
+    return choose(candidates, validation_runs, evaluate_fn)

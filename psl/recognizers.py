@@ -169,6 +169,11 @@ class Recognizer(abc.ABC):
     def update_one(self, event: Event) -> None:
         """Observe the next event of the current sequence."""
 
+    def update_stage(self, action: Event, observation: Event) -> None:
+        """Observe one stage (u_k, y_k): the action event, then the observation."""
+        self.update_one(action)
+        self.update_one(observation)
+
     @abc.abstractmethod
     def raw_lambdas(self) -> dict[Skill, float]:
         """lambda of every skill before normalization over the skills (>= 0)."""

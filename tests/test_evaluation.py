@@ -14,6 +14,7 @@ from hypothesis.extra import numpy as hnp
 from psl.evaluation import (
     VARIANCE_DEFINITION,
     EvaluationError,
+    choose,
     choose_nu,
     evaluate,
     mean_error,
@@ -194,8 +195,15 @@ def test_choose_nu_breaks_ties_towards_the_shorter_window():
 @pytest.mark.parametrize("candidates, score, message", [
     ([], lambda nu, runs: 0.0, "at least one candidate"),
     ([0, 10], lambda nu, runs: 0.0, "candidate window 0"),
-    ([10], lambda nu, runs: float("nan"), "nu = 10 is nan"),
+    ([10], lambda nu, runs: float("nan"), "candidate 10 is nan"),
+    ([10], lambda nu, runs: None, "candidate 10 is None"),
 ])
 def test_choose_nu_refuses_bad_candidates_and_scores(candidates, score, message):
     with pytest.raises(EvaluationError, match=message):
         choose_nu(candidates, None, score)
+
+
+def test_choose_takes_any_sortable_candidates_such_as_probabilities():
+    choice = choose([0.1, 0.01, 0.001], "validation", lambda s, runs: abs(math.log10(s) + 2))
+    assert choice.value == 0.01
+    assert set(choice.scores) == {0.1, 0.01, 0.001}

@@ -520,3 +520,14 @@ def test_normalized_refuses_a_negative_or_nan_lambda():
     with pytest.raises(RecognizerError, match="finite number >= 0"):
         normalized({"a": float("nan")})
     assert normalized({"a": 0.0, "b": 0.0, "c": 0.0}) == {"a": 1 / 3, "b": 1 / 3, "c": 1 / 3}
+
+
+def test_update_stage_is_the_action_then_the_observation():
+    _, demos = random_demos(4, stages=20)
+    by_event, by_stage = PSLHComparison.train(demos, nu=6), PSLHComparison.train(demos, nu=6)
+    test = sample(markov_source(40), 10, random.Random(2))
+    for action, observation in zip(test[::2], test[1::2]):
+        by_event.update_one(action)
+        by_event.update_one(observation)
+        by_stage.update_stage(action, observation)
+        assert by_stage.lambdas() == by_event.lambdas()
