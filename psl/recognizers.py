@@ -599,6 +599,14 @@ class AANNComparison(Recognizer):
         self._featurize = featurize
         self._is_action = is_action
         self._scale_vector = np.array([self._scales[s] for s in self._skills])
+        # All skills' networks stacked, so a stage costs one batched pass
+        # instead of one small numpy call per skill (when widths agree).
+        nets = [self._networks[skill] for skill in self._skills]
+        if len({net.hidden for net in nets}) == 1:
+            self._stacked = (np.stack([n.w1 for n in nets]), np.stack([n.b1 for n in nets]),
+                             np.stack([n.w2 for n in nets]), np.stack([n.b2 for n in nets]))
+        else:
+            self._stacked = None
         self.reset()
 
     @classmethod
@@ -666,7 +674,14 @@ class AANNComparison(Recognizer):
             raise RecognizerError(f"featurize returned a non-finite number for "
                                   f"({action!r}, {observation!r})")
         z = (x - self._mean) / self._std
-        errors = np.array([self._networks[skill].reconstruction_error(z) for skill in self._skills])
+        if self._stacked is not None:
+            w1, b1, w2, b2 = self._stacked
+            hidden = np.tanh(np.einsum("d,kdh->kh", z, w1) + b1)
+            residual = np.einsum("kh,khd->kd", hidden, w2) + b2 - z
+            errors = np.mean(residual * residual, axis=1)
+        else:
+            errors = np.array([self._networks[skill].reconstruction_error(z)
+                               for skill in self._skills])
         return np.exp(-errors / self._scale_vector)
 
     def update_one(self, event: Event) -> None:

@@ -531,3 +531,16 @@ def test_update_stage_is_the_action_then_the_observation():
         by_event.update_one(observation)
         by_stage.update_stage(action, observation)
         assert by_stage.lambdas() == by_event.lambdas()
+
+
+def test_aann_with_networks_of_different_widths_matches_the_window_mean():
+    sources, demos = random_demos(9, stages=15)
+    trained = AANNComparison.train(demos, nu=5, featurize=featurize, is_action=is_action,
+                                   hidden=3, epochs=20)
+    x = stage_vectors(demos["s0"], featurize, is_action)
+    networks = trained._networks | {"s0": psl.aann.AutoEncoder.fit(
+        (x - trained._mean) / trained._std, hidden=5, epochs=20)}
+    mixed = AANNComparison(networks, trained._scales, trained._mean, trained._std, nu=5,
+                           featurize=featurize, is_action=is_action)
+    test = sample(sources["s1"], 20, random.Random(8))
+    assert_rows_close(mixed, test, literal_aann(mixed, test))
