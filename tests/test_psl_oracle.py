@@ -1,0 +1,144 @@
+"""The trie learner against the literal scan-everything oracle, on random sequences."""
+
+from __future__ import annotations
+
+import pytest
+from hypothesis import given, settings
+from hypothesis import strategies as st
+
+import psl
+from psl import oracle
+
+policies = st.sampled_from(psl.COUNTING_POLICIES)
+caps = st.sampled_from([None, 1, 2, 3, 5])
+
+
+def sequences(alphabet: str = "ABC", max_size: int = 40):
+    return st.lists(st.text(alphabet=alphabet, max_size=max_size), min_size=1, max_size=3)
+
+
+def alphabets():
+    return st.sampled_from(["AB", "ABC", "ABCD"])
+
+
+@st.composite
+def training(draw):
+    alphabet = draw(alphabets())
+    return draw(sequences(alphabet)), alphabet
+
+
+def rows(library) -> list[tuple]:
+    return [(h.id, tuple(h.body), h.head, h.hits, h.misses, h.updated) for h in library]
+
+
+@given(training(), policies, caps)
+def test_trie_learner_and_oracle_build_the_same_library_and_predict_alike(data, counting, cap):
+    seqs, _ = data
+    fast = psl.PSL(counting=counting, max_length=cap)
+    slow = oracle.PSL(counting=counting, max_length=cap)
+    for sequence in seqs:
+        fast.reset()
+        slow.reset()
+        for event in sequence:
+            assert fast.predict_one() == slow.predict_one()
+            assert fast.predict_proba_one() == pytest.approx(slow.predict_proba_one(), rel=1e-12)
+            fast.learn_one(event)
+            slow.learn_one(event)
+            assert rows(fast) == rows(slow)
+    assert fast.clock == slow.clock
+
+
+@given(training(), policies, caps)
+def test_bodies_respect_the_cap_and_confidence_lies_in_0_1(data, counting, cap):
+    seqs, _ = data
+    model = psl.PSL(counting=counting, max_length=cap).fit(seqs)
+    for h in model:
+        assert 1 <= len(h.body) == h.length
+        assert cap is None or len(h.body) <= cap
+        assert 0.0 < h.confidence <= 1.0
+    assert sum(model.counts_by_length().values()) == len(model)
+    assert [h.id for h in model] == list(range(len(model)))
+    assert len({h.updated for h in model}) == len(model)  # stamps are unique
+
+
+@given(training(), st.text(alphabet="ABCD", max_size=30), policies)
+def test_tracker_is_algorithm_2_and_3_on_a_frozen_library(data, probe, counting):
+    seqs, _ = data
+    model = psl.PSL(counting=counting).fit(seqs)
+    tracker = model.tracker()
+    hypotheses = list(model)
+    for i, event in enumerate(probe):
+        history = probe[:i]
+        expected = oracle.best_match(hypotheses, history)
+        assert tracker.best_match() is expected
+        assert tracker.predict() == oracle.predict(hypotheses, history)
+        assert tracker.best_correct(event) is oracle.best_correct(hypotheses, history, event)
+        proba = tracker.predict_proba()
+        assert proba == pytest.approx(oracle.predict_proba(hypotheses, history), rel=1e-12)
+        if proba:
+            assert sum(proba.values()) == pytest.approx(1.0)
+            assert tracker.predict() in proba
+            assert all(p > 0 for p in proba.values())
+        else:
+            assert tracker.predict() is None
+        tracker.push(event)
+
+
+@given(training(), st.text(alphabet="ABCD", max_size=30))
+def test_activation_is_algorithm_3(data, probe):
+    seqs, _ = data
+    model = psl.PSL().fit(seqs)
+    hypotheses = list(model)
+    assert psl.activation(model, probe) == oracle.activation(hypotheses, probe)
+
+
+@given(training(), st.text(alphabet="ABC", min_size=1, max_size=25), st.data())
+def test_activation_histogram_is_hact_for_every_hypothesis(data, probe, draw):
+    seqs, _ = data
+    model = psl.PSL().fit(seqs)
+    start = draw.draw(st.integers(0, len(probe)))
+    stop = draw.draw(st.integers(start, len(probe)))
+    histogram = psl.activation_histogram(model, probe, start, stop)
+    hypotheses = list(model)
+    for h in hypotheses:
+        expected = oracle.hact(hypotheses, probe, h.id, start, stop) if stop > start else 0.0
+        assert histogram.get(h.id, 0.0) == pytest.approx(expected)
+    assert sum(histogram.values()) <= 1.0 + 1e-12
+
+
+@given(training(), st.sampled_from("ABCD"), policies, st.integers(1, 30))
+def test_a_sequence_the_library_predicts_perfectly_teaches_nothing_new(data, first, counting, length):
+    seqs, _ = data
+    model = psl.PSL(counting=counting).fit(seqs)
+    # Let the frozen library write the sequence: it predicts it perfectly.
+    tracker = model.tracker()
+    sequence = [first]
+    tracker.push(first)
+    while len(sequence) < length and tracker.predict() is not None:
+        sequence.append(tracker.predict())
+        tracker.push(sequence[-1])
+    before = [(h.body, h.head) for h in model]
+    model.fit([sequence])
+    assert [(h.body, h.head) for h in model] == before
+
+
+@settings(max_examples=20)
+@given(st.lists(st.sampled_from("ABCDE"), min_size=200, max_size=400), policies)
+def test_long_sequences_over_the_trimmed_history_agree_with_the_oracle(sequence, counting):
+    fast = psl.PSL(counting=counting).fit([sequence, sequence[::-1]])
+    slow = oracle.PSL(counting=counting).fit([sequence, sequence[::-1]])
+    assert rows(fast) == rows(slow)
+
+
+def test_activation_histogram_refuses_a_range_outside_the_sequence():
+    model = psl.PSL().fit(["ABAB"])
+    with pytest.raises(ValueError, match="does not fit a sequence of 4 events"):
+        psl.activation_histogram(model, "ABAB", 2, 9)
+
+
+def test_activation_marks_the_first_position_and_unknown_events_none():
+    model = psl.PSL().fit(["ABCCABCC"])
+    ids = psl.activation(model, "ABCX")
+    assert ids[0] is None and ids[3] is None
+    assert [model.hypothesis(i).body for i in ids[1:3]] == [("A",), ("B",)]
+    assert psl.activation_histogram(model, "ABCX") == {0: 0.25, 1: 0.25}
