@@ -308,6 +308,11 @@ class PSLEComparison(Recognizer):
         """The frozen library of every skill."""
         return dict(self._libraries)
 
+    def with_nu(self, nu: int) -> "PSLEComparison":
+        """The same trained libraries (shared, read only) with window ``nu``:
+        training does not depend on nu, so choosing it needs no retraining."""
+        return PSLEComparison(self._libraries, nu=nu)
+
     def reset(self) -> None:
         for tracker in self._trackers:
             tracker.reset()
@@ -446,6 +451,10 @@ class PSLHComparison(Recognizer):
     def positions(self) -> dict[Skill, int]:
         """N_beta: per skill, the number of positions of its demonstrations."""
         return dict(self._positions)
+
+    def with_nu(self, nu: int) -> "PSLHComparison":
+        """The same H and activations (shared, read only) with window ``nu``."""
+        return PSLHComparison(self._library, self._activations, self._positions, nu=nu)
 
     def reset(self) -> None:
         self._tracker.reset()
@@ -649,6 +658,11 @@ class AANNComparison(Recognizer):
             scales[skill] = max(float(network.reconstruction_error(z).mean()), min_scale)
         return cls(networks, scales, mean, std, nu=nu, featurize=featurize, is_action=is_action)
 
+    def with_nu(self, nu: int) -> "AANNComparison":
+        """The same networks and featurizer with window ``nu``."""
+        return AANNComparison(self._networks, self._scales, self._mean, self._std, nu=nu,
+                              featurize=self._featurize, is_action=self._is_action)
+
     def reset(self) -> None:
         self._last_action: Event | None = None
         self._events_since_reset = 0
@@ -825,6 +839,17 @@ class BayesFilterComparison(Recognizer):
     def libraries(self) -> dict[Skill, "psl.PSL"]:
         """The frozen library of every skill."""
         return dict(self._libraries)
+
+    def with_parameters(self, **parameters: float) -> "BayesFilterComparison":
+        """The same libraries with some of ``switch_probability``, ``epsilon``,
+        ``tempering`` changed (no retraining)."""
+        current = {"switch_probability": self.switch_probability, "epsilon": self.epsilon,
+                   "tempering": self.tempering}
+        unknown = set(parameters) - set(current)
+        if unknown:
+            raise RecognizerError(f"the Bayes filter has no parameter {sorted(unknown)[0]!r}; "
+                                  f"it has {sorted(current)}")
+        return BayesFilterComparison(self._libraries, **(current | parameters))
 
     def reset(self) -> None:
         for tracker in self._trackers:

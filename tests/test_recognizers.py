@@ -544,3 +544,29 @@ def test_aann_with_networks_of_different_widths_matches_the_window_mean():
                            featurize=featurize, is_action=is_action)
     test = sample(sources["s1"], 20, random.Random(8))
     assert_rows_close(mixed, test, literal_aann(mixed, test))
+
+
+@pytest.mark.parametrize("kind", ["psle", "pslh", "aann"])
+def test_with_nu_equals_training_with_that_window(kind):
+    sources, demos = random_demos(13, stages=20)
+    train = {"psle": PSLEComparison.train, "pslh": PSLHComparison.train,
+             "aann": lambda demos, nu: AANNComparison.train(
+                 demos, nu=nu, featurize=featurize, is_action=is_action, hidden=3, epochs=20)}[kind]
+    test = sample(sources["s2"], 30, random.Random(3), purity=0.6)
+    original = train(demos, nu=4)
+    before = original.trace(test)
+    np.testing.assert_array_equal(original.with_nu(11).trace(test), train(demos, nu=11).trace(test))
+    # The original keeps its own window and state.
+    np.testing.assert_array_equal(original.trace(test), before)
+    assert original.nu == 4
+
+
+def test_bayes_with_parameters_equals_training_with_them():
+    sources, demos = random_demos(14, stages=20)
+    test = sample(sources["s0"], 30, random.Random(3), purity=0.6)
+    base = BayesFilterComparison.train(demos)
+    changed = base.with_parameters(switch_probability=0.2, tempering=0.5)
+    direct = BayesFilterComparison.train(demos, switch_probability=0.2, tempering=0.5)
+    np.testing.assert_array_equal(changed.trace(test), direct.trace(test))
+    with pytest.raises(RecognizerError, match="no parameter 'nu'"):
+        base.with_parameters(nu=3)
