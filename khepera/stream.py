@@ -1,0 +1,312 @@
+"""The sensor-motor loop: a robot turned into a stream of stages.
+
+At every stage k the loop sends the current action u_k (``D,l,r``) and reads
+the observation y_k (``N``, optionally ``O``, ``H``, ``E``) in one pipelined
+batch, so a stage costs one round of line time, then hands a
+:class:`~khepera.stage.Stage` to every subscriber (recorder, recognizers,
+HUD, CAN publisher). Stages are paced on a fixed grid of ``1 / rate_hz``
+seconds on the robot's clock: wall time on a robot, virtual time on a
+``sim://?realtime=0`` port, so the same loop simulates ten minutes of
+demonstrations in seconds.
+
+A stage that takes longer than its period is an *overrun*: it is counted,
+given to ``on_overrun`` and the missed grid ticks are skipped (the loop never
+bursts to catch up and never drifts silently). On a driver failure the loop
+stops the motors (best effort), closes every subscriber and raises one
+:class:`StreamError` that says what failed and after how many stages.
+"""
+
+from __future__ import annotations
+
+import logging
+import math
+from dataclasses import dataclass, field
+from typing import Callable, Iterable, Protocol, Sequence
+
+import serial
+
+from khepera import protocol as p
+from khepera.clock import Clock
+from khepera.errors import ConfigError, KheperaError
+from khepera.stage import Stage, StageSubscriber
+
+log = logging.getLogger(__name__)
+
+DEFAULT_RATE_HZ = 10.0
+#: Observations the loop can read besides the proximity sensors, by letter.
+OPTIONAL_READINGS = ("O", "H", "E")
+
+#: Errors that mean the robot or its port failed (not a programming error).
+DRIVER_FAILURES = (KheperaError, serial.SerialException, OSError)
+
+
+class StreamError(KheperaError):
+    """The loop ended because the robot, its port or a subscriber failed."""
+
+
+class Controller(Protocol):
+    """Chooses the action of each stage.
+
+    ``next_action(last)`` gets the previous stage (None before the first)
+    and returns the (left, right) speed for this stage, pulses per 10 ms.
+    A controller may also have ``marks() -> frozenset[str]``: the skill marks
+    active at this stage (a teacher marks what it demonstrates; teleop marks
+    what the person toggled). Returning None from ``next_action`` ends the
+    stream after the current stage count (a finished demonstration).
+    """
+
+    def next_action(self, last: Stage | None) -> tuple[int, int] | None: ...
+
+
+class ConstantController:
+    """Always the same action: for tests, benchmarks and ``sensors``."""
+
+    def __init__(self, action: tuple[int, int] = (0, 0)):
+        self.action = (int(action[0]), int(action[1]))
+
+    def next_action(self, last: Stage | None) -> tuple[int, int]:
+        return self.action
+
+
+class ScriptedController:
+    """Plays a fixed action sequence (replay of a recording), with its marks,
+    then ends the stream."""
+
+    def __init__(self, actions: Sequence[tuple[int, int]],
+                 marks: Sequence[frozenset[str]] | None = None):
+        self.actions = [(int(a[0]), int(a[1])) for a in actions]
+        self._marks = list(marks) if marks is not None else None
+        self._index = -1
+
+    def next_action(self, last: Stage | None) -> tuple[int, int] | None:
+        self._index += 1
+        if self._index >= len(self.actions):
+            return None
+        return self.actions[self._index]
+
+    def marks(self) -> frozenset[str]:
+        if self._marks is None or not 0 <= self._index < len(self._marks):
+            return frozenset()
+        return self._marks[self._index]
+
+
+@dataclass
+class StreamStats:
+    """What a run of the loop did.
+
+    ``stages``: stages emitted; ``overruns``: stages that took longer than
+    the period; ``skipped_ticks``: grid ticks lost to overruns; ``elapsed``:
+    seconds on the loop's clock from the first stage to the end;
+    ``worst_stage``: the longest stage, seconds.
+    """
+
+    stages: int = 0
+    overruns: int = 0
+    skipped_ticks: int = 0
+    elapsed: float = 0.0
+    worst_stage: float = 0.0
+    stop_reason: str = ""
+
+    @property
+    def rate_hz(self) -> float:
+        """Stages per second of the loop's clock."""
+        return self.stages / self.elapsed if self.elapsed > 0 else 0.0
+
+
+@dataclass
+class SensorMotorLoop:
+    """A fixed-rate sensor-motor loop over a :class:`khepera.robot.Khepera`.
+
+    ``rate_hz``: stages per second (10 by default, as a person teleoperates).
+    ``readings``: optional readings besides ``N``, a subset of ``"OHE"``.
+    ``clock``: the clock that paces the loop; by default the robot's
+    (virtual time on a virtual-time simulated port). ``pace=False`` runs the
+    stages back to back (benchmarks of the line rate).
+    """
+
+    robot: object
+    controller: Controller = field(default_factory=ConstantController)
+    rate_hz: float = DEFAULT_RATE_HZ
+    readings: Sequence[str] = ()
+    clock: Clock | None = None
+    subscribers: list[StageSubscriber] = field(default_factory=list)
+    on_overrun: Callable[[int, float], None] | None = None
+    pace: bool = True
+
+    def __post_init__(self) -> None:
+        if not (isinstance(self.rate_hz, (int, float)) and math.isfinite(self.rate_hz)
+                and self.rate_hz > 0):
+            raise ConfigError(f"the stage rate must be a positive number of Hz, "
+                              f"not {self.rate_hz!r}.")
+        readings = tuple(str(r).upper() for r in self.readings)
+        unknown = [r for r in readings if r not in OPTIONAL_READINGS]
+        if unknown:
+            raise ConfigError(f"unknown reading {unknown[0]!r}: the loop reads N and "
+                              f"optionally {', '.join(OPTIONAL_READINGS)}.")
+        self.readings = readings
+        if self.clock is None:
+            self.clock = self.robot.clock
+        self.stats = StreamStats()
+        self._stop_requested = False
+        self._motors_moved = False
+
+    @property
+    def period(self) -> float:
+        """Seconds between stages."""
+        return 1.0 / self.rate_hz
+
+    def subscribe(self, subscriber: StageSubscriber) -> None:
+        self.subscribers.append(subscriber)
+
+    def stop(self) -> None:
+        """Ask the loop to end after the current stage (thread- and
+        signal-handler-safe: it only sets a flag)."""
+        self._stop_requested = True
+
+    def stage_commands(self, action: tuple[int, int]) -> list[p.Command]:
+        """The pipelined batch of one stage: ``D``, ``N`` and the readings."""
+        return [p.build("D", action[0], action[1]), p.build("N"),
+                *(p.build(letter) for letter in self.readings)]
+
+    def stage_bytes(self) -> tuple[int, int]:
+        """(bytes sent, bytes received at most) for one stage, the quantity
+        the line rate bounds. Uses the widest action and readings."""
+        commands = self.stage_commands((-p.SPEED_MAX, -p.SPEED_MAX))
+        sent = sum(len(c.encode()) for c in commands)
+        received = sum(p.max_reply_length(c) for c in commands)
+        return sent, received
+
+    def run(self, stages: int | None = None) -> StreamStats:
+        """Run until ``stages`` stages were emitted, the controller ends, or
+        :meth:`stop` is called. Closes every subscriber at the end, and
+        stops the motors when the loop ends by an error."""
+        clock = self.clock
+        period = self.period
+        stats = self.stats
+        start = clock.now()
+        next_tick = start
+        last: Stage | None = None
+        k = 0
+        failure: BaseException | None = None
+        try:
+            while not self._stop_requested and (stages is None or k < stages):
+                if self.pace:
+                    delay = next_tick - clock.now()
+                    if delay > 0:
+                        clock.sleep(delay)
+                began = clock.now()
+                action = self.controller.next_action(last)
+                if action is None:
+                    stats.stop_reason = "the controller finished"
+                    break
+                marks_of = getattr(self.controller, "marks", None)
+                marks = frozenset(marks_of()) if marks_of is not None else frozenset()
+                stage = self._exchange(k, began - start, action, marks, start)
+                for subscriber in self.subscribers:
+                    subscriber.on_stage(stage)
+                last = stage
+                k += 1
+                stats.stages = k
+                ended = clock.now()
+                took = ended - began
+                stats.worst_stage = max(stats.worst_stage, took)
+                next_tick += period
+                if self.pace and ended > next_tick:
+                    missed = math.floor((ended - next_tick) / period) + 1
+                    stats.overruns += 1
+                    stats.skipped_ticks += missed - 1
+                    next_tick += (missed - 1) * period
+                    if self.on_overrun is not None:
+                        self.on_overrun(stage.k, took)
+                    log.debug("stage %d took %.4f s, over its %.4f s period", stage.k,
+                              took, period)
+            else:
+                stats.stop_reason = ("stop requested" if self._stop_requested
+                                     else f"{k} stages done")
+        except BaseException as error:
+            failure = error
+            self._emergency_stop()
+            wrapped = self._wrap(error, k)
+            if wrapped is error:
+                raise
+            raise wrapped from error
+        finally:
+            stats.elapsed = clock.now() - start
+            self._close_subscribers(failure)
+        return stats
+
+    def _exchange(self, k: int, t: float, action: tuple[int, int],
+                  marks: frozenset[str], start: float) -> Stage:
+        replies = self.robot.pipeline(self.stage_commands(action))
+        self._motors_moved = self._motors_moved or action != (0, 0)
+        t_observed = self.clock.now() - start
+        values = {letter: reply for letter, reply in zip(("D", "N", *self.readings), replies)}
+        position = values.get("H")
+        speed = values.get("E")
+        ambient = values.get("O")
+        return Stage(
+            k=k, t=t_observed, action=(int(action[0]), int(action[1])),
+            proximity=tuple(values["N"].values),
+            ambient=tuple(ambient.values) if ambient is not None else None,
+            position=(position.left, position.right) if position is not None else None,
+            speed=(speed.left, speed.right) if speed is not None else None,
+            marks=marks,
+        )
+
+    def _emergency_stop(self) -> None:
+        if not self._motors_moved:
+            return
+        try:
+            self.robot.pipeline([p.build("D", 0, 0)])
+        except DRIVER_FAILURES as error:
+            log.warning("could not stop the motors after the loop failed: %s", error)
+
+    def _close_subscribers(self, failure: BaseException | None) -> None:
+        first_error: BaseException | None = None
+        for subscriber in self.subscribers:
+            try:
+                subscriber.close()
+            except Exception as error:  # every subscriber gets closed
+                log.error("closing %r failed: %s", subscriber, error)
+                first_error = first_error or error
+        if first_error is not None and failure is None:
+            raise StreamError(f"the stream ended but a subscriber failed to close: "
+                              f"{first_error}") from first_error
+
+    def _wrap(self, error: BaseException, k: int) -> BaseException:
+        if isinstance(error, (KeyboardInterrupt, SystemExit, StreamError)):
+            return error
+        if isinstance(error, DRIVER_FAILURES):
+            return StreamError(f"the sensor-motor loop stopped at stage {k}: {error}")
+        return error
+
+
+class StageLog:
+    """A subscriber that keeps every stage in memory (tests, small runs)."""
+
+    def __init__(self) -> None:
+        self.stages: list[Stage] = []
+        self.closed = False
+
+    def on_stage(self, stage: Stage) -> None:
+        self.stages.append(stage)
+
+    def close(self) -> None:
+        self.closed = True
+
+
+def replay(stages: Iterable[Stage], subscribers: Iterable[StageSubscriber]) -> int:
+    """Feed recorded stages through subscribers exactly as a live stream
+    would (``on_stage`` per stage, ``close`` once, even on error); returns
+    the number of stages fed."""
+    subscribers = list(subscribers)
+    count = 0
+    try:
+        for stage in stages:
+            for subscriber in subscribers:
+                subscriber.on_stage(stage)
+            count += 1
+    finally:
+        for subscriber in subscribers:
+            subscriber.close()
+    return count
