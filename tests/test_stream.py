@@ -86,9 +86,10 @@ def test_ten_thousand_stages_in_virtual_time_match_the_recording(tmp_path):
     assert simulated >= 999.9
     # Encoders integrate the commanded motion: between two stages that both
     # command (5, 5), 0.1 s apart, each wheel turns 5 pulses per 10 ms.
+    # (The stage before a also commands it, so no speed change is in between.)
     steps = [(b.position[0] - a.position[0], b.position[1] - a.position[1])
-             for a, b in zip(log.stages[:60], log.stages[1:60])
-             if a.action == b.action == (5, 5)]
+             for before, a, b in zip(log.stages[:60], log.stages[1:60], log.stages[2:60])
+             if before.action == a.action == b.action == (5, 5)]
     assert steps and all(abs(dl - 50) <= 2 and abs(dr - 50) <= 2 for dl, dr in steps)
 
     recording = open_recording(path)
