@@ -113,17 +113,30 @@ def _field(state: Mapping[str, Any], key: str, kind: type | tuple[type, ...], wh
     if key not in state:
         raise RecognizerError(f"{where} lacks the field {key!r}")
     value = state[key]
-    if not isinstance(value, kind) or isinstance(value, bool) and kind is not bool:
-        raise RecognizerError(f"{where} field {key!r} is {type(value).__name__}, "
-                              "not what was expected")
+    if not isinstance(value, kind) or isinstance(value, bool):
+        kinds = kind if isinstance(kind, tuple) else (kind,)
+        expected = " or ".join(_JSON_NAMES.get(k, k.__name__) for k in kinds)
+        raise RecognizerError(f"{where} field {key!r} is {_JSON_NAMES.get(type(value), type(value).__name__)}, "
+                              f"expected {expected}")
     return value
+
+
+_JSON_NAMES = {list: "a list", dict: "an object", int: "an integer", float: "a number",
+               str: "a string", bool: "a boolean", type(None): "null"}
+
+
+def _new_library(counting: str, max_length: int | None) -> "psl.PSL":
+    try:
+        return psl.PSL(counting=counting, max_length=max_length)
+    except ValueError as error:
+        raise RecognizerError(f"bad PSL parameter: {error}") from error
 
 
 def _skill_libraries(demos: dict[Skill, list[list[Event]]], counting: str,
                      max_length: int | None) -> dict[Skill, "psl.PSL"]:
     """One PSL library per skill, trained on that skill's demonstrations only
     (the history is reset between demonstrations by ``fit``)."""
-    return {skill: psl.PSL(counting=counting, max_length=max_length).fit(sequences)
+    return {skill: _new_library(counting, max_length).fit(sequences)
             for skill, sequences in demos.items()}
 
 
@@ -432,7 +445,7 @@ class PSLHComparison(Recognizer):
         _check_nu(nu)
         demos = _check_demos(demos)
         extra = [list(sequence) for sequence in unlabeled]
-        library = psl.PSL(counting=counting, max_length=max_length)
+        library = _new_library(counting, max_length)
         library.fit([s for sequences in demos.values() for s in sequences] + extra)
         activations, positions = activation_counts(library, demos)
         return cls(library, activations, positions, nu=nu)

@@ -448,6 +448,7 @@ def test_saved_recognizer_reloads_through_json_and_gives_the_same_lambdas(kind):
     (lambda d: d.update(version=99), "version 99"),
     (lambda d: d.update(kind="magic"), "unknown recognizer kind 'magic'"),
     (lambda d: d.pop("nu"), "lacks the field 'nu'"),
+    (lambda d: d.update(nu="8"), "field 'nu' is a string, expected an integer"),
     (lambda d: d.update(nu=0), "positive whole number"),
     (lambda d: d.update(positions=[1, 2]), "positions and activations for every skill"),
     (lambda d: d["activations"][0].append([10**9, 1]), "not in the library"),
@@ -498,6 +499,14 @@ def test_bad_demonstrations_are_refused_with_a_reason(demos, message):
 def test_a_window_that_is_not_a_positive_count_is_refused(nu):
     with pytest.raises(RecognizerError, match="nu"):
         PSLHComparison.train({"a": ["ab"]}, nu=nu)
+
+
+@pytest.mark.parametrize("train", [PSLEComparison.train, PSLHComparison.train,
+                                   BayesFilterComparison.train])
+def test_bad_psl_parameters_are_refused_as_recognizer_errors(train):
+    kwargs = {} if train == BayesFilterComparison.train else {"nu": 3}
+    with pytest.raises(RecognizerError, match="counting must be one of"):
+        train({"a": ["ab"]}, counting="sometimes", **kwargs)
 
 
 def test_bayes_parameters_outside_their_range_are_refused():
