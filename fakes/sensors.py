@@ -38,7 +38,7 @@ index as counter, so a value never depends on when, or how often, it is read.
 from __future__ import annotations
 
 import math
-from typing import Sequence
+from typing import NamedTuple, Sequence
 
 import numpy as np
 
@@ -94,7 +94,7 @@ def ir_response(distance_mm: np.ndarray | float) -> np.ndarray:
 
 def _ray_geometry() -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
     """Robot-frame ray origins (n, 2), unit directions (n, 2), the range at
-    which each ray leaves the body disc (n,), and normalized weights (n,)."""
+    which each ray leaves the body disc (n,), and the cone weights (n, 8)."""
     offsets = np.linspace(-CONE_HALF_ANGLE_DEG, CONE_HALF_ANGLE_DEG, RAYS_PER_SENSOR)
     origins, directions = [], []
     for sx, sy, angle in SENSOR_POSES:
@@ -106,54 +106,71 @@ def _ray_geometry() -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
     d = np.array(directions)
     od = np.sum(o * d, axis=1)
     exit_range = -od + np.sqrt(od * od - (np.sum(o * o, axis=1) - ROBOT_RADIUS**2))
-    w = np.tile(np.array(RAY_WEIGHTS) / sum(RAY_WEIGHTS), SENSOR_COUNT)
+    # (n rays, 8 sensors): each sensor's value is the weighted mean of its rays.
+    w = np.kron(np.eye(SENSOR_COUNT), (np.array(RAY_WEIGHTS) / sum(RAY_WEIGHTS))[:, None])
     return o, d, exit_range, w
 
 
-RAY_ORIGINS, RAY_DIRECTIONS, RAY_EXIT_RANGE, _RAY_WEIGHT = _ray_geometry()
+RAY_ORIGINS, RAY_DIRECTIONS, RAY_EXIT_RANGE, _CONE_WEIGHTS = _ray_geometry()
 
 
 def rays_in_world(x: float, y: float, theta: float) -> tuple[np.ndarray, np.ndarray]:
     """World-frame ray origins and unit directions, (n, 2) each, for the
     robot at (x, y) mm heading ``theta`` rad."""
     c, s = math.cos(theta), math.sin(theta)
-    ox = x + c * RAY_ORIGINS[:, 0] - s * RAY_ORIGINS[:, 1]
-    oy = y + s * RAY_ORIGINS[:, 0] + c * RAY_ORIGINS[:, 1]
-    dx = c * RAY_DIRECTIONS[:, 0] - s * RAY_DIRECTIONS[:, 1]
-    dy = s * RAY_DIRECTIONS[:, 0] + c * RAY_DIRECTIONS[:, 1]
-    return np.stack([ox, oy], axis=1), np.stack([dx, dy], axis=1)
+    rotation = np.array([[c, s], [-s, c]])  # row vectors: [x y] @ rotation
+    return RAY_ORIGINS @ rotation + (x, y), RAY_DIRECTIONS @ rotation
 
 
-def ray_hits(origins: np.ndarray, directions: np.ndarray, segments: np.ndarray,
+class WallTerms(NamedTuple):
+    """Walls prepared for :func:`ray_hits` (build with :func:`prepare_walls`):
+    the ray-segment intersection written as matrix products, so a whole
+    cone of rays costs a few numpy calls whatever the number of walls."""
+
+    cross_e: np.ndarray   # (2, m): [ey; -ex], so v @ cross_e = v x e
+    cross_a: np.ndarray   # (2, m): [ay; -ax], so v @ cross_a = v x a
+    a_cross_e: np.ndarray  # (m,): a x e
+    count: int
+
+
+def prepare_walls(segments: np.ndarray) -> WallTerms:
+    """``segments``: (m, 4) rows x1, y1, x2, y2 in mm."""
+    segments = np.asarray(segments, dtype=float).reshape(-1, 4)
+    ax, ay = segments[:, 0], segments[:, 1]
+    ex, ey = segments[:, 2] - ax, segments[:, 3] - ay
+    return WallTerms(np.array([ey, -ex]), np.array([ay, -ax]), ax * ey - ay * ex, len(segments))
+
+
+def ray_hits(origins: np.ndarray, directions: np.ndarray, walls: WallTerms,
              circles: np.ndarray) -> np.ndarray:
     """Range (mm) along each ray to the nearest wall or circle; ``inf`` if none.
 
     ``origins``, ``directions``: (n, 2), directions of unit length.
-    ``segments``: (m, 4) rows x1, y1, x2, y2. ``circles``: (k, 3) rows x, y, r.
+    ``walls``: from :func:`prepare_walls`. ``circles``: (k, 3) rows x, y, r.
     """
-    ox, oy = origins[:, 0:1], origins[:, 1:2]
-    dx, dy = directions[:, 0:1], directions[:, 1:2]
     best = np.full(len(origins), np.inf)
-    if len(segments):
-        ax, ay = segments[:, 0], segments[:, 1]
-        ex, ey = segments[:, 2] - ax, segments[:, 3] - ay
-        denom = dx * ey - dy * ex                      # d x e, (n, m)
-        aox, aoy = ax - ox, ay - oy                    # a - o, (n, m)
-        with np.errstate(divide="ignore", invalid="ignore"):
-            t = (aox * ey - aoy * ex) / denom          # range along the ray
-            u = (aox * dy - aoy * dx) / denom          # position along the wall
-        hit = (np.abs(denom) > 1e-12) & (t >= 0) & (u >= 0) & (u <= 1)
-        best = np.min(np.where(hit, t, np.inf), axis=1)
+    if walls.count:
+        # o + t d = a + u e, with p x q = px qy - py qx:
+        # t = (a - o) x e / (d x e), u = (a - o) x d / (d x e).
+        denom = directions @ walls.cross_e
+        # A ray parallel to a wall (d x e = 0) never hits it: NaN fails every
+        # comparison below, without the cost of a floating-point warning.
+        inverse = 1.0 / np.where(denom == 0.0, np.nan, denom)
+        o_cross_d = origins[:, 0] * directions[:, 1] - origins[:, 1] * directions[:, 0]
+        t = (walls.a_cross_e - origins @ walls.cross_e) * inverse
+        u = (-(directions @ walls.cross_a) - o_cross_d[:, None]) * inverse
+        hit = (t >= 0) & (u >= 0) & (u <= 1)
+        best = np.where(hit, t, np.inf).min(axis=1)
     if len(circles):
-        cx, cy, r = circles[:, 0], circles[:, 1], circles[:, 2]
-        ocx, ocy = ox - cx, oy - cy
-        b = ocx * dx + ocy * dy
-        disc = b * b - (ocx * ocx + ocy * ocy - r * r)
-        root = np.sqrt(np.maximum(disc, 0.0))
-        near = -b - root
-        t = np.where(near >= 0, near, np.where(-b + root >= 0, 0.0, np.inf))
-        t = np.where(disc >= 0, t, np.inf)
-        best = np.minimum(best, np.min(t, axis=1))
+        # Ray origins lie inside the robot's body, so outside every cylinder:
+        # the first root of |o + t d - c| = r is the hit, when it is ahead.
+        ocx = origins[:, 0:1] - circles[:, 0]
+        ocy = origins[:, 1:2] - circles[:, 1]
+        b = ocx * directions[:, 0:1] + ocy * directions[:, 1:2]
+        disc = b * b - (ocx * ocx + ocy * ocy - circles[:, 2] ** 2)
+        near = -b - np.sqrt(np.maximum(disc, 0.0))
+        t = np.where((disc >= 0) & (near >= 0), near, np.inf)
+        best = np.minimum(best, t.min(axis=1))
     return best
 
 
@@ -172,15 +189,17 @@ def sensor_floors(seed: int) -> tuple[int, ...]:
     return tuple(int(v) for v in rng.integers(lo, hi + 1, SENSOR_COUNT))
 
 
-def ir_values(x: float, y: float, theta: float, segments: np.ndarray, circles: np.ndarray,
+def ir_values(x: float, y: float, theta: float, walls: WallTerms, circles: np.ndarray,
               floors: Sequence[int], *, seed: int, refresh_index: int, noise: float) -> tuple[int, ...]:
     """The eight IR proximity values (ints 0..1023) of a robot at (x, y) mm,
-    heading ``theta`` rad, among walls ``segments`` (m, 4) and free cylinders
+    heading ``theta`` rad, among ``walls`` (:func:`prepare_walls`) and free cylinders
     ``circles`` (k, 3), at refresh ``refresh_index`` of robot ``seed``."""
     origins, directions = rays_in_world(x, y, theta)
-    distance = ray_hits(origins, directions, segments, circles) - RAY_EXIT_RANGE
-    clean = (ir_response(np.maximum(distance, 0.0)) * _RAY_WEIGHT).reshape(
-        SENSOR_COUNT, RAYS_PER_SENSOR).sum(axis=1)
+    if len(circles):  # only cylinders in IR range are cast against
+        reach = ROBOT_RADIUS + IR_RANGE + circles[:, 2]
+        circles = circles[(circles[:, 0] - x) ** 2 + (circles[:, 1] - y) ** 2 < reach * reach]
+    distance = ray_hits(origins, directions, walls, circles) - RAY_EXIT_RANGE
+    clean = ir_response(np.maximum(distance, 0.0)) @ _CONE_WEIGHTS
     clean = np.maximum(clean, np.asarray(floors, dtype=float))
     if noise:
         z = noise_generator(seed, refresh_index, _STREAM_IR).standard_normal(SENSOR_COUNT)

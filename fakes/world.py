@@ -95,11 +95,12 @@ class World:
         self.arena = arena
         self.seed = seed
         self.noise = float(noise)
-        self._segments = np.array([tuple(s) for s in arena.walls], dtype=float).reshape(-1, 4)
-        self._ax, self._ay = self._segments[:, 0], self._segments[:, 1]
-        self._ex = self._segments[:, 2] - self._ax
-        self._ey = self._segments[:, 3] - self._ay
-        self._ee = self._ex * self._ex + self._ey * self._ey
+        self._wall_rays = sensors.prepare_walls(np.array([tuple(s) for s in arena.walls], dtype=float))
+        # Per wall: start point, direction, 1 / squared length (arenas refuse
+        # zero-length walls).
+        self._wall_terms = tuple(
+            (s.x1, s.y1, s.x2 - s.x1, s.y2 - s.y1, 1.0 / ((s.x2 - s.x1) ** 2 + (s.y2 - s.y1) ** 2))
+            for s in arena.walls)
         self._floors = sensors.sensor_floors(seed)
 
         self._x, self._y, self._theta = arena.start
@@ -149,7 +150,7 @@ class World:
         latest 20 ms refresh."""
         if self._ir_cache_key is not self._snapshot:
             refresh, _, x, y, theta, circles = self._snapshot
-            self._ir_cache = sensors.ir_values(x, y, theta, self._segments, circles, self._floors,
+            self._ir_cache = sensors.ir_values(x, y, theta, self._wall_rays, circles, self._floors,
                                                seed=self.seed, refresh_index=refresh, noise=self.noise)
             self._ir_cache_key = self._snapshot
         return self._ir_cache
@@ -203,7 +204,7 @@ class World:
         mm; ``n`` = 8 sensors x rays per sensor, sensor-major."""
         _, _, x, y, theta, circles = self._snapshot
         origins, directions = sensors.rays_in_world(x, y, theta)
-        reach = np.minimum(sensors.ray_hits(origins, directions, self._segments, circles),
+        reach = np.minimum(sensors.ray_hits(origins, directions, self._wall_rays, circles),
                            sensors.RAY_EXIT_RANGE + sensors.IR_RANGE)
         starts = origins + directions * sensors.RAY_EXIT_RANGE[:, None]
         return starts, origins + directions * reach[:, None]
@@ -292,32 +293,38 @@ class World:
         self._anchor_x, self._anchor_y, self._free_travel = self._x, self._y, free
 
     def _wall_distance(self, px: float, py: float) -> float:
-        if not len(self._segments):
-            return math.inf
-        return float(np.sqrt(self._wall_d2(px, py)[0].min()))
+        return math.sqrt(self._nearest_wall(px, py)[0])
 
-    def _wall_d2(self, px: float, py: float) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-        """Squared distances from (px, py) to every wall, and the vectors from
-        each wall's nearest point to (px, py)."""
-        tx, ty = px - self._ax, py - self._ay
-        t = np.clip((tx * self._ex + ty * self._ey) / self._ee, 0.0, 1.0)
-        dx, dy = tx - t * self._ex, ty - t * self._ey
-        return dx * dx + dy * dy, dx, dy
+    def _nearest_wall(self, px: float, py: float) -> tuple[float, float, float]:
+        """Squared distance from (px, py) to the nearest wall, and the vector
+        from that wall's nearest point to (px, py). Plain Python: for the
+        tens of walls of an arena it is several times faster than numpy on
+        a single point, and the firmware calls this every 10 ms near walls."""
+        best, best_dx, best_dy = math.inf, 0.0, 0.0
+        for ax, ay, ex, ey, inv_ee in self._wall_terms:
+            tx, ty = px - ax, py - ay
+            t = (tx * ex + ty * ey) * inv_ee
+            if t < 0.0:
+                t = 0.0
+            elif t > 1.0:
+                t = 1.0
+            dx, dy = tx - t * ex, ty - t * ey
+            d2 = dx * dx + dy * dy
+            if d2 < best:
+                best, best_dx, best_dy = d2, dx, dy
+        return best, best_dx, best_dy
 
     def _push_out_of_walls(self, px: float, py: float, radius: float) -> tuple[float, float, bool]:
         """Move a disc at (px, py) out of the wall it penetrates deepest."""
-        if not len(self._segments):
-            return px, py, False
-        d2, dx, dy = self._wall_d2(px, py)
-        i = int(np.argmin(d2))
-        d = math.sqrt(float(d2[i]))
+        d2, dx, dy = self._nearest_wall(px, py)
+        d = math.sqrt(d2)
         depth = radius - d
         if depth <= 0:
             return px, py, False
         if d < 1e-12:  # centre on the wall: no side to push to
             return px, py, True
         k = (depth + _SEPARATION) / d
-        return px + float(dx[i]) * k, py + float(dy[i]) * k, True
+        return px + dx * k, py + dy * k, True
 
     def _move(self, dt: float) -> None:
         """Drive for ``dt`` s at the current wheel speeds."""
