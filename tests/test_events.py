@@ -169,7 +169,7 @@ def test_bad_proximity_readings_are_errors(proximity):
         Discretizer().observation(proximity)
 
 
-@given(pairs.filter(lambda p: p in DEFAULT_ACTIONS), readings)
+@given(st.sampled_from(DEFAULT_ACTIONS.pairs), readings)
 def test_action_and_observation_symbols_are_disjoint(pair, proximity):
     d = Discretizer()
     u, y = d.stage_events(Stage(k=0, t=0.0, action=pair, proximity=proximity))

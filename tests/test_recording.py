@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import functools
 import json
 import os
 import tempfile
@@ -257,16 +258,23 @@ def test_arbitrary_bytes_are_a_recording_error(content):
             open_recording(path)
 
 
+@functools.lru_cache(maxsize=None)
+def _small_recording():
+    stages = [_stage(k, marks=frozenset({"load"})) for k in range(4)]
+    with tempfile.TemporaryDirectory() as directory:
+        path = _write(Path(directory) / "small.jsonl", stages)
+        return stages, path.read_bytes()
+
+
 @settings(max_examples=200)
 @given(st.data())
 def test_damaged_recordings_give_a_typed_error_or_well_formed_stages(data):
     # No checksum is claimed: a flipped digit can make another valid stage.
     # What is claimed: no crash, and whatever is returned is well formed.
-    stages = [_stage(k, marks=frozenset({"load"})) for k in range(4)]
+    stages, original = _small_recording()
     with tempfile.TemporaryDirectory() as directory:
         path = Path(directory) / "damaged.jsonl"
-        _write(path, stages)
-        content = bytearray(path.read_bytes())
+        content = bytearray(original)
         for _ in range(data.draw(st.integers(1, 4), label="edits")):
             position = data.draw(st.integers(0, len(content) - 1), label="position")
             content[position:position + 1] = data.draw(st.binary(max_size=3), label="bytes")

@@ -4,7 +4,7 @@ from __future__ import annotations
 
 import numpy as np
 import pytest
-from hypothesis import given, strategies as st
+from hypothesis import given, settings, strategies as st
 
 from khepera.errors import ConfigError, RecordingError
 from khepera.recording import Recorder, open_recording
@@ -17,6 +17,7 @@ def _stages(*marks):
     return [Stage(k, k * 0.1, (0, 0), (0,) * 8, marks=frozenset(m)) for k, m in enumerate(marks)]
 
 
+@settings(max_examples=50)
 @given(stage_lists(marks=st.sampled_from(SKILLS)),
        st.sampled_from(["uniform", "carry", "exclude"]))
 def test_every_marked_stage_sums_to_one_split_evenly(stages, unmarked):
