@@ -45,8 +45,10 @@ from typing import Any, ClassVar
 
 import numpy as np
 
-import psl
 from psl.aann import AutoEncoder
+# From the module, not the package: works even where ``psl`` was installed
+# (editable) as a namespace package before its __init__ existed.
+from psl.learner import PSL
 
 FORMAT = "khepera-psl.recognizer"
 FORMAT_VERSION = 1
@@ -125,35 +127,35 @@ _JSON_NAMES = {list: "a list", dict: "an object", int: "an integer", float: "a n
                str: "a string", bool: "a boolean", type(None): "null"}
 
 
-def _new_library(counting: str, max_length: int | None) -> "psl.PSL":
+def _new_library(counting: str, max_length: int | None) -> PSL:
     try:
-        return psl.PSL(counting=counting, max_length=max_length)
+        return PSL(counting=counting, max_length=max_length)
     except ValueError as error:
         raise RecognizerError(f"bad PSL parameter: {error}") from error
 
 
 def _skill_libraries(demos: dict[Skill, list[list[Event]]], counting: str,
-                     max_length: int | None) -> dict[Skill, "psl.PSL"]:
+                     max_length: int | None) -> dict[Skill, PSL]:
     """One PSL library per skill, trained on that skill's demonstrations only
     (the history is reset between demonstrations by ``fit``)."""
     return {skill: _new_library(counting, max_length).fit(sequences)
             for skill, sequences in demos.items()}
 
 
-def _libraries_to_dict(libraries: Mapping[Skill, "psl.PSL"]) -> list[dict[str, Any]]:
+def _libraries_to_dict(libraries: Mapping[Skill, PSL]) -> list[dict[str, Any]]:
     return [libraries[skill].to_dict() for skill in libraries]
 
 
-def _libraries_from_dict(skills: Sequence[Skill], states: Any, where: str) -> dict[Skill, "psl.PSL"]:
+def _libraries_from_dict(skills: Sequence[Skill], states: Any, where: str) -> dict[Skill, PSL]:
     if not isinstance(states, list) or len(states) != len(skills):
         raise RecognizerError(f"{where} must hold one PSL library per skill ({len(skills)})")
     return {skill: _library_from_dict(state, f"{where} library of skill {skill!r}")
             for skill, state in zip(skills, states)}
 
 
-def _library_from_dict(state: Any, where: str) -> "psl.PSL":
+def _library_from_dict(state: Any, where: str) -> PSL:
     try:
-        return psl.PSL.from_dict(state)
+        return PSL.from_dict(state)
     except (KeyError, TypeError, ValueError) as error:
         raise RecognizerError(f"{where} is not a valid PSL library ({error})") from error
 
@@ -302,7 +304,7 @@ class PSLEComparison(Recognizer):
 
     kind = "psle"
 
-    def __init__(self, libraries: Mapping[Skill, "psl.PSL"], *, nu: int):
+    def __init__(self, libraries: Mapping[Skill, PSL], *, nu: int):
         super().__init__(libraries)
         self.nu = _check_nu(nu)
         self._libraries = dict(libraries)
@@ -317,7 +319,7 @@ class PSLEComparison(Recognizer):
         return cls(_skill_libraries(_check_demos(demos), counting, max_length), nu=nu)
 
     @property
-    def libraries(self) -> dict[Skill, "psl.PSL"]:
+    def libraries(self) -> dict[Skill, PSL]:
         """The frozen library of every skill."""
         return dict(self._libraries)
 
@@ -399,7 +401,7 @@ class PSLHComparison(Recognizer):
 
     kind = "pslh"
 
-    def __init__(self, library: "psl.PSL", activations: Mapping[Skill, Mapping[int, int]],
+    def __init__(self, library: PSL, activations: Mapping[Skill, Mapping[int, int]],
                  positions: Mapping[Skill, int], *, nu: int):
         super().__init__(activations)
         self.nu = _check_nu(nu)
@@ -451,7 +453,7 @@ class PSLHComparison(Recognizer):
         return cls(library, activations, positions, nu=nu)
 
     @property
-    def library(self) -> "psl.PSL":
+    def library(self) -> PSL:
         """The shared library H."""
         return self._library
 
@@ -533,7 +535,7 @@ class PSLHComparison(Recognizer):
         return cls(library, counts, dict(zip(skills, positions)), nu=nu)
 
 
-def activation_counts(library: "psl.PSL", demos: Mapping[Skill, Iterable[Sequence[Event]]]
+def activation_counts(library: PSL, demos: Mapping[Skill, Iterable[Sequence[Event]]]
                       ) -> tuple[dict[Skill, dict[int, int]], dict[Skill, int]]:
     """n_beta(h) and N_beta of PSLH: how often each hypothesis is the best
     correct one b(i) over each skill's demonstrations (history reset between
@@ -823,7 +825,7 @@ class BayesFilterComparison(Recognizer):
 
     kind = "bayes"
 
-    def __init__(self, libraries: Mapping[Skill, "psl.PSL"], *, switch_probability: float = 0.01,
+    def __init__(self, libraries: Mapping[Skill, PSL], *, switch_probability: float = 0.01,
                  epsilon: float = 1e-3, tempering: float = 1.0):
         super().__init__(libraries)
         if not (isinstance(switch_probability, (int, float)) and 0 <= switch_probability <= 1):
@@ -849,7 +851,7 @@ class BayesFilterComparison(Recognizer):
                    switch_probability=switch_probability, epsilon=epsilon, tempering=tempering)
 
     @property
-    def libraries(self) -> dict[Skill, "psl.PSL"]:
+    def libraries(self) -> dict[Skill, PSL]:
         """The frozen library of every skill."""
         return dict(self._libraries)
 

@@ -19,7 +19,7 @@ import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
-import psl
+from psl.aann import AutoEncoder
 from psl.recognizers import (
     AANNComparison,
     BayesFilterComparison,
@@ -547,7 +547,7 @@ def test_aann_with_networks_of_different_widths_matches_the_window_mean():
     trained = AANNComparison.train(demos, nu=5, featurize=featurize, is_action=is_action,
                                    hidden=3, epochs=20)
     x = stage_vectors(demos["s0"], featurize, is_action)
-    networks = trained._networks | {"s0": psl.aann.AutoEncoder.fit(
+    networks = trained._networks | {"s0": AutoEncoder.fit(
         (x - trained._mean) / trained._std, hidden=5, epochs=20)}
     mixed = AANNComparison(networks, trained._scales, trained._mean, trained._std, nu=5,
                            featurize=featurize, is_action=is_action)
