@@ -161,3 +161,15 @@ def test_the_export_command_warns_about_a_cut_recording(tmp_path, capsys):
     captured = capsys.readouterr()
     assert "warning" in captured.err and "cut off" in captured.err
     assert _read_mcap(tmp_path / "d.mcap")[0] == list(open_recording(source).stages)
+
+
+def test_through_the_khepera_command_a_missing_extra_is_one_line_and_exit_1(
+        tmp_path, monkeypatch, capsys):
+    from khepera.cli import main
+
+    source = _record(tmp_path / "d.jsonl", [])
+    monkeypatch.setitem(sys.modules, "mcap", None)
+    monkeypatch.setitem(sys.modules, "mcap.writer", None)
+    assert main(["export", str(source), "--mcap", str(tmp_path / "d.mcap")]) == 1
+    err = capsys.readouterr().err
+    assert err.count("\n") == 1 and "pip install 'khepera-psl[mcap]'" in err

@@ -73,3 +73,12 @@ def test_inspect_of_a_corrupt_file_is_a_recording_error(tmp_path):
     (tmp_path / "x.jsonl").write_text("not json\n")
     with pytest.raises(RecordingError, match=r"x\.jsonl, line 1"):
         _run_cli("inspect", str(tmp_path / "x.jsonl"))
+
+
+def test_through_the_khepera_command_a_corrupt_file_is_one_line_and_exit_1(tmp_path, capsys):
+    from khepera.cli import main
+
+    (tmp_path / "x.jsonl").write_bytes(b"\xff\xfe junk")
+    assert main(["inspect", str(tmp_path / "x.jsonl")]) == 1
+    err = capsys.readouterr().err
+    assert err.count("\n") == 1 and "x.jsonl, line 1" in err
