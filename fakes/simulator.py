@@ -148,6 +148,8 @@ class Simulator:
         """Execute the commands and fault events due by the clock's now
         (advancing the firmware and world to each); with ``advance_world``,
         advance them to now as well."""
+        if not advance_world and not self._commands and self._event_index >= len(self._events):
+            return  # nothing due, ever: the common case while a reply is read
         now = self.clock.now()
         while (self._commands or self._event_index < len(self._events)) \
                 and self.disconnected_at is None:
@@ -286,14 +288,15 @@ class Simulator:
         ``wanted`` more bytes: the arrival of the last of them if it is
         already on its way, or the next command or fault event; None if
         nothing will ever come."""
-        candidates = []
         index = self._readable_end() + wanted - 1
-        if index < len(self._out_times):
-            candidates.append(self._out_times[index])
-        for t in (self._next_command_time(), self._next_event_time()):
-            if t is not None:
-                candidates.append(t)
-        return min(candidates) if candidates else None
+        wake = self._out_times[index] if index < len(self._out_times) else None
+        if self._commands:
+            t = max(self._commands[0][0], self._robot_free) + self.latency
+            wake = t if wake is None or t < wake else wake
+        if self._event_index < len(self._events):
+            t = self._events[self._event_index][0]
+            wake = t if wake is None or t < wake else wake
+        return wake
 
     def next_byte_time(self) -> float | None:
         """Clock time of the next byte to become readable, or of the next

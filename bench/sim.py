@@ -1,0 +1,142 @@
+"""``khepera bench sim``: the simulated robot's speed, and its line timing.
+
+1. Virtual time: a 10 Hz stage loop (``D`` then ``N`` per stage, through the
+   plain pyserial API, a simple wall-avoiding wander) in the LTU arena for
+   ``--seconds`` of simulated time; ``realtime_factor`` is simulated seconds
+   per wall second (goal: at least 200), the median of ``--repeat`` runs. The same loop against the
+   world-less constant body, side by side, separates the wire's cost from
+   the world's.
+2. Real time at 9600 baud: a burst of 100 ``N`` commands, each waiting for
+   its reply, against the bound the line allows (11 bit times per byte each
+   way plus the firmware latency per command); ``ratio`` is elapsed / bound
+   (1.0 is the line's pace; the issue asks for within 10 %). The same burst
+   in virtual time costs next to no wall time and exactly the bound in
+   virtual time.
+
+These machines are shared and noisy: quote ratios from one run.
+"""
+
+from __future__ import annotations
+
+import json
+import platform
+import sys
+import time
+
+import serial
+
+import khepera  # noqa: F401  (registers sim://)
+from khepera.protocol import BITS_PER_BYTE
+
+STAGE_PERIOD = 0.1  # s, 10 Hz
+
+
+def _line(port) -> bytes:
+    line = b""
+    while not line.endswith(b"\r\n"):
+        chunk = port.read(port.in_waiting or 1)
+        if not chunk:
+            raise RuntimeError(f"no reply from {port.portstr} (seen {line!r})")
+        line += chunk
+    return line
+
+
+def stage_loop(url: str, seconds: float) -> dict:
+    """Run the 10 Hz D + N loop for ``seconds`` of simulated time."""
+    port = serial.serial_for_url(url, baudrate=38400, timeout=0.5)
+    clock = port.clock
+    start_sim = clock.now()
+    start_wall = time.perf_counter()
+    stages = int(round(seconds / STAGE_PERIOD))
+    command = b"D,5,5\r"
+    for k in range(stages):
+        port.write(command)
+        if _line(port) != b"d\r\n":
+            raise RuntimeError("D was not acknowledged")
+        port.write(b"N\r")
+        values = [int(v) for v in _line(port)[2:-2].split(b",")]
+        front = max(values[1:5])
+        command = b"D,-4,4\r" if front > 300 else b"D,5,5\r"
+        clock.advance_to(start_sim + (k + 1) * STAGE_PERIOD)
+    wall = time.perf_counter() - start_wall
+    simulated = clock.now() - start_sim
+    port.close()
+    return {"url": url, "stages": stages, "simulated_s": simulated, "wall_s": wall,
+            "realtime_factor": simulated / wall}
+
+
+def burst(url: str, baud: int, count: int = 100) -> dict:
+    """``count`` N commands one after another; elapsed against the line bound."""
+    port = serial.serial_for_url(url, baudrate=baud, timeout=2.0)
+    clock = port.clock
+    latency = port.simulator.latency
+    byte = BITS_PER_BYTE / baud
+    start_clock, start_wall = clock.now(), time.perf_counter()
+    bound = 0.0
+    for _ in range(count):
+        port.write(b"N\r")
+        reply = _line(port)
+        bound += (2 + len(reply)) * byte + latency
+    elapsed = clock.now() - start_clock
+    wall = time.perf_counter() - start_wall
+    port.close()
+    return {"url": url, "baud": baud, "commands": count, "line_bound_s": bound,
+            "elapsed_s": elapsed, "wall_s": wall, "ratio": elapsed / bound}
+
+
+def register(subparsers) -> None:
+    parser = subparsers.add_parser(
+        "sim", help="simulated robot: real-time factor in virtual time, line timing",
+        description=__doc__.split("\n\n")[0])
+    parser.add_argument("--json", action="store_true", help="print one JSON object")
+    parser.add_argument("--seconds", type=float, default=120.0,
+                        help="simulated seconds of the stage loop (default 120)")
+    parser.add_argument("--arena", default="ltu", help="arena of the stage loop (default ltu)")
+    parser.add_argument("--seed", type=int, default=0)
+    parser.add_argument("--repeat", type=int, default=5,
+                        help="interleaved runs of each stage loop; the median is reported (default 5)")
+    parser.add_argument("--no-realtime", action="store_true",
+                        help="skip the real-time burst (it takes about 4 s of wall time)")
+    parser.set_defaults(func=run)
+
+
+def run(args) -> int:
+    # Interleaved repeats, median reported: the machine's load shifts under us.
+    worlds, wires = [], []
+    stage_loop(f"sim://?arena={args.arena}&seed={args.seed}&realtime=0", 5.0)  # warm-up, not counted
+    for _ in range(args.repeat):
+        worlds.append(stage_loop(f"sim://?arena={args.arena}&seed={args.seed}&realtime=0", args.seconds))
+        wires.append(stage_loop(f"sim://?arena=none&seed={args.seed}&realtime=0", args.seconds))
+    world = sorted(worlds, key=lambda r: r["realtime_factor"])[len(worlds) // 2]
+    wire = sorted(wires, key=lambda r: r["realtime_factor"])[len(wires) // 2]
+    result = {
+        "realtime_factor": world["realtime_factor"],
+        "realtime_factor_wire_only": wire["realtime_factor"],
+        "realtime_factor_runs": [r["realtime_factor"] for r in worlds],
+        "realtime_factor_wire_only_runs": [r["realtime_factor"] for r in wires],
+        "stage_loop": world,
+        "stage_loop_wire_only": wire,
+        "burst_virtual": burst(f"sim://?arena={args.arena}&seed={args.seed}&realtime=0&baud=9600", 9600),
+        "python": sys.version.split()[0],
+        "machine": platform.machine(),
+        "note": "shared, noisy machine: compare figures from one run only",
+    }
+    if not args.no_realtime:
+        result["burst_realtime"] = burst(f"sim://?arena={args.arena}&seed={args.seed}&baud=9600", 9600)
+    if args.json:
+        print(json.dumps(result, indent=2))
+        return 0
+    print(f"stage loop, {args.arena}, 10 Hz D+N, {world['simulated_s']:.0f} s simulated: "
+          f"{world['realtime_factor']:.0f}x real time (goal 200x; median of {args.repeat}, runs "
+          f"{', '.join(f'{r:.0f}' for r in result['realtime_factor_runs'])}); "
+          f"wire only (no world): {wire['realtime_factor']:.0f}x")
+    virtual = result["burst_virtual"]
+    print(f"100 N at 9600 baud, virtual time: {virtual['elapsed_s']:.3f} s simulated "
+          f"(line bound {virtual['line_bound_s']:.3f} s, ratio {virtual['ratio']:.4f}) "
+          f"in {virtual['wall_s'] * 1000:.1f} ms of wall time")
+    if "burst_realtime" in result:
+        real = result["burst_realtime"]
+        print(f"100 N at 9600 baud, real time: {real['elapsed_s']:.3f} s "
+              f"(line bound {real['line_bound_s']:.3f} s, ratio {real['ratio']:.3f}; "
+              f"within 10 %: {'yes' if real['ratio'] <= 1.10 else 'no'})")
+    return 0
