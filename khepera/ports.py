@@ -85,3 +85,29 @@ def _explain(url: str, baudrate: int, error: BaseException) -> str:
     if isinstance(error, ValueError):
         return f"cannot open {url} at {baudrate} baud: {text.rstrip('.')}."
     return f"cannot open {url}: {text.rstrip('.')} ({describe_available_ports()})."
+
+
+# --- command-line helpers ------------------------------------------------------
+
+def add_port_arguments(parser, *, baud: bool = True) -> None:
+    """``--port URL`` (default: the simulated robot) and ``--baud B``."""
+    from khepera import DEFAULT_PORT
+    from khepera.protocol import BAUD_RATES, DEFAULT_BAUD
+    parser.add_argument("--port", metavar="URL", default=None,
+                        help=f"serial device or pyserial URL (default: {DEFAULT_PORT}, the "
+                             f"simulated robot)")
+    if baud:
+        parser.add_argument("--baud", type=int, choices=BAUD_RATES, default=DEFAULT_BAUD,
+                            metavar="B", help=f"baud rate, one of "
+                            f"{', '.join(map(str, BAUD_RATES))} (default {DEFAULT_BAUD})")
+
+
+def port_from_arguments(args, command: str, stderr=None) -> str:
+    """The URL to open: ``--port``, or the simulated robot, said on stderr."""
+    import sys
+    from khepera import DEFAULT_PORT
+    if args.port is not None:
+        return args.port
+    print(f"khepera {command}: no --port given, using the simulated robot ({DEFAULT_PORT}).",
+          file=stderr or sys.stderr)
+    return DEFAULT_PORT

@@ -109,8 +109,10 @@ class Khepera:
     def __enter__(self) -> Khepera:
         return self
 
-    def __exit__(self, *exc_info) -> None:
-        self.close()
+    def __exit__(self, exc_type, exc, traceback) -> None:
+        # When the block failed, that error is the news; a robot that does
+        # not acknowledge the stop as well is only worth a quieter note.
+        self._close(quiet=exc_type is not None)
 
     def __repr__(self) -> str:
         state = "closed" if self._closed else "open"
@@ -123,6 +125,9 @@ class Khepera:
     def close(self) -> None:
         """Stop the motors (``D,0,0``, one attempt, bounded by the timeout),
         then close the port. Safe to call twice."""
+        self._close(quiet=False)
+
+    def _close(self, quiet: bool) -> None:
         if self._closed:
             return
         self._closed = True
@@ -131,9 +136,13 @@ class Khepera:
         except (KheperaError, serial.SerialException, OSError) as error:
             # Best effort by design: the port may be gone, and the caller's
             # own exception (if any) is the one that matters. Say it, though.
-            log.warning("could not stop the motors on %s before closing: %s", self.url, error)
+            log.log(logging.INFO if quiet else logging.WARNING,
+                    "could not stop the motors on %s before closing: %s", self.url, error)
         finally:
-            self.port.close()
+            try:
+                self.port.close()
+            except (serial.SerialException, OSError) as error:
+                raise PortError(f"could not close {self.url}: {error}.") from error
 
     # --- exchanges -----------------------------------------------------
 
@@ -177,7 +186,8 @@ class Khepera:
             todo = [todo[k] for k in resend]
         if todo:
             first = todo[0]
-            raise self._failure(commands[first], failures[first], attempts, bytes(seen))
+            raise self._failure(commands[first], failures[first], attempts, bytes(seen),
+                                others=len(todo) - 1)
         return replies  # type: ignore[return-value]
 
     def _attempt(self, batch: list[p.Command], seen: bytearray) -> p.ReplyMatcher:
@@ -252,8 +262,10 @@ class Khepera:
         return self._lines.pop(0)
 
     def _failure(self, command: p.Command, failure: ProtocolError | None, attempts: int,
-                 seen: bytes) -> KheperaError:
+                 seen: bytes, others: int = 0) -> KheperaError:
         tries = f"{attempts} attempt{'s' if attempts != 1 else ''}"
+        if others:
+            tries += f" (and {others} more command{'s' if others != 1 else ''} of the batch failed)"
         if isinstance(failure, CommandRefused):
             text = (failure.line or b"").strip().decode("ascii", "replace")
             return CommandRefused(f"{self.url} refused {command} ({text!r}) after {tries}.",
@@ -263,10 +275,16 @@ class Khepera:
                 f"no valid reply to {command} from {self.url} after {tries}: {failure} "
                 f"(wrong baud rate, or not a Khepera?).",
                 command=command.encode(), line=failure.line, port=self.url)
-        shown = p._show(seen) if seen else "nothing"
+        if not seen:
+            what = "nothing came back (is the robot on, and the cable in?)"
+        elif b"\n" not in seen:
+            what = (f"{len(seen)} bytes came back but no complete line, starting "
+                    f"{p._show(seen, 24)} (wrong baud rate, or not a Khepera?)")
+        else:
+            what = f"bytes seen: {p._show(seen, 48)}"
         return KheperaTimeout(
             f"no reply to {command} from {self.url} within {self.timeout:g} s, {tries}; "
-            f"bytes seen: {shown}.", command=command.encode(), seen=seen, port=self.url)
+            f"{what}.", command=command.encode(), seen=seen, port=self.url)
 
     # --- the command set -------------------------------------------------
 
