@@ -143,7 +143,7 @@ class ActionSet:
         return hash(self._set)
 
     def __repr__(self) -> str:
-        return f"ActionSet({[p for p in self._pairs]!r})"
+        return f"ActionSet({list(self._pairs)!r})"
 
     def symbol(self, pair: tuple[int, int]) -> str:
         """``"u:L,R"`` for a pair of this set; :class:`DiscretizationError` otherwise."""
