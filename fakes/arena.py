@@ -187,7 +187,8 @@ class Arena:
         within :attr:`variation` (a vertex shared by several walls moves as
         one) (as the paper: "the starting positions and
         exact placement of the walls varied"). The same seed gives the same
-        arena; the result is validated like a loaded file. Regions stay put.
+        arena; the result is validated like a loaded file, and the start and
+        cylinders never move across a wall. Regions stay put.
         """
         if isinstance(seed, bool) or not isinstance(seed, int):
             raise ConfigError(f"arena variation seed must be an integer, got {seed!r}.")
@@ -213,13 +214,37 @@ class Arena:
                 for c in self.cylinders)
             candidate = replace(self, polylines=polylines, start=start,
                                 cylinders=cylinders, variant=seed)
-            problem = geometry_problem(candidate)
+            problem = geometry_problem(candidate) or _moved_across_a_wall(self, candidate)
             if problem is None:
                 return candidate
             last_problem = problem[1]
         raise ConfigError(
             f"arena {self.source}: variation: no valid variant for seed {seed} in "
             f"{_VARIATION_ATTEMPTS} draws (last problem: {last_problem}); reduce 'variation'.")
+
+
+def _segments_cross(p: tuple[float, float], q: tuple[float, float], s: Segment) -> bool:
+    """True when segment p-q properly crosses wall ``s``."""
+    def side(ax: float, ay: float, bx: float, by: float, cx: float, cy: float) -> float:
+        return (bx - ax) * (cy - ay) - (by - ay) * (cx - ax)
+    d1 = side(s.x1, s.y1, s.x2, s.y2, *p)
+    d2 = side(s.x1, s.y1, s.x2, s.y2, *q)
+    d3 = side(*p, *q, s.x1, s.y1)
+    d4 = side(*p, *q, s.x2, s.y2)
+    return d1 * d2 < 0 and d3 * d4 < 0
+
+
+def _moved_across_a_wall(base: Arena, varied: Arena) -> tuple[str, str] | None:
+    """A variation must not carry the start or a cylinder through a wall
+    (out of the arena, into a neighbouring corridor)."""
+    moves = [("start", (base.start.x, base.start.y), (varied.start.x, varied.start.y))]
+    moves += [(f"cylinders[{k}]", a.position, b.position)
+              for k, (a, b) in enumerate(zip(base.cylinders, varied.cylinders))]
+    for place, p, q in moves:
+        for wall in varied.walls + base.walls:
+            if _segments_cross(p, q, wall):
+                return (place, "the variation moved it across a wall")
+    return None
 
 
 def _wrap(angle: float) -> float:
