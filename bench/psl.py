@@ -8,8 +8,10 @@ some observations on the action before too (a second-order context); the
 observation depends on the last observation and action, and mostly stays
 near the last one, as a robot's sensors do. Same seed, same stream.
 
-Measured per stream size: learning (``learn_one`` on the whole stream, one
-sequence) and prediction (a tracker over the learned library: ``predict``
+Measured per stream size, in CPU seconds of this process (one core):
+learning (``learn_one`` on the whole stream, one sequence; the best of three
+runs up to 128k events, and once more with the cyclic GC off, to show its
+share) and prediction (a tracker over the learned library: ``predict``
 then ``push`` per event, on a fresh stream of the same source) in events/s,
 the fast learner and the literal oracle side by side (the oracle at the
 smallest size only: it scans H every step), then, apart and untimed, the
@@ -59,6 +61,7 @@ class MarkovSource:
         self._second_order = {y for y in self.observations if rng.random() < 0.33}
         self._policy: dict = {}
         self._dynamics: dict = {}
+        self._state = (self.observations[0], self.actions[0])
 
     def _action_table(self, context):
         table = self._policy.get(context)
@@ -80,11 +83,10 @@ class MarkovSource:
         return table
 
     def events(self, count: int) -> list[str]:
-        """``count`` events, ``u, y, u, y, ...``."""
+        """The next ``count`` events, ``u, y, u, y, ...``; a second call goes on from the first."""
         rng = self._rng
         random_ = rng.random
-        observation = self.observations[0]
-        action = self.actions[0]
+        observation, action = self._state
         out = []
         append = out.append
         while len(out) < count:
@@ -97,18 +99,30 @@ class MarkovSource:
             r = random_()
             observation = table[0] if r < 0.8 else table[1] if r < 0.95 else table[2]
             append(observation)
+        self._state = (observation, action)
         del out[count:]
         return out
 
 
-def _learn(model, stream) -> float:
-    """Seconds to learn ``stream`` as one sequence."""
+#: CPU time of this process: the learner is single-threaded, so this is the
+#: time on one core, and it is less disturbed by other work on the machine
+#: than the wall clock (cache and memory contention still show).
+_clock = time.process_time
+
+
+def _learn(model, stream, collect: bool = True) -> float:
+    """CPU seconds to learn ``stream`` as one sequence (optionally with the cyclic GC off)."""
     learn_one = model.learn_one
     gc.collect()
-    began = time.perf_counter()
-    for event in stream:
-        learn_one(event)
-    return time.perf_counter() - began
+    if not collect:
+        gc.disable()
+    try:
+        began = _clock()
+        for event in stream:
+            learn_one(event)
+        return _clock() - began
+    finally:
+        gc.enable()
 
 
 def _predict_fast(model, stream) -> tuple[float, float]:
@@ -117,22 +131,22 @@ def _predict_fast(model, stream) -> tuple[float, float]:
     predict, push = tracker.predict, tracker.push
     right = 0
     gc.collect()
-    began = time.perf_counter()
+    began = _clock()
     for event in stream:
         if predict() == event:
             right += 1
         push(event)
-    return time.perf_counter() - began, right / len(stream)
+    return _clock() - began, right / len(stream)
 
 
 def _predict_oracle(model, stream) -> tuple[float, float]:
     library = model.library
     right = 0
-    began = time.perf_counter()
+    began = _clock()
     for i, event in enumerate(stream):
         if oracle.predict(library, stream[:i]) == event:
             right += 1
-    return time.perf_counter() - began, right / len(stream)
+    return _clock() - began, right / len(stream)
 
 
 def _memory(stream, counting: str) -> dict:
@@ -152,13 +166,16 @@ def measure(sizes, seed: int, counting: str, oracle_size: int, repeats: int, mem
             say=lambda text: None) -> dict:
     results = []
     for size in sizes:
-        stream = MarkovSource(seed).events(size)
-        held_out = MarkovSource(seed + 1000).events(min(size, 128_000))
+        source = MarkovSource(seed)
+        stream = source.events(size)
+        # More of the same source, never learned: what a recognizer would see.
+        held_out = source.events(min(size, 128_000))
         best = None
         for _ in range(repeats if size <= 128_000 else 1):
             model = psl.PSL(counting=counting)
             seconds = _learn(model, stream)
             best = seconds if best is None else min(best, seconds)
+        no_gc_seconds = _learn(psl.PSL(counting=counting), stream, collect=False)
         predict_seconds, hit_rate = _predict_fast(model, held_out)
         row = {
             "events": size,
@@ -166,11 +183,13 @@ def measure(sizes, seed: int, counting: str, oracle_size: int, repeats: int, mem
             "longest_body": max(model.counts_by_length(), default=0),
             "learn_events_per_s": round(size / best),
             "learn_us_per_event": round(best / size * 1e6, 3),
+            "learn_events_per_s_gc_off": round(size / no_gc_seconds),
             "predict_events_per_s": round(len(held_out) / predict_seconds),
             "held_out_hit_rate": round(hit_rate, 4),
         }
         say(f"  {size:>9} events: {row['hypotheses']} hypotheses, learn "
-            f"{row['learn_events_per_s']:,} ev/s, predict {row['predict_events_per_s']:,} ev/s")
+            f"{row['learn_events_per_s']:,} ev/s ({row['learn_events_per_s_gc_off']:,} with the "
+            f"GC off), predict {row['predict_events_per_s']:,} ev/s")
         if size == oracle_size:
             reference = oracle.PSL(counting=counting)
             oracle_seconds = _learn(reference, stream)
