@@ -164,6 +164,10 @@ class Khepera:
              closing: bool = False) -> list[p.Reply]:
         if self._closed and not closing:
             raise PortError(f"the connection to {self.url} is closed.")
+        for command in commands:
+            if not isinstance(command, p.Command):
+                raise TypeError(f"the driver sends khepera.protocol.Command objects (made by "
+                                f"khepera.protocol.build), not {command!r}")
         retries = self.retries if retries is None else retries
         count = len(commands)
         replies: list[p.Reply | None] = [None] * count

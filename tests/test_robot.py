@@ -66,6 +66,13 @@ def test_every_method_sends_its_command_and_returns_the_typed_reply(name, args, 
     assert robot.stats.retries == 0 and robot.stats.commands == 1
 
 
+def test_only_built_commands_can_be_sent():
+    robot, port = make()
+    with pytest.raises(TypeError, match="protocol.build"):
+        robot.pipeline([b"N\r"])
+    assert robot.pipeline([]) == [] and port.written == b""
+
+
 def test_bad_arguments_never_reach_the_wire():
     robot, port = make()
     with pytest.raises(ValueError, match="command D: left = 300"):
