@@ -64,15 +64,21 @@ class FaultSpec:
         return self != FaultSpec()
 
     def __str__(self) -> str:
-        items = [f"{name}={getattr(self, name):g}" for name in ("drop", "corrupt", "noise")
+        """The spec as text that parses back to this spec."""
+        items = [f"{name}={_text(getattr(self, name))}" for name in ("drop", "corrupt", "noise")
                  if getattr(self, name)]
         if self.late[0]:
-            items.append(f"late={self.late[0]:g}:{self.late[1]:g}")
-        items += [f"stall={seconds:g}@{at:g}" for at, seconds in self.stalls]
-        items += [f"reset@{at:g}" for at in self.resets]
+            items.append(f"late={_text(self.late[0])}:{_text(self.late[1])}")
+        items += [f"stall={_text(seconds)}@{_text(at)}" for at, seconds in self.stalls]
+        items += [f"reset@{_text(at)}" for at in self.resets]
         if self.disconnect is not None:
-            items.append(f"disconnect@{self.disconnect:g}")
+            items.append(f"disconnect@{_text(self.disconnect)}")
         return ",".join(items)
+
+
+def _text(value: float) -> str:
+    short = f"{value:g}"
+    return short if float(short) == value else repr(float(value))
 
 
 def _number(text: str, item: str, what: str) -> float:

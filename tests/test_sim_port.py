@@ -291,3 +291,30 @@ def test_pipelined_commands_read_in_any_chunk_size_give_the_firmware_replies(com
     while chunk := port.read(size):
         data += chunk
     assert data == expected
+
+
+def test_virtual_clock_moves_only_forward_and_only_when_told():
+    clock = VirtualClock()
+    clock.sleep(0.25)
+    clock.sleep(-1.0)
+    assert clock.now() == 0.25
+    clock.advance_to(0.1)
+    assert clock.now() == 0.25
+    clock.advance_to(3.0)
+    assert clock.now() == 3.0
+
+
+def test_simulator_wraps_a_body_or_a_firmware_and_shares_a_given_clock():
+    from fakes.bodies import ConstantBody
+    from fakes.firmware import Firmware
+    from fakes.simulator import Simulator
+    clock = VirtualClock(10.0)
+    firmware = Firmware(ConstantBody())
+    simulator = Simulator(firmware, clock=clock, latency=0.0)
+    assert simulator.firmware is firmware and simulator.clock is clock
+    simulator.write(b"B\r")
+    clock.sleep(1.0)
+    simulator.poll()
+    assert simulator.take(100) == b"b,5.02,5.01\r\n"
+    assert simulator.time == pytest.approx(1.0)
+    assert Simulator(ConstantBody()).firmware.body is not None
