@@ -223,8 +223,9 @@ class Arena:
             f"{_VARIATION_ATTEMPTS} draws (last problem: {last_problem}); reduce 'variation'.")
 
 
-def _segments_cross(p: tuple[float, float], q: tuple[float, float], s: Segment) -> bool:
-    """True when segment p-q properly crosses wall ``s``."""
+def segment_crosses(p: tuple[float, float], q: tuple[float, float], s: Segment) -> bool:
+    """True when the line segment from p to q (mm) crosses wall ``s``
+    (touching an end of either does not count)."""
     def side(ax: float, ay: float, bx: float, by: float, cx: float, cy: float) -> float:
         return (bx - ax) * (cy - ay) - (by - ay) * (cx - ax)
     d1 = side(s.x1, s.y1, s.x2, s.y2, *p)
@@ -242,7 +243,7 @@ def _moved_across_a_wall(base: Arena, varied: Arena) -> tuple[str, str] | None:
               for k, (a, b) in enumerate(zip(base.cylinders, varied.cylinders))]
     for place, p, q in moves:
         for wall in varied.walls + base.walls:
-            if _segments_cross(p, q, wall):
+            if segment_crosses(p, q, wall):
                 return (place, "the variation moved it across a wall")
     return None
 

@@ -190,21 +190,29 @@ def sensor_floors(seed: int) -> tuple[int, ...]:
 
 
 def ir_values(x: float, y: float, theta: float, walls: WallTerms, circles: np.ndarray,
-              floors: Sequence[int], *, seed: int, refresh_index: int, noise: float) -> tuple[int, ...]:
+              floors: np.ndarray | Sequence[int], *, seed: int, refresh_index: int, noise: float) -> tuple[int, ...]:
     """The eight IR proximity values (ints 0..1023) of a robot at (x, y) mm,
     heading ``theta`` rad, among ``walls`` (:func:`prepare_walls`) and free cylinders
     ``circles`` (k, 3), at refresh ``refresh_index`` of robot ``seed``."""
     origins, directions = rays_in_world(x, y, theta)
-    if len(circles):  # only cylinders in IR range are cast against
-        reach = ROBOT_RADIUS + IR_RANGE + circles[:, 2]
-        circles = circles[(circles[:, 0] - x) ** 2 + (circles[:, 1] - y) ** 2 < reach * reach]
+    if len(circles):  # only cylinders in IR range are cast against (plain
+        # Python: there are a few, and numpy's per-call cost dominates)
+        near = [i for i, (cx, cy, r) in enumerate(circles.tolist())
+                if (cx - x) ** 2 + (cy - y) ** 2 < (ROBOT_RADIUS + IR_RANGE + r) ** 2]
+        if len(near) < len(circles):
+            circles = circles[near]
     distance = ray_hits(origins, directions, walls, circles) - RAY_EXIT_RANGE
     clean = ir_response(np.maximum(distance, 0.0)) @ _CONE_WEIGHTS
-    clean = np.maximum(clean, np.asarray(floors, dtype=float))
+    clean = np.maximum(clean, floors)
     if noise:
         z = noise_generator(seed, refresh_index, _STREAM_IR).standard_normal(SENSOR_COUNT)
         clean = clean + z * noise * (IR_NOISE_COUNTS + IR_NOISE_FRACTION * clean)
-    return tuple(int(v) for v in np.clip(np.rint(clean), 0, SENSOR_MAX))
+    return _counts(clean)
+
+
+def _counts(values: np.ndarray) -> tuple[int, ...]:
+    """Round to the A/D converter's integers, 0..1023."""
+    return tuple(np.rint(np.minimum(np.maximum(values, 0.0), SENSOR_MAX)).astype(np.int64).tolist())
 
 
 def ambient_values(x: float, y: float, theta: float, lights: Sequence[Light], *,
@@ -228,4 +236,4 @@ def ambient_values(x: float, y: float, theta: float, lights: Sequence[Light], *,
     if noise:
         u = noise_generator(seed, refresh_index, _STREAM_AMBIENT).uniform(-1.0, 1.0, SENSOR_COUNT)
         value = value * (1.0 + AMBIENT_NOISE_FRACTION * noise * u)
-    return tuple(int(v) for v in np.clip(np.rint(value), 0, SENSOR_MAX))
+    return _counts(value)

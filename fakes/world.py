@@ -41,7 +41,7 @@ import numpy as np
 from khepera.errors import ConfigError
 
 from . import sensors
-from .arena import ROBOT_RADIUS, Arena, Cylinder, Pose, Segment
+from .arena import ROBOT_RADIUS, Arena, Cylinder, Pose, Segment, segment_crosses
 
 __all__ = ["World", "Pose", "Cylinder", "Segment", "MM_PER_PULSE", "WHEEL_BASE",
            "SPEED_UNIT_PERIOD", "SENSOR_REFRESH", "REACH", "UNLOAD_GAP"]
@@ -101,7 +101,7 @@ class World:
         self._wall_terms = tuple(
             (s.x1, s.y1, s.x2 - s.x1, s.y2 - s.y1, 1.0 / ((s.x2 - s.x1) ** 2 + (s.y2 - s.y1) ** 2))
             for s in arena.walls)
-        self._floors = sensors.sensor_floors(seed)
+        self._floors = np.array(sensors.sensor_floors(seed), dtype=float)
 
         self._x, self._y, self._theta = arena.start
         self._cyl = [[c.x, c.y, c.radius] for c in arena.cylinders]
@@ -228,8 +228,8 @@ class World:
     def load_cylinder(self) -> bool:
         """The teacher lifts the cylinder in front of the robot onto it: the
         nearest free cylinder whose surface is within :data:`REACH` mm of the
-        robot's rim and within +-45 deg of its heading. False (nothing
-        changes) when already carrying or no cylinder is in reach."""
+        robot's rim, within +-45 deg of its heading and not behind a wall.
+        False (nothing changes) when already carrying or none is in reach."""
         if self._carried is not None:
             return False
         best, best_gap = None, REACH
@@ -237,7 +237,7 @@ class World:
             dx, dy = cx - self._x, cy - self._y
             gap = math.hypot(dx, dy) - ROBOT_RADIUS - r
             bearing = math.remainder(math.atan2(dy, dx) - self._theta, math.tau)
-            if gap < best_gap and abs(bearing) <= REACH_HALF_ANGLE:
+            if gap < best_gap and abs(bearing) <= REACH_HALF_ANGLE and not self._wall_between(cx, cy):
                 best, best_gap = i, gap
         if best is None:
             return False
@@ -248,14 +248,15 @@ class World:
     def unload_cylinder(self) -> bool:
         """The teacher places the carried cylinder on the floor to the
         robot's right, :data:`UNLOAD_GAP` mm from its rim. False (nothing
-        changes) when not carrying or that place is not free."""
+        changes) when not carrying or that place is not free (a wall or a
+        cylinder there, or a wall in between)."""
         if self._carried is None:
             return False
         r = self._cyl[self._carried][2]
         reach = ROBOT_RADIUS + r + UNLOAD_GAP
         cx = self._x + reach * math.sin(self._theta)
         cy = self._y - reach * math.cos(self._theta)
-        if self._wall_distance(cx, cy) <= r:
+        if self._wall_distance(cx, cy) <= r or self._wall_between(cx, cy):
             return False
         for i, (ox, oy, orad) in enumerate(self._cyl):
             if i != self._carried and math.hypot(ox - cx, oy - cy) <= r + orad:
@@ -291,6 +292,10 @@ class World:
             if i != self._carried:
                 free = min(free, math.hypot(cx - self._x, cy - self._y) - ROBOT_RADIUS - r)
         self._anchor_x, self._anchor_y, self._free_travel = self._x, self._y, free
+
+    def _wall_between(self, px: float, py: float) -> bool:
+        """True when a wall separates the robot's centre from (px, py)."""
+        return any(segment_crosses((self._x, self._y), (px, py), s) for s in self.arena.walls)
 
     def _wall_distance(self, px: float, py: float) -> float:
         return math.sqrt(self._nearest_wall(px, py)[0])

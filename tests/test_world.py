@@ -3,6 +3,7 @@ teacher's hands, sensor refresh timing. Acceptance by measurement."""
 
 from __future__ import annotations
 
+import dataclasses
 import math
 
 import pytest
@@ -310,6 +311,22 @@ def test_unload_refuses_when_the_right_side_is_a_wall():
     world.place_robot((880 - R - 10, 500, math.pi / 2))
     assert not world.unload_cylinder()
     assert world.carrying
+
+
+def test_the_hands_do_not_reach_through_a_wall():
+    # Touching the ltu's right wall (x = 880), the spot to the right is 28.5 mm
+    # beyond the zero-thickness wall: more than a radius, but outside.
+    world = ltu_at_load()
+    assert world.load_cylinder()
+    world.place_robot((880 - R - 1e-3, 500, math.pi / 2))
+    assert not world.unload_cylinder()
+    assert world.carrying
+    # A block on the far side of the wall, within reach, cannot be lifted.
+    arena = load_arena("box")
+    beyond = arena.cylinders[0]._replace(x=-30.0, y=400.0)  # 30 mm outside the wall x = 0
+    outside = World(dataclasses.replace(arena, cylinders=(beyond,)), noise=0)
+    outside.place_robot((R + 1, 400, math.pi))
+    assert not outside.load_cylinder()
 
 
 def test_the_unload_skill_turn_right_and_push_about_10_cm():
