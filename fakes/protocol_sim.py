@@ -190,32 +190,7 @@ class Serial(SerialBase):
     def read(self, size: int = 1) -> bytes:
         """Read up to ``size`` bytes, waiting at most ``timeout`` seconds of
         the port's clock (forever for None)."""
-        simulator = self._check()
-        simulator.poll()
-        clock = self.clock
-        timeout = self._timeout
-        deadline = None if timeout is None else clock.now() + timeout
-        data = simulator.take(size)
-        while len(data) < size and timeout != 0:
-            now = clock.now()
-            if deadline is not None and now >= deadline:
-                break
-            wake = simulator.wake_time(size - len(data))
-            if wake is None:
-                if deadline is None:
-                    if not simulator.realtime:
-                        raise SerialException(
-                            f"{self.portstr}: read() with timeout=None would wait forever: "
-                            f"nothing is coming on the line in virtual time.")
-                    wake = now + 0.05  # real time: block, as a port would
-                else:
-                    wake = deadline
-            if deadline is not None and wake > deadline:
-                wake = deadline
-            self._wait_until(wake)
-            simulator.poll()
-            data += simulator.take(size - len(data))
-        return data
+        return self._check().read(size, self._timeout, name=self.portstr)
 
     def _wait_until(self, t: float) -> None:
         advance_to = getattr(self.clock, "advance_to", None)
@@ -229,6 +204,8 @@ class Serial(SerialBase):
 
     def flush(self) -> None:
         """Wait until the bytes written have left (in the port's time base)."""
+        if not self.is_open:  # io's close() flushes after is_open went False
+            return
         simulator = self._check()
         simulator.poll()
         self._wait_until(simulator.transmit_done_time())

@@ -25,7 +25,9 @@ and the fault spec's times count from the moment the simulator was made.
 
 from __future__ import annotations
 
+import functools
 import re
+import threading
 from bisect import bisect_right
 from collections import deque
 
@@ -48,6 +50,16 @@ _GARBLE = bytes(((b * 37 + 11) & 0x7F) | 0x80 for b in range(256))
 # except that line ends still end lines (so the robot refuses the junk with
 # ``z,...`` and its refusal comes back garbled too).
 _GARBLE_KEEP_LINE_ENDS = bytes(b if b in (10, 13) else _GARBLE[b] for b in range(256))
+
+
+def _locked(method):
+    """Host-side calls may come from a reader and a writer thread, as on a
+    real port: one at a time through the simulator."""
+    @functools.wraps(method)
+    def locked(self, *args, **kwargs):
+        with self._lock:
+            return method(self, *args, **kwargs)
+    return locked
 
 
 class Disconnected(SerialException):
@@ -75,6 +87,7 @@ class Simulator:
             raise ValueError(f"latency must be >= 0 seconds, got {latency!r}.")
         if baud <= 0:
             raise ValueError(f"baud must be a positive rate, got {baud!r}.")
+        self._lock = threading.RLock()
         self.firmware = target if isinstance(target, Firmware) else Firmware(target)
         self.body = self.firmware.body
         self._world = self.body if hasattr(self.body, "pose") else None
@@ -140,6 +153,7 @@ class Simulator:
             self.sync()
         return self._world
 
+    @_locked
     def sync(self) -> None:
         """Bring the robot and its world up to the clock's now."""
         self.run(advance_world=True)
@@ -226,6 +240,7 @@ class Simulator:
             raise Disconnected(f"the simulated robot was disconnected at "
                                f"{self.disconnected_at - self.origin:g} s (fault).")
 
+    @_locked
     def write(self, data: bytes) -> int:
         """The host writes ``data`` now; returns the byte count."""
         self.run(advance_world=True)
@@ -257,20 +272,31 @@ class Simulator:
     def _readable_end(self) -> int:
         return bisect_right(self._out_times, self.clock.now(), self._out_head)
 
+    @_locked
     def poll(self) -> None:
         """Run what is due and raise :class:`Disconnected` if the robot is
         gone: what every host-side call does first."""
+        return self._poll()
+
+    def _poll(self) -> None:
+        # The unlocked body, for calls already holding the lock.
         self.run()
         if self.disconnected_at is not None:
             self.check_connected()
 
+    @_locked
     def in_waiting(self) -> int:
         """Bytes readable now."""
         self.poll()
         return self._readable_end() - self._out_head
 
+    @_locked
     def take(self, size: int) -> bytes:
         """Up to ``size`` of the bytes readable now (call :meth:`run` first)."""
+        return self._take(size)
+
+    def _take(self, size: int) -> bytes:
+        # The unlocked body, for calls already holding the lock.
         head = self._out_head
         end = min(self._readable_end(), head + size)
         if end == head:
@@ -283,11 +309,16 @@ class Simulator:
             self._out_head = 0
         return data
 
+    @_locked
     def wake_time(self, wanted: int) -> float | None:
         """The clock time at which something changes for a reader waiting for
         ``wanted`` more bytes: the arrival of the last of them if it is
         already on its way, or the next command or fault event; None if
         nothing will ever come."""
+        return self._wake_time(wanted)
+
+    def _wake_time(self, wanted: int) -> float | None:
+        # The unlocked body, for calls already holding the lock.
         index = self._readable_end() + wanted - 1
         wake = self._out_times[index] if index < len(self._out_times) else None
         if self._commands:
@@ -298,17 +329,61 @@ class Simulator:
             wake = t if wake is None or t < wake else wake
         return wake
 
+    def read(self, size: int, timeout: float | None, *, name: str = "sim://") -> bytes:
+        """pyserial's ``read(size)`` on the host side: up to ``size`` bytes,
+        waiting at most ``timeout`` seconds of the clock (None: until
+        ``size`` bytes came; 0: what is there). A virtual clock is advanced
+        instead of slept on, straight to the byte that completes the read or
+        to the timeout. Raises :class:`Disconnected` once the robot is gone,
+        and SerialException for a blocking read that could never return in
+        virtual time."""
+        clock = self.clock
+        advance_to = getattr(clock, "advance_to", None)
+        with self._lock:
+            self._poll()
+            deadline = None if timeout is None else clock.now() + timeout
+            data = self._take(size)
+            while len(data) < size and timeout != 0:
+                now = clock.now()
+                if deadline is not None and now >= deadline:
+                    break
+                wake = self._wake_time(size - len(data))
+                if wake is None:
+                    if deadline is None:
+                        if advance_to is not None:
+                            raise SerialException(
+                                f"{name}: read() with timeout=None would wait forever: "
+                                f"nothing is coming on the line in virtual time.")
+                        wake = now + 0.05  # real time: block, as a port would
+                    else:
+                        wake = deadline
+                if deadline is not None and wake > deadline:
+                    wake = deadline
+                if advance_to is not None:
+                    advance_to(wake)
+                else:
+                    self._lock.release()  # let a writer thread in while we sleep
+                    try:
+                        clock.sleep(wake - now)
+                    finally:
+                        self._lock.acquire()
+                self._poll()
+                data += self._take(size - len(data))
+            return data
+
     def next_byte_time(self) -> float | None:
         """Clock time of the next byte to become readable, or of the next
         command or fault event; None when nothing is due."""
         return self.wake_time(1)
 
+    @_locked
     def reset_input(self) -> None:
         """Discard the bytes readable now (those still on the line arrive
         later, as with a real UART)."""
         self.poll()
         self._out_head = self._readable_end()
 
+    @_locked
     def reset_output(self) -> None:
         """Abort the host bytes not yet on the line."""
         self.poll()
