@@ -1,0 +1,441 @@
+"""The teleoperation app: keys drive the robot, the HUD shows it, demonstrations
+are recorded and marked.
+
+:class:`TeleopApp` is the sensor-motor loop's controller and one of its
+subscribers. Each stage it polls the key source once (without waiting),
+applies the keys (:class:`teleop.control.KeyboardControl`), sends the latched
+action; after the stage it feeds the recording, the recognizer and the HUD.
+One thread: the loop paces itself, and a key waits at most one period.
+
+Safety, in layers:
+
+- a quit key ends the loop, then the app stops the motors (``D,0,0``,
+  acknowledged) and the driver's ``close`` sends ``D,0,0`` once more;
+- an error in the loop stops the motors (the loop's emergency stop) and the
+  driver's ``close`` stops them again;
+- :class:`SignalGuard`: SIGTERM, SIGHUP (and SIGINT, which raw mode turns
+  into the key Ctrl-C) write ``D,0,0`` at once and unwind everything, so the
+  terminal is restored too; further signals during that clean-up are ignored;
+- :class:`StallWatchdog`: when no stage has completed within the stall limit
+  (a few periods, and at least two driver timeouts, so one resent command is
+  not a stall), SIGALRM writes ``D,0,0`` and ends the session with
+  :class:`LoopStalled`.
+"""
+
+from __future__ import annotations
+
+import logging
+import signal
+import threading
+from collections import deque
+from dataclasses import dataclass, field, replace
+from datetime import datetime
+from pathlib import Path
+from typing import Callable, Protocol, Sequence
+
+import serial
+
+from khepera import protocol as p
+from khepera.errors import KheperaError, RecordingError
+from khepera.events import Discretizer
+from khepera.recording import SUFFIX, Recorder
+from khepera.stage import Stage
+from khepera.stream import SensorMotorLoop
+
+from teleop.control import Effect, KeyboardControl
+from teleop.hud import HudSnapshot, RecordingState
+from teleop.keymap import KeyMap
+from teleop.keys import KeySource
+
+log = logging.getLogger(__name__)
+
+STOP_BYTES = p.build("D", 0, 0).encode()
+#: The watchdog's limit in stage periods (and at least 2 driver timeouts).
+STALL_PERIODS = 5
+#: Stages over which the HUD's stage rate is measured.
+RATE_WINDOW = 20
+#: Text map size on the HUD, characters.
+MAP_COLS, MAP_ROWS = 44, 18
+
+
+class LoopStalled(KheperaError):
+    """No stage completed within the watchdog's limit; the motors were stopped."""
+
+
+class Recognizer(Protocol):
+    """What the HUD needs from a live recognizer: fed every stage, asked for
+    the responsibility lambda of every skill (0..1, summing to 1)."""
+
+    def on_stage(self, stage: Stage) -> None: ...
+
+    def close(self) -> None: ...
+
+    def lambdas(self) -> dict[str, float]: ...
+
+
+class Display(Protocol):
+    """Where snapshots go (:class:`teleop.hud.LiveHud`, or a test's list)."""
+
+    def show(self, snapshot: HudSnapshot, force: bool = False) -> None: ...
+
+
+def write_stop(port, why: str) -> None:
+    """``D,0,0`` straight onto the wire, no reply awaited: safe inside a
+    signal handler that may have interrupted an exchange (the driver drops
+    the stray reply and resends)."""
+    try:
+        port.write(STOP_BYTES)
+    except (serial.SerialException, OSError) as error:
+        log.warning("could not stop the motors (%s): %s", why, error)
+
+
+class SignalGuard:
+    """SIGTERM, SIGHUP and SIGINT unwind the program once, cleanly.
+
+    The first such signal calls every function in :attr:`on_signal` (the app
+    puts the immediate ``D,0,0`` there) and raises SystemExit(128 + signal)
+    (KeyboardInterrupt for SIGINT), which runs every ``finally`` and
+    ``__exit__`` on the way out: motors, recording, screen, terminal. Later
+    signals are ignored, so they cannot cut that clean-up short. Main thread
+    only; the previous handlers come back on exit.
+    """
+
+    def __init__(self, signals: Sequence[int] | None = None):
+        if signals is None:
+            signals = [signal.SIGTERM, signal.SIGINT]
+            if hasattr(signal, "SIGHUP"):
+                signals.append(signal.SIGHUP)
+        self.signals = list(signals)
+        self.on_signal: list[Callable[[], None]] = []
+        self.received: int | None = None
+        self._previous: dict[int, object] = {}
+
+    def __enter__(self) -> "SignalGuard":
+        for signum in self.signals:
+            self._previous[signum] = signal.signal(signum, self._handle)
+        return self
+
+    def __exit__(self, *exc_info) -> None:
+        for signum, handler in self._previous.items():
+            signal.signal(signum, handler)
+        self._previous.clear()
+
+    def _handle(self, signum: int, frame) -> None:
+        if self.received is not None:
+            log.warning("signal %d during shutdown ignored (already stopping)", signum)
+            return
+        self.received = signum
+        for action in self.on_signal:
+            action()
+        if signum == signal.SIGINT:
+            raise KeyboardInterrupt
+        raise SystemExit(128 + signum)
+
+
+class StallWatchdog:
+    """A SIGALRM timer re-armed by every completed stage.
+
+    ``limit``: seconds of wall time a stage may take; when one takes longer,
+    ``on_stall()`` runs (the immediate ``D,0,0``) and :class:`LoopStalled` is
+    raised in the main thread, interrupting whatever blocked. None disables
+    it; so does running outside the main thread (signals need it).
+    """
+
+    def __init__(self, limit: float | None, on_stall: Callable[[], None]):
+        self.limit = limit
+        self.on_stall = on_stall
+        self.enabled = (limit is not None
+                        and threading.current_thread() is threading.main_thread())
+        self._previous = None
+        self.fired = False
+
+    def __enter__(self) -> "StallWatchdog":
+        if self.enabled:
+            self._previous = signal.signal(signal.SIGALRM, self._handle)
+            self.feed()
+        return self
+
+    def feed(self) -> None:
+        """A stage completed: the limit starts again."""
+        if self.enabled:
+            signal.setitimer(signal.ITIMER_REAL, self.limit)
+
+    def __exit__(self, *exc_info) -> None:
+        if self.enabled:
+            signal.setitimer(signal.ITIMER_REAL, 0)
+            signal.signal(signal.SIGALRM, self._previous)
+
+    def _handle(self, signum: int, frame) -> None:
+        self.fired = True
+        self.on_stall()
+        raise LoopStalled(f"the sensor-motor loop stalled: no stage completed within "
+                          f"{self.limit:g} s, so the motors were stopped.")
+
+
+@dataclass
+class TeleopResult:
+    """How a session ended: ``stages`` run, ``recordings`` saved (paths, in
+    order), ``stop_reason``."""
+
+    stages: int = 0
+    recordings: list[Path] = field(default_factory=list)
+    stop_reason: str = ""
+
+
+class _ActiveRecording:
+    def __init__(self, recorder: Recorder, skill: str | None):
+        self.recorder = recorder
+        self.skill = skill
+        self.first: Stage | None = None
+        self.last_t = 0.0
+
+    def on_stage(self, stage: Stage) -> None:
+        # Each demonstration is its own sequence: stage 0 at t = 0.
+        if self.first is None:
+            self.first = stage
+        renumbered = replace(stage, k=stage.k - self.first.k, t=stage.t - self.first.t)
+        self.recorder.on_stage(renumbered)
+        self.last_t = renumbered.t
+
+
+class TeleopApp:
+    """Keyboard teleoperation of ``robot`` (a :class:`khepera.robot.Khepera`).
+
+    Args:
+        robot: the driver, open.
+        keys: a :class:`teleop.keys.KeySource`.
+        keymap: the key map (default: :meth:`KeyMap.default`).
+        rate_hz: stages per second.
+        record_dir: where ``r`` saves recordings (None: recording is off).
+        skill: the skill of the recording files (None: a full-task run);
+            ``s`` changes it in the app.
+        skills: the skills ``1``..``9`` toggle marks for.
+        recognizer: a :class:`Recognizer` whose lambdas the HUD shows.
+        model_note: a line for the HUD where the lambdas would be.
+        deadman: seconds without a key after which the robot stops.
+        display: where HUD snapshots go after each stage (None: nowhere).
+        stall_limit: the watchdog's seconds; "auto" (default): 5 periods, at
+            least two driver timeouts; None: no watchdog.
+        readings: optional readings besides ``N`` (``"OHE"``).
+        metadata: extra header metadata for the recordings.
+    """
+
+    def __init__(self, robot, keys: KeySource, keymap: KeyMap | None = None, *,
+                 rate_hz: float = 10.0, record_dir: str | Path | None = None,
+                 skill: str | None = None, skills: Sequence[str] = (),
+                 recognizer: Recognizer | None = None, model_note: str | None = None,
+                 deadman: float | None = None, display: Display | None = None,
+                 stall_limit: float | str | None = "auto", readings: Sequence[str] = (),
+                 metadata: dict | None = None):
+        self.robot = robot
+        self.keys = keys
+        self.keymap = keymap if keymap is not None else KeyMap.default()
+        skills = list(skills)
+        if skill is not None and skill not in skills:
+            skills.append(skill)
+        self.control = KeyboardControl(self.keymap, skills, deadman=deadman, file_skill=skill)
+        self.discretizer = Discretizer(actions=self.keymap.action_set())
+        self.record_dir = Path(record_dir) if record_dir is not None else None
+        self.recognizer = recognizer
+        self.model_note = model_note
+        self.display = display
+        self.metadata = dict(metadata or {})
+        self.loop = SensorMotorLoop(robot, controller=self, rate_hz=rate_hz, readings=readings,
+                                    subscribers=[self])
+        self.clock = self.loop.clock
+        if stall_limit == "auto":
+            stall_limit = max(STALL_PERIODS * self.loop.period, 2 * getattr(robot, "timeout", 0.5))
+        self.watchdog = StallWatchdog(stall_limit, lambda: write_stop(robot.port, "stall"))
+        self.result = TeleopResult()
+        self.message = ""
+        self.last_stage: Stage | None = None
+        self.recording: _ActiveRecording | None = None
+        self.versions: dict | None = None
+        self._times: deque[float] = deque(maxlen=RATE_WINDOW)
+        self._quit = False
+
+    # -- the loop's controller ------------------------------------------------
+
+    def next_action(self, last: Stage | None) -> tuple[int, int] | None:
+        now = self.clock.now()
+        for key in self.keys.poll(0.0):
+            self._apply(self.control.press(key, now))
+            if self._quit:
+                return None
+        timeout = self.control.tick(now)
+        if timeout is not None:
+            self.message = timeout.message
+        return self.control.action
+
+    def marks(self) -> frozenset[str]:
+        return frozenset(self.control.marks)
+
+    # -- the loop's subscriber --------------------------------------------------
+
+    def on_stage(self, stage: Stage) -> None:
+        self.watchdog.feed()
+        self.last_stage = stage
+        self._times.append(stage.t)
+        if self.recording is not None:
+            self.recording.on_stage(stage)
+        if self.recognizer is not None:
+            self.recognizer.on_stage(stage)
+        if self.display is not None:
+            self.display.show(self.snapshot())
+
+    def close(self) -> None:
+        """Called by the loop when it ends: finish the recording and the
+        recognizer (both, even if one fails)."""
+        try:
+            self._stop_recording()
+        finally:
+            if self.recognizer is not None:
+                self.recognizer.close()
+
+    # -- keys' requests ------------------------------------------------------------
+
+    def _apply(self, effect: Effect) -> None:
+        self.message = effect.message
+        if effect.kind == "quit":
+            self._quit = True
+            self.result.stop_reason = f"quit ({effect.key})"
+        elif effect.kind == "record":
+            if self.recording is not None:
+                self._stop_recording()
+            else:
+                self._start_recording()
+        elif effect.kind in ("load", "unload"):
+            self._teacher_hands(effect.kind)
+        elif effect.kind == "mark" and self.recording is None and self.record_dir is not None:
+            self.message += " (not recording: r starts)"
+        if self.display is not None:
+            self.display.show(self.snapshot(), force=True)
+
+    def world(self):
+        """The simulated world (its teacher's hands and map), or None on a
+        real robot."""
+        simulator = getattr(self.robot.port, "simulator", None)
+        return getattr(simulator, "world", None) if simulator is not None else None
+
+    def _teacher_hands(self, what: str) -> None:
+        world = self.world()
+        if world is None:
+            self.message = "the teacher's hands (L, U) exist only on the simulated robot (sim://)"
+            return
+        if what == "load":
+            done = world.load_cylinder()
+            self.message = ("teacher: cylinder loaded onto the robot" if done else
+                            "teacher: no cylinder within reach in front of the robot"
+                            if not world.carrying else "teacher: already carrying a cylinder")
+        else:
+            done = world.unload_cylinder()
+            self.message = ("teacher: cylinder placed to the robot's right" if done else
+                            "teacher: not carrying a cylinder" if not world.carrying else
+                            "teacher: no free place to the robot's right")
+
+    def _new_path(self) -> Path:
+        stamp = datetime.now().strftime("%Y%m%d-%H%M%S")
+        name = self.control.file_skill or "task"
+        for n in range(1, 1000):
+            path = self.record_dir / f"{name}-{stamp}-{n:02d}{SUFFIX}"
+            if not path.exists():
+                return path
+        raise RecordingError(f"cannot choose a new file name in {self.record_dir}: "
+                             f"{name}-{stamp}-01..999 all exist.")
+
+    def _start_recording(self) -> None:
+        if self.record_dir is None:
+            self.message = "not recording: start with --record DIR to record demonstrations"
+            return
+        skill = self.control.file_skill
+        url = self.robot.url
+        recorder = Recorder(
+            self._new_path(), port=url, rate_hz=self.loop.rate_hz, discretizer=self.discretizer,
+            baud=None if url.startswith("sim://") else self.robot.baudrate,
+            robot=self.versions, skill=skill,
+            metadata={"program": "khepera teleop", "skills": list(self.control.skills),
+                      "keymap": self.keymap.to_dict(), **self.metadata})
+        self.recording = _ActiveRecording(recorder, skill)
+        self.message = f"recording to {recorder.path}"
+
+    def _stop_recording(self) -> None:
+        recording, self.recording = self.recording, None
+        if recording is None:
+            return
+        recording.recorder.close()
+        path = recording.recorder.path
+        self.result.recordings.append(path)
+        self.message = f"saved {path} ({recording.recorder.stages_written} stages)"
+
+    # -- running ---------------------------------------------------------------
+
+    def run(self, max_stages: int | None = None) -> TeleopResult:
+        """Drive until a quit key (or ``max_stages``), then stop the motors.
+        On an error the loop has stopped the motors; the error propagates."""
+        # The robot's versions go into every recording's header.
+        version = self.robot.version()
+        self.versions = {"bios": version.bios, "protocol": version.protocol}
+        if self.display is not None:
+            self.display.show(self.snapshot(), force=True)
+        with self.watchdog:
+            stats = self.loop.run(max_stages)
+        self.result.stages = stats.stages
+        if not self.result.stop_reason:
+            self.result.stop_reason = stats.stop_reason
+        self.control.stop()
+        self.robot.stop()
+        return self.result
+
+    # -- the HUD's view ------------------------------------------------------------
+
+    def rate_hz(self) -> float:
+        """Stages per second over the last :data:`RATE_WINDOW` stages."""
+        times = self._times
+        if len(times) < 2 or times[-1] <= times[0]:
+            return 0.0
+        return (len(times) - 1) / (times[-1] - times[0])
+
+    def snapshot(self) -> HudSnapshot:
+        """Everything the HUD shows, now."""
+        stage = self.last_stage
+        world = self.world()
+        control = self.control
+        recording = self.recording
+        stats = self.robot.stats
+        return HudSnapshot(
+            port=self.robot.url,
+            k=stage.k if stage is not None else None,
+            t=stage.t if stage is not None else 0.0,
+            proximity=stage.proximity if stage is not None else None,
+            levels=(tuple(self.discretizer.level(v) for v in stage.proximity)
+                    if stage is not None else None),
+            action=control.action,
+            action_symbol=self.discretizer.action(control.action),
+            drive_key=control.drive_key,
+            speed_level=control.level,
+            speed_levels=len(self.keymap.levels),
+            rate_hz=self.rate_hz(),
+            target_hz=self.loop.rate_hz,
+            retries=stats.retries,
+            timeouts=stats.timeouts,
+            overruns=self.loop.stats.overruns,
+            record_dir=str(self.record_dir) if self.record_dir is not None else None,
+            recording=(RecordingState(str(recording.recorder.path),
+                                      recording.recorder.stages_written, recording.last_t,
+                                      recording.skill) if recording is not None else None),
+            recordings_done=len(self.result.recordings),
+            file_skill=control.file_skill,
+            skills=control.skills,
+            marks=frozenset(control.marks),
+            lambdas=dict(self.recognizer.lambdas()) if self.recognizer is not None else None,
+            model_note=self.model_note,
+            world_map=world.text_map(MAP_COLS, MAP_ROWS) if world is not None else None,
+            carrying=world.carrying if world is not None else None,
+            deadman=control.deadman,
+            message=self.message,
+            help_lines=tuple(self.keymap.help_lines(control.level)),
+        )
+
+
+__all__ = ["TeleopApp", "TeleopResult", "SignalGuard", "StallWatchdog", "LoopStalled",
+           "Recognizer", "write_stop"]
