@@ -318,3 +318,20 @@ def test_simulator_wraps_a_body_or_a_firmware_and_shares_a_given_clock():
     assert simulator.take(100) == b"b,5.02,5.01\r\n"
     assert simulator.time == pytest.approx(1.0)
     assert Simulator(ConstantBody()).firmware.body is not None
+
+
+def test_a_reader_thread_and_a_writer_thread_share_a_real_time_port():
+    import threading
+    port = open_port("sim://?arena=none&baud=115200", baudrate=115200, timeout=1.0)
+    received = []
+
+    def reader():
+        for _ in range(20):
+            received.append(read_line(port))
+
+    thread = threading.Thread(target=reader)
+    thread.start()
+    for _ in range(20):
+        port.write(b"N\r")
+    thread.join(timeout=10)
+    assert received == [N_REPLY] * 20
