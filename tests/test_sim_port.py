@@ -323,15 +323,18 @@ def test_simulator_wraps_a_body_or_a_firmware_and_shares_a_given_clock():
 def test_a_reader_thread_and_a_writer_thread_share_a_real_time_port():
     import threading
     port = open_port("sim://?arena=none&baud=115200", baudrate=115200, timeout=1.0)
-    received = []
+    received = bytearray()
 
     def reader():
-        for _ in range(20):
-            received.append(read_line(port))
+        while len(received) < 20 * len(N_REPLY):
+            chunk = port.read(port.in_waiting or 1)
+            if not chunk:
+                break
+            received.extend(chunk)
 
     thread = threading.Thread(target=reader)
     thread.start()
     for _ in range(20):
         port.write(b"N\r")
     thread.join(timeout=10)
-    assert received == [N_REPLY] * 20
+    assert bytes(received) == N_REPLY * 20
