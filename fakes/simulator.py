@@ -156,14 +156,14 @@ class Simulator:
     @_locked
     def sync(self) -> None:
         """Bring the robot and its world up to the clock's now."""
-        self.run(advance_world=True)
+        self._run(advance_world=True)
 
-    def run(self, advance_world: bool = False) -> None:
+    def _run(self, advance_world: bool = False) -> None:
         """Execute the commands and fault events due by the clock's now
         (advancing the firmware and world to each); with ``advance_world``,
         advance them to now as well."""
         if not advance_world and not self._commands and self._event_index >= len(self._events):
-            return  # nothing due, ever: the common case while a reply is read
+            return  # nothing queued: the common case while a reply is read
         now = self.clock.now()
         while (self._commands or self._event_index < len(self._events)) \
                 and self.disconnected_at is None:
@@ -243,7 +243,7 @@ class Simulator:
     @_locked
     def write(self, data: bytes) -> int:
         """The host writes ``data`` now; returns the byte count."""
-        self.run(advance_world=True)
+        self._run(advance_world=True)
         self.check_connected()
         if not data:
             return 0
@@ -280,7 +280,7 @@ class Simulator:
 
     def _poll(self) -> None:
         # The unlocked body, for calls already holding the lock.
-        self.run()
+        self._run()
         if self.disconnected_at is not None:
             self.check_connected()
 
@@ -292,7 +292,7 @@ class Simulator:
 
     @_locked
     def take(self, size: int) -> bytes:
-        """Up to ``size`` of the bytes readable now (call :meth:`run` first)."""
+        """Up to ``size`` of the bytes readable now (call :meth:`poll` first)."""
         return self._take(size)
 
     def _take(self, size: int) -> bytes:
