@@ -22,8 +22,9 @@ skill marks (digits are reserved for that and cannot be bound), ``s`` picks
 the skill of the next recording file, and on the simulated robot ``L`` and
 ``U`` are the teacher's hands (load the cylinder onto the robot, unload it).
 
-A key-map file is JSON; every field is optional and defaults as above
-(docs/teleop.md has an example)::
+A key-map file is JSON; every field is optional and defaults as above (a
+default alias or command key the file uses for driving is left out; what
+the file binds itself must not clash). docs/teleop.md has an example::
 
     {"levels": [{"u": [3, 5], "i": [5, 5], ...}, {"u": [5, 8], ...}],
      "start_level": 0,
@@ -223,7 +224,11 @@ class KeyMap:
         commands_data = data.get("commands", {})
         if not isinstance(commands_data, dict):
             raise _Problem("commands", "it must be a {command: [keys]} object")
-        commands = dict(DEFAULT_COMMANDS)
+        # Defaults for the commands the file does not bind, less the keys the
+        # file drives with (a WASD map takes "s" from "skill").
+        taken = set(drive_keys) | set(aliases)
+        commands = {name: tuple(k for k in keys if k not in taken)
+                    for name, keys in DEFAULT_COMMANDS.items()}
         for name, keys in commands_data.items():
             if name not in COMMANDS:
                 raise _Problem("commands", f"unknown command {name!r} (known: "

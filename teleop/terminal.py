@@ -31,6 +31,8 @@ log = logging.getLogger(__name__)
 #: Terminals send a sequence in one write; 50 ms covers ssh and tmux.
 ESCAPE_WAIT = 0.05
 READ_SIZE = 256
+NOT_A_TERMINAL = ("standard input is not a terminal; khepera teleop reads single key presses, "
+                  "so run it in a terminal (not from a pipe or a file).")
 
 
 class TerminalError(KheperaError):
@@ -50,9 +52,7 @@ class RawTerminal:
 
     def __enter__(self) -> "RawTerminal":
         if not os.isatty(self.fd):
-            raise TerminalError("standard input is not a terminal; khepera teleop reads "
-                                "single key presses, so run it in a terminal (not from a "
-                                "pipe or a file).")
+            raise TerminalError(NOT_A_TERMINAL)
         try:
             self._saved = termios.tcgetattr(self.fd)
             termios.tcsetattr(self.fd, termios.TCSADRAIN, raw_input_mode(self._saved))
@@ -100,8 +100,9 @@ class TerminalKeys:
         try:
             self.fd = stream.fileno()
         except (AttributeError, ValueError, OSError) as error:
-            raise TerminalError("standard input is not a terminal; khepera teleop reads "
-                                "single key presses, so run it in a terminal.") from error
+            raise TerminalError(NOT_A_TERMINAL) from error
+        if not os.isatty(self.fd):
+            raise TerminalError(NOT_A_TERMINAL)
         self._raw = RawTerminal(self.fd)
         self._decoder = KeyDecoder()
 

@@ -1,0 +1,148 @@
+"""``khepera teleop``: drive the robot from the keyboard with a live HUD,
+record and mark demonstrations. docs/teleop.md has the whole story."""
+
+from __future__ import annotations
+
+import argparse
+import importlib
+import math
+import sys
+from pathlib import Path
+
+
+def _positive(text: str) -> float:
+    try:
+        value = float(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"{text!r} is not a number") from None
+    if not (math.isfinite(value) and value > 0):
+        raise argparse.ArgumentTypeError(f"{text!r} must be a finite number > 0")
+    return value
+
+
+def _skills(text: str) -> list[str]:
+    names = [name.strip() for name in text.split(",")]
+    if not all(names):
+        raise argparse.ArgumentTypeError(f"{text!r} is not a comma-separated list of skill "
+                                         "names (an empty name is in it)")
+    if len(set(names)) != len(names):
+        raise argparse.ArgumentTypeError(f"{text!r} names a skill twice")
+    if len(names) > 9:
+        raise argparse.ArgumentTypeError(f"{text!r} has {len(names)} skills; keys 1-9 mark "
+                                         "at most 9")
+    return names
+
+
+def _skill(text: str) -> str:
+    if not text.strip() or "," in text:
+        raise argparse.ArgumentTypeError(f"{text!r} is not one skill name")
+    return text.strip()
+
+
+def register(subparsers) -> None:
+    parser = subparsers.add_parser(
+        "teleop",
+        help="drive the robot from the keyboard, watch its sensors, record demonstrations",
+        description=(
+            "Teleoperate a Khepera II from the keyboard (ROS teleop_twist_keyboard keys: "
+            "u i o / j k l / m , . and the arrows; k or Space stops; Ctrl-C quits) with a "
+            "live display of the sensors, the action, the driver and the recording. With "
+            "--record DIR, r starts and stops a demonstration file and 1-9 toggle the skill "
+            "marks of --skills. On the simulated robot, L and U are the teacher's hands "
+            "(load and unload the cylinder). Without --port: the simulated robot in real "
+            "time."),
+    )
+    parser.add_argument("--port", default=None,
+                        help="serial port or pyserial URL of the robot (default: sim://, the "
+                             "simulated robot; try sim://?arena=ltu)")
+    parser.add_argument("--record", metavar="DIR", default=None,
+                        help="directory for the recordings (created if missing)")
+    parser.add_argument("--skill", type=_skill, default=None,
+                        help="the skill the recording files show (default: none, a full-task "
+                             "run); s changes it in the app")
+    parser.add_argument("--skills", type=_skills, default=[],
+                        help="skills whose marks keys 1-9 toggle, e.g. load,corridor,unload")
+    parser.add_argument("--model", metavar="FILE", default=None,
+                        help="a recognition model: show the live lambda of every skill")
+    parser.add_argument("--keymap", metavar="FILE", default=None,
+                        help="a key-map file (JSON, see docs/teleop.md)")
+    parser.add_argument("--deadman", metavar="S", type=_positive, default=None,
+                        help="stop when no key came for S seconds (default: latch)")
+    parser.add_argument("--rate", metavar="HZ", type=_positive, default=10.0,
+                        help="stages per second (default 10)")
+    # For tests: append every command written to the port to FILE.
+    parser.add_argument("--wire-log", metavar="FILE", default=None, help=argparse.SUPPRESS)
+    parser.set_defaults(func=run)
+
+
+def load_recognizer(path: str):
+    """The recognizer of a model file, through ``khepera.recognition.load_model``
+    when that exists; a ModelError in one sentence when it does not."""
+    from khepera.errors import ModelError
+
+    try:
+        recognition = importlib.import_module("khepera.recognition")
+    except ModuleNotFoundError as error:
+        if error.name != "khepera.recognition":
+            raise
+        recognition = None
+    load_model = getattr(recognition, "load_model", None)
+    if load_model is None:
+        raise ModelError(f"--model {path}: recognition models are not available yet in this "
+                         f"version (no khepera.recognition.load_model); run without --model.")
+    recognizer = load_model(path)
+    missing = [name for name in ("on_stage", "close", "lambdas")
+               if not callable(getattr(recognizer, name, None))]
+    if missing:
+        raise ModelError(f"--model {path}: the loaded model cannot be shown live (it has no "
+                         f"{', '.join(missing)}).")
+    return recognizer
+
+
+def run(args) -> int:
+    from khepera import DEFAULT_PORT
+    from khepera.errors import ConfigError
+    from khepera.ports import open_port
+    from khepera.protocol import DEFAULT_BAUD
+    from khepera.robot import DEFAULT_TIMEOUT, Khepera
+    from teleop.app import SignalGuard, TeleopApp, write_stop
+    from teleop.hud import LiveHud
+    from teleop.keymap import KeyMap
+    from teleop.terminal import TerminalKeys
+    from teleop.wiretap import WireTap
+
+    keymap = KeyMap.load(args.keymap) if args.keymap else KeyMap.default()
+    record_dir = None
+    if args.record is not None:
+        record_dir = Path(args.record)
+        if record_dir.exists() and not record_dir.is_dir():
+            raise ConfigError(f"--record {args.record}: it exists and is not a directory.")
+        record_dir.mkdir(parents=True, exist_ok=True)
+    recognizer = load_recognizer(args.model) if args.model else None
+    url = args.port or DEFAULT_PORT
+    keys = TerminalKeys(sys.stdin)  # before anything else: not a terminal -> say so, exit 1
+    if args.port is None:
+        print(f"khepera teleop: no --port given, driving the simulated Khepera II ({url}, "
+              f"real time; --port 'sim://?arena=ltu' has the load-transport-unload corridor).",
+              file=sys.stderr, flush=True)
+    result = None
+    with SignalGuard() as guard, keys:
+        port = open_port(url, baudrate=DEFAULT_BAUD, timeout=DEFAULT_TIMEOUT)
+        if args.wire_log:
+            port = WireTap(port, args.wire_log)
+        with Khepera(url, port=port) as robot:
+            guard.on_signal.append(lambda: write_stop(robot.port, "signal"))
+            with LiveHud() as hud:
+                try:
+                    app = TeleopApp(robot, keys, keymap, rate_hz=args.rate,
+                                    record_dir=record_dir, skill=args.skill, skills=args.skills,
+                                    recognizer=recognizer, deadman=args.deadman, display=hud)
+                    result = app.run()
+                finally:
+                    # Motors first (D,0,0), the screen after: a hung-up
+                    # terminal must not keep the robot driving.
+                    robot.close()
+    saved = "; ".join(str(path) for path in result.recordings) or "no recordings"
+    print(f"khepera teleop: {result.stop_reason} after {result.stages} stages, motors "
+          f"stopped; {saved}.", file=sys.stderr)
+    return 0
