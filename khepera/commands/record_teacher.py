@@ -1,0 +1,101 @@
+"""``khepera record-teacher OUTDIR``: the paper's demonstration set from the
+scripted teachers on the simulated robot.
+
+Records, in virtual time, skill 1 (load) seven times, skill 2 (corridor)
+for about 8.7 minutes, skill 3 (unload) nine times and one full-task run
+for training, three full-task validation runs and ten full-task test runs
+(see :mod:`fakes.dataset` and docs/teacher.md), then prints how many runs
+and minutes of each were recorded beside the paper's minutes.
+"""
+
+from __future__ import annotations
+
+import argparse
+import sys
+import time
+from pathlib import Path
+
+from khepera.errors import ConfigError
+
+
+def _seed(text: str) -> int:
+    if not text.isdigit():
+        raise argparse.ArgumentTypeError(f"{text!r} is not an integer >= 0")
+    return int(text)
+
+
+def register(subparsers) -> None:
+    parser = subparsers.add_parser(
+        "record-teacher",
+        help="record the paper's demonstration set from the scripted teachers",
+        description=(
+            "Record the demonstration set of the paper's section V on the simulated "
+            "robot (sim://, ltu arena, virtual time, 10 Hz): load 7 times (~2.6 min), "
+            "corridor ~8.7 min, unload 9 times (~4.6 min), one full-task training run, "
+            "3 validation and 10 test runs of the full task, each marked with the "
+            "teacher's skills. Every run's arena, start and timing derive from --seed."),
+    )
+    parser.add_argument("outdir", metavar="OUTDIR", help="directory to write (must be empty or new)")
+    parser.add_argument("--seed", type=_seed, default=0,
+                        help="dataset seed; every run's seed derives from it (default 0)")
+    parser.add_argument("--quick", action="store_true",
+                        help="a small set of short runs (for tests and a first look)")
+    parser.add_argument("--force", action="store_true",
+                        help="record into a non-empty OUTDIR, replacing a previous dataset's "
+                             "recordings and manifest there (other files are left alone)")
+    parser.set_defaults(func=run)
+
+
+def _check_outdir(outdir: Path, force: bool) -> None:
+    if outdir.exists() and not outdir.is_dir():
+        raise ConfigError(f"output directory {outdir} is a file, not a directory.")
+    if outdir.is_dir() and any(outdir.iterdir()) and not force:
+        raise ConfigError(f"output directory {outdir} is not empty; choose a new or empty "
+                          f"directory, or pass --force to replace a dataset recorded there.")
+
+
+def run(args) -> int:
+    from rich.console import Console
+    from rich.progress import BarColumn, Progress, TextColumn, TimeElapsedColumn
+    from rich.table import Table
+
+    from fakes.dataset import FULL, PAPER_MINUTES, PAPER_TASK_MINUTES, QUICK, clear_dataset, \
+        record_dataset
+
+    outdir = Path(args.outdir)
+    _check_outdir(outdir, args.force)
+    if args.force and outdir.is_dir():
+        clear_dataset(outdir)
+    recipe = QUICK if args.quick else FULL
+    err = Console(stderr=True)
+    began = time.perf_counter()
+    with Progress(TextColumn("[bold]recording[/bold] {task.description}"), BarColumn(),
+                  TextColumn("{task.completed:.1f}/{task.total:.1f} min"),
+                  TimeElapsedColumn(), console=err, transient=True) as bar:
+        task = bar.add_task("", total=recipe.expected_minutes())
+
+        def progress(done: float, total: float, label: str) -> None:
+            bar.update(task, completed=done, total=total, description=label)
+
+        manifest = record_dataset(outdir, args.seed, progress=progress, recipe=recipe,
+                                  overwrite=args.force)
+    wall = time.perf_counter() - began
+
+    paper = {"train/load": PAPER_MINUTES["load"], "train/corridor": PAPER_MINUTES["corridor"],
+             "train/unload": PAPER_MINUTES["unload"], "train/task": PAPER_TASK_MINUTES}
+    table = Table(title=f"Demonstrations in {outdir} (seed {args.seed}"
+                        f"{', quick' if args.quick else ''})")
+    for name, justify in (("set", "left"), ("runs", "right"), ("minutes", "right"),
+                          ("paper minutes", "right")):
+        table.add_column(name, justify=justify)
+    for key, runs in manifest["counts"].items():
+        minutes = manifest["minutes"][key]
+        table.add_row(key, str(runs), f"{minutes:.2f}",
+                      f"{paper[key]:.1f}" if key in paper else "-")
+    out = Console(file=sys.stdout)
+    out.print(table)
+    total = sum(manifest["minutes"].values())
+    out.print(f"{sum(manifest['counts'].values())} recordings, {total:.1f} min of "
+              f"demonstration in {wall:.1f} s of wall time; manifest {outdir / 'manifest.json'}"
+              + (f"; {manifest['timeouts']} phase time-outs" if manifest["timeouts"] else ""))
+    return 0
