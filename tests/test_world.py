@@ -225,10 +225,23 @@ legs_strategy = st.lists(
 
 @pytest.mark.parametrize("arena_name", ARENA_NAMES)
 @given(legs=legs_strategy, variant=st.none() | st.integers(0, 1000))
-@settings(max_examples=15)
+@settings(max_examples=40)
 def test_a_long_random_drive_never_enters_a_wall_or_a_cylinder(arena_name, legs, variant):
     world = _random_drive(arena_name, variant, legs)
     assert_no_overlap(world)
+
+
+@given(legs=legs_strategy, variant=st.integers(0, 1000))
+@settings(max_examples=30)
+def test_random_pushing_in_the_narrow_loading_end_keeps_the_block_out_of_walls(legs, variant):
+    # Start at the loading point facing the block: the drive pushes it into
+    # the corridor's end and sides, the hardest case for the contact solver.
+    world = World(load_arena("ltu").varied(variant), noise=0)
+    load = world.arena.region("load")
+    world.place_robot(load.point + (load.heading,))
+    for left, right, seconds in legs:
+        drive(world, abs(left), abs(right), seconds)  # mostly forwards, into the block
+        assert_no_overlap(world)
 
 
 @given(legs=legs_strategy)
