@@ -575,6 +575,47 @@ def max_reply_length(command: Command) -> int:
     return 1 + width + len(REPLY_TERMINATOR)
 
 
+def min_reply_length(command: Command) -> int:
+    """Lower bound of the reply's length in bytes, terminator included."""
+    spec = command.spec
+    if spec.reply_kind == "versions":
+        return len(b"b,0,0") + len(REPLY_TERMINATOR)
+    if spec.reply_kind == "turret":
+        return len(b"t,0,a") + len(REPLY_TERMINATOR)
+    return 1 + 2 * len(spec.reply) + len(REPLY_TERMINATOR)
+
+
+#: The shortest refusal the driver waits for in one read: ``z,`` and a word.
+#: A shorter refusal still parses; it only costs the reply's deadline.
+MIN_REFUSAL_LENGTH = len(b"z,Error") + len(REPLY_TERMINATOR)
+
+
+def bytes_due(command: Command, pending: bytes) -> int:
+    """Bytes certainly still to come before the reply to ``command`` is a
+    complete line, given the ``pending`` start of that line (at least 1).
+
+    Lets a driver wait for them in one read instead of one wake-up per
+    byte. Conservative: it counts a bare LF terminator (1 byte), decides
+    nothing before a line's first two bytes, and for a refusal waits for no
+    more than :data:`MIN_REFUSAL_LENGTH`. Over-estimating would only cost
+    the reply's deadline, never a wrong value.
+    """
+    spec = command.spec
+    if len(pending) < 2:
+        # Any line is at least a letter and LF ("d\n"); which line it is
+        # shows only from its first two bytes.
+        return max(1, 2 - len(pending))
+    if pending.startswith(REFUSAL_PREFIX):
+        return max(1, MIN_REFUSAL_LENGTH - 1 - len(pending))
+    if spec.reply_kind != "ints" or pending[:1] != spec.reply_letter.encode():
+        return 1
+    missing_fields = len(spec.reply) - pending.count(b",")
+    need = 2 * max(0, missing_fields) + 1  # ",d" per field still to start, then LF
+    if missing_fields >= 0 and pending.endswith(b","):
+        need += 1  # the field just started needs a digit
+    return max(1, need)
+
+
 # --- framing -----------------------------------------------------------------
 
 class LineFramer:

@@ -207,7 +207,7 @@ class Khepera:
         discarded_before = self._framer.discarded_lines
         line_budget = LINES_PER_COMMAND * len(batch) + 4
         while not matcher.finished and line_budget > 0:
-            line = self._read_line(deadline, seen, batch[0])
+            line = self._read_line(deadline, seen, batch[0], lambda: self._bytes_due(batch, matcher))
             if line is None:
                 self.stats.timeouts += 1
                 break
@@ -219,6 +219,16 @@ class Khepera:
         self.stats.resets_seen += matcher.banner_lines
         self.stats.refusals += matcher.refusals
         return matcher
+
+    def _bytes_due(self, batch: list[p.Command], matcher: p.ReplyMatcher) -> int:
+        """Bytes certainly still to come before the next line is complete
+        (:func:`khepera.protocol.bytes_due`): waiting for them in one read
+        costs one wake-up instead of one per byte, which is what lets the
+        loop approach the line rate at 115200 baud."""
+        unanswered = matcher.unanswered()
+        if not unanswered:
+            return 1
+        return p.bytes_due(batch[unanswered[0]], self._framer.pending)
 
     def wire_time(self, nbytes: int) -> float:
         """Seconds ``nbytes`` take on the wire at this baud rate (8N2)."""
@@ -243,10 +253,12 @@ class Khepera:
             raise PortError(f"lost the port {self.url} while sending {command}: {error}.") \
                 from error
 
-    def _read_line(self, deadline: float, seen: bytearray, command: p.Command) -> bytes | None:
+    def _read_line(self, deadline: float, seen: bytearray, command: p.Command,
+                   due: Callable[[], int] = lambda: 1) -> bytes | None:
         """The next complete line, or None at the deadline. Reads what is
-        waiting, or blocks for one byte with the port's timeout set to the
-        time left, so the deadline holds however the bytes trickle in."""
+        waiting, or blocks for ``due()`` bytes (those certainly still to
+        come) with the port's timeout set to the time left, so the deadline
+        holds however the bytes trickle in."""
         while not self._lines:
             remaining = deadline - self.clock.now()
             if remaining <= 0:
@@ -255,7 +267,7 @@ class Khepera:
                 waiting = self.port.in_waiting
                 if not waiting:
                     self.port.timeout = remaining
-                data = self.port.read(waiting or 1)
+                data = self.port.read(waiting or due())
             except (serial.SerialException, OSError) as error:
                 raise PortError(f"lost the port {self.url} while waiting for the reply to "
                                 f"{command}: {error}.") from error
