@@ -46,7 +46,7 @@ def stage_loop(url: str, seconds: float) -> dict:
     port = serial.serial_for_url(url, baudrate=38400, timeout=0.5)
     clock = port.clock
     start_sim = clock.now()
-    start_wall = time.perf_counter()
+    start_wall, start_cpu = time.perf_counter(), time.process_time()
     stages = int(round(seconds / STAGE_PERIOD))
     command = b"D,5,5\r"
     for k in range(stages):
@@ -59,10 +59,13 @@ def stage_loop(url: str, seconds: float) -> dict:
         command = b"D,-4,4\r" if front > 300 else b"D,5,5\r"
         clock.advance_to(start_sim + (k + 1) * STAGE_PERIOD)
     wall = time.perf_counter() - start_wall
+    cpu = time.process_time() - start_cpu
     simulated = clock.now() - start_sim
     port.close()
+    # CPU time is less disturbed by other processes on a shared machine.
     return {"url": url, "stages": stages, "simulated_s": simulated, "wall_s": wall,
-            "realtime_factor": simulated / wall}
+            "cpu_s": cpu, "realtime_factor": simulated / wall,
+            "realtime_factor_cpu": simulated / cpu if cpu > 0 else None}
 
 
 def burst(url: str, baud: int, count: int = 100) -> dict:
@@ -112,6 +115,7 @@ def run(args) -> int:
     result = {
         "realtime_factor": world["realtime_factor"],
         "realtime_factor_wire_only": wire["realtime_factor"],
+        "realtime_factor_cpu": world["realtime_factor_cpu"],
         "realtime_factor_runs": [r["realtime_factor"] for r in worlds],
         "realtime_factor_wire_only_runs": [r["realtime_factor"] for r in wires],
         "stage_loop": world,
@@ -129,6 +133,7 @@ def run(args) -> int:
     print(f"stage loop, {args.arena}, 10 Hz D+N, {world['simulated_s']:.0f} s simulated: "
           f"{world['realtime_factor']:.0f}x real time (goal 200x; median of {args.repeat}, runs "
           f"{', '.join(f'{r:.0f}' for r in result['realtime_factor_runs'])}); "
+          f"per CPU second {world['realtime_factor_cpu']:.0f}x; "
           f"wire only (no world): {wire['realtime_factor']:.0f}x")
     virtual = result["burst_virtual"]
     print(f"100 N at 9600 baud, virtual time: {virtual['elapsed_s']:.3f} s simulated "
