@@ -36,11 +36,11 @@ from typing import Callable, Protocol, Sequence
 import serial
 
 from khepera import protocol as p
-from khepera.errors import KheperaError, RecordingError
+from khepera.errors import RecordingError
 from khepera.events import Discretizer
 from khepera.recording import SUFFIX, Recorder
 from khepera.stage import Stage
-from khepera.stream import SensorMotorLoop
+from khepera.stream import SensorMotorLoop, StreamError
 
 from teleop.control import Effect, KeyboardControl
 from teleop.hud import HudSnapshot, RecordingState
@@ -58,7 +58,7 @@ RATE_WINDOW = 20
 MAP_COLS, MAP_ROWS = 44, 18
 
 
-class LoopStalled(KheperaError):
+class LoopStalled(StreamError):
     """No stage completed within the watchdog's limit; the motors were stopped."""
 
 
