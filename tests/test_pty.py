@@ -66,3 +66,33 @@ def test_bad_option_is_one_sentence_and_exit_1():
     assert result.returncode == 1
     assert result.stderr.decode().strip() == \
         "khepera sim: fault 'drop=7': probability '7' must be between 0 and 1."
+
+
+def test_disconnect_fault_hangs_up_the_device_and_exits_0():
+    process = subprocess.Popen(
+        [sys.executable, "-m", "khepera", "sim", "--pty", "--arena", "none",
+         "--faults", "disconnect@1.5"], stdout=subprocess.PIPE, stderr=subprocess.PIPE)
+    try:
+        path = process.stdout.readline().decode().strip()
+        with serial.Serial(path, 38400, timeout=2) as port:
+            assert ask(port, b"B") == b"b,5.02,5.01\r\n"
+            assert process.wait(timeout=10) == 0
+            with pytest.raises(serial.SerialException):
+                port.write(b"B\r")
+                port.read(1)
+        assert b"disconnected at 1.5 s" in process.stderr.read()
+    finally:
+        if process.poll() is None:
+            process.kill()
+        process.wait(timeout=10)
+        process.stdout.close()
+        process.stderr.close()
+
+
+def test_unknown_arena_is_one_sentence_and_exit_1():
+    result = subprocess.run([sys.executable, "-m", "khepera", "sim", "--pty", "--arena", "atlantis"],
+                            capture_output=True, timeout=30)
+    assert result.returncode == 1
+    message = result.stderr.decode().strip()
+    assert message.startswith("khepera sim: arena 'atlantis' is neither a built-in arena")
+    assert "\n" not in message and result.stdout == b""

@@ -338,3 +338,21 @@ def test_a_reader_thread_and_a_writer_thread_share_a_real_time_port():
         port.write(b"N\r")
     thread.join(timeout=10)
     assert bytes(received) == N_REPLY * 20
+
+
+def test_bench_runs_and_its_virtual_burst_is_exactly_the_line_bound():
+    import argparse
+    import io
+    import json
+    from contextlib import redirect_stdout
+
+    from bench import sim as bench_sim
+    parser = argparse.ArgumentParser()
+    bench_sim.register(parser.add_subparsers())
+    args = parser.parse_args(["sim", "--json", "--seconds", "1", "--repeat", "1", "--no-realtime"])
+    out = io.StringIO()
+    with redirect_stdout(out):
+        assert args.func(args) == 0
+    result = json.loads(out.getvalue())
+    assert result["realtime_factor"] > 0 and result["stage_loop"]["stages"] == 10
+    assert result["burst_virtual"]["ratio"] == pytest.approx(1.0, rel=1e-9)
