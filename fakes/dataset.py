@@ -143,16 +143,32 @@ class _MarkCounter:
         pass
 
 
+class _Observer:
+    """Hands the world to a callable after every stage."""
+
+    def __init__(self, world, observer) -> None:
+        self.world, self.observer = world, observer
+
+    def on_stage(self, stage) -> None:
+        self.observer(self.world())
+
+    def close(self) -> None:
+        pass
+
+
 def run_demonstration(demonstration: str, seed: int, *, path: str | os.PathLike | None = None,
                       short: bool = False, direction: str | None = None,
                       keep_stages: bool = False, start: datetime | str | None = None,
-                      overwrite: bool = False, extra_metadata: dict | None = None) -> Demonstration:
+                      overwrite: bool = False, extra_metadata: dict | None = None,
+                      observer: Callable[[object], None] | None = None) -> Demonstration:
     """Run one teacher demonstration on its own simulated robot.
 
     ``seed`` (>= 0) picks the arena variation, the sensor noise and the
     teacher's variation. With ``path`` the run is recorded there (header
     skill = the demonstration, null for ``"task"``). ``keep_stages`` keeps
-    every :class:`~khepera.stage.Stage` in memory too.
+    every :class:`~khepera.stage.Stage` in memory too. ``observer(world)``
+    is called after every stage with the world brought up to that stage
+    (ground truth for tests and tools; it must not change the world).
     """
     if isinstance(seed, bool) or not isinstance(seed, int) or seed < 0:
         raise ConfigError(f"a demonstration seed must be an integer >= 0, not {seed!r}.")
@@ -167,6 +183,8 @@ def run_demonstration(demonstration: str, seed: int, *, path: str | os.PathLike 
         log = StageLog() if keep_stages else None
         if log is not None:
             subscribers.append(log)
+        if observer is not None:
+            subscribers.append(_Observer(lambda: simulator.world, observer))
         if path is not None:
             versions = robot.version()
             metadata = {"teacher": teacher.metadata(), "arena": ARENA, "seed": seed,
