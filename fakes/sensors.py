@@ -30,9 +30,10 @@ Ambient light, per sensor: 500 in the dark, towards 50 in bright light:
 (no shadows: walls do not block light), times a uniform noise factor in
 1 +- 5 % * ``noise``.
 
-Noise is a pure function of (seed, refresh index, sensor): each refresh draws
-from a counter-based generator (Philox) keyed by the seed with the refresh
-index as counter, so a value never depends on when, or how often, it is read.
+Noise is a pure function of (seed, refresh index, sensor): blocks of refreshes
+draw from a counter-based generator (Philox) keyed by the seed with the block
+index as counter (:class:`RefreshNoise`), so a value never depends on when,
+or how often, it is read.
 """
 
 from __future__ import annotations
@@ -174,12 +175,51 @@ def ray_hits(origins: np.ndarray, directions: np.ndarray, walls: WallTerms,
     return best
 
 
-def noise_generator(seed: int, refresh_index: int, stream: int) -> np.random.Generator:
-    """The generator for one refresh: Philox keyed by ``seed`` with the refresh
-    index and stream in the high words of the counter, so every refresh has
-    its own block of the sequence whatever the reading order."""
-    counter = np.array([0, refresh_index % 2**64, stream, 0], dtype=np.uint64)
+def noise_generator(seed: int, block: int, stream: int) -> np.random.Generator:
+    """The generator of one block of refreshes: Philox keyed by ``seed``, with
+    the block index and the stream in the high words of the counter, so each
+    block has its own part of the sequence whatever the reading order."""
+    counter = np.array([0, block % 2**64, stream, 0], dtype=np.uint64)
     return np.random.Generator(np.random.Philox(key=seed % 2**64, counter=counter))
+
+
+class RefreshNoise:
+    """Noise for each 20 ms refresh: eight values per refresh index, a pure
+    function of (seed, stream, refresh index). Drawn :data:`BLOCK` refreshes
+    at a time (one generator per block), because building a generator costs
+    more than the draws of a whole block.
+
+    ``kind``: ``"normal"`` (standard normal) or ``"uniform"`` (in [-1, 1)).
+    """
+
+    BLOCK = 512
+
+    def __init__(self, seed: int, stream: int, kind: str):
+        if kind not in ("normal", "uniform"):
+            raise ValueError(f"noise kind must be 'normal' or 'uniform', got {kind!r}")
+        self.seed, self.stream, self.kind = seed, stream, kind
+        self._block_index: int | None = None
+        self._block = np.zeros((0, SENSOR_COUNT))
+
+    def __call__(self, refresh_index: int) -> np.ndarray:
+        block, offset = divmod(refresh_index, self.BLOCK)
+        if block != self._block_index:
+            rng = noise_generator(self.seed, block, self.stream)
+            shape = (self.BLOCK, SENSOR_COUNT)
+            self._block = (rng.standard_normal(shape) if self.kind == "normal"
+                           else rng.uniform(-1.0, 1.0, shape))
+            self._block_index = block
+        return self._block[offset]
+
+
+def ir_noise(seed: int) -> RefreshNoise:
+    """The IR noise of robot ``seed`` (standard normal per refresh and sensor)."""
+    return RefreshNoise(seed, _STREAM_IR, "normal")
+
+
+def ambient_noise(seed: int) -> RefreshNoise:
+    """The ambient-light noise of robot ``seed`` (uniform in [-1, 1))."""
+    return RefreshNoise(seed, _STREAM_AMBIENT, "uniform")
 
 
 def sensor_floors(seed: int) -> tuple[int, ...]:
@@ -190,10 +230,12 @@ def sensor_floors(seed: int) -> tuple[int, ...]:
 
 
 def ir_values(x: float, y: float, theta: float, walls: WallTerms, circles: np.ndarray,
-              floors: np.ndarray | Sequence[int], *, seed: int, refresh_index: int, noise: float) -> tuple[int, ...]:
+              floors: np.ndarray | Sequence[int], *, z: np.ndarray | None = None,
+              noise: float = 1.0) -> tuple[int, ...]:
     """The eight IR proximity values (ints 0..1023) of a robot at (x, y) mm,
     heading ``theta`` rad, among ``walls`` (:func:`prepare_walls`) and free cylinders
-    ``circles`` (k, 3), at refresh ``refresh_index`` of robot ``seed``."""
+    ``circles`` (k, 3). ``z``: eight standard normal draws for this refresh
+    (:func:`ir_noise`), scaled by ``noise``; None for no noise."""
     origins, directions = rays_in_world(x, y, theta)
     if len(circles):  # only cylinders in IR range are cast against (plain
         # Python: there are a few, and numpy's per-call cost dominates)
@@ -204,8 +246,7 @@ def ir_values(x: float, y: float, theta: float, walls: WallTerms, circles: np.nd
     distance = ray_hits(origins, directions, walls, circles) - RAY_EXIT_RANGE
     clean = ir_response(np.maximum(distance, 0.0)) @ _CONE_WEIGHTS
     clean = np.maximum(clean, floors)
-    if noise:
-        z = noise_generator(seed, refresh_index, _STREAM_IR).standard_normal(SENSOR_COUNT)
+    if z is not None and noise:
         clean = clean + z * noise * (IR_NOISE_COUNTS + IR_NOISE_FRACTION * clean)
     return _counts(clean)
 
@@ -216,9 +257,11 @@ def _counts(values: np.ndarray) -> tuple[int, ...]:
 
 
 def ambient_values(x: float, y: float, theta: float, lights: Sequence[Light], *,
-                   seed: int, refresh_index: int, noise: float) -> tuple[int, ...]:
+                   u: np.ndarray | None = None, noise: float = 1.0) -> tuple[int, ...]:
     """The eight ambient-light values (ints, lower = brighter, ~500 dark) of a
-    robot at (x, y) mm heading ``theta`` rad, at refresh ``refresh_index``."""
+    robot at (x, y) mm heading ``theta`` rad. ``u``: eight uniform draws in
+    [-1, 1) for this refresh (:func:`ambient_noise`), scaled by ``noise``;
+    None for no noise."""
     brightness = np.zeros(SENSOR_COUNT)
     if lights:
         c, s = math.cos(theta), math.sin(theta)
@@ -233,7 +276,6 @@ def ambient_values(x: float, y: float, theta: float, lights: Sequence[Light], *,
                 facing = np.where(d > 0, (vx * np.cos(axis) + vy * np.sin(axis)) / d, 1.0)
             brightness += light.intensity * np.maximum(facing, 0.0) / (1.0 + (d / LIGHT_FALLOFF_MM) ** 2)
     value = AMBIENT_BRIGHT + (AMBIENT_DARK - AMBIENT_BRIGHT) / (1.0 + brightness)
-    if noise:
-        u = noise_generator(seed, refresh_index, _STREAM_AMBIENT).uniform(-1.0, 1.0, SENSOR_COUNT)
+    if u is not None and noise:
         value = value * (1.0 + AMBIENT_NOISE_FRACTION * noise * u)
     return _counts(value)

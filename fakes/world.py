@@ -102,6 +102,8 @@ class World:
             (s.x1, s.y1, s.x2 - s.x1, s.y2 - s.y1, 1.0 / ((s.x2 - s.x1) ** 2 + (s.y2 - s.y1) ** 2))
             for s in arena.walls)
         self._floors = np.array(sensors.sensor_floors(seed), dtype=float)
+        self._ir_noise = sensors.ir_noise(seed)
+        self._ambient_noise = sensors.ambient_noise(seed)
 
         self._x, self._y, self._theta = arena.start
         self._cyl = [[c.x, c.y, c.radius] for c in arena.cylinders]
@@ -151,7 +153,7 @@ class World:
         if self._ir_cache_key is not self._snapshot:
             refresh, _, x, y, theta, circles = self._snapshot
             self._ir_cache = sensors.ir_values(x, y, theta, self._wall_rays, circles, self._floors,
-                                               seed=self.seed, refresh_index=refresh, noise=self.noise)
+                                               z=self._ir_noise(refresh), noise=self.noise)
             self._ir_cache_key = self._snapshot
         return self._ir_cache
 
@@ -160,8 +162,8 @@ class World:
         lower = brighter), of the latest 20 ms refresh."""
         if self._ambient_cache_key is not self._snapshot:
             refresh, _, x, y, theta, _ = self._snapshot
-            self._ambient_cache = sensors.ambient_values(x, y, theta, self.arena.lights, seed=self.seed,
-                                                         refresh_index=refresh, noise=self.noise)
+            self._ambient_cache = sensors.ambient_values(x, y, theta, self.arena.lights,
+                                                         u=self._ambient_noise(refresh), noise=self.noise)
             self._ambient_cache_key = self._snapshot
         return self._ambient_cache
 
