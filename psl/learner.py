@@ -16,6 +16,7 @@ Pure: no I/O here (files are in :mod:`psl.modelfile`).
 
 from __future__ import annotations
 
+import heapq
 from typing import Hashable, Iterable, Iterator
 
 COUNTING_POLICIES = ("paper", "reference", "support")
@@ -107,7 +108,7 @@ class Hypothesis:
 class _Node:
     """A context: ``depth`` events, reached from the root by the keys e_t, e_{t-1}, ..."""
 
-    __slots__ = ("key", "parent", "depth", "kids", "heads", "best")
+    __slots__ = ("key", "parent", "depth", "kids", "heads", "best", "goto", "heap")
 
     def __init__(self, key, parent: "_Node | None", depth: int):
         self.key = key
@@ -116,6 +117,14 @@ class _Node:
         self.kids = _NO_KIDS
         self.heads = _NO_HEADS
         self.best: Hypothesis | None = None
+        # A memo ``(event, node)``: after this context, ``event`` came and the
+        # walk reached ``node`` (at most one deeper than this one). Its
+        # context is a suffix of this context + event, so it lies on the path
+        # whenever this node did and ``event`` follows: the next walk may start
+        # there. One tuple, so that a reader never sees half of an update.
+        self.goto: tuple | None = None
+        # Candidates for ``best`` once the node has many heads (see _demote).
+        self.heap: list | None = None
 
 
 def _better(a: Hypothesis, b: Hypothesis) -> bool:
@@ -135,6 +144,129 @@ def _rescan(node: _Node) -> None:
         if best is None or _better(hypothesis, best):
             best = hypothesis
     node.best = best
+    node.heap = None
+
+
+#: A node with more heads than this keeps a heap of candidates instead of
+#: rescanning its heads when its best misses: after an action, hundreds of
+#: observations can follow, and a rescan per miss would dominate learning.
+_HEAP_FROM = 16
+#: Below this many counts, hits / (hits + misses) as a float orders two
+#: hypotheses exactly as the fractions do (distinct fractions with
+#: denominators under 2**26 differ by more than two float steps). A node
+#: holding a hypothesis counted more often goes back to exact rescans.
+_EXACT_BELOW = 1 << 26
+
+
+def _push(node: _Node, hypothesis: Hypothesis) -> None:
+    """Record the current state of a candidate that is not its node's best.
+
+    Heap entries are ``(-confidence, -updated, hypothesis)``: the smallest is
+    the best, and stamps are unique, so comparison never reaches the
+    hypothesis. An entry is current while its stamp is the hypothesis's
+    ``updated``; stale ones are dropped when they surface, or in a rebuild.
+    """
+    heap = node.heap
+    if heap is None:
+        return
+    total = hypothesis._hits + hypothesis._misses
+    if total >= _EXACT_BELOW:
+        node.heap = None
+        return
+    heapq.heappush(heap, (-hypothesis._hits / total, -hypothesis._updated, hypothesis))
+    if len(heap) > 2 * len(node.heads) + 32:
+        node.heap = None
+        _build(node)
+
+
+def _build(node: _Node) -> bool:
+    """Give the node a heap of all its hypotheses (best included); False if it must stay exact."""
+    heap = []
+    for hypothesis in node.heads.values():
+        total = hypothesis._hits + hypothesis._misses
+        if total >= _EXACT_BELOW:
+            return False
+        heap.append((-hypothesis._hits / total, -hypothesis._updated, hypothesis))
+    heapq.heapify(heap)
+    node.heap = heap
+    return True
+
+
+def _demote(node: _Node) -> None:
+    """The node's best just missed: find who leads now by (confidence, updated).
+
+    Invariant of a node with a heap: every hypothesis but ``best`` has a
+    current entry in it (``best`` may have one too).
+    """
+    heap = node.heap
+    if heap is None:
+        if len(node.heads) <= _HEAP_FROM or not _build(node):
+            _rescan(node)
+            return
+        heap = node.heap
+    else:
+        _push(node, node.best)
+        heap = node.heap
+        if heap is None:  # counts too large for floats: exact from now on
+            _rescan(node)
+            return
+    while True:
+        entry = heap[0]
+        if entry[2]._updated == -entry[1]:
+            break
+        heapq.heappop(heap)
+    heapq.heappop(heap)
+    node.best = entry[2]
+
+
+def _promote(node: _Node, hypothesis: Hypothesis) -> None:
+    """``hypothesis`` now leads its node (newly created, or counted past the best)."""
+    previous = node.best
+    if node.heap is not None and previous is not None and previous is not hypothesis:
+        _push(node, previous)
+    node.best = hypothesis
+
+
+def _reach(root: _Node, prev: _Node | None, history: list) -> _Node | None:
+    """The deepest node on the history's path (holding a hypothesis or not).
+
+    ``prev`` is a node on the path of ``history[:-1]`` (or None): its memo
+    lets the walk start near the end instead of at the root. That matters
+    because on a big library every level of the walk is a cache miss.
+    """
+    last = history[-1]
+    memo = prev.goto if prev is not None else None
+    if memo is not None and memo[0] == last:
+        start = reached = memo[1]
+        kids = reached.kids
+        i = len(history) - reached.depth - 1
+        while i >= 0:
+            node = kids.get(history[i])
+            if node is None:
+                break
+            reached = node
+            kids = node.kids
+            i -= 1
+        if reached is start or start.depth > prev.depth:
+            return reached
+    else:
+        reached = None
+        kids = root.kids
+        for past in reversed(history):
+            node = kids.get(past)
+            if node is None:
+                break
+            reached = node
+            kids = node.kids
+        if prev is None or reached is None:
+            return reached
+    # Remember the node of the path one deeper than ``prev``, or the end.
+    target = reached
+    limit = prev.depth + 1
+    while target.depth > limit:
+        target = target.parent
+    prev.goto = (last, target)
+    return reached
 
 
 def _deepest(root: _Node, history: list) -> _Node | None:
@@ -258,7 +390,7 @@ class PSL:
     """
 
     __slots__ = ("_counting", "_max_length", "_root", "_hypotheses", "_clock",
-                 "_history", "_depth", "_trim_at", "_fast_hits")
+                 "_history", "_depth", "_trim_at", "_fast_hits", "_reached")
 
     def __init__(self, counting: str = "paper", max_length: int | None = None):
         if counting not in COUNTING_POLICIES:
@@ -272,6 +404,7 @@ class PSL:
         self._hypotheses: list[Hypothesis] = []
         self._clock = 0
         self._history: list = []
+        self._reached: _Node | None = None  # the walk's end for the history so far
         self._depth = 0
         self._trim_at = 4 * _keep(0)
         # Under "paper" and "reference" a correct h_max is the only one counted.
@@ -331,14 +464,7 @@ class PSL:
             # Every node a learner makes holds a hypothesis (a body's parent
             # context is h_c's body), so the deepest node reached is h_max's;
             # only a loaded library can break that, and it pays a second walk.
-            deepest = None
-            kids = self._root.kids
-            for past in reversed(history):
-                node = kids.get(past)
-                if node is None:
-                    break
-                deepest = node
-                kids = node.kids
+            deepest = self._reached = _reach(self._root, self._reached, history)
             if deepest is not None and deepest.best is None:
                 deepest = _deepest(self._root, history)
             if deepest is None:
@@ -391,21 +517,24 @@ class PSL:
         best._updated = clock
         # Its confidence fell: the node's best is whoever now leads by
         # (confidence, updated), compared exactly as fractions.
-        top = None
-        top_hits = 0
-        top_total = 1
-        top_updated = 0
-        for candidate in deepest.heads.values():
-            hits = candidate._hits
-            total = hits + candidate._misses
-            left = hits * top_total
-            right = top_hits * total
-            if left > right or (left == right and candidate._updated > top_updated):
-                top = candidate
-                top_hits = hits
-                top_total = total
-                top_updated = candidate._updated
-        deepest.best = top
+        if deepest.heap is None and len(deepest.heads) <= _HEAP_FROM:
+            top = None
+            top_hits = 0
+            top_total = 1
+            top_updated = 0
+            for candidate in deepest.heads.values():
+                hits = candidate._hits
+                total = hits + candidate._misses
+                left = hits * top_total
+                right = top_hits * total
+                if left > right or (left == right and candidate._updated > top_updated):
+                    top = candidate
+                    top_hits = hits
+                    top_total = total
+                    top_updated = candidate._updated
+            deepest.best = top
+        else:
+            _demote(deepest)
         # h_new, one event longer than h_c, when the history and the cap allow.
         if correct is None:
             length = 1
@@ -428,7 +557,10 @@ class PSL:
                 heads = node.heads = {}
             heads[event] = hypothesis
             # Confidence 1 and the newest stamp: nothing in its node beats it.
-            node.best = hypothesis
+            if node.heap is None:
+                node.best = hypothesis
+            else:
+                _promote(node, hypothesis)
             self._hypotheses.append(hypothesis)
             if length > self._depth:
                 self._depth = length
@@ -438,8 +570,11 @@ class PSL:
             correct._updated = clock
             node = correct._node
             # Newest stamp: it takes over its node unless strictly less confident.
-            if node.best is not correct and not _better(node.best, correct):
-                node.best = correct
+            if node.best is not correct:
+                if not _better(node.best, correct):
+                    _promote(node, correct)
+                else:
+                    _push(node, correct)
         self._clock = clock
 
     def _count_all(self, deepest: _Node, event) -> None:
@@ -492,7 +627,7 @@ class PSL:
             node.heads = {}
         node.heads[event] = hypothesis
         # Confidence 1 and the newest stamp: nothing in its node beats it.
-        node.best = hypothesis
+        _promote(node, hypothesis)
         self._hypotheses.append(hypothesis)
         if length > self._depth:
             self._depth = length
@@ -507,6 +642,7 @@ class PSL:
     def reset(self) -> None:
         """Start a new sequence: forget the history, keep the library."""
         self._history = []
+        self._reached = None
 
     def fit(self, sequences: Iterable[Iterable[Hashable]]) -> "PSL":
         """Learn each sequence in turn, the history reset before each and after the last."""

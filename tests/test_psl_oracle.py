@@ -142,3 +142,39 @@ def test_activation_marks_the_first_position_and_unknown_events_none():
     assert ids[0] is None and ids[3] is None
     assert [model.hypothesis(i).body for i in ids[1:3]] == [("A",), ("B",)]
     assert psl.activation_histogram(model, "ABCX") == {0: 0.25, 1: 0.25}
+
+
+@pytest.mark.parametrize("heap_from, exact_below", [(0, 1 << 26), (1, 4)])
+def test_the_candidate_heap_of_wide_nodes_agrees_with_the_oracle(monkeypatch, heap_from, exact_below):
+    # Wide nodes (many heads) keep a heap of candidates; force it on small
+    # alphabets, and force its fall-back to exact rescans with tiny counts.
+    import psl.learner
+    monkeypatch.setattr(psl.learner, "_HEAP_FROM", heap_from)
+    monkeypatch.setattr(psl.learner, "_EXACT_BELOW", exact_below)
+
+    @settings(max_examples=60)
+    @given(training(), policies, caps)
+    def check(data, counting, cap):
+        seqs, _ = data
+        fast = psl.PSL(counting=counting, max_length=cap)
+        slow = oracle.PSL(counting=counting, max_length=cap)
+        for sequence in seqs:
+            fast.reset()
+            slow.reset()
+            for event in sequence:
+                assert fast.predict_one() == slow.predict_one()
+                fast.learn_one(event)
+                slow.learn_one(event)
+        assert rows(fast) == rows(slow)
+
+    check()
+
+
+@settings(max_examples=10)
+@given(st.lists(st.sampled_from([f"y:{i}" for i in range(40)] + ["u:0", "u:1"]),
+                min_size=100, max_size=300))
+def test_wide_nodes_over_a_robot_sized_alphabet_agree_with_the_oracle(sequence):
+    interleaved = [e for y in sequence for e in ("u:0" if len(y) % 2 else "u:1", y)]
+    fast = psl.PSL().fit([interleaved])
+    slow = oracle.PSL().fit([interleaved])
+    assert rows(fast) == rows(slow)
