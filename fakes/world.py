@@ -114,6 +114,7 @@ class World:
         self._refresh = 0
         self._edits = 0
         self._circles = np.zeros((0, 3))
+        self._jammed: tuple | None = None
         self._geometry_changed()
 
     # --- Body protocol --------------------------------------------------
@@ -347,12 +348,21 @@ class World:
         if math.hypot(x - self._anchor_x, y - self._anchor_y) + travel < self._free_travel:
             self._x, self._y, self._theta = _arc(x, y, theta, v, w, dt)
             return
+        # A robot jammed (say, pushing a block into a corner) stays jammed
+        # while its pose, speeds and surroundings stay the same: skip the
+        # solver, which would only find the same nothing again.
+        attempt = (x, y, theta, left, right, round(dt, 9), self._edits)  # dt to 1 ns: refresh splits jitter it
+        if attempt == self._jammed:
+            return
         steps = max(1, math.ceil(travel / _SUBSTEP_MM))
         h = dt / steps
+        cylinders_before = self._circles
         for _ in range(steps):
             nx, ny, ntheta = _arc(self._x, self._y, self._theta, v, w, h)
             self._theta = ntheta  # turning a disc about its centre never collides
             self._settle(nx, ny)
+        if (self._x, self._y, self._theta) == (x, y, theta) and self._circles is cylinders_before:
+            self._jammed = attempt
         self._update_clearance()
 
     def _settle(self, px: float, py: float) -> None:

@@ -204,6 +204,19 @@ def test_a_cylinder_pushed_into_a_wall_stops_and_stops_the_robot():
     assert_no_overlap(world)
 
 
+def test_a_jammed_robot_backs_out_when_reversed():
+    world = open_box()
+    cyl = world.cylinders[0]
+    world.place_robot(Pose(cyl.x, cyl.y - 100, math.pi / 2))
+    drive(world, 30, 30, 5.0)            # block jammed against the top wall
+    jammed = world.pose
+    drive(world, 30, 30, 1.0)            # still pushing: nothing moves
+    assert world.pose == jammed
+    drive(world, -10, -10, 1.0)          # reverse: 80 mm back, the block stays
+    assert world.pose.y == pytest.approx(jammed.y - 80, abs=1e-6)
+    assert world.cylinders[0].y == pytest.approx(800 - cyl.radius, abs=1e-3)
+
+
 def _random_drive(arena_name: str, variant: int | None, legs) -> World:
     arena = load_arena(arena_name)
     if variant is not None:
