@@ -283,25 +283,6 @@ def _deepest(root: _Node, history: list) -> _Node | None:
     return deepest
 
 
-def _best_correct(root: _Node, history: list, event) -> Hypothesis | None:
-    """Algorithm 3's b: the longest matching hypothesis whose head is ``event``.
-
-    There is at most one hypothesis per (body, head), so "the longest" is
-    already unique; the (confidence, updated) tie-break never has to act.
-    """
-    kids = root.kids
-    found = None
-    for past in reversed(history):
-        node = kids.get(past)
-        if node is None:
-            break
-        hypothesis = node.heads.get(event)
-        if hypothesis is not None:
-            found = hypothesis
-        kids = node.kids
-    return found
-
-
 def _levels(root: _Node, history: list) -> list[dict]:
     """The head tables of the matching nodes, deepest first, empty ones left out."""
     kids = root.kids
@@ -731,49 +712,97 @@ class Tracker:
 
     Recognizers and controllers push the events they observe and ask what the
     library predicts; nothing is ever learned or counted through a tracker.
-    Every query costs O(longest match), independent of |H|. It reads the
-    library live: meant for a frozen one. It keeps the recent events only,
+    ``push`` finds the end of the history's path in the trie (starting from
+    the walk memo, so usually a step or two); every query then costs
+    O(longest match) at most, independent of |H|, and ``predict`` O(1).
+    It reads the library live: if the library grew since the last push, the
+    path is extended before answering. It keeps the recent events only,
     enough for any match of the library as deep as it was when it trimmed.
     """
 
-    __slots__ = ("_model", "_history", "_trim_at")
+    __slots__ = ("_model", "_history", "_trim_at", "_end", "_size")
 
     def __init__(self, model: PSL):
         self._model = model
         self._history: list = []
         self._trim_at = 4 * max(4096, _keep(model._depth))
+        self._end: _Node | None = None  # the deepest node on the history's path
+        self._size = len(model._hypotheses)  # the library size _end was found at
 
     def push(self, event: Hashable) -> None:
         """Append an observed event to this tracker's history."""
         history = self._history
         history.append(event)
+        model = self._model
+        self._end = _reach(model._root, self._end, history)
+        self._size = len(model._hypotheses)
         if len(history) > self._trim_at:
-            keep = max(4096, _keep(self._model._depth))
+            keep = max(4096, _keep(model._depth))
             del history[:-keep]
             self._trim_at = 4 * keep
 
     def reset(self) -> None:
         """Start a new sequence: forget the history."""
         self._history = []
+        self._end = None
+
+    def _path_end(self) -> _Node | None:
+        node = self._end
+        if self._size != len(self._model._hypotheses) and self._history:
+            # Nodes are never removed, so new ones on the path lie below the old end.
+            history = self._history
+            kids = self._model._root.kids if node is None else node.kids
+            i = len(history) - (0 if node is None else node.depth) - 1
+            while i >= 0:
+                child = kids.get(history[i])
+                if child is None:
+                    break
+                node = child
+                kids = child.kids
+                i -= 1
+            self._end = node
+            self._size = len(self._model._hypotheses)
+        return node
+
+    def _h_max(self) -> Hypothesis | None:
+        node = self._path_end()
+        if node is None:
+            return None
+        if node.best is None:  # only a loaded library has empty contexts
+            node = _deepest(self._model._root, self._history)
+            return None if node is None else node.best
+        return node.best
 
     def predict(self):
         """Algorithm 2: the head of h_max for the next event, or None."""
-        node = _deepest(self._model._root, self._history)
-        return None if node is None else node.best._head
-
-    def predict_proba(self) -> dict:
-        """The distribution of :func:`backoff_proba` for the next event; empty when nothing matches."""
-        return _proba(self._model._root, self._history)
+        best = self._h_max()
+        return None if best is None else best._head
 
     def best_match(self) -> Hypothesis | None:
         """h_max given this tracker's history, or None."""
-        node = _deepest(self._model._root, self._history)
-        return None if node is None else node.best
+        return self._h_max()
+
+    def predict_proba(self) -> dict:
+        """The distribution of :func:`backoff_proba` for the next event; empty when nothing matches."""
+        node = self._path_end()
+        levels = []
+        while node is not None and node.depth:
+            if node.heads:
+                levels.append([(head, h.confidence) for head, h in node.heads.items()])
+            node = node.parent
+        return backoff_proba(levels)
 
     def best_correct(self, event: Hashable) -> Hypothesis | None:
         """Algorithm 3's b(i) for the next event being ``event``, or None.
 
         Among the hypotheses matching the history whose head is ``event``: the
-        longest, then most confident, then most recently updated.
+        longest, then most confident, then most recently updated (one
+        hypothesis per body and head, so the longest is already unique).
         """
-        return _best_correct(self._model._root, self._history, event)
+        node = self._path_end()
+        while node is not None and node.depth:
+            found = node.heads.get(event)
+            if found is not None:
+                return found
+            node = node.parent
+        return None

@@ -106,8 +106,12 @@ def test_activation_histogram_is_hact_for_every_hypothesis(data, probe, draw):
     assert sum(histogram.values()) <= 1.0 + 1e-12
 
 
-@given(training(), st.sampled_from("ABCD"), policies, st.integers(1, 30))
+@given(training(), st.sampled_from("ABCD"), st.sampled_from(["paper", "reference"]),
+       st.integers(1, 30))
 def test_a_sequence_the_library_predicts_perfectly_teaches_nothing_new(data, first, counting, length):
+    # Not under "support": counting every match can change a shorter
+    # context's best on the way, which then mispredicts later in the same
+    # sequence (found by this test, e.g. library "CCBACCA", sequence "ACCB").
     seqs, _ = data
     model = psl.PSL(counting=counting).fit(seqs)
     # Let the frozen library write the sequence: it predicts it perfectly.
@@ -178,3 +182,41 @@ def test_wide_nodes_over_a_robot_sized_alphabet_agree_with_the_oracle(sequence):
     fast = psl.PSL().fit([interleaved])
     slow = oracle.PSL().fit([interleaved])
     assert rows(fast) == rows(slow)
+
+
+@given(training(), st.text(alphabet="ABCD", max_size=40), policies)
+def test_a_tracker_follows_a_library_that_is_still_learning(data, more, counting):
+    seqs, _ = data
+    model = psl.PSL(counting=counting).fit(seqs)
+    tracker = model.tracker()
+    for event in more:
+        assert tracker.predict() == model.predict_one()
+        assert tracker.best_match() is model.best_match()
+        assert tracker.predict_proba() == pytest.approx(model.predict_proba_one(), rel=1e-12)
+        model.learn_one(event)
+        tracker.push(event)
+
+
+@given(training(), st.text(alphabet="ABCD", max_size=30), policies)
+def test_a_step_that_predicts_right_creates_nothing(data, more, counting):
+    seqs, _ = data
+    model = psl.PSL(counting=counting).fit(seqs)
+    for event in more:
+        before = len(model)
+        predicted = model.predict_one()
+        model.learn_one(event)
+        if predicted == event:
+            assert len(model) == before
+
+
+def test_under_support_a_frozen_perfect_prediction_can_still_teach():
+    model = psl.PSL(counting="support").fit(["CCBACCA"])
+    tracker = model.tracker()
+    sequence = ["A"]
+    tracker.push("A")
+    for _ in range(3):
+        sequence.append(tracker.predict())
+        tracker.push(sequence[-1])
+    before = len(model)
+    model.fit([sequence])
+    assert len(model) > before
