@@ -38,7 +38,6 @@ recording), exactly as a user's recording session does.
 from __future__ import annotations
 
 import json
-import math
 import os
 import random
 from dataclasses import dataclass, field

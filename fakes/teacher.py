@@ -310,7 +310,6 @@ class PhaseRecord:
     timed_out: bool = False
 
 
-Marks = frozenset
 MarkRule = Callable[[object], frozenset]
 
 
@@ -329,7 +328,8 @@ class Teacher:
             the simulator's ``world`` property syncs), or the world itself.
         rng: all of the run's variation; the same state gives the same run.
         rate_hz: the loop's stage rate (durations are converted to stages).
-        short: a shorter variant (closer start, shorter passes) for quick sets.
+        short: a shorter variant (closer start, shorter passes) for quick
+            sets; the whole task has no shorter variant.
         direction: for ``"corridor"``: ``"down"`` (loading end to the room)
             or ``"up"``; default drawn from ``rng``.
 

@@ -167,7 +167,7 @@ def test_global_random_state_is_refused():
 
 def test_a_non_ltu_arena_is_refused_with_a_reason():
     world = World(load_arena("box"), seed=0)
-    with pytest.raises(ConfigError):
+    with pytest.raises(ConfigError, match="is this the ltu arena"):
         Teacher("corridor", world, random.Random(0))
 
 
