@@ -1,0 +1,74 @@
+"""The paper's experiment end to end on the simulated robot, shared by
+``khepera demo`` and ``khepera bench recognition``: record the teacher's
+demonstration set, train every recognizer (nu chosen on the validation
+runs), evaluate on the test runs, and time each recognizer per stage."""
+
+from __future__ import annotations
+
+import time
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Callable
+
+from fakes.dataset import FULL, QUICK, record_dataset
+from khepera.events import is_observation
+from khepera.recognition import RecognitionModel, find_test_recordings, split_for_training, \
+    train_model
+from khepera.recording import load_demonstrations, open_recording
+
+
+@dataclass
+class Experiment:
+    """What one run of the experiment produced."""
+
+    seed: int
+    dataset: Path
+    model: RecognitionModel
+    table: object
+    traces: list
+    tests: list
+    us_per_stage: dict[str, float]
+    seconds: dict[str, float]
+
+
+def us_per_stage(model: RecognitionModel, tests) -> dict[str, float]:
+    """Microseconds per stage of each recognizer (two events in, lambda
+    read once), over every test run, process CPU time (less disturbed by
+    other load on a shared machine than wall time)."""
+    result = {}
+    sequences = [t.events() for t in tests]
+    stages = sum(len(t) for t in tests)
+    for name in model.methods:
+        recognizer = model.recognizers[name]
+        began = time.process_time()
+        for events in sequences:
+            recognizer.trace(events, read_after=is_observation)
+        result[name] = (time.process_time() - began) / stages * 1e6
+    return result
+
+
+def run_experiment(seed: int, workdir: Path, *, quick: bool = False,
+                   progress: Callable[[str], None] | None = None) -> Experiment:
+    say = progress or (lambda message: None)
+    seconds = {}
+    began = time.perf_counter()
+    dataset = Path(workdir) / f"demonstrations-seed{seed}"
+    say(f"recording the teacher's demonstrations (seed {seed})")
+    record_dataset(dataset, seed, recipe=QUICK if quick else FULL, overwrite=True,
+                   progress=lambda done, total, label: say(
+                       f"recording {label}: {done:.1f} of {total:.1f} min"))
+    seconds["record"] = time.perf_counter() - began
+    train_files, validation_files = split_for_training([dataset])
+    groups = load_demonstrations(train_files)
+    validation = [open_recording(p) for p in validation_files]
+    began = time.perf_counter()
+    model = train_model(groups, validation, seed=seed, progress=say)
+    seconds["train"] = time.perf_counter() - began
+    model.save(dataset / "model.json.gz")
+    tests = [open_recording(p) for p in find_test_recordings([dataset])]
+    began = time.perf_counter()
+    say("evaluating on the test runs")
+    table, traces = model.evaluate(tests)
+    seconds["evaluate"] = time.perf_counter() - began
+    timing = us_per_stage(model, tests)
+    return Experiment(seed, dataset, model, table, traces, tests, timing, seconds)

@@ -1,0 +1,106 @@
+"""``khepera demo``: the whole project on the simulated robot, in minutes.
+
+Records the scripted teacher's demonstrations (the paper's set: load seven
+times, corridor driving, unload nine times, a full run; validation and test
+runs), trains every recognizer, runs live recognition of one full-task run
+with the HUD, and prints the reproduction of the paper's Table I beside the
+paper's numbers.
+"""
+
+from __future__ import annotations
+
+import random
+import sys
+import tempfile
+from pathlib import Path
+
+from rich.console import Console
+
+
+def register(subparsers) -> None:
+    parser = subparsers.add_parser(
+        "demo", help="the main job on the simulated robot: record, train, recognize live, "
+                     "reproduce Table I",
+        description=__doc__.split("\n\n")[1].replace("\n", " "))
+    parser.add_argument("--seed", type=int, default=0, help="dataset seed (default 0)")
+    parser.add_argument("--out", metavar="DIR", default=None,
+                        help="keep the demonstrations, the model and the figures here "
+                             "(default: a temporary directory, removed at the end)")
+    parser.add_argument("--speed", type=float, default=8.0,
+                        help="times real time of the live run (default 8; 0 skips pacing)")
+    parser.add_argument("--quick", action="store_true",
+                        help="a small dataset: seconds instead of a minute (a first look)")
+    parser.add_argument("--no-live", action="store_true", help="skip the live run")
+    parser.set_defaults(func=run)
+
+
+def _live_run(model, seed: int, speed: float, console: Console) -> float | None:
+    """One full-task run by the teacher on a world none of the data came
+    from, recognized live; returns the primary method's mean error."""
+    from fakes.teacher import Teacher
+    from khepera.commands.recognize import SIM_TEMPLATE, LiveView
+    from khepera.robot import Khepera, stop_motors_on_signals
+    from khepera.stream import SensorMotorLoop
+
+    url = SIM_TEMPLATE.format(seed=seed, realtime=0)
+    live = model.live()
+    with Khepera(url) as robot:
+        restore = stop_motors_on_signals(robot)
+        try:
+            simulator = robot.port.simulator
+            world = lambda: simulator.world  # noqa: E731 (the world, synced to now)
+            teacher = Teacher("task", world, random.Random(f"demo-live:{seed}"))
+            view = LiveView(robot, live, speed=speed, world=world, driver_name="the teacher")
+            loop = SensorMotorLoop(robot, teacher, subscribers=[view])
+            if sys.stdout.isatty():
+                from teleop.hud import LiveHud
+                with LiveHud(screen=False) as hud:
+                    view.display = hud
+                    loop.run()
+            else:
+                loop.run()
+        finally:
+            restore()
+    return view.mean_error
+
+
+def run(args) -> int:
+    from khepera.commands._experiment import run_experiment
+    from khepera.commands.evaluate import paper_comparison
+
+    console = Console(stderr=True, highlight=False)
+    with tempfile.TemporaryDirectory() as scratch:
+        workdir = Path(args.out) if args.out else Path(scratch)
+        workdir.mkdir(parents=True, exist_ok=True)
+        with console.status("starting") as status:
+            experiment = run_experiment(args.seed, workdir, quick=args.quick,
+                                        progress=lambda message: status.update(message))
+        console.print(f"[bold]1.[/] recorded {sum(1 for _ in experiment.dataset.rglob('*.jsonl'))}"
+                      f" demonstrations in {experiment.seconds['record']:.0f} s "
+                      f"({experiment.dataset})")
+        nu = ", ".join(f"{m} {n}" for m, n in experiment.model.nu_stages.items())
+        console.print(f"[bold]2.[/] trained {', '.join(experiment.model.methods)} in "
+                      f"{experiment.seconds['train']:.0f} s; window nu in stages, chosen on "
+                      f"the validation runs: {nu}")
+        if not args.no_live:
+            console.print("[bold]3.[/] live recognition of a full-task run on a new world "
+                          f"(teacher driving, {args.speed:g} x real time)")
+            error = _live_run(experiment.model, 10_000 + args.seed, args.speed, console)
+            if error is not None:
+                console.print(f"   mean error of PSLH against the teacher's marks: {error:.3f}")
+        figures = []
+        if args.out:
+            try:
+                from khepera.plots import plot_figures
+                figures = plot_figures(experiment.model, experiment.tests[0],
+                                       experiment.traces[0], workdir / "figures")
+            except Exception as error:  # plots are an extra; never fail the demo for them
+                console.print(f"   (no figures: {error})")
+        console.print("[bold]4.[/] the paper's Table I, reproduced on the simulated robot:")
+        print(experiment.table.to_text())
+        print(paper_comparison(experiment.table))
+        if figures:
+            print(f"figures: {', '.join(str(p) for p in figures)}")
+        if args.out:
+            print(f"model: {experiment.dataset / 'model.json.gz'}")
+    return 0

@@ -1,0 +1,66 @@
+"""``khepera evaluate MODEL TESTS...``: the paper's Table I."""
+
+from __future__ import annotations
+
+import json
+from pathlib import Path
+
+import numpy as np
+
+from khepera.errors import ConfigError
+from khepera.recognition import RecognitionModel, find_test_recordings
+from khepera.recording import open_recording
+from psl.evaluation import LABELS, PAPER_TABLE_I
+
+
+def register(subparsers) -> None:
+    parser = subparsers.add_parser(
+        "evaluate", help="recognition error against the test runs' templates (Table I)",
+        description="Run every recognizer of MODEL over each test recording and compare "
+                    "its lambda with the template given by the recording's skill marks: "
+                    "mean error, variance, per-skill errors and paired t-tests between "
+                    "methods, beside the paper's Table I. A record-teacher directory gives "
+                    "its test/ runs.")
+    parser.add_argument("model", metavar="MODEL", help="a model file from 'khepera train'")
+    parser.add_argument("tests", nargs="+", metavar="TESTS",
+                        help="test recordings, directories, or a record-teacher directory")
+    parser.add_argument("--json", action="store_true", help="print JSON")
+    parser.add_argument("--plot", metavar="DIR", default=None,
+                        help="write the paper's Figures 3-6 for the first test run as PNG "
+                             "(needs the plot extra)")
+    parser.set_defaults(func=run)
+
+
+def paper_comparison(table) -> str:
+    """Our mean errors beside the paper's (real Khepera II, 10 test runs)."""
+    lines = ["", "Beside the paper's Table I (real Khepera II):",
+             f"{'method':<18}{'here':>8}{'paper':>8}"]
+    names = [m.name for m in table.methods]
+    for name in ("aann", "s", "psle", "pslh", "bayes"):
+        here = f"{table.method(name).mean_error:.3f}" if name in names else "-"
+        paper = f"{PAPER_TABLE_I[name]['mean_error']:.3f}" if name in PAPER_TABLE_I else "-"
+        if here == "-" and paper == "-":
+            continue
+        lines.append(f"{LABELS.get(name, name):<18}{here:>8}{paper:>8}")
+    return "\n".join(lines)
+
+
+def run(args) -> int:
+    model = RecognitionModel.load(args.model)
+    tests = [open_recording(path) for path in find_test_recordings(args.tests)]
+    table, traces = model.evaluate(tests)
+    if args.plot:
+        from khepera.plots import plot_figures
+        written = plot_figures(model, tests[0], traces[0], Path(args.plot))
+    if args.json:
+        result = table.to_dict()
+        result["paper"] = PAPER_TABLE_I
+        result["tests"] = result.pop("tests")
+        result["files"] = [t.path for t in tests]
+        print(json.dumps(result, indent=2))
+    else:
+        print(table.to_text())
+        print(paper_comparison(table))
+    if args.plot:
+        print(f"wrote {', '.join(str(p) for p in written)}")
+    return 0

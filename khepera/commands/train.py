@@ -1,0 +1,68 @@
+"""``khepera train DEMOS... -o MODEL``: train every recognizer."""
+
+from __future__ import annotations
+
+from rich.console import Console
+
+from khepera.errors import KheperaError, RecordingError
+from khepera.recognition import METHODS, recording_files, split_for_training, train_model
+from khepera.recording import load_demonstrations, open_recording
+
+
+def register(subparsers) -> None:
+    parser = subparsers.add_parser(
+        "train", help="train the recognizers on demonstrations",
+        description="Train PSLE-, PSLH-, AANN-Comparison and the Bayes filter on labelled "
+                    "demonstrations (recordings whose header names a skill; recordings with "
+                    "no skill, such as whole-task runs, only shape PSLH's library). A "
+                    "directory made by 'khepera record-teacher' gives its train/ runs for "
+                    "training and its validation/ runs for choosing the window nu. Writes "
+                    "one model file.")
+    parser.add_argument("demos", nargs="+", metavar="DEMOS",
+                        help="recordings, directories of recordings, or a record-teacher "
+                             "directory")
+    parser.add_argument("-o", "--output", required=True, metavar="MODEL",
+                        help="the model file to write (.json, or .json.gz compressed)")
+    parser.add_argument("--validation", nargs="+", default=None, metavar="RUNS",
+                        help="whole-task runs for choosing nu (default: a record-teacher "
+                             "directory's validation/)")
+    parser.add_argument("--methods", default=",".join(METHODS),
+                        help=f"comma-separated methods (default {','.join(METHODS)})")
+    parser.add_argument("--seed", type=int, default=0, help="seed of the AANN training")
+    parser.set_defaults(func=run)
+
+
+def parse_methods(text: str) -> list[str]:
+    methods = [m.strip() for m in text.split(",") if m.strip()]
+    unknown = [m for m in methods if m not in METHODS]
+    if unknown or not methods:
+        raise KheperaError(f"unknown method {unknown[0] if unknown else text!r}: choose from "
+                           f"{', '.join(METHODS)}.")
+    return methods
+
+
+def run(args) -> int:
+    console = Console(stderr=True)
+    methods = parse_methods(args.methods)
+    train_files, validation_files = split_for_training(args.demos)
+    if args.validation is not None:
+        validation_files = recording_files(args.validation, "validation")
+    groups = load_demonstrations(train_files)
+    validation = [open_recording(path) for path in validation_files]
+    if None not in groups and len(groups) < 2:
+        raise RecordingError("recognition needs demonstrations of at least two skills; "
+                             f"found only {', '.join(map(str, groups))}.")
+    with console.status("training") as status:
+        model = train_model(groups, validation, methods=methods, seed=args.seed,
+                            progress=lambda message: status.update(message))
+    model.save(args.output)
+    skills = ", ".join(f"{s} ({v['files']} runs, {v['stages']} stages)"
+                       for s, v in model.training["skills"].items())
+    print(f"trained {', '.join(model.methods)} on {skills}.")
+    if model.nu_stages:
+        chosen = ", ".join(f"{m} {n}" for m, n in model.nu_stages.items())
+        where = (f"chosen on {len(validation)} validation runs" if validation
+                 else "default: no validation runs were given")
+        print(f"window nu in stages: {chosen} ({where}).")
+    print(f"wrote {args.output}")
+    return 0
