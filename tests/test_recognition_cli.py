@@ -1,0 +1,196 @@
+"""Recognition on the robot: train, evaluate, recognize, drive, demo, bench.
+
+One quick teacher dataset is recorded per module (seconds) and one model
+trained on it; every command is exercised through ``khepera.cli.main``.
+"""
+
+from __future__ import annotations
+
+import gzip
+import json
+
+import numpy as np
+import pytest
+
+from fakes.dataset import QUICK, record_dataset
+from khepera.cli import main
+from khepera.events import Discretizer
+from khepera.recognition import METHODS, RecognitionModel, load_model
+from khepera.recording import Recorder, open_recording
+from khepera.stream import replay
+
+
+@pytest.fixture(scope="module")
+def dataset(tmp_path_factory):
+    root = tmp_path_factory.mktemp("teacher")
+    record_dataset(root, seed=5, recipe=QUICK)
+    return root
+
+
+@pytest.fixture(scope="module")
+def model_path(dataset, tmp_path_factory):
+    path = tmp_path_factory.mktemp("model") / "model.json.gz"
+    assert main(["train", str(dataset), "-o", str(path)]) == 0
+    return path
+
+
+def test_train_writes_one_model_with_every_recognizer(model_path, capsys):
+    model = RecognitionModel.load(model_path)
+    assert set(model.methods) == set(METHODS)
+    assert set(model.skills) == {"load", "corridor", "unload"}
+    # nu was chosen on the validation run, for every windowed method.
+    for method in ("aann", "psle", "pslh"):
+        assert model.choices[method]["validation_error"]
+        assert model.recognizers[method].nu == 2 * model.nu_stages[method]
+    assert "switch_probability" in model.choices["bayes"]
+
+
+def test_save_load_save_is_identical_and_traces_agree(model_path, dataset, tmp_path):
+    model = RecognitionModel.load(model_path)
+    again = tmp_path / "again.json.gz"
+    model.save(again)
+    assert gzip.decompress(again.read_bytes()) == gzip.decompress(model_path.read_bytes())
+    test = open_recording(sorted((dataset / "test").glob("*.jsonl"))[0])
+    first = model.traces(test)
+    second = RecognitionModel.load(again).traces(test)
+    for method in model.methods:
+        np.testing.assert_array_equal(first[method], second[method])
+
+
+def test_lambda_is_normalized_at_every_stage_of_a_test_run(model_path, dataset):
+    model = RecognitionModel.load(model_path)
+    test = open_recording(sorted((dataset / "test").glob("*.jsonl"))[0])
+    for method, trace in model.traces(test).items():
+        assert trace.shape == (len(test), len(model.skills))
+        assert np.all((trace >= 0) & (trace <= 1)), method
+        np.testing.assert_allclose(trace.sum(axis=1), 1.0, atol=1e-9)
+
+
+def test_live_recognition_equals_the_offline_trace(model_path, dataset):
+    model = RecognitionModel.load(model_path)
+    test = open_recording(sorted((dataset / "test").glob("*.jsonl"))[0])
+    offline = model.traces(test)
+    live = model.live()
+    live.keep_history = True
+    replay(test.stages, [live])
+    for method in model.methods:
+        np.testing.assert_allclose(np.array(live.history[method]), offline[method])
+
+
+def test_evaluate_prints_table_one_and_json(model_path, dataset, capsys):
+    assert main(["evaluate", str(model_path), str(dataset)]) == 0
+    text = capsys.readouterr().out
+    assert "PSLH-Comparison" in text and "0.147" in text  # ours beside the paper's
+    assert main(["evaluate", str(model_path), str(dataset), "--json"]) == 0
+    result = json.loads(capsys.readouterr().out)
+    assert result["demonstrations"] == QUICK.test_runs
+    for method in METHODS:
+        entry = result["methods"][method]
+        assert 0 <= entry["mean_error"] <= 1
+        assert set(entry["per_skill"]) == {"load", "corridor", "unload"}
+    assert result["tests"] and all("p_value" in t for t in result["tests"])
+
+
+def test_evaluate_writes_the_figures(model_path, dataset, tmp_path, capsys):
+    pytest.importorskip("matplotlib")
+    assert main(["evaluate", str(model_path), str(dataset), "--plot", str(tmp_path)]) == 0
+    names = sorted(p.name for p in tmp_path.glob("*.png"))
+    assert names == ["figure3-template.png", "figure4-load.png", "figure5-corridor.png",
+                     "figure6-unload.png"] or len(names) == 4
+    assert all(p.stat().st_size > 1000 for p in tmp_path.glob("*.png"))
+
+
+def test_a_recording_with_other_discretizer_settings_is_refused(model_path, dataset, tmp_path,
+                                                                capsys):
+    source = open_recording(sorted((dataset / "test").glob("*.jsonl"))[0])
+    other = tmp_path / "other.jsonl"
+    with Recorder(other, port="sim://", rate_hz=10.0,
+                  discretizer=Discretizer(thresholds=(150, 400))) as recorder:
+        for stage in source.stages[:50]:
+            recorder.on_stage(stage)
+    assert main(["evaluate", str(model_path), str(other)]) == 1
+    err = capsys.readouterr().err
+    assert "other.jsonl" in err and "threshold" in err and "Traceback" not in err
+    assert len(err.strip().splitlines()) == 1
+
+
+@pytest.mark.parametrize("content", [b"", b"not json", b'{"format": "nope"}',
+                                     b'{"format": "khepera-psl.recognition-model", "version": 99}',
+                                     gzip.compress(b'{"format": "khepera-psl.recog')])
+def test_a_corrupt_model_names_the_file_and_the_problem(dataset, tmp_path, capsys, content):
+    bad = tmp_path / "bad.json.gz"
+    bad.write_bytes(content)
+    assert main(["evaluate", str(bad), str(dataset)]) == 1
+    err = capsys.readouterr().err
+    assert str(bad) in err and "Traceback" not in err
+    assert len(err.strip().splitlines()) == 1
+
+
+def test_a_model_with_a_tampered_recognizer_is_refused(model_path, tmp_path, capsys):
+    data = json.loads(gzip.decompress(model_path.read_bytes()))
+    data["recognizers"]["pslh"]["nu"] = -3
+    bad = tmp_path / "tampered.json"
+    bad.write_text(json.dumps(data))
+    assert main(["recognize", str(bad), "--no-hud", "--stages", "5"]) == 1
+    assert str(bad) in capsys.readouterr().err
+
+
+def test_recognize_with_the_teacher_logs_every_stage(model_path, tmp_path, capsys):
+    log = tmp_path / "live.jsonl"
+    assert main(["recognize", str(model_path), "--driver", "teacher", "--no-hud",
+                 "--stages", "300", "--log", str(log)]) == 0
+    out = capsys.readouterr().out
+    assert "300 stages" in out and "against the teacher's marks" in out
+    lines = [json.loads(line) for line in log.read_text().splitlines()]
+    assert [line["k"] for line in lines] == list(range(300))
+    for line in lines:
+        for values in line["lambda"].values():
+            assert abs(sum(values.values()) - 1) < 1e-9
+
+
+def test_drive_lets_psl_control_the_robot_with_keys_a_person_has(model_path, capsys):
+    assert main(["drive", str(model_path), "--no-hud", "--stages", "200"]) == 0
+    assert "200 stages" in capsys.readouterr().out
+
+
+def test_psl_controller_only_sends_actions_of_the_action_set(model_path):
+    from khepera.control import PSLController
+    from khepera.robot import Khepera
+    from khepera.stream import SensorMotorLoop, StageLog
+
+    model = RecognitionModel.load(model_path)
+    controller = PSLController(model.controller_library(), model.discretizer)
+    with Khepera("sim://?realtime=0&arena=ltu&seed=9") as robot:
+        log = StageLog()
+        SensorMotorLoop(robot, controller, readings=("H",), subscribers=[log]).run(300)
+    pairs = set(model.discretizer.actions.pairs)
+    assert all(stage.action in pairs for stage in log.stages)
+    assert len({stage.action for stage in log.stages}) > 1  # it does drive
+    assert len({stage.position for stage in log.stages}) > 10
+
+
+def test_teleop_loads_the_model_as_a_live_recognizer(model_path):
+    live = load_model(model_path)
+    assert set(live.lambdas()) == {"load", "corridor", "unload"}
+    assert callable(live.on_stage) and callable(live.close)
+
+
+def test_recognize_with_a_teacher_on_a_real_port_is_refused(model_path, capsys):
+    assert main(["recognize", str(model_path), "--port", "loop://", "--no-hud"]) == 1
+    assert "sim://" in capsys.readouterr().err
+
+
+def test_bench_recognition_json_has_every_method(capsys):
+    assert main(["bench", "recognition", "--quick", "--json", "--seed", "3"]) == 0
+    result = json.loads(capsys.readouterr().out)
+    for method in ("aann", "psle", "pslh", "bayes"):
+        entry = result[method]
+        assert {"mean_error", "variance", "per_skill", "us_per_stage"} <= set(entry)
+        assert entry["us_per_stage"] > 0
+
+
+def test_demo_runs_the_main_job_end_to_end(tmp_path, capsys):
+    assert main(["demo", "--quick", "--speed", "0", "--out", str(tmp_path)]) == 0
+    out = capsys.readouterr().out
+    assert "Recognition error over" in out and "paper" in out
+    assert (tmp_path / "demonstrations-seed0" / "model.json.gz").exists()
