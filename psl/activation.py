@@ -21,8 +21,7 @@ def activation(model: PSL, sequence: Sequence[Hashable]) -> list[int | None]:
     tracker = model.tracker()
     ids: list[int | None] = []
     for event in sequence:
-        hypothesis = tracker.best_correct(event)
-        ids.append(None if hypothesis is None else hypothesis.id)
+        ids.append(tracker.best_correct_id(event))
         tracker.push(event)
     return ids
 

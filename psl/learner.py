@@ -7,9 +7,16 @@ and keeps the best of them by (confidence, updated). So ``M_t`` is the set of
 nodes on the path the history spells, ``h_max`` is the best hypothesis of the
 deepest of them, and one learning step costs O(longest match), never O(|H|).
 
-A miss rescans the heads of one node (bounded by the alphabet, not by |H|);
-the ``"support"`` policy counts every matching hypothesis, so it costs
-O(|M_t|) by definition.
+Hypotheses are rows of columns (head, node, hits, misses, updated, indexed
+by id), not objects: a node's head table maps events to ids, so it holds no
+object the cyclic garbage collector must visit, and on a big library the
+collector's passes were a third of the learning time. :class:`Hypothesis`
+is a view of one row.
+
+A miss finds the new best of one node: a scan of its heads, or for a node
+with many heads (after an action, hundreds of observations can follow) a
+heap of candidates. The ``"support"`` policy counts every matching
+hypothesis, so it costs O(|M_t|) by definition.
 
 Pure: no I/O here (files are in :mod:`psl.modelfile`).
 """
@@ -30,7 +37,9 @@ _NO_HEADS: dict = {}
 
 
 class Hypothesis:
-    """One hypothesis ``body => head`` of a library. Read-only.
+    """One hypothesis ``body => head`` of a library: a read-only live view.
+
+    Two views are equal when they show the same hypothesis of the same library.
 
     Attributes
     ----------
@@ -38,6 +47,8 @@ class Hypothesis:
         Creation order in the library, from 0; stable, also across save/load.
     body : tuple
         The events ``X = (x_1, ..., x_L)``, oldest first; ``L >= 1``.
+    length : int
+        ``L = |h|``, events.
     head : event
         The predicted next event ``I``.
     hits, misses : int
@@ -50,15 +61,18 @@ class Hypothesis:
         the last tie-breaker of selection.
     """
 
-    __slots__ = ("_id", "_node", "_head", "_hits", "_misses", "_updated")
+    __slots__ = ("_model", "_id")
 
-    def __init__(self, id: int, node: "_Node", head, hits: int, misses: int, updated: int):
+    def __init__(self, model: "PSL", id: int):
+        self._model = model
         self._id = id
-        self._node = node
-        self._head = head
-        self._hits = hits
-        self._misses = misses
-        self._updated = updated
+
+    def __eq__(self, other) -> bool:
+        return (isinstance(other, Hypothesis) and other._model is self._model
+                and other._id == self._id)
+
+    def __hash__(self) -> int:
+        return hash((id(self._model), self._id))
 
     @property
     def id(self) -> int:
@@ -69,7 +83,7 @@ class Hypothesis:
         # Walking up from the node yields the keys oldest first: the deepest
         # key is the oldest event of the body.
         keys = []
-        node = self._node
+        node = self._model._node[self._id]
         while node.depth:
             keys.append(node.key)
             node = node.parent
@@ -77,32 +91,32 @@ class Hypothesis:
 
     @property
     def length(self) -> int:
-        """``|h|``, the number of events in the body."""
-        return self._node.depth
+        return self._model._node[self._id].depth
 
     @property
     def head(self):
-        return self._head
+        return self._model._head[self._id]
 
     @property
     def hits(self) -> int:
-        return self._hits
+        return self._model._hits[self._id]
 
     @property
     def misses(self) -> int:
-        return self._misses
+        return self._model._misses[self._id]
 
     @property
     def confidence(self) -> float:
-        return self._hits / (self._hits + self._misses)
+        hits = self._model._hits[self._id]
+        return hits / (hits + self._model._misses[self._id])
 
     @property
     def updated(self) -> int:
-        return self._updated
+        return self._model._updated[self._id]
 
     def __repr__(self) -> str:
-        return (f"Hypothesis(id={self._id}, body={self.body!r}, head={self._head!r}, "
-                f"hits={self._hits}, misses={self._misses}, updated={self._updated})")
+        return (f"Hypothesis(id={self._id}, body={self.body!r}, head={self.head!r}, "
+                f"hits={self.hits}, misses={self.misses}, updated={self.updated})")
 
 
 class _Node:
@@ -115,8 +129,8 @@ class _Node:
         self.parent = parent
         self.depth = depth
         self.kids = _NO_KIDS
-        self.heads = _NO_HEADS
-        self.best: Hypothesis | None = None
+        self.heads = _NO_HEADS  # head event -> hypothesis id
+        self.best: int | None = None  # id of the best by (confidence, updated)
         # A memo ``(event, node)``: after this context, ``event`` came and the
         # walk reached ``node`` (at most one deeper than this one). Its
         # context is a suffix of this context + event, so it lies on the path
@@ -127,23 +141,35 @@ class _Node:
         self.heap: list | None = None
 
 
-def _better(a: Hypothesis, b: Hypothesis) -> bool:
-    """True when ``a`` beats ``b`` by (confidence, updated).
+def _better(m: "PSL", a: int, b: int) -> bool:
+    """True when hypothesis ``a`` beats ``b`` by (confidence, updated).
 
     Confidences are compared exactly, as fractions, so no rounding can tie or
     untie two hypotheses.
     """
-    left = a._hits * (b._hits + b._misses)
-    right = b._hits * (a._hits + a._misses)
-    return left > right or (left == right and a._updated > b._updated)
+    hits, misses = m._hits, m._misses
+    left = hits[a] * (hits[b] + misses[b])
+    right = hits[b] * (hits[a] + misses[a])
+    return left > right or (left == right and m._updated[a] > m._updated[b])
 
 
-def _rescan(node: _Node) -> None:
-    best = None
-    for hypothesis in node.heads.values():
-        if best is None or _better(hypothesis, best):
-            best = hypothesis
-    node.best = best
+def _rescan(m: "PSL", node: _Node) -> None:
+    hits, misses, updated = m._hits, m._misses, m._updated
+    top = None
+    top_hits = 0
+    top_total = 1
+    top_updated = 0
+    for candidate in node.heads.values():
+        h = hits[candidate]
+        total = h + misses[candidate]
+        left = h * top_total
+        right = top_hits * total
+        if left > right or (left == right and updated[candidate] > top_updated):
+            top = candidate
+            top_hits = h
+            top_total = total
+            top_updated = updated[candidate]
+    node.best = top
     node.heap = None
 
 
@@ -158,41 +184,43 @@ _HEAP_FROM = 16
 _EXACT_BELOW = 1 << 26
 
 
-def _push(node: _Node, hypothesis: Hypothesis) -> None:
+def _push(m: "PSL", node: _Node, candidate: int) -> None:
     """Record the current state of a candidate that is not its node's best.
 
-    Heap entries are ``(-confidence, -updated, hypothesis)``: the smallest is
-    the best, and stamps are unique, so comparison never reaches the
-    hypothesis. An entry is current while its stamp is the hypothesis's
-    ``updated``; stale ones are dropped when they surface, or in a rebuild.
+    Heap entries are ``(-confidence, -updated, id)``: the smallest is the
+    best. An entry is current while its stamp is the hypothesis's
+    ``updated`` (stamps are unique); stale ones are dropped when they
+    surface, or in a rebuild.
     """
     heap = node.heap
     if heap is None:
         return
-    total = hypothesis._hits + hypothesis._misses
+    hits = m._hits[candidate]
+    total = hits + m._misses[candidate]
     if total >= _EXACT_BELOW:
         node.heap = None
         return
-    heapq.heappush(heap, (-hypothesis._hits / total, -hypothesis._updated, hypothesis))
+    heapq.heappush(heap, (-hits / total, -m._updated[candidate], candidate))
     if len(heap) > 2 * len(node.heads) + 32:
         node.heap = None
-        _build(node)
+        _build(m, node)
 
 
-def _build(node: _Node) -> bool:
+def _build(m: "PSL", node: _Node) -> bool:
     """Give the node a heap of all its hypotheses (best included); False if it must stay exact."""
+    hits, misses, updated = m._hits, m._misses, m._updated
     heap = []
-    for hypothesis in node.heads.values():
-        total = hypothesis._hits + hypothesis._misses
+    for candidate in node.heads.values():
+        total = hits[candidate] + misses[candidate]
         if total >= _EXACT_BELOW:
             return False
-        heap.append((-hypothesis._hits / total, -hypothesis._updated, hypothesis))
+        heap.append((-hits[candidate] / total, -updated[candidate], candidate))
     heapq.heapify(heap)
     node.heap = heap
     return True
 
 
-def _demote(node: _Node) -> None:
+def _demote(m: "PSL", node: _Node) -> None:
     """The node's best just missed: find who leads now by (confidence, updated).
 
     Invariant of a node with a heap: every hypothesis but ``best`` has a
@@ -200,31 +228,32 @@ def _demote(node: _Node) -> None:
     """
     heap = node.heap
     if heap is None:
-        if len(node.heads) <= _HEAP_FROM or not _build(node):
-            _rescan(node)
+        if len(node.heads) <= _HEAP_FROM or not _build(m, node):
+            _rescan(m, node)
             return
         heap = node.heap
     else:
-        _push(node, node.best)
+        _push(m, node, node.best)
         heap = node.heap
         if heap is None:  # counts too large for floats: exact from now on
-            _rescan(node)
+            _rescan(m, node)
             return
+    updated = m._updated
     while True:
         entry = heap[0]
-        if entry[2]._updated == -entry[1]:
+        if updated[entry[2]] == -entry[1]:
             break
         heapq.heappop(heap)
     heapq.heappop(heap)
     node.best = entry[2]
 
 
-def _promote(node: _Node, hypothesis: Hypothesis) -> None:
-    """``hypothesis`` now leads its node (newly created, or counted past the best)."""
+def _promote(m: "PSL", node: _Node, candidate: int) -> None:
+    """``candidate`` now leads its node (newly created, or counted past the best)."""
     previous = node.best
-    if node.heap is not None and previous is not None and previous is not hypothesis:
-        _push(node, previous)
-    node.best = hypothesis
+    if node.heap is not None and previous is not None and previous != candidate:
+        _push(m, node, previous)
+    node.best = candidate
 
 
 def _reach(root: _Node, prev: _Node | None, history: list) -> _Node | None:
@@ -283,18 +312,14 @@ def _deepest(root: _Node, history: list) -> _Node | None:
     return deepest
 
 
-def _levels(root: _Node, history: list) -> list[dict]:
-    """The head tables of the matching nodes, deepest first, empty ones left out."""
-    kids = root.kids
+def _levels(m: "PSL", node: _Node | None) -> list[list[tuple]]:
+    """``(head, confidence)`` of each context from ``node`` up, deepest first."""
+    hits, misses = m._hits, m._misses
     levels = []
-    for event in reversed(history):
-        node = kids.get(event)
-        if node is None:
-            break
+    while node is not None and node.depth:
         if node.heads:
-            levels.append(node.heads)
-        kids = node.kids
-    levels.reverse()
+            levels.append([(head, hits[i] / (hits[i] + misses[i])) for head, i in node.heads.items()])
+        node = node.parent
     return levels
 
 
@@ -328,12 +353,6 @@ def backoff_proba(levels: Iterable[Iterable[tuple]]) -> dict:
         for head in proba:
             proba[head] /= norm
     return proba
-
-
-def _proba(root: _Node, history: list) -> dict:
-    return backoff_proba(
-        [(head, h.confidence) for head, h in heads.items()] for heads in _levels(root, history)
-    )
 
 
 def _keep(depth: int) -> int:
@@ -370,8 +389,9 @@ class PSL:
     'C'
     """
 
-    __slots__ = ("_counting", "_max_length", "_root", "_hypotheses", "_clock",
-                 "_history", "_depth", "_trim_at", "_fast_hits", "_reached")
+    __slots__ = ("_counting", "_max_length", "_root", "_clock", "_history", "_depth",
+                 "_trim_at", "_fast_hits", "_reached",
+                 "_head", "_node", "_hits", "_misses", "_updated")
 
     def __init__(self, counting: str = "paper", max_length: int | None = None):
         if counting not in COUNTING_POLICIES:
@@ -382,7 +402,12 @@ class PSL:
         self._counting = counting
         self._max_length = max_length
         self._root = _Node(None, None, 0)
-        self._hypotheses: list[Hypothesis] = []
+        # The hypotheses, one row per id (creation order).
+        self._head: list = []
+        self._node: list[_Node] = []
+        self._hits: list[int] = []
+        self._misses: list[int] = []
+        self._updated: list[int] = []
         self._clock = 0
         self._history: list = []
         self._reached: _Node | None = None  # the walk's end for the history so far
@@ -407,28 +432,27 @@ class PSL:
         return self._clock
 
     def __len__(self) -> int:
-        return len(self._hypotheses)
+        return len(self._head)
 
     def __iter__(self) -> Iterator[Hypothesis]:
-        return iter(self._hypotheses)
+        return (Hypothesis(self, i) for i in range(len(self._head)))
 
     def __repr__(self) -> str:
         return (f"PSL(counting={self._counting!r}, max_length={self._max_length!r}) "
-                f"with {len(self._hypotheses)} hypotheses")
+                f"with {len(self._head)} hypotheses")
 
     def hypothesis(self, id: int) -> Hypothesis:
         """The hypothesis with this id (creation order, from 0)."""
-        if type(id) is not int or not 0 <= id < len(self._hypotheses):
+        if type(id) is not int or not 0 <= id < len(self._head):
             raise KeyError(f"no hypothesis with id {id!r}: this library has ids 0 to "
-                           f"{len(self._hypotheses) - 1}")
-        return self._hypotheses[id]
+                           f"{len(self._head) - 1}")
+        return Hypothesis(self, id)
 
     def counts_by_length(self) -> dict[int, int]:
         """Number of hypotheses per body length (events), shortest first."""
         counts: dict[int, int] = {}
-        for hypothesis in self._hypotheses:
-            length = hypothesis._node.depth
-            counts[length] = counts.get(length, 0) + 1
+        for node in self._node:
+            counts[node.depth] = counts.get(node.depth, 0) + 1
         return dict(sorted(counts.items()))
 
     # -- learning -------------------------------------------------------------
@@ -441,7 +465,6 @@ class PSL:
         """
         history = self._history
         if history:
-            # The hot path: find h_max's node with no allocation but the iterator.
             # Every node a learner makes holds a hypothesis (a body's parent
             # context is h_c's body), so the deepest node reached is h_max's;
             # only a loaded library can break that, and it pays a second walk.
@@ -452,13 +475,13 @@ class PSL:
                 self._add(1, event)
             else:
                 best = deepest.best
-                if best._head == event and self._fast_hits:
+                if self._head[best] == event and self._fast_hits:
                     # Its confidence did not fall and its stamp is now the
                     # newest: it stays the best of its node.
                     clock = self._clock + 1
                     self._clock = clock
-                    best._hits += 1
-                    best._updated = clock
+                    self._hits[best] += 1
+                    self._updated[best] = clock
                 elif self._fast_hits:
                     self._miss(deepest, event)
                 else:
@@ -466,18 +489,6 @@ class PSL:
         history.append(event)
         if len(history) > self._trim_at:
             self._trim()
-
-    def _path(self) -> list[_Node]:
-        """The matching nodes, shortest context first (path[d-1] has depth d)."""
-        kids = self._root.kids
-        path = []
-        for past in reversed(self._history):
-            node = kids.get(past)
-            if node is None:
-                break
-            path.append(node)
-            kids = node.kids
-        return path
 
     def _miss(self, deepest: _Node, event) -> None:
         """h_max was wrong ("paper" and "reference"). Inlined: this is half the time."""
@@ -492,36 +503,39 @@ class PSL:
             if correct is not None:
                 break
             node = node.parent
+        correct_node = node
         clock = self._clock + 1
         best = deepest.best
-        best._misses += 1
-        best._updated = clock
+        self._misses[best] += 1
+        updated = self._updated
+        updated[best] = clock
         # Its confidence fell: the node's best is whoever now leads by
         # (confidence, updated), compared exactly as fractions.
         if deepest.heap is None and len(deepest.heads) <= _HEAP_FROM:
+            hits, misses = self._hits, self._misses
             top = None
             top_hits = 0
             top_total = 1
             top_updated = 0
             for candidate in deepest.heads.values():
-                hits = candidate._hits
-                total = hits + candidate._misses
-                left = hits * top_total
+                h = hits[candidate]
+                total = h + misses[candidate]
+                left = h * top_total
                 right = top_hits * total
-                if left > right or (left == right and candidate._updated > top_updated):
+                if left > right or (left == right and updated[candidate] > top_updated):
                     top = candidate
-                    top_hits = hits
+                    top_hits = h
                     top_total = total
-                    top_updated = candidate._updated
+                    top_updated = updated[candidate]
             deepest.best = top
         else:
-            _demote(deepest)
+            _demote(self, deepest)
         # h_new, one event longer than h_c, when the history and the cap allow.
         if correct is None:
             length = 1
             parent = self._root
         else:
-            parent = correct._node
+            parent = correct_node
             length = parent.depth + 1
         if length <= len(history) and (self._max_length is None or length <= self._max_length):
             key = history[-length]
@@ -532,57 +546,73 @@ class PSL:
             if node is None:
                 node = kids[key] = _Node(key, parent, length)
             clock += 1
-            hypothesis = Hypothesis(len(self._hypotheses), node, event, 1, 0, clock)
+            new = len(self._head)
+            self._head.append(event)
+            self._node.append(node)
+            self._hits.append(1)
+            self._misses.append(0)
+            updated.append(clock)
             heads = node.heads
             if heads is _NO_HEADS:
                 heads = node.heads = {}
-            heads[event] = hypothesis
+            heads[event] = new
             # Confidence 1 and the newest stamp: nothing in its node beats it.
             if node.heap is None:
-                node.best = hypothesis
+                node.best = new
             else:
-                _promote(node, hypothesis)
-            self._hypotheses.append(hypothesis)
+                _promote(self, node, new)
             if length > self._depth:
                 self._depth = length
         if correct is not None and self._counting == "paper":
             clock += 1
-            correct._hits += 1
-            correct._updated = clock
-            node = correct._node
+            self._hits[correct] += 1
+            updated[correct] = clock
             # Newest stamp: it takes over its node unless strictly less confident.
-            if node.best is not correct:
-                if not _better(node.best, correct):
-                    _promote(node, correct)
+            if correct_node.best != correct:
+                if not _better(self, correct_node.best, correct):
+                    _promote(self, correct_node, correct)
                 else:
-                    _push(node, correct)
+                    _push(self, correct_node, correct)
         self._clock = clock
+
+    def _path(self) -> list[_Node]:
+        """The matching nodes, shortest context first (path[d-1] has depth d)."""
+        kids = self._root.kids
+        path = []
+        for past in reversed(self._history):
+            node = kids.get(past)
+            if node is None:
+                break
+            path.append(node)
+            kids = node.kids
+        return path
 
     def _count_all(self, deepest: _Node, event) -> None:
         """The "support" policy: count every matching hypothesis, longest first."""
         path = self._path()
-        right = deepest.best._head == event
-        correct = None
+        right = self._head[deepest.best] == event
+        correct_node = None
         for node in reversed(path):
-            correct = node.heads.get(event)
-            if correct is not None:
+            if event in node.heads:
+                correct_node = node
                 break
+        hits, misses, updated, heads_of = self._hits, self._misses, self._updated, self._head
         clock = self._clock
         for node in reversed(path):
             if not node.heads:
                 continue
             # Head tables keep insertion order, which is creation order.
-            for hypothesis in node.heads.values():
+            for i in node.heads.values():
                 clock += 1
-                if hypothesis._head == event:
-                    hypothesis._hits += 1
+                if heads_of[i] == event:
+                    hits[i] += 1
                 else:
-                    hypothesis._misses += 1
-                hypothesis._updated = clock
-            _rescan(node)
+                    misses[i] += 1
+                updated[i] = clock
+            _rescan(self, node)
         self._clock = clock
         if not right:
-            self._add(correct._node.depth + 1 if correct is not None else 1, event, path)
+            self._add(correct_node.depth + 1 if correct_node is not None else 1, event, path)
 
     def _add(self, length: int, event, path: list[_Node] | None = None) -> None:
         """Create ``(e_{t-length+1}, ..., e_t) => event``, if history and cap allow."""
@@ -603,15 +633,23 @@ class PSL:
                 parent.kids[key] = node
         clock = self._clock + 1
         self._clock = clock
-        hypothesis = Hypothesis(len(self._hypotheses), node, event, 1, 0, clock)
+        self._append(node, event, 1, 0, clock)
+        # Confidence 1 and the newest stamp: nothing in its node beats it.
+        _promote(self, node, len(self._head) - 1)
+
+    def _append(self, node: _Node, event, hits: int, misses: int, updated: int) -> int:
+        new = len(self._head)
+        self._head.append(event)
+        self._node.append(node)
+        self._hits.append(hits)
+        self._misses.append(misses)
+        self._updated.append(updated)
         if node.heads is _NO_HEADS:
             node.heads = {}
-        node.heads[event] = hypothesis
-        # Confidence 1 and the newest stamp: nothing in its node beats it.
-        _promote(node, hypothesis)
-        self._hypotheses.append(hypothesis)
-        if length > self._depth:
-            self._depth = length
+        node.heads[event] = new
+        if node.depth > self._depth:
+            self._depth = node.depth
+        return new
 
     def _trim(self) -> None:
         # The depth grows by at most one per step, as does the history, so
@@ -643,16 +681,19 @@ class PSL:
     def predict_one(self):
         """Algorithm 2: the head of h_max for the next event; None when nothing matches."""
         node = _deepest(self._root, self._history)
-        return None if node is None else node.best._head
+        return None if node is None else self._head[node.best]
 
     def predict_proba_one(self) -> dict:
         """A distribution over the next event (see :func:`backoff_proba`); empty when nothing matches."""
-        return _proba(self._root, self._history)
+        if not self._history:
+            return {}
+        node = _reach(self._root, None, self._history)
+        return backoff_proba(_levels(self, node))
 
     def best_match(self) -> Hypothesis | None:
         """h_max given the current history, or None."""
         node = _deepest(self._root, self._history)
-        return None if node is None else node.best
+        return None if node is None else Hypothesis(self, node.best)
 
     def tracker(self) -> "Tracker":
         """A read-only view of this library with its own history (recognition, control)."""
@@ -684,7 +725,8 @@ class PSL:
 
     # -- used by psl.modelfile to rebuild a library ----------------------------
 
-    def _insert(self, body: tuple, head, hits: int, misses: int, updated: int) -> Hypothesis:
+    def _insert(self, body: tuple, head, hits: int, misses: int, updated: int) -> bool:
+        """Add a hypothesis as read from a file; False when (body, head) exists already."""
         node = self._root
         for depth, key in enumerate(reversed(body), start=1):
             if node.kids is _NO_KIDS:
@@ -694,17 +736,12 @@ class PSL:
                 child = _Node(key, node, depth)
                 node.kids[key] = child
             node = child
-        if node.heads is _NO_HEADS:
-            node.heads = {}
         if head in node.heads:
-            return node.heads[head]
-        hypothesis = Hypothesis(len(self._hypotheses), node, head, hits, misses, updated)
-        node.heads[head] = hypothesis
-        if node.best is None or _better(hypothesis, node.best):
-            node.best = hypothesis
-        self._hypotheses.append(hypothesis)
-        self._depth = max(self._depth, len(body))
-        return hypothesis
+            return False
+        new = self._append(node, head, hits, misses, updated)
+        if node.best is None or _better(self, new, node.best):
+            node.best = new
+        return True
 
 
 class Tracker:
@@ -727,7 +764,7 @@ class Tracker:
         self._history: list = []
         self._trim_at = 4 * max(4096, _keep(model._depth))
         self._end: _Node | None = None  # the deepest node on the history's path
-        self._size = len(model._hypotheses)  # the library size _end was found at
+        self._size = len(model._head)  # the library size _end was found at
 
     def push(self, event: Hashable) -> None:
         """Append an observed event to this tracker's history."""
@@ -735,7 +772,7 @@ class Tracker:
         history.append(event)
         model = self._model
         self._end = _reach(model._root, self._end, history)
-        self._size = len(model._hypotheses)
+        self._size = len(model._head)
         if len(history) > self._trim_at:
             keep = max(4096, _keep(model._depth))
             del history[:-keep]
@@ -748,7 +785,7 @@ class Tracker:
 
     def _path_end(self) -> _Node | None:
         node = self._end
-        if self._size != len(self._model._hypotheses) and self._history:
+        if self._size != len(self._model._head) and self._history:
             # Nodes are never removed, so new ones on the path lie below the old end.
             history = self._history
             kids = self._model._root.kids if node is None else node.kids
@@ -761,10 +798,10 @@ class Tracker:
                 kids = child.kids
                 i -= 1
             self._end = node
-            self._size = len(self._model._hypotheses)
+            self._size = len(self._model._head)
         return node
 
-    def _h_max(self) -> Hypothesis | None:
+    def _h_max(self) -> int | None:
         node = self._path_end()
         if node is None:
             return None
@@ -776,21 +813,26 @@ class Tracker:
     def predict(self):
         """Algorithm 2: the head of h_max for the next event, or None."""
         best = self._h_max()
-        return None if best is None else best._head
+        return None if best is None else self._model._head[best]
 
     def best_match(self) -> Hypothesis | None:
         """h_max given this tracker's history, or None."""
-        return self._h_max()
+        best = self._h_max()
+        return None if best is None else Hypothesis(self._model, best)
 
     def predict_proba(self) -> dict:
         """The distribution of :func:`backoff_proba` for the next event; empty when nothing matches."""
+        return backoff_proba(_levels(self._model, self._path_end()))
+
+    def best_correct_id(self, event: Hashable) -> int | None:
+        """The id of :meth:`best_correct`'s hypothesis, or None (no view is made)."""
         node = self._path_end()
-        levels = []
         while node is not None and node.depth:
-            if node.heads:
-                levels.append([(head, h.confidence) for head, h in node.heads.items()])
+            found = node.heads.get(event)
+            if found is not None:
+                return found
             node = node.parent
-        return backoff_proba(levels)
+        return None
 
     def best_correct(self, event: Hashable) -> Hypothesis | None:
         """Algorithm 3's b(i) for the next event being ``event``, or None.
@@ -799,10 +841,5 @@ class Tracker:
         longest, then most confident, then most recently updated (one
         hypothesis per body and head, so the longest is already unique).
         """
-        node = self._path_end()
-        while node is not None and node.depth:
-            found = node.heads.get(event)
-            if found is not None:
-                return found
-            node = node.parent
-        return None
+        found = self.best_correct_id(event)
+        return None if found is None else Hypothesis(self._model, found)

@@ -156,9 +156,7 @@ def _from_dict(data, source: str) -> PSL:
             raise ModelFormatError(source, f"{where} shares the stamp updated={updated} with "
                                            "another hypothesis; stamps are unique")
         stamps.add(updated)
-        before = len(model)
-        model._insert(body, head, hits, misses, updated)
-        if len(model) == before:
+        if not model._insert(body, head, hits, misses, updated):
             raise ModelFormatError(source, f"{where} repeats the body and head of an earlier "
                                            "hypothesis")
     model._clock = clock

@@ -70,9 +70,9 @@ def test_tracker_is_algorithm_2_and_3_on_a_frozen_library(data, probe, counting)
     for i, event in enumerate(probe):
         history = probe[:i]
         expected = oracle.best_match(hypotheses, history)
-        assert tracker.best_match() is expected
+        assert tracker.best_match() == expected
         assert tracker.predict() == oracle.predict(hypotheses, history)
-        assert tracker.best_correct(event) is oracle.best_correct(hypotheses, history, event)
+        assert tracker.best_correct(event) == oracle.best_correct(hypotheses, history, event)
         proba = tracker.predict_proba()
         assert proba == pytest.approx(oracle.predict_proba(hypotheses, history), rel=1e-12)
         if proba:
@@ -191,7 +191,7 @@ def test_a_tracker_follows_a_library_that_is_still_learning(data, more, counting
     tracker = model.tracker()
     for event in more:
         assert tracker.predict() == model.predict_one()
-        assert tracker.best_match() is model.best_match()
+        assert tracker.best_match() == model.best_match()
         assert tracker.predict_proba() == pytest.approx(model.predict_proba_one(), rel=1e-12)
         model.learn_one(event)
         tracker.push(event)
