@@ -193,7 +193,12 @@ class RecognitionModel:
         signals = {m: [t[m] for t in traces] for m in methods}
         nu = {m: self.nu_stages[m] for m in methods if m in self.nu_stages}
         try:
-            table = evaluate(signals, templates, self.skills, nu=nu)
+            import scipy.stats  # noqa: F401 (the t-tests' library, the "stats" extra)
+            tests = None
+        except ImportError:
+            tests = False
+        try:
+            table = evaluate(signals, templates, self.skills, nu=nu, tests=tests)
         except EvaluationError as error:
             raise ModelError(f"cannot evaluate: {error}.") from None
         return table, traces

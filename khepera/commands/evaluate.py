@@ -60,6 +60,8 @@ def run(args) -> int:
         print(json.dumps(result, indent=2))
     else:
         print(table.to_text())
+        if not table.tests and len(tests) > 1:
+            print("(no paired t-tests: they need scipy, pip install 'khepera-psl[stats]')")
         print(paper_comparison(table))
     if args.plot:
         print(f"wrote {', '.join(str(p) for p in written)}")

@@ -47,11 +47,13 @@ class LiveView:
         self._log = open(log_path, "x", encoding="utf-8") if log_path else None
         self._wall0 = None
         self._errors: list[float] = []
+        self._wall_times: list[float] = []
         self.last: Stage | None = None
 
     def on_stage(self, stage: Stage) -> None:
         self.live.on_stage(stage)
         self.last = stage
+        self._wall_times = (self._wall_times + [time.monotonic()])[-20:]
         everything = self.live.all_lambdas()
         skills = self.live.model.skills
         if stage.marks:
@@ -73,6 +75,13 @@ class LiveView:
         if self.display is not None:
             self.display.show(self.snapshot())
 
+    def rate_hz(self) -> float:
+        """Stages per wall second over the last 20 stages."""
+        times = self._wall_times
+        if len(times) < 2 or times[-1] <= times[0]:
+            return 0.0
+        return (len(times) - 1) / (times[-1] - times[0])
+
     @property
     def mean_error(self) -> float | None:
         """Mean |lambda - lambda'| of the primary method over marked stages."""
@@ -89,6 +98,7 @@ class LiveView:
             levels=tuple(self.discretizer.level(v) for v in stage.proximity) if stage else None,
             action=stage.action if stage else (0, 0),
             action_symbol=self.discretizer.action(stage.action) if stage else "u:0,0",
+            rate_hz=self.rate_hz(),
             retries=self.robot.stats.retries, timeouts=self.robot.stats.timeouts,
             skills=self.live.model.skills, marks=stage.marks if stage else frozenset(),
             lambdas=self.live.lambdas(),
