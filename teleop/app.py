@@ -55,7 +55,7 @@ STALL_PERIODS = 5
 #: Stages over which the HUD's stage rate is measured.
 RATE_WINDOW = 20
 #: Text map size on the HUD, characters.
-MAP_COLS, MAP_ROWS = 44, 18
+MAP_COLS, MAP_ROWS = 40, 18
 
 
 class LoopStalled(StreamError):

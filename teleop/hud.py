@@ -13,6 +13,7 @@ terminal and in ``tmux capture-pane``.
 from __future__ import annotations
 
 import io
+import os
 import time
 from dataclasses import dataclass, field
 from typing import Mapping
@@ -30,6 +31,8 @@ LEVEL_NAMES = ("far", "medium", "close")
 LEVEL_STYLES = ("green", "yellow", "bold red")
 BAR_WIDTH = 24
 LAMBDA_BAR_WIDTH = 30
+#: Columns of the left half (sensors, status); the map and key help go right.
+LEFT_WIDTH = 72
 #: The sensors of a Khepera II, by position on the body.
 SENSOR_PLACES = ("left", "left 45", "front L", "front R", "right 45", "right", "back R",
                  "back L")
@@ -177,7 +180,9 @@ def _lambdas(snapshot: HudSnapshot) -> RenderableType | None:
 def render(snapshot: HudSnapshot) -> RenderableType:
     """The whole HUD for ``snapshot`` (pure: no I/O, no clock)."""
     top = Table.grid(padding=(0, 2))
-    top.add_column()
+    # A fixed left column: the sensor table never squeezes (the HUD is
+    # laid out for 120 x 40; the right column takes what is left).
+    top.add_column(width=LEFT_WIDTH)
     top.add_column()
     left_parts: list[RenderableType] = [_sensors(snapshot), Text(""), _status(snapshot)]
     lambdas = _lambdas(snapshot)
@@ -206,6 +211,10 @@ def render_text(snapshot: HudSnapshot, width: int = 120) -> str:
 class LiveHud:
     """Shows snapshots on the terminal (``rich.live.Live``, alternate screen).
 
+    The size is the terminal's own, read at every redraw (so a resized
+    window is followed), not the COLUMNS and LINES of the environment, which
+    rich would prefer and which may be stale.
+
     ``show(snapshot)`` redraws at most every ``min_interval`` seconds of
     wall time (a redraw costs more than a stage at high rates) unless
     ``force``. A context manager: the screen and cursor come back on exit.
@@ -227,10 +236,19 @@ class LiveHud:
     def __exit__(self, *exc_info) -> None:
         self._live.__exit__(*exc_info)
 
+    def _fit_terminal(self) -> None:
+        try:
+            fd = self.console.file.fileno()
+            size = os.get_terminal_size(fd)
+        except (AttributeError, ValueError, OSError, io.UnsupportedOperation):
+            return  # not a terminal (a file, a test's buffer): rich's own size stands
+        self.console.size = (size.columns, size.lines)
+
     def show(self, snapshot: HudSnapshot, force: bool = False) -> None:
         now = time.monotonic()
         if not force and now - self._last < self.min_interval:
             return
         self._last = now
+        self._fit_terminal()
         self._live.update(render(snapshot), refresh=True)
         self.redraws += 1

@@ -83,9 +83,14 @@ def test_before_the_first_stage_nothing_is_invented():
 
 
 def test_the_hud_fits_a_120_by_40_terminal():
-    text = render_text(snapshot(world_map="\n".join(["#" * 44] * 18), record_dir="d",
-                                recording=RecordingState("d/x.jsonl", 1, 0.1),
+    text = render_text(snapshot(world_map="\n".join(["#" * 40] * 18), record_dir="d",
+                                recording=RecordingState("rec/task-20261213-013725-01.jsonl",
+                                                         1, 0.1),
                                 lambdas={"load": 1.0, "corridor": 0.0, "unload": 0.0},
                                 message="saved"), width=120)
     lines = text.rstrip("\n").splitlines()
     assert len(lines) <= 40 and max(len(line) for line in lines) <= 120
+    assert "…" not in text  # nothing squeezed into ellipses
+    idle = render_text(snapshot(record_dir="rec", help_lines=tuple(
+        KeyMap.default().help_lines()), world_map="\n".join(["#" * 40] * 18)), width=120)
+    assert "…" not in idle and "not recording (r: record to rec" in idle
