@@ -138,13 +138,14 @@ def test_drive_record_mark_and_quit_in_a_real_terminal(pane_factory, tmp_path):
     assert {stage.action for stage in recording.stages} >= {(5, 5), (-3, 3)}
 
 
-def test_sigterm_stops_the_motors_and_restores_the_terminal(pane_factory):
+@pytest.mark.parametrize("signum", [signal.SIGTERM, signal.SIGHUP], ids=["SIGTERM", "SIGHUP"])
+def test_a_signal_stops_the_motors_and_restores_the_terminal(pane_factory, signum):
     pane = pane_factory("--port", URL)
     pane.wait_for("action u:0,0")
     pane.send("o")
     pane.wait_for("wheels +5,+3 (key o)")
-    os.kill(pane.teleop_pid(), signal.SIGTERM)
-    assert pane.wait_file("rc") == str(128 + signal.SIGTERM)
+    os.kill(pane.teleop_pid(), signum)
+    assert pane.wait_file("rc") == str(128 + signum)
     assert pane.wait_file("after") == pane.wait_file("before")
     wire = pane.wire()
     assert "D,5,3" in wire and wire[-1] == "D,0,0"
