@@ -198,3 +198,23 @@ def test_long_sequences_keep_only_recent_history_but_predict_the_same():
     reference = oracle.PSL().fit([pattern])
     assert [(h.body, h.head, h.hits, h.misses) for h in model] == \
         [(r.body, r.head, r.hits, r.misses) for r in reference]
+
+
+def test_the_docstring_examples_run():
+    import doctest
+
+    import psl.learner
+    failed, tried = doctest.testmod(psl.learner)
+    assert tried > 0 and failed == 0
+
+
+def test_hypotheses_are_live_views_equal_by_library_and_id():
+    model = psl.PSL().fit(["ABCCABCC"])
+    view = model.hypothesis(0)
+    assert view == next(iter(model)) and hash(view) == hash(model.hypothesis(0))
+    assert view != psl.PSL().fit(["ABCCABCC"]).hypothesis(0)
+    hits = view.hits
+    for event in "AB":
+        model.learn_one(event)
+    assert view.hits == hits + 1
+    assert repr(view) == f"Hypothesis(id=0, body=('A',), head='B', hits={hits + 1}, misses=0, updated=11)"
