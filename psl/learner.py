@@ -468,7 +468,19 @@ class PSL:
             # Every node a learner makes holds a hypothesis (a body's parent
             # context is h_c's body), so the deepest node reached is h_max's;
             # only a loaded library can break that, and it pays a second walk.
-            deepest = self._reached = _reach(self._root, self._reached, history)
+            # _reach(self._root, self._reached, history), inlined for its
+            # common case (the memo matches and the walk stops within a
+            # level): a function call is a tenth of a step.
+            prev = self._reached
+            memo = prev.goto if prev is not None else None
+            if memo is not None and memo[0] == history[-1]:
+                start = memo[1]
+                i = len(history) - start.depth - 1
+                node = start.kids.get(history[i]) if i >= 0 else None
+                deepest = start if node is None else _reach(self._root, prev, history)
+            else:
+                deepest = _reach(self._root, prev, history)
+            self._reached = deepest
             if deepest is not None and deepest.best is None:
                 deepest = _deepest(self._root, history)
             if deepest is None:
