@@ -303,7 +303,12 @@ class TeleopApp:
             if self.recording is not None:
                 self._stop_recording()
             else:
-                self._start_recording()
+                try:
+                    self._start_recording()
+                except RecordingError as error:
+                    # Nothing was recorded yet: say why on the HUD and keep
+                    # driving (a failure mid-recording ends the session).
+                    self.message = f"cannot record: {error}"
         elif effect.kind in ("load", "unload"):
             self._teacher_hands(effect.kind)
         elif effect.kind == "mark" and self.recording is None and self.record_dir is not None:

@@ -16,6 +16,8 @@ from __future__ import annotations
 from dataclasses import dataclass
 from typing import Sequence
 
+from khepera.errors import ConfigError
+
 from teleop.keymap import MARK_KEYS, STOP, KeyMap
 from teleop.keys import describe_key
 
@@ -50,10 +52,10 @@ class KeyboardControl:
     def __init__(self, keymap: KeyMap, skills: Sequence[str] = (), deadman: float | None = None,
                  file_skill: str | None = None):
         if len(skills) > len(MARK_KEYS):
-            raise ValueError(f"at most {len(MARK_KEYS)} skills can have mark keys, "
-                             f"got {len(skills)}.")
+            raise ConfigError(f"at most {len(MARK_KEYS)} skills can have mark keys (1-9), "
+                              f"got {len(skills)}.")
         if deadman is not None and not deadman > 0:
-            raise ValueError(f"the dead-man timeout must be > 0 seconds, got {deadman!r}.")
+            raise ConfigError(f"the dead-man timeout must be > 0 seconds, got {deadman!r}.")
         self.keymap = keymap
         self.skills = tuple(skills)
         self.deadman = deadman

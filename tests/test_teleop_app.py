@@ -136,6 +136,17 @@ def test_r_without_a_record_directory_says_how_to_record(wired):
     assert "--record DIR" in app.snapshot().message and app.recording is None
 
 
+def test_a_recording_that_cannot_start_is_reported_and_driving_goes_on(wired, tmp_path):
+    robot, tap = wired
+    blocked = tmp_path / "not-a-dir"
+    blocked.write_text("")
+    app = TeleopApp(robot, ScriptedKeys.at_stages({1: "i", 2: "r"}), record_dir=blocked)
+    app.run(max_stages=5)
+    assert app.recording is None and app.result.recordings == []
+    assert app.message.startswith("cannot record: cannot record to ")
+    assert stage_actions(tap)[1:5] == ["D,5,5"] * 4
+
+
 def test_the_teacher_s_hands_load_and_unload_the_cylinder_on_sim(wired):
     robot, tap = wired
     world = robot.port.simulator.world
