@@ -41,7 +41,7 @@ from __future__ import annotations
 import json
 import os
 from dataclasses import dataclass, field
-from typing import Any, Mapping, Sequence
+from typing import Any, Mapping
 
 from khepera.errors import ConfigError
 from khepera.events import TELEOP_KEYS, ActionSet
