@@ -24,6 +24,7 @@ Pure: no I/O here (files are in :mod:`psl.modelfile`).
 from __future__ import annotations
 
 import heapq
+from array import array
 from typing import Hashable, Iterable, Iterator
 
 COUNTING_POLICIES = ("paper", "reference", "support")
@@ -405,9 +406,11 @@ class PSL:
         # The hypotheses, one row per id (creation order).
         self._head: list = []
         self._node: list[_Node] = []
-        self._hits: list[int] = []
-        self._misses: list[int] = []
-        self._updated: list[int] = []
+        # Counts and stamps as machine integers: no int object per value to
+        # allocate, free and miss in the cache on a big library.
+        self._hits = array("q")
+        self._misses = array("q")
+        self._updated = array("q")
         self._clock = 0
         self._history: list = []
         self._reached: _Node | None = None  # the walk's end for the history so far

@@ -86,9 +86,14 @@ def library_to_dict(model: PSL) -> dict:
     }
 
 
+#: Counts and stamps are kept as signed 64-bit integers.
+_COUNT_LIMIT = 2**63
+
+
 def _count(value, source: str, where: str, minimum: int) -> int:
-    if type(value) is not int or value < minimum:
-        raise ModelFormatError(source, f"{where} must be an integer >= {minimum}, got {_short(value)}")
+    if type(value) is not int or not minimum <= value < _COUNT_LIMIT:
+        raise ModelFormatError(source, f"{where} must be an integer from {minimum} to 2**63 - 1, "
+                                       f"got {_short(value)}")
     return value
 
 
