@@ -36,7 +36,7 @@ from typing import Callable, Protocol, Sequence
 import serial
 
 from khepera import protocol as p
-from khepera.errors import RecordingError
+from khepera.errors import ModelError, RecordingError
 from khepera.events import Discretizer
 from khepera.recording import SUFFIX, Recorder
 from khepera.stage import Stage
@@ -198,6 +198,24 @@ class _ActiveRecording:
         self.last_t = renumbered.t
 
 
+def _discretizer(keymap: KeyMap, recognizer) -> Discretizer:
+    """The key map's actions, with the model's proximity thresholds when a
+    recognizer built from a model says which (so the HUD's levels and the
+    recordings discretize as the model does). A key map that can command an
+    action the model cannot name is refused before anything moves."""
+    actions = keymap.action_set()
+    model = getattr(getattr(recognizer, "model", None), "discretizer", None)
+    if not isinstance(model, Discretizer):
+        return Discretizer(actions=actions)
+    unknown = [list(pair) for pair in actions if pair not in model.actions]
+    if unknown:
+        raise ModelError(f"the model was trained on other actions than this key map commands: "
+                         f"{unknown} are not in its action set "
+                         f"{[list(p) for p in model.actions]}; use the key map it was trained "
+                         f"with.")
+    return Discretizer(model.thresholds, actions)
+
+
 class TeleopApp:
     """Keyboard teleoperation of ``robot`` (a :class:`khepera.robot.Khepera`).
 
@@ -234,7 +252,7 @@ class TeleopApp:
         if skill is not None and skill not in skills:
             skills.append(skill)
         self.control = KeyboardControl(self.keymap, skills, deadman=deadman, file_skill=skill)
-        self.discretizer = Discretizer(actions=self.keymap.action_set())
+        self.discretizer = _discretizer(self.keymap, recognizer)
         self.record_dir = Path(record_dir) if record_dir is not None else None
         self.recognizer = recognizer
         self.model_note = model_note

@@ -319,3 +319,46 @@ def test_khepera_teleop_with_a_bad_key_map_names_the_file(tmp_path):
     assert done.returncode == 1
     assert done.stderr.strip() == (f"khepera teleop: key map {keymap}: levels[0].i: speed 900 "
                                    "is outside -127..127 pulses per 10 ms.")
+
+
+# -- a real recognition model, trained on demonstrations recorded here -------------
+
+def record_demonstrations(tmp_path) -> list:
+    """Two short demonstrations recorded with the app: "ahead" and "spin"."""
+    paths = []
+    with Khepera(URL) as robot:
+        for skill, key in (("ahead", "i"), ("spin", "l")):
+            keys = ScriptedKeys.at_stages({0: [key, "r"], 30: ["r", "ctrl-c"]})
+            app = TeleopApp(robot, keys, record_dir=tmp_path, skill=skill)
+            paths += app.run(max_stages=100).recordings
+    return [open_recording(path) for path in paths]
+
+
+def test_a_model_trained_on_teleop_recordings_shows_normalized_lambdas_live(tmp_path):
+    from khepera.commands.teleop import load_recognizer
+    from khepera.recognition import train_model
+
+    ahead, spin = record_demonstrations(tmp_path)
+    model = train_model({"ahead": [ahead], "spin": [spin]}, methods=("psle", "pslh"))
+    model_path = tmp_path / "model.json"
+    model.save(model_path)
+    recognizer = load_recognizer(str(model_path))
+    with Khepera(URL) as robot:
+        app = TeleopApp(robot, ScriptedKeys.at_stages({0: "l"}), recognizer=recognizer)
+        app.run(max_stages=30)
+        lambdas = app.snapshot().lambdas
+    assert set(lambdas) == {"ahead", "spin"}
+    assert sum(lambdas.values()) == pytest.approx(1.0)
+    assert lambdas["spin"] > lambdas["ahead"]  # spinning, as the "spin" demonstration did
+
+
+def test_a_key_map_with_actions_the_model_cannot_name_is_refused(tmp_path):
+    from khepera.recognition import train_model
+
+    ahead, spin = record_demonstrations(tmp_path)
+    recognizer = train_model({"ahead": [ahead], "spin": [spin]}, methods=("psle",)).live()
+    faster = KeyMap.from_dict({"levels": [{"i": [5, 5], "k": [0, 0]},
+                                          {"i": [9, 9], "k": [0, 0]}]})
+    with Khepera(URL) as robot:
+        with pytest.raises(ModelError, match=r"\[\[9, 9\]\] are not in its action set"):
+            TeleopApp(robot, ScriptedKeys([]), faster, recognizer=recognizer)
