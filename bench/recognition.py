@@ -12,6 +12,7 @@ import sys
 import tempfile
 from pathlib import Path
 
+from khepera.commands._args import seed
 from psl.evaluation import PAPER_TABLE_I
 
 
@@ -19,7 +20,7 @@ def register(subparsers) -> None:
     parser = subparsers.add_parser(
         "recognition", help="the paper's experiment for a seed, and recognizer costs",
         description=__doc__.split("\n\n")[0].split(":", 1)[1].strip())
-    parser.add_argument("--seed", type=int, default=0, help="dataset seed (default 0)")
+    parser.add_argument("--seed", type=seed, default=0, help="dataset seed (default 0)")
     parser.add_argument("--json", action="store_true", help="print JSON")
     parser.add_argument("--quick", action="store_true", help="a small dataset (smoke test)")
     parser.add_argument("--keep", metavar="DIR", default=None,
@@ -64,5 +65,5 @@ def run(args) -> int:
     for name in experiment.model.methods:
         nu = experiment.model.nu_stages.get(name, "-")
         print(f"{name:<8}{experiment.us_per_stage[name]:>10.1f}{nu!s:>13}")
-    print(f"(seconds: " + ", ".join(f"{k} {v:.1f}" for k, v in experiment.seconds.items()) + ")")
+    print("(seconds: " + ", ".join(f"{k} {v:.1f}" for k, v in experiment.seconds.items()) + ")")
     return 0

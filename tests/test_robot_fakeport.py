@@ -10,7 +10,7 @@ garble, delay or precede any reply line.
 
 from __future__ import annotations
 
-from khepera.protocol import format_reply, parse_reply, Ack, build
+from khepera.protocol import format_reply, Ack
 
 
 class FakeClock:

@@ -7,12 +7,12 @@ import math
 
 import numpy as np
 import pytest
-from hypothesis import given, settings
+from hypothesis import given
 from hypothesis import strategies as st
 
 from fakes import sensors
 from fakes.arena import Pose, load_arena
-from fakes.sensors import (FLOOR_RANGE, RESPONSE_CURVE, SENSOR_POSES, ir_response,
+from fakes.sensors import (FLOOR_RANGE, SENSOR_POSES, ir_response,
                            prepare_walls, ray_hits, sensor_floors)
 from fakes.world import World
 

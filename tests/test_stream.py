@@ -5,9 +5,7 @@ from __future__ import annotations
 import itertools
 
 import pytest
-import serial
 
-from khepera import protocol as p
 from khepera.errors import ConfigError
 from khepera.events import DEFAULT_ACTIONS
 from khepera.recording import Recorder, open_recording

@@ -16,17 +16,19 @@ from pathlib import Path
 
 from rich.console import Console
 
+from khepera.commands._args import non_negative, seed
+
 
 def register(subparsers) -> None:
     parser = subparsers.add_parser(
         "demo", help="the main job on the simulated robot: record, train, recognize live, "
                      "reproduce Table I",
         description=__doc__.split("\n\n")[1].replace("\n", " "))
-    parser.add_argument("--seed", type=int, default=0, help="dataset seed (default 0)")
+    parser.add_argument("--seed", type=seed, default=0, help="dataset seed (default 0)")
     parser.add_argument("--out", metavar="DIR", default=None,
                         help="keep the demonstrations, the model and the figures here "
                              "(default: a temporary directory, removed at the end)")
-    parser.add_argument("--speed", type=float, default=8.0,
+    parser.add_argument("--speed", type=non_negative, default=8.0,
                         help="times real time of the live run (default 8; 0 skips pacing)")
     parser.add_argument("--quick", action="store_true",
                         help="a small dataset: seconds instead of a minute (a first look)")

@@ -5,9 +5,7 @@ from __future__ import annotations
 import json
 from pathlib import Path
 
-import numpy as np
 
-from khepera.errors import ConfigError
 from khepera.recognition import RecognitionModel, find_test_recordings
 from khepera.recording import open_recording
 from psl.evaluation import LABELS, PAPER_TABLE_I

@@ -15,11 +15,11 @@ import json
 import random
 import sys
 import time
-from pathlib import Path
 
 import numpy as np
 
-from khepera.errors import ConfigError, KheperaError
+from khepera.commands._args import non_negative, positive_int, seed
+from khepera.errors import ConfigError
 from khepera.events import Discretizer
 from khepera.ports import add_port_arguments
 from khepera.recognition import LiveRecognition, RecognitionModel
@@ -121,12 +121,12 @@ def add_live_arguments(parser, *, drivers: bool) -> None:
                             help="who drives: a person at the keyboard, the simulator's "
                                  "scripted teacher (the whole task; sim:// only), or PSL "
                                  "(default: teacher)")
-    parser.add_argument("--seed", type=int, default=1000,
+    parser.add_argument("--seed", type=seed, default=1000,
                         help="seed of the simulated world and teacher (default 1000)")
-    parser.add_argument("--stages", type=int, default=None,
+    parser.add_argument("--stages", type=positive_int, default=None,
                         help="stop after this many stages (default: the teacher's run, or "
                              "until Ctrl-C)")
-    parser.add_argument("--speed", type=float, default=None,
+    parser.add_argument("--speed", type=non_negative, default=None,
                         help="on the simulated robot without --port: times real time (default "
                              "1 with the live display, 0 = as fast as it goes without it)")
     parser.add_argument("--log", metavar="FILE", default=None,
@@ -173,8 +173,6 @@ def run_live(args, driver: str) -> int:
 
     model = RecognitionModel.load(args.model)
     live = model.live(_methods(model, args.methods))
-    if args.speed is not None and args.speed < 0:
-        raise ConfigError(f"--speed must be >= 0, not {args.speed}.")
     simulated = args.port is None or args.port.startswith("sim://")
     if driver == "keyboard":
         return _run_keyboard(args, live)

@@ -10,18 +10,12 @@ and minutes of each were recorded beside the paper's minutes.
 
 from __future__ import annotations
 
-import argparse
 import sys
 import time
 from pathlib import Path
 
+from khepera.commands._args import seed
 from khepera.errors import ConfigError
-
-
-def _seed(text: str) -> int:
-    if not text.isdigit():
-        raise argparse.ArgumentTypeError(f"{text!r} is not an integer >= 0")
-    return int(text)
 
 
 def register(subparsers) -> None:
@@ -36,7 +30,7 @@ def register(subparsers) -> None:
             "teacher's skills. Every run's arena, start and timing derive from --seed."),
     )
     parser.add_argument("outdir", metavar="OUTDIR", help="directory to write (must be empty or new)")
-    parser.add_argument("--seed", type=_seed, default=0,
+    parser.add_argument("--seed", type=seed, default=0,
                         help="dataset seed; every run's seed derives from it (default 0)")
     parser.add_argument("--quick", action="store_true",
                         help="a small set of short runs (for tests and a first look)")

@@ -6,32 +6,16 @@ simulated robot in real time until interrupted (Ctrl-C or SIGTERM: exit 0).
 
 from __future__ import annotations
 
-import argparse
 import signal
 import sys
 
 
+from khepera.commands._args import non_negative, seed
 from khepera.protocol import BAUD_RATES, DEFAULT_BAUD
 
 
 class _Stop(Exception):
     """SIGTERM arrived."""
-
-
-def _non_negative(text: str) -> float:
-    try:
-        value = float(text)
-    except ValueError:
-        raise argparse.ArgumentTypeError(f"{text!r} is not a number") from None
-    if not value >= 0 or value == float("inf"):
-        raise argparse.ArgumentTypeError(f"{text!r} must be a finite number >= 0")
-    return value
-
-
-def _seed(text: str) -> int:
-    if not text.isdigit():
-        raise argparse.ArgumentTypeError(f"{text!r} is not an integer >= 0")
-    return int(text)
 
 
 def register(subparsers) -> None:
@@ -48,7 +32,7 @@ def register(subparsers) -> None:
     parser.add_argument("--arena", default="box",
                         help="built-in arena (box, corridor, ltu), an arena file, or 'none' "
                              "for a world-less robot with constant sensors (default: box)")
-    parser.add_argument("--seed", type=_seed, default=0,
+    parser.add_argument("--seed", type=seed, default=0,
                         help="seed of the arena variation, the sensors and the faults (default 0)")
     parser.add_argument("--baud", type=int, choices=BAUD_RATES, default=DEFAULT_BAUD,
                         help=f"the robot's baud rate (default {DEFAULT_BAUD}); the line is "
@@ -56,9 +40,9 @@ def register(subparsers) -> None:
     parser.add_argument("--faults", default="",
                         help="fault spec, e.g. drop=0.01,late=0.01:0.3,reset@30 "
                              "(see docs/simulator.md)")
-    parser.add_argument("--noise", type=_non_negative, default=1.0,
+    parser.add_argument("--noise", type=non_negative, default=1.0,
                         help="sensor noise scale (default 1.0)")
-    parser.add_argument("--latency", type=_non_negative, default=0.0005,
+    parser.add_argument("--latency", type=non_negative, default=0.0005,
                         help="firmware reaction time per command, seconds (default 0.0005)")
     parser.set_defaults(func=run)
 

@@ -5,19 +5,10 @@ from __future__ import annotations
 
 import argparse
 import importlib
-import math
 import sys
 from pathlib import Path
 
-
-def _positive(text: str) -> float:
-    try:
-        value = float(text)
-    except ValueError:
-        raise argparse.ArgumentTypeError(f"{text!r} is not a number") from None
-    if not (math.isfinite(value) and value > 0):
-        raise argparse.ArgumentTypeError(f"{text!r} must be a finite number > 0")
-    return value
+from khepera.commands._args import positive
 
 
 def _skills(text: str) -> list[str]:
@@ -66,9 +57,9 @@ def register(subparsers) -> None:
                         help="a recognition model: show the live lambda of every skill")
     parser.add_argument("--keymap", metavar="FILE", default=None,
                         help="a key-map file (JSON, see docs/teleop.md)")
-    parser.add_argument("--deadman", metavar="S", type=_positive, default=None,
+    parser.add_argument("--deadman", metavar="S", type=positive, default=None,
                         help="stop when no key came for S seconds (default: latch)")
-    parser.add_argument("--rate", metavar="HZ", type=_positive, default=10.0,
+    parser.add_argument("--rate", metavar="HZ", type=positive, default=10.0,
                         help="stages per second (default 10)")
     # For tests: append every command written to the port to FILE.
     parser.add_argument("--wire-log", metavar="FILE", default=None, help=argparse.SUPPRESS)

@@ -4,6 +4,7 @@ from __future__ import annotations
 
 from rich.console import Console
 
+from khepera.commands._args import seed
 from khepera.errors import KheperaError, RecordingError
 from khepera.recognition import METHODS, recording_files, split_for_training, train_model
 from khepera.recording import load_demonstrations, open_recording
@@ -28,7 +29,7 @@ def register(subparsers) -> None:
                              "directory's validation/)")
     parser.add_argument("--methods", default=",".join(METHODS),
                         help=f"comma-separated methods (default {','.join(METHODS)})")
-    parser.add_argument("--seed", type=int, default=0, help="seed of the AANN training")
+    parser.add_argument("--seed", type=seed, default=0, help="seed of the AANN training")
     parser.set_defaults(func=run)
 
 
