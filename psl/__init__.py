@@ -16,6 +16,7 @@ Pure sequence learning over hashable events; nothing here knows of robots.
 from psl.activation import activation, activation_histogram
 from psl.errors import ModelFormatError
 from psl.learner import COUNTING_POLICIES, PSL, Hypothesis, Tracker, backoff_proba
+from psl import modelfile, oracle  # noqa: E402  (after the learner they build on)
 
 __all__ = [
     "COUNTING_POLICIES",
@@ -26,4 +27,6 @@ __all__ = [
     "activation",
     "activation_histogram",
     "backoff_proba",
+    "modelfile",
+    "oracle",
 ]

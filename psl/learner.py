@@ -506,7 +506,7 @@ class PSL:
             self._trim()
 
     def _miss(self, deepest: _Node, event) -> None:
-        """h_max was wrong ("paper" and "reference"). Inlined: this is half the time."""
+        """h_max was wrong ("paper" and "reference"). Written out flat: misses are a third of the steps."""
         history = self._history
         # h_c, before anything is counted: the deepest node with head
         # ``event``. Every node above h_max's is on the path, and h_c is
