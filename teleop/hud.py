@@ -60,6 +60,7 @@ class HudSnapshot:
 
     port: str
     k: int | None = None
+    app: str = "teleop"
     t: float = 0.0
     proximity: tuple[int, ...] | None = None
     levels: tuple[int, ...] | None = None
@@ -195,7 +196,7 @@ def render(snapshot: HudSnapshot) -> RenderableType:
     if snapshot.help_lines:
         right_parts.append(Text("\n".join(snapshot.help_lines), style="dim"))
     top.add_row(Group(*left_parts), Group(*right_parts))
-    title = Text(f"khepera teleop  {snapshot.port}", style="bold")
+    title = Text(f"khepera {snapshot.app}  {snapshot.port}", style="bold")
     message = Text(snapshot.message or " ", style="bold cyan")
     return Group(title, top, message)
 

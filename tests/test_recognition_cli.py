@@ -194,3 +194,23 @@ def test_demo_runs_the_main_job_end_to_end(tmp_path, capsys):
     out = capsys.readouterr().out
     assert "Recognition error over" in out and "paper" in out
     assert (tmp_path / "demonstrations-seed0" / "model.json.gz").exists()
+
+
+def test_the_live_view_shows_lambda_bars_and_the_world(model_path):
+    from khepera.commands.recognize import LiveView
+    from khepera.robot import Khepera
+    from khepera.stream import ConstantController, SensorMotorLoop
+    from teleop.hud import render_text
+
+    model = RecognitionModel.load(model_path)
+    with Khepera("sim://?realtime=0&arena=ltu&seed=4") as robot:
+        simulator = robot.port.simulator
+        view = LiveView(robot, model.live(), world=lambda: simulator.world,
+                        driver_name="a test", app_name="recognize")
+        SensorMotorLoop(robot, ConstantController((5, 5)), subscribers=[view]).run(20)
+        text = render_text(view.snapshot())
+    assert "khepera recognize" in text
+    for skill in model.skills:
+        assert skill in text
+    assert "#" in text  # the world's walls
+    assert "stage 19" in text

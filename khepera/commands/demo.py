@@ -52,7 +52,8 @@ def _live_run(model, seed: int, speed: float, console: Console) -> float | None:
             simulator = robot.port.simulator
             world = lambda: simulator.world  # noqa: E731 (the world, synced to now)
             teacher = Teacher("task", world, random.Random(f"demo-live:{seed}"))
-            view = LiveView(robot, live, speed=speed, world=world, driver_name="the teacher")
+            view = LiveView(robot, live, speed=speed, world=world, driver_name="the teacher",
+                            app_name="demo")
             loop = SensorMotorLoop(robot, teacher, subscribers=[view])
             if sys.stdout.isatty():
                 from teleop.hud import LiveHud

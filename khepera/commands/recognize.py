@@ -36,13 +36,15 @@ class LiveView:
     stages' marks when there are any (the teacher marks what it does)."""
 
     def __init__(self, robot, live: LiveRecognition, *, display=None, log_path=None,
-                 speed: float = 0.0, world=None, driver_name: str = ""):
+                 speed: float = 0.0, world=None, driver_name: str = "",
+                 app_name: str = "recognize"):
         self.robot = robot
         self.live = live
         self.display = display
         self.world = world
         self.speed = speed
         self.driver_name = driver_name
+        self.app_name = app_name
         self.discretizer: Discretizer = live.model.discretizer
         self._log = open(log_path, "x", encoding="utf-8") if log_path else None
         self._wall0 = None
@@ -92,7 +94,7 @@ class LiveView:
         stage = self.last
         world = self.world() if callable(self.world) else self.world
         return HudSnapshot(
-            port=self.robot.url,
+            port=self.robot.url, app=self.app_name,
             k=stage.k if stage else None, t=stage.t if stage else 0.0,
             proximity=stage.proximity if stage else None,
             levels=tuple(self.discretizer.level(v) for v in stage.proximity) if stage else None,
@@ -205,7 +207,7 @@ def run_live(args, driver: str) -> int:
                 from khepera.control import PSLController
                 controller = PSLController(model.controller_library(), model.discretizer)
             view = LiveView(robot, live, log_path=args.log, speed=speed, world=world,
-                            driver_name=driver)
+                            driver_name=driver, app_name=args.command)
             loop = SensorMotorLoop(robot, controller, subscribers=[view])
             if not hud:
                 stats = loop.run(args.stages)
