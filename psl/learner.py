@@ -123,21 +123,25 @@ class Hypothesis:
 class _Node:
     """A context: ``depth`` events, reached from the root by the keys e_t, e_{t-1}, ..."""
 
-    __slots__ = ("key", "parent", "depth", "kids", "heads", "best", "goto", "heap")
+    __slots__ = ("key", "parent", "depth", "top", "kids", "heads", "best", "goto", "heap")
 
     def __init__(self, key, parent: "_Node | None", depth: int):
         self.key = key
         self.parent = parent
         self.depth = depth
+        # The newest event of the context (its depth-1 ancestor's key).
+        self.top = key if depth == 1 else parent.top if parent is not None else None
         self.kids = _NO_KIDS
         self.heads = _NO_HEADS  # head event -> hypothesis id
         self.best: int | None = None  # id of the best by (confidence, updated)
-        # A memo ``(event, node)``: after this context, ``event`` came and the
-        # walk reached ``node`` (at most one deeper than this one). Its
-        # context is a suffix of this context + event, so it lies on the path
-        # whenever this node did and ``event`` follows: the next walk may start
-        # there. One tuple, so that a reader never sees half of an update.
-        self.goto: tuple | None = None
+        # A memo: the node the walk reached (at most one deeper than this
+        # one) the last time this context was followed by the event
+        # ``goto.top``. Its context is a suffix of this context + that event,
+        # so it lies on the path whenever this node did and that event
+        # follows: the next walk may start there. One slot, checked by the
+        # target's own immutable ``top``: a reader never sees half an update,
+        # and no tuple per node for the garbage collector to visit.
+        self.goto: "_Node | None" = None
         # Candidates for ``best`` once the node has many heads (see _demote).
         self.heap: list | None = None
 
@@ -266,8 +270,8 @@ def _reach(root: _Node, prev: _Node | None, history: list) -> _Node | None:
     """
     last = history[-1]
     memo = prev.goto if prev is not None else None
-    if memo is not None and memo[0] == last:
-        start = reached = memo[1]
+    if memo is not None and memo.top == last:
+        start = reached = memo
         kids = reached.kids
         i = len(history) - reached.depth - 1
         while i >= 0:
@@ -295,7 +299,7 @@ def _reach(root: _Node, prev: _Node | None, history: list) -> _Node | None:
     limit = prev.depth + 1
     while target.depth > limit:
         target = target.parent
-    prev.goto = (last, target)
+    prev.goto = target
     return reached
 
 
@@ -476,8 +480,8 @@ class PSL:
             # level): a function call is a tenth of a step.
             prev = self._reached
             memo = prev.goto if prev is not None else None
-            if memo is not None and memo[0] == history[-1]:
-                start = memo[1]
+            if memo is not None and memo.top == history[-1]:
+                start = memo
                 i = len(history) - start.depth - 1
                 node = start.kids.get(history[i]) if i >= 0 else None
                 deepest = start if node is None else _reach(self._root, prev, history)
