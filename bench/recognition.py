@@ -12,7 +12,7 @@ import sys
 import tempfile
 from pathlib import Path
 
-from khepera.commands._args import seed
+from khepera.commands._args import seed, thresholds
 from psl.evaluation import PAPER_TABLE_I
 
 
@@ -23,6 +23,9 @@ def register(subparsers) -> None:
     parser.add_argument("--seed", type=seed, default=0, help="dataset seed (default 0)")
     parser.add_argument("--json", action="store_true", help="print JSON")
     parser.add_argument("--quick", action="store_true", help="a small dataset (smoke test)")
+    parser.add_argument("--thresholds", type=thresholds, default="recorded",
+                        help="'recorded' (the default discretizer), 'auto' (chosen on the "
+                             "validation runs) or MEDIUM,CLOSE")
     parser.add_argument("--keep", metavar="DIR", default=None,
                         help="keep the dataset and model in DIR (default: a temporary dir)")
     parser.set_defaults(func=run)
@@ -39,6 +42,7 @@ def result_dict(experiment) -> dict:
             "per_demonstration": entry["per_demonstration"],
         }
     return {"benchmark": "recognition", "seed": experiment.seed,
+            "thresholds": list(experiment.model.discretizer.thresholds),
             "test_runs": len(experiment.tests), **methods,
             "tests": table["tests"], "variance_definition": table["variance_definition"],
             "choices": experiment.model.choices, "seconds": experiment.seconds,
@@ -54,7 +58,8 @@ def run(args) -> int:
 
     with tempfile.TemporaryDirectory() as scratch:
         workdir = Path(args.keep) if args.keep else Path(scratch)
-        experiment = run_experiment(args.seed, workdir, quick=args.quick, progress=say)
+        experiment = run_experiment(args.seed, workdir, quick=args.quick,
+                                    thresholds=args.thresholds, progress=say)
         result = result_dict(experiment)
     if args.json:
         print(json.dumps(result, indent=2))

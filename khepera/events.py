@@ -236,6 +236,18 @@ def distance_mm(value: float) -> float:
     return float(curve[-1][0])
 
 
+def proximity_value(distance: float) -> int:
+    """The raw proximity value at ``distance`` mm on :data:`RESPONSE_CURVE_MM`
+    (the inverse of :func:`distance_mm`), rounded; clamped to the curve."""
+    curve = RESPONSE_CURVE_MM
+    if distance <= curve[0][0]:
+        return curve[0][1]
+    for (d_near, v_near), (d_far, v_far) in zip(curve, curve[1:]):
+        if distance <= d_far:
+            return round(v_near + (distance - d_near) / (d_far - d_near) * (v_far - v_near))
+    return curve[-1][1]
+
+
 class Discretizer:
     """Stages to (action, observation) symbols.
 
@@ -393,7 +405,7 @@ def observation_levels(symbol: str) -> tuple[int, ...]:
 
 __all__ = [
     "ACTION_PREFIX", "OBSERVATION_PREFIX", "FAR", "MEDIUM", "CLOSE",
-    "RESPONSE_CURVE_MM", "DEFAULT_MEDIUM", "DEFAULT_CLOSE", "TELEOP_KEYS",
+    "RESPONSE_CURVE_MM", "proximity_value", "DEFAULT_MEDIUM", "DEFAULT_CLOSE", "TELEOP_KEYS",
     "DEFAULT_ACTIONS", "ActionSet", "Discretizer", "DiscretizationError",
     "distance_mm", "is_action", "is_observation", "observation_levels",
 ]

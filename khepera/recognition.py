@@ -18,15 +18,17 @@ from __future__ import annotations
 
 import gzip
 import json
+import math
 import os
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 from pathlib import Path
-from typing import Callable, Iterable, Mapping, Sequence
+from typing import Callable, Mapping, Sequence
 
 import numpy as np
 
 from khepera.errors import ConfigError, KheperaError, ModelError
-from khepera.events import Discretizer, is_action, is_observation, observation_levels
+from khepera.events import (DEFAULT_CLOSE, DEFAULT_MEDIUM, Discretizer, is_action,
+                            is_observation, observation_levels, proximity_value)
 from khepera.recording import Recording
 from khepera.stage import Stage
 from khepera.templates import template
@@ -174,20 +176,26 @@ class RecognitionModel:
             raise ModelError(f"{str(error).rstrip('.')}; the model was trained with other "
                              f"settings, so its events would not mean the same.") from None
 
-    def traces(self, recording: Recording, methods: Sequence[str] | None = None
-               ) -> dict[str, np.ndarray]:
-        """lambda per stage and skill for every method: arrays (stages, skills)."""
+    def traces(self, recording: Recording, methods: Sequence[str] | None = None,
+               rediscretize: bool = False) -> dict[str, np.ndarray]:
+        """lambda per stage and skill for every method: arrays (stages, skills).
+
+        A recording made with other discretizer settings is refused, unless
+        ``rediscretize``: then the model's thresholds are applied to its raw
+        proximity values (the action sets must still agree)."""
+        if rediscretize:
+            recording = rediscretized(recording, self.discretizer)
         self.check_recording(recording)
         events = recording.events()
         return {name: self.recognizers[name].trace(events, read_after=is_observation)
                 for name in (methods or self.methods)}
 
-    def evaluate(self, tests: Sequence[Recording], methods: Sequence[str] | None = None
-                 ) -> tuple[Table, list[dict[str, np.ndarray]]]:
+    def evaluate(self, tests: Sequence[Recording], methods: Sequence[str] | None = None,
+                 rediscretize: bool = False) -> tuple[Table, list[dict[str, np.ndarray]]]:
         """Table I on the test recordings (their marks are the templates),
         and the traces behind it."""
         methods = tuple(methods or self.methods)
-        traces = [self.traces(test, methods) for test in tests]
+        traces = [self.traces(test, methods, rediscretize) for test in tests]
         templates = [template(test, self.skills) for test in tests]
         signals = {m: [t[m] for t in traces] for m in methods}
         nu = {m: self.nu_stages[m] for m in methods if m in self.nu_stages}
@@ -261,10 +269,6 @@ class LiveRecognition:
 
 # -- training -------------------------------------------------------------------
 
-def _sequences(recordings: Iterable[Recording]) -> list[list[str]]:
-    return [r.events() for r in recordings]
-
-
 def _validation_error(recognizer: rec.Recognizer, runs: Sequence[tuple[list, np.ndarray]]
                       ) -> float:
     errors = []
@@ -274,36 +278,30 @@ def _validation_error(recognizer: rec.Recognizer, runs: Sequence[tuple[list, np.
     return float(np.mean(errors))
 
 
-def train_model(demonstrations: Mapping[str | None, Sequence[Recording]],
-                validation: Sequence[Recording] = (),
-                *, nu_candidates: Sequence[int] = NU_CANDIDATES_STAGES,
-                methods: Sequence[str] = METHODS, seed: int = 0,
-                progress: Callable[[str], None] | None = None) -> RecognitionModel:
-    """Train every recognizer on labelled demonstrations.
+#: Threshold pairs (medium, close) searched on the validation runs by
+#: ``train_model(..., thresholds="auto")``: the default (about 39 mm and
+#: 20 mm), then medium / close at 50 / 25, 60 / 30, 80 / 40 and 100 / 50 mm
+#: on the response curve: "distances of a few centimeters", as the paper
+#: says, at a fixed 2:1 ratio.
+THRESHOLD_CANDIDATES = ((DEFAULT_MEDIUM, DEFAULT_CLOSE),) + tuple(
+    (proximity_value(medium), proximity_value(close))
+    for medium, close in ((50, 25), (60, 30), (80, 40), (100, 50)))
 
-    ``demonstrations``: ``{skill: [recordings]}`` as from
-    :func:`khepera.recording.load_demonstrations`; recordings under ``None``
-    (whole-task runs) shape PSLH's library H but count for no skill.
-    ``validation``: whole-task runs whose marks are templates; nu (and the
-    Bayes filter's parameters) are chosen on them only. With no validation
-    run, nu is :data:`DEFAULT_NU_STAGES` and the model says so.
-    """
-    say = progress or (lambda message: None)
-    labelled = {skill: list(runs) for skill, runs in demonstrations.items() if skill is not None}
-    unlabeled = list(demonstrations.get(None, ()))
-    if not labelled:
-        raise ModelError("no demonstration names a skill: record demonstrations with a "
-                         "skill (the header's skill field) to train on.")
-    skills = tuple(labelled)
-    everything = [r for runs in labelled.values() for r in runs] + unlabeled + list(validation)
-    discretizer = everything[0].discretizer
-    for recording in everything[1:]:
-        try:
-            discretizer.check_compatible(recording.discretizer, recording.path or "recording")
-        except ConfigError as error:
-            raise ModelError(str(error)) from None
-    demos = {skill: _sequences(runs) for skill, runs in labelled.items()}
-    extra = _sequences(unlabeled)
+
+def rediscretized(recording: Recording, discretizer: Discretizer) -> Recording:
+    """The same recording meant for ``discretizer``: the raw proximity values
+    are kept, so only the thresholds may differ; the action sets must agree
+    (a recorded action cannot be renamed)."""
+    if recording.discretizer.actions != discretizer.actions:
+        raise ModelError(f"{recording.path or 'the recording'} was recorded with another "
+                         f"action set than the model's; its actions cannot be re-discretized.")
+    header = replace(recording.header, discretizer=discretizer.settings())
+    return replace(recording, header=header)
+
+
+def _train_recognizers(demos, extra, runs, methods, nu_candidates, seed, say):
+    """Every method trained on ``demos`` (event sequences), its window (and
+    the Bayes filter's parameters) chosen on the validation ``runs``."""
     nu0 = DEFAULT_NU_STAGES * EVENTS_PER_STAGE
     trained: dict[str, rec.Recognizer] = {}
     try:
@@ -327,7 +325,6 @@ def train_model(demonstrations: Mapping[str | None, Sequence[Recording]],
 
     nu_stages: dict[str, int] = {}
     choices: dict[str, dict] = {}
-    runs = [(r.events(), template(r, skills)) for r in validation]
     for method, recognizer in list(trained.items()):
         if method == "bayes":
             if runs:
@@ -338,6 +335,7 @@ def train_model(demonstrations: Mapping[str | None, Sequence[Recording]],
                 s, t = choice.value
                 trained[method] = recognizer.with_parameters(switch_probability=s, tempering=t)
                 choices[method] = {"switch_probability": s, "tempering": t,
+                                   "best_validation_error": choice.scores[choice.value],
                                    "validation_error": {f"{a},{b}": e for (a, b), e
                                                         in choice.scores.items()}}
             continue
@@ -347,18 +345,99 @@ def train_model(demonstrations: Mapping[str | None, Sequence[Recording]],
                 recognizer.with_nu(nu * EVENTS_PER_STAGE), v))
             nu_stages[method] = int(choice.value)
             choices[method] = {"nu_stages": int(choice.value),
+                               "best_validation_error": choice.scores[choice.value],
                                "validation_error": {str(k): e for k, e in choice.scores.items()}}
         else:
             nu_stages[method] = DEFAULT_NU_STAGES
             choices[method] = {"nu_stages": DEFAULT_NU_STAGES, "validation_error": None,
                                "note": "no validation runs: the default window"}
         trained[method] = recognizer.with_nu(nu_stages[method] * EVENTS_PER_STAGE)
+    return trained, nu_stages, choices
+
+
+def train_model(demonstrations: Mapping[str | None, Sequence[Recording]],
+                validation: Sequence[Recording] = (),
+                *, nu_candidates: Sequence[int] = NU_CANDIDATES_STAGES,
+                methods: Sequence[str] = METHODS, seed: int = 0,
+                thresholds: str | tuple[int, int] = "recorded",
+                threshold_candidates: Sequence[tuple[int, int]] = THRESHOLD_CANDIDATES,
+                progress: Callable[[str], None] | None = None) -> RecognitionModel:
+    """Train every recognizer on labelled demonstrations.
+
+    ``demonstrations``: ``{skill: [recordings]}`` as from
+    :func:`khepera.recording.load_demonstrations`; recordings under ``None``
+    (whole-task runs) shape PSLH's library H but count for no skill.
+    ``validation``: whole-task runs whose marks are templates; nu (and the
+    Bayes filter's parameters) are chosen on them only. With no validation
+    run, nu is :data:`DEFAULT_NU_STAGES` and the model says so.
+
+    ``thresholds``: the discretizer's (medium, close): ``"recorded"`` (the
+    recordings' own, default), a pair, or ``"auto"``: each pair of
+    ``threshold_candidates`` is tried, every method trained and its nu
+    chosen, and the pair with the lowest mean validation error over the
+    methods wins (validation runs only). Recordings keep the raw proximity
+    values, so any thresholds can be applied to them; the model then
+    refuses recordings made with other thresholds unless they are
+    explicitly re-discretized (``khepera evaluate --rediscretize``).
+    """
+    say = progress or (lambda message: None)
+    labelled = {skill: list(runs) for skill, runs in demonstrations.items() if skill is not None}
+    unlabeled = list(demonstrations.get(None, ()))
+    if not labelled:
+        raise ModelError("no demonstration names a skill: record demonstrations with a "
+                         "skill (the header's skill field) to train on.")
+    skills = tuple(labelled)
+    everything = [r for runs in labelled.values() for r in runs] + unlabeled + list(validation)
+    recorded = everything[0].discretizer
+    for recording in everything[1:]:
+        try:
+            recorded.check_compatible(recording.discretizer, recording.path or "recording")
+        except ConfigError as error:
+            raise ModelError(str(error)) from None
+
+    if thresholds == "recorded":
+        candidates = [recorded.thresholds]
+    elif thresholds == "auto":
+        if not validation:
+            raise ModelError("choosing the thresholds needs validation runs (whole-task "
+                             "recordings with skill marks).")
+        candidates = list(dict.fromkeys(tuple(c) for c in threshold_candidates))
+    else:
+        candidates = [tuple(thresholds)]
+    outcomes = []
+    for pair in candidates:
+        try:
+            discretizer = Discretizer(thresholds=tuple(pair), actions=recorded.actions)
+        except ConfigError as error:
+            raise ModelError(f"thresholds {pair}: {str(error).rstrip('.')}.") from None
+        if len(candidates) > 1:
+            say(f"thresholds {pair[0]}, {pair[1]}")
+        demos = {skill: [discretizer.events(r.stages) for r in runs]
+                 for skill, runs in labelled.items()}
+        extra = [discretizer.events(r.stages) for r in unlabeled]
+        runs = [(discretizer.events(r.stages), template(r, skills)) for r in validation]
+        trained, nu_stages, choices = _train_recognizers(
+            demos, extra, runs, methods, nu_candidates, seed,
+            (lambda m, p=pair: say(f"thresholds {p[0]}, {p[1]}: {m}")) if len(candidates) > 1
+            else say)
+        errors = [c["best_validation_error"] for c in choices.values()
+                  if c.get("best_validation_error") is not None]
+        score = float(np.mean(errors)) if errors else math.inf
+        outcomes.append((score, pair, discretizer, trained, nu_stages, choices))
+    score, pair, discretizer, trained, nu_stages, choices = min(
+        outcomes, key=lambda outcome: (outcome[0], candidates.index(outcome[1])))
+    if len(candidates) > 1:
+        choices["thresholds"] = {
+            "chosen": list(pair),
+            "mean_validation_error": {f"{p[0]},{p[1]}": s for s, p, *_ in outcomes}}
 
     training = {
         "skills": {skill: {"files": len(runs_), "stages": sum(len(r) for r in runs_)}
                    for skill, runs_ in labelled.items()},
         "unlabeled": {"files": len(unlabeled), "stages": sum(len(r) for r in unlabeled)},
         "validation": {"files": len(validation), "stages": sum(len(r) for r in validation)},
+        "recorded_thresholds": list(recorded.thresholds),
+        "thresholds": list(discretizer.thresholds),
         "seed": seed,
     }
     return RecognitionModel(skills, discretizer, trained, nu_stages, choices, training)

@@ -252,3 +252,12 @@ def test_order_of_the_action_set_does_not_make_settings_incompatible():
 
 def test_discretization_errors_are_project_errors():
     assert issubclass(DiscretizationError, KheperaError)
+
+
+def test_proximity_value_inverts_distance_on_the_response_curve():
+    from khepera.events import RESPONSE_CURVE_MM, distance_mm, proximity_value
+    for distance, value in RESPONSE_CURVE_MM:
+        assert proximity_value(distance) == value
+        assert distance_mm(value) == distance
+    for distance in range(10, 101):
+        assert abs(distance_mm(proximity_value(distance)) - distance) <= 1.0

@@ -214,3 +214,54 @@ def test_the_live_view_shows_lambda_bars_and_the_world(model_path):
         assert skill in text
     assert "#" in text  # the world's walls
     assert "stage 19" in text
+
+
+def test_thresholds_chosen_on_validation_runs_only(dataset, tmp_path, capsys):
+    from khepera.recognition import THRESHOLD_CANDIDATES
+    path = tmp_path / "auto.json"
+    assert main(["train", str(dataset), "-o", str(path), "--thresholds", "auto",
+                 "--methods", "psle,pslh"]) == 0
+    model = RecognitionModel.load(path)
+    choice = model.choices["thresholds"]
+    assert tuple(choice["chosen"]) in THRESHOLD_CANDIDATES
+    assert model.discretizer.thresholds == tuple(choice["chosen"])
+    scores = choice["mean_validation_error"]
+    assert len(scores) == len(THRESHOLD_CANDIDATES)
+    assert scores[",".join(map(str, choice["chosen"]))] == min(scores.values())
+    assert "chosen on the validation runs" in capsys.readouterr().out
+
+
+def test_other_thresholds_are_refused_unless_rediscretized(dataset, tmp_path, capsys):
+    path = tmp_path / "m.json"
+    assert main(["train", str(dataset), "-o", str(path), "--thresholds", "125,275",
+                 "--methods", "pslh"]) == 0
+    capsys.readouterr()
+    assert main(["evaluate", str(path), str(dataset)]) == 1
+    err = capsys.readouterr().err
+    assert "threshold" in err and len(err.strip().splitlines()) == 1
+    assert main(["evaluate", str(path), str(dataset), "--rediscretize", "--json"]) == 0
+    result = json.loads(capsys.readouterr().out)
+    assert 0 <= result["methods"]["pslh"]["mean_error"] <= 1
+
+
+def test_rediscretizing_keeps_raw_values_and_refuses_other_actions(dataset):
+    from khepera.events import ActionSet
+    from khepera.recognition import rediscretized
+    from khepera.errors import ModelError
+
+    recording = open_recording(sorted((dataset / "test").glob("*.jsonl"))[0])
+    wider = Discretizer(thresholds=(100, 190), actions=recording.discretizer.actions)
+    again = rediscretized(recording, wider)
+    assert again.stages == recording.stages
+    assert again.discretizer == wider
+    assert again.events() == wider.events(recording.stages)
+    other = Discretizer(actions=ActionSet([(1, 1), (0, 0)]))
+    with pytest.raises(ModelError, match="action set"):
+        rediscretized(recording, other)
+
+
+def test_bad_thresholds_argument_is_one_sentence(dataset, tmp_path, capsys):
+    with pytest.raises(SystemExit) as exit_info:
+        main(["train", str(dataset), "-o", str(tmp_path / "x.json"), "--thresholds", "big"])
+    assert exit_info.value.code == 2
+    assert "MEDIUM,CLOSE" in capsys.readouterr().err

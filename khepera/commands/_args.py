@@ -41,6 +41,17 @@ def positive(text: str) -> float:
     return value
 
 
+def thresholds(text: str):
+    """``recorded``, ``auto``, or ``MEDIUM,CLOSE`` (raw proximity values)."""
+    if text in ("recorded", "auto"):
+        return text
+    parts = text.split(",")
+    if len(parts) != 2 or not all(p.strip().isdigit() for p in parts):
+        raise argparse.ArgumentTypeError(f"{text!r} is not 'recorded', 'auto' or MEDIUM,CLOSE "
+                                         "(two raw proximity values, e.g. 125,275)")
+    return (int(parts[0]), int(parts[1]))
+
+
 def positive_int(text: str) -> int:
     """A whole number > 0."""
     if not text.isdigit() or int(text) == 0:

@@ -12,8 +12,8 @@ from typing import Callable
 
 from fakes.dataset import FULL, QUICK, record_dataset
 from khepera.events import is_observation
-from khepera.recognition import RecognitionModel, find_test_recordings, split_for_training, \
-    train_model
+from khepera.recognition import (RecognitionModel, find_test_recordings, rediscretized,
+                                 split_for_training, train_model)
 from khepera.recording import load_demonstrations, open_recording
 
 
@@ -48,27 +48,33 @@ def us_per_stage(model: RecognitionModel, tests) -> dict[str, float]:
 
 
 def run_experiment(seed: int, workdir: Path, *, quick: bool = False,
+                   thresholds="recorded", dataset: Path | None = None,
                    progress: Callable[[str], None] | None = None) -> Experiment:
+    """``thresholds``: as :func:`khepera.recognition.train_model`; the test
+    runs are re-discretized with the model's thresholds when they differ.
+    ``dataset``: an already recorded dataset of the same seed to reuse."""
     say = progress or (lambda message: None)
     seconds = {}
     began = time.perf_counter()
-    dataset = Path(workdir) / f"demonstrations-seed{seed}"
-    say(f"recording the teacher's demonstrations (seed {seed})")
-    record_dataset(dataset, seed, recipe=QUICK if quick else FULL, overwrite=True,
-                   progress=lambda done, total, label: say(
-                       f"recording {label}: {done:.1f} of {total:.1f} min"))
+    if dataset is None:
+        dataset = Path(workdir) / f"demonstrations-seed{seed}"
+        say(f"recording the teacher's demonstrations (seed {seed})")
+        record_dataset(dataset, seed, recipe=QUICK if quick else FULL, overwrite=True,
+                       progress=lambda done, total, label: say(
+                           f"recording {label}: {done:.1f} of {total:.1f} min"))
     seconds["record"] = time.perf_counter() - began
     train_files, validation_files = split_for_training([dataset])
     groups = load_demonstrations(train_files)
     validation = [open_recording(p) for p in validation_files]
     began = time.perf_counter()
-    model = train_model(groups, validation, seed=seed, progress=say)
+    model = train_model(groups, validation, seed=seed, thresholds=thresholds, progress=say)
     seconds["train"] = time.perf_counter() - began
-    model.save(dataset / "model.json.gz")
+    name = "model.json.gz" if thresholds == "recorded" else "model-thresholds.json.gz"
+    model.save(dataset / name)
     tests = [open_recording(p) for p in find_test_recordings([dataset])]
     began = time.perf_counter()
     say("evaluating on the test runs")
-    table, traces = model.evaluate(tests)
+    table, traces = model.evaluate(tests, rediscretize=True)
     seconds["evaluate"] = time.perf_counter() - began
-    timing = us_per_stage(model, tests)
+    timing = us_per_stage(model, [rediscretized(t, model.discretizer) for t in tests])
     return Experiment(seed, dataset, model, table, traces, tests, timing, seconds)

@@ -17,6 +17,7 @@ from pathlib import Path
 from rich.console import Console
 
 from khepera.commands._args import non_negative, seed
+from khepera.events import distance_mm
 
 
 def register(subparsers) -> None:
@@ -78,6 +79,10 @@ def run(args) -> int:
         with console.status("starting") as status:
             experiment = run_experiment(args.seed, workdir, quick=args.quick,
                                         progress=lambda message: status.update(message))
+            status.update("choosing the thresholds on the validation runs")
+            tuned = run_experiment(args.seed, workdir, quick=args.quick, thresholds="auto",
+                                   dataset=experiment.dataset,
+                                   progress=lambda message: status.update(message))
         console.print(f"[bold]1.[/] recorded {sum(1 for _ in experiment.dataset.rglob('*.jsonl'))}"
                       f" demonstrations in {experiment.seconds['record']:.0f} s "
                       f"({experiment.dataset})")
@@ -99,9 +104,16 @@ def run(args) -> int:
                                        experiment.traces[0], workdir / "figures")
             except Exception as error:  # plots are an extra; never fail the demo for them
                 console.print(f"   (no figures: {error})")
-        console.print("[bold]4.[/] the paper's Table I, reproduced on the simulated robot:")
+        console.print("[bold]4.[/] the paper's Table I, reproduced on the simulated robot "
+                      "(default thresholds: far / medium / close at about 39 and 20 mm):")
         print(experiment.table.to_text())
         print(paper_comparison(experiment.table))
+        medium, close = tuned.model.discretizer.thresholds
+        console.print(f"[bold]5.[/] past the paper: the same runs with the thresholds chosen "
+                      f"on the validation runs (medium {medium}, close {close}: about "
+                      f"{distance_mm(medium):.0f} and {distance_mm(close):.0f} mm):")
+        print(tuned.table.to_text())
+        print(paper_comparison(tuned.table))
         if figures:
             print(f"figures: {', '.join(str(p) for p in figures)}")
         if args.out:

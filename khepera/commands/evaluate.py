@@ -23,6 +23,9 @@ def register(subparsers) -> None:
     parser.add_argument("tests", nargs="+", metavar="TESTS",
                         help="test recordings, directories, or a record-teacher directory")
     parser.add_argument("--json", action="store_true", help="print JSON")
+    parser.add_argument("--rediscretize", action="store_true",
+                        help="apply the model's thresholds to recordings made with other ones "
+                             "(their raw proximity values are kept; the action sets must agree)")
     parser.add_argument("--plot", metavar="DIR", default=None,
                         help="write the paper's Figures 3-6 for the first test run as PNG "
                              "(needs the plot extra)")
@@ -46,7 +49,7 @@ def paper_comparison(table) -> str:
 def run(args) -> int:
     model = RecognitionModel.load(args.model)
     tests = [open_recording(path) for path in find_test_recordings(args.tests)]
-    table, traces = model.evaluate(tests)
+    table, traces = model.evaluate(tests, rediscretize=args.rediscretize)
     if args.plot:
         from khepera.plots import plot_figures
         written = plot_figures(model, tests[0], traces[0], Path(args.plot))

@@ -4,7 +4,7 @@ from __future__ import annotations
 
 from rich.console import Console
 
-from khepera.commands._args import seed
+from khepera.commands._args import seed, thresholds
 from khepera.errors import KheperaError, RecordingError
 from khepera.recognition import METHODS, recording_files, split_for_training, train_model
 from khepera.recording import load_demonstrations, open_recording
@@ -30,6 +30,11 @@ def register(subparsers) -> None:
     parser.add_argument("--methods", default=",".join(METHODS),
                         help=f"comma-separated methods (default {','.join(METHODS)})")
     parser.add_argument("--seed", type=seed, default=0, help="seed of the AANN training")
+    parser.add_argument("--thresholds", type=thresholds, default="recorded",
+                        help="the discretizer's far/medium/close thresholds: 'recorded' (the "
+                             "recordings' own, default), 'auto' (chosen on the validation runs "
+                             "among distances of 20 to 100 mm on the response curve), or "
+                             "MEDIUM,CLOSE raw values")
     parser.set_defaults(func=run)
 
 
@@ -55,6 +60,7 @@ def run(args) -> int:
                              f"found only {', '.join(map(str, groups))}.")
     with console.status("training") as status:
         model = train_model(groups, validation, methods=methods, seed=args.seed,
+                            thresholds=args.thresholds,
                             progress=lambda message: status.update(message))
     model.save(args.output)
     skills = ", ".join(f"{s} ({v['files']} runs, {v['stages']} stages)"
@@ -65,5 +71,8 @@ def run(args) -> int:
         where = (f"chosen on {len(validation)} validation runs" if validation
                  else "default: no validation runs were given")
         print(f"window nu in stages: {chosen} ({where}).")
+    medium, close = model.discretizer.thresholds
+    chosen = " (chosen on the validation runs)" if "thresholds" in model.choices else ""
+    print(f"thresholds: medium {medium}, close {close}{chosen}.")
     print(f"wrote {args.output}")
     return 0
