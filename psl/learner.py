@@ -615,20 +615,37 @@ class PSL:
             if event in node.heads:
                 correct_node = node
                 break
-        hits, misses, updated, heads_of = self._hits, self._misses, self._updated, self._head
+        hits, misses, updated = self._hits, self._misses, self._updated
         clock = self._clock
         for node in reversed(path):
-            if not node.heads:
+            heads = node.heads
+            if not heads:
                 continue
-            # Head tables keep insertion order, which is creation order.
-            for i in node.heads.values():
+            right_one = heads.get(event)
+            # Every other hypothesis of the node misses: with unique stamps in
+            # creation order (head tables keep insertion order), the new best
+            # is the most confident, the later one on a tie; found in the
+            # same pass as the counting.
+            top = None
+            top_hits = 0
+            top_total = 1
+            for i in heads.values():
                 clock += 1
-                if heads_of[i] == event:
-                    hits[i] += 1
+                h = hits[i]
+                if i == right_one:
+                    h += 1
+                    hits[i] = h
+                    total = h + misses[i]
                 else:
-                    misses[i] += 1
+                    total = h + misses[i] + 1
+                    misses[i] = total - h
                 updated[i] = clock
-            _rescan(self, node)
+                if h * top_total >= top_hits * total:
+                    top = i
+                    top_hits = h
+                    top_total = total
+            node.best = top
+            node.heap = None
         self._clock = clock
         if not right:
             self._add(correct_node.depth + 1 if correct_node is not None else 1, event, path)
