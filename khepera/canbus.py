@@ -859,7 +859,7 @@ def add_can_arguments(parser, *, publish: bool = True, receive: bool = False) ->
     if receive:
         parser.add_argument("--from-can", metavar="INTERFACE:CHANNEL", default=None,
                             help="take the stages from a CAN bus instead of a robot (another "
-                                 "node publishes them with --can)")
+                                 "node publishes them with --can), or from a .blf / .asc log")
         parser.add_argument("--can-idle", metavar="S", type=float, default=None,
                             help="with --from-can: stop after S seconds without a stage "
                                  "(default: run until Ctrl-C or --stages)")
@@ -887,14 +887,60 @@ def publisher_from_arguments(args, skills: Sequence[str] = (),
     return CanPublisher(bus, layout, lambda_source, owns_bus=True, name=f"--can {spec}")
 
 
-def source_from_arguments(args, skills: Sequence[str]) -> CanStageSource:
-    """The stage source ``--from-can`` asks for (it owns its bus)."""
+def is_log_path(spec: str) -> bool:
+    """True when ``spec`` names a .blf or .asc log rather than
+    INTERFACE:CHANNEL: it ends so, and what stands before its first colon
+    is not an interface of python-can's."""
+    text = str(spec)
+    interface, colon, _ = text.partition(":")
+    return (text.lower().endswith(LOG_SUFFIXES)
+            and not (colon and interface.strip() in available_interfaces()))
+
+
+class LogStageSource:
+    """Stages rebuilt from a .blf or .asc log, read like
+    :class:`CanStageSource`: iterate for :class:`ReceivedStage` records, or
+    :meth:`stages`; ``stats`` is filled as the log is read."""
+
+    def __init__(self, path: str | os.PathLike, layout: FrameLayout, *,
+                 stage_timeout: float = 0.5, max_stages: int | None = None,
+                 name: str | None = None):
+        self.path = _check_log_path(path)
+        self.layout = layout
+        self.assembler = StageAssembler(layout, stage_timeout=stage_timeout)
+        self.max_stages = max_stages
+        self.name = name or self.path
+
+    @property
+    def stats(self) -> BusStats:
+        return self.assembler.stats
+
+    def __iter__(self) -> Iterator[ReceivedStage]:
+        stages = read_log(self.path, self.layout, assembler=self.assembler)
+        try:
+            for received in stages:
+                yield received
+                if self.max_stages is not None and self.stats.stages >= self.max_stages:
+                    return
+        finally:
+            stages.close()
+
+    def stages(self) -> Iterator[Stage]:
+        for received in self:
+            yield received.stage
+
+
+def source_from_arguments(args, skills: Sequence[str]) -> CanStageSource | LogStageSource:
+    """The stage source ``--from-can`` asks for: a bus (the source owns it)
+    or, for a .blf / .asc name, a log."""
     spec = args.from_can
     idle = getattr(args, "can_idle", None)
     if idle is not None and not (math.isfinite(idle) and idle > 0):
         raise ConfigError(f"--can-idle must be a positive number of seconds, not {idle}.")
     layout = layout_from_arguments(args, skills)
+    max_stages = getattr(args, "stages", None)
+    if is_log_path(spec):
+        return LogStageSource(spec, layout, max_stages=max_stages, name=f"--from-can {spec}")
     bus = open_bus(spec, fd=layout.fd, option="--from-can")
-    return CanStageSource(bus, layout, idle_timeout=idle,
-                          max_stages=getattr(args, "stages", None), owns_bus=True,
-                          name=f"--from-can {spec}")
+    return CanStageSource(bus, layout, idle_timeout=idle, max_stages=max_stages,
+                          owns_bus=True, name=f"--from-can {spec}")
