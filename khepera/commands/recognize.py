@@ -137,6 +137,8 @@ def add_live_arguments(parser, *, drivers: bool) -> None:
                         help="no live display; print a summary at the end")
     parser.add_argument("--methods", default=None,
                         help="comma-separated methods to run (default: all in the model)")
+    from khepera.canbus import add_can_arguments  # docs/canbus.md
+    add_can_arguments(parser, publish=True, receive=drivers)
 
 
 def register(subparsers) -> None:
@@ -176,7 +178,13 @@ def run_live(args, driver: str) -> int:
     model = RecognitionModel.load(args.model)
     live = model.live(_methods(model, args.methods))
     simulated = args.port is None or args.port.startswith("sim://")
+    if getattr(args, "from_can", None):
+        from khepera.commands.can import recognize_from_can
+        return recognize_from_can(args, live)
     if driver == "keyboard":
+        if args.can:
+            raise ConfigError("--can is not wired into the keyboard driver yet; publish from "
+                              "--driver teacher or psl.")
         return _run_keyboard(args, live)
     hud = not args.no_hud and sys.stdout.isatty()
     speed = args.speed if args.speed is not None else (1.0 if hud else 0.0)
@@ -208,7 +216,11 @@ def run_live(args, driver: str) -> int:
                 controller = PSLController(model.controller_library(), model.discretizer)
             view = LiveView(robot, live, log_path=args.log, speed=speed, world=world,
                             driver_name=driver, app_name=args.command)
-            loop = SensorMotorLoop(robot, controller, subscribers=[view])
+            from khepera.canbus import publisher_from_arguments
+            # After the view, which feeds the recognizers: these are this stage's lambdas.
+            publisher = publisher_from_arguments(args, model.skills, live.lambdas)
+            loop = SensorMotorLoop(robot, controller, subscribers=[view] + (
+                [publisher] if publisher is not None else []))
             if not hud:
                 stats = loop.run(args.stages)
             else:
