@@ -220,3 +220,43 @@ def test_under_support_a_frozen_perfect_prediction_can_still_teach():
     before = len(model)
     model.fit([sequence])
     assert len(model) > before
+
+
+@st.composite
+def arbitrary_libraries(draw):
+    """Libraries no learner would build: contexts without their shorter suffixes."""
+    keys = draw(st.lists(st.tuples(st.text(alphabet="ABC", min_size=1, max_size=4),
+                                   st.sampled_from("ABC")), unique=True, max_size=12))
+    stamps = draw(st.permutations(range(1, len(keys) + 1)))
+    rows_ = []
+    for index, ((body, head), stamp) in enumerate(zip(keys, stamps)):
+        hits = draw(st.integers(1, 5))
+        misses = draw(st.integers(0, 5))
+        rows_.append([index, list(body), head, hits, misses, stamp])
+    return {"format": "psl-library", "version": 1, "counting": draw(policies),
+            "max_length": None, "clock": len(keys),
+            "fields": ["id", "body", "head", "hits", "misses", "updated"], "hypotheses": rows_}
+
+
+@given(arbitrary_libraries(), sequences("ABC", max_size=25))
+def test_a_loaded_library_with_gaps_learns_and_predicts_as_the_oracle(data, seqs):
+    fast = psl.PSL.from_dict(data)
+    slow = oracle.PSL(counting=data["counting"])
+    slow.library = [oracle.Record(i, tuple(body), head, hits, misses, updated)
+                    for i, body, head, hits, misses, updated in data["hypotheses"]]
+    slow.clock = data["clock"]
+    assert rows(fast) == rows(slow)
+    tracker = fast.tracker()
+    for sequence in seqs:
+        fast.reset()
+        slow.reset()
+        tracker.reset()
+        for event in sequence:
+            assert fast.predict_one() == slow.predict_one()
+            assert tracker.predict() == slow.predict_one()
+            assert fast.predict_proba_one() == pytest.approx(slow.predict_proba_one(), rel=1e-12)
+            assert tracker.best_correct(event) == oracle.best_correct(list(fast), slow.history, event)
+            fast.learn_one(event)
+            slow.learn_one(event)
+            tracker.push(event)
+            assert rows(fast) == rows(slow)
