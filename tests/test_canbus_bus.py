@@ -360,3 +360,15 @@ def test_frame_to_message_and_back_is_the_same_frame():
     assert Frame.from_message(frame.to_message()) == frame
     fd = Frame(0x181, bytes(range(16)), is_fd=True)
     assert Frame.from_message(fd.to_message()) == fd
+
+
+def test_the_live_display_shows_the_bus_as_its_port(model_path):
+    from khepera.commands.can import BusOrigin
+    from khepera.commands.recognize import LiveView
+    model = RecognitionModel.load(model_path)
+    view = LiveView(BusOrigin("--from-can virtual:demo"), model.live(),
+                    driver_name="another node")
+    replay(synthetic_stages(3), [view])
+    snapshot = view.snapshot()
+    assert snapshot.port == "--from-can virtual:demo" and snapshot.k == 2
+    assert snapshot.retries == 0 and set(snapshot.lambdas) == set(model.skills)
