@@ -12,6 +12,8 @@ A fault spec is a short comma-separated text, used as ``faults=`` in a
                    with probability P
 ``noise=P``        after each byte the robot sends, a random byte is
                    injected with probability P
+``burst=P:N``      with probability P per reply, a burst of N random bytes
+                   is injected at a random place in it (a noise burst)
 ``late=P:S``       each reply is held back S seconds with probability P
 ``stall=S@T``      at time T the robot stops for S seconds: it executes no
                    command and sends nothing; what the host sends waits
@@ -54,6 +56,7 @@ class FaultSpec:
     drop: float = 0.0
     corrupt: float = 0.0
     noise: float = 0.0
+    burst: tuple[float, int] = (0.0, 0)      # probability per reply, bytes
     late: tuple[float, float] = (0.0, 0.0)   # probability, delay seconds
     stalls: tuple[tuple[float, float], ...] = ()  # (at, seconds)
     resets: tuple[float, ...] = ()
@@ -67,6 +70,8 @@ class FaultSpec:
         """The spec as text that parses back to this spec."""
         items = [f"{name}={_text(getattr(self, name))}" for name in ("drop", "corrupt", "noise")
                  if getattr(self, name)]
+        if self.burst[0]:
+            items.append(f"burst={_text(self.burst[0])}:{self.burst[1]}")
         if self.late[0]:
             items.append(f"late={_text(self.late[0])}:{_text(self.late[1])}")
         items += [f"stall={_text(seconds)}@{_text(at)}" for at, seconds in self.stalls]
@@ -98,7 +103,7 @@ def _probability(text: str, item: str) -> float:
     return value
 
 
-KNOWN_FAULTS = ("drop=P", "corrupt=P", "noise=P", "late=P:SECONDS", "stall=SECONDS@T",
+KNOWN_FAULTS = ("drop=P", "corrupt=P", "noise=P", "burst=P:BYTES", "late=P:SECONDS", "stall=SECONDS@T",
                 "reset@T", "disconnect@T")
 
 
@@ -117,7 +122,7 @@ def parse_faults(text: str | None) -> FaultSpec:
         if not sep:
             name, sep, value = item.partition("@")
             sep = "@" if sep else ""
-        if name in ("drop", "corrupt", "noise", "late", "disconnect") and name in fields:
+        if name in ("drop", "corrupt", "noise", "burst", "late", "disconnect") and name in fields:
             raise FaultSpecError(f"fault {name!r} is given twice in {text!r}; give it once.")
         if name in ("drop", "corrupt", "noise") and sep == "=":
             fields[name] = _probability(value, item)
@@ -126,6 +131,16 @@ def parse_faults(text: str | None) -> FaultSpec:
             if not colon:
                 raise FaultSpecError(f"fault {item!r} needs a probability and a delay, like late=0.01:0.3.")
             fields["late"] = (_probability(p, item), _number(delay, item, "delay"))
+        elif name == "burst" and sep == "=":
+            p, colon, size = value.partition(":")
+            if not colon:
+                raise FaultSpecError(f"fault {item!r} needs a probability and a byte count, "
+                                     f"like burst=0.01:8.")
+            count = _number(size, item, "byte count")
+            if count != int(count) or not 1 <= count <= 1000:
+                raise FaultSpecError(f"fault {item!r}: byte count {size!r} must be a whole "
+                                     f"number 1..1000.")
+            fields["burst"] = (_probability(p, item), int(count))
         elif name == "stall" and sep == "=":
             seconds, at_sign, at = value.partition("@")
             if not at_sign:
@@ -152,6 +167,7 @@ class FaultInjector:
         self._corrupt = random.Random(f"{seed}:corrupt")
         self._noise = random.Random(f"{seed}:noise")
         self._late = random.Random(f"{seed}:late")
+        self._burst = random.Random(f"{seed}:burst")
 
     def reply_delay(self) -> float:
         """Seconds this reply is held back (0 unless ``late`` strikes)."""
@@ -165,7 +181,7 @@ class FaultInjector:
         corruption, drops and noise: a byte value, or -1 for a byte that takes
         its time on the line but never arrives."""
         spec = self.spec
-        if not (spec.drop or spec.corrupt or spec.noise):
+        if not (spec.drop or spec.corrupt or spec.noise or spec.burst[0]):
             return list(data)
         slots = []
         for byte in data:
@@ -176,4 +192,8 @@ class FaultInjector:
             slots.append(byte)
             if spec.noise and self._noise.random() < spec.noise:
                 slots.append(self._noise.randrange(256))
+        probability, size = spec.burst
+        if probability and data and self._burst.random() < probability:
+            at = self._burst.randrange(len(slots) + 1)
+            slots[at:at] = [self._burst.randrange(256) for _ in range(size)]
         return slots

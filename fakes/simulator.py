@@ -120,6 +120,12 @@ class Simulator:
         self.disconnected_at: float | None = None
         #: Wire statistics: commands executed, bytes each way, resets.
         self.stats = {"commands": 0, "bytes_in": 0, "bytes_out": 0, "resets": 0}
+        #: Ground truth, off unless set to a list: one
+        #: ``(seconds since the simulator was made, command line, reply)``
+        #: per command executed, the reply as the firmware gave it, before
+        #: the wire's faults touch it (what a fault benchmark compares the
+        #: host's accepted values with).
+        self.reply_log: list[tuple[float, bytes, bytes]] | None = None
         if start_banner:
             self._send(self.firmware.start(), self.origin, late=False)
 
@@ -186,6 +192,8 @@ class Simulator:
         reply = self.firmware.receive(line)
         self._robot_free = at
         self.stats["commands"] += 1
+        if self.reply_log is not None:
+            self.reply_log.append((at - self.origin, line, reply))
         if reply:
             self._send(reply, at, late=True)
 
