@@ -108,7 +108,7 @@ def test_classic_lambda_frames_carry_two_skills_each_and_the_winner():
     assert len(lambdas) == 2
     for frame in lambdas:
         counter, winner, count = struct.unpack_from("<HBB", frame.data)
-        assert (winner, count) == (2, 3)
+        assert (counter, winner, count) == (0, 2, 3)
     assert struct.unpack_from("<2H", lambdas[1].data, 4) == (round(0.75 * 65535), 0)
 
 
