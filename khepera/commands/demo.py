@@ -92,8 +92,9 @@ def run(args) -> int:
                       f"the validation runs: {nu}")
         if not args.no_live:
             console.print("[bold]3.[/] live recognition of a full-task run on a new world "
-                          f"(teacher driving, {args.speed:g} x real time)")
-            error = _live_run(experiment.model, 10_000 + args.seed, args.speed, console)
+                          f"(teacher driving, {args.speed:g} x real time; the model of "
+                          f"table 5)")
+            error = _live_run(tuned.model, 10_000 + args.seed, args.speed, console)
             if error is not None:
                 console.print(f"   mean error of PSLH against the teacher's marks: {error:.3f}")
         figures = []
