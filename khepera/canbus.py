@@ -800,15 +800,32 @@ def _check_log_path(path: str | os.PathLike) -> str:
     return text
 
 
+#: BLF numbers channels in an unsigned 16-bit field, from 1.
+_BLF_CHANNEL_LIMIT = 0xFFFF
+
+
+def loggable(message, path: str):
+    """``message`` fit for the log at ``path``: python-can's BLF writer takes
+    a channel name's trailing digits as its number ("virtual:run20240611"
+    -> 20240611), which overflows the format's 16 bits; such a channel is
+    logged as the writer's default channel instead of failing."""
+    if path.lower().endswith(".blf"):
+        number = _import_can().util.channel2int(message.channel)
+        if number is not None and not 0 <= number < _BLF_CHANNEL_LIMIT - 1:
+            message.channel = None
+    return message
+
+
 def write_log(path: str | os.PathLike, messages: Iterable) -> int:
     """Write ``can.Message`` objects to a .blf or .asc log with
     ``can.Logger``; returns how many."""
     can = _import_can()
-    writer = can.Logger(_check_log_path(path))
+    text = _check_log_path(path)
+    writer = can.Logger(text)
     count = 0
     try:
         for message in messages:
-            writer.on_message_received(message)
+            writer.on_message_received(loggable(message, text))
             count += 1
     finally:
         writer.stop()

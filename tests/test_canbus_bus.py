@@ -13,9 +13,12 @@ import random
 import threading
 import uuid
 
-import can
 import numpy as np
 import pytest
+
+# python-can is the `can` extra; the `test` extra should carry it too. Skip
+# loudly rather than break the whole suite where it is missing.
+can = pytest.importorskip("can", reason="python-can is not installed (the 'can' extra)")
 
 from fakes.dataset import QUICK, record_dataset
 from khepera import canbus
@@ -372,3 +375,20 @@ def test_the_live_display_shows_the_bus_as_its_port(model_path):
     snapshot = view.snapshot()
     assert snapshot.port == "--from-can virtual:demo" and snapshot.k == 2
     assert snapshot.retries == 0 and set(snapshot.lambdas) == set(model.skills)
+
+
+def test_a_channel_named_with_a_large_number_still_logs_to_blf(tmp_path):
+    # python-can's BLF writer reads "run20240611" as channel 20240611, which
+    # its 16-bit field cannot hold.
+    layout = FrameLayout(skills=SKILLS)
+    sender = virtual("run20240611")
+    receiver = virtual("run20240611")
+    try:
+        replay(synthetic_stages(2), [CanPublisher(sender, layout)])
+        messages = [receiver.recv(timeout=1) for _ in range(6)]
+    finally:
+        sender.shutdown()
+        receiver.shutdown()
+    path = tmp_path / "dated.blf"
+    assert write_log(path, messages) == 6
+    assert [r.stage.k for r in LogStageSource(path, layout)] == [0, 1]

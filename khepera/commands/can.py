@@ -102,7 +102,7 @@ def run_log(args) -> int:
             while not done(count):
                 message = bus.recv(timeout=0.1)
                 if message is not None:
-                    writer.on_message_received(message)
+                    writer.on_message_received(canbus.loggable(message, path))
                     count += 1
         except KeyboardInterrupt:
             interrupted = True
