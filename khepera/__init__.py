@@ -18,3 +18,7 @@ if SIM_HANDLER_PACKAGE not in _serial.protocol_handler_packages:
 
 #: The URL every command uses when no ``--port`` is given.
 DEFAULT_PORT = "sim://"
+
+from khepera.robot import Khepera, probe  # noqa: E402 (after the URL handler registration)
+
+__all__ = ["Khepera", "probe", "DEFAULT_PORT", "SIM_HANDLER_PACKAGE", "__version__"]
