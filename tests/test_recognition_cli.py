@@ -265,3 +265,13 @@ def test_bad_thresholds_argument_is_one_sentence(dataset, tmp_path, capsys):
         main(["train", str(dataset), "-o", str(tmp_path / "x.json"), "--thresholds", "big"])
     assert exit_info.value.code == 2
     assert "MEDIUM,CLOSE" in capsys.readouterr().err
+
+
+def test_recognize_with_the_keyboard_needs_a_terminal(model_path, tmp_path):
+    import subprocess
+    import sys
+    result = subprocess.run([sys.executable, "-m", "khepera", "recognize", str(model_path),
+                             "--driver", "keyboard"], stdin=subprocess.DEVNULL,
+                            capture_output=True, text=True, timeout=60)
+    assert result.returncode == 1
+    assert "terminal" in result.stderr and "Traceback" not in result.stderr
