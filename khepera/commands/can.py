@@ -34,7 +34,7 @@ def _positive(text: str) -> float:
 def register(subparsers) -> None:
     parser = subparsers.add_parser(
         "can", help="log, replay and watch stages on a CAN bus (python-can)",
-        description="The CAN bus bridge: 'khepera recognize --can' and 'teleop --can' "
+        description="The CAN bus bridge: 'khepera recognize --can' and 'drive --can' "
                     "publish stages and lambdas; these commands log a bus to a python-can "
                     ".blf/.asc file, replay a log onto a bus, and show the stages rebuilt "
                     "from a bus or a log. INTERFACE:CHANNEL is any python-can interface, "
