@@ -10,6 +10,21 @@ seen. Deadlines use the port's clock when it has one (``port.clock``: the
 simulated robot in virtual time), so a timeout on a simulated port costs no
 wall time.
 
+Two guarantees beyond the codec's field-count and range checks
+(docs/reliability.md):
+
+* **Resets.** A banner line (the robot restarted) makes the driver re-apply
+  the settings it has set (PID gains, profile, LEDs, the last speed or PWM
+  command) and resend the whole batch it was in, so no reply of the reset
+  robot is mistaken for one of the robot that was asked.
+* **Strict mode** (``strict=True``). The protocol has no checksum: a
+  corrupted or dropped digit can still parse (512 read as 517 or 52). In
+  strict mode every read-only command is sent three times
+  (``strict_copies``), back to back in the same batch, and its value is
+  taken only when every copy arrived intact and all are identical;
+  otherwise all copies are read again. A fault would have to strike every
+  copy the same way to pass.
+
 >>> with Khepera("sim://?realtime=0") as robot:      # doctest: +SKIP
 ...     robot.set_speed(5, 5)
 ...     robot.read_proximity().values
@@ -20,6 +35,7 @@ from __future__ import annotations
 
 import logging
 import math
+import re
 import signal
 from dataclasses import dataclass
 from typing import Callable, Iterable, Sequence
@@ -29,7 +45,7 @@ import serial
 from khepera import protocol as p
 from khepera.clock import Clock, WallClock
 from khepera.errors import (CommandRefused, ConfigError, KheperaError, KheperaTimeout,
-                            PortError, ProtocolError)
+                            PortError, ProtocolError, UnexpectedLine)
 from khepera.ports import open_port
 
 log = logging.getLogger(__name__)
@@ -43,6 +59,42 @@ SEEN_LIMIT = 256
 #: many lines per command in flight, plus a few, end an attempt.
 LINES_PER_COMMAND = 4
 STOP = p.build("D", 0, 0)
+#: Commands whose reply is a reading and which change nothing on the robot:
+#: strict mode reads these twice. T (turret pass-through) is left out: a
+#: turret command may act.
+READ_ONLY = frozenset("BEHIKNOR")
+#: Copies of each reading strict mode sends back to back; the reading is
+#: taken only when every copy arrived intact and all are identical. Two are
+#: not enough: a byte lost at the same place in both copies makes two
+#: identical wrong replies (at 1 % lost bytes, 2 readings of ``n`` in 1000).
+STRICT_COPIES = 3
+#: Seconds beyond two byte times that a CR waits for its LF (a USB serial
+#: adapter may deliver the LF in a later packet).
+LF_GRACE_S = 0.002
+#: The fastest a position counter can count: the top speed, 127 pulses per
+#: 10 ms, in pulses per second.
+COUNTER_PULSES_PER_S = p.SPEED_MAX * 100
+#: Allowed, besides the wire, between two copies of ``H`` (the BIOS's own
+#: reaction time; unmeasured on a real robot).
+COUNTER_GAP_SLACK_S = 0.002
+#: After replies went missing, the driver waits for the line to stay quiet
+#: this long (plus one longest reply on the wire) before it sends again, so
+#: that late replies to earlier copies of a command (a robot that stalled
+#: with resends queued) are not taken for the replies to the next batch.
+SETTLE_QUIET_S = 0.01
+#: The longest reply of a reading without arguments (``n`` with eight
+#: 4-digit values), bytes with CR LF.
+MAX_REPLY_BYTES = max(p.max_reply_length(p.build(letter)) for letter in "EHKNO")
+#: A word of three letters: a ROM banner has words; a reply damaged on the
+#: wire ("n15,32,..." after a lost comma) has not.
+_WORD = re.compile(rb"[A-Za-z]{3}")
+
+
+def is_reset_banner(line: bytes) -> bool:
+    """A line of text with a word in it, not shaped like a reply: the ROM's
+    banner after a reset. Damaged replies that merely fail to look like
+    replies (a lost comma) are not taken for resets."""
+    return p.is_banner(line) and _WORD.search(line) is not None
 
 
 @dataclass
@@ -53,9 +105,14 @@ class Statistics:
     ``sent``: commands written, resends included; ``retries``: resends;
     ``timeouts``: attempts that ended at their deadline with replies missing;
     ``discarded_lines``: lines thrown away (garbage, banners, stray replies,
-    over-long lines); ``resets_seen``: banner lines (the robot restarted);
+    over-long lines); ``resets_seen``: reset banners (the robot restarted;
+    :func:`is_reset_banner`);
     ``refusals``: ``z,`` lines; ``drained_bytes``: stale input dropped
-    before sending.
+    before sending; ``settles``: waits for a quiet line after replies went
+    missing (late replies drained); ``lost_line_feeds``: lines ended at a
+    CR whose LF never came; ``state_reapplied``: times the settings were re-applied
+    after a reset; ``disagreements``: strict-mode double reads whose two
+    replies differed (both read again).
     """
 
     commands: int = 0
@@ -66,6 +123,10 @@ class Statistics:
     resets_seen: int = 0
     refusals: int = 0
     drained_bytes: int = 0
+    settles: int = 0
+    lost_line_feeds: int = 0
+    state_reapplied: int = 0
+    disagreements: int = 0
 
 
 class Khepera:
@@ -77,6 +138,10 @@ class Khepera:
     seconds allowed for each reply (plus its time on the wire at
     ``baudrate``); ``retries``: resends after a failed attempt. ``port``: an
     already open pyserial-like port to use instead of opening ``url``.
+    ``strict``: send every read-only command ``strict_copies`` times back to
+    back and take it only when all replies arrived intact and agree (see
+    the module docstring); it costs ``strict_copies - 1`` more replies per
+    reading on the wire.
 
     Use it as a context manager: leaving the block, by error or Ctrl-C too,
     stops the motors (``D,0,0``) before the port closes.
@@ -84,7 +149,8 @@ class Khepera:
 
     def __init__(self, url: str, baudrate: int = p.DEFAULT_BAUD,
                  timeout: float = DEFAULT_TIMEOUT, retries: int = DEFAULT_RETRIES, *,
-                 port: serial.SerialBase | None = None):
+                 port: serial.SerialBase | None = None, strict: bool = False,
+                 strict_copies: int = STRICT_COPIES):
         if not (isinstance(timeout, (int, float)) and math.isfinite(timeout) and timeout > 0):
             raise ConfigError(f"the reply timeout must be a positive number of seconds, "
                               f"not {timeout!r}.")
@@ -92,6 +158,14 @@ class Khepera:
             raise ConfigError(f"retries must be a whole number >= 0, not {retries!r}.")
         if isinstance(baudrate, bool) or not isinstance(baudrate, int) or baudrate <= 0:
             raise ConfigError(f"the baud rate must be a positive whole number, not {baudrate!r}.")
+        if not isinstance(strict, bool):
+            raise ConfigError(f"strict must be True or False, not {strict!r}.")
+        if isinstance(strict_copies, bool) or not isinstance(strict_copies, int) \
+                or strict_copies < 2:
+            raise ConfigError(f"strict_copies must be a whole number >= 2, not "
+                              f"{strict_copies!r}.")
+        self.strict = strict
+        self.strict_copies = strict_copies
         self.url = url
         self.baudrate = baudrate
         self.timeout = float(timeout)
@@ -103,6 +177,16 @@ class Khepera:
         self._framer = p.LineFramer()
         self._lines: list[bytes] = []
         self._closed = False
+        # The settings this driver has set and would lose to a robot reset,
+        # by what they set (a later command of the same kind replaces an
+        # earlier one), in the order they were first set.
+        self._settings: dict[object, p.Command] = {}
+        self._leds = [p.LED_OFF, p.LED_OFF]   # the power-on state
+        self._reset_pending = False
+        self._reapplying = False
+        # Replies possibly still on their way: commands sent in attempts
+        # that ended with fewer lines than commands.
+        self._owed = 0
 
     # --- context management --------------------------------------------
 
@@ -169,35 +253,182 @@ class Khepera:
                 raise TypeError(f"the driver sends khepera.protocol.Command objects (made by "
                                 f"khepera.protocol.build), not {command!r}")
         retries = self.retries if retries is None else retries
-        count = len(commands)
+        self.stats.commands += len(commands)
+        # Strict: each read-only command is followed by its copies; ``first[i]``
+        # is where command i of the caller's list went.
+        sent: list[p.Command] = []
+        first: list[int] = []
+        for command in commands:
+            first.append(len(sent))
+            sent.append(command)
+            if self.strict and not closing and command.letter in READ_ONLY:
+                sent += [command] * (self.strict_copies - 1)
+        count = len(sent)
         replies: list[p.Reply | None] = [None] * count
         failures: list[ProtocolError | None] = [None] * count
         todo = list(range(count))
         seen = bytearray()
-        self.stats.commands += count
         attempts = 0
         while todo and attempts <= retries:
             if attempts:
                 self.stats.retries += len(todo)
             attempts += 1
-            batch = [commands[i] for i in todo]
+            batch = [sent[i] for i in todo]
             seen = bytearray()
-            matcher = self._attempt(batch, seen)
+            if self._reset_pending and not closing and not self._reapplying:
+                self._reapply_settings()
+            matcher, resets = self._attempt(batch, seen, settle=attempts == 1)
+            if resets and not closing:
+                # The robot restarted during this batch: what it had done of
+                # the batch is undone, and replies after the banner describe
+                # the reset robot. Re-apply the settings (unless this batch
+                # is that re-application), then send the whole batch again.
+                self._reset_pending = not self._reapplying
+                restarted = UnexpectedLine(f"{self.url} restarted (a reset banner) during "
+                                           f"the batch", port=self.url)
+                replies = [None] * count
+                failures = [failure or restarted for failure in failures]
+                todo = list(range(count))
+                continue
             resend = matcher.to_resend()
             for k, index in enumerate(todo):
                 replies[index] = matcher.replies[k]
                 failures[index] = matcher.failures[k]
-            todo = [todo[k] for k in resend]
+            if self.strict:
+                todo = self._agree(sent, first, todo, [todo[k] for k in resend], replies,
+                                   failures)
+            else:
+                todo = [todo[k] for k in resend]
         if todo:
-            first = todo[0]
-            raise self._failure(commands[first], failures[first], attempts, bytes(seen),
-                                others=len(todo) - 1)
-        return replies  # type: ignore[return-value]
+            index = todo[0]
+            raise self._failure(sent[index], failures[index], attempts, bytes(seen),
+                                others=len({sent[i] for i in todo}) - 1)
+        if not closing and not self._reapplying:
+            self._remember_settings(commands)
+        return [replies[i] for i in first]  # type: ignore[misc]
 
-    def _attempt(self, batch: list[p.Command], seen: bytearray) -> p.ReplyMatcher:
-        """Drain, send ``batch`` back to back, match lines until every reply
-        is in, nothing more is due, or the deadline passes."""
-        self._drain()
+    def _agree(self, sent: list[p.Command], first: list[int], sent_now: list[int],
+               resend: list[int], replies: list[p.Reply | None],
+               failures: list[ProtocolError | None]) -> list[int]:
+        """Strict mode: the indices to send again after an attempt.
+
+        A reading is taken when all its copies, sent back to back in this
+        attempt, arrived intact and are identical; otherwise all its copies
+        are sent again, together. Copies read back to back usually hold one
+        sensor sample (sensors refresh every 20 ms); copies from different
+        attempts often hold two, so they are never mixed."""
+        sent_now_set = set(sent_now)
+        again = set(resend)
+        copies = self.strict_copies
+        for index in first:
+            group = range(index, index + copies)
+            if not (index + copies <= len(sent)
+                    and all(sent[i] is sent[index] for i in group)):
+                continue  # not a doubled reading
+            if index not in sent_now_set:
+                continue  # taken in an earlier attempt
+            values = [replies[i] for i in group if replies[i] is not None]
+            agreed = self._agreed(sent[index], values) if len(values) == copies else None
+            if agreed is not None:
+                for i in group:
+                    replies[i] = agreed
+                    again.discard(i)
+                continue
+            if len(set(map(repr, values))) > 1:
+                self.stats.disagreements += 1
+                error = ProtocolError(
+                    f"the {copies} reads of {sent[index]} never all agreed (last: "
+                    f"{', '.join(map(str, values))})", command=sent[index].encode(),
+                    port=self.url)
+                for i in group:
+                    failures[i] = error
+            for i in group:
+                replies[i] = None
+                again.add(i)
+        return sorted(again)
+
+    def _agreed(self, command: p.Command, values: list[p.Reply]) -> p.Reply | None:
+        """The value all intact copies of ``command`` agree on, or None.
+
+        Readings are held between refreshes, so their copies must be
+        identical. The position counters (``H``) count encoder pulses as
+        the wheels turn, so copies read back to back may differ by the
+        motion in between: they must be monotonic per wheel, spread by no
+        more than the top speed allows over the copies' time on the wire,
+        and two neighbouring copies must be identical (their value is
+        taken). A lost digit (a factor of ten) or a changed one in a single
+        copy fails this; only the same damage in two copies would pass."""
+        if command.letter != "H":
+            return values[0] if all(v == values[0] for v in values) else None
+        gap = self.wire_time(len(command.encode()) + p.max_reply_length(command)) \
+            + COUNTER_GAP_SLACK_S
+        spread = math.ceil(COUNTER_PULSES_PER_S * gap) * (len(values) - 1)
+        for wheel in ("left", "right"):
+            counts = [getattr(v, wheel) for v in values]
+            steps = [b - a for a, b in zip(counts, counts[1:])]
+            if not (all(s >= 0 for s in steps) or all(s <= 0 for s in steps)):
+                return None
+            if abs(counts[-1] - counts[0]) > spread:
+                return None
+        pair = next((a for a, b in zip(values, values[1:]) if a == b), None)
+        return pair
+
+    # --- settings kept across robot resets ------------------------------
+
+    def _remember_settings(self, commands: Sequence[p.Command]) -> None:
+        """Note the settings a completed batch has set, to re-apply them
+        after a reset. Counters (G) and position-mode targets (C) are not
+        kept: a reset zeroes the counters, so the counts since the last read
+        are lost, and re-applying either would silently put the robot
+        somewhere else than asked (docs/reliability.md)."""
+        for command in commands:
+            letter = command.letter
+            if letter in ("A", "F", "J"):
+                self._settings[letter] = command
+            elif letter in ("D", "P"):
+                self._settings["motion"] = command
+            elif letter == "C":
+                self._settings.pop("motion", None)
+            elif letter == "L":
+                led, action = command.args
+                state = 1 - self._leds[led] if action == p.LED_TOGGLE else action
+                self._leds[led] = state
+                self._settings[("L", led)] = p.build("L", led, state)
+
+    @property
+    def settings(self) -> list[p.Command]:
+        """The commands the driver re-applies after a robot reset, in order."""
+        motion = self._settings.get("motion")
+        kept = [c for key, c in self._settings.items() if key != "motion"]
+        return kept + ([motion] if motion is not None else [])
+
+    def _reapply_settings(self) -> None:
+        """After a reset: the power-on state is the robot's, the settings
+        the driver has set are re-applied (then the caller's batch)."""
+        self._reset_pending = False
+        commands = self.settings
+        log.warning("%s restarted (reset banner); re-applying %s", self.url,
+                    ", ".join(str(c) for c in commands) or "nothing (no settings were set)")
+        self._leds = [state if ("L", led) in self._settings else p.LED_OFF
+                      for led, state in enumerate(self._leds)]
+        self.stats.state_reapplied += 1
+        if not commands:
+            return
+        self._reapplying = True
+        try:
+            self._run(commands)
+        finally:
+            self._reapplying = False
+
+    def _attempt(self, batch: list[p.Command], seen: bytearray,
+                 settle: bool = False) -> tuple[p.ReplyMatcher, int]:
+        """Drain (first letting owed replies arrive, if ``settle``), send
+        ``batch`` back to back, match lines until every reply is in, nothing
+        more is due, or the deadline passes. Returns the matcher and the
+        number of reset banners seen. Late replies to an earlier attempt of
+        the same batch are replies to the same commands, so only a new batch
+        settles."""
+        self._drain(settle)
         data = b"".join(command.encode() for command in batch)
         self._write(data, batch[0])
         self.stats.sent += len(batch)
@@ -206,19 +437,39 @@ class Khepera:
         matcher = p.ReplyMatcher(batch)
         discarded_before = self._framer.discarded_lines
         line_budget = LINES_PER_COMMAND * len(batch) + 4
+        lines = resets = 0
+        quiet = SETTLE_QUIET_S + self.wire_time(MAX_REPLY_BYTES)
+        timed_out = False
         while not matcher.finished and line_budget > 0:
             line = self._read_line(deadline, seen, batch[0], lambda: self._bytes_due(batch, matcher))
             if line is None:
                 self.stats.timeouts += 1
+                timed_out = True
                 break
             line_budget -= 1
+            lines += 1
+            resets += is_reset_banner(line)
             matcher.feed(line)
+        passed = 0
+        if matcher.unanswered() and not timed_out:
+            # Finished early: damaged lines were charged to the missing
+            # replies, but the robot's own replies may still be on their
+            # way. Let them pass before anything is resent, or the resend
+            # would be answered by them, one reply behind, ever after.
+            while passed < line_budget:
+                until = min(deadline, self.clock.now() + quiet)
+                line = self._read_line(until, seen, batch[0])
+                if line is None:
+                    break
+                passed += 1
+                resets += is_reset_banner(line)
+        self._owed += max(0, len(batch) - lines - passed)
         self.stats.discarded_lines += (matcher.garbage_lines + matcher.banner_lines
-                                       + matcher.stray_lines
+                                       + matcher.stray_lines + passed
                                        + self._framer.discarded_lines - discarded_before)
-        self.stats.resets_seen += matcher.banner_lines
+        self.stats.resets_seen += resets
         self.stats.refusals += matcher.refusals
-        return matcher
+        return matcher, resets
 
     def _bytes_due(self, batch: list[p.Command], matcher: p.ReplyMatcher) -> int:
         """Bytes certainly still to come before the next line is complete
@@ -234,17 +485,53 @@ class Khepera:
         """Seconds ``nbytes`` take on the wire at this baud rate (8N2)."""
         return nbytes * p.BITS_PER_BYTE / self.baudrate
 
-    def _drain(self) -> None:
-        """Drop stale input: late replies, a partial line, a banner."""
+    def _drain(self, settle: bool = False) -> None:
+        """Drop stale input: late replies, a partial line, a banner. A
+        banner among them still means the robot restarted (between two
+        batches), so the stale lines are looked at before they go. When
+        replies went missing before, first wait for the line to go quiet
+        (:meth:`_settle`)."""
         try:
+            stale = self._settle() if settle and self._owed else b""
             waiting = self.port.in_waiting
+            stale += self.port.read(waiting) if waiting else b""
             self.port.reset_input_buffer()
         except (serial.SerialException, OSError) as error:
             raise PortError(f"lost the port {self.url}: {error}.") from error
-        self.stats.drained_bytes += (waiting + len(self._framer.clear())
+        self.stats.drained_bytes += (len(stale) + len(self._framer.pending)
                                      + sum(len(line) + 2 for line in self._lines))
-        self.stats.discarded_lines += len(self._lines)
-        self._lines.clear()
+        lines = self._lines + (self._framer.feed(stale) if stale else [])
+        self._framer.clear()
+        self._lines = []
+        banners = sum(1 for line in lines if is_reset_banner(line))
+        if banners:
+            self.stats.resets_seen += banners
+            self._reset_pending = True
+        self.stats.discarded_lines += len(lines)
+
+    def _settle(self) -> bytes:
+        """Read until the line has been quiet for one longest reply's time
+        plus :data:`SETTLE_QUIET_S`, at most for the owed replies' time on
+        the wire plus the timeout; return what came (to be dropped).
+
+        A robot that stalled holds every copy of a resent command and
+        answers them all when it wakes: their replies are identical in
+        shape to the next batch's, so only their timing tells them apart.
+        A live robot sends queued replies back to back, so a quiet line
+        means they are all in (or lost)."""
+        self.stats.settles += 1
+        quiet = SETTLE_QUIET_S + self.wire_time(MAX_REPLY_BYTES)
+        limit = self.clock.now() + self.timeout + self.wire_time(
+            self._owed * MAX_REPLY_BYTES)
+        received = bytearray()
+        while (remaining := limit - self.clock.now()) > 0:
+            self.port.timeout = min(quiet, remaining)
+            data = self.port.read(max(1, self.port.in_waiting))
+            if not data:
+                break
+            received += data
+        self._owed = 0
+        return bytes(received)
 
     def _write(self, data: bytes, command: p.Command) -> None:
         try:
@@ -258,16 +545,32 @@ class Khepera:
         """The next complete line, or None at the deadline. Reads what is
         waiting, or blocks for ``due()`` bytes (those certainly still to
         come) with the port's timeout set to the time left, so the deadline
-        holds however the bytes trickle in."""
+        holds however the bytes trickle in.
+
+        A reply (a line starting with a lower-case letter) that has its CR
+        but whose LF does not follow within two byte
+        times (plus :data:`LF_GRACE_S`) is complete: the LF was lost on the
+        wire, and waiting for the deadline would only cost a resend. (An LF
+        that comes later is an empty line, which the framer skips; a CR
+        inside a line is followed by more bytes at once, and the line is
+        refused as not text.)"""
         while not self._lines:
             remaining = deadline - self.clock.now()
             if remaining <= 0:
                 return None
             try:
                 waiting = self.port.in_waiting
-                if not waiting:
-                    self.port.timeout = remaining
-                data = self.port.read(waiting or due())
+                pending = self._framer.pending
+                if not waiting and pending.endswith(b"\r") and pending[:1].islower():
+                    self.port.timeout = min(remaining, self.wire_time(2) + LF_GRACE_S)
+                    data = self.port.read(1)
+                    if not data:
+                        self.stats.lost_line_feeds += 1
+                        data = b"\n"
+                else:
+                    if not waiting:
+                        self.port.timeout = remaining
+                    data = self.port.read(waiting or due())
             except (serial.SerialException, OSError) as error:
                 raise PortError(f"lost the port {self.url} while waiting for the reply to "
                                 f"{command}: {error}.") from error
