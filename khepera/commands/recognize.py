@@ -182,9 +182,6 @@ def run_live(args, driver: str) -> int:
         from khepera.commands.can import recognize_from_can
         return recognize_from_can(args, live)
     if driver == "keyboard":
-        if args.can:
-            raise ConfigError("--can is not wired into the keyboard driver yet; publish from "
-                              "--driver teacher or psl.")
         return _run_keyboard(args, live)
     hud = not args.no_hud and sys.stdout.isatty()
     speed = args.speed if args.speed is not None else (1.0 if hud else 0.0)
@@ -249,7 +246,8 @@ def _run_keyboard(args, live) -> int:
     teleop_args = type(args)(port=args.port or SIM_TEMPLATE.format(seed=args.seed, realtime=1),
                              record=None, skill=None, skills=list(live.model.skills),
                              model=args.model, keymap=None, deadman=None, rate=10.0,
-                             wire_log=None)
+                             wire_log=None, can=args.can, can_base=args.can_base,
+                             can_fd=args.can_fd)
     return teleop.run(teleop_args)
 
 

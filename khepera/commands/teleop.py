@@ -63,6 +63,8 @@ def register(subparsers) -> None:
                         help="stages per second (default 10)")
     # For tests: append every command written to the port to FILE.
     parser.add_argument("--wire-log", metavar="FILE", default=None, help=argparse.SUPPRESS)
+    from khepera.canbus import add_can_arguments  # docs/canbus.md
+    add_can_arguments(parser, publish=True)
     parser.set_defaults(func=run)
 
 
@@ -88,6 +90,18 @@ def load_recognizer(path: str):
         raise ModelError(f"--model {path}: the loaded model cannot be shown live (it has no "
                          f"{', '.join(missing)}).")
     return recognizer
+
+
+def _can_publisher(args, recognizer):
+    """The ``--can`` publisher: stages, and the model's lambdas when a
+    model is given (skills: the model's, else the marks' ``--skills``)."""
+    if not getattr(args, "can", None):
+        return None
+    from khepera.canbus import publisher_from_arguments
+    model = getattr(recognizer, "model", None)
+    skills = model.skills if model is not None else args.skills
+    return publisher_from_arguments(args, skills=skills,
+                                    lambda_source=recognizer.lambdas if recognizer else None)
 
 
 def run(args) -> int:
@@ -128,6 +142,9 @@ def run(args) -> int:
                     app = TeleopApp(robot, keys, keymap, rate_hz=args.rate,
                                     record_dir=record_dir, skill=args.skill, skills=args.skills,
                                     recognizer=recognizer, deadman=args.deadman, display=hud)
+                    publisher = _can_publisher(args, recognizer)
+                    if publisher is not None:
+                        app.loop.subscribe(publisher)  # after the app: same stage's lambdas
                     result = app.run()
                 finally:
                     # Motors first (D,0,0), the screen after: a hung-up
