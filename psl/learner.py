@@ -123,7 +123,8 @@ class Hypothesis:
 class _Node:
     """A context: ``depth`` events, reached from the root by the keys e_t, e_{t-1}, ..."""
 
-    __slots__ = ("key", "parent", "depth", "top", "kids", "heads", "best", "goto", "heap")
+    __slots__ = ("key", "parent", "depth", "top", "kids", "heads", "best", "goto", "goto2",
+                 "heap")
 
     def __init__(self, key, parent: "_Node | None", depth: int):
         self.key = key
@@ -142,6 +143,12 @@ class _Node:
         # target's own immutable ``top``: a reader never sees half an update,
         # and no tuple per node for the garbage collector to visit.
         self.goto: "_Node | None" = None
+        # The memo before ``goto`` (followed by another event): a context is
+        # often followed by two or three events in turn, and each miss of a
+        # one-slot memo is a walk from the root. Any node ever stored in
+        # either slot stays valid (nodes and contexts never change), so a
+        # reader racing a swap only loses a shortcut.
+        self.goto2: "_Node | None" = None
         # Candidates for ``best`` once the node has many heads (see _demote).
         self.heap: list | None = None
 
@@ -270,7 +277,15 @@ def _reach(root: _Node, prev: _Node | None, history: list) -> _Node | None:
     """
     last = history[-1]
     memo = prev.goto if prev is not None else None
-    if memo is not None and memo.top == last:
+    if memo is not None and memo.top != last:
+        other = prev.goto2
+        if other is not None and other.top == last:
+            # The most recent first: swap the slots.
+            prev.goto2 = memo
+            prev.goto = memo = other
+        else:
+            memo = None
+    if memo is not None:
         start = reached = memo
         kids = reached.kids
         i = len(history) - reached.depth - 1
@@ -299,6 +314,9 @@ def _reach(root: _Node, prev: _Node | None, history: list) -> _Node | None:
     limit = prev.depth + 1
     while target.depth > limit:
         target = target.parent
+    current = prev.goto
+    if current is not None and current is not target and current.top != target.top:
+        prev.goto2 = current
     prev.goto = target
     return reached
 
