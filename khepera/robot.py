@@ -71,6 +71,16 @@ STRICT_COPIES = 3
 #: Seconds beyond two byte times that a CR waits for its LF (a USB serial
 #: adapter may deliver the LF in a later packet).
 LF_GRACE_S = 0.002
+#: Seconds beyond their time on the wire that a read waits for the bytes
+#: certainly due before it looks at what came.
+READ_SLACK_S = 0.005
+#: A CR followed by a lower-case letter inside a framed line: the LF between
+#: two replies was lost (a reply holds digits, commas, dots and its leading
+#: letter, so no reply continues with a letter after a CR).
+_LOST_LF = re.compile(rb"\r(?=[a-z])")
+#: Rounds strict mode may add to ``retries`` for attempts in which every
+#: line came back but a copy was damaged or the copies disagreed.
+STRICT_EXTRA_ROUNDS = 30
 #: The fastest a position counter can count: the top speed, 127 pulses per
 #: 10 ms, in pulses per second.
 COUNTER_PULSES_PER_S = p.SPEED_MAX * 100
@@ -269,7 +279,8 @@ class Khepera:
         todo = list(range(count))
         seen = bytearray()
         attempts = 0
-        while todo and attempts <= retries:
+        budget = retries
+        while todo and attempts <= budget:
             if attempts:
                 self.stats.retries += len(todo)
             attempts += 1
@@ -277,6 +288,7 @@ class Khepera:
             seen = bytearray()
             if self._reset_pending and not closing and not self._reapplying:
                 self._reapply_settings()
+            timeouts_before = self.stats.timeouts
             matcher, resets = self._attempt(batch, seen, settle=attempts == 1)
             if resets and not closing:
                 # The robot restarted during this batch: what it had done of
@@ -297,6 +309,13 @@ class Khepera:
             if self.strict:
                 todo = self._agree(sent, first, todo, [todo[k] for k in resend], replies,
                                    failures)
+                if (todo and self.stats.timeouts == timeouts_before
+                        and budget < retries + STRICT_EXTRA_ROUNDS):
+                    # Every line came, some damaged or disagreeing: a noisy
+                    # line, not a silent robot. Strict mode needs every copy
+                    # intact, so it gets more rounds; each costs wire time
+                    # only, never a deadline.
+                    budget += 1
             else:
                 todo = [todo[k] for k in resend]
         if todo:
@@ -440,7 +459,12 @@ class Khepera:
         lines = resets = 0
         quiet = SETTLE_QUIET_S + self.wire_time(MAX_REPLY_BYTES)
         timed_out = False
-        while not matcher.finished and line_budget > 0:
+        # Every command is answered by one line: once as many lines as
+        # commands were matched or charged (not counting stray replies to
+        # earlier commands), nothing more is due even if the matcher still
+        # waits for a reply that came damaged.
+        while (not matcher.finished and line_budget > 0
+               and lines - matcher.stray_lines < len(batch)):
             line = self._read_line(deadline, seen, batch[0], lambda: self._bytes_due(batch, matcher))
             if line is None:
                 self.stats.timeouts += 1
@@ -567,17 +591,23 @@ class Khepera:
                     if not data:
                         self.stats.lost_line_feeds += 1
                         data = b"\n"
+                elif waiting:
+                    data = self.port.read(waiting)
                 else:
-                    if not waiting:
-                        self.port.timeout = remaining
-                    data = self.port.read(waiting or due())
+                    # Bytes due come at the line rate; when they do not (a
+                    # lost comma makes the count of fields, so of bytes due,
+                    # wrong), look again rather than sleep to the deadline.
+                    want = due()
+                    self.port.timeout = min(remaining, self.wire_time(want) + READ_SLACK_S)
+                    data = self.port.read(want)
             except (serial.SerialException, OSError) as error:
                 raise PortError(f"lost the port {self.url} while waiting for the reply to "
                                 f"{command}: {error}.") from error
             if data:
                 if len(seen) < SEEN_LIMIT:
                     seen += data[:SEEN_LIMIT - len(seen)]
-                self._lines.extend(self._framer.feed(data))
+                for line in self._framer.feed(data):
+                    self._lines += _LOST_LF.split(line)
         return self._lines.pop(0)
 
     def _failure(self, command: p.Command, failure: ProtocolError | None, attempts: int,
