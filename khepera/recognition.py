@@ -361,6 +361,7 @@ def train_model(demonstrations: Mapping[str | None, Sequence[Recording]],
                 methods: Sequence[str] = METHODS, seed: int = 0,
                 thresholds: str | tuple[int, int] = "recorded",
                 threshold_candidates: Sequence[tuple[int, int]] = THRESHOLD_CANDIDATES,
+                skills: Sequence[str] | None = None,
                 progress: Callable[[str], None] | None = None) -> RecognitionModel:
     """Train every recognizer on labelled demonstrations.
 
@@ -379,6 +380,9 @@ def train_model(demonstrations: Mapping[str | None, Sequence[Recording]],
     values, so any thresholds can be applied to them; the model then
     refuses recordings made with other thresholds unless they are
     explicitly re-discretized (``khepera evaluate --rediscretize``).
+
+    ``skills``: the skills to train, in the order of the model's columns
+    (default: every skill of the demonstrations, in order of appearance).
     """
     say = progress or (lambda message: None)
     labelled = {skill: list(runs) for skill, runs in demonstrations.items() if skill is not None}
@@ -386,6 +390,12 @@ def train_model(demonstrations: Mapping[str | None, Sequence[Recording]],
     if not labelled:
         raise ModelError("no demonstration names a skill: record demonstrations with a "
                          "skill (the header's skill field) to train on.")
+    if skills is not None:
+        missing = [s for s in skills if s not in labelled]
+        if missing:
+            raise ModelError(f"no demonstration of skill {missing[0]!r} (the demonstrations "
+                             f"show {', '.join(map(str, labelled))}).")
+        labelled = {skill: labelled[skill] for skill in skills}
     skills = tuple(labelled)
     everything = [r for runs in labelled.values() for r in runs] + unlabeled + list(validation)
     recorded = everything[0].discretizer

@@ -275,3 +275,12 @@ def test_recognize_with_the_keyboard_needs_a_terminal(model_path, tmp_path):
                             capture_output=True, text=True, timeout=60)
     assert result.returncode == 1
     assert "terminal" in result.stderr and "Traceback" not in result.stderr
+
+
+def test_train_skills_sets_the_columns_and_refuses_unknown_ones(dataset, tmp_path, capsys):
+    path = tmp_path / "ordered.json"
+    assert main(["train", str(dataset), "-o", str(path), "--methods", "psle",
+                 "--skills", "load,corridor,unload"]) == 0
+    assert RecognitionModel.load(path).skills == ("load", "corridor", "unload")
+    assert main(["train", str(dataset), "-o", str(path), "--skills", "load,fly"]) == 1
+    assert "'fly'" in capsys.readouterr().err

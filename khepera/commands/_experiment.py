@@ -11,6 +11,7 @@ from pathlib import Path
 from typing import Callable
 
 from fakes.dataset import FULL, QUICK, record_dataset
+from fakes.teacher import SKILLS
 from khepera.events import is_observation
 from khepera.recognition import (RecognitionModel, find_test_recordings, rediscretized,
                                  split_for_training, train_model)
@@ -67,7 +68,8 @@ def run_experiment(seed: int, workdir: Path, *, quick: bool = False,
     groups = load_demonstrations(train_files)
     validation = [open_recording(p) for p in validation_files]
     began = time.perf_counter()
-    model = train_model(groups, validation, seed=seed, thresholds=thresholds, progress=say)
+    model = train_model(groups, validation, seed=seed, thresholds=thresholds, skills=SKILLS,
+                        progress=say)
     seconds["train"] = time.perf_counter() - began
     name = "model.json.gz" if thresholds == "recorded" else "model-thresholds.json.gz"
     model.save(dataset / name)

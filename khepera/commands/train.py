@@ -30,6 +30,9 @@ def register(subparsers) -> None:
     parser.add_argument("--methods", default=",".join(METHODS),
                         help=f"comma-separated methods (default {','.join(METHODS)})")
     parser.add_argument("--seed", type=seed, default=0, help="seed of the AANN training")
+    parser.add_argument("--skills", default=None,
+                        help="comma-separated skills to train, in this order (default: every "
+                             "skill of the demonstrations, in order of appearance)")
     parser.add_argument("--thresholds", type=thresholds, default="recorded",
                         help="the discretizer's far/medium/close thresholds: 'recorded' (the "
                              "recordings' own, default), 'auto' (chosen on the validation runs "
@@ -61,6 +64,8 @@ def run(args) -> int:
     with console.status("training") as status:
         model = train_model(groups, validation, methods=methods, seed=args.seed,
                             thresholds=args.thresholds,
+                            skills=[s.strip() for s in args.skills.split(",")] if args.skills
+                            else None,
                             progress=lambda message: status.update(message))
     model.save(args.output)
     skills = ", ".join(f"{s} ({v['files']} runs, {v['stages']} stages)"
