@@ -29,9 +29,6 @@ from typing import Hashable, Iterable, Iterator
 
 COUNTING_POLICIES = ("paper", "reference", "support")
 
-#: The shared child table of every leaf. Never mutated: a node gets its own
-#: dict when its first child is added. It saves a dict per leaf (most nodes).
-_NO_KIDS: dict = {}
 #: The shared head table of a node that only carries deeper contexts (only a
 #: loaded library can have one). Never mutated either.
 _NO_HEADS: dict = {}
@@ -120,11 +117,17 @@ class Hypothesis:
                 f"hits={self.hits}, misses={self.misses}, updated={self.updated})")
 
 
-class _Node:
-    """A context: ``depth`` events, reached from the root by the keys e_t, e_{t-1}, ..."""
+class _Node(dict):
+    """A context: ``depth`` events, reached from the root by the keys e_t, e_{t-1}, ...
 
-    __slots__ = ("key", "parent", "depth", "top", "kids", "heads", "best", "goto", "goto2",
-                 "heap")
+    The node is its own child table (event -> child node): one object per
+    context instead of two for the cyclic garbage collector to visit (its
+    full passes grow with the library), and one pointer less to follow per
+    level of a walk. An empty dict allocates no table, so a leaf costs
+    nothing more. Nodes are compared by identity only (``is``).
+    """
+
+    __slots__ = ("key", "parent", "depth", "top", "heads", "best", "goto", "goto2", "heap")
 
     def __init__(self, key, parent: "_Node | None", depth: int):
         self.key = key
@@ -132,7 +135,6 @@ class _Node:
         self.depth = depth
         # The newest event of the context (its depth-1 ancestor's key).
         self.top = key if depth == 1 else parent.top if parent is not None else None
-        self.kids = _NO_KIDS
         self.heads = _NO_HEADS  # head event -> hypothesis id
         self.best: int | None = None  # id of the best by (confidence, updated)
         # A memo: the node the walk reached (at most one deeper than this
@@ -287,26 +289,26 @@ def _reach(root: _Node, prev: _Node | None, history: list) -> _Node | None:
             memo = None
     if memo is not None:
         start = reached = memo
-        kids = reached.kids
+        kids = reached
         i = len(history) - reached.depth - 1
         while i >= 0:
             node = kids.get(history[i])
             if node is None:
                 break
             reached = node
-            kids = node.kids
+            kids = node
             i -= 1
         if reached is start or start.depth > prev.depth:
             return reached
     else:
         reached = None
-        kids = root.kids
+        kids = root
         for past in reversed(history):
             node = kids.get(past)
             if node is None:
                 break
             reached = node
-            kids = node.kids
+            kids = node
         if prev is None or reached is None:
             return reached
     # Remember the node of the path one deeper than ``prev``, or the end.
@@ -323,7 +325,7 @@ def _reach(root: _Node, prev: _Node | None, history: list) -> _Node | None:
 
 def _deepest(root: _Node, history: list) -> _Node | None:
     """The deepest node on the history's path that holds a hypothesis: h_max's."""
-    kids = root.kids
+    kids = root
     deepest = None
     for event in reversed(history):
         node = kids.get(event)
@@ -331,7 +333,7 @@ def _deepest(root: _Node, history: list) -> _Node | None:
             break
         if node.best is not None:
             deepest = node
-        kids = node.kids
+        kids = node
     return deepest
 
 
@@ -501,7 +503,7 @@ class PSL:
             if memo is not None and memo.top == history[-1]:
                 start = memo
                 i = len(history) - start.depth - 1
-                node = start.kids.get(history[i]) if i >= 0 else None
+                node = start.get(history[i]) if i >= 0 else None
                 deepest = start if node is None else _reach(self._root, prev, history)
             else:
                 deepest = _reach(self._root, prev, history)
@@ -576,12 +578,9 @@ class PSL:
             length = parent.depth + 1
         if length <= len(history) and (self._max_length is None or length <= self._max_length):
             key = history[-length]
-            kids = parent.kids
-            if kids is _NO_KIDS:
-                kids = parent.kids = {}
-            node = kids.get(key)
+            node = parent.get(key)
             if node is None:
-                node = kids[key] = _Node(key, parent, length)
+                node = parent[key] = _Node(key, parent, length)
             clock += 1
             new = len(self._head)
             self._head.append(event)
@@ -614,14 +613,14 @@ class PSL:
 
     def _path(self) -> list[_Node]:
         """The matching nodes, shortest context first (path[d-1] has depth d)."""
-        kids = self._root.kids
+        kids = self._root
         path = []
         for past in reversed(self._history):
             node = kids.get(past)
             if node is None:
                 break
             path.append(node)
-            kids = node.kids
+            kids = node
         return path
 
     def _count_all(self, deepest: _Node, event) -> None:
@@ -679,12 +678,9 @@ class PSL:
             # The parent context is on the path (it holds h_c) or is the root.
             parent = path[length - 2] if length > 1 else self._root
             key = history[-length]
-            if parent.kids is _NO_KIDS:
-                parent.kids = {}
-            node = parent.kids.get(key)
+            node = parent.get(key)
             if node is None:
-                node = _Node(key, parent, length)
-                parent.kids[key] = node
+                node = parent[key] = _Node(key, parent, length)
         clock = self._clock + 1
         self._clock = clock
         self._append(node, event, 1, 0, clock)
@@ -783,12 +779,9 @@ class PSL:
         """Add a hypothesis as read from a file; False when (body, head) exists already."""
         node = self._root
         for depth, key in enumerate(reversed(body), start=1):
-            if node.kids is _NO_KIDS:
-                node.kids = {}
-            child = node.kids.get(key)
+            child = node.get(key)
             if child is None:
-                child = _Node(key, node, depth)
-                node.kids[key] = child
+                child = node[key] = _Node(key, node, depth)
             node = child
         if head in node.heads:
             return False
@@ -842,14 +835,14 @@ class Tracker:
         if self._size != len(self._model._head) and self._history:
             # Nodes are never removed, so new ones on the path lie below the old end.
             history = self._history
-            kids = self._model._root.kids if node is None else node.kids
+            kids = self._model._root if node is None else node
             i = len(history) - (0 if node is None else node.depth) - 1
             while i >= 0:
                 child = kids.get(history[i])
                 if child is None:
                     break
                 node = child
-                kids = child.kids
+                kids = child
                 i -= 1
             self._end = node
             self._size = len(self._model._head)
