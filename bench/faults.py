@@ -194,7 +194,9 @@ def measure(fault: str, spec_text: str, mode: str, stages: int, retries: int,
         except StreamError as failure:
             error = str(failure)
         # Let anything still queued (a stop sent during a stall) execute.
-        simulator.clock.advance_to(simulator.clock.now() + 10.0)
+        stalls_end = max((at + seconds for at, seconds in simulator.faults.stalls), default=0.0)
+        simulator.clock.advance_to(max(simulator.clock.now() + 10.0,
+                                       simulator.origin + stalls_end + 1.0))
         if simulator.disconnected_at is None:
             simulator.sync()
         recording = open_recording(path)

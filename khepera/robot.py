@@ -447,7 +447,7 @@ class Khepera:
         number of reset banners seen. Late replies to an earlier attempt of
         the same batch are replies to the same commands, so only a new batch
         settles."""
-        self._drain(settle)
+        resets = self._drain(settle)
         data = b"".join(command.encode() for command in batch)
         self._write(data, batch[0])
         self.stats.sent += len(batch)
@@ -456,7 +456,7 @@ class Khepera:
         matcher = p.ReplyMatcher(batch)
         discarded_before = self._framer.discarded_lines
         line_budget = LINES_PER_COMMAND * len(batch) + 4
-        lines = resets = 0
+        lines = 0
         quiet = SETTLE_QUIET_S + self.wire_time(MAX_REPLY_BYTES)
         timed_out = False
         # Every command is answered by one line: once as many lines as
@@ -509,12 +509,12 @@ class Khepera:
         """Seconds ``nbytes`` take on the wire at this baud rate (8N2)."""
         return nbytes * p.BITS_PER_BYTE / self.baudrate
 
-    def _drain(self, settle: bool = False) -> None:
+    def _drain(self, settle: bool = False) -> int:
         """Drop stale input: late replies, a partial line, a banner. A
         banner among them still means the robot restarted (between two
         batches), so the stale lines are looked at before they go. When
         replies went missing before, first wait for the line to go quiet
-        (:meth:`_settle`)."""
+        (:meth:`_settle`). Returns the number of reset banners dropped."""
         try:
             stale = self._settle() if settle and self._owed else b""
             waiting = self.port.in_waiting
@@ -527,11 +527,8 @@ class Khepera:
         lines = self._lines + (self._framer.feed(stale) if stale else [])
         self._framer.clear()
         self._lines = []
-        banners = sum(1 for line in lines if is_reset_banner(line))
-        if banners:
-            self.stats.resets_seen += banners
-            self._reset_pending = True
         self.stats.discarded_lines += len(lines)
+        return sum(1 for line in lines if is_reset_banner(line))
 
     def _settle(self) -> bytes:
         """Read until the line has been quiet for one longest reply's time
