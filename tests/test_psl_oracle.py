@@ -260,3 +260,28 @@ def test_a_loaded_library_with_gaps_learns_and_predicts_as_the_oracle(data, seqs
             slow.learn_one(event)
             tracker.push(event)
             assert rows(fast) == rows(slow)
+
+
+@settings(max_examples=25)
+@given(st.lists(st.sampled_from(["AB", "AC", "AD", "BA", "BC"]), min_size=30, max_size=120),
+       st.lists(st.sampled_from(["AB", "AC", "AD", "BA", "BC"]), min_size=5, max_size=40), policies)
+def test_contexts_followed_by_different_events_in_turn_learn_and_track_as_the_oracle(
+        pairs, probe_pairs, counting):
+    # The same context followed by one event, then another, then the first
+    # again: the walk's shortcut from the last step must never lead to a
+    # context that is not on the path, in the learner or in a tracker.
+    sequence = "".join(pairs)
+    fast = psl.PSL(counting=counting)
+    slow = oracle.PSL(counting=counting)
+    for event in sequence:
+        assert fast.predict_one() == slow.predict_one()
+        fast.learn_one(event)
+        slow.learn_one(event)
+    assert rows(fast) == rows(slow)
+    probe = "".join(probe_pairs)
+    tracker = fast.tracker()
+    hypotheses = list(fast)
+    for i, event in enumerate(probe):
+        assert tracker.predict() == oracle.predict(hypotheses, probe[:i])
+        assert tracker.best_correct(event) == oracle.best_correct(hypotheses, probe[:i], event)
+        tracker.push(event)
