@@ -224,6 +224,13 @@ def _short(value: Any, limit: int = 60) -> str:
     return text if len(text) <= limit else text[: limit - 3] + "..."
 
 
+def _printable(key: Any) -> str:
+    """A key for a message: as it is, or its repr if it has a line break or
+    other control character (a message is one line)."""
+    text = str(key)
+    return text if text.isprintable() else _short(key)
+
+
 def distance_mm(value: float) -> float:
     """The distance (mm) a raw proximity value means on :data:`RESPONSE_CURVE_MM`,
     interpolated linearly; clamped to the curve's ends (10..100 mm)."""
@@ -337,7 +344,8 @@ class Discretizer:
             extra = sorted(set(settings) - expected, key=str)
             raise ConfigError("discretizer settings: " + "; ".join(
                 part for part in (missing and f"missing {', '.join(missing)}",
-                                  extra and f"unknown {', '.join(map(str, extra))}") if part)
+                                  extra and f"unknown {', '.join(_printable(k) for k in extra)}")
+                             if part)
                 + ".")
         if settings["format"] != SETTINGS_FORMAT:
             raise ConfigError(f"discretizer settings: format is {_short(settings['format'])}, "
