@@ -460,4 +460,6 @@ def _parse(text: str, source: str, default_name: str) -> Arena:
     except json.JSONDecodeError as exc:
         raise ConfigError(f"arena {source}: line {exc.lineno} column {exc.colno}: "
                           f"not valid JSON ({exc.msg}).") from exc
+    except RecursionError:
+        raise ConfigError(f"arena {source}: nested too deeply to be an arena.") from None
     return arena_from_dict(doc, source=source, default_name=default_name)

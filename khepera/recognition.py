@@ -161,7 +161,7 @@ class RecognitionModel:
             if raw[:2] == b"\x1f\x8b":
                 raw = gzip.decompress(raw)
             data = json.loads(raw.decode("utf-8"))
-        except (OSError, EOFError, UnicodeDecodeError, ValueError) as error:
+        except (OSError, EOFError, UnicodeDecodeError, ValueError, RecursionError) as error:
             raise ModelError(f"{path} is not a readable model file (corrupt or truncated: "
                              f"{str(error).rstrip('.')}).") from None
         return cls.from_dict(data, where=str(path))
