@@ -287,6 +287,22 @@ def _reach(root: _Node, prev: _Node | None, history: list) -> _Node | None:
             prev.goto = memo = other
         else:
             memo = None
+    own = memo is not None
+    if not own and prev is not None:
+        # A shorter context on the path (an ancestor of ``prev``) is visited
+        # more often, so it likely has a memo for ``last``: its target is on
+        # the new path too, and the walk goes on from there, a level or two
+        # instead of all the way down from the root.
+        ancestor = prev.parent
+        while ancestor.depth:
+            memo = ancestor.goto
+            if memo is not None and memo.top == last:
+                break
+            memo = ancestor.goto2
+            if memo is not None and memo.top == last:
+                break
+            memo = None
+            ancestor = ancestor.parent
     if memo is not None:
         start = reached = memo
         kids = reached
@@ -298,7 +314,7 @@ def _reach(root: _Node, prev: _Node | None, history: list) -> _Node | None:
             reached = node
             kids = node
             i -= 1
-        if reached is start or start.depth > prev.depth:
+        if own and (reached is start or start.depth > prev.depth):
             return reached
     else:
         reached = None
