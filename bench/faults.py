@@ -32,15 +32,18 @@ from pathlib import Path
 
 from khepera import protocol as p
 from khepera.recording import Recorder, open_recording
-from khepera.robot import DEFAULT_RETRIES, Khepera
+from khepera.robot import Khepera
 from khepera.stream import SensorMotorLoop, StreamError
 
 RATE_HZ = 10.0
 #: Readings besides N, so that counters and speeds are checked too.
 READINGS = ("H", "E")
 MODES = ("default", "strict")
-#: Retries per exchange in both modes: the driver's default.
-RETRIES = DEFAULT_RETRIES
+#: Retries per exchange in both modes. The driver's default (3) waits
+#: 4 x 0.54 s: just past a bare 2 s stall, not a stall that meets a late
+#: reply; 5 gives the suite's 2 s stalls room. ``--retries 3`` measures the
+#: default.
+RETRIES = 5
 
 
 def scenarios(stages: int) -> list[tuple[str, str]]:

@@ -194,6 +194,9 @@ class Khepera:
         self._leds = [p.LED_OFF, p.LED_OFF]   # the power-on state
         self._reset_pending = False
         self._reapplying = False
+        # Strict mode: (clock time, Position) of the counters last taken, for
+        # the plausibility of the next reading; None when unknown.
+        self._last_counters: tuple[float, p.Position] | None = None
         # Replies possibly still on their way: commands sent in attempts
         # that ended with fewer lines than commands.
         self._owed = 0
@@ -390,6 +393,21 @@ class Khepera:
             if abs(counts[-1] - counts[0]) > spread:
                 return None
         pair = next((a for a, b in zip(values, values[1:]) if a == b), None)
+        if pair is None:
+            return None
+        # Plausibility against the last counters strict mode took: a wheel
+        # cannot count faster than the top speed. This is what catches the
+        # same digit lost in every copy (299918 read as 29918 three times:
+        # a run of equal digits gives the same damage from each of them).
+        now = self.clock.now()
+        if self._last_counters is not None:
+            then, last = self._last_counters
+            bound = COUNTER_PULSES_PER_S * max(0.0, now - then) + spread
+            for wheel in ("left", "right"):
+                step = (getattr(pair, wheel) - getattr(last, wheel)) % 2**32
+                if min(step, 2**32 - step) > bound:
+                    return None
+        self._last_counters = (now, pair)
         return pair
 
     # --- settings kept across robot resets ------------------------------
@@ -408,6 +426,8 @@ class Khepera:
                 self._settings["motion"] = command
             elif letter == "C":
                 self._settings.pop("motion", None)
+            elif letter == "G":
+                self._last_counters = (self.clock.now(), p.Position(*command.args))
             elif letter == "L":
                 led, action = command.args
                 state = 1 - self._leds[led] if action == p.LED_TOGGLE else action
@@ -425,6 +445,7 @@ class Khepera:
         """After a reset: the power-on state is the robot's, the settings
         the driver has set are re-applied (then the caller's batch)."""
         self._reset_pending = False
+        self._last_counters = None   # the reset zeroed the counters
         commands = self.settings
         log.warning("%s restarted (reset banner); re-applying %s", self.url,
                     ", ".join(str(c) for c in commands) or "nothing (no settings were set)")

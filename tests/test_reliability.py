@@ -44,13 +44,15 @@ class _Clock:
 
 
 class ScriptedReplies:
-    """A port whose every N is answered by the next line of ``script`` (then
-    by ``steady``); any other command by a fixed reply. Replies are readable
-    at once; a read with nothing to give advances the clock by its timeout."""
+    """A port whose every ``letter`` command is answered by the next line of
+    ``script`` (then by ``steady``); D by ``d``, anything else refused.
+    Replies are readable at once; a read with nothing to give advances the
+    clock by its timeout."""
 
-    def __init__(self, script: list[bytes], steady: bytes):
+    def __init__(self, script: list[bytes], steady: bytes, letter: bytes = b"N"):
         self.script = list(script)
         self.steady = steady
+        self.letter = letter
         self.clock = _Clock()
         self.timeout = 0.5
         self.buffer = bytearray()
@@ -59,7 +61,7 @@ class ScriptedReplies:
     def write(self, data: bytes) -> int:
         self.written += data
         for command in bytes(data).split(b"\r"):
-            if command == b"N":
+            if command == self.letter:
                 line = self.script.pop(0) if self.script else self.steady
             elif command.startswith(b"D"):
                 line = b"d"
@@ -120,6 +122,18 @@ def test_strict_mode_never_takes_a_changed_digit(sensor, digit, new, copy):
     assert port.written.count(b"N") == 6               # read again, all three
     # Caught by disagreement, or by the range check (1023 read as 2023).
     assert robot.stats.disagreements + robot.stats.discarded_lines == 1
+
+
+def test_strict_mode_refuses_counters_that_moved_faster_than_a_wheel_can():
+    # The same digit lost in all three copies (299918 -> 29918, from any of
+    # its three 9s) agrees with itself; the last counters taken expose it.
+    script = [b"h,299857,333097"] * 3 + [b"h,29918,333158"] * 3
+    port = ScriptedReplies(script, steady=b"h,299918,333158", letter=b"H")
+    robot = Khepera("scripted://", port=port, strict=True)
+    assert robot.read_position() == p.Position(299857, 333097)
+    port.clock.sleep(0.12)
+    assert robot.read_position() == p.Position(299918, 333158)
+    assert port.written.count(b"H") == 9           # the damaged triple was read again
 
 
 def test_the_default_mode_takes_a_changed_digit_as_it_comes():
