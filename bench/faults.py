@@ -14,9 +14,10 @@ accepted.
 Columns: stages attempted and recorded (and whether the loop gave up),
 wrong values accepted, stages lost (emitted by the loop but missing from the
 recording), retries, the worst recovery after a timed fault (from the fault
-to the end of the first stage completed after it), the longest stage, and
-whether the motors were commanded to stop (a ``D,0,0`` executed by the
-robot) when the loop gave up.
+to the end of the first stage completed after it), the longest stage, the
+stage rate reached (of the 10 Hz asked for), and whether the motors were
+commanded to stop (a ``D,0,0`` executed by the robot) when the loop gave
+up.
 """
 
 from __future__ import annotations
@@ -250,7 +251,8 @@ def measure(fault: str, spec_text: str, mode: str, stages: int, retries: int,
         "recovery_s": round(max(recovery), 3) if recovery else None,
         "worst_stage_s": round(max(durations), 3) if durations else None,
         "stop_commanded": stop_commanded,
-        "virtual_s": round(simulator.time, 1),
+        "loop_s": round(loop.stats.elapsed, 1),
+        "stages_per_s": round(emitted / loop.stats.elapsed, 2) if loop.stats.elapsed else None,
     })
     return result
 
@@ -278,15 +280,15 @@ def _yes_no(value) -> str:
 def table(results: list[dict]) -> str:
     """The results as a Markdown table."""
     head = ("| fault | mode | attempted | recorded | wrong values | lost | retries "
-            "| recovery s | worst stage s | stop on give-up |")
-    lines = [head, "|" + "---|" * 10]
+            "| recovery s | worst stage s | stages/s | stop on give-up |")
+    lines = [head, "|" + "---|" * 11]
     for r in results:
         recorded = f"{r['stages_recorded']}" + (" (gave up)" if r["gave_up"] else "")
         recovery = "-" if r["recovery_s"] is None else f"{r['recovery_s']:.2f}"
         worst = "-" if r["worst_stage_s"] is None else f"{r['worst_stage_s']:.2f}"
         lines.append(f"| {r['fault']} | {r['mode']} | {r['stages_attempted']} | {recorded} "
                      f"| {r['wrong_values']} | {r['lost_stages']} | {r['retries']} "
-                     f"| {recovery} | {worst} "
+                     f"| {recovery} | {worst} | {r['stages_per_s']} "
                      f"| {_yes_no(r['stop_commanded'])} |")
     return "\n".join(lines)
 
