@@ -127,7 +127,8 @@ class _Node(dict):
     nothing more. Nodes are compared by identity only (``is``).
     """
 
-    __slots__ = ("key", "parent", "depth", "top", "heads", "best", "goto", "goto2", "heap")
+    __slots__ = ("key", "parent", "depth", "top", "heads", "best", "best_head", "goto", "goto2",
+                 "heap")
 
     def __init__(self, key, parent: "_Node | None", depth: int):
         self.key = key
@@ -137,6 +138,10 @@ class _Node(dict):
         self.top = key if depth == 1 else parent.top if parent is not None else None
         self.heads = _NO_HEADS  # head event -> hypothesis id
         self.best: int | None = None  # id of the best by (confidence, updated)
+        # The head of ``best`` (meaningful while ``best`` is not None), kept
+        # here because every step compares it with the next event: on a big
+        # library, a read of the head column is one more cache miss per step.
+        self.best_head = None
         # A memo: the node the walk reached (at most one deeper than this
         # one) the last time this context was followed by the event
         # ``goto.top``. Its context is a suffix of this context + that event,
@@ -184,6 +189,7 @@ def _rescan(m: "PSL", node: _Node) -> None:
             top_total = total
             top_updated = updated[candidate]
     node.best = top
+    node.best_head = m._head[top] if top is not None else None
     node.heap = None
 
 
@@ -260,6 +266,7 @@ def _demote(m: "PSL", node: _Node) -> None:
         heapq.heappop(heap)
     heapq.heappop(heap)
     node.best = entry[2]
+    node.best_head = m._head[entry[2]]
 
 
 def _promote(m: "PSL", node: _Node, candidate: int) -> None:
@@ -268,6 +275,7 @@ def _promote(m: "PSL", node: _Node, candidate: int) -> None:
     if node.heap is not None and previous is not None and previous != candidate:
         _push(m, node, previous)
     node.best = candidate
+    node.best_head = m._head[candidate]
 
 
 def _reach(root: _Node, prev: _Node | None, history: list) -> _Node | None:
@@ -530,7 +538,7 @@ class PSL:
                 self._add(1, event)
             else:
                 best = deepest.best
-                if self._head[best] == event and self._fast_hits:
+                if deepest.best_head == event and self._fast_hits:
                     # Its confidence did not fall and its stamp is now the
                     # newest: it stays the best of its node.
                     clock = self._clock + 1
@@ -583,6 +591,7 @@ class PSL:
                     top_total = total
                     top_updated = updated[candidate]
             deepest.best = top
+            deepest.best_head = self._head[top]
         else:
             _demote(self, deepest)
         # h_new, one event longer than h_c, when the history and the cap allow.
@@ -611,6 +620,7 @@ class PSL:
             # Confidence 1 and the newest stamp: nothing in its node beats it.
             if node.heap is None:
                 node.best = new
+                node.best_head = event
             else:
                 _promote(self, node, new)
             if length > self._depth:
@@ -678,6 +688,7 @@ class PSL:
                     top_hits = h
                     top_total = total
             node.best = top
+            node.best_head = self._head[top]
             node.heap = None
         self._clock = clock
         if not right:
@@ -804,6 +815,7 @@ class PSL:
         new = self._append(node, head, hits, misses, updated)
         if node.best is None or _better(self, new, node.best):
             node.best = new
+            node.best_head = head
         return True
 
 
