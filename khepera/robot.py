@@ -638,9 +638,12 @@ class Khepera:
             return CommandRefused(f"{self.url} refused {command} ({text!r}) after {tries}.",
                                   command=command.encode(), line=failure.line, port=self.url)
         if failure is not None:
+            # A strict-mode disagreement has no line of its own: the replies
+            # were well formed, so the baud rate is not the suspect.
+            hint = " (wrong baud rate, or not a Khepera?)" if failure.line is not None \
+                else " (a noisy line: check the cable and its length)"
             return ProtocolError(
-                f"no valid reply to {command} from {self.url} after {tries}: {failure} "
-                f"(wrong baud rate, or not a Khepera?).",
+                f"no valid reply to {command} from {self.url} after {tries}: {failure}{hint}.",
                 command=command.encode(), line=failure.line, port=self.url)
         if not seen:
             what = "nothing came back (is the robot on, and the cable in?)"
