@@ -55,6 +55,7 @@ def scenarios(stages: int) -> list[tuple[str, str]]:
     def at(fraction: float) -> str:
         return f"{round(duration * fraction, 3):g}"
 
+    mix = "drop=0.01,corrupt=0.001,noise=0.002,burst=0.01:8,late=0.01:0.3"
     return [
         ("none", ""),
         ("drop 1%", "drop=0.01"),
@@ -65,11 +66,8 @@ def scenarios(stages: int) -> list[tuple[str, str]]:
         ("stall 2 s x2", f"stall=2@{at(0.3)},stall=2@{at(0.6)}"),
         ("reset x2", f"reset@{at(0.4)},reset@{at(0.7)}"),
         ("disconnect", f"disconnect@{at(0.9)}"),
-        ("mix", f"drop=0.01,corrupt=0.001,noise=0.002,burst=0.01:8,late=0.01:0.3,"
-                f"stall=2@{at(0.3)},reset@{at(0.5)}"),
-        ("mix+disconnect", f"drop=0.01,corrupt=0.001,noise=0.002,burst=0.01:8,"
-                           f"late=0.01:0.3,stall=2@{at(0.3)},reset@{at(0.5)},"
-                           f"disconnect@{at(0.9)}"),
+        ("mix", f"{mix},stall=2@{at(0.3)},reset@{at(0.5)}"),
+        ("mix+disconnect", f"{mix},stall=2@{at(0.3)},reset@{at(0.5)},disconnect@{at(0.9)}"),
     ]
 
 
