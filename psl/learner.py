@@ -146,9 +146,9 @@ class _Node(dict):
         # one) the last time this context was followed by the event
         # ``goto.top``. Its context is a suffix of this context + that event,
         # so it lies on the path whenever this node did and that event
-        # follows: the next walk may start there. One slot, checked by the
-        # target's own immutable ``top``: a reader never sees half an update,
-        # and no tuple per node for the garbage collector to visit.
+        # follows: the next walk may start there. Each slot is checked by
+        # the target's own immutable ``top``, so a slot is one reference and
+        # no tuple per node for the garbage collector to visit.
         self.goto: "_Node | None" = None
         # The memo before ``goto`` (followed by another event): a context is
         # often followed by two or three events in turn, and each miss of a
@@ -282,8 +282,9 @@ def _reach(root: _Node, prev: _Node | None, history: list) -> _Node | None:
     """The deepest node on the history's path (holding a hypothesis or not).
 
     ``prev`` is a node on the path of ``history[:-1]`` (or None): its memo
-    lets the walk start near the end instead of at the root. That matters
-    because on a big library every level of the walk is a cache miss.
+    (or, failing that, the memo of one of its ancestors) lets the walk start
+    near the end instead of at the root. That matters because on a big
+    library every level of the walk is a cache miss.
     """
     last = history[-1]
     memo = prev.goto if prev is not None else None
