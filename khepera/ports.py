@@ -90,7 +90,9 @@ def _explain(url: str, baudrate: int, error: BaseException) -> str:
 # --- command-line helpers ------------------------------------------------------
 
 def add_port_arguments(parser, *, baud: bool = True) -> None:
-    """``--port URL`` (default: the simulated robot) and ``--baud B``."""
+    """``--port URL`` (default: the simulated robot), ``--baud B`` and
+    ``--strict`` (every reading taken three times and compared: see
+    docs/reliability.md)."""
     from khepera import DEFAULT_PORT
     from khepera.protocol import BAUD_RATES, DEFAULT_BAUD
     parser.add_argument("--port", metavar="URL", default=None,
@@ -100,6 +102,10 @@ def add_port_arguments(parser, *, baud: bool = True) -> None:
         parser.add_argument("--baud", type=int, choices=BAUD_RATES, default=DEFAULT_BAUD,
                             metavar="B", help=f"baud rate, one of "
                             f"{', '.join(map(str, BAUD_RATES))} (default {DEFAULT_BAUD})")
+        parser.add_argument("--strict", action="store_true",
+                            help="read every sensor three times back to back and take only "
+                                 "agreeing copies: catches digits changed on the wire, at "
+                                 "about three times the line time (docs/reliability.md)")
 
 
 def port_from_arguments(args, command: str, stderr=None) -> str:

@@ -261,6 +261,8 @@ class KeyMap:
         except json.JSONDecodeError as error:
             raise ConfigError(f"key map {name}: line {error.lineno}, column {error.colno}: "
                               f"not valid JSON ({error.msg}).") from None
+        except RecursionError:
+            raise ConfigError(f"key map {name}: nested too deeply to be a key map.") from None
         return cls.from_dict(data, source=f"key map {name}")
 
     def to_dict(self) -> dict:

@@ -157,9 +157,6 @@ def test_bad_input_is_one_sentence_naming_it(bad, capsys, argv, words):
     assert sentence.startswith(f"khepera {argv[0]}: ") and words in sentence
 
 
-@pytest.mark.xfail(strict=True, reason="teleop/keymap.py KeyMap.load does not catch "
-                                       "RecursionError (teleop is another engineer's; "
-                                       "asked for in the report)")
 def test_a_key_map_nested_too_deeply_is_one_sentence(bad, capsys):
     assert main(["teleop", "--keymap", str(bad / "deep.json")]) == 1
     _one_sentence(capsys.readouterr().err)

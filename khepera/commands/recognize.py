@@ -198,7 +198,7 @@ def run_live(args, driver: str) -> int:
         raise ConfigError("--driver teacher needs the simulated robot (a sim:// port): the "
                           "teacher's hands load and unload the cylinder in the simulated "
                           "world.")
-    with Khepera(url, baudrate=args.baud) as robot:
+    with Khepera(url, baudrate=args.baud, strict=args.strict) as robot:
         restore = stop_motors_on_signals(robot)
         try:
             simulator = getattr(robot.port, "simulator", None)

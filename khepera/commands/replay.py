@@ -33,7 +33,7 @@ def run(args) -> int:
     header = recording.header
     controller = ScriptedController([s.action for s in recording.stages],
                                     [s.marks for s in recording.stages])
-    with Khepera(url, baudrate=args.baud) as robot:
+    with Khepera(url, baudrate=args.baud, strict=args.strict) as robot:
         restore = stop_motors_on_signals(robot)
         try:
             subscribers = []

@@ -82,7 +82,7 @@ def format_readings(r: dict, stats) -> str:
 
 def run(args) -> int:
     url = port_from_arguments(args, "sensors")
-    with Khepera(url, baudrate=args.baud) as robot:
+    with Khepera(url, baudrate=args.baud, strict=args.strict) as robot:
         readings = read_all(robot)
         stats = robot.stats
         if args.json:
