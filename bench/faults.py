@@ -22,7 +22,6 @@ up.
 
 from __future__ import annotations
 
-import argparse
 import json
 import os
 import tempfile
@@ -32,6 +31,7 @@ from dataclasses import dataclass
 from pathlib import Path
 
 from khepera import protocol as p
+from khepera.commands._args import non_negative_int, positive_int
 from khepera.recording import Recorder, open_recording
 from khepera.robot import Khepera
 from khepera.stream import SensorMotorLoop, StreamError
@@ -76,33 +76,16 @@ def register(subparsers) -> None:
         "faults", help="the sensor-motor loop under every fault, default vs strict",
         description=" ".join(__doc__.split("\n\n")[1].split()))
     parser.add_argument("--json", action="store_true", help="print JSON")
-    parser.add_argument("--stages", type=_positive_int, default=10_000,
+    parser.add_argument("--stages", type=positive_int, default=10_000,
                         help="stages per run (default 10000)")
-    parser.add_argument("--retries", type=_whole, default=RETRIES,
+    parser.add_argument("--retries", type=non_negative_int, default=RETRIES,
                         help=f"driver retries per exchange (default {RETRIES})")
-    parser.add_argument("--seed", type=_whole, default=1, help="arena and fault seed")
-    parser.add_argument("--jobs", type=_positive_int, default=os.cpu_count() or 1,
+    parser.add_argument("--seed", type=non_negative_int, default=1, help="arena and fault seed")
+    parser.add_argument("--jobs", type=positive_int, default=os.cpu_count() or 1,
                         help="runs in parallel (default: the CPU count)")
     parser.add_argument("--only", default=None,
                         help="run only the faults whose name contains this text")
     parser.set_defaults(func=run)
-
-
-def _whole(text: str) -> int:
-    try:
-        value = int(text)
-    except ValueError:
-        raise argparse.ArgumentTypeError(f"{text!r} is not a whole number") from None
-    if value < 0:
-        raise argparse.ArgumentTypeError(f"{text!r} must be >= 0")
-    return value
-
-
-def _positive_int(text: str) -> int:
-    value = _whole(text)
-    if value < 1:
-        raise argparse.ArgumentTypeError(f"{text!r} must be >= 1")
-    return value
 
 
 class Wanderer:

@@ -574,7 +574,8 @@ class PSL:
         updated = self._updated
         updated[best] = clock
         # Its confidence fell: the node's best is whoever now leads by
-        # (confidence, updated), compared exactly as fractions.
+        # (confidence, updated), compared exactly as fractions. This is
+        # _rescan inlined: the miss step is the learner's hot path.
         if deepest.heap is None and len(deepest.heads) <= _HEAP_FROM:
             hits, misses = self._hits, self._misses
             top = None
