@@ -15,7 +15,8 @@ import random
 import pytest
 from hypothesis import HealthCheck, given, settings, strategies as st
 
-import khepera  # registers sim://
+import khepera  # noqa: F401 (registers sim://)
+from tests.test_robot_fakeport import BufferedPort
 import psl
 from khepera import protocol as p
 from khepera.errors import ConfigError, KheperaError, ModelError, ProtocolError, RecordingError
@@ -116,47 +117,17 @@ def test_the_matcher_only_ever_pairs_a_command_with_a_reply_to_it(letters, lines
             assert p.parse_reply(command, p.format_reply(reply)) == reply
 
 
-class _Clock:
-    def __init__(self) -> None:
-        self.t = 0.0
-
-    def now(self) -> float:
-        return self.t
-
-    def sleep(self, seconds: float) -> None:
-        self.t += max(0.0, seconds)
-
-
-class JunkPort:
+class JunkPort(BufferedPort):
     """A port that answers every write with the next bytes of a script."""
 
     def __init__(self, chunks: list[bytes]):
-        self.clock = _Clock()
+        super().__init__()
         self.chunks = list(chunks)
-        self.buffer = bytearray()
-        self.timeout = 0.5
 
     def write(self, data: bytes) -> int:
         if self.chunks:
             self.buffer += self.chunks.pop(0)
         return len(data)
-
-    @property
-    def in_waiting(self) -> int:
-        return len(self.buffer)
-
-    def read(self, size: int = 1) -> bytes:
-        if not self.buffer:
-            self.clock.sleep(self.timeout or 0)
-        data = bytes(self.buffer[:size])
-        del self.buffer[:size]
-        return data
-
-    def reset_input_buffer(self) -> None:
-        self.buffer.clear()
-
-    def close(self) -> None:
-        pass
 
 
 @FEW

@@ -16,7 +16,8 @@ import json
 import pytest
 from hypothesis import given, settings, strategies as st
 
-import khepera  # registers sim://
+import khepera  # noqa: F401 (registers sim://)
+from tests.test_robot_fakeport import BufferedPort
 from bench import faults as bench_faults
 from khepera import protocol as p
 from khepera.cli import main
@@ -32,30 +33,17 @@ WIRE_FAULTS = "drop=0.01,corrupt=0.002,noise=0.002,burst=0.01:8"
 
 # -- a port that answers from a script -------------------------------------------
 
-class _Clock:
-    def __init__(self) -> None:
-        self.t = 0.0
-
-    def now(self) -> float:
-        return self.t
-
-    def sleep(self, seconds: float) -> None:
-        self.t += max(0.0, seconds)
-
-
-class ScriptedReplies:
+class ScriptedReplies(BufferedPort):
     """A port whose every ``letter`` command is answered by the next line of
     ``script`` (then by ``steady``); D by ``d``, anything else refused.
     Replies are readable at once; a read with nothing to give advances the
     clock by its timeout."""
 
     def __init__(self, script: list[bytes], steady: bytes, letter: bytes = b"N"):
+        super().__init__()
         self.script = list(script)
         self.steady = steady
         self.letter = letter
-        self.clock = _Clock()
-        self.timeout = 0.5
-        self.buffer = bytearray()
         self.written = bytearray()
 
     def write(self, data: bytes) -> int:
@@ -71,23 +59,6 @@ class ScriptedReplies:
                 continue
             self.buffer += line + b"\r\n"
         return len(data)
-
-    @property
-    def in_waiting(self) -> int:
-        return len(self.buffer)
-
-    def read(self, size: int = 1) -> bytes:
-        if not self.buffer:
-            self.clock.sleep(self.timeout or 0)
-        data = bytes(self.buffer[:size])
-        del self.buffer[:size]
-        return data
-
-    def reset_input_buffer(self) -> None:
-        self.buffer.clear()
-
-    def close(self) -> None:
-        pass
 
 
 TRUE = (512, 30, 41, 1023, 0, 7, 88, 250)

@@ -28,6 +28,34 @@ class FakeClock:
 BANNER = b"ROM of minirobot KHEPERA II, K-Team S.A. Rev. 5.02\r\n"
 
 
+class BufferedPort:
+    """The pyserial surface over a byte buffer in virtual time: what a
+    subclass's ``write`` puts in ``buffer`` is readable at once; a read with
+    nothing to give advances the clock by the port's timeout."""
+
+    def __init__(self) -> None:
+        self.clock = FakeClock()
+        self.timeout = 0.5
+        self.buffer = bytearray()
+
+    @property
+    def in_waiting(self) -> int:
+        return len(self.buffer)
+
+    def read(self, size: int = 1) -> bytes:
+        if not self.buffer:
+            self.clock.sleep(self.timeout or 0)
+        data = bytes(self.buffer[:size])
+        del self.buffer[:size]
+        return data
+
+    def reset_input_buffer(self) -> None:
+        self.buffer.clear()
+
+    def close(self) -> None:
+        pass
+
+
 class ScriptedPort:
     """``faults`` maps the index of a reply line (0 = the first the robot
     sends) to "drop", "garbage" (the line garbled), "late" (it arrives
