@@ -7,7 +7,7 @@ import pytest
 import serial
 from hypothesis import given, strategies as st
 
-import khepera  # registers sim://
+import khepera  # noqa: F401 (registers the sim:// URL handler)
 from khepera.errors import ConfigError
 from khepera.protocol import BITS_PER_BYTE
 from fakes.faults import FaultSpec, FaultSpecError, parse_faults

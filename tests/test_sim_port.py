@@ -11,7 +11,7 @@ import pytest
 import serial
 from hypothesis import given, settings, strategies as st
 
-import khepera  # registers sim://
+import khepera  # noqa: F401 (registers the sim:// URL handler)
 from khepera.clock import WallClock
 from khepera.errors import ConfigError
 from khepera.protocol import BITS_PER_BYTE
