@@ -75,7 +75,7 @@ import math
 from typing import Callable, Mapping
 
 from khepera.errors import ModelError
-from khepera.events import Discretizer, is_action
+from khepera.events import TELEOP_KEYS, Discretizer, is_action
 from khepera.stage import Stage
 from psl.recognizers import switching_prior
 
@@ -114,6 +114,8 @@ OBSERVATION_GATE = True
 SWITCH_MARGIN = 0.2
 
 STOP = (0, 0)
+#: The keys of a push: the key map's forward and forward arcs.
+FORWARD_KEY, ARC_LEFT_KEY, ARC_RIGHT_KEY = TELEOP_KEYS["i"], TELEOP_KEYS["u"], TELEOP_KEYS["o"]
 STOP_SYMBOL = "u:0,0"
 
 #: Commit to a turn (tried, dropped: no gain on the development seeds,
@@ -211,6 +213,24 @@ FRONT_SENSORS, CLOSE_LEVEL = (2, 3), 2
 def _pushing(pair, y: str) -> bool:
     """Driving forward with something close ahead: a push."""
     return _is_forward(pair) and any(int(y[2 + i]) >= CLOSE_LEVEL for i in FRONT_SENSORS)
+
+
+#: One IR reading's noise at rest, sigma = counts + fraction of the value
+#: (docs/simulator.md's sensor model: Gaussian, 2 counts + 2 %).
+READING_NOISE = (2.0, 0.02)
+#: A reading "moved" (something came or went next to the still robot) when
+#: it differs from the stop's first by more than this many sigma of the
+#: difference of two noisy readings (sqrt 2 sigma of one): the noise alone
+#: does that about once in 10^9 readings; a hand or a block coming into the
+#: sensors' plane moves a reading by hundreds of counts (docs/control.md).
+MOVED_SIGMAS = 6.0
+
+
+def _readings_moved(a, b) -> bool:
+    """Some raw IR reading differs between ``a`` and ``b`` by more than noise."""
+    counts, fraction = READING_NOISE
+    return any(abs(p - q) > MOVED_SIGMAS * math.sqrt(2.0) * (counts + fraction * max(p, q))
+               for p, q in zip(a, b))
 
 
 def _hand_episodes(pairs) -> list[int]:
@@ -446,7 +466,10 @@ class LibraryDriver:
         self.turned = 0
         self._stop_run = 0
         self._stop_changed = False
-        self._stop_ref = ""
+        self._stop_readings: tuple = ()
+        self._pushed_last = False
+        self._readings: tuple = ()
+        self.pushes_held = 0
         self.driving_now: str | None = None
 
     def push(self, last: Stage) -> tuple[str, str]:
@@ -486,11 +509,15 @@ class LibraryDriver:
             if len(events) > 2 * _KEPT_EVENTS:
                 del events[:-_KEPT_EVENTS]
         stopped = tuple(last.action) == STOP
+        readings = tuple(last.proximity)
         if stopped:
-            if self._stop_run and _level_steps(y, self._stop_ref) > FLICKER_STEPS:
-                self._stop_changed, self._stop_ref = True, y
+            # Something was at work next to the robot: a reading moved by
+            # more than the sensors' noise can (a level flicker of a reading
+            # that sits at a threshold is no hand).
+            if self._stop_run and _readings_moved(readings, self._stop_readings):
+                self._stop_changed, self._stop_readings = True, readings
             if not self._stop_run:
-                self._stop_ref = y
+                self._stop_readings = readings
                 self._pending_way = None
             self._stop_run += 1
         else:
@@ -511,6 +538,8 @@ class LibraryDriver:
                     self.after_hand_turn += 1
                 else:
                     self.turning_after_hand = False
+        self._pushed_last = _pushing(tuple(last.action), y)
+        self._readings = readings
         if stopped and self._was_stopped and self._observation is not None and \
                 _level_steps(y, self._observation) > FLICKER_STEPS:
             self._changed_at = self.stages  # the scene changed around the still robot
@@ -610,6 +639,17 @@ class LibraryDriver:
             self._frequent[name] = max(counts, key=lambda e: (counts[e], e)) if counts else None
         return self._frequent[name]
 
+    def _push_key(self) -> tuple[int, int]:
+        """Forward, or the arc towards the front sensor that reads the
+        cylinder closer (by more than the readings' noise): a push that
+        meets it off centre turns to it instead of sliding it aside."""
+        (left, right), actions = FRONT_SENSORS, self.discretizer.actions
+        p, q = self._readings[left], self._readings[right]
+        key = FORWARD_KEY
+        if _readings_moved((p,), (q,)):
+            key = ARC_LEFT_KEY if p > q else ARC_RIGHT_KEY
+        return key if key in actions else FORWARD_KEY
+
     def plan_done(self, name: str) -> bool:
         """Skill ``name`` has done what its demonstrations do after the
         hands (its plan's moving stages since the hand episode it waited
@@ -682,6 +722,19 @@ class LibraryDriver:
                 fallback = True
                 self.turned += 1
             pair = way
+            predicted = self.discretizer.actions.symbol(pair)
+        if plan is not None and self.hand_owner == name and plan.get("forward") and \
+                self._pushed_last and self.after_hand_forward < plan["forward"] and \
+                not self.turning_after_hand:
+            # The push, once begun, is held as long as the demonstrations
+            # pushed (a person pushing holds the key; the library, which
+            # cannot count, stops or backs off early), steered to keep the
+            # cylinder in front of the robot as the demonstrations did.
+            held = self._push_key()
+            if held != pair:
+                fallback = True
+                self.pushes_held += 1
+            pair = held
             predicted = self.discretizer.actions.symbol(pair)
         if plan is not None and self.hand_owner == name and _is_forward(pair) and \
                 plan["forward"] and self.after_hand_forward >= plan["forward"] and \
