@@ -25,7 +25,7 @@ from fakes.arena import ROBOT_RADIUS, load_arena
 from fakes.person import HAND_RADIUS, LOAD_TIMELINE, REACTION_S, UNLOAD_TIMELINE
 from fakes.world import World
 from khepera.app.cli import main
-from khepera.app.control import (DEADLOCK_STAGES, LibraryDriver, PSLController,
+from khepera.app.control import (DEADLOCK_STAGES, SETTLE_STAGES, LibraryDriver, PSLController,
                                  collapse_waits, controller_for, trim_idle)
 from khepera.events import Discretizer
 from khepera.stage import Stage
@@ -475,7 +475,9 @@ def _drive_after_hands(driver, name, stages):
     for level in [0] * 3:
         driver.push(_stage(k, action, level)); driver.predict(name, FORWARD); k += 1
     action = (0, 0)
-    for level in [0] * 8 + [2] * 4 + [0] * 8:  # the robot held still (whatever predicted)
+    # The robot held still (whatever predicted); the hand has gone for longer
+    # than the settle rule waits.
+    for level in [0] * 8 + [2] * 4 + [0] * (SETTLE_STAGES + 1):
         driver.push(_stage(k, action, level)); driver.predict(name, STOP); k += 1
     actions = []
     action = driver.predict(name, STOP)  # the first move after the hands

@@ -104,9 +104,12 @@ DEADLOCK_STAGES = 30
 FLICKER_STEPS = 1
 #: A stopped robot whose observation changed (more than a flicker) less than
 #: this many stages ago stays stopped, whatever is predicted: something is
-#: moving next to it (the person's hand: it takes 0.3-0.8 s in the sensors'
-#: plane, docs/simulator.md), and a robot never drives into a hand at work.
-SETTLE_STAGES = 5
+#: moving next to it, and a robot never drives into a hand at work. The
+#: person's hand is in the sensors' plane up to 0.8 s before it lifts the
+#: cylinder (docs/simulator.md), still while it grips: 0.8 s and one stage
+#: of sampling. (It was 5 stages, shorter than the grip: a load robot that
+#: stopped at the edge of the hands' reach drove off under the hand.)
+SETTLE_STAGES = 9
 #: The gate weighs the skills by the observations only (:class:`ObservationGate`).
 OBSERVATION_GATE = True
 #: A gated switch needs the new skill's lambda ahead of the driving one's by
@@ -470,6 +473,7 @@ class LibraryDriver:
         self._pushed_last = False
         self._readings: tuple = ()
         self.pushes_held = 0
+        self.aligned = 0
         self.driving_now: str | None = None
 
     def push(self, last: Stage) -> tuple[str, str]:
@@ -639,6 +643,19 @@ class LibraryDriver:
             self._frequent[name] = max(counts, key=lambda e: (counts[e], e)) if counts else None
         return self._frequent[name]
 
+    def _close_ahead(self) -> bool:
+        """A front sensor reads the close level."""
+        return bool(self._readings) and any(
+            self.discretizer.level(self._readings[i]) >= CLOSE_LEVEL for i in FRONT_SENSORS)
+
+    def _facing_side_closer(self) -> bool:
+        """The front sensor on the side of the turn reads more than the other,
+        by more than the readings' noise (the robot does not face it yet)."""
+        left, right = FRONT_SENSORS
+        side, other = (right, left) if self._turn_way[0] > 0 else (left, right)
+        p, q = self._readings[side], self._readings[other]
+        return p > q and _readings_moved((p,), (q,))
+
     def _push_key(self) -> tuple[int, int]:
         """Forward, or the arc towards the front sensor that reads the
         cylinder closer (by more than the readings' noise): a push that
@@ -705,7 +722,12 @@ class LibraryDriver:
         # the first after them (push() counts the episode at the next stage).
         pending = self._stop_run >= HAND_STOP_STAGES and self._stop_changed and \
             self._was_stopped and plan is not None
-        if plan is not None and pair != STOP and plan.get("turn") and (pending or (
+        # A turn after the hands under way (the robot spinning, not standing:
+        # no hand can be at work) goes on through a predicted stop.
+        turning = (plan is not None and self.hand_owner == name and self.turning_after_hand
+                   and self.after_hand_turn > 0)
+        turned_now = False
+        if plan is not None and (pair != STOP or turning) and plan.get("turn") and (pending or (
                 self.hand_owner == name and self.turning_after_hand and
                 self.after_hand_turn < plan["turn"])):
             # After the hands the demonstrations first turn on the spot, as
@@ -721,7 +743,30 @@ class LibraryDriver:
             if pair != way:
                 fallback = True
                 self.turned += 1
-            pair = way
+            pair, turned_now = way, True
+            predicted = self.discretizer.actions.symbol(pair)
+        elif turning and plan.get("forward") and self._turn_way is not None and \
+                self.after_hand_turn < 2 * plan["turn"] and self._facing_side_closer():
+            # A turn to something to push (the demonstrations push after it)
+            # goes on while the front sensor on the side it turns to reads
+            # that thing closer than the other does: the robot faces it
+            # squarely, as a person lines up a push (at most twice the
+            # demonstrated turn).
+            if pair != self._turn_way:
+                fallback = True
+                self.aligned += 1
+            pair, turned_now = self._turn_way, True
+            predicted = self.discretizer.actions.symbol(pair)
+        if plan is not None and self.hand_owner == name and plan.get("forward") and \
+                not turned_now and self.after_hand_forward == 0 and self._close_ahead():
+            # The turn after the hands is done and the thing to push is close
+            # ahead: the push begins (the demonstrations' next move), whatever
+            # the library predicts (it paused, or backed off, after the turn).
+            push = self._push_key()
+            if push != pair:
+                fallback = True
+                self.pushes_held += 1
+            pair = push
             predicted = self.discretizer.actions.symbol(pair)
         if plan is not None and self.hand_owner == name and plan.get("forward") and \
                 self._pushed_last and self.after_hand_forward < plan["forward"] and \
