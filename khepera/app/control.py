@@ -211,6 +211,11 @@ def _is_forward(pair) -> bool:
 #: Sensors facing ahead (the Khepera II's 2 and 3, docs/khepera-protocol.md)
 #: and the level that is "close" (the discretizer's third level).
 FRONT_SENSORS, CLOSE_LEVEL = (2, 3), 2
+#: The sensors on either side, at 90 and 45 degrees (Khepera II: 0, 1 left; 4, 5 right).
+LEFT_SIDE, RIGHT_SIDE = (0, 1), (4, 5)
+#: Keep clear of the walls (:meth:`LibraryDriver.predict`), in the skill and
+#: gated controllers (the control libraries); flat PSL is left as it was.
+KEEP_CLEAR = True
 
 
 def _pushing(pair, y: str) -> bool:
@@ -403,7 +408,7 @@ class LibraryDriver:
 
     def __init__(self, libraries: Mapping[str, object], discretizer: Discretizer,
                  deadlock_stages: int = DEADLOCK_STAGES, collapse_waits: bool = False,
-                 plans: Mapping[str, dict] | None = None):
+                 plans: Mapping[str, dict] | None = None, keep_clear: bool = False):
         if not libraries:
             raise ModelError("a controller needs at least one library.")
         self.names = tuple(libraries)
@@ -427,6 +432,8 @@ class LibraryDriver:
         self.commit_turns = COMMIT_TURNS
         #: skill -> its plan after the hands (:func:`skill_plan`), or {}.
         self.plans = dict(plans or {})
+        #: Steer away from a close wall on one side (:data:`KEEP_CLEAR`).
+        self.keep_clear = bool(keep_clear)
         self.reset()
 
     def reset(self) -> None:
@@ -474,6 +481,7 @@ class LibraryDriver:
         self._readings: tuple = ()
         self.pushes_held = 0
         self.aligned = 0
+        self.steered = 0
         self.driving_now: str | None = None
 
     def push(self, last: Stage) -> tuple[str, str]:
@@ -717,6 +725,21 @@ class LibraryDriver:
                 predicted, fallback = STOP_SYMBOL, True
                 self.holds += 1
         pair = self.discretizer.actions.pair(predicted)
+        if self.keep_clear and pair == FORWARD_KEY and self._readings:
+            # Clear of the walls: driving straight on with one side close
+            # and the other not, the robot arcs away from the close side,
+            # as a person steering back to the line does (the teacher steers
+            # by where it is; the three levels rarely show it a wall that
+            # close, so the library drives on into it).
+            levels = [self.discretizer.level(v) for v in self._readings]
+            left = max(levels[i] for i in LEFT_SIDE)
+            right = max(levels[i] for i in RIGHT_SIDE)
+            away = (ARC_RIGHT_KEY if left >= CLOSE_LEVEL > right else
+                    ARC_LEFT_KEY if right >= CLOSE_LEVEL > left else None)
+            if away is not None and away in self.discretizer.actions:
+                pair, fallback = away, True
+                predicted = self.discretizer.actions.symbol(pair)
+                self.steered += 1
         plan = self.plans.get(name)
         # The robot still stands where the hands just worked: this move is
         # the first after them (push() counts the episode at the next stage).
@@ -852,9 +875,9 @@ class PSLController(_DrivenByLibraries):
 
     def __init__(self, library, discretizer: Discretizer, *, name: str = "flat",
                  deadlock_stages: int = DEADLOCK_STAGES, collapse_waits: bool = False,
-                 plans: Mapping[str, dict] | None = None):
+                 plans: Mapping[str, dict] | None = None, keep_clear: bool = False):
         self.driver = LibraryDriver({name: library}, discretizer, deadlock_stages,
-                                    collapse_waits, plans)
+                                    collapse_waits, plans, keep_clear)
         self.kind = "flat" if name == "flat" else "skill"
         self.driving = name
         self.discretizer = discretizer
@@ -929,11 +952,11 @@ class GatedController(_DrivenByLibraries):
                  switch_margin: float = SWITCH_MARGIN, deadlock_stages: int = DEADLOCK_STAGES,
                  collapse_waits: bool = False, plans: Mapping[str, dict] | None = None,
                  successors: Mapping[str, str] | None = None,
-                 handovers: Mapping[str, int] | None = None):
+                 handovers: Mapping[str, int] | None = None, keep_clear: bool = False):
         if gate is None and oracle is None:
             raise ModelError("a gated controller needs a recognizer or an oracle.")
         self.driver = LibraryDriver(libraries, discretizer, deadlock_stages, collapse_waits,
-                                    plans)
+                                    plans, keep_clear)
         #: skill -> the skill that follows it in the whole-task demonstrations.
         self.successors = dict(successors or {})
         #: skill -> moving stages after its hands at which the next begins.
@@ -1077,23 +1100,25 @@ def controller_for(model, kind: str = "gated", *, skill: str | None = None,
     control = (model.training.get("control") or {}) if collapse else {}
     plans = control.get("plans") or {}
     follows = control.get("successors") or {}
+    clear = KEEP_CLEAR and collapse  # the control libraries' controllers
     if kind == "skill":
         if skill not in libraries:
             raise ModelError(f"the model has no skill {skill!r} (it has "
                              f"{', '.join(model.skills)}).")
         return PSLController(libraries[skill], model.discretizer, name=skill,
                              deadlock_stages=deadlock_stages, collapse_waits=collapse,
-                             plans={skill: plans[skill]} if skill in plans else None)
+                             plans={skill: plans[skill]} if skill in plans else None,
+                             keep_clear=clear)
     if kind == "gated_oracle":
         if oracle is None:
             raise ModelError("a gated_oracle controller needs the oracle (the true skill).")
         return GatedController(libraries, model.discretizer, oracle=oracle,
                                deadlock_stages=deadlock_stages, collapse_waits=collapse,
-                               plans=plans)
+                               plans=plans, keep_clear=clear)
     return GatedController(libraries, model.discretizer, gate=_gate(model, libraries),
                            deadlock_stages=deadlock_stages, collapse_waits=collapse,
                            plans=plans, successors=follows,
-                           handovers=control.get("handovers") or {})
+                           handovers=control.get("handovers") or {}, keep_clear=clear)
 
 
 # --- the task judged from the simulator's ground truth ------------------------------
