@@ -537,6 +537,97 @@ def test_a_gated_skill_that_is_over_hands_over_to_the_next_in_the_task():
     assert action == (3, -3)  # the corridor library drives, although the gate prefers load
 
 
+def test_a_reading_flickering_at_a_threshold_is_no_hand_and_a_hand_is_one():
+    """A robot stopped with a reading at a threshold sees its level flicker
+    with the noise; that is no hand episode (no turn-around follows). A
+    hand coming into the sensors' plane is one."""
+    discretizer = Discretizer()  # medium threshold: the default's
+    medium = discretizer.thresholds[0]
+    library = _library([FORWARD, BLIND] * 20)
+    plan = {"moving": 50, "forward": 0, "turn": 10, "turn_way": [3, -3],
+            "after_forward": None, "demonstrations": 3}
+
+    def episodes(readings):
+        driver = LibraryDriver({"load": library}, discretizer, plans={"load": plan})
+        driver.reset()
+        k = 0
+        for _ in range(3):
+            driver.push(Stage(k=k, t=k / 10, action=(5, 5), proximity=(0,) * 8))
+            driver.predict("load", FORWARD); k += 1
+        for value in readings:  # two sensors at the threshold, as in front of a wall
+            driver.push(Stage(k=k, t=k / 10, action=(0, 0), proximity=(value,) * 2 + (0,) * 6))
+            driver.predict("load", STOP); k += 1
+        driver.push(Stage(k=k, t=k / 10, action=(5, 5), proximity=(0,) * 8))
+        return driver.hand_episodes
+
+    flicker = [medium - 3, medium + 3] * 15  # both levels flip every stage
+    assert episodes(flicker) == 0
+    hand = [medium - 3] * 8 + [1000] * 6 + [medium - 3] * 16
+    assert episodes(hand) == 1
+
+
+def test_driving_on_with_a_wall_close_on_one_side_arcs_away_from_it():
+    """The skill controllers keep clear of the walls: a forward key with
+    the left side close (and the right not) becomes the right arc, and the
+    mirror; flat PSL (without the rule) drives on."""
+    discretizer = Discretizer()
+    library = _library([FORWARD, BLIND] * 20)
+
+    def action(proximity, keep_clear):
+        driver = LibraryDriver({"x": library}, discretizer, keep_clear=keep_clear)
+        driver.reset()
+        driver.moved = True
+        driver.push(Stage(k=0, t=0.0, action=(5, 5), proximity=proximity))
+        return driver.predict("x", FORWARD)
+
+    left_wall = (1000, 600, 0, 0, 0, 0, 0, 0)
+    right_wall = (0, 0, 0, 0, 600, 1000, 0, 0)
+    assert action(left_wall, True) == (5, 3) and action(right_wall, True) == (3, 5)
+    assert action((0,) * 8, True) == (5, 5)
+    assert action((1000, 0, 0, 0, 0, 1000, 0, 0), True) == (5, 5)  # both sides: the corridor
+    assert action(left_wall, False) == (5, 5)
+
+
+def test_after_the_hands_the_robot_squares_up_to_the_cylinder_and_pushes_it():
+    """The unload plan: turn one way as long as demonstrated; if the front
+    sensor on that side still reads the cylinder closer, turn on until the
+    front pair reads it alike; then push, held as long as demonstrated, even
+    though the library would back off at once."""
+    discretizer = Discretizer()
+    right, back = "u:3,-3", "u:-5,-5"
+    library = _library([right, BLIND] * 5 + [back, "y:00220000"] * 10)
+    plan = {"moving": 40, "forward": 8, "turn": 5, "turn_way": [3, -3],
+            "after_forward": [-5, -5], "demonstrations": 3}
+    driver = LibraryDriver({"unload": library}, discretizer, plans={"unload": plan})
+    driver.reset()
+    k = 0
+    for _ in range(3):
+        driver.push(Stage(k=k, t=k / 10, action=(5, 5), proximity=(0,) * 8))
+        driver.predict("unload", FORWARD); k += 1
+    for value in [0] * 8 + [1000] * 6 + [0] * (SETTLE_STAGES + 2):
+        driver.push(Stage(k=k, t=k / 10, action=(0, 0), proximity=(0,) * 5 + (value, 0, 0)))
+        driver.predict("unload", STOP); k += 1
+    # The cylinder, after the hands: on the right; the robot turns to it.
+    seen = [(0, 0, 0, 300, 900, 0, 0, 0)] * 5 + [(0, 0, 400, 1000, 200, 0, 0, 0)] * 3 + \
+        [(0, 0, 1000, 1000, 0, 0, 0, 0)] * 20
+    actions = [driver.predict("unload", STOP)]
+    for proximity in seen:
+        driver.push(Stage(k=k, t=k / 10, action=actions[-1], proximity=proximity)); k += 1
+        actions.append(driver.predict("unload", discretizer.actions.symbol(actions[-1])))
+    # 5 spins demonstrated; then on while the right front sensor reads more
+    # (the decision after each of the 8 lopsided views is a spin).
+    assert actions[:9] == [(3, -3)] * 9
+    pushes = actions[9:]
+    first_back = pushes.index((-5, -5))
+    assert pushes[:first_back] == [(5, 5)] * first_back and 7 <= first_back <= 9
+    # Without the plan the library backs off straight after its turn.
+    plain = LibraryDriver({"unload": library}, discretizer)
+    plain.reset()
+    plain.moved = True
+    plain.push(Stage(k=0, t=0.0, action=(3, -3), proximity=(0, 0, 1000, 1000, 0, 0, 0, 0)))
+    assert plain.predict("unload", right) != (5, 5)
+
+
 def test_successors_come_from_the_whole_task_runs_marks():
     from types import SimpleNamespace
     from khepera.app.control import successors
