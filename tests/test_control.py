@@ -737,9 +737,11 @@ def test_the_observation_gate_keeps_a_distribution(updates):
 
 
 def test_the_unload_skill_pushes_the_cylinder_as_far_as_demonstrated_on_fixed_seeds(model_path):
-    """A floor far below the benchmark's figure: in at least one of six
-    runs the unload library sets the cylinder down in the corner and
-    pushes it 70-160 mm (the push length from the demonstrations)."""
+    """A floor below the benchmark's figure (docs/control.md; 5 of these
+    six with the tests' smaller training set, 3 with the previous round's
+    rules): in at least three of six runs the unload library
+    sets the cylinder down in the corner and pushes it 70-160 mm (the push
+    length from the demonstrations)."""
     from khepera.app.bench.control import run_one
     from khepera.app.recognition import RecognitionModel
     model = RecognitionModel.load(model_path)
@@ -747,7 +749,7 @@ def test_the_unload_skill_pushes_the_cylinder_as_far_as_demonstrated_on_fixed_se
     for seed in range(100, 106):
         teacher = run_one("unload", seed, "teacher")
         outcomes.append(run_one("unload", seed, "per_skill", model, 3 * teacher.stages))
-    assert sum(o.success for o in outcomes) >= 1, [(o.ended, o.push_mm) for o in outcomes]
+    assert sum(o.success for o in outcomes) >= 3, [(o.ended, o.push_mm) for o in outcomes]
     assert all(o.push_mm is None or o.push_mm < 200 for o in outcomes)  # never pushed on and on
 
 

@@ -40,6 +40,8 @@ Rules on top of Algorithm 2 (docs/control.md has the reasons):
   that library, by the nearest one it knows (fewest level steps).
 * Settle: a stopped robot whose observation changed less than
   :data:`SETTLE_STAGES` stages ago stays stopped (a hand at work).
+* Clear of the walls (skill and gated controllers): a forward key with one
+  side's sensors close and the other's not becomes the arc away.
 * Deadlock: a predicted stop while the robot has been stopped for
   :data:`DEADLOCK_STAGES` stages with an unchanged observation (one
   flicker allowed) is a wait nothing will end: counted, and a moving action
@@ -48,15 +50,20 @@ Rules on top of Algorithm 2 (docs/control.md has the reasons):
   changes or the library predicts a move by itself.
 
 After the person's hands (a hand episode: the robot stopped
-:data:`HAND_STOP_STAGES` or more with its observation changing, then
-driving on), the skill follows what its demonstrations did after theirs
-(:func:`skill_plan`, medians stored in the model's ``training["control"]``):
+:data:`HAND_STOP_STAGES` or more while a raw reading moved by more than
+the IR noise, then driving on), the skill follows what its demonstrations
+did after theirs (:func:`skill_plan`, medians stored in the model's
+``training["control"]``):
 
 * Turn: the first move is a turn on the spot, held one way round (the
   demonstrations' majority way, else the library's first spin) for their
-  median number of spin stages; the robot cannot see its heading.
-* Push: driving forward with something close ahead lasts the
-  demonstrations' median number of stages, then their next action (back).
+  median number of spin stages, through predicted stops; the robot cannot
+  see its heading. A skill that pushes next turns on while the front
+  sensor on the turn's side reads more (squaring up to the cylinder).
+* Push: then, with something close ahead, the push begins and is held
+  (forward, or the arc towards the front sensor that reads more) for the
+  demonstrations' median number of pushing stages, then their next action
+  (back).
 * End: after the demonstrations' median number of moving stages the skill
   is over: a skill controller stops; the gated one hands over to the skill
   that follows in the whole-task runs (:func:`successors`), at the point
