@@ -40,6 +40,8 @@ Rules on top of Algorithm 2 (docs/control.md has the reasons):
   that library, by the nearest one it knows (fewest level steps).
 * Settle: a stopped robot whose observation changed less than
   :data:`SETTLE_STAGES` stages ago stays stopped (a hand at work).
+* Clear of the walls (skill and gated controllers): a forward key with one
+  side's sensors close and the other's not becomes the arc away.
 * Deadlock: a predicted stop while the robot has been stopped for
   :data:`DEADLOCK_STAGES` stages with an unchanged observation (one
   flicker allowed) is a wait nothing will end: counted, and a moving action
@@ -48,15 +50,20 @@ Rules on top of Algorithm 2 (docs/control.md has the reasons):
   changes or the library predicts a move by itself.
 
 After the person's hands (a hand episode: the robot stopped
-:data:`HAND_STOP_STAGES` or more with its observation changing, then
-driving on), the skill follows what its demonstrations did after theirs
-(:func:`skill_plan`, medians stored in the model's ``training["control"]``):
+:data:`HAND_STOP_STAGES` or more while a raw reading moved by more than
+the IR noise, then driving on), the skill follows what its demonstrations
+did after theirs (:func:`skill_plan`, medians stored in the model's
+``training["control"]``):
 
 * Turn: the first move is a turn on the spot, held one way round (the
   demonstrations' majority way, else the library's first spin) for their
-  median number of spin stages; the robot cannot see its heading.
-* Push: driving forward with something close ahead lasts the
-  demonstrations' median number of stages, then their next action (back).
+  median number of spin stages, through predicted stops; the robot cannot
+  see its heading. A skill that pushes next turns on while the front
+  sensor on the turn's side reads more (squaring up to the cylinder).
+* Push: then, with something close ahead, the push begins and is held
+  (forward, or the arc towards the front sensor that reads more) for the
+  demonstrations' median number of pushing stages, then their next action
+  (back).
 * End: after the demonstrations' median number of moving stages the skill
   is over: a skill controller stops; the gated one hands over to the skill
   that follows in the whole-task runs (:func:`successors`), at the point
@@ -75,7 +82,7 @@ import math
 from typing import Callable, Mapping
 
 from khepera.errors import ModelError
-from khepera.events import Discretizer, is_action
+from khepera.events import TELEOP_KEYS, Discretizer, is_action
 from khepera.stage import Stage
 from psl.recognizers import switching_prior
 
@@ -104,9 +111,12 @@ DEADLOCK_STAGES = 30
 FLICKER_STEPS = 1
 #: A stopped robot whose observation changed (more than a flicker) less than
 #: this many stages ago stays stopped, whatever is predicted: something is
-#: moving next to it (the person's hand: it takes 0.3-0.8 s in the sensors'
-#: plane, docs/simulator.md), and a robot never drives into a hand at work.
-SETTLE_STAGES = 5
+#: moving next to it, and a robot never drives into a hand at work. The
+#: person's hand is in the sensors' plane up to 0.8 s before it lifts the
+#: cylinder (docs/simulator.md), still while it grips: 0.8 s and one stage
+#: of sampling. (It was 5 stages, shorter than the grip: a load robot that
+#: stopped at the edge of the hands' reach drove off under the hand.)
+SETTLE_STAGES = 9
 #: The gate weighs the skills by the observations only (:class:`ObservationGate`).
 OBSERVATION_GATE = True
 #: A gated switch needs the new skill's lambda ahead of the driving one's by
@@ -114,6 +124,8 @@ OBSERVATION_GATE = True
 SWITCH_MARGIN = 0.2
 
 STOP = (0, 0)
+#: The keys of a push: the key map's forward and forward arcs.
+FORWARD_KEY, ARC_LEFT_KEY, ARC_RIGHT_KEY = TELEOP_KEYS["i"], TELEOP_KEYS["u"], TELEOP_KEYS["o"]
 STOP_SYMBOL = "u:0,0"
 
 #: Commit to a turn (tried, dropped: no gain on the development seeds,
@@ -206,11 +218,34 @@ def _is_forward(pair) -> bool:
 #: Sensors facing ahead (the Khepera II's 2 and 3, docs/khepera-protocol.md)
 #: and the level that is "close" (the discretizer's third level).
 FRONT_SENSORS, CLOSE_LEVEL = (2, 3), 2
+#: The sensors on either side, at 90 and 45 degrees (Khepera II: 0, 1 left; 4, 5 right).
+LEFT_SIDE, RIGHT_SIDE = (0, 1), (4, 5)
+#: Keep clear of the walls (:meth:`LibraryDriver.predict`), in the skill and
+#: gated controllers (the control libraries); flat PSL is left as it was.
+KEEP_CLEAR = True
 
 
 def _pushing(pair, y: str) -> bool:
     """Driving forward with something close ahead: a push."""
     return _is_forward(pair) and any(int(y[2 + i]) >= CLOSE_LEVEL for i in FRONT_SENSORS)
+
+
+#: One IR reading's noise at rest, sigma = counts + fraction of the value
+#: (docs/simulator.md's sensor model: Gaussian, 2 counts + 2 %).
+READING_NOISE = (2.0, 0.02)
+#: A reading "moved" (something came or went next to the still robot) when
+#: it differs from the stop's first by more than this many sigma of the
+#: difference of two noisy readings (sqrt 2 sigma of one): the noise alone
+#: does that about once in 10^9 readings; a hand or a block coming into the
+#: sensors' plane moves a reading by hundreds of counts (docs/control.md).
+MOVED_SIGMAS = 6.0
+
+
+def _readings_moved(a, b) -> bool:
+    """Some raw IR reading differs between ``a`` and ``b`` by more than noise."""
+    counts, fraction = READING_NOISE
+    return any(abs(p - q) > MOVED_SIGMAS * math.sqrt(2.0) * (counts + fraction * max(p, q))
+               for p, q in zip(a, b))
 
 
 def _hand_episodes(pairs) -> list[int]:
@@ -380,7 +415,7 @@ class LibraryDriver:
 
     def __init__(self, libraries: Mapping[str, object], discretizer: Discretizer,
                  deadlock_stages: int = DEADLOCK_STAGES, collapse_waits: bool = False,
-                 plans: Mapping[str, dict] | None = None):
+                 plans: Mapping[str, dict] | None = None, keep_clear: bool = False):
         if not libraries:
             raise ModelError("a controller needs at least one library.")
         self.names = tuple(libraries)
@@ -404,6 +439,8 @@ class LibraryDriver:
         self.commit_turns = COMMIT_TURNS
         #: skill -> its plan after the hands (:func:`skill_plan`), or {}.
         self.plans = dict(plans or {})
+        #: Steer away from a close wall on one side (:data:`KEEP_CLEAR`).
+        self.keep_clear = bool(keep_clear)
         self.reset()
 
     def reset(self) -> None:
@@ -446,7 +483,12 @@ class LibraryDriver:
         self.turned = 0
         self._stop_run = 0
         self._stop_changed = False
-        self._stop_ref = ""
+        self._stop_readings: tuple = ()
+        self._pushed_last = False
+        self._readings: tuple = ()
+        self.pushes_held = 0
+        self.aligned = 0
+        self.steered = 0
         self.driving_now: str | None = None
 
     def push(self, last: Stage) -> tuple[str, str]:
@@ -486,11 +528,15 @@ class LibraryDriver:
             if len(events) > 2 * _KEPT_EVENTS:
                 del events[:-_KEPT_EVENTS]
         stopped = tuple(last.action) == STOP
+        readings = tuple(last.proximity)
         if stopped:
-            if self._stop_run and _level_steps(y, self._stop_ref) > FLICKER_STEPS:
-                self._stop_changed, self._stop_ref = True, y
+            # Something was at work next to the robot: a reading moved by
+            # more than the sensors' noise can (a level flicker of a reading
+            # that sits at a threshold is no hand).
+            if self._stop_run and _readings_moved(readings, self._stop_readings):
+                self._stop_changed, self._stop_readings = True, readings
             if not self._stop_run:
-                self._stop_ref = y
+                self._stop_readings = readings
                 self._pending_way = None
             self._stop_run += 1
         else:
@@ -511,6 +557,8 @@ class LibraryDriver:
                     self.after_hand_turn += 1
                 else:
                     self.turning_after_hand = False
+        self._pushed_last = _pushing(tuple(last.action), y)
+        self._readings = readings
         if stopped and self._was_stopped and self._observation is not None and \
                 _level_steps(y, self._observation) > FLICKER_STEPS:
             self._changed_at = self.stages  # the scene changed around the still robot
@@ -610,6 +658,30 @@ class LibraryDriver:
             self._frequent[name] = max(counts, key=lambda e: (counts[e], e)) if counts else None
         return self._frequent[name]
 
+    def _close_ahead(self) -> bool:
+        """A front sensor reads the close level."""
+        return bool(self._readings) and any(
+            self.discretizer.level(self._readings[i]) >= CLOSE_LEVEL for i in FRONT_SENSORS)
+
+    def _facing_side_closer(self) -> bool:
+        """The front sensor on the side of the turn reads more than the other,
+        by more than the readings' noise (the robot does not face it yet)."""
+        left, right = FRONT_SENSORS
+        side, other = (right, left) if self._turn_way[0] > 0 else (left, right)
+        p, q = self._readings[side], self._readings[other]
+        return p > q and _readings_moved((p,), (q,))
+
+    def _push_key(self) -> tuple[int, int]:
+        """Forward, or the arc towards the front sensor that reads the
+        cylinder closer (by more than the readings' noise): a push that
+        meets it off centre turns to it instead of sliding it aside."""
+        (left, right), actions = FRONT_SENSORS, self.discretizer.actions
+        p, q = self._readings[left], self._readings[right]
+        key = FORWARD_KEY
+        if _readings_moved((p,), (q,)):
+            key = ARC_LEFT_KEY if p > q else ARC_RIGHT_KEY
+        return key if key in actions else FORWARD_KEY
+
     def plan_done(self, name: str) -> bool:
         """Skill ``name`` has done what its demonstrations do after the
         hands (its plan's moving stages since the hand episode it waited
@@ -660,12 +732,32 @@ class LibraryDriver:
                 predicted, fallback = STOP_SYMBOL, True
                 self.holds += 1
         pair = self.discretizer.actions.pair(predicted)
+        if self.keep_clear and pair == FORWARD_KEY and self._readings:
+            # Clear of the walls: driving straight on with one side close
+            # and the other not, the robot arcs away from the close side,
+            # as a person steering back to the line does (the teacher steers
+            # by where it is; the three levels rarely show it a wall that
+            # close, so the library drives on into it).
+            levels = [self.discretizer.level(v) for v in self._readings]
+            left = max(levels[i] for i in LEFT_SIDE)
+            right = max(levels[i] for i in RIGHT_SIDE)
+            away = (ARC_RIGHT_KEY if left >= CLOSE_LEVEL > right else
+                    ARC_LEFT_KEY if right >= CLOSE_LEVEL > left else None)
+            if away is not None and away in self.discretizer.actions:
+                pair, fallback = away, True
+                predicted = self.discretizer.actions.symbol(pair)
+                self.steered += 1
         plan = self.plans.get(name)
         # The robot still stands where the hands just worked: this move is
         # the first after them (push() counts the episode at the next stage).
         pending = self._stop_run >= HAND_STOP_STAGES and self._stop_changed and \
             self._was_stopped and plan is not None
-        if plan is not None and pair != STOP and plan.get("turn") and (pending or (
+        # A turn after the hands under way (the robot spinning, not standing:
+        # no hand can be at work) goes on through a predicted stop.
+        turning = (plan is not None and self.hand_owner == name and self.turning_after_hand
+                   and self.after_hand_turn > 0)
+        turned_now = False
+        if plan is not None and (pair != STOP or turning) and plan.get("turn") and (pending or (
                 self.hand_owner == name and self.turning_after_hand and
                 self.after_hand_turn < plan["turn"])):
             # After the hands the demonstrations first turn on the spot, as
@@ -681,7 +773,43 @@ class LibraryDriver:
             if pair != way:
                 fallback = True
                 self.turned += 1
-            pair = way
+            pair, turned_now = way, True
+            predicted = self.discretizer.actions.symbol(pair)
+        elif turning and plan.get("forward") and self._turn_way is not None and \
+                self.after_hand_turn < 2 * plan["turn"] and self._facing_side_closer():
+            # A turn to something to push (the demonstrations push after it)
+            # goes on while the front sensor on the side it turns to reads
+            # that thing closer than the other does: the robot faces it
+            # squarely, as a person lines up a push (at most twice the
+            # demonstrated turn).
+            if pair != self._turn_way:
+                fallback = True
+                self.aligned += 1
+            pair, turned_now = self._turn_way, True
+            predicted = self.discretizer.actions.symbol(pair)
+        if plan is not None and self.hand_owner == name and plan.get("forward") and \
+                not turned_now and self.after_hand_forward == 0 and self._close_ahead():
+            # The turn after the hands is done and the thing to push is close
+            # ahead: the push begins (the demonstrations' next move), whatever
+            # the library predicts (it paused, or backed off, after the turn).
+            push = self._push_key()
+            if push != pair:
+                fallback = True
+                self.pushes_held += 1
+            pair = push
+            predicted = self.discretizer.actions.symbol(pair)
+        if plan is not None and self.hand_owner == name and plan.get("forward") and \
+                self._pushed_last and self.after_hand_forward < plan["forward"] and \
+                not self.turning_after_hand:
+            # The push, once begun, is held as long as the demonstrations
+            # pushed (a person pushing holds the key; the library, which
+            # cannot count, stops or backs off early), steered to keep the
+            # cylinder in front of the robot as the demonstrations did.
+            held = self._push_key()
+            if held != pair:
+                fallback = True
+                self.pushes_held += 1
+            pair = held
             predicted = self.discretizer.actions.symbol(pair)
         if plan is not None and self.hand_owner == name and _is_forward(pair) and \
                 plan["forward"] and self.after_hand_forward >= plan["forward"] and \
@@ -754,9 +882,9 @@ class PSLController(_DrivenByLibraries):
 
     def __init__(self, library, discretizer: Discretizer, *, name: str = "flat",
                  deadlock_stages: int = DEADLOCK_STAGES, collapse_waits: bool = False,
-                 plans: Mapping[str, dict] | None = None):
+                 plans: Mapping[str, dict] | None = None, keep_clear: bool = False):
         self.driver = LibraryDriver({name: library}, discretizer, deadlock_stages,
-                                    collapse_waits, plans)
+                                    collapse_waits, plans, keep_clear)
         self.kind = "flat" if name == "flat" else "skill"
         self.driving = name
         self.discretizer = discretizer
@@ -831,11 +959,11 @@ class GatedController(_DrivenByLibraries):
                  switch_margin: float = SWITCH_MARGIN, deadlock_stages: int = DEADLOCK_STAGES,
                  collapse_waits: bool = False, plans: Mapping[str, dict] | None = None,
                  successors: Mapping[str, str] | None = None,
-                 handovers: Mapping[str, int] | None = None):
+                 handovers: Mapping[str, int] | None = None, keep_clear: bool = False):
         if gate is None and oracle is None:
             raise ModelError("a gated controller needs a recognizer or an oracle.")
         self.driver = LibraryDriver(libraries, discretizer, deadlock_stages, collapse_waits,
-                                    plans)
+                                    plans, keep_clear)
         #: skill -> the skill that follows it in the whole-task demonstrations.
         self.successors = dict(successors or {})
         #: skill -> moving stages after its hands at which the next begins.
@@ -979,23 +1107,25 @@ def controller_for(model, kind: str = "gated", *, skill: str | None = None,
     control = (model.training.get("control") or {}) if collapse else {}
     plans = control.get("plans") or {}
     follows = control.get("successors") or {}
+    clear = KEEP_CLEAR and collapse  # the control libraries' controllers
     if kind == "skill":
         if skill not in libraries:
             raise ModelError(f"the model has no skill {skill!r} (it has "
                              f"{', '.join(model.skills)}).")
         return PSLController(libraries[skill], model.discretizer, name=skill,
                              deadlock_stages=deadlock_stages, collapse_waits=collapse,
-                             plans={skill: plans[skill]} if skill in plans else None)
+                             plans={skill: plans[skill]} if skill in plans else None,
+                             keep_clear=clear)
     if kind == "gated_oracle":
         if oracle is None:
             raise ModelError("a gated_oracle controller needs the oracle (the true skill).")
         return GatedController(libraries, model.discretizer, oracle=oracle,
                                deadlock_stages=deadlock_stages, collapse_waits=collapse,
-                               plans=plans)
+                               plans=plans, keep_clear=clear)
     return GatedController(libraries, model.discretizer, gate=_gate(model, libraries),
                            deadlock_stages=deadlock_stages, collapse_waits=collapse,
                            plans=plans, successors=follows,
-                           handovers=control.get("handovers") or {})
+                           handovers=control.get("handovers") or {}, keep_clear=clear)
 
 
 # --- the task judged from the simulator's ground truth ------------------------------
