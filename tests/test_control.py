@@ -659,15 +659,110 @@ def test_the_unload_skill_pushes_the_cylinder_as_far_as_demonstrated_on_fixed_se
 
 
 def test_the_gated_controller_does_the_whole_task_on_fixed_seeds(model_path):
-    """The floor (docs/control.md: 4 of 20 held-out runs; 1 of these six
-    with the tests' smaller training set, 0 with the first round's
-    design): loaded, carried back, unloaded and pushed at least once."""
+    """The floor (docs/control.md; measured with the tests' smaller
+    training set on these eight seeds: 4 done, 8 loaded, 7 set down in the
+    room; the gate without the task's order and phase durations: 1 done
+    and 1 set down on 100-111): loaded, carried back, unloaded and pushed."""
     from khepera.app.bench.control import run_one
     from khepera.app.recognition import RecognitionModel
     model = RecognitionModel.load(model_path)
     outcomes = []
-    for seed in range(100, 106):
+    for seed in range(100, 108):
         teacher = run_one("task", seed, "teacher")
         outcomes.append(run_one("task", seed, "gated", model, 3 * teacher.stages))
-    assert sum(o.loaded for o in outcomes) >= 3
-    assert sum(o.success for o in outcomes) >= 1, [o.ended for o in outcomes]
+    report = [(o.ended, o.loaded, o.unloaded, o.push_mm) for o in outcomes]
+    assert sum(o.loaded for o in outcomes) >= 6, report
+    assert sum(o.unloaded for o in outcomes) >= 5, report  # carried back to the room
+    assert sum(o.success for o in outcomes) >= 2, report
+
+
+def test_the_task_order_and_phase_durations_come_from_the_whole_task_runs():
+    from types import SimpleNamespace
+    from khepera.app.control import phase_durations, task_order
+    skills = ("load", "corridor", "unload")
+    marks = ([{"corridor"}] * 10 + [{"corridor", "load"}] * 2 + [{"load"}] * 6
+             + [{"load", "corridor"}] * 2 + [{"corridor"}] * 20 + [{"corridor", "unload"}] * 2
+             + [{"unload"}] * 8)
+    actions = [(5, 5)] * 14 + [(0, 0)] * 4 + [(5, 5)] * 36
+    stages = [Stage(k=k, t=k / 10, action=a, proximity=(0,) * 8, marks=frozenset(m))
+              for k, (a, m) in enumerate(zip(actions, marks))]
+    run = SimpleNamespace(stages=stages)
+    assert task_order([run], skills) == ["corridor", "load", "corridor", "unload"]
+    # corridor until load's mark appears, load (4 of its 8 stages stopped)
+    # until the corridor's mark comes back, corridor until unload's, unload.
+    assert phase_durations([run], skills, Discretizer()) == [10, 4, 22, 10]
+    assert task_order([], skills) == [] and phase_durations([], skills, Discretizer()) == []
+
+
+def _phased(lambdas, durations, plans=None):
+    """A gated controller over three blind libraries whose gate always
+    says ``lambdas``, with the task order corridor, load, corridor, unload."""
+    from khepera.app.control import GatedController
+    libraries = {name: _library([FORWARD, BLIND] * 20) for name in ("corridor", "load", "unload")}
+    controller = GatedController(libraries, Discretizer(), oracle=lambda: "corridor",
+                                 plans=plans or {}, order=["corridor", "load", "corridor", "unload"],
+                                 durations=durations)
+    controller.oracle = None
+
+    class Gate:
+        def update_one(self, event): pass
+        def update(self, likelihoods): pass
+        def reset(self): pass
+        def lambdas(self): return dict(lambdas)
+    controller.gate = Gate()
+    return controller
+
+
+def _drive(controller, stages):
+    seen = []
+    action = controller.next_action(None)
+    for k in range(stages):
+        action = controller.next_action(_stage(k, action if action != (0, 0) else (5, 5)))
+        seen.append((controller.phase, controller.driving))
+    return seen
+
+
+def test_the_next_phase_takes_over_only_after_the_demonstrated_duration():
+    """The gate prefers load from the first stage; the corridor phase (10
+    moving stages in the demonstrations) still drives for all of them (a
+    minimum dwell), then load takes over."""
+    from khepera.app.control import MIN_DWELL
+    controller = _phased({"corridor": 0.1, "load": 0.8, "unload": 0.1}, [10, None, 30, None])
+    seen = _drive(controller, 20)
+    first_load = next(k for k, (_, d) in enumerate(seen) if d == "load")
+    assert first_load >= MIN_DWELL * 10 - 1
+    assert seen[first_load] == (1, "load") and seen[-1] == (1, "load")
+    assert all(driving == "corridor" for _, driving in seen[:first_load])
+
+
+def test_a_phase_the_gate_never_ends_is_over_after_its_demonstrated_duration():
+    """The gate keeps the corridor ahead: at MAX_DWELL times the
+    demonstrated 10 moving stages the load phase begins anyway."""
+    from khepera.app.control import MAX_DWELL
+    controller = _phased({"corridor": 0.9, "load": 0.05, "unload": 0.05}, [10, None, 30, None])
+    seen = _drive(controller, 30)
+    first_load = next(k for k, (_, d) in enumerate(seen) if d == "load")
+    assert first_load <= math.ceil(MAX_DWELL * 10) + 1
+
+
+def test_a_skill_of_a_later_part_of_the_task_never_drives_before_the_hands():
+    """Before loading, unload may not drive however far ahead the gate
+    puts it: the part of the task under way is corridor then load, and
+    load (it waits for the hands) ends only with them."""
+    plan = {"moving": 5, "forward": 0, "turn": 0, "turn_way": None, "after_forward": None,
+            "demonstrations": 3}
+    controller = _phased({"corridor": 0.05, "load": 0.05, "unload": 0.9}, [10, None, 30, None],
+                         plans={"load": plan, "unload": plan})
+    seen = _drive(controller, 60)
+    assert {driving for _, driving in seen} == {"corridor", "load"}
+    assert seen[-1] == (1, "load")
+
+
+def test_the_benchmark_starts_the_gated_controller_in_the_scenario_s_phase():
+    from types import SimpleNamespace
+    from khepera.app.bench.control import start_phase
+    model = SimpleNamespace(training={"control": {"order": ["corridor", "load", "corridor",
+                                                            "unload"]}})
+    assert [start_phase(model, s) for s in ("task", "corridor_up", "load", "corridor_down",
+                                             "unload")] == [0, 0, 1, 2, 3]
+    assert start_phase(SimpleNamespace(training={}), "unload") is None

@@ -20,6 +20,15 @@ Three controllers share one driver (:class:`LibraryDriver`, docs/control.md):
   controller, the paper's reference [2] and its stated next step). A switch
   needs the new skill ahead by :data:`SWITCH_MARGIN` (hysteresis, so two
   nearly equal lambdas do not alternate the driver every stage).
+  With the whole-task demonstrations' order of skills (:func:`task_order`:
+  corridor, load, corridor, unload, one *phase* each) the gated
+  controller goes through the task's phases in that order, never back: a
+  phase whose skill waits for the hands (load, unload) ends with the
+  hand-over after them; a corridor phase may hand over to the next phase's
+  skill only between :data:`MIN_DWELL` and :data:`MAX_DWELL` times the
+  moving stages it lasted in those demonstrations
+  (:func:`phase_durations`), the gate choosing the moment, and at the
+  latter it hands over anyway.
   ``gated_oracle`` is the same with the driving skill given from outside
   (in the simulator: the skill of the region the robot is in), the ceiling
   of any gating.
@@ -82,7 +91,8 @@ from psl.recognizers import switching_prior
 __all__ = ["PSLController", "LibraryDriver", "GatedController", "controller_for", "KINDS",
            "DEADLOCK_STAGES", "SWITCH_MARGIN", "CONTROL_METHOD", "trim_idle",
            "add_control_libraries", "known_observations", "ObservationGate", "skill_plan",
-           "successors", "handovers", "train_until_settled", "HAND_STOP_STAGES"]
+           "successors", "handovers", "train_until_settled", "HAND_STOP_STAGES", "task_order",
+           "phase_durations", "SWITCH_DWELL", "MIN_DWELL", "MAX_DWELL"]
 
 #: The model's recognizer holding the control libraries (a Bayes filter over
 #: the skills' idle-trimmed libraries, :func:`add_control_libraries`); it is
@@ -112,6 +122,17 @@ OBSERVATION_GATE = True
 #: A gated switch needs the new skill's lambda ahead of the driving one's by
 #: this much (lambdas sum to 1).
 SWITCH_MARGIN = 0.2
+#: ... for this many stages in a row (a minimum dwell of the lead).
+SWITCH_DWELL = 1
+#: A phase of the task (:func:`task_order`) that does not end with the
+#: hands hands over to the next no sooner than this fraction of its
+#: demonstrated duration (moving stages, :func:`phase_durations`) ...
+MIN_DWELL = 1.0
+#: ... and no later than this multiple of it.
+MAX_DWELL = 1.2
+#: The gated controller follows the whole-task demonstrations' order of
+#: skills (:func:`task_order`): only the skill of the next phase may take over.
+TASK_ORDER = True
 
 STOP = (0, 0)
 STOP_SYMBOL = "u:0,0"
@@ -188,6 +209,9 @@ def add_control_libraries(model, demonstrations, passes: int | None = None) -> N
     model.training["control"] = {
         "plans": {skill: plan for skill, plan in plans.items() if plan is not None},
         "successors": successors(demonstrations.get(None) or [], model.skills),
+        "order": task_order(demonstrations.get(None) or [], model.skills),
+        "durations": phase_durations(demonstrations.get(None) or [], model.skills,
+                                     model.discretizer),
         "handovers": handovers(demonstrations.get(None) or [], model.skills, model.discretizer)}
 
 
@@ -320,6 +344,54 @@ def successors(task_runs, skills) -> dict:
             counts.setdefault(a, {}).setdefault(b, 0)
             counts[a][b] += 1
     return {a: max(nxt, key=lambda b: (nxt[b], b)) for a, nxt in counts.items()}
+
+
+def task_order(task_runs, skills) -> list:
+    """The order in which the whole-task demonstrations show the skills
+    (their stages' marks, as :func:`successors` reads them): e.g.
+    ``["corridor", "load", "corridor", "unload"]``, the longest run's
+    order where runs disagree (ties: the first). [] without task runs."""
+    best: list = []
+    for run in task_runs:
+        order: list = []
+        for stage in run.stages:
+            for mark in sorted(stage.marks):
+                if mark in skills and mark not in (order[-1:] or []) and \
+                        not (len(stage.marks) > 1 and order and order[-1] in stage.marks):
+                    order.append(mark)
+        if len(order) > len(best):
+            best = order
+    return best
+
+
+def phase_durations(task_runs, skills, discretizer) -> list:
+    """How long each phase of :func:`task_order` lasted in the whole-task
+    demonstrations: moving stages from the first stage marked with the
+    phase's skill (the first after the previous phase's) to the first
+    marked with the next phase's skill (the last phase: to the run's end);
+    medians over the runs in which every phase was found (None for a phase
+    never found). [] without runs."""
+    import statistics
+    order = task_order(task_runs, skills)
+    found: list[list[int]] = [[] for _ in order]
+    for run in task_runs:
+        starts: list[int] = []
+        before: frozenset = frozenset()
+        for k, stage in enumerate(run.stages):
+            i = len(starts)
+            # A phase begins where its skill's mark appears (is marked
+            # and was not at the stage before), after the previous one.
+            if i < len(order) and order[i] in stage.marks and (i == 0 or order[i] not in before):
+                starts.append(k)
+            before = stage.marks
+        if len(starts) != len(order):
+            continue
+        events = discretizer.events(run.stages)
+        moving = [events[2 * k] != STOP_SYMBOL for k in range(len(run.stages))]
+        ends = starts[1:] + [len(run.stages)]
+        for i, (a, b) in enumerate(zip(starts, ends)):
+            found[i].append(sum(moving[a:b]))
+    return [int(statistics.median(v)) if v else None for v in found]
 
 
 def train_until_settled(sequences, passes: int | None = None):
@@ -831,7 +903,9 @@ class GatedController(_DrivenByLibraries):
                  switch_margin: float = SWITCH_MARGIN, deadlock_stages: int = DEADLOCK_STAGES,
                  collapse_waits: bool = False, plans: Mapping[str, dict] | None = None,
                  successors: Mapping[str, str] | None = None,
-                 handovers: Mapping[str, int] | None = None):
+                 handovers: Mapping[str, int] | None = None,
+                 order: list | None = None, durations: list | None = None,
+                 start: int | None = None, dwell: int | None = None):
         if gate is None and oracle is None:
             raise ModelError("a gated controller needs a recognizer or an oracle.")
         self.driver = LibraryDriver(libraries, discretizer, deadlock_stages, collapse_waits,
@@ -853,6 +927,61 @@ class GatedController(_DrivenByLibraries):
         self.driving = self.skills[0]
         self.switches = 0
         self._lambdas = {s: 1.0 / len(self.skills) for s in self.skills}
+        #: The whole-task demonstrations' order of skills, one phase each
+        #: (:func:`task_order`), or [] (then the gate chooses among all).
+        self.order = [s for s in (order or []) if s in self.skills] if TASK_ORDER else []
+        if self.order and start is not None and not 0 <= int(start) < len(self.order):
+            raise ModelError(f"the task has phases 0-{len(self.order) - 1} "
+                             f"({', '.join(self.order)}), not {start!r}.")
+        #: Moving stages each phase lasted in the whole-task demonstrations
+        #: (:func:`phase_durations`), None where unknown.
+        self.durations = list(durations or [])
+        self._start_phase = int(start or 0) if self.order else None
+        #: The phase under way (an index into :attr:`order`), or None.
+        self.phase: int | None = self._start_phase
+        #: Moving stages since the phase began.
+        self.phase_moving = 0
+        self.dwell = max(1, int(SWITCH_DWELL if dwell is None else dwell))
+        self._lead = (None, 0)
+
+    def _duration(self, phase: int) -> int | None:
+        if phase < len(self.durations) and self.durations[phase]:
+            return int(self.durations[phase])
+        return None
+
+    def _next_skill(self) -> str | None:
+        """The skill of the next phase, if it may take over now: the
+        phase under way ends with the hands (its skill has a plan) only
+        through the hand-over; else only after its minimum dwell."""
+        if self.phase is None or self.phase + 1 >= len(self.order):
+            return None
+        if self.driver.plans.get(self.order[self.phase]) is not None:
+            return None
+        demonstrated = self._duration(self.phase)
+        if demonstrated is not None and self.phase_moving < MIN_DWELL * demonstrated:
+            return None
+        return self.order[self.phase + 1]
+
+    def _allowed(self) -> list[str]:
+        """The skills that may drive now: with a task order the phase's
+        skill and, once it may take over, the next phase's; else all."""
+        if self.phase is None or self.phase >= len(self.order):
+            return list(self.skills)
+        nxt = self._next_skill()
+        return [self.order[self.phase]] + ([nxt] if nxt not in (None, self.order[self.phase])
+                                           else [])
+
+    def _enter(self, skill: str) -> None:
+        """``skill`` drives from now on; the next phase begins when it is
+        the next phase's skill."""
+        if self.phase is not None and self.phase + 1 < len(self.order) and \
+                skill == self.order[self.phase + 1]:
+            self.phase += 1
+            self.phase_moving = 0
+        if skill != self.driving:
+            self.switches += 1
+            self.driving = skill
+        self._lead = (None, 0)
 
     def _over(self, skill: str) -> bool:
         """The driving skill is over: as far after the hands as the
@@ -873,25 +1002,42 @@ class GatedController(_DrivenByLibraries):
             self.driving = self.oracle() if self.oracle is not None else self.skills[0]
             self.done = set()
             self._episodes_seen = 0
+            self.phase, self.phase_moving = self._start_phase, 0
+            if self.order and self.oracle is None:
+                self.driving = self.order[self.phase]
+            self._lead = (None, 0)
             return STOP
         u, y = self.driver.push(last)
+        if self.phase is not None and tuple(last.action) != STOP:
+            self.phase_moving += 1
         if self.driver.hand_episodes != self._episodes_seen:
             # The hands acted: a new part of the task begins, every skill
             # may drive again.
             self._episodes_seen = self.driver.hand_episodes
             self.done = set()
+            if self.oracle is None and self.phase is not None and \
+                    self.driver.plans.get(self.driving) is None and \
+                    self.phase + 1 < len(self.order) and \
+                    self.driver.plans.get(self.order[self.phase + 1]) is not None:
+                # The hands came while a skill without hands drove (the
+                # corridor library stopped at the cylinder): they were the
+                # next phase's, whose plan goes on from here.
+                self._enter(self.order[self.phase + 1])
+                self.driver.hand_owner = self.driving
         if self.oracle is None and self._over(self.driving):
             # The driving skill did what its demonstrations do after the
             # hands: it is over, and the skill that follows it in the
             # whole-task demonstrations drives.
             self.done.add(self.driving)
-            nxt = self.successors.get(self.driving)
+            if self.phase is not None:
+                nxt = self.order[self.phase + 1] if self.phase + 1 < len(self.order) else None
+            else:
+                nxt = self.successors.get(self.driving)
             if nxt is None or nxt in self.done:
-                free = [s for s in self.skills if s not in self.done]
+                free = [s for s in self._allowed() if s not in self.done]
                 nxt = max(free, key=lambda s: self._lambdas.get(s, 0.0)) if free else None
             if nxt is not None:
-                self.switches += 1
-                self.driving = nxt
+                self._enter(nxt)
         if self.gate is not None and not (self.driver.collapse_waits and
                                           self.driver.repeated_wait):
             if isinstance(self.gate, ObservationGate):
@@ -905,19 +1051,34 @@ class GatedController(_DrivenByLibraries):
             self._lambdas = dict(self.gate.lambdas())
         if self.oracle is not None:
             wanted = self.oracle()
+            if wanted != self.driving:
+                self.switches += 1
+                self.driving = wanted
+            return self.driver.predict(self.driving, u)
+        nxt = self._next_skill()
+        demonstrated = self._duration(self.phase) if self.phase is not None else None
+        if nxt is not None and demonstrated is not None and \
+                self.phase_moving >= MAX_DWELL * demonstrated:
+            # The phase has lasted well beyond the demonstrations' (the
+            # gate never saw the next skill clearly ahead): it is over.
+            self._enter(nxt)
+            return self.driver.predict(self.driving, u)
+        free = [s for s in self._allowed() if s not in self.done] or self._allowed()
+        # The responsibilities among the skills that may drive: a skill
+        # that is over keeps its lambda in the filter, but no share of
+        # the decision (else nothing could get ahead by the margin).
+        total = sum(self._lambdas.get(s, 0.0) for s in free) or 1.0
+        share = {s: self._lambdas.get(s, 0.0) / total for s in free}
+        best = max(free, key=lambda s: share[s])
+        if best != self.driving and share[best] - share.get(self.driving, 0.0) > \
+                self.switch_margin:
+            # A switch needs the lead to hold for the dwell.
+            leader, count = self._lead
+            self._lead = (best, count + 1 if leader == best else 1)
+            if self._lead[1] >= self.dwell:
+                self._enter(best)
         else:
-            free = [s for s in self.skills if s not in self.done] or list(self.skills)
-            # The responsibilities among the skills that may drive: a skill
-            # that is over keeps its lambda in the filter, but no share of
-            # the decision (else nothing could get ahead by the margin).
-            total = sum(self._lambdas.get(s, 0.0) for s in free) or 1.0
-            share = {s: self._lambdas.get(s, 0.0) / total for s in free}
-            best = max(free, key=lambda s: share[s])
-            wanted = best if (share[best] - share.get(self.driving, 0.0)
-                              > self.switch_margin) else self.driving
-        if wanted != self.driving:
-            self.switches += 1
-            self.driving = wanted
+            self._lead = (None, 0)
         return self.driver.predict(self.driving, u)
 
     def lambdas(self) -> dict[str, float]:
@@ -926,6 +1087,7 @@ class GatedController(_DrivenByLibraries):
     def status(self) -> dict:
         return {"kind": self.kind, "driving": self.driving, "lambdas": self.lambdas(),
                 "over": sorted(self.done), "hand_episodes": self.driver.hand_episodes,
+                "phase": self.phase, "phase_moving": self.phase_moving,
                 "fallbacks": self.fallbacks, "deadlocks": self.deadlocks,
                 "in_deadlock": self.driver.in_deadlock, "stages": self.stages,
                 "switches": self.switches}
@@ -958,7 +1120,7 @@ def _gate(model, libraries):
 
 def controller_for(model, kind: str = "gated", *, skill: str | None = None,
                    oracle: Callable[[], str] | None = None,
-                   deadlock_stages: int = DEADLOCK_STAGES):
+                   deadlock_stages: int = DEADLOCK_STAGES, start: int | None = None):
     """A controller for a :class:`khepera.app.recognition.RecognitionModel`.
 
     ``kind``: ``"flat"`` (PSLH's H drives), ``"skill"`` (``skill``'s own
@@ -995,7 +1157,9 @@ def controller_for(model, kind: str = "gated", *, skill: str | None = None,
     return GatedController(libraries, model.discretizer, gate=_gate(model, libraries),
                            deadlock_stages=deadlock_stages, collapse_waits=collapse,
                            plans=plans, successors=follows,
-                           handovers=control.get("handovers") or {})
+                           handovers=control.get("handovers") or {},
+                           order=control.get("order") or [],
+                           durations=control.get("durations") or [], start=start)
 
 
 # --- the task judged from the simulator's ground truth ------------------------------

@@ -193,7 +193,7 @@ def run_one(scenario: str, seed: int, kind: str, model=None, budget: int | None 
         elif kind == "gated_oracle":
             controller = controller_for(model, "gated_oracle", oracle=lambda: region_skill(world))
         else:
-            controller = controller_for(model, "gated")
+            controller = controller_for(model, "gated", start=start_phase(model, scenario))
         judge = Judge(scenario, world, teacher, None if kind == "teacher" else budget)
         SensorMotorLoop(robot, _Episode(controller, judge), rate_hz=RATE_HZ,
                         subscribers=[judge]).run()
@@ -203,6 +203,24 @@ def run_one(scenario: str, seed: int, kind: str, model=None, budget: int | None 
                    contacts=judge.contacts, stuck=judge.stuck,
                    fallbacks=getattr(controller, "fallbacks", 0), loaded=judge.loaded,
                    unloaded=judge.placed is not None, push_mm=judge.push_mm, ended=judge.ended)
+
+
+def start_phase(model, scenario: str) -> int | None:
+    """The phase of the whole task (the model's task order, e.g. corridor,
+    load, corridor, unload) in which ``scenario`` starts: the task at its
+    beginning, a skill at its phase (``corridor_down``: the corridor after
+    loading, from the loading end to the room). None without a task order."""
+    order = ((model.training.get("control") or {}).get("order")) or []
+    skill = _SKILL_OF[scenario]
+    if not order or skill is None:
+        return 0 if order else None
+    phases = [i for i, s in enumerate(order) if s == skill]
+    if not phases:
+        return 0
+    if scenario == "corridor_down":
+        after_load = [i for i in phases if "load" in order[:i]]
+        return (after_load or phases)[0]
+    return phases[0]
 
 
 def summarize(outcomes: list[Outcome]) -> dict:
