@@ -390,6 +390,7 @@ def test_drive_display_shows_the_controller_not_teleop_lines(model_path):
     text = console.file.getvalue()
     assert f"driving {controller.driving}" in text and "lambda (gate)" in text
     assert all(skill in text for skill in model.skills) and "fallbacks" in text
+    assert "task phase 1 of 4 (corridor > load > corridor > unload)" in text
     for teleop_only in ("dead-man", "latching", "not recording", "speed level"):
         assert teleop_only not in text
 

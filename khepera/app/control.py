@@ -1088,6 +1088,7 @@ class GatedController(_DrivenByLibraries):
         return {"kind": self.kind, "driving": self.driving, "lambdas": self.lambdas(),
                 "over": sorted(self.done), "hand_episodes": self.driver.hand_episodes,
                 "phase": self.phase, "phase_moving": self.phase_moving,
+                "order": list(self.order),
                 "fallbacks": self.fallbacks, "deadlocks": self.deadlocks,
                 "in_deadlock": self.driver.in_deadlock, "stages": self.stages,
                 "switches": self.switches}

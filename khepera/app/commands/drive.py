@@ -172,6 +172,10 @@ def render(snapshot: dict):
         text.append("  DEADLOCK (fallback moving)", style="bold red")
     if status.get("over"):
         text.append(f"  (over: {', '.join(status['over'])})")
+    order = status.get("order") or []
+    if status.get("phase") is not None and status["phase"] < len(order):
+        text.append(f"\ntask phase {status['phase'] + 1} of {len(order)} "
+                    f"({' > '.join(order)}), {status['phase_moving']} moving stages in it")
     text.append(f"\nstage {snapshot['stage'] if snapshot['stage'] is not None else '-'}  "
                 f"t {snapshot['t']:.1f} s  action {snapshot['action'][0]:+d},"
                 f"{snapshot['action'][1]:+d}\n")
