@@ -27,6 +27,9 @@ What counts as success (``judge`` below, all from ground truth):
 * ``task``: loaded, then unloaded and pushed as for ``unload``, within the
   budget.
 
+The gated controller starts each scenario in the scenario's phase of the
+whole task (:func:`start_phase`; the task at its beginning).
+
 A run ends at success, at the budget, or when the robot has not moved
 (10 mm, 0.1 rad) for :data:`GIVE_UP_S` seconds. Also counted per run: wall
 contacts (stages where the robot's rim comes within 0.5 mm of a wall, counted
