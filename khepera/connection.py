@@ -259,6 +259,8 @@ class Failed:
 
 
 Event = Union[Write, Read, Drain, Replies, Failed]
+#: The one Drain the connection asks for (events are immutable).
+_DRAIN = Drain()
 #: What the connection's exchange generator yields, and what it is sent back
 #: (None after a Write, the bytes after a Read or Drain).
 _Task = Generator[Union[Write, Read, Drain], Union[bytes, None], list[p.Reply]]
@@ -331,6 +333,11 @@ class Connection:
         self._task: _Task | None = None
         self._answer: bytes | None = None
         self._awaiting: Read | Drain | None = None
+        # The Read events asked for, by (size, wait, id of the command).
+        self._reads: dict[tuple[int, float, int], Read] = {}
+        # Write events and wire bytes by batch (see _write_event).
+        self._writes: dict[tuple[p.Command, ...], tuple[Write, int]] = {}
+        self._retries: dict[tuple, int] = {}
 
     # --- the interface ---------------------------------------------------------
 
@@ -424,7 +431,7 @@ class Connection:
         if retries is None:
             retries = self.retries
         if retries is None:
-            retries = retries_for(sent, self.baudrate, self.timeout) if sent else 0
+            retries = self._retries_for(sent) if sent else 0
         self.stats.commands += len(commands)
         count = len(sent)
         replies: list[p.Reply | None] = [None] * count
@@ -640,10 +647,9 @@ class Connection:
         the same batch are replies to the same commands, so only a new batch
         settles."""
         resets = yield from self._drain(settle)
-        data = b"".join(command.encode() for command in batch)
-        yield Write(data, batch[0])
+        write, wire_bytes = self._write_event(batch)
+        yield write
         self.stats.sent += len(batch)
-        wire_bytes = len(data) + sum(p.max_reply_length(c) for c in batch)
         deadline = self._now + self.timeout + self.wire_time(wire_bytes)
         matcher = p.ReplyMatcher(batch)
         discarded_before = self._framer.discarded_lines
@@ -656,9 +662,7 @@ class Connection:
         # waits for a reply that came damaged.
         while (not matcher.finished and line_budget > 0
                and lines - matcher.stray_lines < len(batch)):
-            line = yield from self._read_line(
-                deadline, seen, batch[0],
-                lambda pending: self._bytes_due(batch, matcher, pending))
+            line = yield from self._read_line(deadline, seen, batch[0], batch, matcher)
             if line is None:
                 self.stats.timeouts += 1
                 timed_out = True
@@ -689,6 +693,32 @@ class Connection:
         self.stats.refusals += matcher.refusals
         return matcher, resets
 
+    def _retries_for(self, sent: list[p.Command]) -> int:
+        """:func:`retries_for` of ``sent`` at this link's rate and timeout,
+        remembered per batch (a loop sends the same few batches)."""
+        key = (tuple(sent), self.baudrate, self.timeout)
+        retries = self._retries.get(key)
+        if retries is None:
+            if len(self._retries) > 256:
+                self._retries.clear()
+            retries = self._retries[key] = retries_for(sent, self.baudrate, self.timeout)
+        return retries
+
+    def _write_event(self, batch: list[p.Command]) -> tuple[Write, int]:
+        """The Write of ``batch`` and the bytes of the attempt on the wire at
+        most (the commands and their longest replies); remembered for the
+        last batches sent, as a loop sends the same few batches again and
+        again (events are immutable)."""
+        key = tuple(batch)
+        known = self._writes.get(key)
+        if known is None:
+            data = b"".join(command.encode() for command in batch)
+            if len(self._writes) > 256:
+                self._writes.clear()
+            known = self._writes[key] = (
+                Write(data, batch[0]), len(data) + sum(p.max_reply_length(c) for c in batch))
+        return known
+
     def _bytes_due(self, batch: list[p.Command], matcher: p.ReplyMatcher,
                    pending: bytes) -> int:
         """Bytes certainly still to come before the next line is complete
@@ -709,12 +739,16 @@ class Connection:
         replies went missing before, first wait for the line to go quiet
         (:meth:`_settle`). Returns the number of reset banners dropped."""
         stale = (yield from self._settle()) if settle and self._owed else b""
-        stale += (yield Drain()) or b""
-        self.stats.drained_bytes += (len(stale) + len(self._framer.pending)
-                                     + sum(len(line) + 2 for line in self._lines))
-        lines = self._lines + (self._framer.feed(stale) if stale else [])
-        self._framer.clear()
-        self._lines.clear()  # (cleared in place: _read_line holds it)
+        stale += (yield _DRAIN) or b""
+        framer, kept = self._framer, self._lines
+        if not stale and not kept and not framer.pending_view:
+            framer.clear()  # (an over-long line being skipped is forgotten too)
+            return 0  # nothing stale (the common case): nothing to count or drop
+        self.stats.drained_bytes += (len(stale) + len(framer.pending_view)
+                                     + sum(len(line) + 2 for line in kept))
+        lines = kept + (framer.feed(stale) if stale else [])
+        framer.clear()
+        kept.clear()  # (cleared in place: _read_line holds it)
         self.stats.discarded_lines += len(lines)
         return sum(1 for line in lines if is_reset_banner(line))
 
@@ -746,15 +780,17 @@ class Connection:
         return self.poll if remaining >= self.poll else remaining
 
     def _read_line(self, deadline: float, seen: bytearray, command: p.Command,
-                   due: Callable[[bytes], int] = lambda pending: 1,
+                   batch: list[p.Command] | None = None,
+                   matcher: p.ReplyMatcher | None = None,
                    quiet_by: float | None = None
                    ) -> Generator[Union[Write, Read, Drain], Union[bytes, None],
                                   bytes | None]:
         """The next complete line, or None at the deadline (or, with
         ``quiet_by``, when nothing came by then: a soft limit, checked
-        between reads of :attr:`poll`, that never shortens a read). Asks
-        for the ``due(pending)`` bytes certainly still to come in one read
-        (``pending``: the partial line received so far).
+        between reads of :attr:`poll`, that never shortens a read). With a
+        ``batch`` and its ``matcher``, asks for the bytes certainly still to
+        come in one read (:meth:`_bytes_due` of the partial line received so
+        far); otherwise for one byte at a time.
 
         A reply (a line starting with a lower-case letter) that has its CR
         but whose LF does not follow within a poll is complete: the LF was
@@ -763,14 +799,28 @@ class Connection:
         skips; a CR inside a line is followed by more bytes at once, and
         the line is refused as not text.)"""
         lines, framer, poll = self._lines, self._framer, self.poll
+        # The framer's partial line, read in place (no copy per read: this
+        # loop runs once per read of every exchange).
+        pending = framer.pending_view
+        reads = self._reads
         while not lines:
             remaining = deadline - self._now
             if remaining <= 0 or (quiet_by is not None and self._now >= quiet_by):
                 return None
-            pending = framer.pending
             lf_due = pending.endswith(b"\r") and pending[:1].islower()
-            data = (yield Read(1 if lf_due else due(pending),
-                               poll if remaining >= poll else remaining, command)) or b""
+            if lf_due or matcher is None:
+                size = 1
+            else:
+                size = self._bytes_due(batch, matcher, pending)
+            wait = poll if remaining >= poll else remaining
+            # Reads are immutable: one object per (size, wait, command).
+            key = (size, wait, id(command))
+            event = reads.get(key)
+            if event is None or event.command is not command:
+                if len(reads) > 256:
+                    reads.clear()
+                event = reads[key] = Read(size, wait, command)
+            data = (yield event) or b""
             if not data and lf_due:
                 self.stats.lost_line_feeds += 1
                 data = b"\n"
@@ -778,7 +828,10 @@ class Connection:
                 if len(seen) < SEEN_LIMIT:
                     seen += data[:SEEN_LIMIT - len(seen)]
                 for line in framer.feed(data):
-                    lines += _LOST_LF.split(line)
+                    if b"\r" in line:  # (the split's one-line result, without it)
+                        lines += _LOST_LF.split(line)
+                    else:
+                        lines.append(line)
         return lines.pop(0)
 
     def _failure(self, command: p.Command, failure: ProtocolError | None, attempts: int,

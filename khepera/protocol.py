@@ -697,6 +697,12 @@ class LineFramer:
         """Bytes received after the last complete line (a partial line)."""
         return bytes(self._buffer)
 
+    @property
+    def pending_view(self) -> bytearray:
+        """The partial line itself, not a copy: it changes as bytes are fed
+        (for a reader that looks at it before every read). Do not modify."""
+        return self._buffer
+
     def feed(self, data: bytes) -> list[bytes]:
         """Add received bytes; return the lines they complete, in order."""
         lines: list[bytes] = []
