@@ -151,30 +151,60 @@ def prepare_walls(segments: np.ndarray) -> WallTerms:
                      a_cross_e[:, None])
 
 
+def _wall_rows(walls: WallTerms) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    cross_e, cross_a, a_cross_e = walls.rows_cross_e, walls.rows_cross_a, walls.rows_a_cross_e
+    if cross_e is None:  # built by hand, not by prepare_walls
+        cross_e, cross_a = walls.cross_e.T, walls.cross_a.T
+        a_cross_e = walls.a_cross_e[:, None]
+    return cross_e, cross_a, a_cross_e
+
+
+class HeadingTerms(NamedTuple):
+    """The parts of :func:`ray_hits` that depend on the rays' directions
+    and the walls only, not on where the rays start: the same for every
+    pose with the same heading (:func:`heading_terms`)."""
+
+    directions: np.ndarray      # (n, 2)
+    inverse: np.ndarray         # (m, n): 1 / (d x e), NaN for parallel
+    neg_cross_a_d: np.ndarray   # (m, n): -(d x a) written as -(cross_a @ d)
+
+
+def heading_terms(directions: np.ndarray, walls: WallTerms) -> HeadingTerms:
+    """:class:`HeadingTerms` of unit ``directions`` (n, 2) among ``walls``."""
+    d_t = directions.T
+    if not walls.count:
+        empty = np.zeros((0, len(directions)))
+        return HeadingTerms(directions, empty, empty)
+    cross_e, cross_a, _ = _wall_rows(walls)
+    denom = cross_e @ d_t
+    # A ray parallel to a wall (d x e = 0) never hits it: NaN fails every
+    # comparison in ray_hits, without the cost of a floating-point warning.
+    inverse = 1.0 / np.where(denom == 0.0, np.nan, denom)
+    return HeadingTerms(directions, inverse, -(cross_a @ d_t))
+
+
 def ray_hits(origins: np.ndarray, directions: np.ndarray, walls: WallTerms,
-             circles: np.ndarray) -> np.ndarray:
+             circles: np.ndarray, heading: HeadingTerms | None = None) -> np.ndarray:
     """Range (mm) along each ray to the nearest wall or circle; ``inf`` if none.
 
     ``origins``, ``directions``: (n, 2), directions of unit length.
     ``walls``: from :func:`prepare_walls`. ``circles``: (k, 3) rows x, y, r.
+    ``heading``: :func:`heading_terms` of these ``directions`` and ``walls``
+    if already known (computed here otherwise).
     """
     # Laid out (obstacles, rays), each entry computed by the same operations
     # in the same order as ray by ray (bit-identical ranges).
     o_t, d_t = origins.T, directions.T
     if walls.count:
-        cross_e, cross_a, a_cross_e = walls.rows_cross_e, walls.rows_cross_a, walls.rows_a_cross_e
-        if cross_e is None:  # built by hand, not by prepare_walls
-            cross_e, cross_a = walls.cross_e.T, walls.cross_a.T
-            a_cross_e = walls.a_cross_e[:, None]
+        if heading is None:
+            heading = heading_terms(directions, walls)
+        cross_e, _, a_cross_e = _wall_rows(walls)
+        inverse = heading.inverse
         # o + t d = a + u e, with p x q = px qy - py qx:
         # t = (a - o) x e / (d x e), u = (a - o) x d / (d x e).
-        denom = cross_e @ d_t
-        # A ray parallel to a wall (d x e = 0) never hits it: NaN fails every
-        # comparison below, without the cost of a floating-point warning.
-        inverse = 1.0 / np.where(denom == 0.0, np.nan, denom)
         o_cross_d = origins[:, 0] * directions[:, 1] - origins[:, 1] * directions[:, 0]
         t = (a_cross_e - cross_e @ o_t) * inverse
-        u = (-(cross_a @ d_t) - o_cross_d) * inverse
+        u = (heading.neg_cross_a_d - o_cross_d) * inverse
         hit = (t >= 0) & (u >= 0) & (u <= 1)
         best = np.where(hit, t, np.inf).min(axis=0)
     else:
@@ -190,6 +220,30 @@ def ray_hits(origins: np.ndarray, directions: np.ndarray, walls: WallTerms,
         t = np.where((disc >= 0) & (near >= 0), near, np.inf)
         best = np.minimum(best, t.min(axis=0))
     return best
+
+
+class HeadingCache:
+    """The rotation and :class:`HeadingTerms` of the last heading cast, for
+    one set of walls: a robot driving straight, or standing still, keeps its
+    heading bit for bit from one 20 ms refresh to the next (the kinematics
+    turn it only when the wheels differ), so most refreshes skip a third of
+    the ray casting. The values are the very arrays the uncached cast would
+    compute, so the readings are identical."""
+
+    def __init__(self, walls: WallTerms):
+        self.walls = walls
+        self._theta: float | None = None
+        self._rotation: np.ndarray | None = None
+        self._terms: HeadingTerms | None = None
+
+    def get(self, theta: float) -> tuple[np.ndarray, HeadingTerms]:
+        """(rotation, heading terms) of heading ``theta`` rad."""
+        if theta != self._theta or self._terms is None:
+            c, s = math.cos(theta), math.sin(theta)
+            rotation = np.array([[c, s], [-s, c]])  # as rays_in_world
+            self._terms = heading_terms(RAY_DIRECTIONS @ rotation, self.walls)
+            self._rotation, self._theta = rotation, theta
+        return self._rotation, self._terms
 
 
 def noise_generator(seed: int, block: int, stream: int) -> np.random.Generator:
@@ -248,19 +302,26 @@ def sensor_floors(seed: int) -> tuple[int, ...]:
 
 def ir_values(x: float, y: float, theta: float, walls: WallTerms, circles: np.ndarray,
               floors: np.ndarray | Sequence[int], *, z: np.ndarray | None = None,
-              noise: float = 1.0) -> tuple[int, ...]:
+              noise: float = 1.0, cache: HeadingCache | None = None) -> tuple[int, ...]:
     """The eight IR proximity values (ints 0..1023) of a robot at (x, y) mm,
     heading ``theta`` rad, among ``walls`` (:func:`prepare_walls`) and free cylinders
     ``circles`` (k, 3). ``z``: eight standard normal draws for this refresh
-    (:func:`ir_noise`), scaled by ``noise``; None for no noise."""
-    origins, directions = rays_in_world(x, y, theta)
+    (:func:`ir_noise`), scaled by ``noise``; None for no noise. ``cache``: a
+    :class:`HeadingCache` of these ``walls`` kept between calls (the same
+    values, faster while the heading repeats)."""
+    if cache is not None and cache.walls is walls:
+        rotation, heading = cache.get(theta)
+        origins, directions = RAY_ORIGINS @ rotation + (x, y), heading.directions
+    else:
+        origins, directions = rays_in_world(x, y, theta)
+        heading = None
     if len(circles):  # only cylinders in IR range are cast against (plain
         # Python: there are a few, and numpy's per-call cost dominates)
         near = [i for i, (cx, cy, r) in enumerate(circles.tolist())
                 if (cx - x) ** 2 + (cy - y) ** 2 < (ROBOT_RADIUS + IR_RANGE + r) ** 2]
         if len(near) < len(circles):
             circles = circles[near]
-    distance = ray_hits(origins, directions, walls, circles) - RAY_EXIT_RANGE
+    distance = ray_hits(origins, directions, walls, circles, heading) - RAY_EXIT_RANGE
     clean = ir_response(np.maximum(distance, 0.0)) @ _CONE_WEIGHTS
     clean = np.maximum(clean, floors)
     if z is not None and noise:

@@ -102,6 +102,7 @@ class World:
         self.seed = seed
         self.noise = float(noise)
         self._wall_rays = sensors.prepare_walls(np.array([tuple(s) for s in arena.walls], dtype=float))
+        self._heading_cache = sensors.HeadingCache(self._wall_rays)
         # Per wall: start point, direction, 1 / squared length (arenas refuse
         # zero-length walls).
         self._wall_terms = tuple(
@@ -170,7 +171,8 @@ class World:
         if self._ir_cache_key is not self._snapshot:
             refresh, _, x, y, theta, circles = self._snapshot
             self._ir_cache = sensors.ir_values(x, y, theta, self._wall_rays, circles, self._floors,
-                                               z=self._ir_noise(refresh), noise=self.noise)
+                                               z=self._ir_noise(refresh), noise=self.noise,
+                                               cache=self._heading_cache)
             self._ir_cache_key = self._snapshot
         return self._ir_cache
 

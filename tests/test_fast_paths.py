@@ -161,3 +161,26 @@ def test_ray_hits_agree_with_a_ray_by_ray_reference(pose, segments, circles):
     # inf (no hit) as a far range, so a miss must match a miss.
     assert np.allclose(np.where(np.isinf(got), 1e9, got), np.where(np.isinf(want), 1e9, want),
                        rtol=1e-9, atol=1e-6)
+
+
+@settings(max_examples=100, deadline=None)
+@given(poses=st.lists(st.tuples(coordinate, coordinate, st.sampled_from([0.0, 1.0, -2.5, 3.1])),
+                      min_size=1, max_size=8),
+       segments=st.lists(st.tuples(coordinate, coordinate, coordinate, coordinate)
+                         .filter(lambda s: (s[2] - s[0]) ** 2 + (s[3] - s[1]) ** 2 > 1),
+                         min_size=1, max_size=6),
+       seed=st.integers(0, 50))
+def test_heading_cache_gives_the_very_readings_of_the_uncached_cast(poses, segments, seed):
+    # Poses that repeat headings, as a robot driving straight gives: the
+    # cached heading terms must give the same readings, bit for bit.
+    from fakes.sensors import HeadingCache, ir_values, sensor_floors
+    walls = prepare_walls(np.array(segments).reshape(-1, 4))
+    cache = HeadingCache(walls)
+    floors = np.array(sensor_floors(seed), dtype=float)
+    z = np.random.default_rng(seed).standard_normal(8)
+    circles = np.array([[150.0, -120.0, 27.5]])
+    with np.errstate(over="ignore"):
+        for x, y, theta in poses:
+            plain = ir_values(x, y, theta, walls, circles, floors, z=z)
+            cached = ir_values(x, y, theta, walls, circles, floors, z=z, cache=cache)
+            assert cached == plain
