@@ -62,6 +62,8 @@ _LINE_END = re.compile(rb"[\r\n]")
 _INTEGER = re.compile(rb"-?[0-9]{1,10}")
 _TURRET_LETTER = re.compile(rb"[A-Z]")
 _REPLY_LETTERS = {letter: spec.reply_letter.encode("ascii") for letter, spec in COMMANDS.items()}
+#: At most this many parsed command lines are remembered (Firmware.execute).
+_PARSED_LINES = 256
 
 
 class Body(Protocol):
@@ -180,6 +182,8 @@ class Firmware:
         self._measured_tick = -1      # the tick of the last speed measurement
         self._buffer = bytearray()
         self._overflowed = False
+        # Valid command lines seen, with their handler and arguments (execute).
+        self._parsed: dict[bytes, tuple] = {}
         self._power_on()
 
     # -- state -------------------------------------------------------------
@@ -357,6 +361,13 @@ class Firmware:
     def execute(self, line: bytes) -> bytes:
         """Execute one command line (without terminator); returns the reply
         line, CR LF terminated."""
+        known = self._parsed.get(line)
+        if known is not None:
+            # A line parsed before (a loop sends the same few commands): its
+            # handler and arguments, without the parse.
+            handler, args, reply = known
+            values = handler(*args)
+            return reply + REPLY_TERMINATOR if values is None else reply + values + REPLY_TERMINATOR
         fields = line.split(b",")
         letter = fields[0][:1].decode("latin-1")
         spec = COMMANDS.get(letter)
@@ -368,10 +379,16 @@ class Firmware:
             if letter == "T":
                 return self._turret(fields[1:])
             args = self._arguments(spec, fields[1:])
-            values = getattr(self, "_cmd_" + letter)(*args)
+            handler = getattr(self, "_cmd_" + letter)
+            values = handler(*args)
         except Refused as refusal:
             return refusal.reply
         reply = _REPLY_LETTERS[letter]
+        # The parse of a valid line is a function of its bytes alone (T, whose
+        # answer depends on the turrets, returned above): remembered, bounded.
+        if len(self._parsed) >= _PARSED_LINES:
+            self._parsed.clear()
+        self._parsed[bytes(line)] = (handler, tuple(args), reply)
         if values is None:
             return reply + REPLY_TERMINATOR
         return reply + values + REPLY_TERMINATOR

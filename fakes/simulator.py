@@ -327,16 +327,37 @@ class Simulator:
             data = bytes(data).translate(_GARBLE_KEEP_LINE_ENDS)
         step = BITS_PER_BYTE / (self.host_baud or self.baud)
         start = max(now, self._host_line_free)
-        begin = 0
-        for match in _TERMINATOR.finditer(data):
-            end = match.end()
-            self._partial += data[begin:end]
-            begin = end
-            line = bytes(self._partial)
-            self._partial.clear()
-            if len(line) > 1:  # a bare terminator is an empty line: ignored
-                self._commands.append((start + end * step, line))
-        self._partial += data[begin:]
+        partial, commands = self._partial, self._commands
+        if type(data) is not bytes:
+            data = bytes(data)
+        if b"\n" not in data:
+            # CR-terminated commands only (what drivers send): the same lines
+            # at the same times as the general path below, without a regex.
+            *lines, rest = data.split(b"\r")
+            end = 0
+            for piece in lines:
+                end += len(piece) + 1
+                if partial:
+                    partial += piece
+                    partial += b"\r"
+                    line = bytes(partial)
+                    partial.clear()
+                else:
+                    line = piece + b"\r"
+                if len(line) > 1:  # a bare terminator is an empty line: ignored
+                    commands.append((start + end * step, line))
+            partial += rest
+        else:
+            begin = 0
+            for match in _TERMINATOR.finditer(data):
+                end = match.end()
+                partial += data[begin:end]
+                begin = end
+                line = bytes(partial)
+                partial.clear()
+                if len(line) > 1:  # a bare terminator is an empty line: ignored
+                    commands.append((start + end * step, line))
+            partial += data[begin:]
         if len(self._partial) > MAX_LINE_LENGTH + 1:
             # The firmware refuses an over-long line whatever its tail is.
             del self._partial[MAX_LINE_LENGTH + 1:]

@@ -184,3 +184,62 @@ def test_heading_cache_gives_the_very_readings_of_the_uncached_cast(poses, segme
             plain = ir_values(x, y, theta, walls, circles, floors, z=z)
             cached = ir_values(x, y, theta, walls, circles, floors, z=z, cache=cache)
             assert cached == plain
+
+
+def _reference_lines(chunks, step):
+    """The simulator's framing of host writes before the CR-only fast path:
+    (arrival time, line) per command, one regex pass per write, all writes
+    at time 0 back to back."""
+    out, partial, free = [], b"", 0.0
+    for data in chunks:
+        start = max(0.0, free)
+        begin = 0
+        for match in re.finditer(rb"[\r\n]", data):
+            end = match.end()
+            partial += data[begin:end]
+            begin = end
+            if len(partial) > 1:
+                out.append((start + end * step, partial))
+            partial = b""
+        partial = (partial + data[begin:])[:p.MAX_LINE_LENGTH + 1]
+        free = start + len(data) * step
+    return out
+
+
+@settings(max_examples=200, deadline=None)
+@given(chunks=st.lists(st.binary(max_size=12).map(
+    lambda b: bytes(b"DN,5\r\n"[x % 6] for x in b)), max_size=8))
+def test_host_writes_frame_into_the_same_commands_at_the_same_times(chunks):
+    from fakes.bodies import ConstantBody
+    from fakes.simulator import Simulator
+    sim = Simulator(ConstantBody())
+    got = []
+    for data in chunks:
+        sim.write(data)
+        got += list(sim._commands)
+        sim._commands.clear()  # (not executed: only the framing is compared)
+    assert got == _reference_lines(chunks, sim.byte_time)
+
+
+class _NoMemory(dict):
+    """A parse memory that forgets at once: every line takes the parse."""
+
+    def __setitem__(self, key, value):
+        pass
+
+
+@settings(max_examples=100, deadline=None)
+@given(lines=st.lists(st.sampled_from(
+    [b"D,5,5", b"D,-20,20", b"D,200,1", b"D,5", b"N", b"E", b"H", b"K", b"G,100,-7", b"C,300,-300",
+     b"J,20,64,20,64", b"L,0,2", b"T,1,B", b"T,1,B,7", b"I,0", b"I,9", b"Z", b"DD,1,1", b"P,100,-100"]),
+    max_size=30), ticks=st.lists(st.integers(0, 5), min_size=30, max_size=30))
+def test_remembered_command_lines_give_the_replies_of_a_fresh_parse(lines, ticks):
+    from fakes.bodies import ConstantBody
+    from fakes.firmware import Firmware
+    remembering, parsing = Firmware(ConstantBody()), Firmware(ConstantBody())
+    parsing._parsed = _NoMemory()
+    for line, tick in zip(lines, ticks):
+        for firmware in (remembering, parsing):
+            firmware.advance(tick * 0.01)
+        assert remembering.execute(line) == parsing.execute(line)
+    assert remembering.counters == parsing.counters
