@@ -243,3 +243,33 @@ def test_remembered_command_lines_give_the_replies_of_a_fresh_parse(lines, ticks
             firmware.advance(tick * 0.01)
         assert remembering.execute(line) == parsing.execute(line)
     assert remembering.counters == parsing.counters
+
+
+def _numpy_ir_values(x, y, theta, walls, circles, floors, z, noise):
+    """ir_values as it was before its last eight-value steps moved to
+    plain Python: the whole tail as numpy array expressions."""
+    from fakes import sensors as s
+    origins, directions = rays_in_world(x, y, theta)
+    distance = ray_hits(origins, directions, walls, circles) - s.RAY_EXIT_RANGE
+    clean = s.ir_response(np.maximum(distance, 0.0)) @ s._CONE_WEIGHTS
+    clean = np.maximum(clean, floors)
+    if z is not None and noise:
+        clean = clean + z * noise * (s.IR_NOISE_COUNTS + s.IR_NOISE_FRACTION * clean)
+    return s._counts(clean)
+
+
+@settings(max_examples=200, deadline=None)
+@given(pose=st.tuples(coordinate, coordinate, st.floats(-4, 4)),
+       segments=st.lists(st.tuples(coordinate, coordinate, coordinate, coordinate)
+                         .filter(lambda s: (s[2] - s[0]) ** 2 + (s[3] - s[1]) ** 2 > 1),
+                         min_size=1, max_size=6),
+       seed=st.integers(0, 50), noise=st.sampled_from([0.0, 1.0, 3.0, 40.0]))
+def test_ir_readings_are_the_numpy_expressions_readings(pose, segments, seed, noise):
+    from fakes.sensors import ir_values, sensor_floors
+    walls = prepare_walls(np.array(segments).reshape(-1, 4))
+    floors = np.array(sensor_floors(seed), dtype=float)
+    z = np.random.default_rng(seed).standard_normal(8)
+    circles = np.array([[pose[0] + 80.0, pose[1] - 30.0, 27.5]])
+    with np.errstate(over="ignore"):
+        assert ir_values(*pose, walls, circles, floors, z=z, noise=noise) == \
+            _numpy_ir_values(*pose, walls, circles, floors, z, noise)
