@@ -322,7 +322,9 @@ def ir_values(x: float, y: float, theta: float, walls: WallTerms, circles: np.nd
         if len(near) < len(circles):
             circles = circles[near]
     distance = ray_hits(origins, directions, walls, circles, heading) - RAY_EXIT_RANGE
-    cone = (ir_response(np.maximum(distance, 0.0)) @ _CONE_WEIGHTS).tolist()
+    # (No clamp of the ranges inside the body to 0 first: the response curve
+    # starts at 0 mm, and np.interp answers its first value, 1023, below it.)
+    cone = (ir_response(distance) @ _CONE_WEIGHTS).tolist()
     # The eight values from here on in plain Python floats: numpy's per-call
     # cost is most of an 8-element operation, and IEEE float64 arithmetic is
     # the same in both (each + and * correctly rounded, in the same order
