@@ -324,18 +324,11 @@ def ir_values(x: float, y: float, theta: float, walls: WallTerms, circles: np.nd
     distance = ray_hits(origins, directions, walls, circles, heading) - RAY_EXIT_RANGE
     # (No clamp of the ranges inside the body to 0 first: the response curve
     # starts at 0 mm, and np.interp answers its first value, 1023, below it.)
-    cone = (ir_response(distance) @ _CONE_WEIGHTS).tolist()
-    # The eight values from here on in plain Python floats: numpy's per-call
-    # cost is most of an 8-element operation, and IEEE float64 arithmetic is
-    # the same in both (each + and * correctly rounded, in the same order
-    # as the array expression clean + z * noise * (C + F * clean); round()
-    # rounds half to even like np.rint), so the readings are the same.
-    floors = floors.tolist() if isinstance(floors, np.ndarray) else floors
-    clean = [c if c >= f else float(f) for c, f in zip(cone, floors)]  # np.maximum
+    clean = ir_response(distance) @ _CONE_WEIGHTS
+    clean = np.maximum(clean, floors)
     if z is not None and noise:
-        clean = [c + zi * noise * (IR_NOISE_COUNTS + IR_NOISE_FRACTION * c)
-                 for c, zi in zip(clean, z.tolist())]
-    return tuple(round(min(max(v, 0.0), float(SENSOR_MAX))) for v in clean)
+        clean = clean + z * noise * (IR_NOISE_COUNTS + IR_NOISE_FRACTION * clean)
+    return _counts(clean)
 
 
 def _counts(values: np.ndarray) -> tuple[int, ...]:

@@ -246,8 +246,8 @@ def test_remembered_command_lines_give_the_replies_of_a_fresh_parse(lines, ticks
 
 
 def _numpy_ir_values(x, y, theta, walls, circles, floors, z, noise):
-    """ir_values as it was before its last eight-value steps moved to
-    plain Python: the whole tail as numpy array expressions."""
+    """ir_values as it was before this branch: no heading cache, and the
+    in-body ranges clamped to 0 mm before the response curve."""
     from fakes import sensors as s
     origins, directions = rays_in_world(x, y, theta)
     distance = ray_hits(origins, directions, walls, circles) - s.RAY_EXIT_RANGE
@@ -264,7 +264,7 @@ def _numpy_ir_values(x, y, theta, walls, circles, floors, z, noise):
                          .filter(lambda s: (s[2] - s[0]) ** 2 + (s[3] - s[1]) ** 2 > 1),
                          min_size=1, max_size=6),
        seed=st.integers(0, 50), noise=st.sampled_from([0.0, 1.0, 3.0, 40.0]))
-def test_ir_readings_are_the_numpy_expressions_readings(pose, segments, seed, noise):
+def test_ir_readings_are_the_readings_of_the_cast_before_the_shortcuts(pose, segments, seed, noise):
     from fakes.sensors import ir_values, sensor_floors
     walls = prepare_walls(np.array(segments).reshape(-1, 4))
     floors = np.array(sensor_floors(seed), dtype=float)
