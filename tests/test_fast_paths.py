@@ -2,8 +2,11 @@
 exactly what the general code gives: the codec's one-regex reply parse, the
 reply-shaped banner check, the cached encoding, the plain-int command check,
 and the simulator's (walls, rays) ray casting against a ray-by-ray
-reference. The behaviour digest (``khepera bench sim --digest``) checks the
-whole loop; these pin each shortcut on its own, on inputs it never saw."""
+reference; the heading cache of the IR cast, the firmware's memory of
+parsed command lines and the simulator's CR-only framing of host writes
+against the code they shortcut. The behaviour digest (``khepera bench sim
+--digest``) checks the whole loop; these pin each shortcut on its own, on
+inputs it never saw."""
 
 from __future__ import annotations
 
