@@ -2,8 +2,11 @@
 exactly what the general code gives: the codec's one-regex reply parse, the
 reply-shaped banner check, the cached encoding, the plain-int command check,
 and the simulator's (walls, rays) ray casting against a ray-by-ray
-reference. The behaviour digest (``khepera bench sim --digest``) checks the
-whole loop; these pin each shortcut on its own, on inputs it never saw."""
+reference; the heading cache of the IR cast, the firmware's memory of
+parsed command lines and the simulator's CR-only framing of host writes
+against the code they shortcut. The behaviour digest (``khepera bench sim
+--digest``) checks the whole loop; these pin each shortcut on its own, on
+inputs it never saw."""
 
 from __future__ import annotations
 
@@ -161,3 +164,115 @@ def test_ray_hits_agree_with_a_ray_by_ray_reference(pose, segments, circles):
     # inf (no hit) as a far range, so a miss must match a miss.
     assert np.allclose(np.where(np.isinf(got), 1e9, got), np.where(np.isinf(want), 1e9, want),
                        rtol=1e-9, atol=1e-6)
+
+
+@settings(max_examples=100, deadline=None)
+@given(poses=st.lists(st.tuples(coordinate, coordinate, st.sampled_from([0.0, 1.0, -2.5, 3.1])),
+                      min_size=1, max_size=8),
+       segments=st.lists(st.tuples(coordinate, coordinate, coordinate, coordinate)
+                         .filter(lambda s: (s[2] - s[0]) ** 2 + (s[3] - s[1]) ** 2 > 1),
+                         min_size=1, max_size=6),
+       seed=st.integers(0, 50))
+def test_heading_cache_gives_the_very_readings_of_the_uncached_cast(poses, segments, seed):
+    # Poses that repeat headings, as a robot driving straight gives: the
+    # cached heading terms must give the same readings, bit for bit.
+    from fakes.sensors import HeadingCache, ir_values, sensor_floors
+    walls = prepare_walls(np.array(segments).reshape(-1, 4))
+    cache = HeadingCache(walls)
+    floors = np.array(sensor_floors(seed), dtype=float)
+    z = np.random.default_rng(seed).standard_normal(8)
+    circles = np.array([[150.0, -120.0, 27.5]])
+    with np.errstate(over="ignore"):
+        for x, y, theta in poses:
+            plain = ir_values(x, y, theta, walls, circles, floors, z=z)
+            cached = ir_values(x, y, theta, walls, circles, floors, z=z, cache=cache)
+            assert cached == plain
+
+
+def _reference_lines(chunks, step):
+    """The simulator's framing of host writes before the CR-only fast path:
+    (arrival time, line) per command, one regex pass per write, all writes
+    at time 0 back to back."""
+    out, partial, free = [], b"", 0.0
+    for data in chunks:
+        start = max(0.0, free)
+        begin = 0
+        for match in re.finditer(rb"[\r\n]", data):
+            end = match.end()
+            partial += data[begin:end]
+            begin = end
+            if len(partial) > 1:
+                out.append((start + end * step, partial))
+            partial = b""
+        partial = (partial + data[begin:])[:p.MAX_LINE_LENGTH + 1]
+        free = start + len(data) * step
+    return out
+
+
+@settings(max_examples=200, deadline=None)
+@given(chunks=st.lists(st.binary(max_size=12).map(
+    lambda b: bytes(b"DN,5\r\n"[x % 6] for x in b)), max_size=8))
+def test_host_writes_frame_into_the_same_commands_at_the_same_times(chunks):
+    from fakes.bodies import ConstantBody
+    from fakes.simulator import Simulator
+    sim = Simulator(ConstantBody())
+    got = []
+    for data in chunks:
+        sim.write(data)
+        got += list(sim._commands)
+        sim._commands.clear()  # (not executed: only the framing is compared)
+    assert got == _reference_lines(chunks, sim.byte_time)
+
+
+class _NoMemory(dict):
+    """A parse memory that forgets at once: every line takes the parse."""
+
+    def __setitem__(self, key, value):
+        pass
+
+
+@settings(max_examples=100, deadline=None)
+@given(lines=st.lists(st.sampled_from(
+    [b"D,5,5", b"D,-20,20", b"D,200,1", b"D,5", b"N", b"E", b"H", b"K", b"G,100,-7", b"C,300,-300",
+     b"J,20,64,20,64", b"L,0,2", b"T,1,B", b"T,1,B,7", b"I,0", b"I,9", b"Z", b"DD,1,1", b"P,100,-100"]),
+    max_size=30), ticks=st.lists(st.integers(0, 5), min_size=30, max_size=30))
+def test_remembered_command_lines_give_the_replies_of_a_fresh_parse(lines, ticks):
+    from fakes.bodies import ConstantBody
+    from fakes.firmware import Firmware
+    remembering, parsing = Firmware(ConstantBody()), Firmware(ConstantBody())
+    parsing._parsed = _NoMemory()
+    for line, tick in zip(lines, ticks):
+        for firmware in (remembering, parsing):
+            firmware.advance(tick * 0.01)
+        assert remembering.execute(line) == parsing.execute(line)
+    assert remembering.counters == parsing.counters
+
+
+def _numpy_ir_values(x, y, theta, walls, circles, floors, z, noise):
+    """ir_values as it was before this branch: no heading cache, and the
+    in-body ranges clamped to 0 mm before the response curve."""
+    from fakes import sensors as s
+    origins, directions = rays_in_world(x, y, theta)
+    distance = ray_hits(origins, directions, walls, circles) - s.RAY_EXIT_RANGE
+    clean = s.ir_response(np.maximum(distance, 0.0)) @ s._CONE_WEIGHTS
+    clean = np.maximum(clean, floors)
+    if z is not None and noise:
+        clean = clean + z * noise * (s.IR_NOISE_COUNTS + s.IR_NOISE_FRACTION * clean)
+    return s._counts(clean)
+
+
+@settings(max_examples=200, deadline=None)
+@given(pose=st.tuples(coordinate, coordinate, st.floats(-4, 4)),
+       segments=st.lists(st.tuples(coordinate, coordinate, coordinate, coordinate)
+                         .filter(lambda s: (s[2] - s[0]) ** 2 + (s[3] - s[1]) ** 2 > 1),
+                         min_size=1, max_size=6),
+       seed=st.integers(0, 50), noise=st.sampled_from([0.0, 1.0, 3.0, 40.0]))
+def test_ir_readings_are_the_readings_of_the_cast_before_the_shortcuts(pose, segments, seed, noise):
+    from fakes.sensors import ir_values, sensor_floors
+    walls = prepare_walls(np.array(segments).reshape(-1, 4))
+    floors = np.array(sensor_floors(seed), dtype=float)
+    z = np.random.default_rng(seed).standard_normal(8)
+    circles = np.array([[pose[0] + 80.0, pose[1] - 30.0, 27.5]])
+    with np.errstate(over="ignore"):
+        assert ir_values(*pose, walls, circles, floors, z=z, noise=noise) == \
+            _numpy_ir_values(*pose, walls, circles, floors, z, noise)
