@@ -139,7 +139,7 @@ SWITCH_DWELL = 1
 #: demonstrated duration (moving stages, :func:`phase_durations`) ...
 MIN_DWELL = 1.0
 #: ... and no later than this multiple of it.
-MAX_DWELL = 1.2
+MAX_DWELL = 1.1
 #: The gated controller follows the whole-task demonstrations' order of
 #: skills (:func:`task_order`): only the skill of the next phase may take over.
 TASK_ORDER = True
