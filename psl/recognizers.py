@@ -361,6 +361,42 @@ class PSLEComparison(_Windowed):
     def raw_lambdas(self) -> dict[Skill, float]:
         return {skill: count / self.nu for skill, count in zip(self._skills, self._right)}
 
+    def right_predictions(self, sequence: Iterable[Event]) -> np.ndarray:
+        """1 - Delta at every event of ``sequence`` for every skill: an int
+        array (events, skills). It does not depend on nu, so one pass serves
+        every window (:meth:`windowed_trace`). Resets the recognizer."""
+        self.reset()
+        rows = []
+        for event in sequence:
+            row = []
+            for tracker in self._trackers:
+                prediction = tracker.predict()
+                row.append(1 if prediction is not None and prediction == event else 0)
+                tracker.push(event)
+            rows.append(row)
+        self.reset()
+        return np.asarray(rows, dtype=np.int64).reshape(len(rows), len(self._skills))
+
+    @staticmethod
+    def windowed_trace(right: np.ndarray, nu: int, read: np.ndarray | None = None) -> np.ndarray:
+        """What :meth:`trace` gives with window ``nu`` (events), from
+        :meth:`right_predictions`, read at the events where the boolean
+        array ``read`` is true (every event when None); equal to it up to
+        float rounding."""
+        nu = _check_nu(nu)
+        right = np.asarray(right, dtype=np.int64)
+        cumulative = np.vstack([np.zeros((1, right.shape[1]), dtype=np.int64),
+                                np.cumsum(right, axis=0)])
+        ends = np.arange(1, len(right) + 1)
+        counts = cumulative[ends] - cumulative[np.maximum(ends - nu, 0)]
+        if read is not None:
+            counts = counts[np.asarray(read, dtype=bool)]
+        raw = counts / nu
+        total = raw.sum(axis=1, keepdims=True)
+        uniform = np.full_like(raw, 1.0 / right.shape[1])
+        with np.errstate(invalid="ignore", divide="ignore"):
+            return np.where(total > 0, raw / np.where(total > 0, total, 1.0), uniform)
+
     def _state(self) -> dict[str, Any]:
         return {"nu": self.nu, "libraries": _libraries_to_dict(self._libraries)}
 

@@ -262,9 +262,12 @@ def test_thresholds_chosen_on_validation_runs_only(dataset, tmp_path, capsys):
     choice = model.choices["thresholds"]
     assert tuple(choice["chosen"]) in THRESHOLD_CANDIDATES
     assert model.discretizer.thresholds == tuple(choice["chosen"])
-    scores = choice["mean_validation_error"]
+    scores = choice["validation_error"]
     assert len(scores) == len(THRESHOLD_CANDIDATES)
     assert scores[",".join(map(str, choice["chosen"]))] == min(scores.values())
+    # Each pair scores the worse of the two methods: neither may be left behind.
+    for pair, score in scores.items():
+        assert score == max(choice["by_method"][pair].values())
     assert "chosen on the validation runs" in capsys.readouterr().out
 
 

@@ -179,6 +179,24 @@ def test_psle_equals_equation_2_recomputed_over_the_window(seed, nu):
                       read=lambda r: r.lambdas())
 
 
+@settings(max_examples=15)
+@given(seed=st.integers(0, 10_000), nus=st.lists(st.integers(1, 40), min_size=1, max_size=4),
+       max_length=st.sampled_from([None, 1, 2]))
+def test_psle_one_pass_of_predictions_gives_the_trace_of_every_window(seed, nus, max_length):
+    # Choosing nu (and the libraries' cap) on validation runs scores every
+    # window from one pass of Delta; it must be the trace the recognizer gives.
+    sources, demos = random_demos(seed)
+    recognizer = PSLEComparison.train(demos, nu=1, max_length=max_length)
+    test = sample(sources["s1"], 30, random.Random(seed + 1), purity=0.6)
+    right = recognizer.right_predictions(test)
+    read = np.array([i % 2 == 1 for i in range(len(test))])
+    for nu in nus:
+        expected = recognizer.with_nu(nu).trace(test)
+        assert np.allclose(PSLEComparison.windowed_trace(right, nu), expected, atol=1e-12)
+        assert np.allclose(PSLEComparison.windowed_trace(right, nu, read), expected[read],
+                           atol=1e-12)
+
+
 def test_psle_counts_no_prediction_as_wrong():
     # Library of "ab" knows nothing about "x": no hypothesis matches after x.
     recognizer = PSLEComparison.train({"ab": ["abab"], "xy": ["xyxy"]}, nu=3)

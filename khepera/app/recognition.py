@@ -63,8 +63,18 @@ FILTER_TEMPERING_START = (-1.0,)
 FILTER_TEMPERING_STEP = (1.0,)
 #: The methods whose validation error chooses the thresholds (the paper's
 #: two; the others are then trained at the chosen thresholds only, which
-#: keeps the search to seconds).
+#: keeps the search to seconds). A pair scores the *worst* of their best
+#: validation errors: one discretizer serves every method, and with the
+#: mean a gain of the stronger method (PSLH) could hide a loss of the
+#: weaker one (PSLE) that leaves it no better than the majority answer.
 THRESHOLD_METHODS = ("psle", "pslh")
+#: PSLE's libraries' longest hypothesis body (events, PSL's ``max_length``),
+#: chosen with nu on the validation runs; None (no cap, the paper's PSL)
+#: first, so it wins ties. Under sensor noise a long body mostly records
+#: one demonstration's flicker: it predicts that flicker again, rarely right,
+#: while the short hypotheses it shadows say what the skill does in such a
+#: situation (docs/recognition.md).
+PSLE_MAX_LENGTH_CANDIDATES = (None, 4, 2, 1)
 
 EVENTS_PER_STAGE = 2
 
@@ -319,6 +329,21 @@ def _validation_error(recognizer: rec.Recognizer, runs: Sequence[tuple[list, np.
     return float(np.mean(errors))
 
 
+def _psle_validation_errors(psle: rec.PSLEComparison, nu_candidates: Sequence[int],
+                            runs: Sequence[tuple[list, np.ndarray]]) -> dict[int, float]:
+    """:func:`_validation_error` of PSLE at every window of ``nu_candidates``
+    (stages), from one pass of its predictions over each run (Delta does
+    not depend on nu)."""
+    passes = []
+    for events, lam_template in runs:
+        read = np.fromiter((is_observation(e) for e in events), dtype=bool, count=len(events))
+        passes.append((psle.right_predictions(events), read, lam_template))
+    return {nu: float(np.mean([
+        np.nanmean(np.abs(rec.PSLEComparison.windowed_trace(right, nu * EVENTS_PER_STAGE, read)
+                          - lam_template)) for right, read, lam_template in passes]))
+        for nu in nu_candidates}
+
+
 #: The (medium, close) distances searched on the validation runs by
 #: ``train_model(..., thresholds="auto")``, in mm on the documented response
 #: curve (:data:`khepera.events.RESPONSE_CURVE_MM`, 10..100 mm): the
@@ -368,6 +393,11 @@ def switch_rate(runs: Sequence[tuple[list, np.ndarray]]) -> float | None:
     return min(max(changes, 1) / events, 0.5)
 
 
+def psle_max_length(psle: rec.PSLEComparison) -> int | None:
+    """The longest hypothesis body PSLE's libraries may grow (None: no cap)."""
+    return next(iter(psle.libraries.values())).max_length
+
+
 def _train_recognizers(demos, extra, runs, methods, nu_candidates, seed, say, shared=None):
     """Every method trained on ``demos`` (event sequences), its window (and
     the filters' parameters) chosen on the validation ``runs``. ``shared``:
@@ -388,14 +418,23 @@ def _train_recognizers(demos, extra, runs, methods, nu_candidates, seed, say, sh
             say(f"training {method}")
             if method == "psle":
                 trained[method] = rec.PSLEComparison.train(demos, nu=nu0)
+                if runs:
+                    lengths = {None: trained[method]}
+                    for length in PSLE_MAX_LENGTH_CANDIDATES:
+                        if length not in lengths:
+                            lengths[length] = rec.PSLEComparison.train(demos, nu=nu0,
+                                                                       max_length=length)
             elif method == "pslh":
                 trained[method] = rec.PSLHComparison.train(demos, nu=nu0, unlabeled=extra)
             elif method == "aann":
                 trained[method] = rec.AANNComparison.train(demos, nu=nu0, featurize=featurize,
                                                            is_action=is_action, seed=seed)
             elif method == "bayes":
+                # The Bayes filter keeps the paper's (uncapped) libraries,
+                # whatever PSLE's cap: drive's gate relies on its choices.
                 psle = trained.get("psle")
-                trained[method] = (rec.BayesFilterComparison(psle.libraries) if psle is not None
+                trained[method] = (rec.BayesFilterComparison(psle.libraries)
+                                   if psle is not None and psle_max_length(psle) is None
                                    else rec.BayesFilterComparison.train(demos))
             elif method == "pslh-filter":
                 pslh = trained.get("pslh")
@@ -459,7 +498,26 @@ def _train_recognizers(demos, extra, runs, methods, nu_candidates, seed, say, sh
                                    "validation_error": None,
                                    "note": "no validation runs: the default parameters"}
             continue
-        if runs:
+        if runs and method == "psle":
+            say(f"choosing nu and the longest hypothesis for psle on {len(runs)} validation runs")
+            by_length = {}
+            for length, candidate in lengths.items():
+                errors = _psle_validation_errors(candidate, nu_candidates, runs)
+                by_length[length] = (candidate, choose(list(nu_candidates), runs,
+                                                       lambda nu, v: errors[nu]))
+            order = list(lengths)
+            length = min(order, key=lambda L: (by_length[L][1].scores[by_length[L][1].value],
+                                               order.index(L)))
+            recognizer, choice = by_length[length]
+            nu_stages[method] = int(choice.value)
+            choices[method] = {"nu_stages": int(choice.value), "max_length": length,
+                               "best_validation_error": choice.scores[choice.value],
+                               "validation_error": {str(k): e for k, e in choice.scores.items()},
+                               "by_max_length": {
+                                   str(L): {"nu_stages": int(c.value),
+                                            "best_validation_error": c.scores[c.value]}
+                                   for L, (_, c) in by_length.items()}}
+        elif runs:
             say(f"choosing nu for {method} on {len(runs)} validation runs")
             choice = choose(list(nu_candidates), runs, lambda nu, v: _validation_error(
                 recognizer.with_nu(nu * EVENTS_PER_STAGE), v))
@@ -560,7 +618,7 @@ def train_model(demonstrations: Mapping[str | None, Sequence[Recording]],
         trained, nu_stages, choices = _train_recognizers(
             demos, extra, runs, selecting, nu_candidates, seed,
             lambda m, p=pair: say(f"thresholds {p[0]}, {p[1]}: {m}"))
-        score = float(np.mean([choices[m]["best_validation_error"] for m in selecting]))
+        score = float(max(choices[m]["best_validation_error"] for m in selecting))
         outcomes.append((score, pair, trained, nu_stages, choices))
     if outcomes:
         score, pair, trained, nu_stages, choices = min(
@@ -575,7 +633,10 @@ def train_model(demonstrations: Mapping[str | None, Sequence[Recording]],
         choices["thresholds"] = {
             "chosen": list(pair), "chosen_mm": [round(d, 1) for d in discretizer.threshold_distances_mm()],
             "by": list(selecting),
-            "mean_validation_error": {f"{p[0]},{p[1]}": s for s, p, *_ in outcomes},
+            "criterion": "the worst of the methods' best validation errors",
+            "validation_error": {f"{p[0]},{p[1]}": s for s, p, *_ in outcomes},
+            "by_method": {f"{p[0]},{p[1]}": {m: c[m]["best_validation_error"] for m in selecting}
+                          for _, p, _, _, c in outcomes},
             "candidates_mm": [list(c) for c in THRESHOLD_DISTANCES_MM]
             if list(candidates) == list(dict.fromkeys(THRESHOLD_CANDIDATES)) else None}
     elif threshold_note:
