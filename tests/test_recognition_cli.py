@@ -15,8 +15,8 @@ import pytest
 from khepera.app.dataset import QUICK, record_dataset
 from khepera.app.cli import main
 from khepera.events import Discretizer
-from khepera.app.recognition import METHODS, RecognitionModel, load_model
-from khepera.recording import Recorder, open_recording
+from khepera.app.recognition import METHODS, RecognitionModel, load_model, split_for_training
+from khepera.recording import Recorder, load_demonstrations, open_recording
 from khepera.stream import replay
 
 
@@ -268,6 +268,15 @@ def test_thresholds_chosen_on_validation_runs_only(dataset, tmp_path, capsys):
     # Each pair scores the worse of the two methods: neither may be left behind.
     for pair, score in scores.items():
         assert score == max(choice["by_method"][pair].values())
+    # PSLE's cap on its hypotheses is chosen with nu, on validation only,
+    # and the model's libraries are the chosen ones.
+    from khepera.app.recognition import PSLE_MAX_LENGTH_CANDIDATES, psle_max_length
+    psle = model.choices["psle"]
+    tried = psle["by_max_length"]
+    assert [None if k == "None" else int(k) for k in tried] == list(PSLE_MAX_LENGTH_CANDIDATES)
+    assert psle["best_validation_error"] == min(c["best_validation_error"] for c in tried.values())
+    assert psle_max_length(model.recognizers["psle"]) == psle["max_length"]
+    assert model.nu_stages["psle"] == tried[str(psle["max_length"])]["nu_stages"]
     assert "chosen on the validation runs" in capsys.readouterr().out
 
 
@@ -329,3 +338,18 @@ def test_train_skills_sets_the_columns_and_refuses_unknown_ones(dataset, tmp_pat
     assert RecognitionModel.load(path).skills == ("load", "corridor", "unload")
     assert main(["train", str(dataset), "-o", str(path), "--skills", "load,fly"]) == 1
     assert "'fly'" in capsys.readouterr().err
+
+
+def test_the_bayes_filter_keeps_uncapped_libraries_whatever_psles_cap(dataset, monkeypatch):
+    # drive's gate relies on the Bayes filter's choices: PSLE's cap must not
+    # reach it (here the only cap offered is 1 event).
+    from khepera.app import recognition
+    from khepera.app.recognition import psle_max_length
+    monkeypatch.setattr(recognition, "PSLE_MAX_LENGTH_CANDIDATES", (1,))
+    train_files, validation_files = split_for_training([dataset])
+    model = recognition.train_model(load_demonstrations(train_files),
+                                    [open_recording(p) for p in validation_files],
+                                    methods=["psle", "bayes"], thresholds="fixed")
+    assert psle_max_length(model.recognizers["psle"]) == 1
+    assert {library.max_length for library in model.recognizers["bayes"].libraries.values()} \
+        == {None}

@@ -553,8 +553,9 @@ def train_model(demonstrations: Mapping[str | None, Sequence[Recording]],
     ``thresholds``: the discretizer's (medium, close). ``"auto"`` (default):
     each pair of ``threshold_candidates`` (:data:`THRESHOLD_DISTANCES_MM`)
     is tried, the methods of :data:`THRESHOLD_METHODS` trained and their nu
-    chosen, and the pair with the lowest mean validation error over them
-    wins (validation runs only; with none, the recordings' own thresholds,
+    (and PSLE's :data:`PSLE_MAX_LENGTH_CANDIDATES`) chosen, and the pair
+    whose worse method has the lowest validation error wins (validation
+    runs only; with none, the recordings' own thresholds,
     and the model says so); the other methods are trained at that pair.
     ``"fixed"`` (or ``"recorded"``): the recordings' own thresholds. A pair:
     those. Recordings keep the raw proximity values, so any thresholds can
