@@ -6,7 +6,11 @@ skill) or to the uniform answer fails here. The floors are margins of 0.1
 and 0.2 in mean error below the better baseline; the recognizers clear
 them by 0.04 to 0.2 more on this seed and on seeds 8-11 (measured when the
 test was written), so a fail means a broken recognizer, not an unlucky
-seed. Deterministic: a fixed seed, virtual time, no timing.
+seed. With PSLE's cap on its hypotheses chosen on the validation run
+(re-measured: seeds 7, 8, 9 give PSLE 0.281, 0.280, 0.262 against a floor
+of 0.332-0.334, PSLH 0.242, 0.194, 0.231, the PSLH filter 0.068, 0.085,
+0.104 against 0.232-0.234), the margins still hold. Deterministic: a fixed
+seed, virtual time, no timing.
 """
 
 from __future__ import annotations
