@@ -353,3 +353,24 @@ def test_the_bayes_filter_keeps_uncapped_libraries_whatever_psles_cap(dataset, m
     assert psle_max_length(model.recognizers["psle"]) == 1
     assert {library.max_length for library in model.recognizers["bayes"].libraries.values()} \
         == {None}
+
+
+def test_the_control_benchs_recipe_mean_criterion_and_uncapped_psle(dataset):
+    # khepera bench control trains with the previous rule: each pair scores
+    # the mean of the methods' errors, and PSLE stays the paper's uncapped PSL.
+    from khepera.app.recognition import (ModelError, psle_max_length, split_for_training,
+                                         train_model)
+    from khepera.recording import load_demonstrations, open_recording
+    train_files, validation_files = split_for_training([dataset])
+    demos = load_demonstrations(train_files)
+    validation = [open_recording(p) for p in validation_files]
+    model = train_model(demos, validation, methods=("pslh", "psle"),
+                        threshold_criterion="mean", psle_max_lengths=(None,))
+    choice = model.choices["thresholds"]
+    assert choice["criterion"].startswith("the mean")
+    for pair, score in choice["validation_error"].items():
+        assert score == pytest.approx(sum(choice["by_method"][pair].values()) / 2)
+    assert psle_max_length(model.recognizers["psle"]) is None
+    assert list(model.choices["psle"]["by_max_length"]) == ["None"]
+    with pytest.raises(ModelError, match="unknown threshold criterion"):
+        train_model(demos, validation, methods=("pslh",), threshold_criterion="best")

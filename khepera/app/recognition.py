@@ -398,7 +398,8 @@ def psle_max_length(psle: rec.PSLEComparison) -> int | None:
     return next(iter(psle.libraries.values())).max_length
 
 
-def _train_recognizers(demos, extra, runs, methods, nu_candidates, seed, say, shared=None):
+def _train_recognizers(demos, extra, runs, methods, nu_candidates, seed, say, shared=None,
+                        psle_max_lengths=PSLE_MAX_LENGTH_CANDIDATES):
     """Every method trained on ``demos`` (event sequences), its window (and
     the filters' parameters) chosen on the validation ``runs``. ``shared``:
     recognizers already trained on the same events, reused as they are."""
@@ -420,7 +421,7 @@ def _train_recognizers(demos, extra, runs, methods, nu_candidates, seed, say, sh
                 trained[method] = rec.PSLEComparison.train(demos, nu=nu0)
                 if runs:
                     lengths = {None: trained[method]}
-                    for length in PSLE_MAX_LENGTH_CANDIDATES:
+                    for length in psle_max_lengths:
                         if length not in lengths:
                             lengths[length] = rec.PSLEComparison.train(demos, nu=nu0,
                                                                        max_length=length)
@@ -540,6 +541,8 @@ def train_model(demonstrations: Mapping[str | None, Sequence[Recording]],
                 thresholds: str | tuple[int, int] = "auto",
                 threshold_candidates: Sequence[tuple[int, int]] = THRESHOLD_CANDIDATES,
                 skills: Sequence[str] | None = None,
+                threshold_criterion: str = "worst",
+                psle_max_lengths: Sequence[int | None] = PSLE_MAX_LENGTH_CANDIDATES,
                 progress: Callable[[str], None] | None = None) -> RecognitionModel:
     """Train every recognizer on labelled demonstrations.
 
@@ -565,7 +568,17 @@ def train_model(demonstrations: Mapping[str | None, Sequence[Recording]],
 
     ``skills``: the skills to train, in the order of the model's columns
     (default: every skill of the demonstrations, in order of appearance).
+
+    ``threshold_criterion``: ``"worst"`` (default, above) or ``"mean"``
+    (the pair whose methods' mean validation error is lowest: the previous
+    rule); ``psle_max_lengths``: PSLE's caps to choose from (``(None,)``:
+    the paper's uncapped PSL only). ``khepera bench control`` trains with
+    ``"mean"`` and ``(None,)``, the recipe its controllers were developed
+    and measured with (docs/control.md).
     """
+    if threshold_criterion not in ("worst", "mean"):
+        raise ModelError(f"unknown threshold criterion {threshold_criterion!r}: "
+                         "choose worst or mean.")
     say = progress or (lambda message: None)
     labelled = {skill: list(runs) for skill, runs in demonstrations.items() if skill is not None}
     unlabeled = list(demonstrations.get(None, ()))
@@ -618,8 +631,10 @@ def train_model(demonstrations: Mapping[str | None, Sequence[Recording]],
         discretizer, demos, extra, runs = prepared(pair)
         trained, nu_stages, choices = _train_recognizers(
             demos, extra, runs, selecting, nu_candidates, seed,
-            lambda m, p=pair: say(f"thresholds {p[0]}, {p[1]}: {m}"))
-        score = float(max(choices[m]["best_validation_error"] for m in selecting))
+            lambda m, p=pair: say(f"thresholds {p[0]}, {p[1]}: {m}"),
+            psle_max_lengths=psle_max_lengths)
+        errors = [choices[m]["best_validation_error"] for m in selecting]
+        score = float(max(errors) if threshold_criterion == "worst" else np.mean(errors))
         outcomes.append((score, pair, trained, nu_stages, choices))
     if outcomes:
         score, pair, trained, nu_stages, choices = min(
@@ -629,12 +644,15 @@ def train_model(demonstrations: Mapping[str | None, Sequence[Recording]],
         pair, shared = candidates[0], {}
     discretizer, demos, extra, runs = prepared(pair)
     trained, nu_stages, choices = _train_recognizers(demos, extra, runs, methods, nu_candidates,
-                                                     seed, say, shared=shared)
+                                                     seed, say, shared=shared,
+                                                     psle_max_lengths=psle_max_lengths)
     if outcomes:
         choices["thresholds"] = {
             "chosen": list(pair), "chosen_mm": [round(d, 1) for d in discretizer.threshold_distances_mm()],
             "by": list(selecting),
-            "criterion": "the worst of the methods' best validation errors",
+            "criterion": ("the worst of the methods' best validation errors"
+                          if threshold_criterion == "worst"
+                          else "the mean of the methods' best validation errors"),
             "validation_error": {f"{p[0]},{p[1]}": s for s, p, *_ in outcomes},
             "by_method": {f"{p[0]},{p[1]}": {m: c[m]["best_validation_error"] for m in selecting}
                           for _, p, _, _, c in outcomes},

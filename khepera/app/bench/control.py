@@ -130,8 +130,14 @@ def train(seed: int, say=lambda m: None, thresholds="auto", recipe=None):
         demos = load_demonstrations(train_files)
         validation = [open_recording(p) for p in validation_files]
         say("training the model (pslh, psle, bayes)")
+        # The recipe the controllers were developed and measured with: the
+        # thresholds chosen by the mean validation error of PSLH and an
+        # uncapped PSLE. The recognition rule (the worse method, PSLE's cap
+        # chosen) moved seed 0's thresholds and, on development seeds
+        # 100-119, the gated task from 20 to 12 of 20 (docs/control.md).
         model = train_model(demos, validation, methods=("pslh", "psle", "bayes"), seed=seed,
-                            thresholds=thresholds, progress=say)
+                            thresholds=thresholds, threshold_criterion="mean",
+                            psle_max_lengths=(None,), progress=say)
         from khepera.app.control import add_control_libraries
         add_control_libraries(model, demos)
     return model, {r["seed"] for r in manifest["runs"]}
