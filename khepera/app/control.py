@@ -363,18 +363,25 @@ def handovers(task_runs, skills, discretizer) -> dict:
     return {skill: int(statistics.median(counts)) for skill, counts in found.items()}
 
 
+def _skill_order(run, skills) -> list:
+    """The skills one whole-task run shows, in order, from its stages'
+    marks (a stage marked twice, at a switch, continues the current one)."""
+    order: list = []
+    for stage in run.stages:
+        for mark in sorted(stage.marks):
+            if mark in skills and mark not in (order[-1:] or []) and \
+                    not (len(stage.marks) > 1 and order and order[-1] in stage.marks):
+                order.append(mark)
+    return order
+
+
 def successors(task_runs, skills) -> dict:
     """Which skill follows which in the whole-task demonstrations (their
     stages' marks): ``{skill: next skill}``, the most frequent successor.
     A skill that ends (its plan's ``moving`` is done) hands over to it."""
     counts: dict = {}
     for run in task_runs:
-        order: list = []
-        for stage in run.stages:
-            for mark in sorted(stage.marks):
-                if mark in skills and mark not in (order[-1:] or []) and \
-                        not (len(stage.marks) > 1 and order and order[-1] in stage.marks):
-                    order.append(mark)
+        order = _skill_order(run, skills)
         for a, b in zip(order, order[1:]):
             counts.setdefault(a, {}).setdefault(b, 0)
             counts[a][b] += 1
@@ -388,12 +395,7 @@ def task_order(task_runs, skills) -> list:
     order where runs disagree (ties: the first). [] without task runs."""
     best: list = []
     for run in task_runs:
-        order: list = []
-        for stage in run.stages:
-            for mark in sorted(stage.marks):
-                if mark in skills and mark not in (order[-1:] or []) and \
-                        not (len(stage.marks) > 1 and order and order[-1] in stage.marks):
-                    order.append(mark)
+        order = _skill_order(run, skills)
         if len(order) > len(best):
             best = order
     return best
