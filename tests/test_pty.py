@@ -57,8 +57,35 @@ def test_interrupt_ends_it_cleanly(simulated_robot, stop):
     with serial.Serial(path, 38400, timeout=2) as port:
         assert ask(port, b"B") == b"b,5.02,5.01\r\n"
     process.send_signal(stop)
-    assert process.wait(timeout=10) == 0
-    assert b"Traceback" not in process.stderr.read()
+    try:
+        # communicate, not wait: it drains the pipes while the child exits.
+        _, errors = process.communicate(timeout=10)
+    except subprocess.TimeoutExpired:
+        with open(f"/proc/{process.pid}/status") as status:  # what it ignores, blocks, catches
+            dispositions = [line for line in status if line.startswith("Sig")]
+        pytest.fail(f"khepera sim did not stop on signal {stop}: {dispositions}")
+    assert process.returncode == 0, errors[-2000:]
+    assert b"Traceback" not in errors, errors[-2000:]
+
+
+def test_ctrl_c_stops_it_even_when_started_with_sigint_ignored():
+    # A background job of a script starts with SIGINT ignored; "Ctrl-C to
+    # stop" holds all the same (the command installs its own handler).
+    process = subprocess.Popen(
+        [sys.executable, "-m", "khepera", "sim", "--pty", "--arena", "none"],
+        stdout=subprocess.PIPE, stderr=subprocess.PIPE,
+        preexec_fn=lambda: signal.signal(signal.SIGINT, signal.SIG_IGN))
+    try:
+        path = process.stdout.readline().decode().strip()
+        with serial.Serial(path, 38400, timeout=2) as port:
+            assert ask(port, b"B") == b"b,5.02,5.01\r\n"
+        process.send_signal(signal.SIGINT)
+        _, errors = process.communicate(timeout=10)
+        assert process.returncode == 0, errors[-2000:]
+    finally:
+        if process.poll() is None:
+            process.kill()
+            process.wait(timeout=10)
 
 
 def test_bad_option_is_one_sentence_and_exit_1():

@@ -118,7 +118,7 @@ def run(args) -> int:
     terminal = PseudoTerminal()
     linked = False
 
-    def on_sigterm(signum, frame):
+    def on_stop_signal(signum, frame):
         raise _Stop()
 
     def on_line_change(settings, matches) -> None:
@@ -127,7 +127,12 @@ def run(args) -> int:
               file=sys.stderr, flush=True)
 
     link = os.path.abspath(os.path.expanduser(args.link)) if args.link is not None else None
-    previous = signal.signal(signal.SIGTERM, on_sigterm)
+    # Both stop signals get a handler of our own: "Ctrl-C to stop" must hold
+    # even when the process was started with SIGINT ignored (a background
+    # job of a script, or a parent that ignores it at the OS level: Python
+    # then installs no KeyboardInterrupt handler and Ctrl-C did nothing).
+    previous = {signum: signal.signal(signum, on_stop_signal)
+                for signum in (signal.SIGTERM, signal.SIGINT)}
     try:
         if link is not None:
             make_link(link, terminal.path)
@@ -145,7 +150,8 @@ def run(args) -> int:
     except (KeyboardInterrupt, _Stop):
         pass
     finally:
-        signal.signal(signal.SIGTERM, previous)
+        for signum, handler in previous.items():
+            signal.signal(signum, handler)
         if linked:
             remove_link(link, terminal.path)
         terminal.close()
