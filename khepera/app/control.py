@@ -861,29 +861,24 @@ class LibraryDriver:
                 self.aligned += 1
             pair, turned_now = self._turn_way, True
             predicted = self.discretizer.actions.symbol(pair)
-        if plan is not None and self.hand_owner == name and plan.get("forward") and \
-                not turned_now and self.after_hand_forward == 0 and self._close_ahead():
-            # The turn after the hands is done and the thing to push is close
-            # ahead: the push begins (the demonstrations' next move), whatever
-            # the library predicts (it paused, or backed off, after the turn).
+        if plan is not None and self.hand_owner == name and plan.get("forward") and (
+                # The turn after the hands is done and the thing to push is
+                # close ahead: the push begins (the demonstrations' next
+                # move), whatever the library predicts (it paused, or backed
+                # off, after the turn) ...
+                (not turned_now and self.after_hand_forward == 0 and self._close_ahead())
+                # ... and, once begun, is held as long as the demonstrations
+                # pushed (a person pushing holds the key; the library, which
+                # cannot count, stops or backs off early).
+                or (self._pushed_last and self.after_hand_forward < plan["forward"]
+                    and not self.turning_after_hand)):
+            # Steered to keep the cylinder in front of the robot, as the
+            # demonstrations did.
             push = self._push_key()
             if push != pair:
                 fallback = True
                 self.pushes_held += 1
             pair = push
-            predicted = self.discretizer.actions.symbol(pair)
-        if plan is not None and self.hand_owner == name and plan.get("forward") and \
-                self._pushed_last and self.after_hand_forward < plan["forward"] and \
-                not self.turning_after_hand:
-            # The push, once begun, is held as long as the demonstrations
-            # pushed (a person pushing holds the key; the library, which
-            # cannot count, stops or backs off early), steered to keep the
-            # cylinder in front of the robot as the demonstrations did.
-            held = self._push_key()
-            if held != pair:
-                fallback = True
-                self.pushes_held += 1
-            pair = held
             predicted = self.discretizer.actions.symbol(pair)
         if plan is not None and self.hand_owner == name and _is_forward(pair) and \
                 plan["forward"] and self.after_hand_forward >= plan["forward"] and \
