@@ -149,6 +149,14 @@ STOP = (0, 0)
 FORWARD_KEY, ARC_LEFT_KEY, ARC_RIGHT_KEY = TELEOP_KEYS["i"], TELEOP_KEYS["u"], TELEOP_KEYS["o"]
 STOP_SYMBOL = "u:0,0"
 
+#: Before the hands, a skill that waits for them is driven by its approach
+#: library (:func:`before_hands`): trained on its demonstrations up to the
+#: hands only, so it cannot reproduce what they did after them.
+APPROACH_LIBRARIES = True
+#: ... and it does not stop for the hands short of where its demonstrations
+#: stopped (the plan's ``stop_reading``, :func:`approach_stop_readings`).
+STOP_SHORT = True
+
 #: Commit to a turn (tried, dropped: no gain on the development seeds,
 #: docs/control.md): a spin started from standing after the hands is not
 #: reversed into the opposite spin until the robot drives on. Off.
@@ -207,6 +215,14 @@ def add_control_libraries(model, demonstrations, passes: int | None = None) -> N
         # The plan counts real stages (a hand episode's length), as the
         # driver does at run time: before the waits are collapsed.
         plans[skill] = skill_plan([seq for seq in trimmed if seq])
+        stops = approach_stop_readings(runs, model.discretizer)
+        if plans[skill] is not None and stops:
+            # How close the demonstrations came before they stopped for the
+            # hands: the farthest of them, less the readings' noise.
+            farthest = min(stops)
+            counts, fraction = READING_NOISE
+            plans[skill]["stop_reading"] = int(farthest - MOVED_SIGMAS * math.sqrt(2.0) * (
+                counts + fraction * farthest))
         sequences = [collapse_waits(seq) for seq in trimmed]
         sequences = [seq for seq in sequences if seq]
         if not sequences:
@@ -218,7 +234,23 @@ def add_control_libraries(model, demonstrations, passes: int | None = None) -> N
                   if bayes is not None else {})
     libraries = {skill: train_until_settled(sequences, passes) for skill, sequences in demos.items()}
     model.recognizers[CONTROL_METHOD] = BayesFilterComparison(libraries, **parameters)
+    # A skill that waits for the hands is two things, told apart by the
+    # hands themselves: getting there, and what follows them. Its approach
+    # library learns only the first (every demonstration up to its first
+    # hand episode), so before the hands the robot is not driven by what the
+    # demonstrations did after them (the turn-around; docs/control.md).
+    approach = {}
+    for skill in model.skills:
+        if plans.get(skill) is None:
+            continue
+        parts = [collapse_waits(before_hands(seq)) for seq in
+                 (trim_idle(model.discretizer.events(r.stages))
+                  for r in demonstrations.get(skill) or [])]
+        parts = [seq for seq in parts if seq]
+        if parts:
+            approach[skill] = train_until_settled(parts, passes).to_dict()
     model.training["control"] = {
+        "approach": approach,
         "plans": {skill: plan for skill, plan in plans.items() if plan is not None},
         "successors": successors(demonstrations.get(None) or [], model.skills),
         "order": task_order(demonstrations.get(None) or [], model.skills),
@@ -288,6 +320,39 @@ def _hand_episodes(pairs) -> list[int]:
             if run >= HAND_STOP_STAGES and changed:
                 found.append(i)
             run, changed = 0, False
+    return found
+
+
+def before_hands(events: list) -> list:
+    """A demonstration's events (u_0, y_0, ...) up to its first hand
+    episode: the approach and the wait for the hands, without the first
+    move after them and what follows ([] for a demonstration without
+    hands: nothing to tell apart)."""
+    pairs = [(events[i], events[i + 1]) for i in range(0, len(events) - 1, 2)]
+    episodes = _hand_episodes(pairs)
+    if not episodes:
+        return []
+    return [e for pair in pairs[:episodes[0]] for e in pair]
+
+
+def approach_stop_readings(recordings, discretizer) -> list[int]:
+    """For each demonstration with a hand episode: the larger raw reading of
+    the two front sensors at the first stage of the stop the hands came in
+    (how close the robot was to what it stopped at, before any hand)."""
+    found = []
+    for run in recordings:
+        events = discretizer.events(run.stages)
+        pairs = [(events[i], events[i + 1]) for i in range(0, len(events) - 1, 2)]
+        first = next((i for i, (u, _) in enumerate(pairs) if u != STOP_SYMBOL), None)
+        if first is None:
+            continue
+        episodes = _hand_episodes(pairs[first:])  # the idle start is no wait for hands
+        if not episodes:
+            continue
+        k = first + episodes[0] - 1
+        while k > first and pairs[k - 1][0] == STOP_SYMBOL:
+            k -= 1
+        found.append(max(run.stages[k].proximity[i] for i in FRONT_SENSORS))
     return found
 
 
@@ -460,6 +525,9 @@ def known_observations(library) -> frozenset:
     return frozenset(e for e in seen if isinstance(e, str) and e.startswith("y:"))
 
 
+#: The name prefix of a skill's approach library inside the driver.
+_APPROACH = "approach:"
+
 #: Events of history kept per library for the deadlock's look back.
 _KEPT_EVENTS = 400
 
@@ -489,10 +557,19 @@ class LibraryDriver:
 
     def __init__(self, libraries: Mapping[str, object], discretizer: Discretizer,
                  deadlock_stages: int = DEADLOCK_STAGES, collapse_waits: bool = False,
-                 plans: Mapping[str, dict] | None = None, keep_clear: bool = False):
+                 plans: Mapping[str, dict] | None = None, keep_clear: bool = False,
+                 approach: Mapping[str, object] | None = None):
         if not libraries:
             raise ModelError("a controller needs at least one library.")
         self.names = tuple(libraries)
+        #: skill -> its approach library (:func:`before_hands`): drives the
+        #: skill until the hands it waits for have acted. Its tracker takes
+        #: every event too, but it is no evidence for the gate.
+        self.approach = {skill: _APPROACH + skill for skill in (approach or {})
+                         if skill in libraries}
+        libraries = dict(libraries)
+        libraries.update({_APPROACH + skill: lib for skill, lib in (approach or {}).items()
+                          if skill in self.approach})
         self.libraries = dict(libraries)
         self.trackers = {name: lib.tracker() for name, lib in libraries.items()}
         self._frequent: dict = {}
@@ -532,8 +609,8 @@ class LibraryDriver:
         self._still_from = ""
         self._last_stage = None
         self.repeated_wait = False
-        self._events: dict = {name: [] for name in self.names}
-        self._wait_began: dict = {name: 0 for name in self.names}
+        self._events: dict = {name: [] for name in self.libraries}
+        self._wait_began: dict = {name: 0 for name in self.libraries}
         self._deadlock_from = ""
         self._was_stopped = False
         self._changed_at = -(1 << 30)
@@ -561,6 +638,7 @@ class LibraryDriver:
         self._pushed_last = False
         self._readings: tuple = ()
         self.pushes_held = 0
+        self.approached = 0
         self.aligned = 0
         self.steered = 0
         self.driving_now: str | None = None
@@ -596,7 +674,8 @@ class LibraryDriver:
             # what the robot saw (the raw observation: one it never saw is
             # no evidence for it), never the action, which the controller
             # chose itself.
-            self.likelihoods[name] = tracker.predict_proba().get(y, 0.0)
+            if name in self.names:
+                self.likelihoods[name] = tracker.predict_proba().get(y, 0.0)
             tracker.push(seen)
             events.append(seen)
             if len(events) > 2 * _KEPT_EVENTS:
@@ -650,6 +729,14 @@ class LibraryDriver:
             self.in_deadlock = False  # the way out changed what the robot sees
         self._observation = y
         return u, y
+
+    def _library_for(self, name: str) -> str:
+        """The library that drives skill ``name`` now: its approach library
+        until the hands it waits for have acted, then its own."""
+        approach = self.approach.get(name)
+        if approach is not None and self.hand_owner != name:
+            return approach
+        return name
 
     def _moving_choice(self, name: str) -> str | None:
         """A moving action for a deadlock: the most probable one of library
@@ -756,6 +843,16 @@ class LibraryDriver:
             key = ARC_LEFT_KEY if p > q else ARC_RIGHT_KEY
         return key if key in actions else FORWARD_KEY
 
+    def _short_of_stop(self, name: str) -> bool:
+        """Skill ``name`` waits for hands that have not come yet, the robot
+        is moving, and its front sensors read less than the demonstrations'
+        did where they stopped for the hands (the plan's ``stop_reading``)."""
+        plan = self.plans.get(name)
+        threshold = plan.get("stop_reading") if plan else None
+        return (STOP_SHORT and threshold is not None and self.hand_owner != name and
+                self.last_pair != STOP and bool(self._readings) and
+                max(self._readings[i] for i in FRONT_SENSORS) < threshold)
+
     def plan_done(self, name: str) -> bool:
         """Skill ``name`` has done what its demonstrations do after the
         hands (its plan's moving stages since the hand episode it waited
@@ -774,7 +871,7 @@ class LibraryDriver:
             self.nothing_to_predict = False
             self.last_symbol, self.last_pair = STOP_SYMBOL, STOP
             return STOP
-        tracker = self.trackers[name]
+        tracker = self.trackers[self._library_for(name)]
         fallback = False
         if self.policy == "mixture":
             actions = {e: p for e, p in tracker.predict_proba().items() if is_action(e)}
@@ -787,6 +884,15 @@ class LibraryDriver:
             actions = {e: p for e, p in tracker.predict_proba().items() if is_action(e)}
             self.nothing_to_predict = not actions
             predicted = max(actions, key=lambda e: (actions[e], e)) if actions else u
+        if self.discretizer.actions.pair(predicted) == STOP and self._short_of_stop(name):
+            # Not as close as any demonstration came before it stopped for
+            # the hands (out of their reach): the approach goes on.
+            last = self.last_pair
+            moving = (self.discretizer.actions.symbol(last) if _is_forward(last) else
+                      self._moving_choice(self._library_for(name)))
+            if moving is not None:
+                predicted, fallback = moving, True
+                self.approached += 1
         if self.discretizer.actions.pair(predicted) == STOP:
             idle = not self.moved
             stuck = self._still >= self.deadlock_stages
@@ -795,7 +901,7 @@ class LibraryDriver:
                 self._deadlock_from = self._observation or ""
                 self.deadlocks += 1
             if idle or stuck or self.in_deadlock:
-                moving = self._moving_choice(name)
+                moving = self._moving_choice(self._library_for(name))
                 if moving is not None:
                     predicted, fallback = moving, True
         else:
@@ -951,9 +1057,10 @@ class PSLController(_DrivenByLibraries):
 
     def __init__(self, library, discretizer: Discretizer, *, name: str = "flat",
                  deadlock_stages: int = DEADLOCK_STAGES, collapse_waits: bool = False,
-                 plans: Mapping[str, dict] | None = None, keep_clear: bool = False):
+                 plans: Mapping[str, dict] | None = None, keep_clear: bool = False,
+                 approach: Mapping[str, object] | None = None):
         self.driver = LibraryDriver({name: library}, discretizer, deadlock_stages,
-                                    collapse_waits, plans, keep_clear)
+                                    collapse_waits, plans, keep_clear, approach)
         self.kind = "flat" if name == "flat" else "skill"
         self.driving = name
         self.discretizer = discretizer
@@ -1031,11 +1138,11 @@ class GatedController(_DrivenByLibraries):
                  handovers: Mapping[str, int] | None = None,
                  order: list | None = None, durations: list | None = None,
                  start: int | None = None, dwell: int | None = None,
-                 keep_clear: bool = False):
+                 keep_clear: bool = False, approach: Mapping[str, object] | None = None):
         if gate is None and oracle is None:
             raise ModelError("a gated controller needs a recognizer or an oracle.")
         self.driver = LibraryDriver(libraries, discretizer, deadlock_stages, collapse_waits,
-                                    plans, keep_clear)
+                                    plans, keep_clear, approach)
         #: skill -> the skill that follows it in the whole-task demonstrations.
         self.successors = dict(successors or {})
         #: skill -> moving stages after its hands at which the next begins.
@@ -1232,6 +1339,21 @@ def _skill_libraries(model) -> dict[str, object]:
                      "method) to drive skill by skill.")
 
 
+def _approach_libraries(model, control) -> dict:
+    """The approach libraries stored with the plans (``training["control"]
+    ["approach"]``, :func:`add_control_libraries`), rebuilt once per model."""
+    from psl import PSL
+    stored = control.get("approach") or {}
+    cache = model.__dict__.setdefault("_approach_cache", {})
+    for skill, state in stored.items():
+        if skill not in cache and skill in model.skills:
+            try:
+                cache[skill] = PSL.from_dict(state, f"the model's approach library of {skill!r}")
+            except Exception as error:  # a damaged model file: say which part
+                raise ModelError(str(error)) from None
+    return {skill: cache[skill] for skill in stored if skill in cache}
+
+
 def _gate(model, libraries):
     """A fresh Bayes filter over the skill libraries, with the model's chosen
     parameters (its own copy: the live recognizers keep theirs)."""
@@ -1269,6 +1391,7 @@ def controller_for(model, kind: str = "gated", *, skill: str | None = None,
     plans = control.get("plans") or {}
     follows = control.get("successors") or {}
     clear = KEEP_CLEAR and collapse  # the control libraries' controllers
+    approach = _approach_libraries(model, control) if APPROACH_LIBRARIES else {}
     if kind == "skill":
         if skill not in libraries:
             raise ModelError(f"the model has no skill {skill!r} (it has "
@@ -1276,20 +1399,21 @@ def controller_for(model, kind: str = "gated", *, skill: str | None = None,
         return PSLController(libraries[skill], model.discretizer, name=skill,
                              deadlock_stages=deadlock_stages, collapse_waits=collapse,
                              plans={skill: plans[skill]} if skill in plans else None,
-                             keep_clear=clear)
+                             keep_clear=clear,
+                             approach={skill: approach[skill]} if skill in approach else None)
     if kind == "gated_oracle":
         if oracle is None:
             raise ModelError("a gated_oracle controller needs the oracle (the true skill).")
         return GatedController(libraries, model.discretizer, oracle=oracle,
                                deadlock_stages=deadlock_stages, collapse_waits=collapse,
-                               plans=plans, keep_clear=clear)
+                               plans=plans, keep_clear=clear, approach=approach)
     return GatedController(libraries, model.discretizer, gate=_gate(model, libraries),
                            deadlock_stages=deadlock_stages, collapse_waits=collapse,
                            plans=plans, successors=follows,
                            handovers=control.get("handovers") or {},
                            order=control.get("order") or [],
                            durations=control.get("durations") or [], start=start,
-                           keep_clear=clear)
+                           keep_clear=clear, approach=approach)
 
 
 # --- the task judged from the simulator's ground truth ------------------------------
