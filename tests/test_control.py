@@ -862,3 +862,90 @@ def test_the_benchmark_starts_the_gated_controller_in_the_scenario_s_phase():
     assert [start_phase(model, s) for s in ("task", "corridor_up", "load", "corridor_down",
                                              "unload")] == [0, 0, 1, 2, 3]
     assert start_phase(SimpleNamespace(training={}), "unload") is None
+
+
+# --- before the hands: the approach ------------------------------------------------------
+
+def test_before_hands_keeps_a_demonstration_up_to_its_hand_episode():
+    from khepera.app.control import before_hands
+    demo = _hand_demo(8)
+    approach = before_hands(demo)
+    # The drive up and the whole wait for the hands; not the push after them.
+    assert approach == demo[:2 * (5 + 20)]
+    assert before_hands([FORWARD, BLIND] * 5 + [STOP, BLIND] * 30) == []  # no hands: nothing
+
+
+def test_before_the_hands_a_skill_is_driven_by_its_approach_library():
+    """A skill whose library, from what it did after the hands, turns on the
+    spot (the turn-around) drives up with its approach library until the
+    hands have acted; after them its own library drives."""
+    discretizer = Discretizer()
+    whole, approach = _library([SPIN, BLIND] * 20), _library([FORWARD, BLIND] * 20)
+    plan = {"moving": 50, "forward": 0, "turn": 0, "turn_way": None, "after_forward": None,
+            "demonstrations": 3}
+
+    def first_moves(approach_libraries):
+        driver = LibraryDriver({"load": whole}, discretizer, collapse_waits=True,
+                               plans={"load": plan}, approach=approach_libraries)
+        driver.reset()
+        actions, action = [], (5, 5)
+        for k in range(5):
+            driver.push(_stage(k, action))
+            action = driver.predict("load", discretizer.actions.symbol(action))
+            actions.append(action)
+        return driver, actions
+
+    driver, actions = first_moves({"load": approach})
+    assert actions == [(5, 5)] * 5
+    assert first_moves(None)[1][-1] == (3, -3)  # without it: the turn-around, before any hands
+    after = _drive_after_hands(driver, "load", 5)
+    assert driver.hand_owner == "load" and after[-1] == (3, -3)  # its own library, after them
+
+
+def test_a_skill_does_not_stop_for_the_hands_short_of_where_its_demonstrations_stopped():
+    """The library stops as soon as something is ahead; the demonstrations
+    stopped only once the front sensors read at least the plan's
+    stop_reading (raw): short of that the robot drives on."""
+    discretizer = Discretizer()
+    library = _library(([FORWARD, BLIND] * 5 + [FORWARD, FRONT] + [STOP, FRONT] * 3) * 3)
+    plan = {"moving": 50, "forward": 0, "turn": 0, "turn_way": None, "after_forward": None,
+            "demonstrations": 3, "stop_reading": 800}
+
+    def ahead(front):
+        driver = LibraryDriver({"load": library}, discretizer, collapse_waits=True,
+                               plans={"load": plan})
+        driver.reset()
+        action = (5, 5)
+        for k in range(5):
+            driver.push(_stage(k, action))
+            action = driver.predict("load", FORWARD)
+        driver.push(Stage(k=5, t=0.5, action=action, proximity=(0, 0, front, front, 0, 0, 0, 0)))
+        return driver.predict("load", FORWARD)
+
+    assert discretizer.level(600) == discretizer.level(1000)  # the same observation
+    assert ahead(600) == (5, 5)   # 600 < 800: farther than any demonstration stopped
+    assert ahead(1000) == (0, 0)  # as close as they came: the stop for the hands
+
+
+def test_two_readings_flickering_at_a_threshold_do_not_hold_a_stopped_robot():
+    """A stopped robot waits while something moves next to it (settle).
+    Two readings at a threshold flip two levels with the noise alone; with
+    the control libraries that is no movement (the raw readings moved by
+    less than the noise) and the robot drives on; read from the levels, it
+    would wait for ever (seen on training set 2: stopped in the room)."""
+    discretizer = Discretizer()
+    medium = discretizer.thresholds[0]
+    library = _library([FORWARD, BLIND] * 20)
+
+    def after_flicker(collapse):
+        driver = LibraryDriver({"x": library}, discretizer, collapse_waits=collapse)
+        driver.reset()
+        driver.push(_stage(0, (5, 5)))
+        driver.predict("x", FORWARD)
+        for k in range(1, 3 * SETTLE_STAGES):
+            value = medium - 3 if k % 2 else medium + 3
+            driver.push(Stage(k=k, t=k / 10, action=(0, 0), proximity=(value,) * 2 + (0,) * 6))
+        return driver.predict("x", STOP)
+
+    assert after_flicker(True) == (5, 5)
+    assert after_flicker(False) == (0, 0)

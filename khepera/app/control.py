@@ -156,6 +156,10 @@ APPROACH_LIBRARIES = True
 #: ... and it does not stop for the hands short of where its demonstrations
 #: stopped (the plan's ``stop_reading``, :func:`approach_stop_readings`).
 STOP_SHORT = True
+#: Settle and deadlock (rules 3, 4) take "the observation changed" from the
+#: raw readings (moved by more than the noise), as the hand episodes do,
+#: not from the levels (control libraries only; flat PSL as it was).
+RAW_CHANGES = True
 
 #: Commit to a turn (tried, dropped: no gain on the development seeds,
 #: docs/control.md): a spin started from standing after the hands is not
@@ -592,6 +596,9 @@ class LibraryDriver:
         self.plans = dict(plans or {})
         #: Steer away from a close wall on one side (:data:`KEEP_CLEAR`).
         self.keep_clear = bool(keep_clear)
+        #: Settle and deadlock see a change by the raw readings
+        #: (:data:`RAW_CHANGES`), with the control libraries.
+        self.raw_changes = RAW_CHANGES and self.collapse_waits
         self.reset()
 
     def reset(self) -> None:
@@ -614,6 +621,8 @@ class LibraryDriver:
         self._deadlock_from = ""
         self._was_stopped = False
         self._changed_at = -(1 << 30)
+        self._scene_from: tuple = ()
+        self._still_readings: tuple = ()
         self.holds = 0
         self._observation: str | None = None
         self.last_symbol: str | None = None
@@ -713,15 +722,19 @@ class LibraryDriver:
         self._pushed_last = _pushing(tuple(last.action), y)
         self._readings = readings
         if stopped and self._was_stopped and self._observation is not None and \
-                _level_steps(y, self._observation) > FLICKER_STEPS:
+                self._changed(y, self._observation, readings, self._scene_from):
             self._changed_at = self.stages  # the scene changed around the still robot
+            self._scene_from = readings
+        if stopped and not self._was_stopped:
+            self._scene_from = readings
         self._was_stopped = stopped
-        if stopped and self._still and _level_steps(y, self._still_from) <= FLICKER_STEPS:
+        if stopped and self._still and not self._changed(y, self._still_from, readings,
+                                                          self._still_readings):
             self._still += 1
         elif stopped:
             # A stop begins, or something really changed (a hand came, a
             # cylinder was set down): the wait starts over.
-            self._still, self._still_from = 1, y
+            self._still, self._still_from, self._still_readings = 1, y, readings
             self._wait_began = {name: len(events) for name, events in self._events.items()}
         else:
             self._still = 0
@@ -729,6 +742,16 @@ class LibraryDriver:
             self.in_deadlock = False  # the way out changed what the robot sees
         self._observation = y
         return u, y
+
+    def _changed(self, y: str, y_before: str, readings: tuple, before: tuple) -> bool:
+        """What the still robot sees changed since (``y_before``, ``before``):
+        with the control libraries, a raw reading moved by more than the
+        IR noise can (:data:`MOVED_SIGMAS`; two readings that sit at a
+        threshold flicker their levels without anything moving); else more
+        than a flicker of the levels."""
+        if self.raw_changes and before:
+            return _readings_moved(readings, before)
+        return _level_steps(y, y_before) > FLICKER_STEPS
 
     def _library_for(self, name: str) -> str:
         """The library that drives skill ``name`` now: its approach library
