@@ -38,7 +38,12 @@ as the Bayes filter :data:`CONTROL_METHOD`, also the gate) are trained on
 each skill's demonstrations without their idle start and end
 (:func:`trim_idle`) and with every run of identical stop stages collapsed
 to one (:func:`collapse_waits`; the driver collapses them at run time too):
-a wait lasts until something changes.
+a wait lasts until something changes. A skill that waits for the
+person's hands also has an *approach library*, trained on its
+demonstrations up to their first hand episode (:func:`before_hands`),
+which drives it until the hands have acted: carrying is invisible, and
+the skill's own library drove the approach by what came after the hands
+(the turn-around).
 
 Rules on top of Algorithm 2 (docs/control.md has the reasons):
 
@@ -48,7 +53,9 @@ Rules on top of Algorithm 2 (docs/control.md has the reasons):
 * Nearest observation: an observation a library never saw is replaced, for
   that library, by the nearest one it knows (fewest level steps).
 * Settle: a stopped robot whose observation changed less than
-  :data:`SETTLE_STAGES` stages ago stays stopped (a hand at work).
+  :data:`SETTLE_STAGES` stages ago stays stopped (a hand at work). With
+  the control libraries "changed" is a raw reading moved by more than the
+  IR noise (:data:`RAW_CHANGES`), for the deadlock too.
 * Clear of the walls (skill and gated controllers): a forward key with one
   side's sensors close and the other's not becomes the arc away.
 * Deadlock: a predicted stop while the robot has been stopped for
@@ -63,6 +70,11 @@ After the person's hands (a hand episode: the robot stopped
 the IR noise, then driving on), the skill follows what its demonstrations
 did after theirs (:func:`skill_plan`, medians stored in the model's
 ``training["control"]``):
+
+* Approach (before the hands): a stop predicted while moving, with the
+  front readings below the farthest at which a demonstration stopped for
+  the hands (the plan's ``stop_reading``), is not made: the robot drives
+  on until it is as close as they were.
 
 * Turn: the first move is a turn on the spot, held one way round (the
   demonstrations' majority way, else the library's first spin) for their
