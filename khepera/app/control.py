@@ -265,6 +265,7 @@ def add_control_libraries(model, demonstrations, passes: int | None = None) -> N
         parts = [seq for seq in parts if seq]
         if parts:
             approach[skill] = train_until_settled(parts, passes).to_dict()
+    model.__dict__.pop("_approach_cache", None)  # rebuilt from these by controller_for
     model.training["control"] = {
         "approach": approach,
         "plans": {skill: plan for skill, plan in plans.items() if plan is not None},
