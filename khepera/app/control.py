@@ -838,7 +838,11 @@ class LibraryDriver:
             # far as a median of plan["turn"] spin stages (turning around,
             # turning to the cylinder): the robot cannot see its heading,
             # so the turn is held, one way round, as long as theirs.
-            way = self._turn_way or (tuple(plan["turn_way"]) if plan.get("turn_way") else None)
+            # (At the first move after these hands the way of the previous
+            # hand episode is no guide: the load turns one way round, the
+            # unload perhaps the other.)
+            way = self._pending_way if pending else self._turn_way
+            way = way or (tuple(plan["turn_way"]) if plan.get("turn_way") else None)
             if way is None:
                 way = pair if _is_spin(pair) else self._frequent_spin(name)
             self._turn_way = way
