@@ -567,6 +567,46 @@ def test_a_reading_flickering_at_a_threshold_is_no_hand_and_a_hand_is_one():
     assert episodes(hand) == 1
 
 
+def test_each_skill_turns_its_own_way_round_after_its_hands():
+    """The load's demonstrations turn left after their hands, the unload's
+    right: after the load's hands the robot turns left, and after the
+    unload's, later, right (not the way the previous hands' turn went)."""
+    discretizer = Discretizer()
+    libraries = {name: _library([FORWARD, BLIND] * 20) for name in ("load", "unload")}
+    plans = {"load": {"moving": 50, "forward": 0, "turn": 4, "turn_way": [-3, 3],
+                      "after_forward": None, "demonstrations": 3},
+             "unload": {"moving": 50, "forward": 0, "turn": 4, "turn_way": [3, -3],
+                        "after_forward": None, "demonstrations": 3}}
+    driver = LibraryDriver(libraries, discretizer, plans=plans)
+    driver.reset()
+    k, action = 0, (5, 5)
+
+    def step(name, proximity=(0,) * 8):
+        nonlocal k, action
+        driver.push(Stage(k=k, t=k / 10, action=action, proximity=proximity))
+        k += 1
+        action = driver.predict(name, discretizer.actions.symbol(action))
+        return action
+
+    def hands(name):
+        """Stopped while a hand comes and goes; the first moves after it."""
+        nonlocal k, action
+        action = (0, 0)
+        for value in [0] * 8 + [1000] * 6 + [0] * (SETTLE_STAGES + 4):
+            driver.push(Stage(k=k, t=k / 10, action=(0, 0),
+                              proximity=(value,) + (0,) * 7))
+            driver.predict(name, STOP)
+            k += 1
+        return [step(name) for _ in range(4)]
+
+    for _ in range(3):
+        step("load")
+    assert hands("load") == [(-3, 3)] * 4
+    for _ in range(10):
+        step("unload")
+    assert hands("unload") == [(3, -3)] * 4
+
+
 def test_driving_on_with_a_wall_close_on_one_side_arcs_away_from_it():
     """The skill controllers keep clear of the walls: a forward key with
     the left side close (and the right not) becomes the right arc, and the
