@@ -607,6 +607,31 @@ def test_each_skill_turns_its_own_way_round_after_its_hands():
     assert hands("unload") == [(3, -3)] * 4
 
 
+def test_a_stopped_robot_waits_for_a_hand_at_work_but_not_for_sensor_noise():
+    """Settle: a stopped robot whose view something changes stays stopped
+    (a hand at work); two readings sitting at a threshold, whose levels
+    flicker with the noise every stage, are nothing at work: the robot
+    drives on when the library says so."""
+    discretizer = Discretizer()
+    medium = discretizer.thresholds[0]
+    library = _library([FORWARD, BLIND] * 20)
+
+    def first_moves(readings):
+        driver = LibraryDriver({"x": library}, discretizer)
+        driver.reset()
+        driver.moved = True
+        for k, value in enumerate(readings):
+            driver.push(Stage(k=k, t=k / 10, action=(0, 0),
+                              proximity=(value,) * 2 + (0,) * 6))
+            last = driver.predict("x", STOP)
+        return last
+
+    flicker = [medium - 3, medium + 3] * 10
+    assert first_moves(flicker) == (5, 5)
+    hand = [medium - 3] * 14 + [1000] * 3 + [medium - 3] * 3  # gone 3 stages ago
+    assert first_moves(hand) == (0, 0)
+
+
 def test_driving_on_with_a_wall_close_on_one_side_arcs_away_from_it():
     """The skill controllers keep clear of the walls: a forward key with
     the left side close (and the right not) becomes the right arc, and the
@@ -879,6 +904,36 @@ def test_a_phase_the_gate_never_ends_is_over_after_its_demonstrated_duration():
     seen = _drive(controller, 30)
     first_load = next(k for k, (_, d) in enumerate(seen) if d == "load")
     assert first_load <= math.ceil(MAX_DWELL * 10) + 1
+
+
+def test_after_the_load_s_hands_and_turn_the_corridor_drives_on_the_task_s_clock():
+    """The load (no push after its hands) is over when its turn after the
+    hands is done: the next corridor phase drives from there, even though
+    the whole-task runs mark it only 12 moving stages after the hands; that
+    phase's demonstrated duration counts from their mark, so its clock
+    starts 12 - 4 stages before zero."""
+    plan = {"moving": 50, "forward": 0, "turn": 4, "turn_way": [3, -3],
+            "after_forward": None, "demonstrations": 3}
+    controller = _phased({"corridor": 0.9, "load": 0.05, "unload": 0.05}, [5, None, 30, None],
+                         plans={"load": plan})
+    controller.handovers = {"load": 12}
+    action = controller.next_action(None)
+    k = 0
+    while controller.phase == 0:  # the first corridor phase, then load
+        action = controller.next_action(_stage(k, (5, 5))); k += 1
+    assert controller.driving == "load"
+    for value in [0] * 8 + [1000] * 6 + [0] * (SETTLE_STAGES + 4):  # the hands at work
+        action = controller.next_action(Stage(k=k, t=k / 10, action=(0, 0),
+                                              proximity=(value,) + (0,) * 7)); k += 1
+    seen = [(controller.driving, action, controller.phase_moving)]  # the first move
+    for _ in range(8):
+        action = controller.next_action(_stage(k, action))
+        k += 1
+        seen.append((controller.driving, action, controller.phase_moving))
+    assert [a for _, a, _ in seen[:4]] == [(3, -3)] * 4  # the load's turn, held
+    assert [d for d, _, _ in seen[:4]] == ["load"] * 4
+    assert seen[4][0] == "corridor" and controller.phase == 2
+    assert seen[4][2] == 4 - 12  # handed over 4 moving stages after the hands, not 12
 
 
 def test_a_skill_of_a_later_part_of_the_task_never_drives_before_the_hands():

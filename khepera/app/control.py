@@ -632,10 +632,12 @@ class LibraryDriver:
                 else:
                     self.turning_after_hand = False
         self._pushed_last = _pushing(tuple(last.action), y)
-        self._readings = readings
-        if stopped and self._was_stopped and self._observation is not None and \
-                _level_steps(y, self._observation) > FLICKER_STEPS:
-            self._changed_at = self.stages  # the scene changed around the still robot
+        previous, self._readings = self._readings, readings
+        if stopped and self._was_stopped and previous and _readings_moved(readings, previous):
+            # The scene changed around the still robot: a raw reading moved
+            # by more than the noise can (two readings at a threshold whose
+            # levels flicker every stage are nothing at work).
+            self._changed_at = self.stages
         self._was_stopped = stopped
         if stopped and self._still and _level_steps(y, self._still_from) <= FLICKER_STEPS:
             self._still += 1
@@ -1114,10 +1116,26 @@ class GatedController(_DrivenByLibraries):
         self._lead = (None, 0)
 
     def _over(self, skill: str) -> bool:
-        """The driving skill is over: as far after the hands as the
-        whole-task demonstrations hand over to the next skill
-        (:func:`handovers`), else its plan is done."""
+        """The driving skill is over: a skill without a push after its
+        hands, with a phase after its own, once its turn after them is
+        done; else as far after the hands as the whole-task demonstrations
+        hand over to the next skill (:func:`handovers`), else when its plan
+        is done."""
         d = self.driver
+        plan = d.plans.get(skill)
+        if self.phase is not None and self.phase + 1 < len(self.order) and \
+                d.hand_owner == skill and plan is not None and not plan.get("forward") and \
+                plan.get("turn") and d.after_hand_turn >= plan["turn"]:
+            # A skill that pushes nothing after its hands (the load) has
+            # done its part when its turn after them is done: what its
+            # demonstrations do next is drive off down the corridor, the
+            # next phase's skill, whose library learned it from far more
+            # driving. (Waiting for the whole-task runs' mark, 50-57 moving
+            # stages after the hands, the load library, in control after the
+            # held turn, spun on past it or stopped and was turned back by
+            # the deadlock's way out: seed 2's model, development seeds 100
+            # and 102.)
+            return True
         if skill in self.handovers and d.hand_owner == skill:
             return d.after_hand_moving >= self.handovers[skill]
         return d.plan_done(skill)
@@ -1167,7 +1185,17 @@ class GatedController(_DrivenByLibraries):
                 free = [s for s in self._allowed() if s not in self.done]
                 nxt = max(free, key=lambda s: self._lambdas.get(s, 0.0)) if free else None
             if nxt is not None:
+                ended, owner = self.driving, self.driver.hand_owner
+                phase = self.phase
                 self._enter(nxt)
+                mark = self.handovers.get(ended)
+                if phase is not None and self.phase == phase + 1 and owner == ended and \
+                        mark is not None and self.driver.after_hand_moving < mark:
+                    # Handed over before the point where the whole-task
+                    # runs mark the next phase: that phase's demonstrated
+                    # duration counts from their mark, so its clock starts
+                    # as far before zero.
+                    self.phase_moving = self.driver.after_hand_moving - mark
         if self.gate is not None and not (self.driver.collapse_waits and
                                           self.driver.repeated_wait):
             if isinstance(self.gate, ObservationGate):
