@@ -47,8 +47,9 @@ Rules on top of Algorithm 2 (docs/control.md has the reasons):
   probable moving action.
 * Nearest observation: an observation a library never saw is replaced, for
   that library, by the nearest one it knows (fewest level steps).
-* Settle: a stopped robot whose observation changed less than
-  :data:`SETTLE_STAGES` stages ago stays stopped (a hand at work).
+* Settle: a stopped robot whose view changed (a raw reading moved by
+  more than the noise) less than :data:`SETTLE_STAGES` stages ago stays
+  stopped (a hand at work).
 * Clear of the walls (skill and gated controllers): a forward key with one
   side's sensors close and the other's not becomes the arc away.
 * Deadlock: a predicted stop while the robot has been stopped for
@@ -74,7 +75,9 @@ did after theirs (:func:`skill_plan`, medians stored in the model's
   demonstrations' median number of pushing stages, then their next action
   (back).
 * End: after the demonstrations' median number of moving stages the skill
-  is over: a skill controller stops; the gated one hands over to the skill
+  is over (in the gated controller a skill that pushes nothing, the load,
+  already when its turn is done; the next phase's clock then counts from
+  the whole-task runs' mark): a skill controller stops; the gated one hands over to the skill
   that follows in the whole-task runs (:func:`successors`), at the point
   where those runs mark it (:func:`handovers`), and the skill that is over
   may not drive again until the next hand episode.
@@ -119,9 +122,10 @@ DEADLOCK_STAGES = 30
 #: from the one a stop began with and still be "unchanged": one sensor
 #: flickering across a threshold with the noise is no change.
 FLICKER_STEPS = 1
-#: A stopped robot whose observation changed (more than a flicker) less than
-#: this many stages ago stays stopped, whatever is predicted: something is
-#: moving next to it, and a robot never drives into a hand at work. The
+#: A stopped robot whose view changed (a raw reading moved by more than the
+#: noise, :func:`_readings_moved`) less than this many stages ago stays
+#: stopped, whatever is predicted: something is moving next to it, and a
+#: robot never drives into a hand at work. The
 #: person's hand is in the sensors' plane up to 0.8 s before it lifts the
 #: cylinder (docs/simulator.md), still while it grips: 0.8 s and one stage
 #: of sampling. (It was 5 stages, shorter than the grip: a load robot that
