@@ -86,7 +86,9 @@ did after theirs (:func:`skill_plan`, medians stored in the model's
   demonstrations' median number of pushing stages, then their next action
   (back).
 * End: after the demonstrations' median number of moving stages the skill
-  is over: a skill controller stops; the gated one hands over to the skill
+  is over (in the gated controller a skill that pushes nothing, the load,
+  already when its turn is done; the next phase's clock then counts from
+  the whole-task runs' mark): a skill controller stops; the gated one hands over to the skill
   that follows in the whole-task runs (:func:`successors`), at the point
   where those runs mark it (:func:`handovers`), and the skill that is over
   may not drive again until the next hand episode.
@@ -131,9 +133,10 @@ DEADLOCK_STAGES = 30
 #: from the one a stop began with and still be "unchanged": one sensor
 #: flickering across a threshold with the noise is no change.
 FLICKER_STEPS = 1
-#: A stopped robot whose observation changed (more than a flicker) less than
-#: this many stages ago stays stopped, whatever is predicted: something is
-#: moving next to it, and a robot never drives into a hand at work. The
+#: A stopped robot whose view changed (a raw reading moved by more than the
+#: noise, :func:`_readings_moved`) less than this many stages ago stays
+#: stopped, whatever is predicted: something is moving next to it, and a
+#: robot never drives into a hand at work. The
 #: person's hand is in the sensors' plane up to 0.8 s before it lifts the
 #: cylinder (docs/simulator.md), still while it grips: 0.8 s and one stage
 #: of sampling. (It was 5 stages, shorter than the grip: a load robot that
@@ -980,7 +983,11 @@ class LibraryDriver:
             # far as a median of plan["turn"] spin stages (turning around,
             # turning to the cylinder): the robot cannot see its heading,
             # so the turn is held, one way round, as long as theirs.
-            way = self._turn_way or (tuple(plan["turn_way"]) if plan.get("turn_way") else None)
+            # (At the first move after these hands the way of the previous
+            # hand episode is no guide: the load turns one way round, the
+            # unload perhaps the other.)
+            way = self._pending_way if pending else self._turn_way
+            way = way or (tuple(plan["turn_way"]) if plan.get("turn_way") else None)
             if way is None:
                 way = pair if _is_spin(pair) else self._frequent_spin(name)
             self._turn_way = way
@@ -1253,10 +1260,26 @@ class GatedController(_DrivenByLibraries):
         self._lead = (None, 0)
 
     def _over(self, skill: str) -> bool:
-        """The driving skill is over: as far after the hands as the
-        whole-task demonstrations hand over to the next skill
-        (:func:`handovers`), else its plan is done."""
+        """The driving skill is over: a skill without a push after its
+        hands, with a phase after its own, once its turn after them is
+        done; else as far after the hands as the whole-task demonstrations
+        hand over to the next skill (:func:`handovers`), else when its plan
+        is done."""
         d = self.driver
+        plan = d.plans.get(skill)
+        if self.phase is not None and self.phase + 1 < len(self.order) and \
+                d.hand_owner == skill and plan is not None and not plan.get("forward") and \
+                plan.get("turn") and d.after_hand_turn >= plan["turn"]:
+            # A skill that pushes nothing after its hands (the load) has
+            # done its part when its turn after them is done: what its
+            # demonstrations do next is drive off down the corridor, the
+            # next phase's skill, whose library learned it from far more
+            # driving. (Waiting for the whole-task runs' mark, 50-57 moving
+            # stages after the hands, the load library, in control after the
+            # held turn, spun on past it or stopped and was turned back by
+            # the deadlock's way out: seed 2's model, development seeds 100
+            # and 102.)
+            return True
         if skill in self.handovers and d.hand_owner == skill:
             return d.after_hand_moving >= self.handovers[skill]
         return d.plan_done(skill)
@@ -1306,7 +1329,17 @@ class GatedController(_DrivenByLibraries):
                 free = [s for s in self._allowed() if s not in self.done]
                 nxt = max(free, key=lambda s: self._lambdas.get(s, 0.0)) if free else None
             if nxt is not None:
+                ended, owner = self.driving, self.driver.hand_owner
+                phase = self.phase
                 self._enter(nxt)
+                mark = self.handovers.get(ended)
+                if phase is not None and self.phase == phase + 1 and owner == ended and \
+                        mark is not None and self.driver.after_hand_moving < mark:
+                    # Handed over before the point where the whole-task
+                    # runs mark the next phase: that phase's demonstrated
+                    # duration counts from their mark, so its clock starts
+                    # as far before zero.
+                    self.phase_moving = self.driver.after_hand_moving - mark
         if self.gate is not None and not (self.driver.collapse_waits and
                                           self.driver.repeated_wait):
             if isinstance(self.gate, ObservationGate):
