@@ -607,32 +607,6 @@ def test_each_skill_turns_its_own_way_round_after_its_hands():
     assert hands("unload") == [(3, -3)] * 4
 
 
-def test_a_stopped_robot_waits_for_a_hand_at_work_but_not_for_sensor_noise():
-    """Settle: a stopped robot whose view something changes stays stopped
-    (a hand at work); two readings sitting at a threshold, whose levels
-    flicker with the noise every stage, are nothing at work: the robot
-    drives on when the library says so."""
-    discretizer = Discretizer()
-    medium = discretizer.thresholds[0]
-    library = _library([FORWARD, BLIND] * 20)
-
-    def first_moves(readings):
-        # The control libraries' driver (collapse_waits): flat PSL keeps the levels.
-        driver = LibraryDriver({"x": library}, discretizer, collapse_waits=True)
-        driver.reset()
-        driver.moved = True
-        for k, value in enumerate(readings):
-            driver.push(Stage(k=k, t=k / 10, action=(0, 0),
-                              proximity=(value,) * 2 + (0,) * 6))
-            last = driver.predict("x", STOP)
-        return last
-
-    flicker = [medium - 3, medium + 3] * 10
-    assert first_moves(flicker) == (5, 5)
-    hand = [medium - 3] * 14 + [1000] * 3 + [medium - 3] * 3  # gone 3 stages ago
-    assert first_moves(hand) == (0, 0)
-
-
 def test_driving_on_with_a_wall_close_on_one_side_arcs_away_from_it():
     """The skill controllers keep clear of the walls: a forward key with
     the left side close (and the right not) becomes the right arc, and the
@@ -1033,15 +1007,19 @@ def test_two_readings_flickering_at_a_threshold_do_not_hold_a_stopped_robot():
     medium = discretizer.thresholds[0]
     library = _library([FORWARD, BLIND] * 20)
 
-    def after_flicker(collapse):
+    flicker = [medium - 3 if k % 2 else medium + 3 for k in range(1, 3 * SETTLE_STAGES)]
+
+    def after(readings, collapse):
         driver = LibraryDriver({"x": library}, discretizer, collapse_waits=collapse)
         driver.reset()
         driver.push(_stage(0, (5, 5)))
         driver.predict("x", FORWARD)
-        for k in range(1, 3 * SETTLE_STAGES):
-            value = medium - 3 if k % 2 else medium + 3
+        for k, value in enumerate(readings, start=1):
             driver.push(Stage(k=k, t=k / 10, action=(0, 0), proximity=(value,) * 2 + (0,) * 6))
         return driver.predict("x", STOP)
 
-    assert after_flicker(True) == (5, 5)
-    assert after_flicker(False) == (0, 0)
+    assert after(flicker, True) == (5, 5)
+    assert after(flicker, False) == (0, 0)
+    # A hand that came and went 3 stages ago still holds it (settle).
+    hand = flicker[:14] + [1000] * 3 + [medium - 3] * 3
+    assert after(hand, True) == (0, 0)
