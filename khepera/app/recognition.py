@@ -330,18 +330,29 @@ def _validation_error(recognizer: rec.Recognizer, runs: Sequence[tuple[list, np.
 
 
 def _psle_validation_errors(psle: rec.PSLEComparison, nu_candidates: Sequence[int],
-                            runs: Sequence[tuple[list, np.ndarray]]) -> dict[int, float]:
-    """:func:`_validation_error` of PSLE at every window of ``nu_candidates``
-    (stages), from one pass of its predictions over each run (Delta does
-    not depend on nu)."""
+                            runs: Sequence[tuple[list, np.ndarray]]) -> dict[int, list[float]]:
+    """PSLE's error on each validation run (as :func:`_validation_error`
+    averages them) at every window of ``nu_candidates`` (stages), from one
+    pass of its predictions over each run (Delta does not depend on nu)."""
     passes = []
     for events, lam_template in runs:
         read = np.fromiter((is_observation(e) for e in events), dtype=bool, count=len(events))
         passes.append((psle.right_predictions(events), read, lam_template))
-    return {nu: float(np.mean([
-        np.nanmean(np.abs(rec.PSLEComparison.windowed_trace(right, nu * EVENTS_PER_STAGE, read)
-                          - lam_template)) for right, read, lam_template in passes]))
+    return {nu: [float(np.nanmean(np.abs(
+        rec.PSLEComparison.windowed_trace(right, nu * EVENTS_PER_STAGE, read) - lam_template)))
+        for right, read, lam_template in passes]
         for nu in nu_candidates}
+
+
+#: How PSLE's (max_length, nu) candidates are scored on the validation runs:
+#: ``"worst_run"`` (with ``threshold_criterion="worst"``, the default) is
+#: the candidate's highest error over the validation runs, ``"mean"`` their
+#: mean (the previous rule, kept by ``threshold_criterion="mean"``). With
+#: three validation runs and some 48 candidates per threshold pair, the mean
+#: rewards a cap-and-window that is excellent on two runs and poor on the
+#: third; on the test runs such a choice is above the majority answer on
+#: some runs (docs/recognition.md).
+PSLE_RUN_SCORES = ("worst_run", "mean")
 
 
 #: The (medium, close) distances searched on the validation runs by
@@ -399,7 +410,7 @@ def psle_max_length(psle: rec.PSLEComparison) -> int | None:
 
 
 def _train_recognizers(demos, extra, runs, methods, nu_candidates, seed, say, shared=None,
-                        psle_max_lengths=PSLE_MAX_LENGTH_CANDIDATES):
+                        psle_max_lengths=PSLE_MAX_LENGTH_CANDIDATES, psle_run_score="worst_run"):
     """Every method trained on ``demos`` (event sequences), its window (and
     the filters' parameters) chosen on the validation ``runs``. ``shared``:
     recognizers already trained on the same events, reused as they are."""
@@ -502,17 +513,24 @@ def _train_recognizers(demos, extra, runs, methods, nu_candidates, seed, say, sh
         if runs and method == "psle":
             say(f"choosing nu and the longest hypothesis for psle on {len(runs)} validation runs")
             by_length = {}
+            aggregate = max if psle_run_score == "worst_run" else np.mean
+            per_run = {}
             for length, candidate in lengths.items():
-                errors = _psle_validation_errors(candidate, nu_candidates, runs)
-                by_length[length] = (candidate, choose(list(nu_candidates), runs,
-                                                       lambda nu, v: errors[nu]))
+                per_run[length] = _psle_validation_errors(candidate, nu_candidates, runs)
+                by_length[length] = (candidate, choose(
+                    list(nu_candidates), runs,
+                    lambda nu, v, e=per_run[length]: float(aggregate(e[nu]))))
             order = list(lengths)
             length = min(order, key=lambda L: (by_length[L][1].scores[by_length[L][1].value],
                                                order.index(L)))
             recognizer, choice = by_length[length]
             nu_stages[method] = int(choice.value)
             choices[method] = {"nu_stages": int(choice.value), "max_length": length,
+                               "run_score": ("the worst validation run's error"
+                                             if psle_run_score == "worst_run"
+                                             else "the mean over the validation runs"),
                                "best_validation_error": choice.scores[choice.value],
+                               "validation_runs_error": per_run[length][choice.value],
                                "validation_error": {str(k): e for k, e in choice.scores.items()},
                                "by_max_length": {
                                    str(L): {"nu_stages": int(c.value),
@@ -579,6 +597,9 @@ def train_model(demonstrations: Mapping[str | None, Sequence[Recording]],
     if threshold_criterion not in ("worst", "mean"):
         raise ModelError(f"unknown threshold criterion {threshold_criterion!r}: "
                          "choose worst or mean.")
+    # The worst criterion judges PSLE by its worst validation run too; the
+    # mean criterion (khepera bench control's recipe) keeps the mean.
+    psle_run_score = "worst_run" if threshold_criterion == "worst" else "mean"
     say = progress or (lambda message: None)
     labelled = {skill: list(runs) for skill, runs in demonstrations.items() if skill is not None}
     unlabeled = list(demonstrations.get(None, ()))
@@ -632,7 +653,7 @@ def train_model(demonstrations: Mapping[str | None, Sequence[Recording]],
         trained, nu_stages, choices = _train_recognizers(
             demos, extra, runs, selecting, nu_candidates, seed,
             lambda m, p=pair: say(f"thresholds {p[0]}, {p[1]}: {m}"),
-            psle_max_lengths=psle_max_lengths)
+            psle_max_lengths=psle_max_lengths, psle_run_score=psle_run_score)
         errors = [choices[m]["best_validation_error"] for m in selecting]
         score = float(max(errors) if threshold_criterion == "worst" else np.mean(errors))
         outcomes.append((score, pair, trained, nu_stages, choices))
@@ -645,7 +666,8 @@ def train_model(demonstrations: Mapping[str | None, Sequence[Recording]],
     discretizer, demos, extra, runs = prepared(pair)
     trained, nu_stages, choices = _train_recognizers(demos, extra, runs, methods, nu_candidates,
                                                      seed, say, shared=shared,
-                                                     psle_max_lengths=psle_max_lengths)
+                                                     psle_max_lengths=psle_max_lengths,
+                                                     psle_run_score=psle_run_score)
     if outcomes:
         choices["thresholds"] = {
             "chosen": list(pair), "chosen_mm": [round(d, 1) for d in discretizer.threshold_distances_mm()],
