@@ -275,6 +275,7 @@ def test_thresholds_chosen_on_validation_runs_only(dataset, tmp_path, capsys):
     tried = psle["by_max_length"]
     assert [None if k == "None" else int(k) for k in tried] == list(PSLE_MAX_LENGTH_CANDIDATES)
     assert psle["best_validation_error"] == min(c["best_validation_error"] for c in tried.values())
+    assert psle["run_score"] == "the worst validation run's error"
     assert psle_max_length(model.recognizers["psle"]) == psle["max_length"]
     assert model.nu_stages["psle"] == tried[str(psle["max_length"])]["nu_stages"]
     assert "chosen on the validation runs" in capsys.readouterr().out
@@ -372,5 +373,27 @@ def test_the_control_benchs_recipe_mean_criterion_and_uncapped_psle(dataset):
         assert score == pytest.approx(sum(choice["by_method"][pair].values()) / 2)
     assert psle_max_length(model.recognizers["psle"]) is None
     assert list(model.choices["psle"]["by_max_length"]) == ["None"]
+    assert model.choices["psle"]["run_score"] == "the mean over the validation runs"
     with pytest.raises(ModelError, match="unknown threshold criterion"):
         train_model(demos, validation, methods=("pslh",), threshold_criterion="best")
+
+
+@pytest.mark.parametrize("criterion", ["worst", "mean"])
+def test_psles_cap_and_window_are_judged_by_the_worst_validation_run(dataset, criterion):
+    # Three whole-task runs of differing difficulty as the validation set:
+    # with the default (worst) criterion every cap-and-window scores its
+    # worst run, so one that is good on two runs and poor on the third
+    # loses; bench control's mean recipe keeps the mean over the runs.
+    from khepera.app.recognition import split_for_training, find_test_recordings, train_model
+    train_files, validation_files = split_for_training([dataset])
+    runs = [open_recording(p) for p in validation_files + find_test_recordings([dataset])]
+    assert len(runs) >= 3
+    model = train_model(load_demonstrations(train_files), runs, methods=("psle",),
+                        thresholds="fixed", threshold_criterion=criterion)
+    psle = model.choices["psle"]
+    errors = psle["validation_runs_error"]
+    assert len(errors) == len(runs) and max(errors) > min(errors)
+    score = max(errors) if criterion == "worst" else sum(errors) / len(errors)
+    assert psle["best_validation_error"] == pytest.approx(score)
+    assert psle["validation_error"][str(psle["nu_stages"])] == pytest.approx(score)
+    assert psle["best_validation_error"] == min(psle["validation_error"].values())
