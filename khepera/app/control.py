@@ -102,6 +102,7 @@ detected), ``stages``; and ``driving`` (the skill whose library drives, or
 from __future__ import annotations
 
 import math
+import statistics
 from typing import Callable, Mapping
 
 from khepera.errors import ModelError
@@ -187,12 +188,17 @@ def _is_spin(pair: tuple[int, int]) -> bool:
     return pair[0] == -pair[1] and pair[0] != 0
 
 
+def _pairs(events: list) -> list:
+    """Events (u_0, y_0, u_1, y_1, ...) as their stages' (u, y) pairs."""
+    return [(events[i], events[i + 1]) for i in range(0, len(events) - 1, 2)]
+
+
 def trim_idle(events: list) -> list:
     """A demonstration's events (u_0, y_0, u_1, y_1, ...) without its idle
     start and end: the leading and trailing stages whose action is stop (the
     person getting ready, and the end of the recording), which are no part
     of the skill. A demonstration that never moves is dropped ([])."""
-    pairs = [(events[i], events[i + 1]) for i in range(0, len(events) - 1, 2)]
+    pairs = _pairs(events)
     first = next((i for i, (u, _) in enumerate(pairs) if u != STOP_SYMBOL), None)
     if first is None:
         return []
@@ -227,10 +233,11 @@ def add_control_libraries(model, demonstrations, passes: int | None = None) -> N
     model's chosen parameters (its gate). ``demonstrations``: ``{skill:
     [Recording]}`` as for training; recordings of no skill are ignored."""
     from psl.recognizers import BayesFilterComparison
-    demos, plans = {}, {}
+    demos, plans, trimmed_of = {}, {}, {}
     for skill in model.skills:
         runs = demonstrations.get(skill) or []
-        trimmed = [trim_idle(model.discretizer.events(r.stages)) for r in runs]
+        trimmed = trimmed_of[skill] = [trim_idle(model.discretizer.events(r.stages))
+                                       for r in runs]
         # The plan counts real stages (a hand episode's length), as the
         # driver does at run time: before the waits are collapsed.
         plans[skill] = skill_plan([seq for seq in trimmed if seq])
@@ -239,9 +246,7 @@ def add_control_libraries(model, demonstrations, passes: int | None = None) -> N
             # How close the demonstrations came before they stopped for the
             # hands: the farthest of them, less the readings' noise.
             farthest = min(stops)
-            counts, fraction = READING_NOISE
-            plans[skill]["stop_reading"] = int(farthest - MOVED_SIGMAS * math.sqrt(2.0) * (
-                counts + fraction * farthest))
+            plans[skill]["stop_reading"] = int(farthest - _noise_margin(farthest))
         sequences = [collapse_waits(seq) for seq in trimmed]
         sequences = [seq for seq in sequences if seq]
         if not sequences:
@@ -262,9 +267,7 @@ def add_control_libraries(model, demonstrations, passes: int | None = None) -> N
     for skill in model.skills:
         if plans.get(skill) is None:
             continue
-        parts = [collapse_waits(before_hands(seq)) for seq in
-                 (trim_idle(model.discretizer.events(r.stages))
-                  for r in demonstrations.get(skill) or [])]
+        parts = [collapse_waits(before_hands(seq)) for seq in trimmed_of[skill]]
         parts = [seq for seq in parts if seq]
         if parts:
             approach[skill] = train_until_settled(parts, passes).to_dict()
@@ -317,11 +320,16 @@ READING_NOISE = (2.0, 0.02)
 MOVED_SIGMAS = 6.0
 
 
+def _noise_margin(reading: float) -> float:
+    """How far two noisy readings about ``reading`` (raw counts) may differ
+    by noise alone: :data:`MOVED_SIGMAS` sigma of their difference."""
+    counts, fraction = READING_NOISE
+    return MOVED_SIGMAS * math.sqrt(2.0) * (counts + fraction * reading)
+
+
 def _readings_moved(a, b) -> bool:
     """Some raw IR reading differs between ``a`` and ``b`` by more than noise."""
-    counts, fraction = READING_NOISE
-    return any(abs(p - q) > MOVED_SIGMAS * math.sqrt(2.0) * (counts + fraction * max(p, q))
-               for p, q in zip(a, b))
+    return any(abs(p - q) > _noise_margin(max(p, q)) for p, q in zip(a, b))
 
 
 def _hand_episodes(pairs) -> list[int]:
@@ -348,7 +356,7 @@ def before_hands(events: list) -> list:
     episode: the approach and the wait for the hands, without the first
     move after them and what follows ([] for a demonstration without
     hands: nothing to tell apart)."""
-    pairs = [(events[i], events[i + 1]) for i in range(0, len(events) - 1, 2)]
+    pairs = _pairs(events)
     episodes = _hand_episodes(pairs)
     if not episodes:
         return []
@@ -362,7 +370,7 @@ def approach_stop_readings(recordings, discretizer) -> list[int]:
     found = []
     for run in recordings:
         events = discretizer.events(run.stages)
-        pairs = [(events[i], events[i + 1]) for i in range(0, len(events) - 1, 2)]
+        pairs = _pairs(events)
         first = next((i for i, (u, _) in enumerate(pairs) if u != STOP_SYMBOL), None)
         if first is None:
             continue
@@ -386,10 +394,9 @@ def skill_plan(sequences) -> dict | None:
     ``after_forward`` (the action the demonstrations took most often when
     the forward driving ended, or None if it ended the demonstration).
     None for a skill without hands (the corridor)."""
-    import statistics
     moving, forward, after, turn, way = [], [], {}, [], {}
     for events in sequences:
-        pairs = [(events[i], events[i + 1]) for i in range(0, len(events) - 1, 2)]
+        pairs = _pairs(events)
         episodes = _hand_episodes(pairs)
         if not episodes:
             continue
@@ -430,11 +437,10 @@ def handovers(task_runs, skills, discretizer) -> dict:
     every run). After loading, the task run is marked corridor a few
     stages after the turn-around: driving down the corridor is the
     corridor's skill, which its library learned from far more driving."""
-    import statistics
     found: dict = {}
     for run in task_runs:
         events = discretizer.events(run.stages)
-        pairs = [(events[i], events[i + 1]) for i in range(0, len(events) - 1, 2)]
+        pairs = _pairs(events)
         for start in _hand_episodes(pairs):
             owner = [m for m in run.stages[start].marks if m in skills]
             if len(owner) != 1:
@@ -493,7 +499,6 @@ def phase_durations(task_runs, skills, discretizer) -> list:
     marked with the next phase's skill (the last phase: to the run's end);
     medians over the runs in which every phase was found (None for a phase
     never found). [] without runs."""
-    import statistics
     order = task_order(task_runs, skills)
     found: list[list[int]] = [[] for _ in order]
     for run in task_runs:
@@ -1225,18 +1230,25 @@ class GatedController(_DrivenByLibraries):
             return int(self.durations[phase])
         return None
 
+    def _following(self) -> str | None:
+        """The skill of the phase after the one under way, or None (no
+        task order, or the last phase)."""
+        if self.phase is None or self.phase + 1 >= len(self.order):
+            return None
+        return self.order[self.phase + 1]
+
     def _next_skill(self) -> str | None:
         """The skill of the next phase, if it may take over now: the
         phase under way ends with the hands (its skill has a plan) only
         through the hand-over; else only after its minimum dwell."""
-        if self.phase is None or self.phase + 1 >= len(self.order):
+        if self._following() is None:
             return None
         if self.driver.plans.get(self.order[self.phase]) is not None:
             return None
         demonstrated = self._duration(self.phase)
         if demonstrated is not None and self.phase_moving < MIN_DWELL * demonstrated:
             return None
-        return self.order[self.phase + 1]
+        return self._following()
 
     def _allowed(self) -> list[str]:
         """The skills that may drive now: with a task order the phase's
@@ -1250,8 +1262,7 @@ class GatedController(_DrivenByLibraries):
     def _enter(self, skill: str) -> None:
         """``skill`` drives from now on; the next phase begins when it is
         the next phase's skill."""
-        if self.phase is not None and self.phase + 1 < len(self.order) and \
-                skill == self.order[self.phase + 1]:
+        if skill == self._following():
             self.phase += 1
             self.phase_moving = 0
         if skill != self.driving:
@@ -1267,9 +1278,8 @@ class GatedController(_DrivenByLibraries):
         is done."""
         d = self.driver
         plan = d.plans.get(skill)
-        if self.phase is not None and self.phase + 1 < len(self.order) and \
-                d.hand_owner == skill and plan is not None and not plan.get("forward") and \
-                plan.get("turn") and d.after_hand_turn >= plan["turn"]:
+        if self._following() is not None and d.hand_owner == skill and plan is not None and \
+                not plan.get("forward") and plan.get("turn") and d.after_hand_turn >= plan["turn"]:
             # A skill that pushes nothing after its hands (the load) has
             # done its part when its turn after them is done: what its
             # demonstrations do next is drive off down the corridor, the
@@ -1307,14 +1317,14 @@ class GatedController(_DrivenByLibraries):
             # may drive again.
             self._episodes_seen = self.driver.hand_episodes
             self.done = set()
-            if self.oracle is None and self.phase is not None and \
+            following = self._following()
+            if self.oracle is None and following is not None and \
                     self.driver.plans.get(self.driving) is None and \
-                    self.phase + 1 < len(self.order) and \
-                    self.driver.plans.get(self.order[self.phase + 1]) is not None:
+                    self.driver.plans.get(following) is not None:
                 # The hands came while a skill without hands drove (the
                 # corridor library stopped at the cylinder): they were the
                 # next phase's, whose plan goes on from here.
-                self._enter(self.order[self.phase + 1])
+                self._enter(following)
                 self.driver.hand_owner = self.driving
         if self.oracle is None and self._over(self.driving):
             # The driving skill did what its demonstrations do after the
@@ -1322,7 +1332,7 @@ class GatedController(_DrivenByLibraries):
             # whole-task demonstrations drives.
             self.done.add(self.driving)
             if self.phase is not None:
-                nxt = self.order[self.phase + 1] if self.phase + 1 < len(self.order) else None
+                nxt = self._following()
             else:
                 nxt = self.successors.get(self.driving)
             if nxt is None or nxt in self.done:
