@@ -538,6 +538,20 @@ def test_a_gated_skill_that_is_over_hands_over_to_the_next_in_the_task():
     assert action == (3, -3)  # the corridor library drives, although the gate prefers load
 
 
+def _drive_then_stop(driver: LibraryDriver, skill: str, still: list) -> int:
+    """Reset ``driver``, drive 3 stages ahead with nothing in view, then
+    stand still for one stage per proximity tuple of ``still``; returns the
+    next stage number."""
+    driver.reset()
+    k = 0
+    for proximity in [(0,) * 8] * 3 + still:
+        moving = k < 3
+        driver.push(Stage(k=k, t=k / 10, action=(5, 5) if moving else (0, 0), proximity=proximity))
+        driver.predict(skill, FORWARD if moving else STOP)
+        k += 1
+    return k
+
+
 def test_a_reading_flickering_at_a_threshold_is_no_hand_and_a_hand_is_one():
     """A robot stopped with a reading at a threshold sees its level flicker
     with the noise; that is no hand episode (no turn-around follows). A
@@ -550,14 +564,8 @@ def test_a_reading_flickering_at_a_threshold_is_no_hand_and_a_hand_is_one():
 
     def episodes(readings):
         driver = LibraryDriver({"load": library}, discretizer, plans={"load": plan})
-        driver.reset()
-        k = 0
-        for _ in range(3):
-            driver.push(Stage(k=k, t=k / 10, action=(5, 5), proximity=(0,) * 8))
-            driver.predict("load", FORWARD); k += 1
-        for value in readings:  # two sensors at the threshold, as in front of a wall
-            driver.push(Stage(k=k, t=k / 10, action=(0, 0), proximity=(value,) * 2 + (0,) * 6))
-            driver.predict("load", STOP); k += 1
+        # two sensors at the threshold, as in front of a wall
+        k = _drive_then_stop(driver, "load", [(value,) * 2 + (0,) * 6 for value in readings])
         driver.push(Stage(k=k, t=k / 10, action=(5, 5), proximity=(0,) * 8))
         return driver.hand_episodes
 
@@ -640,14 +648,8 @@ def test_after_the_hands_the_robot_squares_up_to_the_cylinder_and_pushes_it():
     plan = {"moving": 40, "forward": 8, "turn": 5, "turn_way": [3, -3],
             "after_forward": [-5, -5], "demonstrations": 3}
     driver = LibraryDriver({"unload": library}, discretizer, plans={"unload": plan})
-    driver.reset()
-    k = 0
-    for _ in range(3):
-        driver.push(Stage(k=k, t=k / 10, action=(5, 5), proximity=(0,) * 8))
-        driver.predict("unload", FORWARD); k += 1
-    for value in [0] * 8 + [1000] * 6 + [0] * (SETTLE_STAGES + 2):
-        driver.push(Stage(k=k, t=k / 10, action=(0, 0), proximity=(0,) * 5 + (value, 0, 0)))
-        driver.predict("unload", STOP); k += 1
+    k = _drive_then_stop(driver, "unload", [(0,) * 5 + (value, 0, 0) for value in
+                                            [0] * 8 + [1000] * 6 + [0] * (SETTLE_STAGES + 2)])
     # The cylinder, after the hands: on the right; the robot turns to it.
     seen = [(0, 0, 0, 300, 900, 0, 0, 0)] * 5 + [(0, 0, 400, 1000, 200, 0, 0, 0)] * 3 + \
         [(0, 0, 1000, 1000, 0, 0, 0, 0)] * 20
