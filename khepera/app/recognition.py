@@ -344,17 +344,6 @@ def _psle_validation_errors(psle: rec.PSLEComparison, nu_candidates: Sequence[in
         for nu in nu_candidates}
 
 
-#: How PSLE's (max_length, nu) candidates are scored on the validation runs:
-#: ``"worst_run"`` (with ``threshold_criterion="worst"``, the default) is
-#: the candidate's highest error over the validation runs, ``"mean"`` their
-#: mean (the previous rule, kept by ``threshold_criterion="mean"``). With
-#: three validation runs and some 48 candidates per threshold pair, the mean
-#: rewards a cap-and-window that is excellent on two runs and poor on the
-#: third; on the test runs such a choice is above the majority answer on
-#: some runs (docs/recognition.md).
-PSLE_RUN_SCORES = ("worst_run", "mean")
-
-
 #: The (medium, close) distances searched on the validation runs by
 #: ``train_model(..., thresholds="auto")``, in mm on the documented response
 #: curve (:data:`khepera.events.RESPONSE_CURVE_MM`, 10..100 mm): the
@@ -413,7 +402,16 @@ def _train_recognizers(demos, extra, runs, methods, nu_candidates, seed, say, sh
                         psle_max_lengths=PSLE_MAX_LENGTH_CANDIDATES, psle_run_score="worst_run"):
     """Every method trained on ``demos`` (event sequences), its window (and
     the filters' parameters) chosen on the validation ``runs``. ``shared``:
-    recognizers already trained on the same events, reused as they are."""
+    recognizers already trained on the same events, reused as they are.
+
+    ``psle_run_score``: how PSLE's (max_length, nu) candidates are scored on
+    the validation runs: ``"worst_run"`` (with ``threshold_criterion=
+    "worst"``, the default) the candidate's highest error over the runs,
+    ``"mean"`` their mean (the previous rule). With three validation runs
+    and some 48 candidates per threshold pair, the mean rewards a
+    cap-and-window that is excellent on two runs and poor on the third; on
+    the test runs such a choice is above the majority answer on some runs
+    (docs/recognition.md)."""
     nu0 = DEFAULT_NU_STAGES * EVENTS_PER_STAGE
     trained: dict[str, rec.Recognizer] = {}
     nu_stages: dict[str, int] = {}
