@@ -638,7 +638,7 @@ def parse_clean_reply(letter: str, body: bytes) -> Reply | None:
     regular expression per letter instead of the field-by-field checks
     (``_FAST_REPLY``: the reply letter, then exactly one ``,-?[0-9]+`` per
     field, which is what ``_parse_int`` accepts), then the fields' ranges.
-    The driver's clean exchange calls it directly (khepera/connection.py).
+    The driver's clean exchange calls it directly (khepera/connection/clean.py).
     """
     fast = _FAST_REPLY.get(letter)
     if fast is None:

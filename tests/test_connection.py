@@ -1,4 +1,4 @@
-"""The sans-I/O connection (khepera/connection.py), fed bytes and times.
+"""The sans-I/O connection (khepera/connection/), fed bytes and times.
 
 No port, no thread, no sleep: :class:`Wire` is the far end of the line in
 virtual time. It answers what the connection writes (with the scripted
