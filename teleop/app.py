@@ -14,6 +14,13 @@ movement key takes them back; stages PSL drove are recorded as autonomous
 and not learned; ``w`` writes the model (and every way out writes it too,
 from the command).
 
+teleop imports nothing of the application (``khepera.app``;
+tests/test_layers.py checks it): what it needs from there is given to
+:class:`TeleopApp` by the command (``khepera/app/commands/teleop.py``): the
+HUD as ``display`` and the type of its snapshots as ``snapshot_type``
+(``khepera.app.hud``), the live learner and the factory of its autopilot
+(``khepera.app.live``).
+
 Safety, in layers:
 
 - a quit key ends the loop, then the app stops the motors (``D,0,0``,
@@ -39,20 +46,20 @@ from collections import deque
 from dataclasses import dataclass, field, replace
 from datetime import datetime
 from pathlib import Path
-from typing import Callable, Protocol, Sequence
+from types import SimpleNamespace
+from typing import Any, Callable, Protocol, Sequence
 
 import serial
 
 from khepera import protocol as p
-from khepera.errors import ModelError, RecordingError
+from khepera.errors import KheperaError, ModelError, RecordingError
 from khepera.events import Discretizer
 from khepera.recording import SUFFIX, Recorder
 from khepera.robot import SignalStop
 from khepera.stage import Stage
 from khepera.stream import LambdaAnnotator, SensorMotorLoop, StreamError
 
-from teleop.control import Effect, KeyboardControl
-from teleop.hud import HudSnapshot, RecordingState
+from teleop.control import LEARN_KEYS, Effect, KeyboardControl
 from teleop.keymap import KeyMap
 from teleop.keys import KeySource
 
@@ -83,9 +90,36 @@ class Recognizer(Protocol):
 
 
 class Display(Protocol):
-    """Where snapshots go (:class:`teleop.hud.LiveHud`, or a test's list)."""
+    """Where snapshots go (the application's HUD,
+    :class:`khepera.app.hud.LiveHud`, or a test's list)."""
 
-    def show(self, snapshot: HudSnapshot, force: bool = False) -> None: ...
+    def show(self, snapshot: Any, force: bool = False) -> None: ...
+
+
+class Autopilot(Protocol):
+    """What ``p`` hands the wheels to (:class:`khepera.app.live.Autopilot`,
+    made over the live learner): it follows the stream every stage, whoever
+    drives, and predicts the next action (pulses per 10 ms)."""
+
+    stopped_why: str | None
+
+    def step(self, last: Stage | None) -> tuple[int, int]: ...
+
+    def take_over(self) -> tuple[int, int]: ...
+
+    def skill(self) -> str | None: ...
+
+
+@dataclass(frozen=True)
+class RecordingState:
+    """A recording in progress, as the HUD shows it: ``path``, ``stages``
+    written, ``duration`` (seconds of stage time since it started),
+    ``skill`` of the file."""
+
+    path: str
+    stages: int
+    duration: float
+    skill: str | None = None
 
 
 def write_stop(port, why: str) -> None:
@@ -273,6 +307,10 @@ class TeleopApp:
         model_note: a line for the HUD where the lambdas would be.
         deadman: seconds without a key after which the robot stops.
         display: where HUD snapshots go after each stage (None: nowhere).
+        snapshot_type: what a snapshot is built with (called with the
+            fields of :meth:`snapshot` as keywords): the application passes
+            its HUD's ``khepera.app.hud.HudSnapshot``; by default a
+            ``SimpleNamespace`` of the same fields.
         stall_limit: the watchdog's seconds; "auto" (default): 5 periods, at
             least two driver timeouts; None: no watchdog.
         readings: optional readings besides ``N`` (``"OHE"``).
@@ -281,6 +319,9 @@ class TeleopApp:
             hands over to PSL, ``w`` saves to ``model_path``; with
             ``record_dir`` the recording runs from the first stage to the
             end (``r`` starts the next file: a new demonstration).
+        autopilot_factory: with a learner, makes the :class:`Autopilot` that
+            ``p`` hands over to, called with the learner (the application
+            passes ``khepera.app.live.Autopilot``).
         model_path: where the learner's model is written.
     """
 
@@ -294,7 +335,9 @@ class TeleopApp:
                  deadman: float | None = None, display: Display | None = None,
                  stall_limit: float | str | None = "auto", readings: Sequence[str] = (),
                  metadata: dict | None = None, learner=None,
-                 model_path: str | Path | None = None):
+                 autopilot_factory: Callable[[Any], Autopilot] | None = None,
+                 model_path: str | Path | None = None,
+                 snapshot_type: Callable[..., Any] = SimpleNamespace):
         self.robot = robot
         self.keys = keys
         self.keymap = keymap if keymap is not None else KeyMap.default()
@@ -306,10 +349,12 @@ class TeleopApp:
         self.discretizer = _discretizer(self.keymap, recognizer, learner)
         self.learner = learner
         self.model_path = Path(model_path) if model_path is not None else None
-        self.autopilot = None
-        if learner is not None:
-            from khepera.app.live import Autopilot
-            self.autopilot = Autopilot(learner)
+        if learner is not None and autopilot_factory is None:
+            raise TypeError("a live learner needs an autopilot_factory (the application's "
+                            "khepera.app.live.Autopilot) for p to hand the wheels over")
+        self.autopilot: Autopilot | None = (autopilot_factory(learner)
+                                            if learner is not None else None)
+        self.snapshot_type = snapshot_type
         #: Who drives the next stage: "teacher" (the keys) or "PSL".
         self.driver = "teacher"
         self._stage_autonomous = False
@@ -534,7 +579,6 @@ class TeleopApp:
         was written (nothing taught yet, or no learner)."""
         if self.learner is None or self.model_path is None:
             return None
-        from khepera.errors import KheperaError
         try:
             model = self.learner.save(self.model_path)
         except (KheperaError, OSError) as error:
@@ -586,7 +630,7 @@ class TeleopApp:
             return 0.0
         return (len(times) - 1) / (times[-1] - times[0])
 
-    def snapshot(self, stage: Stage | None = None) -> HudSnapshot:
+    def snapshot(self, stage: Stage | None = None) -> Any:
         """Everything the HUD shows, now (``stage``: the latest stage, by
         default the last one the app got)."""
         stage = stage if stage is not None else self.last_stage
@@ -594,7 +638,7 @@ class TeleopApp:
         control = self.control
         recording = self.recording
         stats = self.robot.stats
-        return HudSnapshot(
+        return self.snapshot_type(
             port=self.robot.url,
             k=stage.k if stage is not None else None,
             t=stage.t if stage is not None else 0.0,
@@ -645,7 +689,6 @@ class TeleopApp:
     def _learn_help(self) -> tuple[str, ...]:
         if self.learner is None:
             return ()
-        from teleop.control import LEARN_KEYS
         return tuple(f"{key}: {what}" for key, what in LEARN_KEYS.items())
 
     def _learning_line(self) -> str | None:
@@ -653,4 +696,4 @@ class TeleopApp:
 
 
 __all__ = ["TeleopApp", "TeleopResult", "SignalGuard", "StallWatchdog", "LoopStalled",
-           "Recognizer", "write_stop"]
+           "Recognizer", "Display", "Autopilot", "RecordingState", "write_stop"]

@@ -8,7 +8,11 @@ function, becomes an edge of the import graph. The layers:
   and ``khepera.__main__`` (the entry point); it imports no other layer;
 - ``psl``: pure learning; it imports nothing of the project's other packages;
 - ``fakes``: the simulated robot; it may import the core only;
-- the application: ``khepera.app`` and ``teleop``; it may import anything.
+- ``teleop``: keyboard teleoperation; it may import anything but the
+  application (what it needs from there, the HUD and the autopilot, the
+  application's command gives it);
+- the application: ``khepera.app`` (and ``khepera.__main__``); it may import
+  anything.
 
 No import cycle between modules, whatever the layer.
 """
@@ -83,13 +87,12 @@ def layer(name: str) -> str:
         if name == "khepera.__main__" or name == "khepera.app" or name.startswith("khepera.app."):
             return "app"
         return "core"
-    if top == "teleop":
-        return "app"
-    return top  # psl, fakes
+    return top  # psl, fakes, teleop
 
 
 #: What each layer may import, besides itself.
-ALLOWED = {"core": set(), "psl": set(), "fakes": {"core"}, "app": {"core", "psl", "fakes"}}
+ALLOWED = {"core": set(), "psl": set(), "fakes": {"core"}, "teleop": {"core", "psl", "fakes"},
+           "app": {"core", "psl", "fakes", "teleop"}}
 
 
 def cycles(graph: dict[str, set[str]]) -> list[list[str]]:
@@ -186,10 +189,50 @@ def test_without_pyserial_the_driver_says_so():
 
 @pytest.mark.parametrize("source, target", [("khepera.stream", "psl.learner"),
                                             ("psl.learner", "khepera.protocol"),
-                                            ("fakes.world", "teleop.hud"),
-                                            ("khepera.robot", "khepera.app.cli")])
+                                            ("fakes.world", "teleop.app"),
+                                            ("fakes.world", "khepera.app.hud"),
+                                            ("khepera.robot", "khepera.app.cli"),
+                                            ("teleop.app", "khepera.app.live"),
+                                            ("teleop.app", "khepera.app"),
+                                            ("teleop.keys", "khepera.__main__")])
 def test_a_forbidden_edge_is_seen(source, target):
     assert layer(target) not in ALLOWED[layer(source)] | {layer(source)}
+
+
+def application_imports_of_teleop() -> list[str]:
+    """Every static import of ``khepera.app`` (or below it) in a module of
+    ``teleop``, at module level or inside a function, as ``module:line``."""
+    found = []
+    for name, path in modules().items():
+        if layer(name) != "teleop":
+            continue
+        tree = ast.parse(path.read_text(encoding="utf-8"), filename=str(path))
+        for node in ast.walk(tree):
+            if isinstance(node, (ast.Import, ast.ImportFrom)):
+                targets = imported_names(ast.Module(body=[node], type_ignores=[]), name,
+                                         path.name == "__init__.py")
+                if any(layer(t) == "app" for t in targets):
+                    found.append(f"{name}:{node.lineno}")
+    return found
+
+
+def test_teleop_imports_nothing_of_the_application():
+    assert {"teleop.app", "teleop.keys"} <= set(modules())
+    assert application_imports_of_teleop() == []
+
+
+def test_an_import_of_the_application_inside_a_teleop_function_is_seen(tmp_path, monkeypatch):
+    """The check above is real: a function-level import, as teleop/app.py
+    once had, is found (the module is written to a copy of the tree)."""
+    package = tmp_path / "teleop"
+    package.mkdir()
+    (package / "__init__.py").write_text("")
+    (package / "app.py").write_text("def autopilot(learner):\n"
+                                    "    from khepera.app.live import Autopilot\n"
+                                    "    return Autopilot(learner)\n")
+    monkeypatch.setattr(sys.modules[__name__], "ROOT", tmp_path)
+    monkeypatch.setattr(sys.modules[__name__], "PACKAGES", ("teleop",))
+    assert application_imports_of_teleop() == ["teleop.app:2"]
 
 
 def dynamic_imports(tree: ast.AST) -> list[int]:

@@ -237,7 +237,7 @@ def test_the_live_view_shows_lambda_bars_and_the_world(model_path):
     from khepera.app.liveview import LiveView
     from khepera.robot import Khepera
     from khepera.stream import ConstantController, SensorMotorLoop
-    from teleop.hud import render_text
+    from khepera.app.hud import render_text
 
     model = RecognitionModel.load(model_path)
     with Khepera("sim://?realtime=0&arena=ltu&seed=4") as robot:

@@ -16,6 +16,7 @@ import pytest
 from khepera import register_sim_scheme
 
 register_sim_scheme()  # sim:// URLs opened with serial.serial_for_url directly
+from khepera.app.hud import HudSnapshot, render_text
 from khepera.errors import KheperaError, ModelError
 from khepera.events import DEFAULT_ACTIONS
 from khepera.ports import open_port
@@ -190,14 +191,29 @@ def test_the_snapshot_shows_the_live_state(wired, tmp_path):
             shown.append(snapshot)
 
     keys = ScriptedKeys.at_stages({1: "i", 2: "r", 3: "1"})
-    app = TeleopApp(robot, keys, record_dir=tmp_path, skills=["load"], display=Display())
+    app = TeleopApp(robot, keys, record_dir=tmp_path, skills=["load"], display=Display(),
+                    snapshot_type=HudSnapshot)
     app.run(max_stages=6)
     last = shown[-1]
+    assert isinstance(last, HudSnapshot)
     assert last.k == 5 and last.action == (5, 5) and last.action_symbol == "u:5,5"
     assert last.proximity == app.last_stage.proximity and len(last.levels) == 8
     assert last.recording is not None and last.recording.stages == 4
     assert last.marks == {"load"} and last.rate_hz == pytest.approx(10.0, rel=0.05)
     assert last.world_map is not None and "#" in last.world_map
+    # The application's HUD renders what the app built with its snapshot type.
+    text = " ".join(render_text(last).split())  # (the long path wraps in its column)
+    assert "REC " in text and "4 stages" in text and "1:load[X]" in text
+
+
+def test_without_a_snapshot_type_the_snapshot_has_the_same_fields(wired):
+    robot, _ = wired
+    app = TeleopApp(robot, ScriptedKeys.at_stages({1: "i"}))
+    app.run(max_stages=3)
+    plain = vars(app.snapshot())
+    # Every field of the HUD's snapshot (``app`` is "teleop" by default).
+    assert set(plain) | {"app"} == set(HudSnapshot.__dataclass_fields__)
+    assert render_text(HudSnapshot(**plain)).count("wheels +5,+5") == 1
 
 
 class FakeRecognizer:

@@ -1,8 +1,10 @@
-"""The HUD is a pure function of a snapshot: what a person reads on screen."""
+"""The HUD (khepera/app/hud.py) is a pure function of a snapshot: what a person
+reads on screen."""
 
 from __future__ import annotations
 
-from teleop.hud import HudSnapshot, RecordingState, bar, render_text
+from khepera.app.hud import HudSnapshot, bar, render_text
+from teleop.app import RecordingState
 from teleop.keymap import KeyMap
 
 MAP = "#######\n#  o  #\n#  ^  #\n#######"

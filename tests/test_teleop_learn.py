@@ -13,20 +13,32 @@ import pytest
 from khepera import register_sim_scheme
 
 register_sim_scheme()
-from khepera.app.live import LiveLearner, train_from_recordings
+from khepera.app.hud import HudSnapshot, render_text
+from khepera.app.live import Autopilot, LiveLearner, train_from_recordings
 from khepera.app.recognition import RecognitionModel
 from khepera.errors import ConfigError
 from khepera.events import Discretizer
 from khepera.ports import open_port
 from khepera.recording import open_recording
 from khepera.robot import Khepera
-from teleop.app import TeleopApp
-from teleop.hud import render_text
+from teleop.app import TeleopApp as _TeleopApp
 from teleop.keymap import KeyMap
 from teleop.keys import ScriptedKeys
 from wiretap import WireTap
 
 URL = "sim://?arena=ltu&seed=1&realtime=0"
+
+
+def TeleopApp(*args, **kwargs):
+    """The teleop app as the command makes it: the application's autopilot
+    and HUD snapshots injected."""
+    return _TeleopApp(*args, autopilot_factory=Autopilot, snapshot_type=HudSnapshot, **kwargs)
+
+
+def test_a_learner_without_an_autopilot_is_refused(wired):
+    robot, _ = wired
+    with pytest.raises(TypeError, match="autopilot_factory"):
+        _TeleopApp(robot, ScriptedKeys([]), learner=learner_for())
 
 
 @pytest.fixture

@@ -3,7 +3,7 @@ CAN bus): an annotator that runs the recognizers on each stage, writes the
 optional JSON-lines log of every method's lambda, keeps the error against
 the stages' marks and hands the stage on with its lambdas; a display sink
 that turns the annotated stage into a HUD snapshot; and the summary every
-such run prints.
+such run prints. The HUD itself is :mod:`khepera.app.hud`.
 
 :meth:`LiveView.attach` wires both into a loop (or a
 :class:`~khepera.stream.StageFanout` for a replay): the log is a record, so
@@ -106,7 +106,7 @@ class LiveView:
         return float(np.mean(self._errors)) if self._errors else None
 
     def snapshot(self):
-        from teleop.hud import HudSnapshot
+        from khepera.app.hud import HudSnapshot
         stage = self.last
         world = self.world() if callable(self.world) else self.world
         return HudSnapshot(

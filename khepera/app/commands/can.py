@@ -198,7 +198,7 @@ def recognize_from_can(args, live) -> int:
         if not hud:
             stages = replay(source.stages(), fanout)
         else:
-            from teleop.hud import LiveHud
+            from khepera.app.hud import LiveHud
             with LiveHud() as display:
                 view.display = display
                 stages = replay(source.stages(), fanout)

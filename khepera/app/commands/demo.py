@@ -59,7 +59,7 @@ def _live_run(model, seed: int, speed: float, console: Console) -> float | None:
             loop = SensorMotorLoop(robot, teacher)
             view.attach(loop)
             if sys.stdout.isatty():
-                from teleop.hud import LiveHud
+                from khepera.app.hud import LiveHud
                 with LiveHud(screen=False) as hud:
                     view.display = hud
                     loop.run()

@@ -126,7 +126,7 @@ def run_live(args, driver: str) -> int:
             if not hud:
                 stats = loop.run(args.stages)
             else:
-                from teleop.hud import LiveHud
+                from khepera.app.hud import LiveHud
                 with LiveHud() as hud:
                     view.display = hud
                     stats = loop.run(args.stages)

@@ -103,8 +103,9 @@ def run(args) -> int:
     from khepera.ports import open_port
     from khepera.protocol import DEFAULT_BAUD
     from khepera.robot import DEFAULT_TIMEOUT, Khepera
+    from khepera.app.hud import HudSnapshot, LiveHud
+    from khepera.app.live import Autopilot
     from teleop.app import SignalGuard, TeleopApp, write_stop
-    from teleop.hud import LiveHud
     from teleop.keymap import KeyMap
     from teleop.terminal import TerminalKeys
 
@@ -140,8 +141,9 @@ def run(args) -> int:
                     app = TeleopApp(robot, keys, keymap, rate_hz=args.rate,
                                     record_dir=record_dir, skill=args.skill, skills=args.skills,
                                     recognizer=recognizer, deadman=args.deadman, display=hud,
-                                    learner=learner,
-                                    model_path=args.learn if learner is not None else None)
+                                    learner=learner, autopilot_factory=Autopilot,
+                                    model_path=args.learn if learner is not None else None,
+                                    snapshot_type=HudSnapshot)
                     publisher = _can_publisher(args, recognizer, learner)
                     if publisher is not None:
                         app.loop.subscribe(publisher, critical=False)  # telemetry

@@ -1,7 +1,10 @@
-"""The live head-up display of teleoperation.
+"""The live head-up display of the commands that drive or watch a robot
+live: ``khepera teleop``, ``recognize``, ``can`` and ``demo``.
 
-:func:`render` is a pure function of a :class:`HudSnapshot` (what the app
-knows after a stage) to a rich renderable; :func:`render_text` gives it as
+:func:`render` is a pure function of a :class:`HudSnapshot` (what the
+teleop app, :class:`teleop.app.TeleopApp`, or the live view,
+:class:`khepera.app.liveview.LiveView`, knows after a stage) to a rich
+renderable; :func:`render_text` gives it as
 plain text, so the layout is tested without a terminal. :class:`LiveHud`
 is the thin shell that shows it with ``rich.live.Live`` on the terminal's
 alternate screen.
@@ -16,7 +19,7 @@ import io
 import os
 import time
 from dataclasses import dataclass, field
-from typing import Mapping
+from typing import Mapping, Protocol
 
 from rich import box
 from rich.console import Console, Group, RenderableType
@@ -38,15 +41,23 @@ SENSOR_PLACES = ("left", "left 45", "front L", "front R", "right 45", "right", "
                  "back L")
 
 
-@dataclass(frozen=True)
-class RecordingState:
-    """A recording in progress: ``path``, ``stages`` written, ``duration``
-    (seconds of stage time since it started), ``skill`` of the file."""
+class ShownRecording(Protocol):
+    """A recording in progress, as the HUD shows it
+    (:class:`teleop.app.RecordingState`): ``path``, ``stages`` written,
+    ``duration`` (seconds of stage time since it started), ``skill`` of the
+    file."""
 
-    path: str
-    stages: int
-    duration: float
-    skill: str | None = None
+    @property
+    def path(self) -> str: ...
+
+    @property
+    def stages(self) -> int: ...
+
+    @property
+    def duration(self) -> float: ...
+
+    @property
+    def skill(self) -> str | None: ...
 
 
 @dataclass(frozen=True)
@@ -78,7 +89,7 @@ class HudSnapshot:
     #: when it is off: readings may then be wrong unnoticed.
     strict_note: str | None = None
     record_dir: str | None = None
-    recording: RecordingState | None = None
+    recording: ShownRecording | None = None
     recordings_done: int = 0
     file_skill: str | None = None
     skills: tuple[str, ...] = ()
