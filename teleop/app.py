@@ -34,14 +34,13 @@ Safety, in layers:
   (a few periods, and at least two driver timeouts, so one resent command is
   not a stall), SIGALRM writes ``D,0,0`` and ends the session with
   :class:`LoopStalled`.
+
+The signal guard, the watchdog and the immediate stop are in
+:mod:`teleop.safety` (importable from here too).
 """
 
 from __future__ import annotations
 
-import contextlib
-import logging
-import signal
-import threading
 from collections import deque
 from dataclasses import dataclass, field, replace
 from datetime import datetime
@@ -49,33 +48,23 @@ from pathlib import Path
 from types import SimpleNamespace
 from typing import Any, Callable, Protocol, Sequence
 
-import serial
-
-from khepera import protocol as p
 from khepera.errors import KheperaError, ModelError, RecordingError
 from khepera.events import Discretizer
 from khepera.recording import SUFFIX, Recorder
-from khepera.robot import SignalStop
 from khepera.stage import Stage
 from khepera.stream import LambdaAnnotator, SensorMotorLoop, StreamError
 
 from teleop.control import LEARN_KEYS, Effect, KeyboardControl
 from teleop.keymap import KeyMap
 from teleop.keys import KeySource
+from teleop.safety import LoopStalled, SignalGuard, StallWatchdog, write_stop
 
-log = logging.getLogger(__name__)
-
-STOP_BYTES = p.build("D", 0, 0).encode()
 #: The watchdog's limit in stage periods (and at least 2 driver timeouts).
 STALL_PERIODS = 5
 #: Stages over which the HUD's stage rate is measured.
 RATE_WINDOW = 20
 #: Text map size on the HUD, characters.
 MAP_COLS, MAP_ROWS = 40, 18
-
-
-class LoopStalled(StreamError):
-    """No stage completed within the watchdog's limit; the motors were stopped."""
 
 
 class Recognizer(Protocol):
@@ -120,74 +109,6 @@ class RecordingState:
     stages: int
     duration: float
     skill: str | None = None
-
-
-def write_stop(port, why: str) -> None:
-    """``D,0,0`` straight onto the wire, no reply awaited: safe inside a
-    signal handler that may have interrupted an exchange (the driver drops
-    the stray reply and resends)."""
-    try:
-        port.write(STOP_BYTES)
-    except (serial.SerialException, OSError) as error:
-        log.warning("could not stop the motors (%s): %s", why, error)
-
-
-class SignalGuard(SignalStop):
-    """SIGTERM, SIGHUP and SIGINT unwind the program once, cleanly: the
-    core's :class:`khepera.robot.SignalStop` (one implementation for every
-    program that moves the motors). The app puts the immediate ``D,0,0`` in
-    :attr:`on_signal`."""
-
-
-class StallWatchdog:
-    """A SIGALRM timer re-armed by every completed stage.
-
-    ``limit``: seconds of wall time a stage may take; when one takes longer,
-    ``on_stall()`` runs (the immediate ``D,0,0``) and :class:`LoopStalled` is
-    raised in the main thread, interrupting whatever blocked. None disables
-    it; so does running outside the main thread (signals need it).
-    """
-
-    def __init__(self, limit: float | None, on_stall: Callable[[], None]):
-        self.limit = limit
-        self.on_stall = on_stall
-        self.enabled = (limit is not None
-                        and threading.current_thread() is threading.main_thread())
-        self._previous = None
-        self.fired = False
-
-    def __enter__(self) -> "StallWatchdog":
-        if self.enabled:
-            self._previous = signal.signal(signal.SIGALRM, self._handle)
-            self.feed()
-        return self
-
-    def feed(self) -> None:
-        """A stage completed: the limit starts again."""
-        if self.enabled:
-            signal.setitimer(signal.ITIMER_REAL, self.limit)
-
-    @contextlib.contextmanager
-    def held(self):
-        """Disarmed for a known long step with the motors stopped (writing
-        a model); armed again, with the full limit, afterwards."""
-        if self.enabled:
-            signal.setitimer(signal.ITIMER_REAL, 0)
-        try:
-            yield
-        finally:
-            self.feed()
-
-    def __exit__(self, *exc_info) -> None:
-        if self.enabled:
-            signal.setitimer(signal.ITIMER_REAL, 0)
-            signal.signal(signal.SIGALRM, self._previous)
-
-    def _handle(self, signum: int, frame) -> None:
-        self.fired = True
-        self.on_stall()
-        raise LoopStalled(f"the sensor-motor loop stalled: no stage completed within "
-                          f"{self.limit:g} s, so the motors were stopped.")
 
 
 @dataclass

@@ -6,7 +6,7 @@ buffering, no echo, and no signal keys: Ctrl-C arrives as the key
 return the carriage. Leaving the ``with`` block restores the settings exactly
 as found, whether the block ends normally or by an exception; SIGTERM and
 SIGHUP end the block by an exception when the app installs its signal guard
-(:class:`teleop.app.SignalGuard`), so they restore too. Only SIGKILL cannot
+(:class:`teleop.safety.SignalGuard`), so they restore too. Only SIGKILL cannot
 be caught: then ``stty sane`` (or ``reset``) repairs the terminal.
 
 :class:`TerminalKeys` is the :class:`teleop.keys.KeySource` over it.
