@@ -270,11 +270,13 @@ class TeleopApp:
         self.discretizer = _discretizer(self.keymap, recognizer, learner)
         self.learner = learner
         self.model_path = Path(model_path) if model_path is not None else None
-        if learner is not None and autopilot_factory is None:
-            raise TypeError("a live learner needs an autopilot_factory (the application's "
-                            "khepera.app.live.Autopilot) for p to hand the wheels over")
-        self.autopilot: Autopilot | None = (autopilot_factory(learner)
-                                            if learner is not None else None)
+        self.autopilot: Autopilot | None = None
+        if learner is not None:
+            if autopilot_factory is None:
+                raise TypeError("a live learner needs an autopilot_factory (the "
+                                "application's khepera.app.live.Autopilot) for p to hand "
+                                "the wheels over")
+            self.autopilot = autopilot_factory(learner)
         self.snapshot_type = snapshot_type
         #: Who drives the next stage: "teacher" (the keys) or "PSL".
         self.driver = "teacher"
