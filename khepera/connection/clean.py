@@ -44,14 +44,15 @@ class _CleanExchange:
     """The clean path: the general path's own decisions for an exchange
     that goes as it should, without its generators.
 
-    The general path (:meth:`Connection._exchange`: three generators deep
-    at every event, a :class:`~khepera.protocol.ReplyMatcher` per attempt)
-    covers every way an exchange can go wrong. Most exchanges go right:
-    nothing stale on the line, no replies owed, no reset to re-apply, not
-    strict, and every line that comes is a well-formed reply to the command
-    at the head of the queue, in one attempt. For those this asks for the
-    very events the general path asks for (the same Drain, Write and Read
-    objects from the connection's caches, sized by the same functions:
+    The general path (:meth:`khepera.connection.Connection._exchange`:
+    three generators deep at every event, a
+    :class:`~khepera.protocol.ReplyMatcher` per attempt) covers every way
+    an exchange can go wrong. Most exchanges go right: nothing stale on the
+    line, no replies owed, no reset to re-apply, not strict, and every line
+    that comes is a well-formed reply to the command at the head of the
+    queue, in one attempt. For those this asks for the very events the
+    general path asks for (the same Drain, Write and Read objects from the
+    connection's caches, sized by the same functions:
     :func:`khepera.protocol.bytes_due`, the poll, the same deadline
     expression), and ends with the same replies and the same state
     (statistics, the settings remembered, the framer). The general path
@@ -93,7 +94,7 @@ class _CleanExchange:
 
     def begin(self, commands: list[p.Command], retries: int | None, closing: bool) -> None:
         """A new exchange of ``commands`` (at least one), as
-        :meth:`Connection.send` was asked."""
+        :meth:`khepera.connection.Connection.send` was asked."""
         self.commands, self.retries, self.closing = commands, retries, closing
         self.replies = []
         self.inputs.clear()
