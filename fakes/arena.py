@@ -182,7 +182,7 @@ class Arena:
             ys += [c.y - c.radius, c.y + c.radius]
         return (min(xs), min(ys), max(xs), max(ys))
 
-    def varied(self, seed: int) -> "Arena":
+    def varied(self, seed: int) -> Arena:
         """A seeded variation: wall vertices, start pose and cylinders moved
         within :attr:`variation` (a vertex shared by several walls moves as
         one) (as the paper: "the starting positions and

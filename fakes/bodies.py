@@ -11,7 +11,7 @@ wanted.
 
 from __future__ import annotations
 
-from typing import Callable, Sequence
+from collections.abc import Callable, Sequence
 
 from khepera.protocol import SENSOR_COUNT, SENSOR_MAX
 

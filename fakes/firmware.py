@@ -18,7 +18,8 @@ from __future__ import annotations
 
 import math
 import re
-from typing import Protocol, Sequence
+from typing import Protocol
+from collections.abc import Sequence
 
 from khepera.protocol import (
     ADC_CHANNELS, BUS_ADDRESS_MAX, COMMANDS, COUNTER_MAX, COUNTER_MIN, LED_TOGGLE,

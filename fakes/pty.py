@@ -20,7 +20,7 @@ import select
 import sys
 import termios
 import tty
-from typing import Callable
+from collections.abc import Callable
 
 from fakes.simulator import Disconnected, LineSettings, Simulator
 

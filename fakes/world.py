@@ -38,7 +38,7 @@ counter-clockwise from +x):
 from __future__ import annotations
 
 import math
-from typing import Iterable
+from collections.abc import Iterable
 
 import numpy as np
 

@@ -26,7 +26,8 @@ Examples
 from __future__ import annotations
 
 import re
-from typing import Any, Iterable, Iterator, Mapping, Sequence
+from typing import Any
+from collections.abc import Iterable, Iterator, Mapping, Sequence
 
 from khepera.errors import ConfigError, KheperaError
 from khepera.protocol import SENSOR_COUNT, SENSOR_MAX, SPEED_MAX
@@ -62,7 +63,7 @@ SETTINGS_FORMAT = "khepera-discretizer"
 SETTINGS_VERSION = 1
 
 _ACTION_RE = re.compile(r"u:(-?[0-9]{1,3}),(-?[0-9]{1,3})\Z")
-_OBSERVATION_RE = re.compile(r"y:[012]{%d}\Z" % SENSOR_COUNT)
+_OBSERVATION_RE = re.compile(rf"y:[012]{{{SENSOR_COUNT}}}\Z")
 
 
 class DiscretizationError(KheperaError, ValueError):
@@ -190,7 +191,7 @@ class ActionSet:
         return {"pairs": [list(p) for p in self._pairs]}
 
     @classmethod
-    def from_dict(cls, data: Any) -> "ActionSet":
+    def from_dict(cls, data: Any) -> ActionSet:
         if not isinstance(data, Mapping) or set(data) != {"pairs"}:
             raise ConfigError(f"action set: expected {{'pairs': [[left, right], ...]}}, "
                               f"got {short_repr(data)}.")
@@ -350,7 +351,7 @@ class Discretizer:
         }
 
     @classmethod
-    def from_settings(cls, settings: Any) -> "Discretizer":
+    def from_settings(cls, settings: Any) -> Discretizer:
         """Rebuild from :meth:`settings`; :class:`ConfigError` says what is wrong."""
         if not isinstance(settings, Mapping):
             raise ConfigError(f"discretizer settings: {short_repr(settings)} is not a dict.")
@@ -390,7 +391,7 @@ class Discretizer:
     def __repr__(self) -> str:
         return f"Discretizer(thresholds={self.thresholds!r}, actions={self.actions!r})"
 
-    def check_compatible(self, other: "Discretizer", other_name: str = "the other") -> None:
+    def check_compatible(self, other: Discretizer, other_name: str = "the other") -> None:
         """Raise :class:`ConfigError` naming what differs, if ``other`` would
         give different symbols for the same stages."""
         if not isinstance(other, Discretizer):

@@ -17,7 +17,7 @@ from __future__ import annotations
 import numbers
 import re
 from dataclasses import dataclass
-from typing import Sequence, Union
+from collections.abc import Sequence
 
 from khepera.errors import CommandRefused, ProtocolError, UnexpectedLine
 
@@ -285,8 +285,8 @@ class TurretReply:
     values: tuple[int, ...] = ()
 
 
-Reply = Union[Ack, Versions, Speed, Position, Proximity, Ambient, MotionStatus,
-              AdcValue, BusByte, TurretReply]
+Reply = (Ack | Versions | Speed | Position | Proximity | Ambient | MotionStatus
+         | AdcValue | BusByte | TurretReply)
 
 # How the integer fields of each reading become its typed value.
 _READING_TYPES = {

@@ -35,7 +35,8 @@ import time
 from dataclasses import dataclass, field
 from datetime import datetime, timezone
 from pathlib import Path
-from typing import Any, Callable, Iterable, Mapping
+from typing import Any
+from collections.abc import Callable, Iterable, Mapping
 
 from khepera.errors import ConfigError, RecordingError
 from khepera.events import Discretizer, is_int, short_repr
@@ -115,7 +116,7 @@ class RecordingHeader:
                 "skill": self.skill, "start": self.start, "metadata": self.metadata}
 
     @classmethod
-    def from_dict(cls, data: Any) -> "RecordingHeader":
+    def from_dict(cls, data: Any) -> RecordingHeader:
         """Validate a decoded header; raises ``_Invalid`` (wrapped by callers)."""
         if not isinstance(data, dict):
             raise _Invalid(f"the header is {short_repr(data)}, not a JSON object")
@@ -391,7 +392,7 @@ class Recorder:
         finally:
             self._file.close()
 
-    def __enter__(self) -> "Recorder":
+    def __enter__(self) -> Recorder:
         return self
 
     def __exit__(self, *exc_info) -> None:

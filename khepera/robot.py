@@ -41,7 +41,8 @@ from __future__ import annotations
 
 import logging
 import signal
-from typing import Any, Callable, Iterable, Sequence, TypeVar
+from typing import Any, TypeVar
+from collections.abc import Callable, Iterable, Sequence
 
 import serial
 

@@ -9,7 +9,8 @@ publisher) takes them through :class:`StageSubscriber`.
 from __future__ import annotations
 
 from dataclasses import dataclass, field
-from typing import Mapping, Protocol
+from typing import Protocol
+from collections.abc import Mapping
 
 
 @dataclass(frozen=True)

@@ -43,7 +43,8 @@ import logging
 import math
 from dataclasses import dataclass, field
 from dataclasses import replace as _replace
-from typing import Callable, Iterable, Protocol, Sequence
+from typing import Protocol
+from collections.abc import Callable, Iterable, Sequence
 
 import serial
 

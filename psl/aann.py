@@ -67,7 +67,7 @@ class AutoEncoder:
 
     @classmethod
     def fit(cls, x, *, hidden: int = 8, epochs: int = 300,
-            learning_rate: float = 0.01, seed: int = 0) -> "AutoEncoder":
+            learning_rate: float = 0.01, seed: int = 0) -> AutoEncoder:
         """Train on the rows of ``x`` (n, d) by full-batch Adam.
 
         ``epochs`` full-batch steps exactly (no early stopping, so the cost is
@@ -137,7 +137,7 @@ class AutoEncoder:
                 "w2": self.w2.tolist(), "b2": self.b2.tolist()}
 
     @classmethod
-    def from_dict(cls, state: dict[str, Any]) -> "AutoEncoder":
+    def from_dict(cls, state: dict[str, Any]) -> AutoEncoder:
         """Inverse of :meth:`to_dict`; ValueError naming what is wrong."""
         if not isinstance(state, dict):
             raise ValueError(f"autoencoder state must be a JSON object, got {type(state).__name__}")

@@ -8,7 +8,7 @@ so no b.
 
 from __future__ import annotations
 
-from typing import Hashable, Sequence
+from collections.abc import Hashable, Sequence
 
 from psl.learner import PSL
 

@@ -27,7 +27,7 @@ from __future__ import annotations
 import heapq
 import os
 from array import array
-from typing import Hashable, Iterable, Iterator
+from collections.abc import Hashable, Iterable, Iterator
 
 from psl import modelfile
 from psl.errors import ModelFormatError
@@ -66,7 +66,7 @@ class Hypothesis:
 
     __slots__ = ("_model", "_id")
 
-    def __init__(self, model: "PSL", id: int):
+    def __init__(self, model: PSL, id: int):
         self._model = model
         self._id = id
 
@@ -135,7 +135,7 @@ class _Node(dict):
     __slots__ = ("key", "parent", "depth", "top", "heads", "best", "best_head", "goto", "goto2",
                  "heap")
 
-    def __init__(self, key, parent: "_Node | None", depth: int):
+    def __init__(self, key, parent: _Node | None, depth: int):
         self.key = key
         self.parent = parent
         self.depth = depth
@@ -154,18 +154,18 @@ class _Node(dict):
         # follows: the next walk may start there. Each slot is checked by
         # the target's own immutable ``top``, so a slot is one reference and
         # no tuple per node for the garbage collector to visit.
-        self.goto: "_Node | None" = None
+        self.goto: _Node | None = None
         # The memo before ``goto`` (followed by another event): a context is
         # often followed by two or three events in turn, and each miss of a
         # one-slot memo is a walk from the root. Any node ever stored in
         # either slot stays valid (nodes and contexts never change), so a
         # reader racing a swap only loses a shortcut.
-        self.goto2: "_Node | None" = None
+        self.goto2: _Node | None = None
         # Candidates for ``best`` once the node has many heads (see _demote).
         self.heap: list | None = None
 
 
-def _better(m: "PSL", a: int, b: int) -> bool:
+def _better(m: PSL, a: int, b: int) -> bool:
     """True when hypothesis ``a`` beats ``b`` by (confidence, updated).
 
     Confidences are compared exactly, as fractions, so no rounding can tie or
@@ -177,7 +177,7 @@ def _better(m: "PSL", a: int, b: int) -> bool:
     return left > right or (left == right and m._updated[a] > m._updated[b])
 
 
-def _rescan(m: "PSL", node: _Node) -> None:
+def _rescan(m: PSL, node: _Node) -> None:
     hits, misses, updated = m._hits, m._misses, m._updated
     top = None
     top_hits = 0
@@ -209,7 +209,7 @@ _HEAP_FROM = 16
 _EXACT_BELOW = 1 << 26
 
 
-def _push(m: "PSL", node: _Node, candidate: int) -> None:
+def _push(m: PSL, node: _Node, candidate: int) -> None:
     """Record the current state of a candidate that is not its node's best.
 
     Heap entries are ``(-confidence, -updated, id)``: the smallest is the
@@ -231,7 +231,7 @@ def _push(m: "PSL", node: _Node, candidate: int) -> None:
         _build(m, node)
 
 
-def _build(m: "PSL", node: _Node) -> bool:
+def _build(m: PSL, node: _Node) -> bool:
     """Give the node a heap of all its hypotheses (best included); False if it must stay exact."""
     hits, misses, updated = m._hits, m._misses, m._updated
     heap = []
@@ -245,7 +245,7 @@ def _build(m: "PSL", node: _Node) -> bool:
     return True
 
 
-def _demote(m: "PSL", node: _Node) -> None:
+def _demote(m: PSL, node: _Node) -> None:
     """The node's best just missed: find who leads now by (confidence, updated).
 
     Invariant of a node with a heap: every hypothesis but ``best`` has a
@@ -274,7 +274,7 @@ def _demote(m: "PSL", node: _Node) -> None:
     node.best_head = m._head[entry[2]]
 
 
-def _promote(m: "PSL", node: _Node, candidate: int) -> None:
+def _promote(m: PSL, node: _Node, candidate: int) -> None:
     """``candidate`` now leads its node (newly created, or counted past the best)."""
     previous = node.best
     if node.heap is not None and previous is not None and previous != candidate:
@@ -367,7 +367,7 @@ def _deepest(root: _Node, history: list) -> _Node | None:
     return deepest
 
 
-def _levels(m: "PSL", node: _Node | None) -> list[list[tuple]]:
+def _levels(m: PSL, node: _Node | None) -> list[list[tuple]]:
     """``(head, confidence)`` of each context from ``node`` up, deepest first."""
     hits, misses = m._hits, m._misses
     levels = []
@@ -747,7 +747,7 @@ class PSL:
         self._history = []
         self._reached = None
 
-    def fit(self, sequences: Iterable[Iterable[Hashable]]) -> "PSL":
+    def fit(self, sequences: Iterable[Iterable[Hashable]]) -> PSL:
         """Learn each sequence in turn, the history reset before each and after the last."""
         if isinstance(sequences, (str, bytes)):
             raise TypeError("fit takes an iterable of sequences, got a single "
@@ -779,7 +779,7 @@ class PSL:
         node = _deepest(self._root, self._history)
         return None if node is None else Hypothesis(self, node.best)
 
-    def tracker(self) -> "Tracker":
+    def tracker(self) -> Tracker:
         """A read-only view of this library with its own history (recognition, control)."""
         return Tracker(self)
 
@@ -797,7 +797,7 @@ class PSL:
                                 self._updated[h.id]) for h in self]}
 
     @classmethod
-    def from_state(cls, state: dict, source: str = "the PSL library state") -> "PSL":
+    def from_state(cls, state: dict, source: str = "the PSL library state") -> PSL:
         """The library :meth:`state` described. ModelFormatError naming
         ``source`` when the state breaks a library's invariants: a body
         longer than ``max_length``, a body and head given twice, a stamp
@@ -839,7 +839,7 @@ class PSL:
         return modelfile.library_to_dict(self.state())
 
     @classmethod
-    def from_dict(cls, data: dict, source: str = "the PSL library dict") -> "PSL":
+    def from_dict(cls, data: dict, source: str = "the PSL library dict") -> PSL:
         """Rebuild a library from :meth:`to_dict`'s output; ModelFormatError names ``source``."""
         return cls.from_state(modelfile.library_from_dict(data, source), source)
 
@@ -848,7 +848,7 @@ class PSL:
         modelfile.save(self.state(), path)
 
     @classmethod
-    def load(cls, path) -> "PSL":
+    def load(cls, path) -> PSL:
         """Read a library written by :meth:`save`; ModelFormatError when it is not one."""
         return cls.from_state(modelfile.load(path), os.fspath(path))
 

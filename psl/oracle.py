@@ -15,7 +15,7 @@ The module functions read any library whose items have ``id``, ``body``,
 from __future__ import annotations
 
 from fractions import Fraction
-from typing import Hashable, Iterable, Sequence
+from collections.abc import Hashable, Iterable, Sequence
 
 from psl.learner import COUNTING_POLICIES
 
@@ -199,7 +199,7 @@ class PSL:
     def reset(self) -> None:
         self.history = []
 
-    def fit(self, sequences) -> "PSL":
+    def fit(self, sequences) -> PSL:
         for sequence in sequences:
             self.reset()
             for event in sequence:

@@ -46,7 +46,7 @@ import math
 import os
 from array import array
 from dataclasses import dataclass
-from typing import Mapping, Sequence
+from collections.abc import Mapping, Sequence
 
 from khepera.errors import ModelError, RecordingError
 from khepera.events import Discretizer, is_action
@@ -572,7 +572,7 @@ def replay_recordings(recordings: Sequence[Recording], settings: LiveSettings | 
 
 # -- driving --------------------------------------------------------------------
 
-def _controller(learner: "LiveLearner"):
+def _controller(learner: LiveLearner):
     """The controller PSL drives with, the same as ``khepera drive``'s: the
     hierarchical one (the gate's lambdas choose which taught skill's
     library drives) once a skill has been taught, else flat PSL over the

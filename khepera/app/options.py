@@ -8,7 +8,7 @@ from __future__ import annotations
 import argparse
 import math
 import sys
-from typing import Sequence
+from collections.abc import Sequence
 
 from khepera import DEFAULT_PORT, canbus
 from khepera.canbus import (DEFAULT_BASE, STANDARD_ID_MAX, CanPublisher, CanStageSource,

@@ -146,7 +146,7 @@ class Truth:
     values: dict[str, list[p.Reply]]
 
     @classmethod
-    def from_log(cls, log: list[tuple[float, bytes, bytes]]) -> "Truth":
+    def from_log(cls, log: list[tuple[float, bytes, bytes]]) -> Truth:
         times: dict[str, list[float]] = {}
         values: dict[str, list[p.Reply]] = {}
         for at, line, reply in log:

@@ -8,7 +8,7 @@ from __future__ import annotations
 import time
 from dataclasses import dataclass
 from pathlib import Path
-from typing import Callable
+from collections.abc import Callable
 
 from khepera.app.dataset import ARENA, DEFAULT_NOISE, FULL, QUICK, record_dataset
 from fakes.teacher import SKILLS
