@@ -23,8 +23,12 @@ import math
 from typing import Any
 
 import numpy as np
+import numpy.typing as npt
 
 FORMAT_VERSION = 1
+
+#: A float array: the weights, the stage vectors and their errors.
+FloatArray = npt.NDArray[np.float64]
 
 
 class AutoEncoder:
@@ -38,7 +42,8 @@ class AutoEncoder:
     b2 : array (d,)
     """
 
-    def __init__(self, w1, b1, w2, b2):
+    def __init__(self, w1: npt.ArrayLike, b1: npt.ArrayLike, w2: npt.ArrayLike,
+                 b2: npt.ArrayLike) -> None:
         self.w1 = np.asarray(w1, dtype=float)
         self.b1 = np.asarray(b1, dtype=float)
         self.w2 = np.asarray(w2, dtype=float)
@@ -58,15 +63,15 @@ class AutoEncoder:
     @property
     def inputs(self) -> int:
         """Length d of the vectors the network reconstructs."""
-        return self.w1.shape[0]
+        return int(self.w1.shape[0])
 
     @property
     def hidden(self) -> int:
         """Width of the tanh bottleneck."""
-        return self.w1.shape[1]
+        return int(self.w1.shape[1])
 
     @classmethod
-    def fit(cls, x, *, hidden: int = 8, epochs: int = 300,
+    def fit(cls, x: npt.ArrayLike, *, hidden: int = 8, epochs: int = 300,
             learning_rate: float = 0.01, seed: int = 0) -> AutoEncoder:
         """Train on the rows of ``x`` (n, d) by full-batch Adam.
 
@@ -74,7 +79,7 @@ class AutoEncoder:
         n * d * hidden * epochs multiply-adds and the result depends only on
         the data and the seed).
         """
-        x = np.asarray(x, dtype=float)
+        x = np.asarray(x, dtype=np.float64)
         if x.ndim != 2 or x.shape[0] == 0 or x.shape[1] == 0:
             raise ValueError(f"autoencoder training data must be a non-empty (n, d) array, "
                              f"got shape {x.shape}")
@@ -116,20 +121,22 @@ class AutoEncoder:
                 params[i] = params[i] - learning_rate * m_hat / (np.sqrt(v_hat) + tiny)
         return cls(*params)
 
-    def reconstruct(self, x) -> np.ndarray:
+    def reconstruct(self, x: npt.ArrayLike) -> FloatArray:
         """The network's output for the rows of ``x`` (n, d) or one vector (d,)."""
-        x = np.asarray(x, dtype=float)
-        return np.tanh(x @ self.w1 + self.b1) @ self.w2 + self.b2
+        rows = np.asarray(x, dtype=np.float64)
+        out: FloatArray = np.tanh(rows @ self.w1 + self.b1) @ self.w2 + self.b2
+        return out
 
-    def reconstruction_error(self, x) -> np.ndarray:
+    def reconstruction_error(self, x: npt.ArrayLike) -> FloatArray:
         """Mean squared reconstruction error per row of ``x`` (n, d) -> (n,),
         in the squared units of ``x``; a scalar array for one vector (d,)."""
-        x = np.asarray(x, dtype=float)
-        if x.shape[-1] != self.inputs:
+        rows = np.asarray(x, dtype=np.float64)
+        if rows.shape[-1] != self.inputs:
             raise ValueError(f"the autoencoder takes vectors of length {self.inputs}, "
-                             f"got length {x.shape[-1]}")
-        residual = self.reconstruct(x) - x
-        return np.mean(residual * residual, axis=-1)
+                             f"got length {rows.shape[-1]}")
+        residual = self.reconstruct(rows) - rows
+        error: FloatArray = np.mean(residual * residual, axis=-1)
+        return error
 
     def to_dict(self) -> dict[str, Any]:
         """JSON-able state (nested lists of floats), versioned."""

@@ -134,7 +134,8 @@ def recognition_error(lambdas: Any, template: Any) -> np.ndarray:
     if lambdas.shape != template.shape:
         raise EvaluationError(f"the responsibility signal has {lambdas.shape[0]} stages, "
                               f"the template {template.shape[0]}")
-    return np.abs(lambdas - template)
+    error: np.ndarray = np.abs(lambdas - template)
+    return error
 
 
 @dataclass(frozen=True)
@@ -197,7 +198,7 @@ def method_result(name: str, signals: Sequence[Any], templates: Sequence[Any],
 
 def _kept(error: np.ndarray, where: str) -> np.ndarray:
     """The rows of a recognition error that are not excluded (NaN)."""
-    kept = error[~np.isnan(error).any(axis=1)]
+    kept: np.ndarray = error[~np.isnan(error).any(axis=1)]
     if kept.shape[0] == 0:
         raise EvaluationError(f"{where}: every stage of the template is excluded")
     return kept
@@ -408,7 +409,7 @@ def evaluate(signals: Mapping[str, Sequence[Any]], templates: Sequence[Any],
     results = tuple(method_result(name, runs, templates, skills) for name, runs in signals.items())
     if tests is None:
         tests = len(templates) >= 2 and (len(results) >= 2 or majority is not None)
-    pairs = ()
+    pairs: tuple[PairedTest, ...] = ()
     if tests:
         pairs = tuple(paired_t_test(a, b) for i, a in enumerate(results) for b in results[i + 1:])
     baselines: tuple[MethodResult, ...] = ()

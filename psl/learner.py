@@ -27,16 +27,19 @@ from __future__ import annotations
 import heapq
 import os
 from array import array
-from collections.abc import Hashable, Iterable, Iterator
+from collections.abc import Callable, Hashable, Iterable, Iterator
+from typing import Any, TypeVar
 
 from psl import modelfile
 from psl.errors import ModelFormatError
 
 COUNTING_POLICIES = ("paper", "reference", "support")
 
+_T = TypeVar("_T")
+
 #: The shared head table of a node that only carries deeper contexts (only a
 #: loaded library can have one). Never mutated either.
-_NO_HEADS: dict = {}
+_NO_HEADS: dict[Hashable, int] = {}
 
 
 class Hypothesis:
@@ -70,7 +73,7 @@ class Hypothesis:
         self._model = model
         self._id = id
 
-    def __eq__(self, other) -> bool:
+    def __eq__(self, other: object) -> bool:
         return (isinstance(other, Hypothesis) and other._model is self._model
                 and other._id == self._id)
 
@@ -82,7 +85,7 @@ class Hypothesis:
         return self._id
 
     @property
-    def body(self) -> tuple:
+    def body(self) -> tuple[Hashable, ...]:
         # Walking up from the node yields the keys oldest first: the deepest
         # key is the oldest event of the body.
         keys = []
@@ -97,7 +100,7 @@ class Hypothesis:
         return self._model._node[self._id].depth
 
     @property
-    def head(self):
+    def head(self) -> Hashable:
         return self._model._head[self._id]
 
     @property
@@ -122,7 +125,7 @@ class Hypothesis:
                 f"hits={self.hits}, misses={self.misses}, updated={self.updated})")
 
 
-class _Node(dict):
+class _Node(dict[Hashable, "_Node"]):
     """A context: ``depth`` events, reached from the root by the keys e_t, e_{t-1}, ...
 
     The node is its own child table (event -> child node): one object per
@@ -135,18 +138,20 @@ class _Node(dict):
     __slots__ = ("key", "parent", "depth", "top", "heads", "best", "best_head", "goto", "goto2",
                  "heap")
 
-    def __init__(self, key, parent: _Node | None, depth: int):
+    def __init__(self, key: Hashable, parent: _Node | None, depth: int) -> None:
         self.key = key
-        self.parent = parent
+        # The context one event shorter. Only the root's (depth 0) is None,
+        # and no walk reads it: every walk up stops at depth 0.
+        self.parent: _Node = parent  # type: ignore[assignment]
         self.depth = depth
         # The newest event of the context (its depth-1 ancestor's key).
-        self.top = key if depth == 1 else parent.top if parent is not None else None
+        self.top: Hashable = key if depth == 1 else parent.top if parent is not None else None
         self.heads = _NO_HEADS  # head event -> hypothesis id
         self.best: int | None = None  # id of the best by (confidence, updated)
         # The head of ``best`` (meaningful while ``best`` is not None), kept
         # here because every step compares it with the next event: on a big
         # library, a read of the head column is one more cache miss per step.
-        self.best_head = None
+        self.best_head: Hashable = None
         # A memo: the node the walk reached (at most one deeper than this
         # one) the last time this context was followed by the event
         # ``goto.top``. Its context is a suffix of this context + that event,
@@ -162,7 +167,7 @@ class _Node(dict):
         # reader racing a swap only loses a shortcut.
         self.goto2: _Node | None = None
         # Candidates for ``best`` once the node has many heads (see _demote).
-        self.heap: list | None = None
+        self.heap: list[tuple[float, int, int]] | None = None
 
 
 def _better(m: PSL, a: int, b: int) -> bool:
@@ -179,7 +184,7 @@ def _better(m: PSL, a: int, b: int) -> bool:
 
 def _rescan(m: PSL, node: _Node) -> None:
     hits, misses, updated = m._hits, m._misses, m._updated
-    top = None
+    top: int | None = None
     top_hits = 0
     top_total = 1
     top_updated = 0
@@ -234,7 +239,7 @@ def _push(m: PSL, node: _Node, candidate: int) -> None:
 def _build(m: PSL, node: _Node) -> bool:
     """Give the node a heap of all its hypotheses (best included); False if it must stay exact."""
     hits, misses, updated = m._hits, m._misses, m._updated
-    heap = []
+    heap: list[tuple[float, int, int]] = []
     for candidate in node.heads.values():
         total = hits[candidate] + misses[candidate]
         if total >= _EXACT_BELOW:
@@ -257,8 +262,9 @@ def _demote(m: PSL, node: _Node) -> None:
             _rescan(m, node)
             return
         heap = node.heap
+        assert heap is not None  # _build gave the node its heap
     else:
-        _push(m, node, node.best)
+        _push(m, node, node.best)  # type: ignore[arg-type]  # set: it just missed
         heap = node.heap
         if heap is None:  # counts too large for floats: exact from now on
             _rescan(m, node)
@@ -283,7 +289,7 @@ def _promote(m: PSL, node: _Node, candidate: int) -> None:
     node.best_head = m._head[candidate]
 
 
-def _reach(root: _Node, prev: _Node | None, history: list) -> _Node | None:
+def _reach(root: _Node, prev: _Node | None, history: list[Hashable]) -> _Node | None:
     """The deepest node on the history's path (holding a hypothesis or not).
 
     ``prev`` is a node on the path of ``history[:-1]`` (or None): its memo
@@ -294,11 +300,12 @@ def _reach(root: _Node, prev: _Node | None, history: list) -> _Node | None:
     last = history[-1]
     memo = prev.goto if prev is not None else None
     if memo is not None and memo.top != last:
-        other = prev.goto2
+        # A memo came from prev, so prev is not None here.
+        other = prev.goto2  # type: ignore[union-attr]
         if other is not None and other.top == last:
             # The most recent first: swap the slots.
-            prev.goto2 = memo
-            prev.goto = memo = other
+            prev.goto2 = memo  # type: ignore[union-attr]
+            prev.goto = memo = other  # type: ignore[union-attr]
         else:
             memo = None
     own = memo is not None
@@ -328,7 +335,7 @@ def _reach(root: _Node, prev: _Node | None, history: list) -> _Node | None:
             reached = node
             kids = node
             i -= 1
-        if own and (reached is start or start.depth > prev.depth):
+        if own and (reached is start or start.depth > prev.depth):  # type: ignore[union-attr]
             return reached
     else:
         reached = None
@@ -342,6 +349,8 @@ def _reach(root: _Node, prev: _Node | None, history: list) -> _Node | None:
         if prev is None or reached is None:
             return reached
     # Remember the node of the path one deeper than ``prev``, or the end.
+    # (A memo, or the walk's early return, says both are set.)
+    assert prev is not None and reached is not None
     target = reached
     limit = prev.depth + 1
     while target.depth > limit:
@@ -353,7 +362,7 @@ def _reach(root: _Node, prev: _Node | None, history: list) -> _Node | None:
     return reached
 
 
-def _deepest(root: _Node, history: list) -> _Node | None:
+def _deepest(root: _Node, history: list[Hashable]) -> _Node | None:
     """The deepest node on the history's path that holds a hypothesis: h_max's."""
     kids = root
     deepest = None
@@ -367,10 +376,10 @@ def _deepest(root: _Node, history: list) -> _Node | None:
     return deepest
 
 
-def _levels(m: PSL, node: _Node | None) -> list[list[tuple]]:
+def _levels(m: PSL, node: _Node | None) -> list[list[tuple[Hashable, float]]]:
     """``(head, confidence)`` of each context from ``node`` up, deepest first."""
     hits, misses = m._hits, m._misses
-    levels = []
+    levels: list[list[tuple[Hashable, float]]] = []
     while node is not None and node.depth:
         if node.heads:
             levels.append([(head, hits[i] / (hits[i] + misses[i])) for head, i in node.heads.items()])
@@ -378,7 +387,7 @@ def _levels(m: PSL, node: _Node | None) -> list[list[tuple]]:
     return levels
 
 
-def backoff_proba(levels: Iterable[Iterable[tuple]]) -> dict:
+def backoff_proba(levels: Iterable[Iterable[tuple[Hashable, float]]]) -> dict[Hashable, float]:
     """The predictive distribution built from the matching levels.
 
     ``levels`` gives, deepest (longest body) first, each level's
@@ -390,7 +399,7 @@ def backoff_proba(levels: Iterable[Iterable[tuple]]) -> dict:
     next shorter level. Mass left after the shortest level is spread by
     normalizing, so the result sums to 1; it is empty when nothing matches.
     """
-    proba: dict = {}
+    proba: dict[Hashable, float] = {}
     mass = 1.0
     for level in levels:
         fresh = [(head, confidence) for head, confidence in level if head not in proba]
@@ -458,7 +467,7 @@ class PSL:
         self._max_length = max_length
         self._root = _Node(None, None, 0)
         # The hypotheses, one row per id (creation order).
-        self._head: list = []
+        self._head: list[Hashable] = []
         self._node: list[_Node] = []
         # Counts and stamps as machine integers: no int object per value to
         # allocate, free and miss in the cache on a big library.
@@ -466,7 +475,7 @@ class PSL:
         self._misses = array("q")
         self._updated = array("q")
         self._clock = 0
-        self._history: list = []
+        self._history: list[Hashable] = []
         self._reached: _Node | None = None  # the walk's end for the history so far
         self._depth = 0
         self._trim_at = 4 * _keep(0)
@@ -543,7 +552,7 @@ class PSL:
             if deepest is None:
                 self._add(1, event)
             else:
-                best = deepest.best
+                best: int = deepest.best  # type: ignore[assignment]  # set: h_max's node
                 if deepest.best_head == event and self._fast_hits:
                     # Its confidence did not fall and its stamp is now the
                     # newest: it stays the best of its node.
@@ -559,7 +568,7 @@ class PSL:
         if len(history) > self._trim_at:
             self._trim()
 
-    def _miss(self, deepest: _Node, event) -> None:
+    def _miss(self, deepest: _Node, event: Hashable) -> None:
         """h_max was wrong ("paper" and "reference"). Written out flat: misses are a third of the steps."""
         history = self._history
         # h_c, before anything is counted: the deepest node with head
@@ -574,7 +583,7 @@ class PSL:
             node = node.parent
         correct_node = node
         clock = self._clock + 1
-        best = deepest.best
+        best: int = deepest.best  # type: ignore[assignment]  # set: h_max's node
         self._misses[best] += 1
         updated = self._updated
         updated[best] = clock
@@ -598,7 +607,7 @@ class PSL:
                     top_total = total
                     top_updated = updated[candidate]
             deepest.best = top
-            deepest.best_head = self._head[top]
+            deepest.best_head = self._head[top]  # type: ignore[index]  # the node has heads
         else:
             _demote(self, deepest)
         # h_new, one event longer than h_c, when the history and the cap allow.
@@ -610,9 +619,10 @@ class PSL:
             length = parent.depth + 1
         if length <= len(history) and (self._max_length is None or length <= self._max_length):
             key = history[-length]
-            node = parent.get(key)
-            if node is None:
-                node = parent[key] = _Node(key, parent, length)
+            child = parent.get(key)
+            if child is None:
+                child = parent[key] = _Node(key, parent, length)
+            node = child
             clock += 1
             new = len(self._head)
             self._head.append(event)
@@ -638,7 +648,7 @@ class PSL:
             updated[correct] = clock
             # Newest stamp: it takes over its node unless strictly less confident.
             if correct_node.best != correct:
-                if not _better(self, correct_node.best, correct):
+                if not _better(self, correct_node.best, correct):  # type: ignore[arg-type]
                     _promote(self, correct_node, correct)
                 else:
                     _push(self, correct_node, correct)
@@ -647,7 +657,7 @@ class PSL:
     def _path(self) -> list[_Node]:
         """The matching nodes, shortest context first (path[d-1] has depth d)."""
         kids = self._root
-        path = []
+        path: list[_Node] = []
         for past in reversed(self._history):
             node = kids.get(past)
             if node is None:
@@ -656,10 +666,10 @@ class PSL:
             kids = node
         return path
 
-    def _count_all(self, deepest: _Node, event) -> None:
+    def _count_all(self, deepest: _Node, event: Hashable) -> None:
         """The "support" policy: count every matching hypothesis, longest first."""
         path = self._path()
-        right = self._head[deepest.best] == event
+        right = self._head[deepest.best] == event  # type: ignore[index]  # h_max's node
         correct_node = None
         for node in reversed(path):
             if event in node.heads:
@@ -695,22 +705,24 @@ class PSL:
                     top_hits = h
                     top_total = total
             node.best = top
-            node.best_head = self._head[top]
+            node.best_head = self._head[top]  # type: ignore[index]  # the node has heads
             node.heap = None
         self._clock = clock
         if not right:
             self._add(correct_node.depth + 1 if correct_node is not None else 1, event, path)
 
-    def _add(self, length: int, event, path: list[_Node] | None = None) -> None:
+    def _add(self, length: int, event: Hashable, path: list[_Node] | None = None) -> None:
         """Create ``(e_{t-length+1}, ..., e_t) => event``, if history and cap allow."""
         history = self._history
         if length > len(history) or (self._max_length is not None and length > self._max_length):
             return
+        node: _Node | None
         if path is not None and length <= len(path):
             node = path[length - 1]
         else:
-            # The parent context is on the path (it holds h_c) or is the root.
-            parent = path[length - 2] if length > 1 else self._root
+            # The parent context is on the path (it holds h_c) or is the root;
+            # a call without a path creates a body of one event.
+            parent = path[length - 2] if length > 1 else self._root  # type: ignore[index]
             key = history[-length]
             node = parent.get(key)
             if node is None:
@@ -721,7 +733,7 @@ class PSL:
         # Confidence 1 and the newest stamp: nothing in its node beats it.
         _promote(self, node, len(self._head) - 1)
 
-    def _append(self, node: _Node, event, hits: int, misses: int, updated: int) -> int:
+    def _append(self, node: _Node, event: Hashable, hits: int, misses: int, updated: int) -> int:
         new = len(self._head)
         self._head.append(event)
         self._node.append(node)
@@ -762,12 +774,12 @@ class PSL:
 
     # -- prediction -----------------------------------------------------------
 
-    def predict_one(self):
+    def predict_one(self) -> Hashable:
         """Algorithm 2: the head of h_max for the next event; None when nothing matches."""
         node = _deepest(self._root, self._history)
-        return None if node is None else self._head[node.best]
+        return None if node is None else self._head[node.best]  # type: ignore[index]
 
-    def predict_proba_one(self) -> dict:
+    def predict_proba_one(self) -> dict[Hashable, float]:
         """A distribution over the next event (see :func:`backoff_proba`); empty when nothing matches."""
         if not self._history:
             return {}
@@ -777,7 +789,7 @@ class PSL:
     def best_match(self) -> Hypothesis | None:
         """h_max given the current history, or None."""
         node = _deepest(self._root, self._history)
-        return None if node is None else Hypothesis(self, node.best)
+        return None if node is None else Hypothesis(self, node.best)  # type: ignore[arg-type]
 
     def tracker(self) -> Tracker:
         """A read-only view of this library with its own history (recognition, control)."""
@@ -785,7 +797,7 @@ class PSL:
 
     # -- state and files (the file format is in psl.modelfile) ---------------
 
-    def state(self) -> dict:
+    def state(self) -> dict[str, Any]:
         """Everything the library is, as plain data: ``{"counting",
         "max_length", "clock", "hypotheses"}``, the hypotheses as ``(body,
         head, hits, misses, updated)`` tuples in creation order (the index
@@ -797,7 +809,7 @@ class PSL:
                                 self._updated[h.id]) for h in self]}
 
     @classmethod
-    def from_state(cls, state: dict, source: str = "the PSL library state") -> PSL:
+    def from_state(cls, state: dict[str, Any], source: str = "the PSL library state") -> PSL:
         """The library :meth:`state` described. ModelFormatError naming
         ``source`` when the state breaks a library's invariants: a body
         longer than ``max_length``, a body and head given twice, a stamp
@@ -807,7 +819,7 @@ class PSL:
         except ValueError as error:
             raise ModelFormatError(source, str(error)) from None
         clock = state["clock"]
-        stamps = set()
+        stamps: set[int] = set()
         for index, (body, head, hits, misses, updated) in enumerate(state["hypotheses"]):
             where = f"hypothesis {index}"
             body = tuple(body)
@@ -834,25 +846,25 @@ class PSL:
         model._clock = clock
         return model
 
-    def to_dict(self) -> dict:
+    def to_dict(self) -> dict[str, Any]:
         """The library as a JSON-able, versioned dict (the history is not kept)."""
         return modelfile.library_to_dict(self.state())
 
     @classmethod
-    def from_dict(cls, data: dict, source: str = "the PSL library dict") -> PSL:
+    def from_dict(cls, data: dict[str, Any], source: str = "the PSL library dict") -> PSL:
         """Rebuild a library from :meth:`to_dict`'s output; ModelFormatError names ``source``."""
         return cls.from_state(modelfile.library_from_dict(data, source), source)
 
-    def save(self, path) -> None:
+    def save(self, path: str | os.PathLike[str]) -> None:
         """Write the library as JSON, gzip-compressed when the name ends in ``.gz``."""
         modelfile.save(self.state(), path)
 
     @classmethod
-    def load(cls, path) -> PSL:
+    def load(cls, path: str | os.PathLike[str]) -> PSL:
         """Read a library written by :meth:`save`; ModelFormatError when it is not one."""
         return cls.from_state(modelfile.load(path), os.fspath(path))
 
-    def _insert(self, body: tuple, head, hits: int, misses: int, updated: int) -> bool:
+    def _insert(self, body: tuple[Hashable, ...], head: Hashable, hits: int, misses: int, updated: int) -> bool:
         """Add a hypothesis (from a state); False when (body, head) exists already."""
         node = self._root
         for depth, key in enumerate(reversed(body), start=1):
@@ -886,7 +898,7 @@ class Tracker:
 
     def __init__(self, model: PSL):
         self._model = model
-        self._history: list = []
+        self._history: list[Hashable] = []
         self._trim_at = 4 * max(4096, _keep(model._depth))
         self._end: _Node | None = None  # the deepest node on the history's path
         self._size = len(model._head)  # the library size _end was found at
@@ -906,7 +918,8 @@ class Tracker:
         del self._history[:-keep]
         self._trim_at = 4 * keep
 
-    def _follow(self, sequence: Iterable[Hashable], ask) -> list:
+    def _follow(self, sequence: Iterable[Hashable],
+                ask: Callable[[_Node | None, Hashable], _T]) -> list[_T]:
         """``ask(end, event)`` before each event of ``sequence``, ``end`` the
         deepest node on the path of the history so far, then the event
         pushed: the answers of the one-event queries asked in turn, in one
@@ -916,7 +929,7 @@ class Tracker:
         root = self._model._root
         history = self._history
         end = self._path_end()
-        answers = []
+        answers: list[_T] = []
         for event in sequence:
             answers.append(ask(end, event))
             history.append(event)
@@ -927,12 +940,12 @@ class Tracker:
         self._size = len(self._model._head)
         return answers
 
-    def predictions(self, sequence: Iterable[Hashable]) -> list:
+    def predictions(self, sequence: Iterable[Hashable]) -> list[Hashable]:
         """:meth:`predict` before each event of ``sequence``, then the event
         pushed, for every event (see :meth:`_follow`)."""
         return self._follow(sequence, self._prediction_at)
 
-    def best_correct_ids(self, sequence: Iterable[Hashable]) -> list:
+    def best_correct_ids(self, sequence: Iterable[Hashable]) -> list[int | None]:
         """:meth:`best_correct_id` of each event of ``sequence`` before it is
         pushed, for every event (see :meth:`_follow`)."""
         return self._follow(sequence, _best_correct_at)
@@ -945,9 +958,9 @@ class Tracker:
         # The distribution depends on the path's end only, and the library
         # cannot change during the loop: one per node reached (by identity;
         # the library keeps its nodes alive).
-        by_node: dict[int, dict] = {}
+        by_node: dict[int, dict[Hashable, float]] = {}
 
-        def probability(end, event):
+        def probability(end: _Node | None, event: Hashable) -> float:
             proba = by_node.get(id(end))
             if proba is None:
                 proba = by_node[id(end)] = backoff_proba(_levels(model, end))
@@ -987,12 +1000,12 @@ class Tracker:
             return None if node is None else node.best
         return node.best
 
-    def _prediction_at(self, node: _Node | None, event=None):
+    def _prediction_at(self, node: _Node | None, event: Hashable = None) -> Hashable:
         """The head of h_max, ``node`` the path's end (``event`` unused)."""
         best = self._h_max(node)
         return None if best is None else self._model._head[best]
 
-    def predict(self):
+    def predict(self) -> Hashable:
         """Algorithm 2: the head of h_max for the next event, or None."""
         return self._prediction_at(self._path_end())
 
@@ -1001,7 +1014,7 @@ class Tracker:
         best = self._h_max(self._path_end())
         return None if best is None else Hypothesis(self._model, best)
 
-    def predict_proba(self) -> dict:
+    def predict_proba(self) -> dict[Hashable, float]:
         """The distribution of :func:`backoff_proba` for the next event; empty when nothing matches."""
         return backoff_proba(_levels(self._model, self._path_end()))
 

@@ -15,9 +15,31 @@ The module functions read any library whose items have ``id``, ``body``,
 from __future__ import annotations
 
 from fractions import Fraction
-from collections.abc import Hashable, Iterable, Sequence
+from collections.abc import Hashable, Iterable, Iterator, Sequence
+from typing import Protocol, TypeVar
 
 from psl.learner import COUNTING_POLICIES
+
+
+class HypothesisLike(Protocol):
+    """What the oracle reads of a hypothesis: its own :class:`Record` or a
+    :class:`psl.Hypothesis` view."""
+
+    @property
+    def id(self) -> int: ...
+    @property
+    def body(self) -> tuple[Hashable, ...]: ...
+    @property
+    def head(self) -> Hashable: ...
+    @property
+    def hits(self) -> int: ...
+    @property
+    def misses(self) -> int: ...
+    @property
+    def updated(self) -> int: ...
+
+
+_H = TypeVar("_H", bound=HypothesisLike)
 
 
 class Record:
@@ -25,7 +47,8 @@ class Record:
 
     __slots__ = ("id", "body", "head", "hits", "misses", "updated")
 
-    def __init__(self, id: int, body: tuple, head, hits: int, misses: int, updated: int):
+    def __init__(self, id: int, body: tuple[Hashable, ...], head: Hashable, hits: int,
+                 misses: int, updated: int) -> None:
         self.id = id
         self.body = body
         self.head = head
@@ -42,15 +65,15 @@ class Record:
                 f"hits={self.hits}, misses={self.misses}, updated={self.updated})")
 
 
-def _selection_key(h):
+def _selection_key(h: HypothesisLike) -> tuple[int, Fraction, int]:
     return (len(h.body), Fraction(h.hits, h.hits + h.misses), h.updated)
 
 
-def matching(library: Iterable, history: Sequence) -> list:
+def matching(library: Iterable[_H], history: Sequence[Hashable]) -> list[_H]:
     """M: every hypothesis whose body equals the last |h| events of ``history``."""
     n = len(history)
-    suffixes: dict[int, tuple] = {}  # the end of the history, by length, made once
-    found = []
+    suffixes: dict[int, tuple[Hashable, ...]] = {}  # the end of the history, by length, made once
+    found: list[_H] = []
     for h in library:
         body = tuple(h.body)
         length = len(body)
@@ -64,25 +87,27 @@ def matching(library: Iterable, history: Sequence) -> list:
     return found
 
 
-def best_match(library: Iterable, history: Sequence):
+def best_match(library: Iterable[_H], history: Sequence[Hashable]) -> _H | None:
     """Algorithm 2's h_max: M's maximum by (length, confidence, updated), or None."""
     found = matching(library, history)
     return max(found, key=_selection_key) if found else None
 
 
-def predict(library: Iterable, history: Sequence):
+def predict(library: Iterable[HypothesisLike], history: Sequence[Hashable]) -> Hashable:
     """Algorithm 2: the head of h_max, or None."""
     h = best_match(library, history)
     return None if h is None else h.head
 
 
-def best_correct(library: Iterable, history: Sequence, event: Hashable):
+def best_correct(library: Iterable[_H], history: Sequence[Hashable],
+                 event: Hashable) -> _H | None:
     """Algorithm 3 lines 3-6: h_max of M' = {h in M | head is ``event``}, or None."""
     found = [h for h in matching(library, history) if h.head == event]
     return max(found, key=_selection_key) if found else None
 
 
-def predict_proba(library: Iterable, history: Sequence) -> dict:
+def predict_proba(library: Iterable[HypothesisLike],
+                  history: Sequence[Hashable]) -> dict[Hashable, float]:
     """The back-off distribution (docs/psl.md, "Prediction"), from its
     definition, in exact fractions, with M found by scanning; written apart
     from :func:`psl.backoff_proba` so that one checks the other.
@@ -95,7 +120,7 @@ def predict_proba(library: Iterable, history: Sequence) -> dict:
     > 0). Whatever is left after the shortest is spread by normalizing.
     """
     found = matching(library, history)
-    placed: dict = {}
+    placed: dict[Hashable, Fraction] = {}
     unplaced = Fraction(1)
     for length in sorted({len(h.body) for h in found}, reverse=True):
         if unplaced == 0:
@@ -115,16 +140,17 @@ def predict_proba(library: Iterable, history: Sequence) -> dict:
     return {head: float(p / total) for head, p in placed.items()}
 
 
-def activation(library: Sequence, sequence: Sequence) -> list:
+def activation(library: Sequence[HypothesisLike], sequence: Sequence[Hashable]) -> list[int | None]:
     """b(i)'s id at every position (None where none), the history being ``sequence[:i]``."""
-    ids = []
+    ids: list[int | None] = []
     for i, event in enumerate(sequence):
         h = best_correct(library, sequence[:i], event)
         ids.append(None if h is None else h.id)
     return ids
 
 
-def hact(library: Sequence, sequence: Sequence, hypothesis_id: int, start: int, stop: int) -> float:
+def hact(library: Sequence[HypothesisLike], sequence: Sequence[Hashable], hypothesis_id: int,
+         start: int, stop: int) -> float:
     """Algorithm 3 for one hypothesis, over positions ``start..stop-1``, step by step."""
     a_h = 0.0
     for t in range(start, stop):
@@ -137,19 +163,19 @@ def hact(library: Sequence, sequence: Sequence, hypothesis_id: int, start: int, 
 class PSL:
     """Algorithm 1, literally. Same parameters and learning API as :class:`psl.PSL`."""
 
-    def __init__(self, counting: str = "paper", max_length: int | None = None):
+    def __init__(self, counting: str = "paper", max_length: int | None = None) -> None:
         if counting not in COUNTING_POLICIES:
             raise ValueError(f"counting must be one of {COUNTING_POLICIES}, got {counting!r}")
         self.counting = counting
         self.max_length = max_length
         self.library: list[Record] = []
-        self.history: list = []
+        self.history: list[Hashable] = []
         self.clock = 0
 
     def __len__(self) -> int:
         return len(self.library)
 
-    def __iter__(self):
+    def __iter__(self) -> Iterator[Record]:
         return iter(self.library)
 
     def _stamp(self) -> int:
@@ -163,7 +189,7 @@ class PSL:
             h.misses += 1
         h.updated = self._stamp()
 
-    def _create(self, length: int, event) -> None:
+    def _create(self, length: int, event: Hashable) -> None:
         if length > len(self.history):
             return  # the history is too short for that body
         if self.max_length is not None and length > self.max_length:
@@ -199,7 +225,7 @@ class PSL:
     def reset(self) -> None:
         self.history = []
 
-    def fit(self, sequences) -> PSL:
+    def fit(self, sequences: Iterable[Iterable[Hashable]]) -> PSL:
         for sequence in sequences:
             self.reset()
             for event in sequence:
@@ -207,8 +233,8 @@ class PSL:
         self.reset()
         return self
 
-    def predict_one(self):
+    def predict_one(self) -> Hashable:
         return predict(self.library, self.history)
 
-    def predict_proba_one(self) -> dict:
+    def predict_proba_one(self) -> dict[Hashable, float]:
         return predict_proba(self.library, self.history)
