@@ -16,13 +16,19 @@ sits on top of its modules, so there is no import cycle through it.
 
 from __future__ import annotations
 
+from typing import TYPE_CHECKING, Any
+
+if TYPE_CHECKING:  # what __getattr__ loads, for the type checker (no import at run time)
+    from khepera.ports import SIM_HANDLER_PACKAGE, register_sim_scheme
+    from khepera.robot import Khepera, probe
+
 __version__ = "0.1.0"
 
 #: The URL every command uses when no ``--port`` is given.
 DEFAULT_PORT = "sim://"
 
 
-def __getattr__(name: str):
+def __getattr__(name: str) -> Any:
     if name in ("Khepera", "probe"):
         from khepera import robot
         return getattr(robot, name)

@@ -82,7 +82,8 @@ def is_int(value: Any) -> bool:
     return isinstance(value, int) and not isinstance(value, bool)
 
 
-def _speed_pair(pair: Any, where: str, error=ConfigError) -> tuple[int, int]:
+def _speed_pair(pair: Any, where: str,
+                error: type[KheperaError] = ConfigError) -> tuple[int, int]:
     """Validate one (left, right) speed pair, pulses per 10 ms."""
     if (not isinstance(pair, (tuple, list)) or len(pair) != 2
             or not all(is_int(v) for v in pair)):
@@ -187,7 +188,7 @@ class ActionSet:
         return min(self._pairs, key=lambda p: ((p[0] - left) ** 2 + (p[1] - right) ** 2,
                                                abs(p[0]) + abs(p[1]), p))
 
-    def to_dict(self) -> dict:
+    def to_dict(self) -> dict[str, Any]:
         return {"pairs": [list(p) for p in self._pairs]}
 
     @classmethod
@@ -341,7 +342,7 @@ class Discretizer:
 
     # -- settings -----------------------------------------------------------
 
-    def settings(self) -> dict:
+    def settings(self) -> dict[str, Any]:
         """JSON-able, versioned settings: saved in recordings and models."""
         return {
             "format": SETTINGS_FORMAT,

@@ -24,9 +24,13 @@ import os
 from dataclasses import dataclass
 from datetime import datetime, timezone
 from pathlib import Path
+from typing import TYPE_CHECKING
 
 from khepera.errors import ConfigError, RecordingError
 from khepera.recording import Recording, open_recording, stage_to_dict
+
+if TYPE_CHECKING:
+    from mcap.writer import Writer
 
 STAGE_TOPIC = "/khepera/stage"
 MARKS_TOPIC = "/khepera/marks"
@@ -92,7 +96,7 @@ class ExportSummary:
     mark_changes: int
 
 
-def _writer_class():
+def _writer_class() -> type[Writer]:
     try:
         from mcap.writer import Writer
     except ImportError:
@@ -121,7 +125,7 @@ def _epoch_ns(start: str | None) -> int:
     return nanoseconds
 
 
-def export_mcap(recording: Recording | str | os.PathLike, out: str | os.PathLike, *,
+def export_mcap(recording: Recording | str | os.PathLike[str], out: str | os.PathLike[str], *,
                 overwrite: bool = False) -> ExportSummary:
     """Write ``recording`` (a :class:`Recording` or a path) as MCAP to ``out``.
 

@@ -8,11 +8,30 @@ exist.
 from __future__ import annotations
 
 import errno
+from typing import Any, Protocol
 
 import serial
 import serial.tools.list_ports
 
 from khepera.errors import KheperaError, PortError
+
+class SerialPort(Protocol):
+    """What the driver uses of a port: a pyserial port (a device, or a URL
+    handler's such as ``sim://``) or a test's stand-in."""
+
+    #: Seconds a read waits for its bytes (None: until they come).
+    timeout: float | None
+
+    @property
+    def in_waiting(self) -> int:
+        """Bytes received and not yet read."""
+        ...
+
+    def read(self, size: int = 1) -> bytes: ...
+    def write(self, data: bytes, /) -> int | None: ...
+    def reset_input_buffer(self) -> None: ...
+    def close(self) -> None: ...
+
 
 #: Package that holds ``protocol_sim.py``, the handler for ``sim://`` URLs.
 SIM_HANDLER_PACKAGE = "fakes"
@@ -60,7 +79,7 @@ def _cause(error: BaseException) -> int | None:
     return None
 
 
-def open_port(url: str, *, baudrate: int, timeout: float) -> serial.SerialBase:
+def open_port(url: str, *, baudrate: int, timeout: float) -> SerialPort:
     """Open ``url`` (a device path or any pyserial URL) at 8N2, no flow
     control, with ``timeout`` seconds for reads.
 
@@ -68,7 +87,7 @@ def open_port(url: str, *, baudrate: int, timeout: float) -> serial.SerialBase:
     do exist (or how to get access, for permission denied).
     """
     register_sim_scheme()
-    options = dict(baudrate=baudrate, bytesize=serial.EIGHTBITS, parity=serial.PARITY_NONE,
+    options: dict[str, Any] = dict(baudrate=baudrate, bytesize=serial.EIGHTBITS, parity=serial.PARITY_NONE,
                    stopbits=serial.STOPBITS_TWO, timeout=timeout)
     if not _is_url(url):
         # A device another program holds should fail loudly, not share bytes.

@@ -17,7 +17,7 @@ from __future__ import annotations
 import numbers
 import re
 from dataclasses import dataclass
-from collections.abc import Sequence
+from collections.abc import Callable, Sequence
 
 from khepera.errors import CommandRefused, ProtocolError, UnexpectedLine
 
@@ -289,7 +289,7 @@ Reply = (Ack | Versions | Speed | Position | Proximity | Ambient | MotionStatus
          | AdcValue | BusByte | TurretReply)
 
 # How the integer fields of each reading become its typed value.
-_READING_TYPES = {
+_READING_TYPES: dict[str, Callable[[Sequence[int]], Reply]] = {
     "E": lambda v: Speed(*v),
     "H": lambda v: Position(*v),
     "I": lambda v: AdcValue(v[0]),
@@ -477,7 +477,8 @@ def _parse_own(spec: CommandSpec, fields: list[bytes], line: bytes,
         numbers_ = tuple(_parse_int(v, _TURRET_ARG, letter, line) for v in values[2:])
         reply = TurretReply(turret, values[1].decode("ascii"), numbers_)
         if command is not None and (reply.turret != command.args[0]
-                                    or reply.letter != command.turret_letter.lower()):
+                                    # (a T command has its letter: checked when made)
+                                    or reply.letter != command.turret_letter.lower()):  # type: ignore[union-attr]
             raise UnexpectedLine(f"{_show(line)} answers another turret command, not "
                                  f"{command}", line=line)
         return reply
@@ -658,7 +659,7 @@ def parse_clean_reply(letter: str, body: bytes) -> Reply | None:
         if len(fields) == tokens[1]:
             values = tuple(map(tokens[2].get, fields))
             if None not in values:
-                return _READING_TYPES[letter](values)
+                return _READING_TYPES[letter](values)  # type: ignore[arg-type]  # no None
         # (a leading zero, damage, a value out of range: the lines below)
     if fast.fullmatch(body) is None:
         return None

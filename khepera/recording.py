@@ -35,7 +35,7 @@ import time
 from dataclasses import dataclass, field
 from datetime import datetime, timezone
 from pathlib import Path
-from typing import Any
+from typing import IO, Any, NoReturn
 from collections.abc import Callable, Iterable, Mapping
 
 from khepera.errors import ConfigError, RecordingError
@@ -103,14 +103,14 @@ class RecordingHeader:
 
     port: str | None
     rate_hz: float
-    discretizer: dict
+    discretizer: dict[str, Any]
     baud: int | None = None
-    robot: dict | None = None
+    robot: dict[str, Any] | None = None
     skill: str | None = None
     start: str | None = None
-    metadata: dict = field(default_factory=dict)
+    metadata: dict[str, Any] = field(default_factory=dict)
 
-    def to_dict(self) -> dict:
+    def to_dict(self) -> dict[str, Any]:
         return {"format": FORMAT, "version": VERSION, "port": self.port, "baud": self.baud,
                 "rate_hz": self.rate_hz, "robot": self.robot, "discretizer": self.discretizer,
                 "skill": self.skill, "start": self.start, "metadata": self.metadata}
@@ -166,7 +166,7 @@ class RecordingHeader:
 
 # -- stage lines ----------------------------------------------------------------
 
-def stage_to_dict(stage: Stage, autonomous: bool = False) -> dict:
+def stage_to_dict(stage: Stage, autonomous: bool = False) -> dict[str, Any]:
     """The JSON object of one stage line (absent optional values are left out;
     ``"autonomous": true`` only on a stage the robot drove itself)."""
     line: dict[str, Any] = {"k": stage.k, "t": stage.t, "action": list(stage.action),
@@ -181,7 +181,7 @@ def stage_to_dict(stage: Stage, autonomous: bool = False) -> dict:
     return line
 
 
-def _all_str(items: Iterable) -> bool:
+def _all_str(items: Iterable[object]) -> bool:
     return all(isinstance(item, str) for item in items)
 
 
@@ -220,9 +220,11 @@ def stage_from_dict(data: Any) -> Stage:
         raise _Invalid(f"marks {short_repr(marks)} names a skill twice")
     if data.get("autonomous") is not None and not isinstance(data["autonomous"], bool):
         raise _Invalid(f"autonomous is {short_repr(data['autonomous'])}, not true or false")
-    return Stage(k=k, t=float(t), action=action, proximity=proximity,
-                 ambient=optional["ambient"], position=optional["position"],
-                 speed=optional["speed"], marks=frozenset(marks))
+    # (action, position and speed were read as lists of 2.)
+    return Stage(k=k, t=float(t), action=action,  # type: ignore[arg-type]
+                 proximity=proximity, ambient=optional["ambient"],
+                 position=optional["position"],  # type: ignore[arg-type]
+                 speed=optional["speed"], marks=frozenset(marks))  # type: ignore[arg-type]
 
 
 class _Sequence:
@@ -246,12 +248,12 @@ class _Sequence:
         self.last = stage
 
 
-def _json_line(obj: dict) -> bytes:
+def _json_line(obj: dict[str, Any]) -> bytes:
     # ASCII only (ensure_ascii), no NaN: every line reads back exactly.
     return (json.dumps(obj, separators=(",", ":"), allow_nan=False) + "\n").encode("ascii")
 
 
-def _reject_constant(name: str):
+def _reject_constant(name: str) -> NoReturn:
     raise ValueError(f"{name} is not a number in this format")
 
 
@@ -293,10 +295,10 @@ class Recorder:
     stream that stops closes its subscribers, and ``close`` fsyncs.
     """
 
-    def __init__(self, path: str | os.PathLike, *, port: str | None, rate_hz: float,
-                 discretizer: Discretizer | Mapping | None = None, baud: int | None = None,
+    def __init__(self, path: str | os.PathLike[str], *, port: str | None, rate_hz: float,
+                 discretizer: Discretizer | Mapping[str, Any] | None = None, baud: int | None = None,
                  robot: Mapping[str, str] | None = None, skill: str | None = None,
-                 metadata: Mapping | None = None, start: datetime | str | None = None,
+                 metadata: Mapping[str, Any] | None = None, start: datetime | str | None = None,
                  overwrite: bool = False, fsync_interval: float = FSYNC_INTERVAL_S,
                  monotonic: Callable[[], float] = time.monotonic):
         self.path = Path(path)
@@ -395,7 +397,7 @@ class Recorder:
     def __enter__(self) -> Recorder:
         return self
 
-    def __exit__(self, *exc_info) -> None:
+    def __exit__(self, *exc_info: object) -> None:
         self.close()
 
 
@@ -448,7 +450,7 @@ class Recording:
         return len(self.stages)
 
 
-def open_recording(path: str | os.PathLike) -> Recording:
+def open_recording(path: str | os.PathLike[str]) -> Recording:
     """Read a recording; :class:`RecordingError` for anything but a clean
     file or one cut off in its last line."""
     path = Path(path)
@@ -462,7 +464,7 @@ def open_recording(path: str | os.PathLike) -> Recording:
         return _read(handle, str(path))
 
 
-def _read(handle, name: str) -> Recording:
+def _read(handle: IO[bytes], name: str) -> Recording:
     header: RecordingHeader | None = None
     sequence: _Sequence | None = None
     stages: list[Stage] = []
@@ -504,7 +506,7 @@ def _read(handle, name: str) -> Recording:
                 sequence = _Sequence(Discretizer.from_settings(header.discretizer))
             else:
                 stage = stage_from_dict(value)
-                sequence.check(stage)
+                sequence.check(stage)  # type: ignore[union-attr]  # made with the header
                 if value.get("autonomous") is True:
                     autonomous.add(len(stages))
                 stages.append(stage)
@@ -522,7 +524,8 @@ def _read(handle, name: str) -> Recording:
                      warnings=tuple(warnings), autonomous=frozenset(autonomous))
 
 
-def _recording_paths(source: str | os.PathLike | Iterable[str | os.PathLike]) -> list[Path]:
+def _recording_paths(source: str | os.PathLike[str] | Iterable[str | os.PathLike[str]]
+                     ) -> list[Path]:
     if isinstance(source, (str, os.PathLike)):
         path = Path(source)
         if path.is_dir():
@@ -534,7 +537,7 @@ def _recording_paths(source: str | os.PathLike | Iterable[str | os.PathLike]) ->
     return [Path(p) for p in source]
 
 
-def load_demonstrations(source: str | os.PathLike | Iterable[str | os.PathLike],
+def load_demonstrations(source: str | os.PathLike[str] | Iterable[str | os.PathLike[str]],
                         discretizer: Discretizer | None = None
                         ) -> dict[str | None, list[Recording]]:
     """Read demonstrations grouped by the header's skill.
@@ -566,7 +569,7 @@ def load_demonstrations(source: str | os.PathLike | Iterable[str | os.PathLike],
     return groups
 
 
-def summarize(recording: Recording) -> dict:
+def summarize(recording: Recording) -> dict[str, Any]:
     """A JSON-able summary of a recording: what ``khepera inspect`` shows.
 
     Counts are of stages; ``missing_stages`` counts the stage numbers absent

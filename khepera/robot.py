@@ -41,6 +41,7 @@ from __future__ import annotations
 
 import logging
 import signal
+from types import FrameType, TracebackType
 from typing import Any, TypeVar
 from collections.abc import Callable, Iterable, Sequence
 
@@ -53,7 +54,7 @@ from khepera.connection import (DEFAULT_TIMEOUT, READ_ONLY, STRICT_COPIES, Conne
                                 is_reset_banner, strict_fits, strict_stage_seconds)
 from khepera.errors import (ConfigError, KheperaError, KheperaTimeout, PortError,
                             ProtocolError)
-from khepera.ports import open_port
+from khepera.ports import SerialPort, open_port
 
 log = logging.getLogger(__name__)
 
@@ -100,7 +101,7 @@ class Khepera:
 
     def __init__(self, url: str, baudrate: int = p.DEFAULT_BAUD,
                  timeout: float = DEFAULT_TIMEOUT, retries: int | None = DEFAULT_RETRIES, *,
-                 port: serial.SerialBase | None = None, strict: bool | None = False,
+                 port: SerialPort | None = None, strict: bool | None = False,
                  strict_copies: int = STRICT_COPIES):
         if strict is not None and not isinstance(strict, bool):
             raise ConfigError(f"strict must be True, False or None (by the stage rate), "
@@ -205,7 +206,8 @@ class Khepera:
     def __enter__(self) -> Khepera:
         return self
 
-    def __exit__(self, exc_type, exc, traceback) -> None:
+    def __exit__(self, exc_type: type[BaseException] | None, exc: BaseException | None,
+                 traceback: TracebackType | None) -> None:
         # When the block failed, that error is the news; a robot that does
         # not acknowledge the stop as well is only worth a quieter note.
         self._close(quiet=exc_type is not None)
@@ -413,7 +415,7 @@ class Khepera:
         return self._reading(p.build_turret(turret, letter, *args), p.TurretReply)
 
 
-def write_stop(port, why: str = "") -> None:
+def write_stop(port: SerialPort, why: str = "") -> None:
     """``D,0,0`` straight onto the wire, no reply awaited: safe inside a
     signal handler that may have interrupted an exchange (the driver drops
     the stray reply and resends). A port that fails is logged, not raised."""
@@ -452,12 +454,12 @@ class SignalStop:
             self._previous[signum] = signal.signal(signum, self._handle)
         return self
 
-    def __exit__(self, *exc_info) -> None:
+    def __exit__(self, *exc_info: object) -> None:
         for signum, handler in self._previous.items():
             signal.signal(signum, handler)
         self._previous.clear()
 
-    def _handle(self, signum: int, frame) -> None:
+    def _handle(self, signum: int, frame: FrameType | None) -> None:
         if self.received is not None:
             log.warning("signal %d during shutdown ignored (already stopping)", signum)
             return

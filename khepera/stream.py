@@ -43,8 +43,8 @@ import logging
 import math
 from dataclasses import dataclass, field
 from dataclasses import replace as _replace
-from typing import Protocol
-from collections.abc import Callable, Iterable, Sequence
+from typing import Any, Protocol
+from collections.abc import Callable, Iterable, Mapping, Sequence
 
 import serial
 
@@ -65,6 +65,28 @@ DRIVER_FAILURES = (KheperaError, serial.SerialException, OSError)
 
 class StreamError(KheperaError):
     """The loop ended because the robot, its port or a subscriber failed."""
+
+
+class StageRobot(Protocol):
+    """What the loop needs of a robot (:class:`khepera.robot.Khepera`): its
+    clock, and a pipelined exchange of a stage's commands. It may also have
+    ``plan_stage(commands, period_s)``, told the batch and its period once."""
+
+    @property
+    def clock(self) -> Clock: ...
+
+    def pipeline(self, commands: Iterable[p.Command]) -> list[p.Reply]: ...
+
+
+class LiveRecognizer(Protocol):
+    """A recognizer fed every stage (``RecognizerLive``'s interface): its
+    ``lambdas()`` are each skill's share for the stage it was last fed."""
+
+    def on_stage(self, stage: Stage) -> None: ...
+
+    def lambdas(self) -> Mapping[str, float]: ...
+
+    def close(self) -> None: ...
 
 
 class Controller(Protocol):
@@ -139,7 +161,7 @@ class StreamStats:
         return self.stages / self.elapsed if self.elapsed > 0 else 0.0
 
 
-def _reason(part, error: BaseException) -> str:
+def _reason(part: object, error: BaseException) -> str:
     """The error's sentence without a trailing period or a repeat of the
     part's own name (a CAN publisher's errors start with it)."""
     text = str(error).strip().rstrip(".") or type(error).__name__
@@ -147,7 +169,7 @@ def _reason(part, error: BaseException) -> str:
     return text[len(prefix):] if text.startswith(prefix) else text
 
 
-def sink_name(sink) -> str:
+def sink_name(sink: object) -> str:
     """A few words naming a sink in messages: its ``name``, the recording it
     writes (``path``), or its class."""
     name = getattr(sink, "name", None)
@@ -185,7 +207,7 @@ class StageFanout:
         telemetry sink whose failure must not stop the robot."""
         self.sinks.append((sink, critical))
 
-    def is_dropped(self, sink) -> bool:
+    def is_dropped(self, sink: StageSubscriber) -> bool:
         """Whether ``sink`` failed and was dropped."""
         return any(gone is sink for gone in self._gone)
 
@@ -214,11 +236,11 @@ class StageFanout:
                     raise  # a programming error: its traceback says more than a sentence
         return stage
 
-    def _failed(self, part, stage: Stage, error: BaseException) -> StreamError:
+    def _failed(self, part: object, stage: Stage, error: BaseException) -> StreamError:
         return StreamError(f"{sink_name(part)} failed at stage {stage.k}, so {self.outcome}: "
                            f"{_reason(part, error)}.")
 
-    def drop(self, sink, error: BaseException, k: int | None = None) -> None:
+    def drop(self, sink: StageSubscriber, error: BaseException, k: int | None = None) -> None:
         """Take a failed non-critical sink out: counted, said once, closed.
         Public for a sink's owner that calls it outside a stage (the teleop
         app shows the HUD on a key press, too)."""
@@ -272,7 +294,7 @@ class SensorMotorLoop:
     (see the module for what happens when one fails).
     """
 
-    robot: object
+    robot: StageRobot
     controller: Controller = field(default_factory=ConstantController)
     rate_hz: float = DEFAULT_RATE_HZ
     readings: Sequence[str] = ()
@@ -357,6 +379,7 @@ class SensorMotorLoop:
         :meth:`stop` is called. Closes every subscriber at the end, and
         stops the motors when the loop ends by an error."""
         clock = self.clock
+        assert clock is not None  # __post_init__ set it
         period = self.period
         stats = self.stats
         start = clock.now()
@@ -411,9 +434,10 @@ class SensorMotorLoop:
 
     def _exchange(self, k: int, t: float, action: tuple[int, int],
                   marks: frozenset[str], start: float) -> Stage:
-        replies = self.robot.pipeline(self.stage_commands(action))
+        # Typed by position, not by the union: Ack, Proximity, then the readings'.
+        replies: list[Any] = self.robot.pipeline(self.stage_commands(action))
         self._motors_moved = self._motors_moved or action != (0, 0)
-        t_observed = self.clock.now() - start
+        t_observed = self.clock.now() - start  # type: ignore[union-attr]  # set in __post_init__
         # The replies come in stage_commands' order: D, N, then the readings.
         values = dict(zip(self.readings, replies[2:])) if self.readings else {}
         position = values.get("H")
@@ -489,7 +513,7 @@ class LambdaAnnotator:
     ``close``, e.g. ``RecognitionModel.live()``) an annotator: it is fed
     every stage, and the stage the sinks get carries its lambdas."""
 
-    def __init__(self, recognizer) -> None:
+    def __init__(self, recognizer: LiveRecognizer) -> None:
         self.recognizer = recognizer
 
     def annotate(self, stage: Stage) -> Stage:

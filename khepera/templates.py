@@ -19,17 +19,21 @@ Examples
 from __future__ import annotations
 
 from collections.abc import Iterable, Sequence
+from typing import TYPE_CHECKING
 
 import numpy as np
 
 from khepera.errors import ConfigError, RecordingError
 from khepera.stage import Stage
 
+if TYPE_CHECKING:
+    from khepera.recording import Recording
+
 #: What a stage with no mark gets; see :func:`template`.
 UNMARKED_POLICIES = ("uniform", "carry", "exclude")
 
 
-def template(recording_or_stages, skills: Sequence[str], unmarked: str = "uniform"
+def template(recording_or_stages: Recording | Iterable[Stage], skills: Sequence[str], unmarked: str = "uniform"
              ) -> np.ndarray:
     """lambda' for every stage: an array of shape (stages, skills), float64.
 
@@ -58,7 +62,8 @@ def template(recording_or_stages, skills: Sequence[str], unmarked: str = "unifor
     if unmarked not in UNMARKED_POLICIES:
         raise ConfigError(f"unmarked policy {unmarked!r} is not one of "
                           f"{', '.join(UNMARKED_POLICIES)}.")
-    stages: Iterable[Stage] = getattr(recording_or_stages, "stages", recording_or_stages)
+    stages: Iterable[Stage] = getattr(recording_or_stages, "stages",
+                                      recording_or_stages)  # type: ignore[arg-type]
     column = {skill: index for index, skill in enumerate(skill_list)}
     uniform = np.full(len(skill_list), 1.0 / len(skill_list))
     rows: list[np.ndarray] = []
