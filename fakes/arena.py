@@ -441,7 +441,8 @@ def load_arena(name_or_path: str | Path) -> Arena:
     """Load a built-in arena by name (one of :data:`ARENA_NAMES`) or an arena
     JSON file by path. ConfigError names the file, place and problem."""
     if isinstance(name_or_path, str) and name_or_path in ARENA_NAMES:
-        text = resources.files("fakes").joinpath("arenas", f"{name_or_path}.json").read_text("utf-8")
+        built_in = resources.files("fakes").joinpath("arenas").joinpath(f"{name_or_path}.json")
+        text = built_in.read_text("utf-8")
         return _parse(text, f"built-in {name_or_path!r}", name_or_path)
     path = Path(name_or_path)
     if not path.is_file():

@@ -19,7 +19,7 @@ from __future__ import annotations
 import math
 import re
 from typing import Protocol
-from collections.abc import Sequence
+from collections.abc import Iterable, Sequence
 
 from khepera.protocol import (
     ADC_CHANNELS, BUS_ADDRESS_MAX, COMMANDS, COUNTER_MAX, COUNTER_MIN, LED_TOGGLE,
@@ -115,7 +115,7 @@ def _wrap32(value: int) -> int:
     return (value - COUNTER_MIN) % (COUNTER_MAX - COUNTER_MIN + 1) + COUNTER_MIN
 
 
-def _ints(values: Sequence[int]) -> bytes:
+def _ints(values: Iterable[int]) -> bytes:
     """``,v1,v2...`` (empty for no values)."""
     text = ",".join(map(str, map(int, values)))
     return b"," + text.encode("ascii") if text else b""

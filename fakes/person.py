@@ -221,7 +221,9 @@ class Person:
         return (cx + nx * reach, cy + ny * reach, HAND_RADIUS)
 
     def _finish(self, world, now: float) -> None:
-        self.events.append(HandEvent(self._started, now, self._action, self._done))
+        # (called while an action runs: _action is set)
+        self.events.append(HandEvent(self._started, now, self._action,  # type: ignore[arg-type]
+                                     self._done))
         self._action = None
         self._place = None
         self._spent_stop = True  # one try per stop

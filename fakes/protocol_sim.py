@@ -35,8 +35,10 @@ from __future__ import annotations
 import math
 import numbers
 import urllib.parse
+from typing import Any
 
-from serial.serialutil import PortNotOpenError, SerialBase, SerialException, to_bytes
+from serial.serialutil import PortNotOpenError, SerialBase, SerialException
+from serial.serialutil import to_bytes  # type: ignore[attr-defined]  # not in the stubs
 
 from khepera.errors import ConfigError
 from khepera.protocol import BAUD_RATES, DEFAULT_BAUD
@@ -71,7 +73,7 @@ def _non_negative(name: str, text: str, unit: str = "") -> float:
     return value
 
 
-def parse_sim_url(url: str) -> dict:
+def parse_sim_url(url: str) -> dict[str, Any]:
     """The options of a ``sim://`` URL as typed values, defaults filled in.
     Raises :class:`SimOptionError` (a ValueError) with one clear sentence."""
     parts = urllib.parse.urlsplit(url)
@@ -94,7 +96,7 @@ def parse_sim_url(url: str) -> dict:
         if name in raw:
             raise SimOptionError(f"sim:// URL option {name!r} is given twice; give it once.")
         raw[name] = value
-    options = {"arena": raw.get("arena", DEFAULT_ARENA) or DEFAULT_ARENA}
+    options: dict[str, Any] = {"arena": raw.get("arena", DEFAULT_ARENA) or DEFAULT_ARENA}
     seed = raw.get("seed", "0")
     if not seed.isdigit():
         raise SimOptionError(f"sim:// URL option seed={seed!r} must be an integer >= 0.")
@@ -147,17 +149,27 @@ class Serial(SerialBase):
 
     BAUDRATES = BAUD_RATES
 
-    def __init__(self, *args, **kwargs):
-        self.simulator: Simulator | None = None
-        self.clock = None
+    # What SerialBase keeps and its stubs do not declare (no value here: a
+    # declaration only).
+    _port: str | None
+    _baudrate: int
+    _bytesize: int
+    _parity: str
+    _stopbits: float
+    _timeout: float | None
+
+    def __init__(self, *args: Any, **kwargs: Any) -> None:
+        # Both set by open(); every method that reads them checks is_open first.
+        self.simulator: Simulator = None  # type: ignore[assignment]
+        self.clock: Any = None
         super().__init__(*args, **kwargs)
 
-    def open(self):
+    def open(self) -> None:
         if self.is_open:
             raise SerialException("Port is already open.")
         if self._port is None:
             raise SerialException("Port must be configured before it can be used.")
-        options = parse_sim_url(self.portstr)
+        options = parse_sim_url(self.portstr)  # type: ignore[arg-type]  # _port is set
         try:
             body = make_body(options["arena"], seed=options["seed"], noise=options["noise"],
                              hands=options["hands"])
@@ -179,14 +191,14 @@ class Serial(SerialBase):
         self.is_open = True
         self._reconfigure_port()
 
-    def close(self):
+    def close(self) -> None:
         self.is_open = False
         log, self._command_log = getattr(self, "_command_log", None), None
         if log is not None:
             log.close()
         super().close()
 
-    def _reconfigure_port(self):
+    def _reconfigure_port(self) -> None:
         # pyserial calls this on every change of the timeout too, which a
         # driver does before most reads: the line settings rarely change.
         line = (self._baudrate, self._bytesize, self._parity, self._stopbits)
@@ -222,7 +234,7 @@ class Serial(SerialBase):
         the port's clock (forever for None)."""
         if not self.is_open:
             raise PortNotOpenError()
-        return self.simulator.read(size, self._timeout, name=self._port)
+        return self.simulator.read(size, self._timeout, name=self._port)  # type: ignore[arg-type]  # open
 
     def _wait_until(self, t: float) -> None:
         advance_to = getattr(self.clock, "advance_to", None)
@@ -231,7 +243,7 @@ class Serial(SerialBase):
         else:
             self.clock.sleep(t - self.clock.now())
 
-    def write(self, data) -> int:
+    def write(self, data: Any) -> int:
         simulator = self._check()
         data = to_bytes(data)
         if self._command_log is not None:

@@ -132,7 +132,7 @@ class WallTerms(NamedTuple):
     cross_e: np.ndarray   # (2, m): [ey; -ex], so v @ cross_e = v x e
     cross_a: np.ndarray   # (2, m): [ay; -ax], so v @ cross_a = v x a
     a_cross_e: np.ndarray  # (m,): a x e
-    count: int
+    count: int  # type: ignore[assignment]  # hides tuple.count, which nothing calls
     # The same terms as rows, one per wall, for products laid out (walls,
     # rays): numpy reduces a C-ordered array along its first axis several
     # times faster than along its last, and its per-call cost dominates.
@@ -157,7 +157,8 @@ def _wall_rows(walls: WallTerms) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     if cross_e is None:  # built by hand, not by prepare_walls
         cross_e, cross_a = walls.cross_e.T, walls.cross_a.T
         a_cross_e = walls.a_cross_e[:, None]
-    return cross_e, cross_a, a_cross_e
+    # (prepare_walls sets the three rows together, so none is None here)
+    return cross_e, cross_a, a_cross_e  # type: ignore[return-value]
 
 
 class HeadingTerms(NamedTuple):
@@ -252,14 +253,14 @@ class HeadingCache:
             self._terms = heading_terms(RAY_DIRECTIONS @ rotation, self.walls)
             self._rotated_origins = RAY_ORIGINS @ rotation
             self._rotation, self._theta = rotation, theta
-        return self._rotation, self._terms
+        return self._rotation, self._terms  # type: ignore[return-value]  # set with _terms
 
     def rays(self, x: float, y: float, theta: float) -> tuple[np.ndarray, HeadingTerms]:
         """(origins, heading terms) of a robot at (x, y) mm heading ``theta``
         rad: the origins of :func:`rays_in_world`, ``RAY_ORIGINS @ rotation
         + (x, y)``, with the product kept per heading as the terms are."""
         _, terms = self.get(theta)
-        return self._rotated_origins + (x, y), terms
+        return self._rotated_origins + (x, y), terms  # type: ignore[operator]  # set by get
 
 
 def noise_generator(seed: int, block: int, stream: int) -> np.random.Generator:
@@ -390,7 +391,8 @@ class IrCast:
     not be changed in place between calls (the world replaces its arrays).
     """
 
-    def __init__(self, walls: WallTerms, floors: Sequence[float], *, slack: float = 100.0):
+    def __init__(self, walls: WallTerms, floors: Sequence[float] | np.ndarray, *,
+                 slack: float = 100.0):
         self.walls = walls
         self.floors = np.array(floors, dtype=float)
         self._cache = HeadingCache(walls)

@@ -156,7 +156,8 @@ class Simulator:
         self._slot_step = 0.0
         self._slot_offsets: list[float] = []
         # fault events, in time order
-        events = [(self.origin + at, 0, "stall", seconds) for at, seconds in self.faults.stalls]
+        events: list[tuple[float, int, str, float | None]] = [
+            (self.origin + at, 0, "stall", seconds) for at, seconds in self.faults.stalls]
         events += [(self.origin + at, 1, "reset", None) for at in self.faults.resets]
         if self.faults.disconnect is not None:
             events.append((self.origin + self.faults.disconnect, 2, "disconnect", None))

@@ -90,6 +90,13 @@ class World:
 
     robot_radius = ROBOT_RADIUS
 
+    # Set by _geometry_changed (which __init__ calls); declarations only.
+    #: What the sensors see at the latest refresh: (refresh, edits, x, y,
+    #: theta, discs); the readings' caches are keyed by this object.
+    _snapshot: tuple[int, int, float, float, float, np.ndarray]
+    _ir_cache_key: tuple[int, int, float, float, float, np.ndarray] | None
+    _ambient_cache_key: tuple[int, int, float, float, float, np.ndarray] | None
+
     def __init__(self, arena: Arena, *, seed: int = 0, noise: float = 1.0, hands: bool = False):
         if not isinstance(arena, Arena):
             raise ConfigError(f"World needs an Arena (see fakes.arena.load_arena), got {type(arena).__name__}.")
@@ -125,7 +132,7 @@ class World:
         self._jammed: tuple | None = None
         self._hands = np.zeros((0, 3))
         self._seen = self._circles
-        self._seen_key = None
+        self._seen_key: tuple[np.ndarray, np.ndarray] | None = None
         self.person = None
         if hands:
             from .person import Person
@@ -328,7 +335,7 @@ class World:
     @property
     def hand_bodies(self) -> tuple[tuple[float, float, float], ...]:
         """The discs of :meth:`set_hand_bodies` now."""
-        return tuple(tuple(row) for row in self._hands.tolist())
+        return tuple((x, y, r) for x, y, r in self._hands.tolist())
 
     def unload_cylinder(self) -> bool:
         """The teacher places the carried cylinder on the floor to the
@@ -339,7 +346,7 @@ class World:
         if place is None:
             return False
         cx, cy = place
-        self._cyl[self._carried][:2] = [cx, cy]
+        self._cyl[self._carried][:2] = [cx, cy]  # type: ignore[index]  # carrying: a place
         self._carried = None
         self._geometry_changed()
         return True
