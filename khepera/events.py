@@ -411,12 +411,12 @@ class Discretizer:
                 f"{[list(p) for p in only_here] or 'nothing'} only here.")
 
 
-def is_action(symbol: str) -> bool:
+def is_action(symbol: object) -> bool:
     """Whether ``symbol`` has the form of an action symbol ``"u:L,R"``."""
     return isinstance(symbol, str) and bool(_ACTION_RE.match(symbol))
 
 
-def is_observation(symbol: str) -> bool:
+def is_observation(symbol: object) -> bool:
     """Whether ``symbol`` has the form of an observation symbol ``"y:dddddddd"``."""
     return isinstance(symbol, str) and bool(_OBSERVATION_RE.match(symbol))
 

@@ -47,6 +47,7 @@ import os
 from array import array
 from dataclasses import dataclass
 from collections.abc import Mapping, Sequence
+from typing import cast
 
 from khepera.errors import ModelError, RecordingError
 from khepera.events import Discretizer, is_action
@@ -206,8 +207,9 @@ class LiveLearner:
                                      f"(it has {', '.join(base.methods)}); a live model "
                                      f"needs psle and pslh.")
             discretizer = base.discretizer
-            pslh = base.recognizers["pslh"]
-            bayes = base.recognizers.get("bayes")
+            # (a model's recognizers are typed by their method's name)
+            pslh = cast(rec.PSLHComparison, base.recognizers["pslh"])
+            bayes = cast("rec.BayesFilterComparison | None", base.recognizers.get("bayes"))
             settings = LiveSettings(
                 nu_stages=max(1, pslh.nu // EVENTS_PER_STAGE),
                 switch_probability=bayes.switch_probability if bayes else DEFAULT_SWITCH,
@@ -229,9 +231,9 @@ class LiveLearner:
         self._open: dict[str, tuple] = {}   # skill -> (tracker over H, start position)
         self._index: dict[str, int] = {}
         if base is not None:
-            pslh = base.recognizers["pslh"]
+            pslh = cast(rec.PSLHComparison, base.recognizers["pslh"])
             self.library = pslh.library
-            psle_libraries = base.recognizers["psle"].libraries
+            psle_libraries = cast(rec.PSLEComparison, base.recognizers["psle"]).libraries
             for skill in base.skills:
                 self._add_skill(skill, psle_libraries[skill])
                 self.taught_skills.append(skill)
@@ -276,8 +278,10 @@ class LiveLearner:
         """The live recognizers over the growing libraries (windows reset)."""
         settings = self.settings
         libraries = {s: self.libraries[s] for s in self.skills}
-        self._psle = rec.PSLEComparison(libraries, nu=settings.nu_events) if libraries else None
-        self._bayes = (rec.BayesFilterComparison(libraries,
+        # (psl.recognizers types a skill as any Hashable; here they are str)
+        self._psle = (rec.PSLEComparison(libraries, nu=settings.nu_events)  # type: ignore[arg-type]
+                      if libraries else None)
+        self._bayes = (rec.BayesFilterComparison(libraries,  # type: ignore[arg-type]
                                                  switch_probability=settings.switch_probability,
                                                  epsilon=settings.epsilon,
                                                  tempering=settings.tempering)
@@ -317,7 +321,7 @@ class LiveLearner:
         for event in (u, y):
             if self._psle is not None:
                 self._psle.update_one(event)
-                self._bayes.update_one(event)
+                self._bayes.update_one(event)  # type: ignore[union-attr]  # made with _psle
             self._pslh.update_one(event)
         if autonomous:
             self.autonomous_stages += 1
@@ -430,13 +434,13 @@ class LiveLearner:
         if not self.skills:
             return {}
         if method == "pslh":
-            return normalized(self._pslh.raw_lambdas(self.skills, self._activations,
-                                                     self._positions))
+            return normalized(self._pslh.raw_lambdas(  # type: ignore[return-value]  # str skills
+                self.skills, self._activations, self._positions))
         recognizer = {"psle": self._psle, "bayes": self._bayes}.get(method)
         if recognizer is None:
             raise ModelError(f"a live model has no {method!r} recognizer "
                              f"(it has {', '.join(LIVE_METHODS)}).")
-        return recognizer.lambdas()
+        return recognizer.lambdas()  # type: ignore[return-value]  # skills are str
 
     def all_lambdas(self) -> dict[str, dict[str, float]]:
         return {m: self.lambdas(m) for m in LIVE_METHODS}

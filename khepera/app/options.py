@@ -9,6 +9,7 @@ import argparse
 import math
 import sys
 from collections.abc import Sequence
+from typing import TextIO, TypeAlias
 
 from khepera import DEFAULT_PORT, canbus
 from khepera.canbus import (DEFAULT_BASE, STANDARD_ID_MAX, CanPublisher, CanStageSource,
@@ -17,9 +18,14 @@ from khepera.errors import ConfigError
 from khepera.protocol import BAUD_RATES, DEFAULT_BAUD
 
 
+#: What a command module's ``register(subparsers)`` gets: argparse's
+#: ``add_subparsers()`` (a string: the class is generic only to the checker).
+Subparsers: TypeAlias = "argparse._SubParsersAction[argparse.ArgumentParser]"
+
+
 # -- the robot's port ------------------------------------------------------------
 
-def add_port_arguments(parser, *, baud: bool = True) -> None:
+def add_port_arguments(parser: argparse.ArgumentParser, *, baud: bool = True) -> None:
     """``--port URL`` (default: the simulated robot), ``--baud B``, and
     ``--strict`` / ``--no-strict`` (every reading taken three times and
     compared: see docs/reliability.md). Neither gives ``args.strict = None``:
@@ -44,7 +50,8 @@ def add_port_arguments(parser, *, baud: bool = True) -> None:
                  "changed on the wire passes unnoticed")
 
 
-def port_from_arguments(args, command: str, stderr=None) -> str:
+def port_from_arguments(args: argparse.Namespace, command: str,
+                        stderr: TextIO | None = None) -> str:
     """The URL to open: ``--port``, or the simulated robot, said on stderr
     (as is ``--no-strict``: readings that may be wrong are worth a line)."""
     if getattr(args, "strict", None) is False:
@@ -70,7 +77,7 @@ def can_base_id(text: str) -> int:
     return value
 
 
-def add_can_arguments(parser, *, publish: bool = True, receive: bool = False) -> None:
+def add_can_arguments(parser: argparse.ArgumentParser, *, publish: bool = True, receive: bool = False) -> None:
     """Add ``--can INTERFACE:CHANNEL`` (publish), optionally ``--from-can
     INTERFACE:CHANNEL`` (receive), and the shared ``--can-base`` and
     ``--can-fd``."""
@@ -92,12 +99,12 @@ def add_can_arguments(parser, *, publish: bool = True, receive: bool = False) ->
                         help="CAN FD frames (one proximity frame, one lambda frame)")
 
 
-def layout_from_arguments(args, skills: Sequence[str]) -> FrameLayout:
+def layout_from_arguments(args: argparse.Namespace, skills: Sequence[str]) -> FrameLayout:
     return FrameLayout(base=getattr(args, "can_base", DEFAULT_BASE), skills=tuple(skills),
                        fd=bool(getattr(args, "can_fd", False)))
 
 
-def publisher_from_arguments(args, skills: Sequence[str] = ()) -> CanPublisher | None:
+def publisher_from_arguments(args: argparse.Namespace, skills: Sequence[str] = ()) -> CanPublisher | None:
     """The publisher ``--can`` asks for (it owns its bus), or None without
     ``--can``. ``skills``: the model's or the marks' skill names, in order.
     It publishes each stage's :attr:`~khepera.stage.Stage.lambdas` (set by
@@ -111,7 +118,7 @@ def publisher_from_arguments(args, skills: Sequence[str] = ()) -> CanPublisher |
     return CanPublisher(bus, layout, owns_bus=True, name=f"the CAN publisher (--can {spec})")
 
 
-def source_from_arguments(args, skills: Sequence[str]) -> CanStageSource | LogStageSource:
+def source_from_arguments(args: argparse.Namespace, skills: Sequence[str]) -> CanStageSource | LogStageSource:
     """The stage source ``--from-can`` asks for: a bus (the source owns it)
     or, for a .blf / .asc name, a log."""
     spec = args.from_can

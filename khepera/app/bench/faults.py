@@ -22,6 +22,7 @@ up.
 
 from __future__ import annotations
 
+import argparse
 import json
 import os
 import tempfile
@@ -29,14 +30,20 @@ from bisect import bisect_left, bisect_right
 from concurrent.futures import ProcessPoolExecutor
 from dataclasses import dataclass
 from pathlib import Path
+from typing import TYPE_CHECKING
 
 from khepera import protocol as p
 from khepera.app.commands._args import non_negative_int, positive_int
+from khepera.app.options import Subparsers
 from khepera.connection import strict_stage_seconds
-from khepera.errors import ConfigError
+from khepera.errors import ConfigError, ProtocolError
 from khepera.recording import Recorder, open_recording
 from khepera.robot import Khepera
+from khepera.stage import Stage
 from khepera.stream import SensorMotorLoop, StreamError
+
+if TYPE_CHECKING:
+    from fakes.simulator import Simulator
 
 RATE_HZ = 10.0
 #: Readings besides N, so that counters and speeds are checked too.
@@ -81,7 +88,7 @@ def scenarios(stages: int) -> list[tuple[str, str]]:
     ]
 
 
-def register(subparsers) -> None:
+def register(subparsers: Subparsers) -> None:
     parser = subparsers.add_parser(
         "faults", help="the sensor-motor loop under every fault, default vs strict",
         description=" ".join(__doc__.split("\n\n")[1].split()))
@@ -106,7 +113,7 @@ class Wanderer:
     """Drive ahead, turn away from what is close: keeps the readings
     changing without ever jamming against a wall. Actions are teleop keys."""
 
-    def next_action(self, last) -> tuple[int, int]:
+    def next_action(self, last: Stage | None) -> tuple[int, int]:
         if last is None:
             return (5, 5)
         left = max(last.proximity[0:3])
@@ -143,25 +150,25 @@ class Truth:
     """The firmware's answers by command letter: sorted times and values."""
 
     times: dict[str, list[float]]
-    values: dict[str, list[p.Reply]]
+    values: dict[str, list[p.Reply | bytes]]  # D's: the command line itself
 
     @classmethod
     def from_log(cls, log: list[tuple[float, bytes, bytes]]) -> Truth:
         times: dict[str, list[float]] = {}
-        values: dict[str, list[p.Reply]] = {}
+        values: dict[str, list[p.Reply | bytes]] = {}
         for at, line, reply in log:
             letter = line[:1].decode("ascii", "replace")
             if letter not in ("N", "H", "E", "D"):
                 continue
             try:
                 value = p.parse_reply(letter, reply)
-            except p.ProtocolError:
+            except ProtocolError:
                 continue  # a refusal: no value to compare with
             times.setdefault(letter, []).append(at)
             values.setdefault(letter, []).append(value if letter != "D" else line.strip())
         return cls(times, values)
 
-    def answers(self, letter: str, begin: float, end: float) -> list:
+    def answers(self, letter: str, begin: float, end: float) -> list[p.Reply | bytes]:
         times = self.times.get(letter, [])
         values = self.values.get(letter, [])
         return values[bisect_left(times, begin):bisect_right(times, end)]
@@ -180,7 +187,7 @@ def measure(fault: str, spec_text: str, mode: str, stages: int, retries: int | N
     with tempfile.TemporaryDirectory() as folder:
         path = Path(folder) / "run.jsonl"
         robot = Khepera(url, retries=retries, strict=STRICT_BY_MODE[mode])
-        simulator = robot.port.simulator
+        simulator: Simulator = robot.port.simulator  # type: ignore[attr-defined]  # sim://
         simulator.reply_log = []
         windows = _Windows(Wanderer(), simulator)
         recorder = Recorder(path, port=url, rate_hz=RATE_HZ)
@@ -195,8 +202,9 @@ def measure(fault: str, spec_text: str, mode: str, stages: int, retries: int | N
             error = str(failure)
         # Let anything still queued (a stop sent during a stall) execute.
         stalls_end = max((at + seconds for at, seconds in simulator.faults.stalls), default=0.0)
-        simulator.clock.advance_to(max(simulator.clock.now() + 10.0,
-                                       simulator.origin + stalls_end + 1.0))
+        # (realtime=0: the simulator's clock is virtual)
+        simulator.clock.advance_to(max(  # type: ignore[union-attr]
+            simulator.clock.now() + 10.0, simulator.origin + stalls_end + 1.0))
         if simulator.disconnected_at is None:
             simulator.sync()
         recording = open_recording(path)
@@ -205,9 +213,10 @@ def measure(fault: str, spec_text: str, mode: str, stages: int, retries: int | N
     examples: list[str] = []
     for stage in recording.stages:
         begin, end = windows.began[stage.k], windows.ended[stage.k]
+        # (READINGS has H and E: every stage has its position and speed)
         for letter, value in (("N", p.Proximity(stage.proximity)),
-                              ("H", p.Position(*stage.position)),
-                              ("E", p.Speed(*stage.speed))):
+                              ("H", p.Position(*stage.position)),  # type: ignore[misc]
+                              ("E", p.Speed(*stage.speed))):  # type: ignore[misc]
             if value not in truth.answers(letter, begin, end):
                 wrong[letter] += 1
                 if len(examples) < 3:
@@ -292,7 +301,7 @@ def table(results: list[dict]) -> str:
     return "\n".join(lines)
 
 
-def run(args) -> int:
+def run(args: argparse.Namespace) -> int:
     modes = tuple(m.strip() for m in args.modes.split(",") if m.strip())
     unknown = [m for m in modes if m not in STRICT_BY_MODE]
     if unknown or not modes:

@@ -26,14 +26,17 @@ These machines are shared and noisy: quote ratios measured in one run.
 
 from __future__ import annotations
 
+import argparse
 import gc
 import json
 import platform
 import resource
 import sys
 import time
+from typing import Any
 
 from khepera.app.bench.psl import MarkovSource
+from khepera.app.options import Subparsers
 
 SIZES = (10_000, 100_000, 1_000_000)
 QUICK_SIZES = (2_000, 10_000)
@@ -43,7 +46,7 @@ RUN = 3000          # stages per run (a new recording file)
 PERIOD_US = 100_000
 
 
-def register(subparsers) -> None:
+def register(subparsers: Subparsers) -> None:
     parser = subparsers.add_parser(
         "live", help="per-stage cost of learning live plus recognition",
         description=__doc__.split("\n\n")[1].replace("\n", " "))
@@ -109,8 +112,8 @@ def _time(learner, events, first_stage: int, mode: str) -> tuple[list[int], list
     return took, walls
 
 
-def measure(size: int, stages: int, seed: int) -> dict:
-    result = {"events": size}
+def measure(size: int, stages: int, seed: int) -> dict[str, Any]:
+    result: dict[str, Any] = {"events": size}
     for mode in ("both", "learn", "recognize"):
         learner, source, build_s = grow(size, seed)
         if mode == "both":
@@ -136,7 +139,7 @@ def measure(size: int, stages: int, seed: int) -> dict:
     return result
 
 
-def run(args) -> int:
+def run(args: argparse.Namespace) -> int:
     if args.sizes:
         try:
             sizes = tuple(int(s) for s in args.sizes.split(","))

@@ -13,17 +13,19 @@ back) in real time and its rate is reported as a fraction of the bound.
 
 from __future__ import annotations
 
+import argparse
 import json
 import time
 
 from khepera import protocol as p
+from khepera.app.options import Subparsers
 from khepera.robot import Khepera
 from khepera.stream import ConstantController, SensorMotorLoop
 
 BAUDS = (9600, 38400, 115200)
 
 
-def register(subparsers) -> None:
+def register(subparsers: Subparsers) -> None:
     parser = subparsers.add_parser(
         "loop", help="stage rate of the sensor-motor loop against the line's bound",
         description=__doc__.split("\n\n")[1].replace("\n", " "))
@@ -100,7 +102,7 @@ def measure(baud: int, seconds: float, latency: float) -> dict:
             "fraction_of_bound": round(rate / bound, 3), "retries": retries}
 
 
-def run(args) -> int:
+def run(args: argparse.Namespace) -> int:
     results = [measure(baud, args.seconds, args.latency) for baud in BAUDS]
     if args.json:
         print(json.dumps({"benchmark": "loop", "latency_s": args.latency,

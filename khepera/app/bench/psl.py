@@ -30,8 +30,11 @@ import random
 import sys
 import time
 import tracemalloc
+from collections.abc import Callable, Sequence
+from typing import Any
 
 import psl
+from khepera.app.options import Subparsers
 from psl import oracle
 
 ACTIONS = ("u:5,5", "u:0,0", "u:-5,-5", "u:-5,5", "u:5,-5", "u:2,5", "u:5,2",
@@ -51,7 +54,7 @@ class MarkovSource:
     def __init__(self, seed: int = 1, observations: int = OBSERVATIONS):
         self._rng = random.Random(seed)
         rng = self._rng
-        seen = set()
+        seen: set[str] = set()
         while len(seen) < observations:
             # Mostly far, some medium, few close: a corridor seen by 8 sensors.
             seen.add("y:" + "".join(rng.choices("012", weights=(6, 3, 1), k=8)))
@@ -87,7 +90,7 @@ class MarkovSource:
         rng = self._rng
         random_ = rng.random
         observation, action = self._state
-        out = []
+        out: list[str] = []
         append = out.append
         while len(out) < count:
             context = (action, observation) if observation in self._second_order else observation
@@ -162,19 +165,20 @@ def _memory(stream, counting: str) -> dict:
             "bytes_per_hypothesis": round(current / max(1, len(model)), 1)}
 
 
-def measure(sizes, seed: int, counting: str, oracle_size: int, repeats: int, memory: bool,
-            say=lambda text: None) -> dict:
+def measure(sizes: Sequence[int], seed: int, counting: str, oracle_size: int, repeats: int,
+            memory: bool, say: Callable[[str], None] = lambda text: None) -> dict[str, Any]:
     results = []
     for size in sizes:
         source = MarkovSource(seed)
         stream = source.events(size)
         # More of the same source, never learned: what a recognizer would see.
         held_out = source.events(min(size, 128_000))
-        best = None
+        best: float | None = None
         for _ in range(repeats if size <= 128_000 else 1):
             model = psl.PSL(counting=counting)
             seconds = _learn(model, stream)
             best = seconds if best is None else min(best, seconds)
+        assert best is not None  # repeats >= 1
         no_gc_seconds = _learn(psl.PSL(counting=counting), stream, collect=False)
         predict_seconds, hit_rate = _predict_fast(model, held_out)
         row = {
@@ -221,7 +225,7 @@ def measure(sizes, seed: int, counting: str, oracle_size: int, repeats: int, mem
     }
 
 
-def run(args) -> int:
+def run(args: argparse.Namespace) -> int:
     sizes = QUICK_SIZES if args.quick else SIZES
     say = (lambda text: None) if args.json else (lambda text: print(text, flush=True))
     say(f"psl bench: counting={args.counting}, seed={args.seed}, sizes={list(sizes)}")
@@ -236,7 +240,7 @@ def run(args) -> int:
     return 0
 
 
-def register(subparsers) -> None:
+def register(subparsers: Subparsers) -> None:
     parser = subparsers.add_parser(
         "psl", help="PSL learning/prediction throughput and memory",
         description=("PSL learning and prediction in events/s on deterministic streams of "

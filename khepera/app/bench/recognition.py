@@ -7,16 +7,18 @@ validation and test runs), so a seed nobody tuned on gives an honest figure.
 
 from __future__ import annotations
 
+import argparse
 import json
 import sys
 import tempfile
 from pathlib import Path
 
 from khepera.app.commands._args import non_negative, seed, thresholds
+from khepera.app.options import Subparsers
 from psl.evaluation import BASELINE_DEFINITION, PAPER_TABLE_I
 
 
-def register(subparsers) -> None:
+def register(subparsers: Subparsers) -> None:
     parser = subparsers.add_parser(
         "recognition", help="the paper's experiment for a seed, and recognizer costs",
         description=__doc__.split("\n\n")[0].split(":", 1)[1].strip())
@@ -70,7 +72,7 @@ def result_dict(experiment, noise: float = 1.0, arena: str = "ltu") -> dict:
             "paper": PAPER_TABLE_I}
 
 
-def run(args) -> int:
+def run(args: argparse.Namespace) -> int:
     from khepera.app.commands._experiment import run_experiment
 
     def say(message: str) -> None:

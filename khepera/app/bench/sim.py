@@ -42,17 +42,23 @@ These machines are shared and noisy: quote ratios from one run.
 
 from __future__ import annotations
 
+import argparse
 import json
 import platform
 import statistics
 import sys
 import time
+from typing import TYPE_CHECKING, Any
 
 import serial
 
 from khepera import register_sim_scheme
-
+from khepera.app.options import Subparsers
 from khepera.protocol import BITS_PER_BYTE
+
+if TYPE_CHECKING:
+    from fakes.simulator import Simulator
+    from fakes.world import World
 
 STAGE_PERIOD = 0.1  # s, 10 Hz
 
@@ -85,7 +91,7 @@ def _wander_command(reply: bytes) -> bytes:
 def stage_loop(url: str, seconds: float) -> dict:
     """Run the 10 Hz D + N loop for ``seconds`` of simulated time."""
     register_sim_scheme()
-    port = serial.serial_for_url(url, baudrate=38400, timeout=0.5)
+    port: Any = serial.serial_for_url(url, baudrate=38400, timeout=0.5)  # a sim:// port
     clock = port.clock
     start_sim = clock.now()
     start_wall, start_cpu = time.perf_counter(), time.process_time()
@@ -149,7 +155,7 @@ class _InstantPort:
         from fakes.clock import VirtualClock
 
         self.clock = VirtualClock()
-        self.timeout = 0.5
+        self.timeout: float | None = 0.5
         self.portstr = "instant"
         self._waiting = bytearray()
 
@@ -274,9 +280,10 @@ def digest(stages: int = 400) -> dict:
     for url, readings in DIGEST_CASES:
         h = hashlib.sha256()
         with Khepera(url, baudrate=9600 if "baud=9600" in url else 38400) as robot:
-            simulator = robot.port.simulator
+            simulator: Simulator = robot.port.simulator  # type: ignore[attr-defined]  # sim://
             simulator.reply_log = []
-            world = simulator._world  # not .world: that would sync it to now
+            # not .world: that would sync it to now
+            world: World | None = simulator._world  # type: ignore[assignment]
 
             class _Hash:
                 def on_stage(self, stage):
@@ -307,7 +314,7 @@ def digest(stages: int = 400) -> dict:
 def burst(url: str, baud: int, count: int = 100) -> dict:
     """``count`` N commands one after another; elapsed against the line bound."""
     register_sim_scheme()
-    port = serial.serial_for_url(url, baudrate=baud, timeout=2.0)
+    port: Any = serial.serial_for_url(url, baudrate=baud, timeout=2.0)  # a sim:// port
     clock = port.clock
     latency = port.simulator.latency
     byte = BITS_PER_BYTE / baud
@@ -324,7 +331,7 @@ def burst(url: str, baud: int, count: int = 100) -> dict:
             "elapsed_s": elapsed, "wall_s": wall, "ratio": elapsed / bound}
 
 
-def register(subparsers) -> None:
+def register(subparsers: Subparsers) -> None:
     parser = subparsers.add_parser(
         "sim", help="simulated robot: real-time factor in virtual time, line timing",
         description=__doc__.split("\n\n")[0])
@@ -343,7 +350,7 @@ def register(subparsers) -> None:
     parser.set_defaults(func=run)
 
 
-def run(args) -> int:
+def run(args: argparse.Namespace) -> int:
     if args.digest:
         result = digest()
         if args.json:

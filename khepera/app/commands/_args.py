@@ -41,7 +41,7 @@ def positive(text: str) -> float:
     return value
 
 
-def thresholds(text: str):
+def thresholds(text: str) -> str | tuple[int, int]:
     """``auto``, ``fixed`` (alias ``recorded``), or ``MEDIUM,CLOSE`` (raw
     proximity values)."""
     if text in ("recorded", "fixed", "auto"):

@@ -6,16 +6,19 @@ runs), evaluate on the test runs, and time each recognizer per stage."""
 from __future__ import annotations
 
 import time
+from collections.abc import Callable, Sequence
 from dataclasses import dataclass
 from pathlib import Path
-from collections.abc import Callable
+
+import numpy as np
 
 from khepera.app.dataset import ARENA, DEFAULT_NOISE, FULL, QUICK, record_dataset
 from fakes.teacher import SKILLS
 from khepera.events import is_observation
 from khepera.app.recognition import (RecognitionModel, find_test_recordings, rediscretized,
                                  split_for_training, train_model)
-from khepera.recording import load_demonstrations, open_recording
+from khepera.recording import Recording, load_demonstrations, open_recording
+from psl.evaluation import Table
 
 
 @dataclass
@@ -25,14 +28,14 @@ class Experiment:
     seed: int
     dataset: Path
     model: RecognitionModel
-    table: object
-    traces: list
-    tests: list
+    table: Table
+    traces: list[dict[str, np.ndarray]]
+    tests: list[Recording]
     us_per_stage: dict[str, float]
     seconds: dict[str, float]
 
 
-def us_per_stage(model: RecognitionModel, tests) -> dict[str, float]:
+def us_per_stage(model: RecognitionModel, tests: Sequence[Recording]) -> dict[str, float]:
     """Microseconds per stage of each recognizer (two events in, lambda
     read once), over every test run, process CPU time (less disturbed by
     other load on a shared machine than wall time)."""
@@ -49,7 +52,7 @@ def us_per_stage(model: RecognitionModel, tests) -> dict[str, float]:
 
 
 def run_experiment(seed: int, workdir: Path, *, quick: bool = False,
-                   thresholds="auto", dataset: Path | None = None,
+                   thresholds: str | tuple[int, int] = "auto", dataset: Path | None = None,
                    noise: float = DEFAULT_NOISE, arena: str = ARENA,
                    progress: Callable[[str], None] | None = None) -> Experiment:
     """``thresholds``: as :func:`khepera.app.recognition.train_model`; the test

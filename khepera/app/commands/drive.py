@@ -18,11 +18,16 @@ world and the person's hands.
 
 from __future__ import annotations
 
+import argparse
 import sys
+from typing import TYPE_CHECKING, Any, Protocol
 
 from khepera.app.commands._args import non_negative, positive_int, seed
-from khepera.app.options import add_port_arguments
+from khepera.app.options import Subparsers, add_port_arguments
 from khepera.errors import ConfigError
+
+if TYPE_CHECKING:
+    from rich.console import Group, RenderableType
 
 #: The simulated robot used when no --port is given.
 SIM_TEMPLATE = "sim://?arena=ltu&seed={seed}&realtime=0"
@@ -33,7 +38,7 @@ DEFAULT_BUDGET_S = 300.0
 RATE_HZ = 10.0
 
 
-def register(subparsers) -> None:
+def register(subparsers: Subparsers) -> None:
     parser = subparsers.add_parser(
         "drive", help="PSL as the controller: the learned model drives the robot",
         description="Drive the robot with the learned model. --gated (default): the Bayes "
@@ -72,7 +77,7 @@ def register(subparsers) -> None:
     parser.set_defaults(func=run)
 
 
-def check_options(args) -> None:
+def check_options(args: argparse.Namespace) -> None:
     """Refuse options that do not apply, one sentence each."""
     if args.port is not None and args.seed is not None:
         raise ConfigError("--seed picks the simulated world when no --port is given; with "
@@ -157,7 +162,7 @@ class _Display:
         pass
 
 
-def render(snapshot: dict):
+def render(snapshot: dict[str, Any]) -> Group:
     """The drive display (pure): the controller's state, then the world."""
     from rich.console import Group
     from rich.table import Table
@@ -186,7 +191,7 @@ def render(snapshot: dict):
         if snapshot["person"]:
             text.append(f"  the person's hand: {snapshot['person']}ing", style="cyan")
         text.append("\n")
-    parts = [text]
+    parts: list[RenderableType] = [text]
     if status["lambdas"]:
         table = Table(title="lambda (gate)", title_justify="left", box=None, show_header=False)
         table.add_column("skill")
@@ -203,7 +208,13 @@ def render(snapshot: dict):
     return Group(*parts)
 
 
-def summary(watch: _Watch, controller, ended: str) -> str:
+class _Reports(Protocol):
+    """A controller that reports its state (``kind``, ``driving``, the counts)."""
+
+    def status(self) -> dict[str, Any]: ...
+
+
+def summary(watch: _Watch, controller: _Reports, ended: str) -> str:
     """The one summary every way out prints."""
     status = controller.status()
     stages = watch.stages
@@ -231,7 +242,7 @@ def summary(watch: _Watch, controller, ended: str) -> str:
     return "\n".join(lines)
 
 
-def run(args) -> int:
+def run(args: argparse.Namespace) -> int:
     from khepera.app.control import controller_for
     from khepera.app.recognition import RecognitionModel
     from khepera.robot import Khepera, stop_motors_on_signals

@@ -2,17 +2,18 @@
 
 from __future__ import annotations
 
+import argparse
 import json
 import sys
 from pathlib import Path
 
-
+from khepera.app.options import Subparsers
 from khepera.app.recognition import RecognitionModel, find_test_recordings
 from khepera.recording import open_recording
 from psl.evaluation import LABELS, PAPER_TABLE_I
 
 
-def register(subparsers) -> None:
+def register(subparsers: Subparsers) -> None:
     parser = subparsers.add_parser(
         "evaluate", help="recognition error against the test runs' templates (Table I)",
         description="Run every recognizer of MODEL over each test recording and compare "
@@ -54,7 +55,7 @@ def paper_comparison(table) -> str:
     return "\n".join(lines)
 
 
-def run(args) -> int:
+def run(args: argparse.Namespace) -> int:
     model = RecognitionModel.load(args.model)
     tests = [open_recording(path) for path in find_test_recordings(args.tests)]
     table, traces = model.evaluate(tests, rediscretize=args.rediscretize)

@@ -2,11 +2,14 @@
 
 from __future__ import annotations
 
+import argparse
 import json
 import sys
 
+from khepera.app.options import Subparsers
 
-def register(subparsers) -> None:
+
+def register(subparsers: Subparsers) -> None:
     parser = subparsers.add_parser(
         "inspect",
         help="summarize a recording",
@@ -50,7 +53,7 @@ def _format(summary: dict) -> str:
     return "\n".join(lines)
 
 
-def run(args) -> int:
+def run(args: argparse.Namespace) -> int:
     from khepera.recording import open_recording, summarize
 
     summary = summarize(open_recording(args.file))

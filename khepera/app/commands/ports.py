@@ -2,11 +2,14 @@
 
 from __future__ import annotations
 
+import argparse
+
 from khepera import DEFAULT_PORT
+from khepera.app.options import Subparsers
 from khepera.ports import available_ports
 
 
-def register(subparsers) -> None:
+def register(subparsers: Subparsers) -> None:
     parser = subparsers.add_parser(
         "ports", help="list the serial ports on this machine",
         description="List the serial ports on this machine, one a line, then the simulated "
@@ -14,7 +17,7 @@ def register(subparsers) -> None:
     parser.set_defaults(func=run)
 
 
-def run(args) -> int:
+def run(args: argparse.Namespace) -> int:
     ports = available_ports()
     width = max([len(device) for device, _ in ports] + [len(DEFAULT_PORT)])
     if not ports:

@@ -2,11 +2,13 @@
 
 from __future__ import annotations
 
-from khepera.app.options import add_port_arguments, port_from_arguments
+import argparse
+
+from khepera.app.options import Subparsers, add_port_arguments, port_from_arguments
 from khepera.robot import probe
 
 
-def register(subparsers) -> None:
+def register(subparsers: Subparsers) -> None:
     parser = subparsers.add_parser(
         "probe", help="find the robot's baud rate (tries B at each rate, 38400 first)",
         description="Ask for the software versions (B) at each baud rate the robot's mode "
@@ -15,7 +17,7 @@ def register(subparsers) -> None:
     parser.set_defaults(func=run)
 
 
-def run(args) -> int:
+def run(args: argparse.Namespace) -> int:
     url = port_from_arguments(args, "probe")
     baudrate, versions = probe(url)
     print(f"Khepera II on {url} at {baudrate} baud: BIOS {versions.bios}, "

@@ -2,15 +2,17 @@
 
 from __future__ import annotations
 
+import argparse
 import sys
 
-from khepera.app.options import add_port_arguments, port_from_arguments
+from khepera.app.options import Subparsers, add_port_arguments, port_from_arguments
 from khepera.recording import Recorder, open_recording
 from khepera.robot import Khepera, stop_motors_on_signals
+from khepera.stage import StageSubscriber
 from khepera.stream import ScriptedController, SensorMotorLoop
 
 
-def register(subparsers) -> None:
+def register(subparsers: Subparsers) -> None:
     parser = subparsers.add_parser(
         "replay", help="drive the robot with the actions of a recording",
         description="Send the recorded action of every stage of FILE to the robot at the "
@@ -24,7 +26,7 @@ def register(subparsers) -> None:
     parser.set_defaults(func=run)
 
 
-def run(args) -> int:
+def run(args: argparse.Namespace) -> int:
     recording = open_recording(args.file)
     if recording.truncated:
         print(f"khepera replay: {args.file} was cut off; replaying its "
@@ -36,7 +38,7 @@ def run(args) -> int:
     with Khepera(url, baudrate=args.baud, strict=args.strict) as robot:
         restore = stop_motors_on_signals(robot)
         try:
-            subscribers = []
+            subscribers: list[StageSubscriber] = []
             if args.record:
                 subscribers.append(Recorder(
                     args.record, port=url, rate_hz=header.rate_hz, baud=args.baud,

@@ -2,11 +2,13 @@
 
 from __future__ import annotations
 
+import argparse
 import json
 from dataclasses import asdict
+from typing import Any
 
 from khepera import protocol as p
-from khepera.app.options import add_port_arguments, port_from_arguments
+from khepera.app.options import Subparsers, add_port_arguments, port_from_arguments
 from khepera.robot import Khepera
 
 #: Where each IR sensor looks (docs/protocol.md, sensor poses).
@@ -16,7 +18,7 @@ READINGS = ([p.build("B"), p.build("N"), p.build("O"), p.build("E"), p.build("H"
             + [p.build("I", channel) for channel in range(p.ADC_CHANNELS)])
 
 
-def register(subparsers) -> None:
+def register(subparsers: Subparsers) -> None:
     parser = subparsers.add_parser(
         "sensors", help="read the versions and every sensor once",
         description="Read the software versions and one value of every sensor: IR "
@@ -30,7 +32,9 @@ def register(subparsers) -> None:
 def read_all(robot: Khepera) -> dict:
     """Every reading, as plain JSON-able values (units in the key names'
     documentation: docs/protocol.md)."""
-    versions, proximity, ambient, speed, position, motion, *adc = robot.pipeline(READINGS)
+    # Typed by position, not by the union: READINGS' replies, in order.
+    replies: list[Any] = robot.pipeline(READINGS)
+    versions, proximity, ambient, speed, position, motion, *adc = replies
     return {
         "port": robot.url,
         "baudrate": robot.baudrate,
@@ -80,7 +84,7 @@ def format_readings(r: dict, stats) -> str:
     return "\n".join(lines)
 
 
-def run(args) -> int:
+def run(args: argparse.Namespace) -> int:
     url = port_from_arguments(args, "sensors")
     with Khepera(url, baudrate=args.baud, strict=args.strict) as robot:
         readings = read_all(robot)

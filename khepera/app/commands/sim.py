@@ -8,11 +8,13 @@ for clients that hard-code their device name.
 
 from __future__ import annotations
 
+import argparse
 import os
 import signal
 import sys
 
 from khepera.app.commands._args import non_negative, seed
+from khepera.app.options import Subparsers
 from khepera.errors import ConfigError
 from khepera.protocol import BAUD_RATES, DEFAULT_BAUD
 
@@ -21,7 +23,7 @@ class _Stop(Exception):
     """SIGTERM arrived."""
 
 
-def register(subparsers) -> None:
+def register(subparsers: Subparsers) -> None:
     parser = subparsers.add_parser(
         "sim",
         help="run the simulated Khepera II on a pseudo-terminal",
@@ -106,7 +108,7 @@ def make_body_for(args):
     return make_body(args.arena, seed=args.seed, noise=args.noise, hands=args.hands)
 
 
-def run(args) -> int:
+def run(args: argparse.Namespace) -> int:
     from fakes.faults import parse_faults
     from fakes.pty import PseudoTerminal, serve
     from fakes.simulator import Simulator
@@ -139,7 +141,7 @@ def run(args) -> int:
             linked = True
         print(terminal.path, flush=True)
         print(f"khepera sim: simulated Khepera II on {terminal.path}"
-              f"{' (linked from ' + link + ')' if linked else ''} (arena {args.arena}, "
+              f"{' (linked from ' + link + ')' if linked else ''} (arena {args.arena}, "  # type: ignore[operator]
               f"seed {args.seed}, {args.baud} baud 8N2{'' if args.hands else ', no person'}{', faults ' + str(faults) if faults.any else ''}"
               f"{', any line settings accepted' if args.lenient else ''}); "
               f"Ctrl-C to stop.", file=sys.stderr, flush=True)
@@ -153,6 +155,6 @@ def run(args) -> int:
         for signum, handler in previous.items():
             signal.signal(signum, handler)
         if linked:
-            remove_link(link, terminal.path)
+            remove_link(link, terminal.path)  # type: ignore[arg-type]  # linked: a link
         terminal.close()
     return 0

@@ -2,17 +2,19 @@
 
 from __future__ import annotations
 
+import argparse
 import sys
 
 from rich.console import Console
 
 from khepera.app.commands._args import positive_int, seed, thresholds
+from khepera.app.options import Subparsers
 from khepera.errors import KheperaError, ModelError, RecordingError
 from khepera.app.recognition import METHODS, recording_files, split_for_training, train_model
 from khepera.recording import load_demonstrations, open_recording
 
 
-def register(subparsers) -> None:
+def register(subparsers: Subparsers) -> None:
     parser = subparsers.add_parser(
         "train", help="train the recognizers on demonstrations",
         description="Train PSLE-, PSLH-, AANN-Comparison and the Bayes filter on labelled "
@@ -86,7 +88,7 @@ def parse_methods(text: str) -> list[str]:
     return methods
 
 
-def run(args) -> int:
+def run(args: argparse.Namespace) -> int:
     if args.marks:
         return run_marks(args)
     if args.nu is not None:
