@@ -44,6 +44,7 @@ from khepera.errors import ConfigError
 from khepera.protocol import BAUD_RATES, DEFAULT_BAUD
 
 from fakes.bodies import ConstantBody
+from fakes.firmware import Body
 from fakes.faults import FaultSpecError, parse_faults
 from fakes.simulator import DEFAULT_LATENCY, LineSettings, Simulator
 
@@ -123,7 +124,7 @@ def parse_sim_url(url: str) -> dict[str, Any]:
     return options
 
 
-def make_body(arena: str, *, seed: int = 0, noise: float = 1.0, hands: bool = False):
+def make_body(arena: str, *, seed: int = 0, noise: float = 1.0, hands: bool = False) -> Body:
     """The body for an arena name or path: a :class:`fakes.world.World` in
     the arena varied by ``seed``, or a :class:`ConstantBody` for ``none`` (or
     for the default while the world module is absent)."""

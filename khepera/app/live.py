@@ -310,7 +310,7 @@ class LiveLearner:
         u, y = self.discretizer.stage_events(stage)
         self.events(u, y, stage.marks, autonomous)
 
-    def events(self, u, y, marks: frozenset, autonomous: bool = False) -> None:
+    def events(self, u: str, y: str, marks: frozenset[str], autonomous: bool = False) -> None:
         """:meth:`stage` for a stage already discretized: action event ``u``,
         observation event ``y``, the stage's ``marks``."""
         new = [m for m in sorted(marks) if m not in self._skill_set]
@@ -496,8 +496,9 @@ def _session_order(recordings: Sequence[Recording]) -> list[Recording]:
     return sorted(recordings, key=key)
 
 
-def demonstrations_from_recordings(recordings: Sequence[Recording],
-                                   discretizer: Discretizer | None = None):
+def demonstrations_from_recordings(
+        recordings: Sequence[Recording], discretizer: Discretizer | None = None,
+) -> tuple[list[list[str]], dict[str, list[list[str]]], dict[str, list[int]], int, int]:
     """The runs (H's sequences), each skill's demonstrations and the counts,
     cut from the recordings as :class:`LiveLearner` cuts them live."""
     recordings = _session_order(recordings)
@@ -505,13 +506,13 @@ def demonstrations_from_recordings(recordings: Sequence[Recording],
         raise RecordingError("no recordings were given.")
     if discretizer is None:
         discretizer = recordings[0].discretizer
-    runs: list[list] = []
-    demos: dict[str, list[list]] = {}
+    runs: list[list[str]] = []
+    demos: dict[str, list[list[str]]] = {}
     counts: dict[str, list[int]] = {}
     taught = autonomous = 0
     for recording in recordings:
-        run: list | None = None
-        open_: dict[str, list] = {}
+        run: list[str] | None = None
+        open_: dict[str, list[str]] = {}
         for position, stage in enumerate(recording.stages):
             u, y = discretizer.stage_events(stage)
             if position in recording.autonomous:

@@ -10,12 +10,17 @@ program that shows figures itself keeps its interactive backend).
 from __future__ import annotations
 
 from pathlib import Path
+from typing import TYPE_CHECKING
 
 import numpy as np
 
 from khepera.errors import ConfigError
 from khepera.templates import template
 from psl.evaluation import LABELS
+
+if TYPE_CHECKING:
+    from khepera.app.recognition import RecognitionModel
+    from khepera.recording import Recording
 
 
 def _figure_maker():
@@ -35,7 +40,7 @@ def _figure_maker():
     return make
 
 
-def plot_figures(model, recording, traces: dict[str, np.ndarray], outdir: Path) -> list[Path]:
+def plot_figures(model: RecognitionModel, recording: Recording, traces: dict[str, np.ndarray], outdir: Path) -> list[Path]:
     """Figure 3 (the template of ``recording``) and one figure per skill
     (Figures 4-6: the template and every method's lambda over time)."""
     make = _figure_maker()

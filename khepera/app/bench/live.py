@@ -33,10 +33,13 @@ import platform
 import resource
 import sys
 import time
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 from khepera.app.bench.psl import MarkovSource
 from khepera.app.options import Subparsers
+
+if TYPE_CHECKING:
+    from khepera.app.live import LiveLearner
 
 SIZES = (10_000, 100_000, 1_000_000)
 QUICK_SIZES = (2_000, 10_000)
@@ -66,7 +69,7 @@ def _marks(stage: int) -> frozenset[str]:
     return frozenset({SKILLS[(stage // STRETCH) % len(SKILLS)]})
 
 
-def grow(size: int, seed: int):
+def grow(size: int, seed: int) -> tuple[LiveLearner, MarkovSource, float]:
     """A live learner grown to ``size`` events in H, and its source."""
     from khepera.app.live import LiveLearner
     from khepera.events import Discretizer

@@ -12,10 +12,14 @@ import json
 import sys
 import tempfile
 from pathlib import Path
+from typing import TYPE_CHECKING, Any
 
 from khepera.app.commands._args import non_negative, seed, thresholds
 from khepera.app.options import Subparsers
 from psl.evaluation import BASELINE_DEFINITION, PAPER_TABLE_I
+
+if TYPE_CHECKING:
+    from khepera.app.commands._experiment import Experiment
 
 
 def register(subparsers: Subparsers) -> None:
@@ -40,7 +44,8 @@ def register(subparsers: Subparsers) -> None:
     parser.set_defaults(func=run)
 
 
-def result_dict(experiment, noise: float = 1.0, arena: str = "ltu") -> dict:
+def result_dict(experiment: Experiment, noise: float = 1.0, arena: str = "ltu"
+                ) -> dict[str, Any]:
     """The benchmark's JSON: every method and baseline by name (each with
     ``mean_error``), the thresholds and how they were chosen, the tests."""
     table = experiment.table.to_dict()

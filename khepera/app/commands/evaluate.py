@@ -10,7 +10,7 @@ from pathlib import Path
 from khepera.app.options import Subparsers
 from khepera.app.recognition import RecognitionModel, find_test_recordings
 from khepera.recording import open_recording
-from psl.evaluation import LABELS, PAPER_TABLE_I
+from psl.evaluation import LABELS, PAPER_TABLE_I, Table
 
 
 def register(subparsers: Subparsers) -> None:
@@ -34,14 +34,14 @@ def register(subparsers: Subparsers) -> None:
     parser.set_defaults(func=run)
 
 
-def say_if_untested(table, runs: int) -> None:
+def say_if_untested(table: Table, runs: int) -> None:
     """One line on stderr when the t-tests could not run (no scipy)."""
     if not (table.tests or table.baseline_tests) and runs > 1:
         print("(no paired t-tests: they need scipy, pip install 'khepera-psl[stats]')",
               file=sys.stderr)
 
 
-def paper_comparison(table) -> str:
+def paper_comparison(table: Table) -> str:
     """Our mean errors beside the paper's (real Khepera II, 10 test runs)."""
     lines = ["", "Beside the paper's Table I (real Khepera II):",
              f"{'method':<18}{'here':>8}{'paper':>8}"]

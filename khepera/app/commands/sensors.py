@@ -5,11 +5,14 @@ from __future__ import annotations
 import argparse
 import json
 from dataclasses import asdict
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 from khepera import protocol as p
 from khepera.app.options import Subparsers, add_port_arguments, port_from_arguments
 from khepera.robot import Khepera
+
+if TYPE_CHECKING:
+    from khepera.connection import Statistics
 
 #: Where each IR sensor looks (docs/protocol.md, sensor poses).
 SENSOR_PLACES = ("left", "f-left", "front", "front", "f-right", "right", "b-right", "b-left")
@@ -29,7 +32,7 @@ def register(subparsers: Subparsers) -> None:
     parser.set_defaults(func=run)
 
 
-def read_all(robot: Khepera) -> dict:
+def read_all(robot: Khepera) -> dict[str, Any]:
     """Every reading, as plain JSON-able values (units in the key names'
     documentation: docs/protocol.md)."""
     # Typed by position, not by the union: READINGS' replies, in order.
@@ -55,7 +58,7 @@ def _wheel(motion: dict, side: str) -> str:
     return f"{side} {target}, {mode} mode, error {motion[f'error_{side}']}"
 
 
-def format_readings(r: dict, stats) -> str:
+def format_readings(r: dict[str, Any], stats: Statistics) -> str:
     """The readings as a small aligned report for a terminal."""
     cell = 8
     row = "".join

@@ -12,11 +12,15 @@ import argparse
 import os
 import signal
 import sys
+from typing import TYPE_CHECKING
 
 from khepera.app.commands._args import non_negative, seed
 from khepera.app.options import Subparsers
 from khepera.errors import ConfigError
 from khepera.protocol import BAUD_RATES, DEFAULT_BAUD
+
+if TYPE_CHECKING:
+    from fakes.firmware import Body
 
 
 class _Stop(Exception):
@@ -100,7 +104,7 @@ def remove_link(path: str, device: str) -> None:
         pass  # gone already: nothing to clean up
 
 
-def make_body_for(args):
+def make_body_for(args: argparse.Namespace) -> Body:
     """The simulated body the options ask for: the arena varied by the seed,
     with the person standing by unless ``--no-hands`` (as ``sim://`` URLs
     have it by default, so a client on the pty sees the same robot)."""

@@ -53,7 +53,7 @@ def register(subparsers: Subparsers) -> None:
     parser.set_defaults(func=run)
 
 
-def run_marks(args) -> int:
+def run_marks(args: argparse.Namespace) -> int:
     """``--marks``: the model teleop --learn builds, from its recordings."""
     from khepera.app.live import LIVE_METHODS, LiveSettings, train_from_recordings
     if args.validation is not None:
