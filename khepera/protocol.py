@@ -17,6 +17,7 @@ from __future__ import annotations
 import numbers
 import re
 from dataclasses import dataclass
+from typing import cast
 from collections.abc import Callable, Sequence
 
 from khepera.errors import CommandRefused, ProtocolError, UnexpectedLine
@@ -476,11 +477,11 @@ def _parse_own(spec: CommandSpec, fields: list[bytes], line: bytes,
         turret = _parse_int(values[0], spec.args[0], letter, line)
         numbers_ = tuple(_parse_int(v, _TURRET_ARG, letter, line) for v in values[2:])
         reply = TurretReply(turret, values[1].decode("ascii"), numbers_)
-        if command is not None and (reply.turret != command.args[0]
-                                    # (a T command has its letter: checked when made)
-                                    or reply.letter != command.turret_letter.lower()):  # type: ignore[union-attr]
-            raise UnexpectedLine(f"{_show(line)} answers another turret command, not "
-                                 f"{command}", line=line)
+        if command is not None:
+            asked = cast(str, command.turret_letter)  # a T command's: checked when made
+            if reply.turret != command.args[0] or reply.letter != asked.lower():
+                raise UnexpectedLine(f"{_show(line)} answers another turret command, not "
+                                     f"{command}", line=line)
         return reply
     if len(values) != len(spec.reply):
         raise ProtocolError(f"the reply to {letter} must have {len(spec.reply)} value(s), "

@@ -221,10 +221,12 @@ def stage_from_dict(data: Any) -> Stage:
     if data.get("autonomous") is not None and not isinstance(data["autonomous"], bool):
         raise _Invalid(f"autonomous is {short_repr(data['autonomous'])}, not true or false")
     # (action, position and speed were read as lists of 2.)
-    return Stage(k=k, t=float(t), action=action,  # type: ignore[arg-type]
+    return Stage(k=k, t=float(t),
+                 action=action,  # type: ignore[arg-type]
                  proximity=proximity, ambient=optional["ambient"],
                  position=optional["position"],  # type: ignore[arg-type]
-                 speed=optional["speed"], marks=frozenset(marks))  # type: ignore[arg-type]
+                 speed=optional["speed"],  # type: ignore[arg-type]
+                 marks=frozenset(marks))
 
 
 class _Sequence:

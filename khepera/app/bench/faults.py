@@ -202,9 +202,8 @@ def measure(fault: str, spec_text: str, mode: str, stages: int, retries: int | N
             error = str(failure)
         # Let anything still queued (a stop sent during a stall) execute.
         stalls_end = max((at + seconds for at, seconds in simulator.faults.stalls), default=0.0)
-        # (realtime=0: the simulator's clock is virtual)
-        simulator.clock.advance_to(max(  # type: ignore[union-attr]
-            simulator.clock.now() + 10.0, simulator.origin + stalls_end + 1.0))
+        advance_to = simulator.clock.advance_to  # type: ignore[union-attr]  # realtime=0
+        advance_to(max(simulator.clock.now() + 10.0, simulator.origin + stalls_end + 1.0))
         if simulator.disconnected_at is None:
             simulator.sync()
         recording = open_recording(path)
@@ -213,10 +212,12 @@ def measure(fault: str, spec_text: str, mode: str, stages: int, retries: int | N
     examples: list[str] = []
     for stage in recording.stages:
         begin, end = windows.began[stage.k], windows.ended[stage.k]
-        # (READINGS has H and E: every stage has its position and speed)
+        # READINGS has H and E: every stage has its position and speed.
+        position: tuple[int, int] = stage.position  # type: ignore[assignment]
+        speed: tuple[int, int] = stage.speed  # type: ignore[assignment]
         for letter, value in (("N", p.Proximity(stage.proximity)),
-                              ("H", p.Position(*stage.position)),  # type: ignore[misc]
-                              ("E", p.Speed(*stage.speed))):  # type: ignore[misc]
+                              ("H", p.Position(*position)),
+                              ("E", p.Speed(*speed))):
             if value not in truth.answers(letter, begin, end):
                 wrong[letter] += 1
                 if len(examples) < 3:
