@@ -16,10 +16,13 @@ from pathlib import Path
 ROOT = Path(__file__).resolve().parents[1]
 APP = ROOT / "khepera" / "app"
 
-# TODO(types): after the merge. Modules other branches were rewriting when
-# this test was written; they are annotated (and leave this list) after.
+# TODO(types): after the merge. Modules other branches were writing or
+# rewriting when this test was written (the new ones by their names on those
+# branches); they are annotated, and leave this list, once merged.
 NOT_YET = {
     "khepera/app/control.py", "khepera/app/control",
+    "khepera/app/calibration.py", "khepera/app/hud.py",
+    "khepera/app/bench/judge.py", "khepera/app/bench/report.py",
     "khepera/app/recognition.py", "khepera/app/liveview.py", "khepera/app/dataset.py",
     "khepera/app/bench/control.py",
     "khepera/app/commands/teleop.py", "khepera/app/commands/recognize.py",
