@@ -26,7 +26,8 @@ Examples
 from __future__ import annotations
 
 import re
-from typing import Any, Iterable, Iterator, Mapping, Sequence
+from typing import Any
+from collections.abc import Iterable, Iterator, Mapping, Sequence
 
 from khepera.errors import ConfigError, KheperaError
 from khepera.protocol import SENSOR_COUNT, SENSOR_MAX, SPEED_MAX
@@ -62,7 +63,7 @@ SETTINGS_FORMAT = "khepera-discretizer"
 SETTINGS_VERSION = 1
 
 _ACTION_RE = re.compile(r"u:(-?[0-9]{1,3}),(-?[0-9]{1,3})\Z")
-_OBSERVATION_RE = re.compile(r"y:[012]{%d}\Z" % SENSOR_COUNT)
+_OBSERVATION_RE = re.compile(rf"y:[012]{{{SENSOR_COUNT}}}\Z")
 
 
 class DiscretizationError(KheperaError, ValueError):
@@ -81,7 +82,8 @@ def is_int(value: Any) -> bool:
     return isinstance(value, int) and not isinstance(value, bool)
 
 
-def _speed_pair(pair: Any, where: str, error=ConfigError) -> tuple[int, int]:
+def _speed_pair(pair: Any, where: str,
+                error: type[KheperaError] = ConfigError) -> tuple[int, int]:
     """Validate one (left, right) speed pair, pulses per 10 ms."""
     if (not isinstance(pair, (tuple, list)) or len(pair) != 2
             or not all(is_int(v) for v in pair)):
@@ -186,11 +188,11 @@ class ActionSet:
         return min(self._pairs, key=lambda p: ((p[0] - left) ** 2 + (p[1] - right) ** 2,
                                                abs(p[0]) + abs(p[1]), p))
 
-    def to_dict(self) -> dict:
+    def to_dict(self) -> dict[str, Any]:
         return {"pairs": [list(p) for p in self._pairs]}
 
     @classmethod
-    def from_dict(cls, data: Any) -> "ActionSet":
+    def from_dict(cls, data: Any) -> ActionSet:
         if not isinstance(data, Mapping) or set(data) != {"pairs"}:
             raise ConfigError(f"action set: expected {{'pairs': [[left, right], ...]}}, "
                               f"got {short_repr(data)}.")
@@ -340,7 +342,7 @@ class Discretizer:
 
     # -- settings -----------------------------------------------------------
 
-    def settings(self) -> dict:
+    def settings(self) -> dict[str, Any]:
         """JSON-able, versioned settings: saved in recordings and models."""
         return {
             "format": SETTINGS_FORMAT,
@@ -350,7 +352,7 @@ class Discretizer:
         }
 
     @classmethod
-    def from_settings(cls, settings: Any) -> "Discretizer":
+    def from_settings(cls, settings: Any) -> Discretizer:
         """Rebuild from :meth:`settings`; :class:`ConfigError` says what is wrong."""
         if not isinstance(settings, Mapping):
             raise ConfigError(f"discretizer settings: {short_repr(settings)} is not a dict.")
@@ -390,7 +392,7 @@ class Discretizer:
     def __repr__(self) -> str:
         return f"Discretizer(thresholds={self.thresholds!r}, actions={self.actions!r})"
 
-    def check_compatible(self, other: "Discretizer", other_name: str = "the other") -> None:
+    def check_compatible(self, other: Discretizer, other_name: str = "the other") -> None:
         """Raise :class:`ConfigError` naming what differs, if ``other`` would
         give different symbols for the same stages."""
         if not isinstance(other, Discretizer):
@@ -409,12 +411,12 @@ class Discretizer:
                 f"{[list(p) for p in only_here] or 'nothing'} only here.")
 
 
-def is_action(symbol: str) -> bool:
+def is_action(symbol: object) -> bool:
     """Whether ``symbol`` has the form of an action symbol ``"u:L,R"``."""
     return isinstance(symbol, str) and bool(_ACTION_RE.match(symbol))
 
 
-def is_observation(symbol: str) -> bool:
+def is_observation(symbol: object) -> bool:
     """Whether ``symbol`` has the form of an observation symbol ``"y:dddddddd"``."""
     return isinstance(symbol, str) and bool(_OBSERVATION_RE.match(symbol))
 

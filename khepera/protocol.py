@@ -17,7 +17,8 @@ from __future__ import annotations
 import numbers
 import re
 from dataclasses import dataclass
-from typing import Sequence, Union
+from typing import cast
+from collections.abc import Callable, Sequence
 
 from khepera.errors import CommandRefused, ProtocolError, UnexpectedLine
 
@@ -285,11 +286,11 @@ class TurretReply:
     values: tuple[int, ...] = ()
 
 
-Reply = Union[Ack, Versions, Speed, Position, Proximity, Ambient, MotionStatus,
-              AdcValue, BusByte, TurretReply]
+Reply = (Ack | Versions | Speed | Position | Proximity | Ambient | MotionStatus
+         | AdcValue | BusByte | TurretReply)
 
 # How the integer fields of each reading become its typed value.
-_READING_TYPES = {
+_READING_TYPES: dict[str, Callable[[Sequence[int]], Reply]] = {
     "E": lambda v: Speed(*v),
     "H": lambda v: Position(*v),
     "I": lambda v: AdcValue(v[0]),
@@ -476,10 +477,11 @@ def _parse_own(spec: CommandSpec, fields: list[bytes], line: bytes,
         turret = _parse_int(values[0], spec.args[0], letter, line)
         numbers_ = tuple(_parse_int(v, _TURRET_ARG, letter, line) for v in values[2:])
         reply = TurretReply(turret, values[1].decode("ascii"), numbers_)
-        if command is not None and (reply.turret != command.args[0]
-                                    or reply.letter != command.turret_letter.lower()):
-            raise UnexpectedLine(f"{_show(line)} answers another turret command, not "
-                                 f"{command}", line=line)
+        if command is not None:
+            asked = cast(str, command.turret_letter)  # a T command's: checked when made
+            if reply.turret != command.args[0] or reply.letter != asked.lower():
+                raise UnexpectedLine(f"{_show(line)} answers another turret command, not "
+                                     f"{command}", line=line)
         return reply
     if len(values) != len(spec.reply):
         raise ProtocolError(f"the reply to {letter} must have {len(spec.reply)} value(s), "
@@ -658,7 +660,7 @@ def parse_clean_reply(letter: str, body: bytes) -> Reply | None:
         if len(fields) == tokens[1]:
             values = tuple(map(tokens[2].get, fields))
             if None not in values:
-                return _READING_TYPES[letter](values)
+                return _READING_TYPES[letter](values)  # type: ignore[arg-type]  # no None
         # (a leading zero, damage, a value out of range: the lines below)
     if fast.fullmatch(body) is None:
         return None

@@ -2,17 +2,18 @@
 
 from __future__ import annotations
 
+import argparse
 import json
 import sys
 from pathlib import Path
 
-
+from khepera.app.options import Subparsers
 from khepera.app.recognition import RecognitionModel, find_test_recordings
 from khepera.recording import open_recording
-from psl.evaluation import LABELS, PAPER_TABLE_I
+from psl.evaluation import LABELS, PAPER_TABLE_I, Table
 
 
-def register(subparsers) -> None:
+def register(subparsers: Subparsers) -> None:
     parser = subparsers.add_parser(
         "evaluate", help="recognition error against the test runs' templates (Table I)",
         description="Run every recognizer of MODEL over each test recording and compare "
@@ -33,14 +34,14 @@ def register(subparsers) -> None:
     parser.set_defaults(func=run)
 
 
-def say_if_untested(table, runs: int) -> None:
+def say_if_untested(table: Table, runs: int) -> None:
     """One line on stderr when the t-tests could not run (no scipy)."""
     if not (table.tests or table.baseline_tests) and runs > 1:
         print("(no paired t-tests: they need scipy, pip install 'khepera-psl[stats]')",
               file=sys.stderr)
 
 
-def paper_comparison(table) -> str:
+def paper_comparison(table: Table) -> str:
     """Our mean errors beside the paper's (real Khepera II, 10 test runs)."""
     lines = ["", "Beside the paper's Table I (real Khepera II):",
              f"{'method':<18}{'here':>8}{'paper':>8}"]
@@ -54,7 +55,7 @@ def paper_comparison(table) -> str:
     return "\n".join(lines)
 
 
-def run(args) -> int:
+def run(args: argparse.Namespace) -> int:
     model = RecognitionModel.load(args.model)
     tests = [open_recording(path) for path in find_test_recordings(args.tests)]
     table, traces = model.evaluate(tests, rediscretize=args.rediscretize)
