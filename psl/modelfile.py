@@ -18,6 +18,15 @@ loaded library starts a new sequence.
 The same bytes come out of save, load, save: keys in a fixed order, no
 whitespace, ASCII only, and gzip with no name and a zero time stamp.
 
+A file from someone else may be hostile. It is read in bounded memory:
+:func:`read_bounded` reads at most :data:`MAX_FILE_BYTES`, and
+:func:`gunzip_bounded` decompresses in pieces and stops, with one sentence,
+at :data:`MAX_DECOMPRESSED_BYTES` (256 MiB) or as soon as the output grows
+past :data:`MAX_RATIO` times the compressed bytes read (once past 1 MiB): a
+model compresses about 8 to 1, a gzip bomb about 1000 to 1, so a bomb is
+refused after a few MiB. ``khepera.app.recognition`` reads its model files
+with the same two functions.
+
 This module is the file format only: it turns a library's *state* (plain
 data, :meth:`psl.learner.PSL.state`) into bytes and back, and checks what it
 reads is well formed (types, ranges, ids, stamps). It does not import the
@@ -40,6 +49,20 @@ FORMAT = "psl-library"
 VERSION = 1
 FIELDS = ["id", "body", "head", "hits", "misses", "updated"]
 _GZIP_MAGIC = b"\x1f\x8b"
+
+#: The most a file (compressed or not) may hold, bytes.
+MAX_FILE_BYTES = 256 * 2**20
+#: The most a compressed file may decompress to, bytes.
+MAX_DECOMPRESSED_BYTES = 256 * 2**20
+#: Decompressed bytes per compressed byte beyond which a file is a bomb (a
+#: model's JSON compresses about 8 to 1; deflate can reach about 1032 to 1).
+MAX_RATIO = 100
+#: Output below this size is never refused for its ratio (a small, very
+#: regular file compresses well and costs nothing).
+_RATIO_FLOOR = 2**20
+#: Compressed bytes fed per step, and decompressed bytes taken per step.
+_IN_PIECE = 2**16
+_OUT_PIECE = 2**20
 
 
 def encode_event(event, where: str):
@@ -190,15 +213,77 @@ def save(library, path) -> None:
         file.write(data)
 
 
+def _mib(count: int) -> str:
+    return f"{count / 2**20:g} MiB"
+
+
+def gunzip_bounded(raw: bytes, source: str, limit: int = MAX_DECOMPRESSED_BYTES,
+                   ratio: int = MAX_RATIO) -> bytes:
+    """``raw`` (one or more gzip members) decompressed, in pieces, never
+    holding more than ``limit`` bytes of output (plus one piece, 1 MiB).
+
+    ModelFormatError naming ``source`` when the data is not gzip, is
+    truncated, decompresses to more than ``limit`` bytes, or grows past
+    ``ratio`` times the compressed bytes read so far (once past 1 MiB).
+    """
+    pieces: list[bytes] = []
+    produced = 0
+    offset = 0  # compressed bytes handed to the decompressor so far
+    size = len(raw)
+    while True:
+        inflater = zlib.decompressobj(wbits=31)  # 31: a gzip container
+        pending = b""
+        while not inflater.eof:
+            if not pending:
+                if offset >= size:
+                    raise ModelFormatError(source, "not a readable gzip file (corrupt or "
+                                                   "truncated: it ends before the end of its "
+                                                   "compressed stream)")
+                pending = raw[offset:offset + _IN_PIECE]
+                offset += len(pending)
+            try:
+                piece = inflater.decompress(pending, _OUT_PIECE)
+            except zlib.error as error:
+                raise ModelFormatError(source, f"not a readable gzip file (corrupt or "
+                                               f"truncated: {error})") from None
+            pending = inflater.unconsumed_tail
+            produced += len(piece)
+            read = offset - len(pending)
+            if produced > limit:
+                raise ModelFormatError(source, f"decompresses to more than {_mib(limit)}, the "
+                                               "most a model file may hold; refused")
+            if produced > _RATIO_FLOOR and produced > ratio * read:
+                raise ModelFormatError(source, f"decompresses more than {ratio} times its "
+                                               "compressed size, as a gzip bomb does; refused")
+            pieces.append(piece)
+        rest = inflater.unused_data + pending + raw[offset:]
+        if not rest.strip(b"\x00"):
+            return b"".join(pieces)
+        if rest[:2] != _GZIP_MAGIC:
+            raise ModelFormatError(source, "not a readable gzip file (data follows its "
+                                           "compressed stream)")
+        # Another member: start over on what follows.
+        raw, size, offset = rest, len(rest), 0
+
+
+def read_bounded(path, limit: int = MAX_FILE_BYTES) -> bytes:
+    """The bytes of the file at ``path``, refused (ModelFormatError) when it
+    holds more than ``limit``; OSError as ``open`` raises it."""
+    with open(path, "rb") as file:
+        raw = file.read(limit + 1)
+    if len(raw) > limit:
+        raise ModelFormatError(os.fspath(path), f"holds more than {_mib(limit)}, the most a "
+                                                "model file may hold; refused")
+    return raw
+
+
 def loads(raw: bytes, source: str) -> dict:
     """The checked state of a library from file bytes (JSON, or
-    gzip-compressed JSON, told by its magic); :meth:`PSL.from_state` makes
-    it a library."""
+    gzip-compressed JSON, told by its magic, decompressed within
+    :data:`MAX_DECOMPRESSED_BYTES`); :meth:`PSL.from_state` makes it a
+    library."""
     if raw[:2] == _GZIP_MAGIC:
-        try:
-            raw = gzip.decompress(raw)
-        except (OSError, EOFError, zlib.error) as error:
-            raise ModelFormatError(source, f"not a readable gzip file ({error})") from None
+        raw = gunzip_bounded(raw, source)
     try:
         text = raw.decode("utf-8")
     except UnicodeDecodeError as error:
@@ -215,6 +300,4 @@ def loads(raw: bytes, source: str) -> dict:
 
 def load(path) -> dict:
     """The checked state of the library file at ``path``."""
-    with open(path, "rb") as file:
-        raw = file.read()
-    return loads(raw, os.fspath(path))
+    return loads(read_bounded(path), os.fspath(path))

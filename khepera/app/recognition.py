@@ -33,7 +33,9 @@ from khepera.recording import Recording
 from khepera.stage import Stage
 from khepera.templates import template
 from psl import recognizers as rec
+from psl.errors import ModelFormatError
 from psl.evaluation import EvaluationError, Table, choose, evaluate, majority_skill, minimize_compass
+from psl.modelfile import gunzip_bounded, read_bounded
 
 FORMAT = "khepera-psl.recognition-model"
 VERSION = 1
@@ -178,16 +180,19 @@ class RecognitionModel:
         problem for anything but a valid model."""
         path = Path(path)
         try:
-            raw = path.read_bytes()
+            # Bounded: a hostile file (a gzip bomb) is refused in bounded memory.
+            raw = read_bounded(path)
+            if raw[:2] == b"\x1f\x8b":
+                raw = gunzip_bounded(raw, str(path))
+        except ModelFormatError as error:
+            raise ModelError(f"{str(error).rstrip('.')}.") from None
         except IsADirectoryError:
             raise ModelError(f"{path} is a directory, not a model file.") from None
         except OSError as error:
             raise ModelError(f"cannot read the model {path}: {error.strerror or error}.") from None
         try:
-            if raw[:2] == b"\x1f\x8b":
-                raw = gzip.decompress(raw)
             data = json.loads(raw.decode("utf-8"))
-        except (OSError, EOFError, UnicodeDecodeError, ValueError, RecursionError) as error:
+        except (UnicodeDecodeError, ValueError, RecursionError) as error:
             raise ModelError(f"{path} is not a readable model file (corrupt or truncated: "
                              f"{str(error).rstrip('.')}).") from None
         return cls.from_dict(data, where=str(path))
