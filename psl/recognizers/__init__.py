@@ -44,7 +44,8 @@ the shared helpers), :mod:`~psl.recognizers.psle`,
 :mod:`~psl.recognizers.bayes`, :mod:`~psl.recognizers.pslh_filter`,
 :mod:`~psl.recognizers.switching` (the filters' prediction step) and
 :mod:`~psl.recognizers.checks` (the conformance check every recognizer
-passes). Everything is importable from ``psl.recognizers`` itself.
+passes, :func:`check_recognizer`). Everything is importable from
+``psl.recognizers`` itself.
 """
 
 from __future__ import annotations
@@ -64,6 +65,7 @@ from psl.recognizers.base import (
     normalized,
 )
 from psl.recognizers.bayes import BayesFilterComparison
+from psl.recognizers.checks import check_recognizer
 from psl.recognizers.psle import PSLEComparison
 from psl.recognizers.pslh import PSLHComparison, activation_counts
 from psl.recognizers.pslh_filter import PSLHFilter
@@ -84,6 +86,7 @@ __all__ = [
     "Ring",
     "Skill",
     "activation_counts",
+    "check_recognizer",
     "from_dict",
     "normalized",
     "stage_vectors",
