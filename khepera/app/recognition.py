@@ -16,6 +16,7 @@ speaks stages to people (``nu_stages``) and events to :mod:`psl`.
 
 from __future__ import annotations
 
+import functools
 import gzip
 import json
 import math
@@ -27,7 +28,7 @@ from typing import Callable, Mapping, Sequence
 import numpy as np
 
 from khepera.errors import ConfigError, KheperaError, ModelError
-from khepera.events import (DEFAULT_CLOSE, DEFAULT_MEDIUM, Discretizer, is_action,
+from khepera.events import (DEFAULT_CLOSE, DEFAULT_MEDIUM, ActionSet, Discretizer, is_action,
                             is_observation, observation_levels, proximity_value)
 from khepera.recording import Recording
 from khepera.stage import Stage
@@ -427,150 +428,218 @@ def _train_recognizers(demos, extra, runs, methods, nu_candidates, seed, say, sh
     ``psle_run_score``: how PSLE's (max_length, nu) candidates are scored on
     the validation runs: ``"worst_run"`` (with ``threshold_criterion=
     "worst"``, the default) the candidate's highest error over the runs,
-    ``"mean"`` their mean (the previous rule). With three validation runs
-    and some 48 candidates per threshold pair, the mean rewards a
-    cap-and-window that is excellent on two runs and poor on the third; on
-    the test runs such a choice is above the majority answer on some runs
-    (docs/recognition.md)."""
-    nu0 = DEFAULT_NU_STAGES * EVENTS_PER_STAGE
-    trained: dict[str, rec.Recognizer] = {}
-    nu_stages: dict[str, int] = {}
-    choices: dict[str, dict] = {}
-    reuse = dict(shared or {})
-    try:
-        for method in methods:
-            if method in reuse:
-                trained[method], nu_stages_, choice = reuse[method]
-                if nu_stages_ is not None:
-                    nu_stages[method] = nu_stages_
-                choices[method] = choice
-                continue
-            say(f"training {method}")
-            if method == "psle":
-                trained[method] = rec.PSLEComparison.train(demos, nu=nu0)
-                if runs:
-                    lengths = {None: trained[method]}
-                    for length in psle_max_lengths:
-                        if length not in lengths:
-                            lengths[length] = rec.PSLEComparison.train(demos, nu=nu0,
-                                                                       max_length=length)
-            elif method == "pslh":
-                trained[method] = rec.PSLHComparison.train(demos, nu=nu0, unlabeled=extra)
-            elif method == "aann":
-                trained[method] = rec.AANNComparison.train(demos, nu=nu0, featurize=featurize,
-                                                           is_action=is_action, seed=seed)
-            elif method == "bayes":
-                # The Bayes filter keeps the paper's (uncapped) libraries,
-                # whatever PSLE's cap: drive's gate relies on its choices.
-                psle = trained.get("psle")
-                trained[method] = (rec.BayesFilterComparison(psle.libraries)
-                                   if psle is not None and psle_max_length(psle) is None
-                                   else rec.BayesFilterComparison.train(demos))
-            elif method == "pslh-filter":
-                pslh = trained.get("pslh")
-                trained[method] = (rec.PSLHFilter.from_pslh(pslh) if pslh is not None
-                                   else rec.PSLHFilter.train(demos, unlabeled=extra))
-            else:
-                raise ModelError(f"unknown method {method!r}: choose from {', '.join(METHODS)}.")
-    except rec.RecognizerError as error:
-        raise ModelError(f"training failed: {str(error).rstrip('.')}.") from None
+    ``"mean"`` their mean. With three validation runs and some 48
+    candidates per threshold pair, the mean rewards a cap-and-window that is
+    excellent on two runs and poor on the third; on the test runs such a
+    choice is above the majority answer on some runs (docs/recognition.md).
 
+    Two steps: every method is trained with the default window
+    (:func:`_train_methods`), then its window or parameters are chosen
+    (:func:`_choose_settings`). Returns (recognizers, nu_stages, choices).
+    """
+    reuse = dict(shared or {})
+    trained, nu_stages, choices, psle_caps = _train_methods(
+        demos, extra, bool(runs), methods, seed, say, reuse, psle_max_lengths)
     for method, recognizer in list(trained.items()):
         if method in reuse:
             continue
-        if method == "bayes":
-            if runs:
-                say("choosing the Bayes filter's parameters on the validation runs")
-                grid = [(s, t) for s in BAYES_SWITCH_CANDIDATES for t in BAYES_TEMPERING_CANDIDATES]
-                passes = _evidence(recognizer, runs)
-                choice = choose(grid, runs, lambda p, v: _validation_error(
-                    recognizer.with_parameters(switch_probability=p[0], tempering=p[1]), passes))
-                s, t = choice.value
-                trained[method] = recognizer.with_parameters(switch_probability=s, tempering=t)
-                choices[method] = {"switch_probability": s, "tempering": t,
-                                   "best_validation_error": choice.scores[choice.value],
-                                   "at_grid_edge": {"switch_probability": s in (
-                                       BAYES_SWITCH_CANDIDATES[0], BAYES_SWITCH_CANDIDATES[-1]),
-                                       "tempering": t in (BAYES_TEMPERING_CANDIDATES[0],
-                                                          BAYES_TEMPERING_CANDIDATES[-1])},
-                                   "validation_error": {f"{a},{b}": e for (a, b), e
-                                                        in choice.scores.items()}}
-            else:
-                choices[method] = {"switch_probability": recognizer.switch_probability,
-                                   "tempering": recognizer.tempering, "validation_error": None,
-                                   "note": "no validation runs: the default parameters"}
-            continue
-        if method == "pslh-filter":
-            if runs:
-                say("choosing the PSLH filter's tempering on the validation runs")
-                rate = switch_rate(runs)
-                sticky = recognizer.with_parameters(switch_probability=rate)
-                passes = _evidence(sticky, runs)
-                search = minimize_compass(
-                    lambda x: _validation_error(sticky.with_parameters(tempering=2.0 ** x[0]),
-                                                passes),
-                    FILTER_TEMPERING_START, FILTER_TEMPERING_STEP)
-                tempering = 2.0 ** search.point[0]
-                trained[method] = sticky.with_parameters(tempering=tempering)
-                choices[method] = {"switch_probability": rate, "tempering": tempering,
-                                   "pseudo_count": recognizer.pseudo_count,
-                                   "best_validation_error": search.score,
-                                   "switch_probability_from": "the validation runs' marks "
-                                                              "(skill changes per event)",
-                                   "search": "tempering: compass search over log2 (unbounded)",
-                                   "evaluations": len(search.evaluations),
-                                   "final_step": search.step[0],
-                                   "local_minimum": search.local_minimum,
-                                   "validation_error": {f"{2.0 ** x[0]:.6g}": e for x, e
-                                                        in sorted(search.evaluations.items())}}
-            else:
-                choices[method] = {"switch_probability": recognizer.switch_probability,
-                                   "tempering": recognizer.tempering,
-                                   "pseudo_count": recognizer.pseudo_count,
-                                   "validation_error": None,
-                                   "note": "no validation runs: the default parameters"}
-            continue
-        if runs and method == "psle":
-            say(f"choosing nu and the longest hypothesis for psle on {len(runs)} validation runs")
-            by_length = {}
-            aggregate = max if psle_run_score == "worst_run" else np.mean
-            per_run = {}
-            for length, candidate in lengths.items():
-                per_run[length] = _psle_validation_errors(candidate, nu_candidates, runs)
-                by_length[length] = (candidate, choose(
-                    list(nu_candidates), runs,
-                    lambda nu, v, e=per_run[length]: float(aggregate(e[nu]))))
-            order = list(lengths)
-            length = min(order, key=lambda L: (by_length[L][1].scores[by_length[L][1].value],
-                                               order.index(L)))
-            recognizer, choice = by_length[length]
-            nu_stages[method] = int(choice.value)
-            choices[method] = {"nu_stages": int(choice.value), "max_length": length,
-                               "run_score": ("the worst validation run's error"
-                                             if psle_run_score == "worst_run"
-                                             else "the mean over the validation runs"),
-                               "best_validation_error": choice.scores[choice.value],
-                               "validation_runs_error": per_run[length][choice.value],
-                               "validation_error": {str(k): e for k, e in choice.scores.items()},
-                               "by_max_length": {
-                                   str(L): {"nu_stages": int(c.value),
-                                            "best_validation_error": c.scores[c.value]}
-                                   for L, (_, c) in by_length.items()}}
-        elif runs:
-            say(f"choosing nu for {method} on {len(runs)} validation runs")
-            passes = _evidence(recognizer, runs)
-            choice = choose(list(nu_candidates), runs, lambda nu, v: _validation_error(
-                recognizer.with_nu(nu * EVENTS_PER_STAGE), passes))
-            nu_stages[method] = int(choice.value)
-            choices[method] = {"nu_stages": int(choice.value),
-                               "best_validation_error": choice.scores[choice.value],
-                               "validation_error": {str(k): e for k, e in choice.scores.items()}}
-        else:
-            nu_stages[method] = DEFAULT_NU_STAGES
-            choices[method] = {"nu_stages": DEFAULT_NU_STAGES, "validation_error": None,
-                               "note": "no validation runs: the default window"}
-        trained[method] = recognizer.with_nu(nu_stages[method] * EVENTS_PER_STAGE)
+        trained[method], chosen_nu, choices[method] = _choose_settings(
+            method, recognizer, runs, nu_candidates, say, psle_caps, psle_run_score)
+        if chosen_nu is not None:
+            nu_stages[method] = chosen_nu
     return trained, nu_stages, choices
+
+
+def _train_methods(demos, extra, validating: bool, methods, seed, say, reuse,
+                   psle_max_lengths):
+    """Step one of :func:`_train_recognizers`: every method of ``methods``
+    taken from ``reuse`` (recognizer, nu_stages or None, choice) or trained
+    with the default window; when ``validating``, PSLE is also trained with
+    every cap of ``psle_max_lengths``. Returns (recognizers in the order of
+    ``methods``, the reused nu_stages, the reused choices, PSLE's recognizer
+    by cap: {max_length or None: recognizer}, empty unless trained here)."""
+    trained: dict[str, rec.Recognizer] = {}
+    nu_stages: dict[str, int] = {}
+    choices: dict[str, dict] = {}
+    psle_caps: dict[int | None, rec.PSLEComparison] = {}
+    try:
+        for method in methods:
+            if method in reuse:
+                trained[method], reused_nu, choices[method] = reuse[method]
+                if reused_nu is not None:
+                    nu_stages[method] = reused_nu
+                continue
+            say(f"training {method}")
+            trained[method] = _train_method(method, demos, extra, seed, trained)
+            if method == "psle" and validating:
+                psle_caps = _psle_by_cap(trained[method], demos, psle_max_lengths)
+    except rec.RecognizerError as error:
+        raise ModelError(f"training failed: {str(error).rstrip('.')}.") from None
+    return trained, nu_stages, choices, psle_caps
+
+
+def _train_method(method: str, demos, extra, seed: int,
+                  trained: Mapping[str, rec.Recognizer]) -> rec.Recognizer:
+    """One recognizer of kind ``method`` trained on ``demos`` with the
+    default window (``extra``: unlabeled sequences for PSLH's H). The Bayes
+    filter shares PSLE's libraries and the PSLH filter PSLH's state when
+    ``trained`` holds them (the Bayes filter only uncapped libraries: drive's
+    gate relies on its choices)."""
+    nu0 = DEFAULT_NU_STAGES * EVENTS_PER_STAGE
+    if method == "psle":
+        return rec.PSLEComparison.train(demos, nu=nu0)
+    if method == "pslh":
+        return rec.PSLHComparison.train(demos, nu=nu0, unlabeled=extra)
+    if method == "aann":
+        return rec.AANNComparison.train(demos, nu=nu0, featurize=featurize,
+                                        is_action=is_action, seed=seed)
+    if method == "bayes":
+        psle = trained.get("psle")
+        if psle is not None and psle_max_length(psle) is None:
+            return rec.BayesFilterComparison(psle.libraries)
+        return rec.BayesFilterComparison.train(demos)
+    if method == "pslh-filter":
+        pslh = trained.get("pslh")
+        if pslh is not None:
+            return rec.PSLHFilter.from_pslh(pslh)
+        return rec.PSLHFilter.train(demos, unlabeled=extra)
+    raise ModelError(f"unknown method {method!r}: choose from {', '.join(METHODS)}.")
+
+
+def _psle_by_cap(uncapped: rec.PSLEComparison, demos, psle_max_lengths
+                 ) -> dict[int | None, rec.PSLEComparison]:
+    """PSLE at every cap of ``psle_max_lengths`` (longest hypothesis body),
+    ``uncapped`` under None, in that order (None first)."""
+    nu0 = DEFAULT_NU_STAGES * EVENTS_PER_STAGE
+    by_cap: dict[int | None, rec.PSLEComparison] = {None: uncapped}
+    for length in psle_max_lengths:
+        if length not in by_cap:
+            by_cap[length] = rec.PSLEComparison.train(demos, nu=nu0, max_length=length)
+    return by_cap
+
+
+def _choose_settings(method: str, recognizer: rec.Recognizer, runs, nu_candidates, say,
+                     psle_caps, psle_run_score: str) -> tuple[rec.Recognizer, int | None, dict]:
+    """Step two of :func:`_train_recognizers` for one method: its window
+    (stages) or the filter's parameters chosen on the validation ``runs``
+    (the defaults without any). Returns (the recognizer with them, nu_stages
+    or None for a filter, the model's record of the choice)."""
+    if method == "bayes":
+        return _choose_bayes(recognizer, runs, say)
+    if method == "pslh-filter":
+        return _choose_pslh_filter(recognizer, runs, say)
+    if runs and method == "psle":
+        return _choose_psle(psle_caps, runs, nu_candidates, say, psle_run_score)
+    return _choose_window(method, recognizer, runs, nu_candidates, say)
+
+
+def _no_runs_choice(recognizer: rec.Recognizer, *names: str) -> dict:
+    """The record of a filter's default parameters ``names`` (no validation runs)."""
+    return {**{name: getattr(recognizer, name) for name in names}, "validation_error": None,
+            "note": "no validation runs: the default parameters"}
+
+
+def _choose_bayes(recognizer: rec.BayesFilterComparison, runs, say
+                  ) -> tuple[rec.Recognizer, None, dict]:
+    """The Bayes filter's switch probability and tempering: the pair of the
+    grid (BAYES_SWITCH_CANDIDATES x BAYES_TEMPERING_CANDIDATES) with the
+    lowest validation error."""
+    if not runs:
+        return recognizer, None, _no_runs_choice(recognizer, "switch_probability", "tempering")
+    say("choosing the Bayes filter's parameters on the validation runs")
+    grid = [(s, t) for s in BAYES_SWITCH_CANDIDATES for t in BAYES_TEMPERING_CANDIDATES]
+    passes = _evidence(recognizer, runs)
+    choice = choose(grid, runs, lambda p, v: _validation_error(
+        recognizer.with_parameters(switch_probability=p[0], tempering=p[1]), passes))
+    s, t = choice.value
+    record = {"switch_probability": s, "tempering": t,
+              "best_validation_error": choice.scores[choice.value],
+              "at_grid_edge": {"switch_probability": s in (
+                  BAYES_SWITCH_CANDIDATES[0], BAYES_SWITCH_CANDIDATES[-1]),
+                  "tempering": t in (BAYES_TEMPERING_CANDIDATES[0],
+                                     BAYES_TEMPERING_CANDIDATES[-1])},
+              "validation_error": {f"{a},{b}": e for (a, b), e in choice.scores.items()}}
+    return recognizer.with_parameters(switch_probability=s, tempering=t), None, record
+
+
+def _choose_pslh_filter(recognizer: rec.PSLHFilter, runs, say
+                        ) -> tuple[rec.Recognizer, None, dict]:
+    """The PSLH filter's switch probability (the validation runs' rate of
+    skill changes, :func:`switch_rate`) and tempering (compass search over
+    log2 of it, from FILTER_TEMPERING_START)."""
+    if not runs:
+        return recognizer, None, _no_runs_choice(recognizer, "switch_probability", "tempering",
+                                                 "pseudo_count")
+    say("choosing the PSLH filter's tempering on the validation runs")
+    rate = switch_rate(runs)
+    sticky = recognizer.with_parameters(switch_probability=rate)
+    passes = _evidence(sticky, runs)
+    search = minimize_compass(
+        lambda x: _validation_error(sticky.with_parameters(tempering=2.0 ** x[0]), passes),
+        FILTER_TEMPERING_START, FILTER_TEMPERING_STEP)
+    tempering = 2.0 ** search.point[0]
+    record = {"switch_probability": rate, "tempering": tempering,
+              "pseudo_count": recognizer.pseudo_count,
+              "best_validation_error": search.score,
+              "switch_probability_from": "the validation runs' marks (skill changes per event)",
+              "search": "tempering: compass search over log2 (unbounded)",
+              "evaluations": len(search.evaluations),
+              "final_step": search.step[0],
+              "local_minimum": search.local_minimum,
+              "validation_error": {f"{2.0 ** x[0]:.6g}": e for x, e
+                                   in sorted(search.evaluations.items())}}
+    return sticky.with_parameters(tempering=tempering), None, record
+
+
+def _choose_psle(psle_caps, runs, nu_candidates, say, psle_run_score: str
+                 ) -> tuple[rec.Recognizer, int, dict]:
+    """PSLE's cap (longest hypothesis) and window together: for each cap of
+    ``psle_caps`` the window with the lowest run score (the worst run's
+    error, or the mean over the runs), then the cap whose best is lowest
+    (the earlier cap on a tie)."""
+    say(f"choosing nu and the longest hypothesis for psle on {len(runs)} validation runs")
+    aggregate = max if psle_run_score == "worst_run" else np.mean
+    per_run = {}
+    by_length = {}
+    for length, candidate in psle_caps.items():
+        per_run[length] = _psle_validation_errors(candidate, nu_candidates, runs)
+        by_length[length] = (candidate, choose(
+            list(nu_candidates), runs,
+            lambda nu, v, e=per_run[length]: float(aggregate(e[nu]))))
+    order = list(psle_caps)
+    length = min(order, key=lambda L: (by_length[L][1].scores[by_length[L][1].value],
+                                       order.index(L)))
+    recognizer, choice = by_length[length]
+    nu = int(choice.value)
+    record = {"nu_stages": nu, "max_length": length,
+              "run_score": ("the worst validation run's error"
+                            if psle_run_score == "worst_run"
+                            else "the mean over the validation runs"),
+              "best_validation_error": choice.scores[choice.value],
+              "validation_runs_error": per_run[length][choice.value],
+              "validation_error": {str(k): e for k, e in choice.scores.items()},
+              "by_max_length": {
+                  str(L): {"nu_stages": int(c.value), "best_validation_error": c.scores[c.value]}
+                  for L, (_, c) in by_length.items()}}
+    return recognizer.with_nu(nu * EVENTS_PER_STAGE), nu, record
+
+
+def _choose_window(method: str, recognizer: rec.Recognizer, runs, nu_candidates, say
+                   ) -> tuple[rec.Recognizer, int, dict]:
+    """A windowed recognizer's nu (stages): the candidate with the lowest
+    mean validation error, or DEFAULT_NU_STAGES without validation runs."""
+    if not runs:
+        record = {"nu_stages": DEFAULT_NU_STAGES, "validation_error": None,
+                  "note": "no validation runs: the default window"}
+        return recognizer.with_nu(DEFAULT_NU_STAGES * EVENTS_PER_STAGE), DEFAULT_NU_STAGES, record
+    say(f"choosing nu for {method} on {len(runs)} validation runs")
+    passes = _evidence(recognizer, runs)
+    choice = choose(list(nu_candidates), runs, lambda nu, v: _validation_error(
+        recognizer.with_nu(nu * EVENTS_PER_STAGE), passes))
+    nu = int(choice.value)
+    record = {"nu_stages": nu, "best_validation_error": choice.scores[choice.value],
+              "validation_error": {str(k): e for k, e in choice.scores.items()}}
+    return recognizer.with_nu(nu * EVENTS_PER_STAGE), nu, record
 
 
 def train_model(demonstrations: Mapping[str | None, Sequence[Recording]],
@@ -609,11 +678,11 @@ def train_model(demonstrations: Mapping[str | None, Sequence[Recording]],
     (default: every skill of the demonstrations, in order of appearance).
 
     ``threshold_criterion``: ``"worst"`` (default, above) or ``"mean"``
-    (the pair whose methods' mean validation error is lowest: the previous
-    rule); ``psle_max_lengths``: PSLE's caps to choose from (``(None,)``:
-    the paper's uncapped PSL only). ``khepera bench control`` trains with
-    ``"mean"`` and ``(None,)``, the recipe its controllers were developed
-    and measured with (docs/control.md).
+    (the pair whose methods' mean validation error is lowest);
+    ``psle_max_lengths``: PSLE's caps to choose from (``(None,)``: the
+    paper's uncapped PSL only). ``khepera bench control`` trains with
+    ``"mean"`` and ``(None,)``, the recipe its controllers were measured
+    with (docs/control.md).
     """
     if threshold_criterion not in ("worst", "mean"):
         raise ModelError(f"unknown threshold criterion {threshold_criterion!r}: "
@@ -622,6 +691,41 @@ def train_model(demonstrations: Mapping[str | None, Sequence[Recording]],
     # mean criterion (khepera bench control's recipe) keeps the mean.
     psle_run_score = "worst_run" if threshold_criterion == "worst" else "mean"
     say = progress or (lambda message: None)
+    labelled, unlabeled = _labelled_demonstrations(demonstrations, skills)
+    skills = tuple(labelled)
+    recorded = _recorded_discretizer(
+        [r for runs in labelled.values() for r in runs] + unlabeled + list(validation))
+    candidates, threshold_note = _threshold_pairs(thresholds, threshold_candidates,
+                                                  recorded, bool(validation))
+    inputs = _TrainingInputs(labelled, unlabeled, list(validation), skills, recorded.actions)
+    selecting = [m for m in methods if m in THRESHOLD_METHODS] or list(methods)
+    train = functools.partial(_train_recognizers, nu_candidates=nu_candidates, seed=seed,
+                              psle_max_lengths=psle_max_lengths, psle_run_score=psle_run_score)
+    outcomes, events_of = _try_threshold_pairs(candidates, inputs, selecting, train, say,
+                                               threshold_criterion)
+    if outcomes:
+        score, pair, trained, nu_stages, choices = min(
+            outcomes, key=lambda outcome: (outcome[0], candidates.index(outcome[1])))
+        shared = {m: (trained[m], nu_stages.get(m), choices[m]) for m in selecting}
+    else:
+        pair, shared = candidates[0], {}
+    discretizer, demos, extra, runs = events_of.get(pair) or inputs.prepared(pair)
+    trained, nu_stages, choices = train(demos, extra, runs, methods, say=say, shared=shared)
+    if outcomes:
+        choices["thresholds"] = _thresholds_choice(pair, discretizer, selecting, outcomes,
+                                                   candidates, threshold_criterion)
+    elif threshold_note:
+        choices["thresholds"] = {"chosen": list(pair), "note": threshold_note}
+    training = _training_record(labelled, unlabeled, validation, recorded, discretizer, seed)
+    return RecognitionModel(skills, discretizer, trained, nu_stages, choices, training)
+
+
+def _labelled_demonstrations(demonstrations: Mapping[str | None, Sequence[Recording]],
+                             skills: Sequence[str] | None
+                             ) -> tuple[dict[str, list[Recording]], list[Recording]]:
+    """({skill: recordings} of ``skills`` (default every skill, in order of
+    appearance), the unlabeled recordings); ModelError when a skill has no
+    demonstration or none names a skill."""
     labelled = {skill: list(runs) for skill, runs in demonstrations.items() if skill is not None}
     unlabeled = list(demonstrations.get(None, ()))
     if not labelled:
@@ -633,80 +737,104 @@ def train_model(demonstrations: Mapping[str | None, Sequence[Recording]],
             raise ModelError(f"no demonstration of skill {missing[0]!r} (the demonstrations "
                              f"show {', '.join(map(str, labelled))}).")
         labelled = {skill: labelled[skill] for skill in skills}
-    skills = tuple(labelled)
-    everything = [r for runs in labelled.values() for r in runs] + unlabeled + list(validation)
-    recorded = everything[0].discretizer
-    for recording in everything[1:]:
+    return labelled, unlabeled
+
+
+def _recorded_discretizer(recordings: Sequence[Recording]) -> Discretizer:
+    """The discretizer every one of ``recordings`` was made with; ModelError
+    when two disagree."""
+    recorded = recordings[0].discretizer
+    for recording in recordings[1:]:
         try:
             recorded.check_compatible(recording.discretizer, recording.path or "recording")
         except ConfigError as error:
             raise ModelError(str(error)) from None
+    return recorded
 
-    threshold_note = None
+
+def _threshold_pairs(thresholds, threshold_candidates, recorded: Discretizer,
+                     validating: bool) -> tuple[list[tuple[int, int]], str | None]:
+    """The (medium, close) pairs to try, as :func:`train_model`'s
+    ``thresholds`` says, and the model's note when "auto" has no validation
+    runs to choose on (None otherwise)."""
     if thresholds in ("recorded", "fixed"):
-        candidates = [recorded.thresholds]
-    elif thresholds == "auto":
-        if validation:
-            candidates = list(dict.fromkeys(tuple(c) for c in threshold_candidates))
-        else:
-            candidates = [recorded.thresholds]
-            threshold_note = "no validation runs: the recordings' own thresholds"
-    else:
-        candidates = [tuple(thresholds)]
+        return [recorded.thresholds], None
+    if thresholds != "auto":
+        return [tuple(thresholds)], None
+    if validating:
+        return list(dict.fromkeys(tuple(c) for c in threshold_candidates)), None
+    return [recorded.thresholds], "no validation runs: the recordings' own thresholds"
 
-    def prepared(pair):
+
+@dataclass(frozen=True)
+class _TrainingInputs:
+    """The recordings :func:`train_model` trains on, to be discretized at a
+    threshold pair (:meth:`prepared`)."""
+
+    labelled: Mapping[str, Sequence[Recording]]
+    unlabeled: Sequence[Recording]
+    validation: Sequence[Recording]
+    skills: tuple[str, ...]
+    actions: ActionSet
+
+    def prepared(self, pair):
+        """(discretizer, demos {skill: [events]}, unlabeled events,
+        validation runs [(events, template)]) at thresholds ``pair``."""
         try:
-            discretizer = Discretizer(thresholds=tuple(pair), actions=recorded.actions)
+            discretizer = Discretizer(thresholds=tuple(pair), actions=self.actions)
         except ConfigError as error:
             raise ModelError(f"thresholds {pair}: {str(error).rstrip('.')}.") from None
         demos = {skill: [discretizer.events(r.stages) for r in runs]
-                 for skill, runs in labelled.items()}
-        extra = [discretizer.events(r.stages) for r in unlabeled]
-        runs = [(discretizer.events(r.stages), template(r, skills)) for r in validation]
+                 for skill, runs in self.labelled.items()}
+        extra = [discretizer.events(r.stages) for r in self.unlabeled]
+        runs = [(discretizer.events(r.stages), template(r, self.skills))
+                for r in self.validation]
         return discretizer, demos, extra, runs
 
-    selecting = [m for m in methods if m in THRESHOLD_METHODS] or list(methods)
+
+def _try_threshold_pairs(candidates, inputs: _TrainingInputs, selecting, train, say,
+                         threshold_criterion: str) -> tuple[list[tuple], dict]:
+    """With more than one candidate pair: the ``selecting`` methods trained
+    at each and scored (the worst or the mean of their best validation
+    errors). Returns ([(score, pair, recognizers, nu_stages, choices)], the
+    discretized inputs of every pair tried); both empty for one candidate."""
     outcomes = []
-    # Each pair's events, kept so the chosen pair is not discretized twice.
     events_of = {}
+    if len(candidates) == 1:
+        return outcomes, events_of
     for pair in candidates:
-        if len(candidates) == 1:
-            break
-        events_of[pair] = discretizer, demos, extra, runs = prepared(pair)
-        trained, nu_stages, choices = _train_recognizers(
-            demos, extra, runs, selecting, nu_candidates, seed,
-            lambda m, p=pair: say(f"thresholds {p[0]}, {p[1]}: {m}"),
-            psle_max_lengths=psle_max_lengths, psle_run_score=psle_run_score)
+        events_of[pair] = discretizer, demos, extra, runs = inputs.prepared(pair)
+        trained, nu_stages, choices = train(
+            demos, extra, runs, selecting,
+            say=lambda m, p=pair: say(f"thresholds {p[0]}, {p[1]}: {m}"))
         errors = [choices[m]["best_validation_error"] for m in selecting]
         score = float(max(errors) if threshold_criterion == "worst" else np.mean(errors))
         outcomes.append((score, pair, trained, nu_stages, choices))
-    if outcomes:
-        score, pair, trained, nu_stages, choices = min(
-            outcomes, key=lambda outcome: (outcome[0], candidates.index(outcome[1])))
-        shared = {m: (trained[m], nu_stages.get(m), choices[m]) for m in selecting}
-    else:
-        pair, shared = candidates[0], {}
-    discretizer, demos, extra, runs = events_of.get(pair) or prepared(pair)
-    trained, nu_stages, choices = _train_recognizers(demos, extra, runs, methods, nu_candidates,
-                                                     seed, say, shared=shared,
-                                                     psle_max_lengths=psle_max_lengths,
-                                                     psle_run_score=psle_run_score)
-    if outcomes:
-        choices["thresholds"] = {
-            "chosen": list(pair), "chosen_mm": [round(d, 1) for d in discretizer.threshold_distances_mm()],
-            "by": list(selecting),
-            "criterion": ("the worst of the methods' best validation errors"
-                          if threshold_criterion == "worst"
-                          else "the mean of the methods' best validation errors"),
-            "validation_error": {f"{p[0]},{p[1]}": s for s, p, *_ in outcomes},
-            "by_method": {f"{p[0]},{p[1]}": {m: c[m]["best_validation_error"] for m in selecting}
-                          for _, p, _, _, c in outcomes},
-            "candidates_mm": [list(c) for c in THRESHOLD_DISTANCES_MM]
-            if list(candidates) == list(dict.fromkeys(THRESHOLD_CANDIDATES)) else None}
-    elif threshold_note:
-        choices["thresholds"] = {"chosen": list(pair), "note": threshold_note}
+    return outcomes, events_of
 
-    training = {
+
+def _thresholds_choice(pair, discretizer: Discretizer, selecting, outcomes, candidates,
+                       threshold_criterion: str) -> dict:
+    """The model's record of the threshold pair chosen among ``outcomes``."""
+    return {
+        "chosen": list(pair),
+        "chosen_mm": [round(d, 1) for d in discretizer.threshold_distances_mm()],
+        "by": list(selecting),
+        "criterion": ("the worst of the methods' best validation errors"
+                      if threshold_criterion == "worst"
+                      else "the mean of the methods' best validation errors"),
+        "validation_error": {f"{p[0]},{p[1]}": s for s, p, *_ in outcomes},
+        "by_method": {f"{p[0]},{p[1]}": {m: c[m]["best_validation_error"] for m in selecting}
+                      for _, p, _, _, c in outcomes},
+        "candidates_mm": [list(c) for c in THRESHOLD_DISTANCES_MM]
+        if list(candidates) == list(dict.fromkeys(THRESHOLD_CANDIDATES)) else None}
+
+
+def _training_record(labelled, unlabeled, validation, recorded: Discretizer,
+                     discretizer: Discretizer, seed: int) -> dict:
+    """The model's ``training`` record: what it was trained on (files and
+    stages per skill, unlabeled and validation), the thresholds, the seed."""
+    return {
         "skills": {skill: {"files": len(runs_), "stages": sum(len(r) for r in runs_)}
                    for skill, runs_ in labelled.items()},
         "unlabeled": {"files": len(unlabeled), "stages": sum(len(r) for r in unlabeled)},
@@ -715,7 +843,6 @@ def train_model(demonstrations: Mapping[str | None, Sequence[Recording]],
         "thresholds": list(discretizer.thresholds),
         "seed": seed,
     }
-    return RecognitionModel(skills, discretizer, trained, nu_stages, choices, training)
 
 
 def recording_files(sources: Sequence[str | os.PathLike], dataset_part: str | None = None
