@@ -42,7 +42,7 @@ from typing import Any
 
 import numpy as np
 
-from psl.recognizers.base import Event, Recognizer
+from psl.recognizers.base import Event, Recognizer, _Windowed
 
 Factory = Callable[[], Recognizer]
 Loader = Callable[[Mapping[str, Any]], Recognizer]
@@ -215,7 +215,7 @@ def check_copies(make: Factory, events: Sequence[Event], **_: Any) -> None:
     prop = "an unchanged copy equals the original"
     recognizer = make()
     copies = []
-    if hasattr(recognizer, "with_nu"):
+    if isinstance(recognizer, _Windowed):
         copies.append(("with_nu", recognizer.with_nu(recognizer.nu)))
     if hasattr(recognizer, "with_parameters"):
         copies.append(("with_parameters", recognizer.with_parameters()))
