@@ -1,9 +1,25 @@
-"""Shared test settings.
+"""Shared test settings and fixtures.
 
 Hypothesis runs a bounded number of examples with no deadline: these machines
 are shared and noisy, and no test here asserts on time.
+
+The suite runs in several worker processes (pytest-xdist, ``-n`` in
+pyproject.toml). What is costly to make and only read by the tests (the
+teacher's quick demonstration set, the model trained on it) is made once per
+run in a folder every worker sees, under a lock, and then read by every
+module that needs it.
 """
 
+from __future__ import annotations
+
+import os
+import pickle
+import shutil
+from contextlib import contextmanager
+from pathlib import Path
+from typing import Callable, NamedTuple
+
+import pytest
 from hypothesis import HealthCheck, settings
 
 settings.register_profile(
@@ -14,3 +30,87 @@ settings.register_profile(
 )
 settings.register_profile("thorough", max_examples=2000, deadline=None)
 settings.load_profile("ci")
+
+#: The teacher's set the recognition tests share: the quick recipe, seed 5.
+TEACHER_SET_SEED = 5
+
+
+@contextmanager
+def _locked(path: Path):
+    """Hold an exclusive lock on ``path`` (a lock file) while inside."""
+    try:
+        import fcntl
+    except ImportError:  # no flock: each worker builds into its own folder anyway
+        yield
+        return
+    with open(path, "a") as handle:
+        fcntl.flock(handle, fcntl.LOCK_EX)
+        try:
+            yield
+        finally:
+            fcntl.flock(handle, fcntl.LOCK_UN)
+
+
+@pytest.fixture(scope="session")
+def shared_artifact(tmp_path_factory) -> Callable[[str, Callable[[Path], None]], Path]:
+    """``shared_artifact(name, build)``: the folder ``name``, filled by
+    ``build(folder)`` once per test run, whichever worker asks first; the
+    others wait for it and get the same folder. Tests only read it."""
+    base = tmp_path_factory.getbasetemp()
+    # Under xdist each worker's base is a child of the run's own folder.
+    root = base.parent if os.environ.get("PYTEST_XDIST_WORKER") else base
+    root = root / "shared"
+    root.mkdir(exist_ok=True)
+
+    def get(name: str, build: Callable[[Path], None]) -> Path:
+        folder = root / name
+        with _locked(root / f"{name}.lock"):
+            if not (root / f"{name}.done").exists():
+                if folder.exists():  # a build that failed part-way
+                    shutil.rmtree(folder)
+                folder.mkdir()
+                build(folder)
+                (root / f"{name}.done").touch()
+        return folder
+
+    return get
+
+
+class TeacherSet(NamedTuple):
+    """A recorded demonstration set: its folder, the manifest that
+    ``record_dataset`` returned, and the progress calls it made."""
+
+    path: Path
+    manifest: dict
+    progress: list
+
+
+@pytest.fixture(scope="session")
+def teacher_set(shared_artifact) -> TeacherSet:
+    """The quick recipe (:data:`khepera.app.dataset.QUICK`) of seed
+    :data:`TEACHER_SET_SEED`, recorded once per run."""
+    from khepera.app.dataset import QUICK, record_dataset
+
+    def build(folder: Path) -> None:
+        calls = []
+        manifest = record_dataset(folder / "set", seed=TEACHER_SET_SEED, recipe=QUICK,
+                                  progress=lambda done, total, label:
+                                  calls.append((done, total, label)))
+        # Pickled, not JSON: the tests see exactly what was returned.
+        (folder / "returned.pickle").write_bytes(pickle.dumps((manifest, calls)))
+
+    folder = shared_artifact("teacher-set", build)
+    manifest, calls = pickle.loads((folder / "returned.pickle").read_bytes())
+    return TeacherSet(folder / "set", manifest, calls)
+
+
+@pytest.fixture(scope="session")
+def teacher_model(shared_artifact, teacher_set) -> Path:
+    """The model ``khepera train`` makes of :func:`teacher_set` with every
+    default (every recognizer, thresholds chosen, the control libraries)."""
+    from khepera.app.cli import main
+
+    def build(folder: Path) -> None:
+        assert main(["train", str(teacher_set.path), "-o", str(folder / "model.json.gz")]) == 0
+
+    return shared_artifact("teacher-model", build) / "model.json.gz"

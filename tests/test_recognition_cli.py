@@ -1,18 +1,21 @@
 """Recognition on the robot: train, evaluate, recognize, drive, demo, bench.
 
-One quick teacher dataset is recorded per module (seconds) and one model
-trained on it; every command is exercised through ``khepera.app.cli.main``.
+One quick teacher dataset, recorded once per test run, and the model trained
+on it (tests/conftest.py) serve every test that only reads them; every
+command is exercised through ``khepera.app.cli.main``.
 """
 
 from __future__ import annotations
 
+import contextlib
 import gzip
+import io
 import json
 
 import numpy as np
 import pytest
 
-from khepera.app.dataset import QUICK, record_dataset
+from khepera.app.dataset import QUICK
 from khepera.app.cli import main
 from khepera.events import Discretizer
 from khepera.app.recognition import METHODS, RecognitionModel, load_model, split_for_training
@@ -21,17 +24,15 @@ from khepera.stream import replay
 
 
 @pytest.fixture(scope="module")
-def dataset(tmp_path_factory):
-    root = tmp_path_factory.mktemp("teacher")
-    record_dataset(root, seed=5, recipe=QUICK)
-    return root
+def dataset(teacher_set):
+    """The quick teacher set (tests/conftest.py), read only."""
+    return teacher_set.path
 
 
 @pytest.fixture(scope="module")
-def model_path(dataset, tmp_path_factory):
-    path = tmp_path_factory.mktemp("model") / "model.json.gz"
-    assert main(["train", str(dataset), "-o", str(path)]) == 0
-    return path
+def model_path(teacher_model):
+    """``khepera train`` of it with every default (tests/conftest.py)."""
+    return teacher_model
 
 
 def test_train_writes_one_model_with_every_recognizer(model_path, capsys):
@@ -100,22 +101,33 @@ def test_evaluate_prints_table_one_and_json(model_path, dataset, capsys):
     assert "majority (" in text and "uniform" in text and "vs majority" in text
 
 
-def test_evaluate_json_is_json_whatever_the_other_flags(model_path, dataset, tmp_path, capsys):
+@pytest.fixture(scope="module")
+def evaluated_with_figures(model_path, dataset, tmp_path_factory):
+    """``khepera evaluate --json --plot DIR`` once (the figures take the
+    time): its exit code, stdout, stderr and DIR."""
     pytest.importorskip("matplotlib")
-    assert main(["evaluate", str(model_path), str(dataset), "--json", "--plot",
-                 str(tmp_path)]) == 0
-    captured = capsys.readouterr()
-    assert json.loads(captured.out)["methods"]
-    assert "wrote" in captured.err
+    figures = tmp_path_factory.mktemp("figures")
+    out, err = io.StringIO(), io.StringIO()
+    with contextlib.redirect_stdout(out), contextlib.redirect_stderr(err):
+        code = main(["evaluate", str(model_path), str(dataset), "--json", "--plot",
+                     str(figures)])
+    return code, out.getvalue(), err.getvalue(), figures
 
 
-def test_evaluate_writes_the_figures(model_path, dataset, tmp_path, capsys):
-    pytest.importorskip("matplotlib")
-    assert main(["evaluate", str(model_path), str(dataset), "--plot", str(tmp_path)]) == 0
-    names = sorted(p.name for p in tmp_path.glob("*.png"))
+def test_evaluate_json_is_json_whatever_the_other_flags(evaluated_with_figures):
+    code, out, err, _ = evaluated_with_figures
+    assert code == 0
+    assert json.loads(out)["methods"]
+    assert "wrote" in err
+
+
+def test_evaluate_writes_the_figures(evaluated_with_figures):
+    code, _, _, figures = evaluated_with_figures
+    assert code == 0
+    names = sorted(p.name for p in figures.glob("*.png"))
     assert names == ["figure3-template.png", "figure4-load.png", "figure5-corridor.png",
                      "figure6-unload.png"] or len(names) == 4
-    assert all(p.stat().st_size > 1000 for p in tmp_path.glob("*.png"))
+    assert all(p.stat().st_size > 1000 for p in figures.glob("*.png"))
 
 
 def test_a_recording_with_other_discretizer_settings_is_refused(model_path, dataset, tmp_path,

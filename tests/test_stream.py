@@ -65,11 +65,17 @@ class CyclingController:
         return frozenset({"a"} if (self._k // 50) % 2 else {"b"})
 
 
+#: No walls: the long run is about the loop's timing and the recording, and
+#: the encoder check below wants free motion (an arena's walls cost half the
+#: run's time in collision checks and would make a wheel slip).
+OPEN_FLOOR = "sim://?realtime=0&arena=none&seed=7"
+
+
 def test_ten_thousand_stages_in_virtual_time_match_the_recording(tmp_path):
     path = tmp_path / "run.jsonl"
-    with Khepera(VIRTUAL) as robot:
+    with Khepera(OPEN_FLOOR) as robot:
         log = StageLog()
-        recorder = Recorder(path, port=VIRTUAL, rate_hz=10.0, metadata={"test": True})
+        recorder = Recorder(path, port=OPEN_FLOOR, rate_hz=10.0, metadata={"test": True})
         loop = SensorMotorLoop(robot, CyclingController(), rate_hz=10.0,
                                readings=("H", "E"), subscribers=[log, recorder])
         stats = loop.run(10_000)

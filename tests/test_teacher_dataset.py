@@ -14,14 +14,15 @@ from khepera.app.dataset import FULL, PAPER_MINUTES, QUICK, record_dataset, run_
 from khepera.app.cli import main
 from khepera.recording import load_demonstrations, open_recording
 
+from conftest import TEACHER_SET_SEED
+
 
 @pytest.fixture(scope="module")
-def quick_set(tmp_path_factory) -> tuple[Path, dict]:
-    outdir = tmp_path_factory.mktemp("quick") / "set"
-    calls = []
-    manifest = record_dataset(outdir, seed=0, recipe=QUICK,
-                              progress=lambda done, total, label: calls.append((done, total, label)))
-    return outdir, manifest, calls
+def quick_set(teacher_set) -> tuple[Path, dict, list]:
+    """The quick recipe of seed TEACHER_SET_SEED as ``record_dataset``
+    recorded it (once per test run, tests/conftest.py): the folder, the
+    returned manifest, the progress calls."""
+    return teacher_set
 
 
 def _lines_without_start(path: Path) -> list:
@@ -42,7 +43,8 @@ def test_quick_set_has_the_layout_and_headers(quick_set):
         assert manifest["counts"][folder] == count
     assert manifest["counts"]["train/corridor"] == len(list((outdir / "train/corridor").glob("*.jsonl")))
     on_disk = json.loads((outdir / "manifest.json").read_text())
-    assert on_disk == manifest and on_disk["seed"] == 0 and on_disk["recipe_version"] >= 1
+    assert on_disk == manifest and on_disk["seed"] == TEACHER_SET_SEED
+    assert on_disk["recipe_version"] >= 1
     groups = load_demonstrations(sorted((outdir / "train").rglob("*.jsonl")))
     assert set(groups) == {"load", "corridor", "unload", None}
     for folder in ("validation", "test"):
@@ -103,7 +105,7 @@ def test_record_teacher_refuses_a_non_empty_directory(tmp_path, capsys):
 def test_record_teacher_quick_is_the_same_set_for_the_same_seed(tmp_path, capsys, quick_set):
     reference, _, _ = quick_set
     outdir = tmp_path / "cli"
-    assert main(["record-teacher", str(outdir), "--quick", "--seed", "0"]) == 0
+    assert main(["record-teacher", str(outdir), "--quick", "--seed", str(TEACHER_SET_SEED)]) == 0
     out = capsys.readouterr().out
     for row in ("train/load", "train/corridor", "train/unload", "test"):
         assert row in out
