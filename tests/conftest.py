@@ -31,6 +31,18 @@ settings.register_profile(
 settings.register_profile("thorough", max_examples=2000, deadline=None)
 settings.load_profile("ci")
 
+@pytest.hookimpl(optionalhook=True)
+def pytest_xdist_auto_num_workers(config) -> int:
+    """``-n auto``: one worker more than the cores this process may use, so
+    the cores keep busy while a worker waits on a terminal, a pty or a
+    subprocess (a good part of the suite's wall time)."""
+    try:
+        cores = len(os.sched_getaffinity(0))
+    except AttributeError:  # not on Linux
+        cores = os.cpu_count() or 1
+    return cores + 1
+
+
 #: The teacher's set the recognition tests share: the quick recipe, seed 5.
 TEACHER_SET_SEED = 5
 

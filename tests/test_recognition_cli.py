@@ -146,7 +146,7 @@ def test_a_recording_with_other_discretizer_settings_is_refused(model_path, data
 
 @pytest.mark.parametrize("content", [b"", b"not json", b'{"format": "nope"}',
                                      b'{"format": "khepera-psl.recognition-model", "version": 99}',
-                                     gzip.compress(b'{"format": "khepera-psl.recog')])
+                                     gzip.compress(b'{"format": "khepera-psl.recog', mtime=0)])
 def test_a_corrupt_model_names_the_file_and_the_problem(dataset, tmp_path, capsys, content):
     bad = tmp_path / "bad.json.gz"
     bad.write_bytes(content)
