@@ -15,6 +15,8 @@ from __future__ import annotations
 import os
 import pickle
 import shutil
+import contextlib
+import io
 from contextlib import contextmanager
 from pathlib import Path
 from typing import Callable, NamedTuple
@@ -120,9 +122,24 @@ def teacher_set(shared_artifact) -> TeacherSet:
 def teacher_model(shared_artifact, teacher_set) -> Path:
     """The model ``khepera train`` makes of :func:`teacher_set` with every
     default (every recognizer, thresholds chosen, the control libraries)."""
-    from khepera.app.cli import main
+    return shared_artifact("teacher-model", _train_teacher_model(teacher_set)) / "model.json.gz"
 
+
+@pytest.fixture(scope="session")
+def teacher_model_output(shared_artifact, teacher_set, teacher_model) -> str:
+    """What that ``khepera train`` printed on stdout."""
+    folder = shared_artifact("teacher-model", _train_teacher_model(teacher_set))
+    return (folder / "stdout.txt").read_text()
+
+
+def _train_teacher_model(teacher_set: TeacherSet) -> Callable[[Path], None]:
     def build(folder: Path) -> None:
-        assert main(["train", str(teacher_set.path), "-o", str(folder / "model.json.gz")]) == 0
+        from khepera.app.cli import main
 
-    return shared_artifact("teacher-model", build) / "model.json.gz"
+        out = io.StringIO()
+        with contextlib.redirect_stdout(out):
+            code = main(["train", str(teacher_set.path), "-o", str(folder / "model.json.gz")])
+        (folder / "stdout.txt").write_text(out.getvalue())
+        assert code == 0, out.getvalue()
+
+    return build

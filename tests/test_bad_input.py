@@ -76,16 +76,14 @@ def _argparse_error(text: str) -> str:
 
 # -- as a person runs it: subprocesses ------------------------------------------------
 
+# One case per kind of thing a person hands over (a recording, a model, a
+# port, a key map, an arena); each process start costs about 0.4 s of CPU,
+# so the other cases run in-process below (test_cli_driver.py runs
+# ``sensors --port /dev/ttyNOPE`` as a subprocess too).
 SUBPROCESS_CASES = [
     (["inspect", "{bad}/cut_header.jsonl"], "cut off"),
-    (["inspect", "{bad}/wrong_version.jsonl"], "version 99"),
-    (["replay", "{bad}/binary.jsonl"], "binary.jsonl, line 1"),
-    (["train", "{bad}/long_line.jsonl", "-o", "{bad}/out.json"], "longer than"),
-    (["recognize", "{bad}/deep.json", "--no-hud", "--stages", "2"], "deep.json"),
     (["recognize", "{bad}/model_cut.json.gz", "--no-hud", "--stages", "2"], "corrupt or truncated"),
-    (["sensors", "--port", "/dev/ttyNOPE"], "no such port"),
     (["sensors", "--port", "sim://?bogus=1"], "'bogus' is unknown"),
-    (["sensors", "--port", "sim://?faults=drop=2"], "between 0 and 1"),
     (["teleop", "--keymap", "{bad}/keys_cut.json"], "not valid JSON"),
     (["sim", "--pty", "--arena", "{bad}/arena_wrong_types.json"], "arena"),
 ]
@@ -113,6 +111,12 @@ def test_a_bad_argument_is_a_usage_error_naming_it():
 # -- the rest, in-process ------------------------------------------------------------------
 
 IN_PROCESS_CASES = [
+    (["inspect", "{bad}/wrong_version.jsonl"], "version 99"),
+    (["replay", "{bad}/binary.jsonl"], "binary.jsonl, line 1"),
+    (["train", "{bad}/long_line.jsonl", "-o", "{bad}/out.json"], "longer than"),
+    (["recognize", "{bad}/deep.json", "--no-hud", "--stages", "2"], "deep.json"),
+    (["sensors", "--port", "/dev/ttyNOPE"], "no such port"),
+    (["sensors", "--port", "sim://?faults=drop=2"], "between 0 and 1"),
     (["inspect", "{bad}/wrong_types.jsonl"], "line 2"),
     (["inspect", "{bad}/out_of_range.jsonl"], "5000"),
     (["inspect", "{bad}/a_dir.jsonl"], "is a directory"),

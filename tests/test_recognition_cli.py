@@ -265,12 +265,12 @@ def test_the_live_view_shows_lambda_bars_and_the_world(model_path):
     assert "stage 19" in text
 
 
-def test_thresholds_chosen_on_validation_runs_only(dataset, tmp_path, capsys):
-    from khepera.app.recognition import THRESHOLD_CANDIDATES
-    path = tmp_path / "auto.json"
-    assert main(["train", str(dataset), "-o", str(path), "--thresholds", "auto",
-                 "--methods", "psle,pslh"]) == 0
-    model = RecognitionModel.load(path)
+def test_thresholds_chosen_on_validation_runs_only(model_path, teacher_model_output):
+    # The default (--thresholds auto) model: the pair is chosen by PSLE and
+    # PSLH (THRESHOLD_METHODS), the other methods trained at it.
+    from khepera.app.recognition import THRESHOLD_CANDIDATES, THRESHOLD_METHODS
+    model = RecognitionModel.load(model_path)
+    assert model.choices["thresholds"]["by"] == list(THRESHOLD_METHODS) == ["psle", "pslh"]
     choice = model.choices["thresholds"]
     assert tuple(choice["chosen"]) in THRESHOLD_CANDIDATES
     assert model.discretizer.thresholds == tuple(choice["chosen"])
@@ -290,7 +290,7 @@ def test_thresholds_chosen_on_validation_runs_only(dataset, tmp_path, capsys):
     assert psle["run_score"] == "the worst validation run's error"
     assert psle_max_length(model.recognizers["psle"]) == psle["max_length"]
     assert model.nu_stages["psle"] == tried[str(psle["max_length"])]["nu_stages"]
-    assert "chosen on the validation runs" in capsys.readouterr().out
+    assert "chosen on the validation runs" in teacher_model_output
 
 
 def test_a_model_with_other_thresholds_rediscretizes_recordings_like_its_training(
