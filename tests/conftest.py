@@ -12,14 +12,15 @@ module that needs it.
 
 from __future__ import annotations
 
+import contextlib
+import io
 import os
 import pickle
 import shutil
-import contextlib
-import io
+from collections.abc import Callable
 from contextlib import contextmanager
 from pathlib import Path
-from typing import Callable, NamedTuple
+from typing import NamedTuple
 
 import pytest
 from hypothesis import HealthCheck, settings
