@@ -170,13 +170,13 @@ def test_a_stopped_robot_waits_while_something_moves_next_to_it():
     discretizer = Discretizer()
     driver = LibraryDriver({"x": _library([FORWARD, BLIND] * 20)}, discretizer)
     driver.reset()
-    driver.moved = True
+    driver.state.moved = True
     k = 0
     for level in (0, 0, 2, 0):  # something comes and goes in front of the still robot
         driver.push(_stage(k, (0, 0), level))
         k += 1
     pair = driver.predict("x", STOP)
-    assert pair == (0, 0) and driver.holds == 1  # the library says forward; it waits
+    assert pair == (0, 0) and driver.state.holds == 1  # the library says forward; it waits
 
 
 def test_an_observation_a_library_never_saw_is_read_as_the_nearest_it_knows():
@@ -187,13 +187,13 @@ def test_an_observation_a_library_never_saw_is_read_as_the_nearest_it_knows():
     def driven(proximity):
         driver = LibraryDriver({"x": library}, discretizer)
         driver.reset()
-        driver.moved = True
+        driver.state.moved = True
         driver.push(Stage(k=0, t=0.0, action=(3, -3), proximity=proximity))
         return driver, driver.predict("x", "u:3,-3")
 
     novel, novel_action = driven((1000,) * 7 + (300,))   # y:22222221, never seen
     known, known_action = driven((1000,) * 8)            # y:22222222
-    assert novel.substitutions == 1 and known.substitutions == 0
+    assert novel.state.substitutions == 1 and known.state.substitutions == 0
     assert novel_action == known_action
     plain = library.tracker()
     plain.push("u:3,-3")
@@ -247,7 +247,7 @@ def _run_with(scenario, seed, controller, budget) -> bool:
     import random
     from fakes.teacher import Teacher
     from khepera.app.bench.control import _Episode
-    from khepera.app.control import Judge
+    from khepera.app.bench.judge import Judge
     from khepera.app.dataset import sim_url
     from khepera.robot import Khepera
     from khepera.stream import SensorMotorLoop
@@ -461,7 +461,7 @@ def _hand_demo(pushes: int) -> list:
 def test_the_plan_after_the_hands_is_the_demonstrations_median():
     from khepera.app.control import skill_plan
     plan = skill_plan([_hand_demo(8), _hand_demo(10), _hand_demo(30)])
-    assert plan["forward"] == 10 and plan["moving"] == 15 and plan["after_forward"] == [-5, -5]
+    assert plan.forward == 10 and plan.moving == 15 and plan.after_forward == (-5, -5)
     # A wait in which nothing changes, or a short one, is no hand episode.
     assert skill_plan([[FORWARD, BLIND] * 5 + [STOP, BLIND] * 30 + [FORWARD, BLIND] * 5]) is None
     assert skill_plan([[FORWARD, BLIND] * 5 + [STOP, BLIND] * 3 + [STOP, "y:22000000"] * 3
@@ -625,7 +625,7 @@ def test_driving_on_with_a_wall_close_on_one_side_arcs_away_from_it():
     def action(proximity, keep_clear):
         driver = LibraryDriver({"x": library}, discretizer, keep_clear=keep_clear)
         driver.reset()
-        driver.moved = True
+        driver.state.moved = True
         driver.push(Stage(k=0, t=0.0, action=(5, 5), proximity=proximity))
         return driver.predict("x", FORWARD)
 
@@ -666,7 +666,7 @@ def test_after_the_hands_the_robot_squares_up_to_the_cylinder_and_pushes_it():
     # Without the plan the library backs off straight after its turn.
     plain = LibraryDriver({"unload": library}, discretizer)
     plain.reset()
-    plain.moved = True
+    plain.state.moved = True
     plain.push(Stage(k=0, t=0.0, action=(3, -3), proximity=(0, 0, 1000, 1000, 0, 0, 0, 0)))
     assert plain.predict("unload", right) != (5, 5)
 
@@ -722,7 +722,7 @@ def test_after_the_hands_the_turn_is_held_as_long_and_one_way_as_demonstrated():
              + [STOP, BLIND] * 8 + [way, BLIND] * n + [FORWARD, BLIND] * 10
              for way, n in ((right, 30), (right, 34), (left, 40))]
     plan = skill_plan(turns)
-    assert plan["turn"] == 34 and plan["turn_way"] == [3, -3]
+    assert plan.turn == 34 and plan.turn_way == (3, -3)
     # Blind while turning: which way is a coin.
     from khepera.app.control import train_until_settled
     flipping = train_until_settled([collapse_waits(t) for t in turns])

@@ -49,8 +49,8 @@ import tempfile
 from dataclasses import dataclass, field
 
 from khepera.errors import ConfigError
-from khepera.app.control import (CONTACT_MM, GIVE_UP_S, PUSH_MAX_MM, PUSH_MIN_MM,  # noqa: F401
-                                  STUCK_S, Judge, region_skill)
+from khepera.app.bench.judge import (CONTACT_MM, GIVE_UP_S, PUSH_MAX_MM,  # noqa: F401
+                                     PUSH_MIN_MM, STUCK_S, Judge, region_skill)
 
 SCENARIOS = ("load", "corridor_up", "corridor_down", "unload", "task")
 CONTROLLERS = ("teacher", "flat", "per_skill", "gated", "gated_oracle")
@@ -81,6 +81,15 @@ def register(subparsers) -> None:
                         help=f"comma-separated subset of {','.join(CONTROLLERS)}")
     parser.add_argument("--scenarios", default=",".join(SCENARIOS),
                         help=f"comma-separated subset of {','.join(SCENARIOS)}")
+    parser.add_argument("--without", default=None, metavar="RULE[,RULE]",
+                        help="switch these controller rules off (docs/control.md names them)")
+    parser.add_argument("--ablation", action="store_true",
+                        help="run with every rule on, then with each rule off in turn, and "
+                             "print the successes side by side")
+    from khepera.app.commands._args import positive_int
+    parser.add_argument("--jobs", type=positive_int, default=1,
+                        help="run the test seeds in this many processes (default 1; the "
+                             "results do not depend on it)")
     parser.add_argument("--json", action="store_true", help="print JSON")
     parser.set_defaults(func=run)
 
@@ -178,8 +187,9 @@ class _Episode:
 
 
 def run_one(scenario: str, seed: int, kind: str, model=None, budget: int | None = None,
-            hands: bool = True) -> Outcome:
-    """One run of controller ``kind`` on ``scenario`` in the world of ``seed``."""
+            hands: bool = True, without=frozenset()) -> Outcome:
+    """One run of controller ``kind`` on ``scenario`` in the world of ``seed``,
+    with the rules named in ``without`` switched off."""
     from fakes.teacher import Teacher
     from khepera.app.control import controller_for
     from khepera.app.dataset import sim_url
@@ -196,13 +206,16 @@ def run_one(scenario: str, seed: int, kind: str, model=None, budget: int | None 
         if kind == "teacher":
             controller = teacher
         elif kind == "flat":
-            controller = controller_for(model, "flat")
+            controller = controller_for(model, "flat", without=without)
         elif kind == "per_skill":
-            controller = controller_for(model, "skill", skill=_SKILL_OF[scenario])
+            controller = controller_for(model, "skill", skill=_SKILL_OF[scenario],
+                                        without=without)
         elif kind == "gated_oracle":
-            controller = controller_for(model, "gated_oracle", oracle=lambda: region_skill(world))
+            controller = controller_for(model, "gated_oracle", oracle=lambda: region_skill(world),
+                                        without=without)
         else:
-            controller = controller_for(model, "gated", start=start_phase(model, scenario))
+            controller = controller_for(model, "gated", start=start_phase(model, scenario),
+                                        without=without)
         judge = Judge(scenario, world, teacher, None if kind == "teacher" else budget)
         SensorMotorLoop(robot, _Episode(controller, judge), rate_hz=RATE_HZ,
                         subscribers=[judge]).run()
@@ -248,60 +261,250 @@ def summarize(outcomes: list[Outcome]) -> dict:
                       sorted({o.ended for o in outcomes})}}
 
 
-def benchmark(seeds, controllers=CONTROLLERS, scenarios=SCENARIOS, model=None,
-              training_seeds=frozenset(), say=lambda m: None, hands: bool = True) -> dict:
+#: The model the units of :func:`_unit` drive with (set before they run; a
+#: forked worker process inherits it instead of unpickling it per unit).
+_MODEL: list = [None]
+
+
+def _unit(scenario: str, seed: int, controllers, without=frozenset(), budget: int | None = None,
+          hands: bool = True):
+    """One scenario in the world of one seed: the teacher first (its
+    duration sets the budget) unless ``budget`` is given, then each of
+    ``controllers``. Returns (scenario, seed, budget, {kind: Outcome})."""
+    out: dict[str, Outcome] = {}
+    if budget is None:
+        out["teacher"] = run_one(scenario, seed, "teacher", hands=hands)
+        budget = int(math.ceil(BUDGET_FACTOR * out["teacher"].stages))
+    for kind in controllers:
+        if kind == "teacher" or (kind == "per_skill" and _SKILL_OF[scenario] is None):
+            continue
+        out[kind] = run_one(scenario, seed, kind, _MODEL[0], budget, hands=hands,
+                            without=without)
+    return scenario, seed, budget, out
+
+
+def _unit_line(result) -> str:
+    scenario, seed, _, out = result
+    line = [f"{scenario} seed {seed}:"]
+    line += [f"{kind} {'ok' if o.success else ('FAIL' if kind == 'teacher' else o.ended)}"
+             for kind, o in out.items()]
+    return line[0] + " " + ", ".join(line[1:])
+
+
+class _Runner:
+    """Runs units of :func:`_unit` in this process (``jobs`` 1) or in
+    ``jobs`` worker processes; results come back in the units' order, so the
+    summaries do not depend on ``jobs``."""
+
+    def __init__(self, model, jobs: int = 1, say=lambda m: None):
+        self.jobs, self.say = max(1, int(jobs)), say
+        _MODEL[0] = model
+        self.pool = None
+        if self.jobs > 1:
+            import multiprocessing
+            from concurrent.futures import ProcessPoolExecutor
+            self.pool = ProcessPoolExecutor(max_workers=self.jobs,
+                                            mp_context=multiprocessing.get_context("fork"))
+
+    def run(self, units: list[dict]) -> list:
+        if self.pool is None:
+            results = []
+            for unit in units:
+                results.append(_unit(**unit))
+                self.say(_unit_line(results[-1]))
+            return results
+        from concurrent.futures import as_completed
+        futures = [self.pool.submit(_unit, **unit) for unit in units]
+        for future in as_completed(futures):
+            self.say(_unit_line(future.result()))
+        return [future.result() for future in futures]
+
+    def close(self) -> None:
+        if self.pool is not None:
+            self.pool.shutdown()
+
+
+def _check_disjoint(seeds, training_seeds) -> None:
     overlap = sorted(set(seeds) & set(training_seeds))
     if overlap:
         raise ConfigError(f"test seeds {overlap[:5]} were used in training; choose others.")
-    results: dict[str, dict[str, list[Outcome]]] = {c: {} for c in controllers}
-    for scenario in scenarios:
-        for seed in seeds:
-            teacher = run_one(scenario, seed, "teacher", hands=hands)
-            budget = int(math.ceil(BUDGET_FACTOR * teacher.stages))
-            if "teacher" in controllers:
-                results["teacher"].setdefault(scenario, []).append(teacher)
-            line = [f"{scenario} seed {seed}: teacher {'ok' if teacher.success else 'FAIL'}"]
-            for kind in controllers:
-                if kind == "teacher" or (kind == "per_skill" and _SKILL_OF[scenario] is None):
+
+
+def _collect(results, controllers) -> dict:
+    """{kind: {scenario: [Outcome, ...]}} in scenario then seed order."""
+    per: dict[str, dict[str, list[Outcome]]] = {c: {} for c in controllers}
+    for scenario, _, _, out in results:
+        for kind, outcome in out.items():
+            if kind in per:
+                per[kind].setdefault(scenario, []).append(outcome)
+    return per
+
+
+def _summaries(per) -> dict:
+    return {kind: {scenario: summarize(outs) for scenario, outs in cells.items()}
+            for kind, cells in per.items()}
+
+
+def benchmark(seeds, controllers=CONTROLLERS, scenarios=SCENARIOS, model=None,
+              training_seeds=frozenset(), say=lambda m: None, hands: bool = True,
+              without=frozenset(), jobs: int = 1) -> dict:
+    """Every controller of ``controllers`` on every scenario and test seed
+    (``jobs`` worker processes; the result does not depend on it)."""
+    _check_disjoint(seeds, training_seeds)
+    units = [dict(scenario=scenario, seed=seed, controllers=controllers,
+                  without=frozenset(without), hands=hands)
+             for scenario in scenarios for seed in seeds]
+    runner = _Runner(model, jobs, say)
+    try:
+        results = runner.run(units)
+    finally:
+        runner.close()
+    result = {"benchmark": "control", "seeds": [seeds[0], seeds[-1]] if len(seeds) else [],
+              "budget_factor": BUDGET_FACTOR, "hands": hands,
+              "controllers": _summaries(_collect(results, controllers))}
+    if without:
+        result["without"] = sorted(without)
+    return result
+
+
+def ablation(seeds, controllers=CONTROLLERS, scenarios=SCENARIOS, model=None,
+             training_seeds=frozenset(), say=lambda m: None, hands: bool = True,
+             jobs: int = 1, rules=None) -> dict:
+    """The benchmark with every rule on, then with each rule of ``rules``
+    (default all) off in turn, with the all-on runs' budgets. A rule is run
+    only with the controllers it can act in (:attr:`Rule.controllers`); in
+    the others its cells are the all-on ones (``acts_in`` says which)."""
+    from khepera.app.control.rules import RULES
+    _check_disjoint(seeds, training_seeds)
+    kinds = tuple(c for c in controllers if c != "teacher")
+    chosen = [r for r in RULES if rules is None or r.name in rules]
+    runner = _Runner(model, jobs, say)
+    try:
+        say("all rules on")
+        base = runner.run([dict(scenario=s, seed=seed, controllers=kinds, hands=hands)
+                           for s in scenarios for seed in seeds])
+        budgets = {(s, seed): budget for s, seed, budget, _ in base}
+        all_on = _summaries(_collect(base, kinds))
+        without: dict = {}
+        for r in chosen:
+            acting = tuple(k for k in kinds if k in r.controllers)
+            say(f"without {r.name} ({', '.join(acting) or 'no controller chosen'})")
+            runs = runner.run([dict(scenario=s, seed=seed, controllers=acting, hands=hands,
+                                    without=frozenset({r.name}), budget=budgets[(s, seed)])
+                               for s in scenarios for seed in seeds]) if acting else []
+            cells = _summaries(_collect(runs, acting))
+            without[r.name] = {"acts_in": list(acting), "controllers": {
+                k: cells.get(k, all_on.get(k, {})) for k in kinds}}
+    finally:
+        runner.close()
+    return {"benchmark": "control-ablation", "seeds": [seeds[0], seeds[-1]] if seeds else [],
+            "budget_factor": BUDGET_FACTOR, "hands": hands, "all_on": all_on,
+            "without": without, "successes": _ablation_table(all_on, without, kinds),
+            "buy_nothing": _buy_nothing(all_on, without, kinds)}
+
+
+def _ablation_table(all_on, without, kinds) -> dict:
+    """{kind: {scenario: {"all on": successes, rule: successes, ...}}}."""
+    table: dict = {}
+    for kind in kinds:
+        for scenario, cell in all_on.get(kind, {}).items():
+            row = table.setdefault(kind, {}).setdefault(scenario, {"all on": cell["successes"],
+                                                                    "runs": cell["runs"]})
+            for name, off in without.items():
+                row[name] = off["controllers"][kind][scenario]["successes"]
+    return table
+
+
+def _buy_nothing(all_on, without, kinds) -> list[str]:
+    """The rules without which no scenario of any controller is worse by
+    more than 1 run in 20."""
+    found = []
+    for name, off in without.items():
+        worst = 0.0
+        for kind in kinds:
+            for scenario, cell in all_on.get(kind, {}).items():
+                lost = cell["successes"] - off["controllers"][kind][scenario]["successes"]
+                worst = max(worst, lost / cell["runs"] if cell["runs"] else 0.0)
+        if worst <= 1 / 20:
+            found.append(name)
+    return found
+
+
+def print_ablation(result, scenarios) -> None:
+    """The ablation as plain text: per controller, successes with all rules
+    on and with each rule off ("=": the rule does not act there)."""
+    width = 14
+    for kind, cells in result["successes"].items():
+        print(f"\n{kind}")
+        print(f"{'rule off':<20}" + "".join(f"{s:>{width}}" for s in scenarios if s in cells))
+        rows = ["all on"] + list(result["without"])
+        for name in rows:
+            line = f"{name:<20}"
+            for s in scenarios:
+                if s not in cells:
                     continue
-                outcome = run_one(scenario, seed, kind, model, budget, hands=hands)
-                results[kind].setdefault(scenario, []).append(outcome)
-                line.append(f"{kind} {'ok' if outcome.success else outcome.ended}")
-            say(", ".join(line))
-    return {"benchmark": "control", "seeds": [seeds[0], seeds[-1]] if len(seeds) else [],
-            "budget_factor": BUDGET_FACTOR, "hands": hands,
-            "controllers": {kind: {scenario: summarize(outs) for scenario, outs in per.items()}
-                            for kind, per in results.items()}}
+                row = cells[s]
+                if name == "all on":
+                    text = f"{row['all on']}/{row['runs']}"
+                elif kind not in result["without"][name]["acts_in"]:
+                    text = "="
+                else:
+                    delta = row[name] - row["all on"]
+                    text = f"{row[name]}/{row['runs']}" + (f" ({delta:+d})" if delta else "")
+                line += f"{text:>{width}}"
+            print(line)
+    print("\nrules that buy nothing here (no cell worse by more than 1 run in 20): "
+          + (", ".join(result["buy_nothing"]) or "none"))
+def _model_for(args, controllers, say):
+    """The model to drive with (loaded, or trained here) and the seeds of
+    the runs it was trained on."""
+    from khepera.app.recognition import RecognitionModel
+    if not any(c != "teacher" for c in controllers):
+        return None, set()
+    if args.model:
+        return RecognitionModel.load(args.model), set()
+    model, training_seeds = train(args.train_seed, say)
+    if args.save_model:
+        model.save(args.save_model)
+    return model, training_seeds
+
+
+def _print_table(result, scenarios) -> None:
+    print(f"{'controller':<13}" + "".join(f"{s:>15}" for s in scenarios))
+    for kind, per in result["controllers"].items():
+        cells = [f"{per[s]['successes']}/{per[s]['runs']}" if per.get(s) else "-"
+                 for s in scenarios]
+        print(f"{kind:<13}" + "".join(f"{c:>15}" for c in cells))
 
 
 def run(args) -> int:
-    from khepera.app.recognition import RecognitionModel
+    from khepera.app.control import parse_without
     controllers = _subset(args.controllers, CONTROLLERS, "controllers")
     scenarios = _subset(args.scenarios, SCENARIOS, "scenarios")
+    try:
+        without = parse_without(args.without)
+    except ConfigError as error:
+        print(f"khepera bench control: {error}", file=sys.stderr)
+        return 2
+    if args.ablation and without:
+        raise ConfigError("--ablation switches every rule off in turn; --without does not "
+                          "apply with it.")
 
     def say(message: str) -> None:
         print(f"bench control: {message}", file=sys.stderr, flush=True)
 
-    training_seeds: set[int] = set()
-    model = None
-    if any(c != "teacher" for c in controllers):
-        if args.model:
-            model = RecognitionModel.load(args.model)
-        else:
-            model, training_seeds = train(args.train_seed, say)
-            if args.save_model:
-                model.save(args.save_model)
-    result = benchmark(list(args.seeds), controllers, scenarios, model, training_seeds, say)
+    model, training_seeds = _model_for(args, controllers, say)
+    if args.ablation:
+        result = ablation(list(args.seeds), controllers, scenarios, model, training_seeds, say,
+                          jobs=args.jobs)
+    else:
+        result = benchmark(list(args.seeds), controllers, scenarios, model, training_seeds, say,
+                           without=without, jobs=args.jobs)
     result["train_seed"] = None if args.model else args.train_seed
     if args.json:
         print(json.dumps(result, indent=2))
+    elif args.ablation:
+        print_ablation(result, scenarios)
     else:
-        header = f"{'controller':<13}" + "".join(f"{s:>15}" for s in scenarios)
-        print(header)
-        for kind, per in result["controllers"].items():
-            cells = []
-            for s in scenarios:
-                r = per.get(s)
-                cells.append(f"{r['successes']}/{r['runs']}" if r else "-")
-            print(f"{kind:<13}" + "".join(f"{c:>15}" for c in cells))
+        _print_table(result, scenarios)
     return 0

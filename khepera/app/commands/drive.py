@@ -89,7 +89,7 @@ class _Watch:
     budget."""
 
     def __init__(self, controller, world, discretizer, *, budget_stages):
-        from khepera.app.control import GIVE_UP_S, Judge
+        from khepera.app.bench.judge import GIVE_UP_S, Judge
         self.controller = controller
         self.world = world
         self.discretizer = discretizer

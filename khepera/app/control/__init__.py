@@ -1,0 +1,69 @@
+"""PSL as the controller: flat, per skill, and gated by the recognizer.
+
+PSL's inverse model: after each stage (u_k, y_k) the library's tracker
+takes both events and the head of the best matching hypothesis is
+u_{k+1} (the paper's Algorithm 2, used as in its reference [21]). Every
+action is one of the action set's pairs, so the robot only ever gets
+commands a person could have given with the keys. docs/control.md says
+how each part works and what it was measured to buy.
+
+The package:
+
+* :mod:`.training`: the control libraries (:func:`add_control_libraries`,
+  :func:`trim_idle`, :func:`collapse_waits`, :func:`before_hands`,
+  :func:`train_until_settled`) and what is mined from the demonstrations
+  (:func:`skill_plan`, :func:`successors`, :func:`handovers`,
+  :func:`task_order`, :func:`phase_durations`);
+* :mod:`.plans`: those plans as frozen dataclasses (:class:`SkillPlan`,
+  :class:`TaskPlan`), read from and written to the model's JSON;
+* :mod:`.noise`: when a raw reading "moved" (:class:`ReadingNoise`);
+* :mod:`.state`: the driver's mutable state (:class:`DriverState`);
+* :mod:`.rules`: every rule on top of Algorithm 2, by name
+  (:data:`RULES`; ``--without`` switches them off), the action rules in the
+  one order the driver applies them (:data:`ACTION_RULES`);
+* :mod:`.driver`: :class:`LibraryDriver`, Algorithm 2 and the rules;
+* :mod:`.phases`: the gated controller's phases as a transition table;
+* :mod:`.gated`: :class:`PSLController`, :class:`ObservationGate`,
+  :class:`GatedController`;
+* :mod:`.build`: :func:`controller_for`.
+
+Nothing here knows the simulated world; the benchmark's ground-truth judge
+is :mod:`khepera.app.bench.judge`.
+"""
+
+from __future__ import annotations
+
+from .build import KINDS, controller_for
+from .driver import DEADLOCK_STAGES, LibraryDriver
+from .gated import SWITCH_DWELL, SWITCH_MARGIN, GatedController, ObservationGate, PSLController
+from .noise import DEFAULT_NOISE, MOVED_SIGMAS, READING_NOISE, ReadingNoise
+from .phases import MAX_DWELL, MIN_DWELL, TRANSITIONS, PhaseError
+from .plans import SkillPlan, TaskPlan
+from .rules import ACTION_RULES, RULE_NAMES, RULES, SETTLE_STAGES, parse_without
+from .state import DriverState
+from .training import (CONTROL_METHOD, HAND_STOP_STAGES, MAX_PASSES, add_control_libraries,
+                       approach_stop_readings, before_hands, collapse_waits, handovers,
+                       known_observations, phase_durations, skill_plan, successors, task_order,
+                       train_until_settled, trim_idle)
+
+__all__ = ["PSLController", "LibraryDriver", "GatedController", "controller_for", "KINDS",
+           "DEADLOCK_STAGES", "SWITCH_MARGIN", "CONTROL_METHOD", "trim_idle", "collapse_waits",
+           "add_control_libraries", "known_observations", "ObservationGate", "skill_plan",
+           "successors", "handovers", "train_until_settled", "HAND_STOP_STAGES", "task_order",
+           "phase_durations", "SWITCH_DWELL", "MIN_DWELL", "MAX_DWELL", "SETTLE_STAGES",
+           "MAX_PASSES", "before_hands", "approach_stop_readings", "SkillPlan", "TaskPlan",
+           "DriverState", "ReadingNoise", "DEFAULT_NOISE", "READING_NOISE", "MOVED_SIGMAS",
+           "RULES", "RULE_NAMES", "ACTION_RULES", "parse_without", "TRANSITIONS", "PhaseError"]
+
+#: Names the ground-truth judge used to be imported by from here; they live
+#: in the benchmark now (:mod:`khepera.app.bench.judge`) and are forwarded on
+#: first use only, so that importing the controller never imports the world.
+_JUDGE_NAMES = ("Judge", "region_skill", "STUCK_S", "GIVE_UP_S", "CONTACT_MM", "PUSH_MIN_MM",
+                "PUSH_MAX_MM")
+
+
+def __getattr__(name: str):
+    if name in _JUDGE_NAMES:
+        from khepera.app.bench import judge
+        return getattr(judge, name)
+    raise AttributeError(f"module {__name__!r} has no attribute {name!r}")

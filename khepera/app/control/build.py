@@ -1,0 +1,107 @@
+"""Building a controller from a trained model (:func:`controller_for`)."""
+
+from __future__ import annotations
+
+from typing import Callable
+
+from khepera.errors import ModelError
+
+from .driver import DEADLOCK_STAGES
+from .gated import GatedController, ObservationGate, PSLController
+from .noise import DEFAULT_NOISE, ReadingNoise
+from .plans import TaskPlan
+from .rules import enabled
+from .training import CONTROL_METHOD
+
+#: Controller kinds of :func:`controller_for`.
+KINDS = ("flat", "skill", "gated", "gated_oracle")
+
+
+def _skill_libraries(model) -> dict[str, object]:
+    """Each skill's own library: the control libraries if the model has them
+    (idle-trimmed), else the Bayes filter's (or PSLE's, the same training)."""
+    for method in (CONTROL_METHOD, "bayes", "psle"):
+        recognizer = model.recognizers.get(method)
+        if recognizer is not None:
+            libraries = recognizer.libraries
+            return {skill: libraries[skill] for skill in model.skills}
+    raise ModelError("this model has no per-skill libraries (train it with the psle or bayes "
+                     "method) to drive skill by skill.")
+
+
+def _approach_libraries(model, control) -> dict:
+    """The approach libraries stored with the plans (``training["control"]
+    ["approach"]``), rebuilt once per model."""
+    from psl import PSL
+    stored = control.get("approach") or {}
+    cache = model.__dict__.setdefault("_approach_cache", {})
+    for skill, state in stored.items():
+        if skill not in cache and skill in model.skills:
+            try:
+                cache[skill] = PSL.from_dict(state, f"the model's approach library of {skill!r}")
+            except Exception as error:  # a damaged model file: say which part
+                raise ModelError(str(error)) from None
+    return {skill: cache[skill] for skill in stored if skill in cache}
+
+
+def _gate(model, libraries, rules):
+    """A fresh gate over the skill libraries with the model's chosen
+    parameters (its own copy: the live recognizers keep theirs): the
+    :class:`ObservationGate` (rule ``observation-gate``), else the model's
+    Bayes filter over actions and observations."""
+    from psl.recognizers import BayesFilterComparison
+    bayes = model.recognizers.get(CONTROL_METHOD) or model.recognizers.get("bayes")
+    if bayes is None:
+        bayes = BayesFilterComparison(libraries)
+    if "observation-gate" in rules:
+        return ObservationGate(libraries, bayes.switch_probability, bayes.epsilon,
+                               bayes.tempering)
+    return bayes.with_parameters()
+
+
+def controller_for(model, kind: str = "gated", *, skill: str | None = None,
+                   oracle: Callable[[], str] | None = None,
+                   deadlock_stages: int = DEADLOCK_STAGES, start: int | None = None,
+                   without=frozenset(), noise: ReadingNoise = DEFAULT_NOISE):
+    """A controller for a :class:`khepera.app.recognition.RecognitionModel`.
+
+    ``kind``: ``"flat"`` (PSLH's H drives), ``"skill"`` (``skill``'s own
+    library drives), ``"gated"`` (the gate's lambdas choose the skill
+    library), ``"gated_oracle"`` (``oracle()`` names the skill).
+    ``without``: names of rules switched off (:data:`~khepera.app.control.rules.RULE_NAMES`).
+    The object has ``next_action(last_stage)``, ``status()`` (a dict:
+    kind, driving, lambdas, fallbacks, deadlocks, stages, switches) and the
+    counters as attributes. ModelError for a model that lacks what ``kind``
+    needs; ConfigError for a rule name no rule has.
+    """
+    if kind not in KINDS:
+        raise ModelError(f"unknown controller kind {kind!r}; choose from {', '.join(KINDS)}.")
+    rules = enabled(without)
+    if kind == "flat":
+        return PSLController(model.controller_library(), model.discretizer, name="flat",
+                             deadlock_stages=deadlock_stages, rules=rules, noise=noise)
+    libraries = _skill_libraries(model)
+    collapse = CONTROL_METHOD in model.recognizers  # trained by add_control_libraries
+    control = (model.training.get("control") or {}) if collapse else {}
+    task = TaskPlan.from_dict(control)
+    plans = task.plans
+    approach = _approach_libraries(model, control) if "approach" in rules else {}
+    common = dict(deadlock_stages=deadlock_stages, collapse_waits=collapse, keep_clear=collapse,
+                  rules=rules, noise=noise)
+    if kind == "skill":
+        if skill not in libraries:
+            raise ModelError(f"the model has no skill {skill!r} (it has "
+                             f"{', '.join(model.skills)}).")
+        return PSLController(libraries[skill], model.discretizer, name=skill,
+                             plans={skill: plans[skill]} if skill in plans else None,
+                             approach={skill: approach[skill]} if skill in approach else None,
+                             **common)
+    if kind == "gated_oracle":
+        if oracle is None:
+            raise ModelError("a gated_oracle controller needs the oracle (the true skill).")
+        return GatedController(libraries, model.discretizer, oracle=oracle, plans=plans,
+                               approach=approach, **common)
+    return GatedController(libraries, model.discretizer, gate=_gate(model, libraries, rules),
+                           plans=plans, successors=task.successors, handovers=task.handovers,
+                           order=list(task.order), durations=list(task.durations), start=start,
+                           approach=approach, **common)

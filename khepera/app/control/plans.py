@@ -1,0 +1,118 @@
+"""What the demonstrations show, as frozen data: each skill's plan after the
+person's hands (:class:`SkillPlan`) and the whole task's structure
+(:class:`TaskPlan`). Stored in the model as plain JSON
+(``training["control"]``); :meth:`TaskPlan.from_dict` reads that stored form,
+as every model file written so far has it, and :meth:`TaskPlan.to_dict`
+writes it back unchanged."""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+from typing import Mapping
+
+from khepera.errors import ModelError
+
+
+def _pair(value) -> tuple[int, int] | None:
+    return None if value is None else (int(value[0]), int(value[1]))
+
+
+@dataclass(frozen=True)
+class SkillPlan:
+    """What a skill's demonstrations do after the person's hands (medians
+    over the demonstrations with a hand episode, :func:`skill_plan`).
+
+    moving: moving stages after the hands until the demonstration ends (the
+        skill is then over).
+    forward: stages driving forward with something close ahead (the push).
+    turn: spin stages the first move after the hands lasts (0: no turn).
+    turn_way: the wheel pair of that turn, if more than half agree; else None.
+    after_forward: the action the demonstrations took when the push ended
+        (back), or None.
+    demonstrations: how many demonstrations the medians are over.
+    stop_reading: the larger raw front reading (counts) at which the
+        farthest demonstration stopped for the hands, less the noise's
+        margin; None if unknown.
+    """
+
+    moving: int
+    forward: int = 0
+    turn: int = 0
+    turn_way: tuple[int, int] | None = None
+    after_forward: tuple[int, int] | None = None
+    demonstrations: int = 0
+    stop_reading: int | None = None
+
+    @classmethod
+    def from_dict(cls, data: Mapping) -> "SkillPlan":
+        """The plan from its stored form (a model file's dict; keys absent in
+        older files take their defaults)."""
+        if isinstance(data, SkillPlan):
+            return data
+        try:
+            return cls(moving=int(data["moving"]), forward=int(data.get("forward") or 0),
+                       turn=int(data.get("turn") or 0), turn_way=_pair(data.get("turn_way")),
+                       after_forward=_pair(data.get("after_forward")),
+                       demonstrations=int(data.get("demonstrations") or 0),
+                       stop_reading=(None if data.get("stop_reading") is None
+                                     else int(data["stop_reading"])))
+        except (KeyError, TypeError, ValueError, IndexError) as error:
+            raise ModelError(f"the model's plan after the hands is damaged ({error}).") from None
+
+    def to_dict(self) -> dict:
+        """The stored form (JSON: lists for pairs; ``stop_reading`` only if known)."""
+        out = {"moving": self.moving, "forward": self.forward, "turn": self.turn,
+               "turn_way": list(self.turn_way) if self.turn_way is not None else None,
+               "after_forward": (list(self.after_forward) if self.after_forward is not None
+                                 else None),
+               "demonstrations": self.demonstrations}
+        if self.stop_reading is not None:
+            out["stop_reading"] = self.stop_reading
+        return out
+
+
+def plans_of(plans: Mapping | None) -> dict[str, SkillPlan]:
+    """``{skill: SkillPlan}`` from stored plans or plans already built."""
+    return {skill: SkillPlan.from_dict(plan) for skill, plan in (plans or {}).items()
+            if plan is not None}
+
+
+@dataclass(frozen=True)
+class TaskPlan:
+    """What the whole-task demonstrations and the skills' plans say, as the
+    controllers use it.
+
+    plans: skill -> :class:`SkillPlan` (skills that wait for the hands).
+    successors: skill -> the skill that follows it in the whole-task runs.
+    order: the skills in the whole-task runs' order, one phase each.
+    durations: moving stages each phase lasted (None where unknown).
+    handovers: skill -> moving stages after its hands at which the
+        whole-task runs mark the next skill.
+    """
+
+    plans: Mapping[str, SkillPlan] = field(default_factory=dict)
+    successors: Mapping[str, str] = field(default_factory=dict)
+    order: tuple[str, ...] = ()
+    durations: tuple[int | None, ...] = ()
+    handovers: Mapping[str, int] = field(default_factory=dict)
+
+    @classmethod
+    def from_dict(cls, data: Mapping | None) -> "TaskPlan":
+        """From ``training["control"]`` as stored (the approach libraries in
+        it are read by the controller's builder, not here)."""
+        data = data or {}
+        try:
+            return cls(plans=plans_of(data.get("plans")),
+                       successors=dict(data.get("successors") or {}),
+                       order=tuple(data.get("order") or ()),
+                       durations=tuple(None if d is None else int(d)
+                                       for d in data.get("durations") or ()),
+                       handovers={s: int(n) for s, n in (data.get("handovers") or {}).items()})
+        except (TypeError, ValueError, AttributeError) as error:
+            raise ModelError(f"the model's task plan is damaged ({error}).") from None
+
+    def to_dict(self) -> dict:
+        """The stored form (plain JSON)."""
+        return {"plans": {skill: plan.to_dict() for skill, plan in self.plans.items()},
+                "successors": dict(self.successors), "order": list(self.order),
+                "durations": list(self.durations), "handovers": dict(self.handovers)}

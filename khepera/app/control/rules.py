@@ -1,0 +1,363 @@
+"""The rules on top of Algorithm 2, each one small unit with its name for
+``--without``, what it assumes and which demonstrations justify it
+(docs/control.md has one section per rule, with the measurements).
+
+Two kinds:
+
+* *Action rules* (:data:`ACTION_RULES`): functions ``rule(driver,
+  decision)`` that may change the action the library predicted. The
+  driver walks them in exactly the listed order after every prediction;
+  each sees what the rules before it made of the action.
+* *Switches* acting elsewhere: on what a library is told it sees
+  (``nearest-observation``), on which library drives (``approach``), on what
+  counts as a change (``raw-changes``), on the gate (``observation-gate``)
+  and on the gated controller's phases (``phases``, ``hand-over``,
+  ``hand-over-at-turn``).
+
+:data:`RULES` lists every rule; :func:`enabled` turns ``--without NAMES``
+into the set of rules in force (ConfigError, one sentence, for a name no
+rule has).
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from typing import Callable
+
+from khepera.errors import ConfigError
+
+from ._events import (ARC_LEFT_KEY, ARC_RIGHT_KEY, CLOSE_LEVEL, FORWARD_KEY, FRONT_SENSORS,
+                      LEFT_SIDE, RIGHT_SIDE, STOP, STOP_SYMBOL, is_forward, is_spin)
+from .training import HAND_STOP_STAGES
+
+#: A stopped robot whose view changed (a raw reading moved by more than the
+#: noise) less than this many stages ago stays stopped, whatever is
+#: predicted (rule ``settle``): the person's hand is in the sensors' plane
+#: up to 0.8 s before it lifts the cylinder and still while it grips
+#: (docs/simulator.md): 0.8 s and one stage of sampling.
+SETTLE_STAGES = 9
+
+
+@dataclass
+class Decision:
+    """The action under way for skill ``name`` at one stage, as the rules
+    make it: ``predicted`` (its symbol) and ``pair`` (its wheel speeds)."""
+
+    name: str
+    predicted: str
+    pair: tuple[int, int]
+    actions: object
+    #: The action is not the plain Algorithm 2 prediction.
+    fallback: bool = False
+    #: ``settle`` made this stop: no later rule makes it a move.
+    held: bool = False
+    #: ``turn`` or ``square-up`` chose this turn.
+    turned_now: bool = False
+    #: ``end``: the skill is over; no later rule applies.
+    over: bool = False
+
+    def take_symbol(self, symbol: str) -> None:
+        self.predicted, self.pair = symbol, self.actions.pair(symbol)
+
+    def take_pair(self, pair: tuple[int, int]) -> None:
+        self.pair, self.predicted = pair, self.actions.symbol(pair)
+
+
+# --- the action rules, in the order the driver applies them ----------------------
+
+def end(driver, d: Decision) -> None:
+    """``end``: after the demonstrations' median number of moving stages
+    after the hands (the plan's ``moving``) the skill is over and its own
+    controller stops. Assumes the demonstration's end is the skill's end."""
+    if driver.plan_done(d.name):
+        d.take_symbol(STOP_SYMBOL)
+        d.fallback, d.over = False, True
+        driver.state.nothing_to_predict = False
+
+
+def short_of_stop(driver, name: str) -> bool:
+    """Skill ``name`` waits for hands that have not come yet, the robot is
+    moving, and its front sensors read less than the demonstrations' did
+    where they stopped for the hands (the plan's ``stop_reading``)."""
+    s, plan = driver.state, driver.plans.get(name)
+    threshold = plan.stop_reading if plan else None
+    return (threshold is not None and s.hand_owner != name and s.last_pair != STOP and
+            bool(s.readings) and max(s.readings[i] for i in FRONT_SENSORS) < threshold)
+
+
+def stop_short(driver, d: Decision) -> None:
+    """``stop-short``: a stop predicted while moving, before the hands, with
+    the front readings below the farthest at which a demonstration stopped
+    for them, is not made: the forward key is kept (else the deadlock's way
+    out). Assumes the person acts only on a robot as close as the
+    demonstrations came."""
+    if d.pair == STOP and short_of_stop(driver, d.name):
+        last = driver.state.last_pair
+        moving = (d.actions.symbol(last) if is_forward(last) else
+                  driver.moving_choice(driver.library_for(d.name)))
+        if moving is not None:
+            d.take_symbol(moving)
+            d.fallback = True
+            driver.state.approached += 1
+
+
+def settle(driver, d: Decision) -> None:
+    """``settle``: a stopped robot whose view changed less than
+    :data:`SETTLE_STAGES` stages ago stays stopped: something moves next to
+    it (a hand at work), and a robot never drives into it."""
+    s = driver.state
+    if d.pair != STOP and s.was_stopped and s.stages - s.changed_at < SETTLE_STAGES:
+        d.take_symbol(STOP_SYMBOL)
+        d.fallback, d.held = True, True
+        s.holds += 1
+
+
+def deadlock(driver, d: Decision) -> None:
+    """``deadlock``: a predicted stop while the robot has stood
+    ``deadlock_stages`` stages with an unchanged view is a wait nothing will
+    end: counted, and the moving action the demonstrations' longest match
+    supports is taken, until the view changes or the library moves."""
+    s = driver.state
+    if d.held or d.pair != STOP:
+        s.in_deadlock = False
+        return
+    stuck = s.still >= driver.deadlock_stages
+    if stuck and not s.in_deadlock:
+        s.in_deadlock, s.deadlock_from = True, s.observation or ""
+        s.deadlocks += 1
+    if stuck or s.in_deadlock:
+        moving = driver.moving_choice(driver.library_for(d.name))
+        if moving is not None:
+            d.take_symbol(moving)
+            d.fallback = True
+
+
+def idle_start(driver, d: Decision) -> None:
+    """``idle-start``: until the robot has moved once a predicted stop is
+    replaced by the most supported moving action (the libraries were trained
+    without the demonstrations' idle start; with the rule on, their trackers
+    also start from the first move, :meth:`LibraryDriver.push`)."""
+    if not d.held and d.pair == STOP and not driver.state.moved:
+        moving = driver.moving_choice(driver.library_for(d.name))
+        if moving is not None:
+            d.take_symbol(moving)
+            d.fallback = True
+
+
+def keep_clear(driver, d: Decision) -> None:
+    """``keep-clear``: a forward key with one side's sensors close and the
+    other's not becomes the forward arc away from the close side. The
+    teacher steers by where it is, so the demonstrations rarely show a wall
+    that close, and the libraries drove on into it."""
+    s = driver.state
+    if d.pair == FORWARD_KEY and s.readings:
+        levels = [driver.discretizer.level(v) for v in s.readings]
+        left = max(levels[i] for i in LEFT_SIDE)
+        right = max(levels[i] for i in RIGHT_SIDE)
+        away = (ARC_RIGHT_KEY if left >= CLOSE_LEVEL > right else
+                ARC_LEFT_KEY if right >= CLOSE_LEVEL > left else None)
+        if away is not None and away in d.actions:
+            d.take_pair(away)
+            d.fallback = True
+            s.steered += 1
+
+
+def _hands_just_done(driver) -> bool:
+    """The robot still stands where the hands just worked: this move is the
+    first after them (the driver counts the episode at the next stage)."""
+    s = driver.state
+    return s.stop_run >= HAND_STOP_STAGES and s.stop_changed and s.was_stopped
+
+
+def _turning_after_hands(driver, name: str) -> bool:
+    s = driver.state
+    return s.hand_owner == name and s.turning_after_hand and s.after_hand_turn > 0
+
+
+def turn(driver, d: Decision) -> None:
+    """``turn``: the first move after the hands is a turn on the spot held
+    one way round (the plan's way, else the library's) for the plan's spin
+    stages, through predicted stops. The robot cannot see its heading; a
+    person turning around holds the key."""
+    s, plan = driver.state, driver.plans.get(d.name)
+    if plan is None or not plan.turn:
+        return
+    pending = _hands_just_done(driver)
+    turning = _turning_after_hands(driver, d.name)
+    if (d.pair != STOP or turning) and (pending or (
+            s.hand_owner == d.name and s.turning_after_hand and s.after_hand_turn < plan.turn)):
+        # At the first move after these hands the previous episode's way is
+        # no guide: the load turns one way round, the unload perhaps the other.
+        way = (s.pending_way if pending else s.turn_way) or plan.turn_way
+        if way is None:
+            way = d.pair if is_spin(d.pair) else driver.frequent_spin(d.name)
+        s.turn_way = way
+        if pending:
+            s.pending_way = way
+        if d.pair != way:
+            d.fallback = True
+            s.turned += 1
+        d.take_pair(way)
+        d.turned_now = True
+
+
+def facing_side_closer(driver) -> bool:
+    """The front sensor on the side of the turn reads more than the other,
+    by more than the readings' noise (the robot does not face it yet)."""
+    s = driver.state
+    left, right = FRONT_SENSORS
+    side, other = (right, left) if s.turn_way[0] > 0 else (left, right)
+    p, q = s.readings[side], s.readings[other]
+    return p > q and driver.noise.moved((p,), (q,))
+
+
+def square_up(driver, d: Decision) -> None:
+    """``square-up``: a turn to something to push (the plan pushes) goes on
+    while the front sensor on the side it turns to reads more than the
+    other, at most to twice the plan's turn: the robot faces the cylinder
+    squarely, as a person lines up a push."""
+    s, plan = driver.state, driver.plans.get(d.name)
+    if d.turned_now or plan is None or not _turning_after_hands(driver, d.name):
+        return
+    if plan.forward and s.turn_way is not None and s.after_hand_turn < 2 * plan.turn and \
+            facing_side_closer(driver):
+        if d.pair != s.turn_way:
+            d.fallback = True
+            s.aligned += 1
+        d.take_pair(s.turn_way)
+        d.turned_now = True
+
+
+def push_key(driver) -> tuple[int, int]:
+    """Forward, or the arc towards the front sensor that reads the cylinder
+    closer (by more than the readings' noise)."""
+    (left, right), actions = FRONT_SENSORS, driver.discretizer.actions
+    p, q = driver.state.readings[left], driver.state.readings[right]
+    key = FORWARD_KEY
+    if driver.noise.moved((p,), (q,)):
+        key = ARC_LEFT_KEY if p > q else ARC_RIGHT_KEY
+    return key if key in actions else FORWARD_KEY
+
+
+def close_ahead(driver) -> bool:
+    """A front sensor reads the close level."""
+    readings = driver.state.readings
+    return bool(readings) and any(
+        driver.discretizer.level(readings[i]) >= CLOSE_LEVEL for i in FRONT_SENSORS)
+
+
+def push(driver, d: Decision) -> None:
+    """``push``: after the turn, with something close ahead, the push begins
+    whatever the library predicts, and once begun is held for the plan's
+    pushing stages, steered to keep the cylinder in front. The IR cannot
+    see how far the cylinder went; the push's duration is what the
+    demonstrations show of its length."""
+    s, plan = driver.state, driver.plans.get(d.name)
+    if plan is None or s.hand_owner != d.name or not plan.forward:
+        return
+    begin = not d.turned_now and s.after_hand_forward == 0 and close_ahead(driver)
+    hold = s.pushed_last and s.after_hand_forward < plan.forward and not s.turning_after_hand
+    if begin or hold:
+        key = push_key(driver)
+        if key != d.pair:
+            d.fallback = True
+            s.pushes_held += 1
+        d.take_pair(key)
+
+
+def back_off(driver, d: Decision) -> None:
+    """``back-off``: driving forward after the hands lasts as long as the
+    plan's push; then the action the demonstrations took next (back)."""
+    s, plan = driver.state, driver.plans.get(d.name)
+    if plan is not None and s.hand_owner == d.name and is_forward(d.pair) and plan.forward \
+            and s.after_hand_forward >= plan.forward and plan.after_forward is not None:
+        d.take_pair(plan.after_forward)
+        d.fallback = True
+        s.capped += 1
+
+
+# --- the registry ------------------------------------------------------------------
+
+#: Controller kinds of the benchmark (``per_skill`` is :func:`controller_for`'s "skill").
+_ALL = ("flat", "per_skill", "gated", "gated_oracle")
+_LIBRARIES = ("per_skill", "gated", "gated_oracle")  # the control libraries' controllers
+_GATED = ("gated",)
+
+
+@dataclass(frozen=True)
+class Rule:
+    """A rule: its name (for ``--without``), one line of what it does, the
+    benchmark's controller kinds it can act in (in the others switching it
+    off changes nothing), and for an action rule the function the driver
+    applies."""
+
+    name: str
+    summary: str
+    controllers: tuple[str, ...]
+    apply: Callable | None = None
+
+
+#: Every rule, in the order the documentation and the ablation list them;
+#: the action rules among them in the order the driver applies them.
+RULES = (
+    Rule("idle-start", "until the robot has moved, no stop; histories start at the first move",
+         _ALL, idle_start),
+    Rule("nearest-observation", "an observation a library never saw is read as the nearest "
+         "it knows", _ALL),
+    Rule("raw-changes", "a change of the still robot's view is a raw reading moved by more "
+         "than the noise (else the levels)", _LIBRARIES),
+    Rule("end", "the skill is over after the plan's moving stages after the hands", _LIBRARIES,
+         end),
+    Rule("stop-short", "no stop for the hands short of where the demonstrations stopped",
+         _LIBRARIES, stop_short),
+    Rule("settle", "a stopped robot whose view just changed stays stopped", _ALL, settle),
+    Rule("deadlock", "a wait nothing ends is left by the best supported move", _ALL, deadlock),
+    Rule("keep-clear", "a forward key with a wall close on one side arcs away", _LIBRARIES,
+         keep_clear),
+    Rule("turn", "after the hands, the plan's turn, held one way round", _LIBRARIES, turn),
+    Rule("square-up", "the turn goes on until the front pair reads the cylinder alike",
+         _LIBRARIES, square_up),
+    Rule("push", "the push begins after the turn and is held as long as demonstrated",
+         _LIBRARIES, push),
+    Rule("back-off", "after the push, the demonstrations' next action (back)", _LIBRARIES,
+         back_off),
+    Rule("approach", "before the hands, the skill's approach library drives", _LIBRARIES),
+    Rule("observation-gate", "the gate weighs the skills by the observations only", _GATED),
+    Rule("hand-over", "a skill that did its part after the hands hands over to the next",
+         _GATED),
+    Rule("hand-over-at-turn", "a skill that pushes nothing is over when its turn is done",
+         _GATED),
+    Rule("phases", "the gated controller follows the whole-task runs' phases in order",
+         _GATED),
+)
+RULE_NAMES = tuple(rule.name for rule in RULES)
+_ORDER = ("end", "stop-short", "settle", "deadlock", "idle-start", "keep-clear", "turn",
+          "square-up", "push", "back-off")
+#: The action rules, in the order the driver applies them.
+ACTION_RULES = tuple(next(r for r in RULES if r.name == name) for name in _ORDER)
+
+
+def rule(name: str) -> Rule:
+    """The rule called ``name`` (KeyError if none is)."""
+    return next(r for r in RULES if r.name == name)
+
+
+def parse_without(text: str | None) -> frozenset[str]:
+    """The rule names of ``--without A,B`` (ConfigError, one sentence, for
+    a name no rule has)."""
+    names = frozenset(n.strip() for n in (text or "").split(",") if n.strip())
+    unknown = sorted(names - set(RULE_NAMES))
+    if unknown:
+        raise ConfigError(f"--without: no rule is called {', '.join(map(repr, unknown))}; "
+                          f"the rules are {', '.join(RULE_NAMES)}.")
+    return names
+
+
+def enabled(without=frozenset()) -> frozenset[str]:
+    """The rules in force when those named in ``without`` are off."""
+    without = frozenset(without)
+    unknown = sorted(without - set(RULE_NAMES))
+    if unknown:
+        raise ConfigError(f"no rule is called {', '.join(map(repr, unknown))}; the rules are "
+                          f"{', '.join(RULE_NAMES)}.")
+    return frozenset(RULE_NAMES) - without

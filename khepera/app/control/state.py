@@ -1,0 +1,94 @@
+"""The driver's mutable state, one dataclass (:class:`DriverState`): what the
+driver has seen since its last reset and what its rules remember. A reset
+is a fresh instance; nothing else of the driver changes while it drives
+(its libraries, plans and switches are fixed when it is built)."""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+
+from ._events import STOP
+
+
+@dataclass
+class DriverState:
+    """Everything a :class:`~khepera.app.control.driver.LibraryDriver`
+    changes while it drives. Stages are 0.1 s; readings raw IR counts."""
+
+    # -- counters a display or a benchmark reads
+    #: Stages whose action was not the plain Algorithm 2 prediction.
+    fallbacks: int = 0
+    #: Deadlocks detected (rule ``deadlock``).
+    deadlocks: int = 0
+    #: Stages predicted.
+    stages: int = 0
+    #: Observations replaced by the nearest known one (rule ``nearest-observation``).
+    substitutions: int = 0
+    #: Moves held back while something moved next to the robot (rule ``settle``).
+    holds: int = 0
+    #: Stops not made short of the demonstrations' (rule ``stop-short``).
+    approached: int = 0
+    #: Stages the held turn after the hands changed (rule ``turn``).
+    turned: int = 0
+    #: Stages the squaring up changed (rule ``square-up``).
+    aligned: int = 0
+    #: Stages the push changed (rule ``push``), and those its end changed.
+    pushes_held: int = 0
+    capped: int = 0
+    #: Forward keys turned into an arc away from a wall (rule ``keep-clear``).
+    steered: int = 0
+    #: Hand episodes seen.
+    hand_episodes: int = 0
+
+    # -- what the last prediction was
+    #: True after a prediction for which the library had no action at all.
+    nothing_to_predict: bool = False
+    last_symbol: str | None = None
+    last_pair: tuple[int, int] = STOP
+    #: The skill asked last (:meth:`LibraryDriver.predict`).
+    driving_now: str | None = None
+    #: skill -> P(y | that library) at the last stage (the gate's evidence).
+    likelihoods: dict = field(default_factory=dict)
+
+    # -- the stream of stages
+    #: The robot has moved since the reset (rule ``idle-start``).
+    moved: bool = False
+    #: The last stage repeated the stop stage before it (a wait goes on).
+    repeated_wait: bool = False
+    last_stage: tuple | None = None
+    #: library -> the events its tracker took (kept for the deadlock's look back).
+    events: dict = field(default_factory=dict)
+    #: The last observation symbol and raw readings.
+    observation: str | None = None
+    readings: tuple = ()
+    was_stopped: bool = False
+    #: The last stage was a push.
+    pushed_last: bool = False
+
+    # -- settle and deadlock
+    #: Stages stopped with an unchanged observation, since which observation
+    #: and readings, and where each library's history was when that began.
+    still: int = 0
+    still_from: str = ""
+    still_readings: tuple = ()
+    wait_began: dict = field(default_factory=dict)
+    #: The stage at which the still robot's view last changed, and from what.
+    changed_at: int = -(1 << 30)
+    scene_from: tuple = ()
+    in_deadlock: bool = False
+    deadlock_from: str = ""
+
+    # -- hand episodes and what follows them
+    stop_run: int = 0
+    stop_changed: bool = False
+    stop_readings: tuple = ()
+    #: The skill that drove when the last hands acted (its plan follows).
+    hand_owner: str | None = None
+    after_hand_moving: int = 0
+    after_hand_forward: int = 0
+    after_hand_turn: int = 0
+    turning_after_hand: bool = False
+    #: The way round of the turn after the hands, and the one chosen at the
+    #: first move after them (before the episode is counted).
+    turn_way: tuple[int, int] | None = None
+    pending_way: tuple[int, int] | None = None

@@ -1,0 +1,350 @@
+"""Training the control libraries and mining the plans from the demonstrations.
+
+:func:`add_control_libraries` puts into a model one PSL library per skill
+(:func:`train_until_settled` over the skill's demonstrations without their
+idle start and end, :func:`trim_idle`, every wait collapsed to one stage,
+:func:`collapse_waits`), an approach library for each skill that waits for
+the hands (:func:`before_hands`), and the plans (:class:`TaskPlan`) read
+from the demonstrations: what each skill does after the hands
+(:func:`skill_plan`), which skill follows which (:func:`successors`), where
+(:func:`handovers`), the task's order (:func:`task_order`) and how long its
+phases last (:func:`phase_durations`).
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import statistics
+
+from khepera.errors import ModelError
+
+from ._events import (FLICKER_STEPS, FRONT_SENSORS, STOP, STOP_SYMBOL, is_forward, is_spin,
+                      level_steps, pair_of, pairs_of, pushing)
+from .noise import DEFAULT_NOISE, ReadingNoise
+from .plans import SkillPlan, TaskPlan
+
+#: The model's recognizer holding the control libraries (a Bayes filter over
+#: the skills' idle-trimmed libraries, :func:`add_control_libraries`); it is
+#: also the gate of the gated controller.
+CONTROL_METHOD = "control"
+#: Training passes of a control library at most (:func:`train_until_settled`).
+MAX_PASSES = 20
+#: A hand episode: the robot stopped at least this many stages (0.1 s) in a
+#: row while its observation changed (more than a flicker), then driving
+#: on. The person's quickest act is a 0.5 s reaction plus 1.2 s of work
+#: (docs/simulator.md): 17 stages; a pause with nothing at work never
+#: changes what the robot sees.
+HAND_STOP_STAGES = 17
+
+
+def trim_idle(events: list) -> list:
+    """A demonstration's events (u_0, y_0, u_1, y_1, ...) without its idle
+    start and end: the leading and trailing stages whose action is stop (the
+    person getting ready, and the end of the recording), which are no part
+    of the skill. A demonstration that never moves is dropped ([])."""
+    pairs = pairs_of(events)
+    first = next((i for i, (u, _) in enumerate(pairs) if u != STOP_SYMBOL), None)
+    if first is None:
+        return []
+    last = max(i for i, (u, _) in enumerate(pairs) if u != STOP_SYMBOL)
+    # Keep the observation after the last move: it is what the move led to.
+    kept = pairs[first:last + 1]
+    return [e for pair in kept for e in pair]
+
+
+def collapse_waits(events: list) -> list:
+    """The events with every run of identical stop stages (stop, y), (stop,
+    y), ... collapsed to its first stage: a wait lasts until something
+    changes, however long the person happened to wait, so its length is no
+    part of the skill (and PSL, which cannot count, need not learn it)."""
+    out: list = []
+    for i in range(0, len(events) - 1, 2):
+        u, y = events[i], events[i + 1]
+        if u == STOP_SYMBOL and len(out) >= 2 and out[-2] == STOP_SYMBOL and out[-1] == y:
+            continue
+        out += [u, y]
+    return out
+
+
+def train_until_settled(sequences, passes: int | None = None):
+    """A PSL library learned from ``sequences`` in repeated passes, until a
+    pass adds no hypothesis (at most :data:`MAX_PASSES`; ``passes`` fixes
+    the number instead). PSL grows a hypothesis by one event only where it
+    mispredicted, so one pass over seven demonstrations leaves contexts one
+    or two events long; the passes grow them where the demonstrations need
+    them (a turn's direction in the action history) and nowhere else."""
+    from psl import PSL
+    library = PSL()
+    limit = MAX_PASSES if passes is None else int(passes)
+    for _ in range(max(1, limit)):
+        before = len(library)
+        library.fit(sequences)
+        if passes is None and len(library) == before:
+            break
+    return library
+
+
+def known_observations(library) -> frozenset:
+    """Every observation symbol a library has seen (as a head, or as the body
+    of a one-event hypothesis)."""
+    seen = set()
+    for hypothesis in library:
+        if hypothesis.length == 1:
+            seen.add(hypothesis.body[0])
+        seen.add(hypothesis.head)
+    return frozenset(e for e in seen if isinstance(e, str) and e.startswith("y:"))
+
+
+def _hand_episodes(pairs) -> list[int]:
+    """Indices of the first move after each hand episode in a list of
+    (u, y) symbol pairs (see :data:`HAND_STOP_STAGES`)."""
+    found = []
+    run, changed, ref = 0, False, None
+    for i, (u, y) in enumerate(pairs):
+        if u == STOP_SYMBOL:
+            if run and level_steps(y, ref) > FLICKER_STEPS:
+                changed, ref = True, y
+            if not run:
+                ref = y
+            run += 1
+        else:
+            if run >= HAND_STOP_STAGES and changed:
+                found.append(i)
+            run, changed = 0, False
+    return found
+
+
+def before_hands(events: list) -> list:
+    """A demonstration's events (u_0, y_0, ...) up to its first hand
+    episode: the approach and the wait for the hands, without the first
+    move after them and what follows ([] for a demonstration without
+    hands: nothing to tell apart)."""
+    pairs = pairs_of(events)
+    episodes = _hand_episodes(pairs)
+    if not episodes:
+        return []
+    return [e for pair in pairs[:episodes[0]] for e in pair]
+
+
+def approach_stop_readings(recordings, discretizer) -> list[int]:
+    """For each demonstration with a hand episode: the larger raw reading of
+    the two front sensors at the first stage of the stop the hands came in
+    (how close the robot was to what it stopped at, before any hand)."""
+    found = []
+    for run in recordings:
+        pairs = pairs_of(discretizer.events(run.stages))
+        first = next((i for i, (u, _) in enumerate(pairs) if u != STOP_SYMBOL), None)
+        if first is None:
+            continue
+        episodes = _hand_episodes(pairs[first:])  # the idle start is no wait for hands
+        if not episodes:
+            continue
+        k = first + episodes[0] - 1
+        while k > first and pairs[k - 1][0] == STOP_SYMBOL:
+            k -= 1
+        found.append(max(run.stages[k].proximity[i] for i in FRONT_SENSORS))
+    return found
+
+
+def _majority(counts: dict, total: int):
+    """The most frequent key if it holds more than half of ``total``, else None."""
+    if not counts:
+        return None
+    best = max(counts, key=lambda a: (counts[a], a))
+    return best if counts[best] * 2 > total else None
+
+
+def skill_plan(sequences) -> SkillPlan | None:
+    """What a skill's demonstrations do after the person's hands have come
+    and gone (the last hand episode of each demonstration, trimmed and
+    collapsed as the libraries see them), as medians over the
+    demonstrations that have one (:class:`SkillPlan`). None for a skill
+    without hands (the corridor)."""
+    moving, forward, after, turn, way = [], [], {}, [], {}
+    for events in sequences:
+        pairs = pairs_of(events)
+        episodes = _hand_episodes(pairs)
+        if not episodes:
+            continue
+        after_hand = [(pair_of(u), y) for u, y in pairs[episodes[-1]:]]
+        acts = [a for a, _ in after_hand if a != STOP]
+        moving.append(len(acts))
+        forward.append(sum(pushing(a, y) for a, y in after_hand))
+        spins = next((i for i, a in enumerate(acts) if not is_spin(a)), len(acts))
+        turn.append(spins)
+        if spins:
+            way[acts[0]] = way.get(acts[0], 0) + 1
+        last_forward = max((i for i, a in enumerate(acts) if is_forward(a)), default=None)
+        if last_forward is not None and last_forward + 1 < len(acts):
+            nxt = acts[last_forward + 1]
+            after[nxt] = after.get(nxt, 0) + 1
+    if not moving:
+        return None
+    # The turn's way round only if the demonstrations agree on it (more
+    # than half one way); else the library's first spin chooses.
+    after_forward = (max(after, key=lambda a: (after[a], a))
+                     if after and sum(after.values()) * 2 > len(moving) else None)
+    return SkillPlan(moving=int(statistics.median(moving)),
+                     forward=int(statistics.median(forward)),
+                     turn=int(statistics.median(turn)), turn_way=_majority(way, len(turn)),
+                     after_forward=after_forward, demonstrations=len(moving))
+
+
+def handovers(task_runs, skills, discretizer) -> dict:
+    """Where, in the whole-task demonstrations, the next skill begins after
+    a skill's hand episode: ``{skill: moving stages}`` after the hands until
+    a mark of another skill appears (the median over the hand episodes of
+    every run). After loading, the task run is marked corridor a few
+    stages after the turn-around: driving down the corridor is the
+    corridor's skill, which its library learned from far more driving."""
+    found: dict = {}
+    for run in task_runs:
+        pairs = pairs_of(discretizer.events(run.stages))
+        for start in _hand_episodes(pairs):
+            owner = [m for m in run.stages[start].marks if m in skills]
+            if len(owner) != 1:
+                continue
+            moving = 0
+            for stage, (u, _) in zip(run.stages[start:], pairs[start:]):
+                if any(m in skills and m != owner[0] for m in stage.marks):
+                    found.setdefault(owner[0], []).append(moving)
+                    break
+                moving += u != STOP_SYMBOL
+    return {skill: int(statistics.median(counts)) for skill, counts in found.items()}
+
+
+def _skill_order(run, skills) -> list:
+    """The skills one whole-task run shows, in order, from its stages'
+    marks (a stage marked twice, at a switch, continues the current one)."""
+    order: list = []
+    for stage in run.stages:
+        for mark in sorted(stage.marks):
+            if mark in skills and mark not in (order[-1:] or []) and \
+                    not (len(stage.marks) > 1 and order and order[-1] in stage.marks):
+                order.append(mark)
+    return order
+
+
+def successors(task_runs, skills) -> dict:
+    """Which skill follows which in the whole-task demonstrations (their
+    stages' marks): ``{skill: next skill}``, the most frequent successor.
+    A skill that ends (its plan's ``moving`` is done) hands over to it."""
+    counts: dict = {}
+    for run in task_runs:
+        order = _skill_order(run, skills)
+        for a, b in zip(order, order[1:]):
+            counts.setdefault(a, {}).setdefault(b, 0)
+            counts[a][b] += 1
+    return {a: max(nxt, key=lambda b: (nxt[b], b)) for a, nxt in counts.items()}
+
+
+def task_order(task_runs, skills) -> list:
+    """The order in which the whole-task demonstrations show the skills
+    (their stages' marks, as :func:`successors` reads them): e.g.
+    ``["corridor", "load", "corridor", "unload"]``, the longest run's
+    order where runs disagree (ties: the first). [] without task runs."""
+    best: list = []
+    for run in task_runs:
+        order = _skill_order(run, skills)
+        if len(order) > len(best):
+            best = order
+    return best
+
+
+def _phase_starts(run, order) -> list[int]:
+    """The stage at which each phase of ``order`` begins in one run: where
+    its skill's mark appears (marked, and not at the stage before), after
+    the previous phase's."""
+    starts: list[int] = []
+    before: frozenset = frozenset()
+    for k, stage in enumerate(run.stages):
+        i = len(starts)
+        if i < len(order) and order[i] in stage.marks and (i == 0 or order[i] not in before):
+            starts.append(k)
+        before = stage.marks
+    return starts
+
+
+def phase_durations(task_runs, skills, discretizer) -> list:
+    """How long each phase of :func:`task_order` lasted in the whole-task
+    demonstrations: moving stages from the first stage marked with the
+    phase's skill (the first after the previous phase's) to the first
+    marked with the next phase's skill (the last phase: to the run's end);
+    medians over the runs in which every phase was found (None for a phase
+    never found). [] without runs."""
+    order = task_order(task_runs, skills)
+    found: list[list[int]] = [[] for _ in order]
+    for run in task_runs:
+        starts = _phase_starts(run, order)
+        if len(starts) != len(order):
+            continue
+        events = discretizer.events(run.stages)
+        moving = [events[2 * k] != STOP_SYMBOL for k in range(len(run.stages))]
+        ends = starts[1:] + [len(run.stages)]
+        for i, (a, b) in enumerate(zip(starts, ends)):
+            found[i].append(sum(moving[a:b]))
+    return [int(statistics.median(v)) if v else None for v in found]
+
+
+def _skill_sequences(model, demonstrations, noise: ReadingNoise):
+    """Per skill: its plan (with ``stop_reading``), its demonstrations
+    idle-trimmed, and those with their waits collapsed (what its library
+    learns). ModelError for a skill none of whose demonstrations moves."""
+    plans, trimmed_of, demos = {}, {}, {}
+    for skill in model.skills:
+        runs = demonstrations.get(skill) or []
+        trimmed = trimmed_of[skill] = [trim_idle(model.discretizer.events(r.stages))
+                                       for r in runs]
+        # The plan counts real stages (a hand episode's length), as the
+        # driver does at run time: before the waits are collapsed.
+        plans[skill] = skill_plan([seq for seq in trimmed if seq])
+        stops = approach_stop_readings(runs, model.discretizer)
+        if plans[skill] is not None and stops:
+            # How close the demonstrations came before they stopped for the
+            # hands: the farthest of them, less the readings' noise.
+            farthest = min(stops)
+            plans[skill] = dataclasses.replace(
+                plans[skill], stop_reading=int(farthest - noise.margin(farthest)))
+        sequences = [seq for seq in (collapse_waits(seq) for seq in trimmed) if seq]
+        if not sequences:
+            raise ModelError(f"no demonstration of {skill!r} moves the robot; nothing to "
+                             f"learn a controller from.")
+        demos[skill] = sequences
+    return plans, trimmed_of, demos
+
+
+def add_control_libraries(model, demonstrations, passes: int | None = None,
+                          noise: ReadingNoise = DEFAULT_NOISE) -> None:
+    """Train the control libraries and put them in ``model`` (in place) as
+    the recognizer :data:`CONTROL_METHOD`: one PSL library per skill on that
+    skill's idle-trimmed demonstrations, inside a Bayes filter with the
+    model's chosen parameters (its gate), and the plans in
+    ``model.training["control"]``. ``demonstrations``: ``{skill:
+    [Recording]}`` as for training; recordings of no skill are ignored."""
+    from psl.recognizers import BayesFilterComparison
+    plans, trimmed_of, demos = _skill_sequences(model, demonstrations, noise)
+    bayes = model.recognizers.get("bayes")
+    parameters = ({"switch_probability": bayes.switch_probability, "tempering": bayes.tempering}
+                  if bayes is not None else {})
+    libraries = {skill: train_until_settled(sequences, passes) for skill, sequences in demos.items()}
+    model.recognizers[CONTROL_METHOD] = BayesFilterComparison(libraries, **parameters)
+    # A skill that waits for the hands is two things, told apart by the
+    # hands themselves: getting there, and what follows them. Its approach
+    # library learns only the first (every demonstration up to its first
+    # hand episode), so before the hands the robot is not driven by what the
+    # demonstrations did after them (the turn-around; docs/control.md).
+    approach = {}
+    for skill in model.skills:
+        if plans.get(skill) is None:
+            continue
+        parts = [seq for seq in (collapse_waits(before_hands(s)) for s in trimmed_of[skill]) if seq]
+        if parts:
+            approach[skill] = train_until_settled(parts, passes).to_dict()
+    model.__dict__.pop("_approach_cache", None)  # rebuilt from these by controller_for
+    task_runs = demonstrations.get(None) or []
+    task = TaskPlan(plans={skill: plan for skill, plan in plans.items() if plan is not None},
+                    successors=successors(task_runs, model.skills),
+                    order=tuple(task_order(task_runs, model.skills)),
+                    durations=tuple(phase_durations(task_runs, model.skills, model.discretizer)),
+                    handovers=handovers(task_runs, model.skills, model.discretizer))
+    model.training["control"] = {"approach": approach, **task.to_dict()}
