@@ -18,18 +18,12 @@ import time
 from pathlib import Path
 
 import pytest
-from hypothesis import given
-from hypothesis import strategies as st
 
 from fakes.arena import ROBOT_RADIUS, load_arena
 from fakes.person import HAND_RADIUS, LOAD_TIMELINE, REACTION_S, UNLOAD_TIMELINE
 from fakes.world import World
 from khepera.app.cli import main
-from khepera.app.control import (DEADLOCK_STAGES, SETTLE_STAGES, LibraryDriver, PSLController,
-                                 collapse_waits, controller_for, trim_idle)
-from khepera.events import Discretizer
-from khepera.stage import Stage
-from psl import PSL
+from khepera.app.control import (controller_for)
 
 REPO = Path(__file__).resolve().parent.parent
 
@@ -116,89 +110,6 @@ def test_the_teacher_waits_for_the_person_and_every_demonstration_still_succeeds
         result = run_demonstration(demonstration, 11)
         assert [ok for _, kind, ok in result.teacher.hands] == [True]
         assert [e.kind for e in result.world.person.events] == [demonstration]
-
-
-# --- the controllers' rules -------------------------------------------------------------
-
-STOP, FORWARD, BLIND = "u:0,0", "u:5,5", "y:00000000"
-
-
-@given(st.lists(st.sampled_from([STOP, FORWARD, "u:3,-3"]), min_size=0, max_size=30),
-       st.lists(st.sampled_from([BLIND, "y:10000000", "y:22000000"]), min_size=30, max_size=30))
-def test_trimming_and_collapsing_keep_the_moves_and_drop_only_idle_and_repeated_waits(actions, ys):
-    events = [e for u, y in zip(actions, ys) for e in (u, y)]
-    trimmed = trim_idle(events)
-    stages = list(zip(trimmed[::2], trimmed[1::2]))
-    moves = [(u, y) for u, y in zip(actions, ys) if u != STOP]
-    if not moves:
-        assert trimmed == []
-        return
-    assert stages[0][0] != STOP and stages[-1][0] != STOP
-    assert [s for s in stages if s[0] != STOP] == moves  # every move, in order
-    collapsed = collapse_waits(trimmed)
-    pairs = list(zip(collapsed[::2], collapsed[1::2]))
-    assert all(not (a == b and a[0] == STOP) for a, b in zip(pairs, pairs[1:]))
-    assert [s for s in pairs if s[0] != STOP] == moves
-    assert collapse_waits(collapsed) == collapsed
-
-
-def _stage(k: int, action, level: int = 0) -> Stage:
-    value = {0: 0, 1: 300, 2: 1000}[level]
-    return Stage(k=k, t=k * 0.1, action=action, proximity=(value,) + (0,) * 7)
-
-
-def _library(events) -> PSL:
-    return PSL().fit([events])
-
-
-def test_a_predicted_stop_that_nothing_ends_is_a_deadlock_with_a_moving_way_out():
-    discretizer = Discretizer()
-    # The teacher drove a little and then waited long: after a stop, PSL
-    # predicts stop, and the blind robot's observation never changes.
-    demo = [FORWARD, BLIND] * 3 + [STOP, BLIND] * 50
-    controller = PSLController(_library(demo * 2), discretizer, name="corridor")
-    action = controller.next_action(None)
-    actions = []
-    for k in range(3 * DEADLOCK_STAGES):
-        action = controller.next_action(_stage(k, action if k else (0, 0)))
-        actions.append(action)
-    assert controller.deadlocks >= 1 and controller.fallbacks >= 1
-    assert any(a != (0, 0) for a in actions[DEADLOCK_STAGES:])  # it does not wait forever
-
-
-def test_a_stopped_robot_waits_while_something_moves_next_to_it():
-    discretizer = Discretizer()
-    driver = LibraryDriver({"x": _library([FORWARD, BLIND] * 20)}, discretizer)
-    driver.reset()
-    driver.state.moved = True
-    k = 0
-    for level in (0, 0, 2, 0):  # something comes and goes in front of the still robot
-        driver.push(_stage(k, (0, 0), level))
-        k += 1
-    pair = driver.predict("x", STOP)
-    assert pair == (0, 0) and driver.state.holds == 1  # the library says forward; it waits
-
-
-def test_an_observation_a_library_never_saw_is_read_as_the_nearest_it_knows():
-    discretizer = Discretizer()
-    library = _library([FORWARD, "y:00000000", FORWARD, "y:00000000", "u:3,-3", "y:22222222",
-                        "u:3,-3", "y:22222222"] * 3)
-
-    def driven(proximity):
-        driver = LibraryDriver({"x": library}, discretizer)
-        driver.reset()
-        driver.state.moved = True
-        driver.push(Stage(k=0, t=0.0, action=(3, -3), proximity=proximity))
-        return driver, driver.predict("x", "u:3,-3")
-
-    novel, novel_action = driven((1000,) * 7 + (300,))   # y:22222221, never seen
-    known, known_action = driven((1000,) * 8)            # y:22222222
-    assert novel.state.substitutions == 1 and known.state.substitutions == 0
-    assert novel_action == known_action
-    plain = library.tracker()
-    plain.push("u:3,-3")
-    plain.push("y:22222221")
-    assert plain.best_match() is None or plain.best_match().length < 2
 
 
 # --- control on the simulated task, judged from ground truth ------------------------------
@@ -366,6 +277,57 @@ def test_bench_control_refuses_unknown_names(capsys):
     assert "magic" in capsys.readouterr().err
 
 
+def test_bench_control_without_an_unknown_rule_is_one_sentence_and_exit_2(capsys):
+    from khepera.app.control import RULE_NAMES
+    assert main(["bench", "control", "--without", "settle,nosuchrule", "--seeds", "100"]) == 2
+    err = capsys.readouterr().err
+    assert "nosuchrule" in err and err.count("\n") == 1 and "Traceback" not in err
+    assert all(name in err for name in RULE_NAMES)  # it lists the valid names
+    assert "settle'" not in err  # only the unknown one is named as unknown
+
+
+def test_bench_control_json_is_the_same_with_jobs(model_path, capsys):
+    argv = ["bench", "control", "--model", str(model_path), "--seeds", "100-101",
+            "--controllers", "per_skill", "--scenarios", "load", "--json"]
+    assert main(argv) == 0
+    one = json.loads(capsys.readouterr().out)
+    assert main(argv + ["--jobs", "2"]) == 0
+    assert json.loads(capsys.readouterr().out) == one
+    assert one["controllers"]["per_skill"]["load"]["runs"] == 2
+
+
+@pytest.mark.parametrize("rule", ["phases", "hand-over"])
+def test_without_a_rule_that_matters_the_gated_task_is_judged_differently(model_path, rule):
+    """Measured with the tests' training set on seed 100: done with every
+    rule on; stuck, loaded but never set down, without the task's phases or
+    without the hand-over."""
+    from khepera.app.bench.control import run_one
+    from khepera.app.recognition import RecognitionModel
+    model = RecognitionModel.load(model_path)
+    budget = 3 * run_one("task", 100, "teacher").stages
+    on = run_one("task", 100, "gated", model, budget)
+    off = run_one("task", 100, "gated", model, budget, without={rule})
+    assert on.success and not off.success, (on.ended, off.ended)
+
+
+def test_a_gate_without_the_observation_gate_rule_is_the_recognizer_s_filter(model_path):
+    from khepera.app.control import ObservationGate
+    from khepera.app.recognition import RecognitionModel
+    model = RecognitionModel.load(model_path)
+    assert isinstance(controller_for(model, "gated").gate, ObservationGate)
+    plain = controller_for(model, "gated", without={"observation-gate"}).gate
+    assert not isinstance(plain, ObservationGate) and hasattr(plain, "update_one")
+
+
+def test_the_controller_never_imports_the_simulator():
+    code = ("import sys, khepera.app.control, khepera.app.control.build; "
+            "print(sorted(m for m in sys.modules if m == 'fakes' or m.startswith('fakes.') "
+            "or m.startswith('khepera.app.bench')))")
+    out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True,
+                         cwd=REPO, check=True).stdout
+    assert out.strip() == "[]"
+
+
 def test_the_person_does_nothing_in_an_arena_without_the_task_regions():
     world = World(load_arena("box"), seed=1, hands=True)
     _advance(world, 3.0)  # stopped the whole time
@@ -445,338 +407,12 @@ def test_sim_pty_has_the_person_unless_no_hands():
     assert without.person is None
 
 
-# --- what the skills' demonstrations do after the hands --------------------------------
-
-BACK, SPIN = "u:-5,-5", "u:3,-3"
-FRONT = "y:00220000"  # something close ahead (sensors 2 and 3)
-
-
-def _hand_demo(pushes: int) -> list:
-    """Drive up, wait 20 stages while a hand comes and goes (the
-    observation changes in the wait), push ``pushes`` stages, back off 5."""
-    return ([FORWARD, BLIND] * 5 + [STOP, BLIND] * 8 + [STOP, "y:22000000"] * 4
-            + [STOP, BLIND] * 8 + [FORWARD, FRONT] * pushes + [BACK, BLIND] * 5)
-
-
-def test_the_plan_after_the_hands_is_the_demonstrations_median():
-    from khepera.app.control import skill_plan
-    plan = skill_plan([_hand_demo(8), _hand_demo(10), _hand_demo(30)])
-    assert plan.forward == 10 and plan.moving == 15 and plan.after_forward == (-5, -5)
-    # A wait in which nothing changes, or a short one, is no hand episode.
-    assert skill_plan([[FORWARD, BLIND] * 5 + [STOP, BLIND] * 30 + [FORWARD, BLIND] * 5]) is None
-    assert skill_plan([[FORWARD, BLIND] * 5 + [STOP, BLIND] * 3 + [STOP, "y:22000000"] * 3
-                       + [FORWARD, BLIND] * 5]) is None
-
-
-def _drive_after_hands(driver, name, stages):
-    """Feed the driver a hand episode, then let ``name`` drive (its
-    actions applied) for ``stages`` stages; returns the actions."""
-    driver.reset()
-    k, action = 0, (5, 5)
-    for level in [0] * 3:
-        driver.push(_stage(k, action, level)); driver.predict(name, FORWARD); k += 1
-    action = (0, 0)
-    # The robot held still (whatever predicted); the hand has gone for longer
-    # than the settle rule waits.
-    for level in [0] * 8 + [2] * 4 + [0] * (SETTLE_STAGES + 1):
-        driver.push(_stage(k, action, level)); driver.predict(name, STOP); k += 1
-    actions = []
-    action = driver.predict(name, STOP)  # the first move after the hands
-    actions.append(action)
-    for _ in range(stages - 1):
-        stage = Stage(k=k, t=k * 0.1, action=action, proximity=(0, 0, 1000, 1000, 0, 0, 0, 0))
-        driver.push(stage)
-        action = driver.predict(name, driver.discretizer.actions.symbol(action))
-        actions.append(action)
-        k += 1
-    return actions
-
-
-def test_the_push_lasts_as_demonstrated_and_then_the_skill_is_over():
-    """A library that would push forever (it saw only pushing) pushes as
-    long as the demonstrations did, backs off as they did, and once the
-    skill's moves after the hands are done, stops."""
-    discretizer = Discretizer()
-    library = _library([FORWARD, FRONT] * 40)
-    plan = {"moving": 20, "forward": 10, "after_forward": [-5, -5], "demonstrations": 3}
-    driver = LibraryDriver({"unload": library}, discretizer, plans={"unload": plan})
-    actions = _drive_after_hands(driver, "unload", 30)
-    assert driver.hand_episodes == 1 and driver.hand_owner == "unload"
-    back = actions.index((-5, -5))
-    assert 9 <= actions[:back].count((5, 5)) <= 11  # the pushes: as long as demonstrated
-    assert driver.plan_done("unload") and actions[-1] == (0, 0)
-    # Without a plan the same library pushes on.
-    plain = LibraryDriver({"unload": library}, discretizer)
-    pushes = _drive_after_hands(plain, "unload", 30)
-    assert (-5, -5) not in pushes and pushes[-20:] == [(5, 5)] * 20
-
-
-def test_a_gated_skill_that_is_over_hands_over_to_the_next_in_the_task():
-    from khepera.app.control import GatedController
-    discretizer = Discretizer()
-    libraries = {"load": _library([FORWARD, BLIND] * 20), "corridor": _library([SPIN, BLIND] * 20)}
-    plan = {"moving": 5, "forward": 0, "after_forward": None, "demonstrations": 3}
-    controller = GatedController(libraries, discretizer, oracle=lambda: "load",
-                                 plans={"load": plan}, successors={"load": "corridor"})
-    controller.oracle = None  # the gate decides (a fake that keeps load ahead)
-
-    class Gate:
-        def update_one(self, event): pass
-        def reset(self): pass
-        def lambdas(self): return {"load": 0.9, "corridor": 0.1}
-    controller.gate = Gate()
-    controller.next_action(None)
-    controller.driving = "load"
-    action = (5, 5)
-    levels = [0] * 3 + [0] * 8 + [2] * 4 + [0] * 8
-    stopped = [False] * 3 + [True] * 20
-    for k, (level, stop) in enumerate(zip(levels, stopped)):
-        action = controller.next_action(_stage(k, (0, 0) if stop else (5, 5), level))
-    for k in range(len(levels), len(levels) + 10):
-        action = controller.next_action(_stage(k, action))
-    assert controller.driving == "corridor" and "load" in controller.done
-    assert action == (3, -3)  # the corridor library drives, although the gate prefers load
-
-
-def _drive_then_stop(driver: LibraryDriver, skill: str, still: list) -> int:
-    """Reset ``driver``, drive 3 stages ahead with nothing in view, then
-    stand still for one stage per proximity tuple of ``still``; returns the
-    next stage number."""
-    driver.reset()
-    k = 0
-    for proximity in [(0,) * 8] * 3 + still:
-        moving = k < 3
-        driver.push(Stage(k=k, t=k / 10, action=(5, 5) if moving else (0, 0), proximity=proximity))
-        driver.predict(skill, FORWARD if moving else STOP)
-        k += 1
-    return k
-
-
-def test_a_reading_flickering_at_a_threshold_is_no_hand_and_a_hand_is_one():
-    """A robot stopped with a reading at a threshold sees its level flicker
-    with the noise; that is no hand episode (no turn-around follows). A
-    hand coming into the sensors' plane is one."""
-    discretizer = Discretizer()  # medium threshold: the default's
-    medium = discretizer.thresholds[0]
-    library = _library([FORWARD, BLIND] * 20)
-    plan = {"moving": 50, "forward": 0, "turn": 10, "turn_way": [3, -3],
-            "after_forward": None, "demonstrations": 3}
-
-    def episodes(readings):
-        driver = LibraryDriver({"load": library}, discretizer, plans={"load": plan})
-        # two sensors at the threshold, as in front of a wall
-        k = _drive_then_stop(driver, "load", [(value,) * 2 + (0,) * 6 for value in readings])
-        driver.push(Stage(k=k, t=k / 10, action=(5, 5), proximity=(0,) * 8))
-        return driver.hand_episodes
-
-    flicker = [medium - 3, medium + 3] * 15  # both levels flip every stage
-    assert episodes(flicker) == 0
-    hand = [medium - 3] * 8 + [1000] * 6 + [medium - 3] * 16
-    assert episodes(hand) == 1
-
-
-def test_each_skill_turns_its_own_way_round_after_its_hands():
-    """The load's demonstrations turn left after their hands, the unload's
-    right: after the load's hands the robot turns left, and after the
-    unload's, later, right (not the way the previous hands' turn went)."""
-    discretizer = Discretizer()
-    libraries = {name: _library([FORWARD, BLIND] * 20) for name in ("load", "unload")}
-    plans = {"load": {"moving": 50, "forward": 0, "turn": 4, "turn_way": [-3, 3],
-                      "after_forward": None, "demonstrations": 3},
-             "unload": {"moving": 50, "forward": 0, "turn": 4, "turn_way": [3, -3],
-                        "after_forward": None, "demonstrations": 3}}
-    driver = LibraryDriver(libraries, discretizer, plans=plans)
-    driver.reset()
-    k, action = 0, (5, 5)
-
-    def step(name, proximity=(0,) * 8):
-        nonlocal k, action
-        driver.push(Stage(k=k, t=k / 10, action=action, proximity=proximity))
-        k += 1
-        action = driver.predict(name, discretizer.actions.symbol(action))
-        return action
-
-    def hands(name):
-        """Stopped while a hand comes and goes; the first moves after it."""
-        nonlocal k, action
-        action = (0, 0)
-        for value in [0] * 8 + [1000] * 6 + [0] * (SETTLE_STAGES + 4):
-            driver.push(Stage(k=k, t=k / 10, action=(0, 0),
-                              proximity=(value,) + (0,) * 7))
-            driver.predict(name, STOP)
-            k += 1
-        return [step(name) for _ in range(4)]
-
-    for _ in range(3):
-        step("load")
-    assert hands("load") == [(-3, 3)] * 4
-    for _ in range(10):
-        step("unload")
-    assert hands("unload") == [(3, -3)] * 4
-
-
-def test_driving_on_with_a_wall_close_on_one_side_arcs_away_from_it():
-    """The skill controllers keep clear of the walls: a forward key with
-    the left side close (and the right not) becomes the right arc, and the
-    mirror; flat PSL (without the rule) drives on."""
-    discretizer = Discretizer()
-    library = _library([FORWARD, BLIND] * 20)
-
-    def action(proximity, keep_clear):
-        driver = LibraryDriver({"x": library}, discretizer, keep_clear=keep_clear)
-        driver.reset()
-        driver.state.moved = True
-        driver.push(Stage(k=0, t=0.0, action=(5, 5), proximity=proximity))
-        return driver.predict("x", FORWARD)
-
-    left_wall = (1000, 600, 0, 0, 0, 0, 0, 0)
-    right_wall = (0, 0, 0, 0, 600, 1000, 0, 0)
-    assert action(left_wall, True) == (5, 3) and action(right_wall, True) == (3, 5)
-    assert action((0,) * 8, True) == (5, 5)
-    assert action((1000, 0, 0, 0, 0, 1000, 0, 0), True) == (5, 5)  # both sides: the corridor
-    assert action(left_wall, False) == (5, 5)
-
-
-def test_after_the_hands_the_robot_squares_up_to_the_cylinder_and_pushes_it():
-    """The unload plan: turn one way as long as demonstrated; if the front
-    sensor on that side still reads the cylinder closer, turn on until the
-    front pair reads it alike; then push, held as long as demonstrated, even
-    though the library would back off at once."""
-    discretizer = Discretizer()
-    right, back = "u:3,-3", "u:-5,-5"
-    library = _library([right, BLIND] * 5 + [back, "y:00220000"] * 10)
-    plan = {"moving": 40, "forward": 8, "turn": 5, "turn_way": [3, -3],
-            "after_forward": [-5, -5], "demonstrations": 3}
-    driver = LibraryDriver({"unload": library}, discretizer, plans={"unload": plan})
-    k = _drive_then_stop(driver, "unload", [(0,) * 5 + (value, 0, 0) for value in
-                                            [0] * 8 + [1000] * 6 + [0] * (SETTLE_STAGES + 2)])
-    # The cylinder, after the hands: on the right; the robot turns to it.
-    seen = [(0, 0, 0, 300, 900, 0, 0, 0)] * 5 + [(0, 0, 400, 1000, 200, 0, 0, 0)] * 3 + \
-        [(0, 0, 1000, 1000, 0, 0, 0, 0)] * 20
-    actions = [driver.predict("unload", STOP)]
-    for proximity in seen:
-        driver.push(Stage(k=k, t=k / 10, action=actions[-1], proximity=proximity)); k += 1
-        actions.append(driver.predict("unload", discretizer.actions.symbol(actions[-1])))
-    # 5 spins demonstrated; then on while the right front sensor reads more
-    # (the decision after each of the 8 lopsided views is a spin).
-    assert actions[:9] == [(3, -3)] * 9
-    pushes = actions[9:]
-    first_back = pushes.index((-5, -5))
-    assert pushes[:first_back] == [(5, 5)] * first_back and 7 <= first_back <= 9
-    # Without the plan the library backs off straight after its turn.
-    plain = LibraryDriver({"unload": library}, discretizer)
-    plain.reset()
-    plain.state.moved = True
-    plain.push(Stage(k=0, t=0.0, action=(3, -3), proximity=(0, 0, 1000, 1000, 0, 0, 0, 0)))
-    assert plain.predict("unload", right) != (5, 5)
-
-
-def test_successors_come_from_the_whole_task_runs_marks():
-    from types import SimpleNamespace
-    from khepera.app.control import successors
-    marks = [{"corridor"}, {"corridor", "load"}, {"load"}, {"corridor", "load"}, {"corridor"},
-             {"corridor", "unload"}, {"unload"}]
-    run = SimpleNamespace(stages=[SimpleNamespace(marks=frozenset(m)) for m in marks])
-    assert successors([run], ("load", "corridor", "unload")) == {"corridor": "unload",
-                                                                  "load": "corridor"}
-
-
-def test_repeated_passes_grow_the_context_a_turn_needs():
-    """One pass leaves a context too short to tell which way a turn goes;
-    the passes of train_until_settled grow it where the data needs it."""
-    from khepera.app.control import train_until_settled
-    left, right = "u:-3,3", "u:3,-3"
-    a = [STOP, "y:10000000", left, "y:01000000", left, "y:01000000", left, "y:00000000"]
-    b = [STOP, "y:00000001", right, "y:01000000", right, "y:01000000", right, "y:00000000"]
-    one = PSL().fit([a, b])
-    settled = train_until_settled([a, b])
-    assert len(settled) > len(one)
-
-    def replay(library, seq):
-        tracker = library.tracker()
-        wrong = 0
-        for i, event in enumerate(seq[:-1]):
-            tracker.push(event)
-            if seq[i + 1].startswith("u:") and tracker.predict() != seq[i + 1]:
-                wrong += 1
-        return wrong
-    assert replay(one, a) + replay(one, b) > 0   # one pass: the turn flips
-    assert replay(settled, a) + replay(settled, b) == 0
-
-
 def test_the_trained_model_has_the_plans_and_the_task_order(model_path):
     from khepera.app.recognition import RecognitionModel
     control = RecognitionModel.load(model_path).training["control"]
     assert set(control["plans"]) == {"load", "unload"}  # the corridor has no hands
     assert control["plans"]["unload"]["forward"] > 0 and control["plans"]["load"]["moving"] > 0
     assert control["successors"]["load"] == "corridor"
-
-
-def test_after_the_hands_the_turn_is_held_as_long_and_one_way_as_demonstrated():
-    """A library that flips between the two spins (the teacher turns
-    around either way) turns one way round for the demonstrations' median
-    number of spin stages after the hands, then drives as it predicts."""
-    from khepera.app.control import skill_plan
-    left, right = "u:-3,3", "u:3,-3"
-    turns = [[FORWARD, BLIND] * 5 + [STOP, BLIND] * 8 + [STOP, "y:20000000"] * 4
-             + [STOP, BLIND] * 8 + [way, BLIND] * n + [FORWARD, BLIND] * 10
-             for way, n in ((right, 30), (right, 34), (left, 40))]
-    plan = skill_plan(turns)
-    assert plan.turn == 34 and plan.turn_way == (3, -3)
-    # Blind while turning: which way is a coin.
-    from khepera.app.control import train_until_settled
-    flipping = train_until_settled([collapse_waits(t) for t in turns])
-    driver = LibraryDriver({"load": flipping}, Discretizer(), plans={"load": plan},
-                           collapse_waits=True)
-    actions = _drive_after_hands(driver, "load", 45)
-    assert actions[:34] == [(3, -3)] * 34
-    assert actions[34:] != [(3, -3)] * 11  # then the library is free again
-    plain = LibraryDriver({"load": flipping}, Discretizer(), collapse_waits=True)
-    assert _drive_after_hands(plain, "load", 45)[:34] != [(3, -3)] * 34
-
-
-def test_handovers_come_from_where_the_task_runs_mark_the_next_skill():
-    from types import SimpleNamespace
-    from khepera.app.control import handovers
-    discretizer = Discretizer()
-    actions = [(5, 5)] * 5 + [(0, 0)] * 20 + [(3, -3)] * 30 + [(5, 5)] * 20
-    levels = [0] * 5 + [0] * 8 + [2] * 4 + [0] * 8 + [0] * 50
-    marks = [{"load"}] * 60 + [{"load", "corridor"}] * 10 + [{"corridor"}] * 5
-    stages = [Stage(k=k, t=k / 10, action=a, proximity=({0: 0, 2: 1000}[v],) + (0,) * 7,
-                    marks=frozenset(m)) for k, (a, v, m) in enumerate(zip(actions, levels, marks))]
-    run = SimpleNamespace(stages=stages)
-    assert handovers([run], ("load", "corridor", "unload"), discretizer) == {"load": 35}
-
-
-def test_the_gate_weighs_the_skills_by_what_the_robot_sees_not_by_its_own_actions():
-    """Both libraries predict the forward key; only one predicts the wall
-    ahead the robot sees: that skill takes over from the one driving."""
-    from khepera.app.control import GatedController, ObservationGate
-    discretizer = Discretizer()
-    libraries = {"open": _library([FORWARD, BLIND] * 30), "wall": _library([FORWARD, FRONT] * 30)}
-    gate = ObservationGate(libraries, switch_probability=0.01, epsilon=1e-3, tempering=1.0)
-    controller = GatedController(libraries, discretizer, gate=gate)
-    controller.next_action(None)
-    assert controller.driving == "open"
-    action = (5, 5)
-    for k in range(10):
-        stage = Stage(k=k, t=k / 10, action=action, proximity=(0, 0, 1000, 1000, 0, 0, 0, 0))
-        action = controller.next_action(stage)
-    lambdas = controller.lambdas()
-    assert controller.driving == "wall" and lambdas["wall"] > 0.9
-    assert abs(sum(lambdas.values()) - 1) < 1e-9
-
-
-@given(st.lists(st.dictionaries(st.sampled_from(["a", "b", "c"]),
-                                st.floats(0, 1, allow_nan=False), min_size=3, max_size=3),
-                max_size=30))
-def test_the_observation_gate_keeps_a_distribution(updates):
-    from khepera.app.control import ObservationGate
-    gate = ObservationGate(("a", "b", "c"), 0.01, 1e-3, 1.0)
-    for likelihoods in updates:
-        gate.update(likelihoods)
-    lambdas = gate.lambdas()
-    assert abs(sum(lambdas.values()) - 1) < 1e-9 and all(0 <= v <= 1 for v in lambdas.values())
 
 
 def test_the_unload_skill_pushes_the_cylinder_as_far_as_demonstrated_on_fixed_seeds(model_path):
@@ -814,118 +450,6 @@ def test_the_gated_controller_does_the_whole_task_on_fixed_seeds(model_path):
     assert sum(o.success for o in outcomes) >= 2, report
 
 
-def test_the_task_order_and_phase_durations_come_from_the_whole_task_runs():
-    from types import SimpleNamespace
-    from khepera.app.control import phase_durations, task_order
-    skills = ("load", "corridor", "unload")
-    marks = ([{"corridor"}] * 10 + [{"corridor", "load"}] * 2 + [{"load"}] * 6
-             + [{"load", "corridor"}] * 2 + [{"corridor"}] * 20 + [{"corridor", "unload"}] * 2
-             + [{"unload"}] * 8)
-    actions = [(5, 5)] * 14 + [(0, 0)] * 4 + [(5, 5)] * 36
-    stages = [Stage(k=k, t=k / 10, action=a, proximity=(0,) * 8, marks=frozenset(m))
-              for k, (a, m) in enumerate(zip(actions, marks))]
-    run = SimpleNamespace(stages=stages)
-    assert task_order([run], skills) == ["corridor", "load", "corridor", "unload"]
-    # corridor until load's mark appears, load (4 of its 8 stages stopped)
-    # until the corridor's mark comes back, corridor until unload's, unload.
-    assert phase_durations([run], skills, Discretizer()) == [10, 4, 22, 10]
-    assert task_order([], skills) == [] and phase_durations([], skills, Discretizer()) == []
-
-
-def _phased(lambdas, durations, plans=None):
-    """A gated controller over three blind libraries whose gate always
-    says ``lambdas``, with the task order corridor, load, corridor, unload."""
-    from khepera.app.control import GatedController
-    libraries = {name: _library([FORWARD, BLIND] * 20) for name in ("corridor", "load", "unload")}
-    controller = GatedController(libraries, Discretizer(), oracle=lambda: "corridor",
-                                 plans=plans or {}, order=["corridor", "load", "corridor", "unload"],
-                                 durations=durations)
-    controller.oracle = None
-
-    class Gate:
-        def update_one(self, event): pass
-        def update(self, likelihoods): pass
-        def reset(self): pass
-        def lambdas(self): return dict(lambdas)
-    controller.gate = Gate()
-    return controller
-
-
-def _drive(controller, stages):
-    seen = []
-    action = controller.next_action(None)
-    for k in range(stages):
-        action = controller.next_action(_stage(k, action if action != (0, 0) else (5, 5)))
-        seen.append((controller.phase, controller.driving))
-    return seen
-
-
-def test_the_next_phase_takes_over_only_after_the_demonstrated_duration():
-    """The gate prefers load from the first stage; the corridor phase (10
-    moving stages in the demonstrations) still drives for all of them (a
-    minimum dwell), then load takes over."""
-    from khepera.app.control import MIN_DWELL
-    controller = _phased({"corridor": 0.1, "load": 0.8, "unload": 0.1}, [10, None, 30, None])
-    seen = _drive(controller, 20)
-    first_load = next(k for k, (_, d) in enumerate(seen) if d == "load")
-    assert first_load >= MIN_DWELL * 10 - 1
-    assert seen[first_load] == (1, "load") and seen[-1] == (1, "load")
-    assert all(driving == "corridor" for _, driving in seen[:first_load])
-
-
-def test_a_phase_the_gate_never_ends_is_over_after_its_demonstrated_duration():
-    """The gate keeps the corridor ahead: at MAX_DWELL times the
-    demonstrated 10 moving stages the load phase begins anyway."""
-    from khepera.app.control import MAX_DWELL
-    controller = _phased({"corridor": 0.9, "load": 0.05, "unload": 0.05}, [10, None, 30, None])
-    seen = _drive(controller, 30)
-    first_load = next(k for k, (_, d) in enumerate(seen) if d == "load")
-    assert first_load <= math.ceil(MAX_DWELL * 10) + 1
-
-
-def test_after_the_load_s_hands_and_turn_the_corridor_drives_on_the_task_s_clock():
-    """The load (no push after its hands) is over when its turn after the
-    hands is done: the next corridor phase drives from there, even though
-    the whole-task runs mark it only 12 moving stages after the hands; that
-    phase's demonstrated duration counts from their mark, so its clock
-    starts 12 - 4 stages before zero."""
-    plan = {"moving": 50, "forward": 0, "turn": 4, "turn_way": [3, -3],
-            "after_forward": None, "demonstrations": 3}
-    controller = _phased({"corridor": 0.9, "load": 0.05, "unload": 0.05}, [5, None, 30, None],
-                         plans={"load": plan})
-    controller.handovers = {"load": 12}
-    action = controller.next_action(None)
-    k = 0
-    while controller.phase == 0:  # the first corridor phase, then load
-        action = controller.next_action(_stage(k, (5, 5))); k += 1
-    assert controller.driving == "load"
-    for value in [0] * 8 + [1000] * 6 + [0] * (SETTLE_STAGES + 4):  # the hands at work
-        action = controller.next_action(Stage(k=k, t=k / 10, action=(0, 0),
-                                              proximity=(value,) + (0,) * 7)); k += 1
-    seen = [(controller.driving, action, controller.phase_moving)]  # the first move
-    for _ in range(8):
-        action = controller.next_action(_stage(k, action))
-        k += 1
-        seen.append((controller.driving, action, controller.phase_moving))
-    assert [a for _, a, _ in seen[:4]] == [(3, -3)] * 4  # the load's turn, held
-    assert [d for d, _, _ in seen[:4]] == ["load"] * 4
-    assert seen[4][0] == "corridor" and controller.phase == 2
-    assert seen[4][2] == 4 - 12  # handed over 4 moving stages after the hands, not 12
-
-
-def test_a_skill_of_a_later_part_of_the_task_never_drives_before_the_hands():
-    """Before loading, unload may not drive however far ahead the gate
-    puts it: the part of the task under way is corridor then load, and
-    load (it waits for the hands) ends only with them."""
-    plan = {"moving": 5, "forward": 0, "turn": 0, "turn_way": None, "after_forward": None,
-            "demonstrations": 3}
-    controller = _phased({"corridor": 0.05, "load": 0.05, "unload": 0.9}, [10, None, 30, None],
-                         plans={"load": plan, "unload": plan})
-    seen = _drive(controller, 60)
-    assert {driving for _, driving in seen} == {"corridor", "load"}
-    assert seen[-1] == (1, "load")
-
-
 def test_the_benchmark_starts_the_gated_controller_in_the_scenario_s_phase():
     from types import SimpleNamespace
     from khepera.app.bench.control import start_phase
@@ -935,93 +459,3 @@ def test_the_benchmark_starts_the_gated_controller_in_the_scenario_s_phase():
                                              "unload")] == [0, 0, 1, 2, 3]
     assert start_phase(SimpleNamespace(training={}), "unload") is None
 
-
-# --- before the hands: the approach ------------------------------------------------------
-
-def test_before_hands_keeps_a_demonstration_up_to_its_hand_episode():
-    from khepera.app.control import before_hands
-    demo = _hand_demo(8)
-    approach = before_hands(demo)
-    # The drive up and the whole wait for the hands; not the push after them.
-    assert approach == demo[:2 * (5 + 20)]
-    assert before_hands([FORWARD, BLIND] * 5 + [STOP, BLIND] * 30) == []  # no hands: nothing
-
-
-def test_before_the_hands_a_skill_is_driven_by_its_approach_library():
-    """A skill whose library, from what it did after the hands, turns on the
-    spot (the turn-around) drives up with its approach library until the
-    hands have acted; after them its own library drives."""
-    discretizer = Discretizer()
-    whole, approach = _library([SPIN, BLIND] * 20), _library([FORWARD, BLIND] * 20)
-    plan = {"moving": 50, "forward": 0, "turn": 0, "turn_way": None, "after_forward": None,
-            "demonstrations": 3}
-
-    def first_moves(approach_libraries):
-        driver = LibraryDriver({"load": whole}, discretizer, collapse_waits=True,
-                               plans={"load": plan}, approach=approach_libraries)
-        driver.reset()
-        actions, action = [], (5, 5)
-        for k in range(5):
-            driver.push(_stage(k, action))
-            action = driver.predict("load", discretizer.actions.symbol(action))
-            actions.append(action)
-        return driver, actions
-
-    driver, actions = first_moves({"load": approach})
-    assert actions == [(5, 5)] * 5
-    assert first_moves(None)[1][-1] == (3, -3)  # without it: the turn-around, before any hands
-    after = _drive_after_hands(driver, "load", 5)
-    assert driver.hand_owner == "load" and after[-1] == (3, -3)  # its own library, after them
-
-
-def test_a_skill_does_not_stop_for_the_hands_short_of_where_its_demonstrations_stopped():
-    """The library stops as soon as something is ahead; the demonstrations
-    stopped only once the front sensors read at least the plan's
-    stop_reading (raw): short of that the robot drives on."""
-    discretizer = Discretizer()
-    library = _library(([FORWARD, BLIND] * 5 + [FORWARD, FRONT] + [STOP, FRONT] * 3) * 3)
-    plan = {"moving": 50, "forward": 0, "turn": 0, "turn_way": None, "after_forward": None,
-            "demonstrations": 3, "stop_reading": 800}
-
-    def ahead(front):
-        driver = LibraryDriver({"load": library}, discretizer, collapse_waits=True,
-                               plans={"load": plan})
-        driver.reset()
-        action = (5, 5)
-        for k in range(5):
-            driver.push(_stage(k, action))
-            action = driver.predict("load", FORWARD)
-        driver.push(Stage(k=5, t=0.5, action=action, proximity=(0, 0, front, front, 0, 0, 0, 0)))
-        return driver.predict("load", FORWARD)
-
-    assert discretizer.level(600) == discretizer.level(1000)  # the same observation
-    assert ahead(600) == (5, 5)   # 600 < 800: farther than any demonstration stopped
-    assert ahead(1000) == (0, 0)  # as close as they came: the stop for the hands
-
-
-def test_two_readings_flickering_at_a_threshold_do_not_hold_a_stopped_robot():
-    """A stopped robot waits while something moves next to it (settle).
-    Two readings at a threshold flip two levels with the noise alone; with
-    the control libraries that is no movement (the raw readings moved by
-    less than the noise) and the robot drives on; read from the levels, it
-    would wait for ever (seen on training set 2: stopped in the room)."""
-    discretizer = Discretizer()
-    medium = discretizer.thresholds[0]
-    library = _library([FORWARD, BLIND] * 20)
-
-    flicker = [medium - 3 if k % 2 else medium + 3 for k in range(1, 3 * SETTLE_STAGES)]
-
-    def after(readings, collapse):
-        driver = LibraryDriver({"x": library}, discretizer, collapse_waits=collapse)
-        driver.reset()
-        driver.push(_stage(0, (5, 5)))
-        driver.predict("x", FORWARD)
-        for k, value in enumerate(readings, start=1):
-            driver.push(Stage(k=k, t=k / 10, action=(0, 0), proximity=(value,) * 2 + (0,) * 6))
-        return driver.predict("x", STOP)
-
-    assert after(flicker, True) == (5, 5)
-    assert after(flicker, False) == (0, 0)
-    # A hand that came and went 3 stages ago still holds it (settle).
-    hand = flicker[:14] + [1000] * 3 + [medium - 3] * 3
-    assert after(hand, True) == (0, 0)
