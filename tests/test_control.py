@@ -23,7 +23,7 @@ from fakes.arena import ROBOT_RADIUS, load_arena
 from fakes.person import HAND_RADIUS, LOAD_TIMELINE, REACTION_S, UNLOAD_TIMELINE
 from fakes.world import World
 from khepera.app.cli import main
-from khepera.app.control import (controller_for)
+from khepera.app.control import controller_for
 
 REPO = Path(__file__).resolve().parent.parent
 
@@ -156,6 +156,7 @@ def test_a_controller_that_only_waits_never_succeeds(model_path):
 
 def _run_with(scenario, seed, controller, budget) -> bool:
     import random
+
     from fakes.teacher import Teacher
     from khepera.app.bench.control import _Episode
     from khepera.app.bench.judge import Judge
@@ -163,7 +164,7 @@ def _run_with(scenario, seed, controller, budget) -> bool:
     from khepera.robot import Khepera
     from khepera.stream import SensorMotorLoop
     with Khepera(sim_url(seed)) as robot:
-        world = lambda: robot.port.simulator.world  # noqa: E731
+        world = lambda: robot.port.simulator.world
         teacher = Teacher(scenario, world, random.Random(f"khepera-teacher:{seed}"))
         judge = Judge(scenario, world, teacher, budget)
         SensorMotorLoop(robot, _Episode(controller, judge), subscribers=[judge]).run()
@@ -336,7 +337,9 @@ def test_the_person_does_nothing_in_an_arena_without_the_task_regions():
 
 def test_drive_display_shows_the_controller_not_teleop_lines(model_path):
     import io
+
     from rich.console import Console
+
     from khepera.app.commands.drive import _Watch, render
     from khepera.app.recognition import RecognitionModel
     from khepera.robot import Khepera
@@ -344,7 +347,7 @@ def test_drive_display_shows_the_controller_not_teleop_lines(model_path):
     model = RecognitionModel.load(model_path)
     controller = controller_for(model, "gated")
     with Khepera("sim://?realtime=0&arena=ltu&seed=9") as robot:
-        world = lambda: robot.port.simulator.world  # noqa: E731
+        world = lambda: robot.port.simulator.world
         watch = _Watch(controller, world, model.discretizer, budget_stages=None)
         SensorMotorLoop(robot, controller, subscribers=[watch]).run(30)
         console = Console(file=io.StringIO(), width=100, color_system=None)
@@ -452,6 +455,7 @@ def test_the_gated_controller_does_the_whole_task_on_fixed_seeds(model_path):
 
 def test_the_benchmark_starts_the_gated_controller_in_the_scenario_s_phase():
     from types import SimpleNamespace
+
     from khepera.app.bench.control import start_phase
     model = SimpleNamespace(training={"control": {"order": ["corridor", "load", "corridor",
                                                             "unload"]}})

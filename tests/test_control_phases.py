@@ -7,9 +7,21 @@ import pytest
 from hypothesis import given
 from hypothesis import strategies as st
 
-from khepera.app.control.phases import (DWELL, EVENTS, HANDS, LAST, MAX_DWELL, MIN_DWELL, NEXT,
-                                        STATES, TRANSITIONS, WINDOW, PhaseError, phase_state,
-                                        step)
+from khepera.app.control.phases import (
+    DWELL,
+    EVENTS,
+    HANDS,
+    LAST,
+    MAX_DWELL,
+    MIN_DWELL,
+    NEXT,
+    STATES,
+    TRANSITIONS,
+    WINDOW,
+    PhaseError,
+    phase_state,
+    step,
+)
 
 ALLOWED = {
     (DWELL, "min-dwell"): WINDOW,

@@ -10,8 +10,14 @@ import math
 from hypothesis import given
 from hypothesis import strategies as st
 
-from khepera.app.control import (DEADLOCK_STAGES, RULE_NAMES, SETTLE_STAGES, LibraryDriver,
-                                 PSLController, collapse_waits)
+from khepera.app.control import (
+    DEADLOCK_STAGES,
+    RULE_NAMES,
+    SETTLE_STAGES,
+    LibraryDriver,
+    PSLController,
+    collapse_waits,
+)
 from khepera.events import Discretizer
 from khepera.stage import Stage
 from psl import PSL

@@ -15,6 +15,7 @@ from khepera.stage import Stage
 from psl import PSL
 from tests.test_control_rules import BLIND, FORWARD, STOP, _hand_demo
 
+
 @given(st.lists(st.sampled_from([STOP, FORWARD, "u:3,-3"]), min_size=0, max_size=30),
        st.lists(st.sampled_from([BLIND, "y:10000000", "y:22000000"]), min_size=30, max_size=30))
 def test_trimming_and_collapsing_keep_the_moves_and_drop_only_idle_and_repeated_waits(actions, ys):
@@ -140,6 +141,7 @@ def test_plans_keep_the_stored_form_and_old_model_files_load():
 
 def test_a_damaged_plan_is_one_model_error():
     import pytest
+
     from khepera.app.control import SkillPlan
     from khepera.errors import ModelError
     with pytest.raises(ModelError, match="plan"):

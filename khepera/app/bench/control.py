@@ -48,9 +48,16 @@ import sys
 import tempfile
 from dataclasses import dataclass, field
 
+from khepera.app.bench.judge import (  # noqa: F401
+    CONTACT_MM,
+    GIVE_UP_S,
+    PUSH_MAX_MM,
+    PUSH_MIN_MM,
+    STUCK_S,
+    Judge,
+    region_skill,
+)
 from khepera.errors import ConfigError
-from khepera.app.bench.judge import (CONTACT_MM, GIVE_UP_S, PUSH_MAX_MM,  # noqa: F401
-                                     PUSH_MIN_MM, STUCK_S, Judge, region_skill)
 
 SCENARIOS = ("load", "corridor_up", "corridor_down", "unload", "task")
 CONTROLLERS = ("teacher", "flat", "per_skill", "gated", "gated_oracle")
@@ -200,7 +207,7 @@ def run_one(scenario: str, seed: int, kind: str, model=None, budget: int | None 
     url = sim_url(seed) + ("" if hands else "&hands=0")
     with Khepera(url) as robot:
         simulator = robot.port.simulator
-        world = lambda: simulator.world  # noqa: E731
+        world = lambda: simulator.world
         teacher = Teacher(demonstration, world, random.Random(f"khepera-teacher:{seed}"),
                           rate_hz=RATE_HZ, direction=direction)
         if kind == "teacher":

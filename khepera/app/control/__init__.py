@@ -35,25 +35,78 @@ from __future__ import annotations
 
 from .build import KINDS, controller_for
 from .driver import DEADLOCK_STAGES, LibraryDriver
-from .gated import SWITCH_DWELL, SWITCH_MARGIN, GatedController, ObservationGate, PSLController
+from .gated import (
+    SWITCH_DWELL,
+    SWITCH_MARGIN,
+    GatedController,
+    ObservationGate,
+    PSLController,
+)
 from .noise import DEFAULT_NOISE, MOVED_SIGMAS, READING_NOISE, ReadingNoise
 from .phases import MAX_DWELL, MIN_DWELL, TRANSITIONS, PhaseError
 from .plans import SkillPlan, TaskPlan
 from .rules import ACTION_RULES, RULE_NAMES, RULES, SETTLE_STAGES, parse_without
 from .state import DriverState
-from .training import (CONTROL_METHOD, HAND_STOP_STAGES, MAX_PASSES, add_control_libraries,
-                       approach_stop_readings, before_hands, collapse_waits, handovers,
-                       known_observations, phase_durations, skill_plan, successors, task_order,
-                       train_until_settled, trim_idle)
+from .training import (
+    CONTROL_METHOD,
+    HAND_STOP_STAGES,
+    MAX_PASSES,
+    add_control_libraries,
+    approach_stop_readings,
+    before_hands,
+    collapse_waits,
+    handovers,
+    known_observations,
+    phase_durations,
+    skill_plan,
+    successors,
+    task_order,
+    train_until_settled,
+    trim_idle,
+)
 
-__all__ = ["PSLController", "LibraryDriver", "GatedController", "controller_for", "KINDS",
-           "DEADLOCK_STAGES", "SWITCH_MARGIN", "CONTROL_METHOD", "trim_idle", "collapse_waits",
-           "add_control_libraries", "known_observations", "ObservationGate", "skill_plan",
-           "successors", "handovers", "train_until_settled", "HAND_STOP_STAGES", "task_order",
-           "phase_durations", "SWITCH_DWELL", "MIN_DWELL", "MAX_DWELL", "SETTLE_STAGES",
-           "MAX_PASSES", "before_hands", "approach_stop_readings", "SkillPlan", "TaskPlan",
-           "DriverState", "ReadingNoise", "DEFAULT_NOISE", "READING_NOISE", "MOVED_SIGMAS",
-           "RULES", "RULE_NAMES", "ACTION_RULES", "parse_without", "TRANSITIONS", "PhaseError"]
+__all__ = [
+    "ACTION_RULES",
+    "CONTROL_METHOD",
+    "DEADLOCK_STAGES",
+    "DEFAULT_NOISE",
+    "HAND_STOP_STAGES",
+    "KINDS",
+    "MAX_DWELL",
+    "MAX_PASSES",
+    "MIN_DWELL",
+    "MOVED_SIGMAS",
+    "READING_NOISE",
+    "RULES",
+    "RULE_NAMES",
+    "SETTLE_STAGES",
+    "SWITCH_DWELL",
+    "SWITCH_MARGIN",
+    "TRANSITIONS",
+    "DriverState",
+    "GatedController",
+    "LibraryDriver",
+    "ObservationGate",
+    "PSLController",
+    "PhaseError",
+    "ReadingNoise",
+    "SkillPlan",
+    "TaskPlan",
+    "add_control_libraries",
+    "approach_stop_readings",
+    "before_hands",
+    "collapse_waits",
+    "controller_for",
+    "handovers",
+    "known_observations",
+    "parse_without",
+    "phase_durations",
+    "skill_plan",
+    "successors",
+    "task_order",
+    "train_until_settled",
+    "trim_idle",
+]
 
 #: Names the ground-truth judge used to be imported by from here; they live
 #: in the benchmark now (:mod:`khepera.app.bench.judge`) and are forwarded on

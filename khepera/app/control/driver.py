@@ -12,13 +12,21 @@ in their listed order. All mutable state is one
 
 from __future__ import annotations
 
-from typing import Mapping
+from collections.abc import Mapping
 
 from khepera.errors import ModelError
 from khepera.events import Discretizer, is_action
 from khepera.stage import Stage
 
-from ._events import FLICKER_STEPS, STOP, STOP_SYMBOL, is_spin, level_steps, nearest, pushing
+from ._events import (
+    FLICKER_STEPS,
+    STOP,
+    STOP_SYMBOL,
+    is_spin,
+    level_steps,
+    nearest,
+    pushing,
+)
 from .noise import DEFAULT_NOISE, ReadingNoise
 from .plans import plans_of
 from .rules import ACTION_RULES, RULE_NAMES, Decision

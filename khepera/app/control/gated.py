@@ -6,7 +6,7 @@ which skill's library drives, through the task's phases
 from __future__ import annotations
 
 import math
-from typing import Callable, Mapping
+from collections.abc import Callable, Mapping
 
 from khepera.errors import ModelError
 from khepera.events import Discretizer

@@ -7,8 +7,8 @@ writes it back unchanged."""
 
 from __future__ import annotations
 
+from collections.abc import Mapping
 from dataclasses import dataclass, field
-from typing import Mapping
 
 from khepera.errors import ModelError
 
@@ -44,7 +44,7 @@ class SkillPlan:
     stop_reading: int | None = None
 
     @classmethod
-    def from_dict(cls, data: Mapping) -> "SkillPlan":
+    def from_dict(cls, data: Mapping) -> SkillPlan:
         """The plan from its stored form (a model file's dict; keys absent in
         older files take their defaults)."""
         if isinstance(data, SkillPlan):
@@ -97,7 +97,7 @@ class TaskPlan:
     handovers: Mapping[str, int] = field(default_factory=dict)
 
     @classmethod
-    def from_dict(cls, data: Mapping | None) -> "TaskPlan":
+    def from_dict(cls, data: Mapping | None) -> TaskPlan:
         """From ``training["control"]`` as stored (the approach libraries in
         it are read by the controller's builder, not here)."""
         data = data or {}

@@ -21,13 +21,24 @@ rule has).
 
 from __future__ import annotations
 
+from collections.abc import Callable
 from dataclasses import dataclass
-from typing import Callable
 
 from khepera.errors import ConfigError
 
-from ._events import (ARC_LEFT_KEY, ARC_RIGHT_KEY, CLOSE_LEVEL, FORWARD_KEY, FRONT_SENSORS,
-                      LEFT_SIDE, RIGHT_SIDE, STOP, STOP_SYMBOL, is_forward, is_spin)
+from ._events import (
+    ARC_LEFT_KEY,
+    ARC_RIGHT_KEY,
+    CLOSE_LEVEL,
+    FORWARD_KEY,
+    FRONT_SENSORS,
+    LEFT_SIDE,
+    RIGHT_SIDE,
+    STOP,
+    STOP_SYMBOL,
+    is_forward,
+    is_spin,
+)
 from .training import HAND_STOP_STAGES
 
 #: A stopped robot whose view changed (a raw reading moved by more than the

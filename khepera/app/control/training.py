@@ -18,8 +18,18 @@ import statistics
 
 from khepera.errors import ModelError
 
-from ._events import (FLICKER_STEPS, FRONT_SENSORS, STOP, STOP_SYMBOL, is_forward, is_spin,
-                      level_steps, pair_of, pairs_of, pushing)
+from ._events import (
+    FLICKER_STEPS,
+    FRONT_SENSORS,
+    STOP,
+    STOP_SYMBOL,
+    is_forward,
+    is_spin,
+    level_steps,
+    pair_of,
+    pairs_of,
+    pushing,
+)
 from .noise import DEFAULT_NOISE, ReadingNoise
 from .plans import SkillPlan, TaskPlan
 
