@@ -223,6 +223,12 @@ def test_drive_refuses_options_that_do_not_apply(model_path, capsys, argv, words
     assert words in err and "Traceback" not in err and err.count("\n") == 1
 
 
+def test_drive_without_an_unknown_rule_is_one_sentence_and_exit_2(model_path, capsys):
+    assert main(["drive", str(model_path), "--no-hud", "--without", "magic"]) == 2
+    err = capsys.readouterr().err
+    assert "'magic'" in err and "phases" in err and err.count("\n") == 1
+
+
 def test_drive_gated_and_flat_are_exclusive(model_path, capsys):
     with pytest.raises(SystemExit) as exit_:
         main(["drive", str(model_path), "--gated", "--flat"])

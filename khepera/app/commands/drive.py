@@ -64,6 +64,8 @@ def register(subparsers) -> None:
                              "1 with the live display, 0 = as fast as it goes without it)")
     parser.add_argument("--no-hud", action="store_true",
                         help="no live display; print the summary at the end")
+    parser.add_argument("--without", default=None, metavar="RULE[,RULE]",
+                        help="switch these controller rules off (docs/control.md names them)")
     parser.add_argument("--log", metavar="FILE", default=None,
                         help="write every stage's lambdas (every recognizer of the model) as "
                              "JSON lines to FILE (must not exist)")
@@ -232,13 +234,18 @@ def summary(watch: _Watch, controller, ended: str) -> str:
 
 
 def run(args) -> int:
-    from khepera.app.control import controller_for
+    from khepera.app.control import controller_for, parse_without
     from khepera.app.recognition import RecognitionModel
     from khepera.robot import Khepera, stop_motors_on_signals
 
     check_options(args)
+    try:
+        without = parse_without(getattr(args, "without", None))
+    except ConfigError as error:
+        print(f"khepera drive: {error}", file=sys.stderr)
+        return 2
     model = RecognitionModel.load(args.model)
-    controller = controller_for(model, args.kind)
+    controller = controller_for(model, args.kind, without=without)
     hud = not args.no_hud and sys.stdout.isatty()
     if args.port is None:
         url = SIM_TEMPLATE.format(seed=DEFAULT_SEED if args.seed is None else args.seed)
