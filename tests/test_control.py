@@ -469,3 +469,20 @@ def test_the_benchmark_starts_the_gated_controller_in_the_scenario_s_phase():
                                              "unload")] == [0, 0, 1, 2, 3]
     assert start_phase(SimpleNamespace(training={}), "unload") is None
 
+
+
+@pytest.mark.parametrize("kind, scenario", [("flat", "load"), ("per_skill", "unload"),
+                                            ("gated_oracle", "unload")])
+def test_rules_off_change_nothing_in_a_controller_they_do_not_act_in(model_path, kind, scenario):
+    """The ablation runs a rule only with the controllers it can act in
+    (Rule.controllers) and copies the others' cells: switching off every
+    rule that does not act in a controller leaves its run the same."""
+    from khepera.app.bench.control import run_one
+    from khepera.app.control import RULES
+    from khepera.app.recognition import RecognitionModel
+    model = RecognitionModel.load(model_path)
+    idle = {r.name for r in RULES if kind not in r.controllers}
+    assert idle  # there is something to switch off
+    budget = 2 * run_one(scenario, 101, "teacher").stages
+    assert run_one(scenario, 101, kind, model, budget) == \
+        run_one(scenario, 101, kind, model, budget, without=idle)
