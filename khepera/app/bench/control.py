@@ -36,6 +36,13 @@ contacts (stages where the robot's rim comes within 0.5 mm of a wall, counted
 once per touch), stuck episodes (:data:`STUCK_S` seconds without moving,
 counted once per episode), fallbacks per stage (the controller's), and the
 time to completion (virtual seconds).
+
+``--without RULE[,RULE]`` switches controller rules off (docs/control.md);
+``--ablation`` runs everything with all rules on and then with each rule off
+in turn (:func:`ablation`); ``--jobs N`` runs the units (one scenario in the
+world of one test seed) in N worker processes, collected in the units'
+order, so the results do not depend on N. The judge is
+:mod:`khepera.app.bench.judge`.
 """
 
 from __future__ import annotations
