@@ -317,15 +317,6 @@ def test_without_a_rule_that_matters_the_gated_task_is_judged_differently(model_
     assert on.success and not off.success, (on.ended, off.ended)
 
 
-def test_a_gate_without_the_observation_gate_rule_is_the_recognizer_s_filter(model_path):
-    from khepera.app.control import ObservationGate
-    from khepera.app.recognition import RecognitionModel
-    model = RecognitionModel.load(model_path)
-    assert isinstance(controller_for(model, "gated").gate, ObservationGate)
-    plain = controller_for(model, "gated", without={"observation-gate"}).gate
-    assert not isinstance(plain, ObservationGate) and hasattr(plain, "update_one")
-
-
 def test_the_controller_never_imports_the_simulator():
     code = ("import sys, khepera.app.control, khepera.app.control.build; "
             "print(sorted(m for m in sys.modules if m == 'fakes' or m.startswith('fakes.') "

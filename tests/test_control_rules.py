@@ -7,8 +7,6 @@ from __future__ import annotations
 
 import math
 
-from hypothesis import given
-from hypothesis import strategies as st
 
 from khepera.app.control import (
     DEADLOCK_STAGES,
@@ -159,10 +157,9 @@ def _drive_after_hands(driver, name, stages):
     return actions
 
 
-def test_the_push_lasts_as_demonstrated_and_then_the_skill_is_over():
+def test_the_push_lasts_as_demonstrated_and_then_the_robot_backs_off():
     """A library that would push forever (it saw only pushing) pushes as
-    long as the demonstrations did, backs off as they did, and once the
-    skill's moves after the hands are done, stops."""
+    long as the demonstrations did and backs off as they did."""
     discretizer = Discretizer()
     library = _library([FORWARD, FRONT] * 40)
     plan = {"moving": 20, "forward": 10, "after_forward": [-5, -5], "demonstrations": 3}
@@ -171,20 +168,14 @@ def test_the_push_lasts_as_demonstrated_and_then_the_skill_is_over():
     assert driver.hand_episodes == 1 and driver.hand_owner == "unload"
     back = actions.index((-5, -5))
     assert 9 <= actions[:back].count((5, 5)) <= 11  # the pushes: as long as demonstrated
-    assert driver.plan_done("unload") and actions[-1] == (0, 0)
     # Without a plan the same library pushes on.
     plain = LibraryDriver({"unload": library}, discretizer)
     pushes = _drive_after_hands(plain, "unload", 30)
     assert (-5, -5) not in pushes and pushes[-20:] == [(5, 5)] * 20
-    # Without back-off the push ends with the plan's moving stages, not
-    # with the back; without end the robot backs off and drives on.
+    # Without back-off the push is held and then the library pushes on: no back.
     no_back = LibraryDriver({"unload": library}, discretizer, plans={"unload": plan},
                             rules=without("back-off"))
     assert (-5, -5) not in _drive_after_hands(no_back, "unload", 30)
-    no_end = LibraryDriver({"unload": library}, discretizer, plans={"unload": plan},
-                           rules=without("end"))
-    endless = _drive_after_hands(no_end, "unload", 30)
-    assert not no_end.plan_done("unload") and (-5, -5) in endless and endless[-1] != (0, 0)
 
 
 def test_a_gated_skill_that_is_over_hands_over_to_the_next_in_the_task():
@@ -201,7 +192,7 @@ def test_a_gated_skill_that_is_over_hands_over_to_the_next_in_the_task():
     def drive(rules):
         controller = GatedController(libraries, discretizer, oracle=lambda: "load",
                                      plans={"load": plan}, successors={"load": "corridor"},
-                                     rules=rules)
+                                     handovers={"load": 5}, rules=rules)
         controller.oracle = None  # the gate decides (a fake that keeps load ahead)
         controller.gate = Gate()
         controller.next_action(None)
@@ -218,9 +209,9 @@ def test_a_gated_skill_that_is_over_hands_over_to_the_next_in_the_task():
     controller, action = drive(RULE_NAMES)
     assert controller.driving == "corridor" and "load" in controller.done
     assert action == (3, -3)  # the corridor library drives, although the gate prefers load
-    # Without the hand-over the load, its part done, drives on and stops (rule end).
+    # Without the hand-over the load drives on past the whole-task runs' mark.
     controller, action = drive(without("hand-over"))
-    assert controller.driving == "load" and not controller.done and action == (0, 0)
+    assert controller.driving == "load" and not controller.done and action == (5, 5)
 
 
 def _drive_then_stop(driver: LibraryDriver, skill: str, still: list) -> int:
@@ -329,11 +320,11 @@ def test_driving_on_with_a_wall_close_on_one_side_arcs_away_from_it():
     assert action(left_wall, True, without("keep-clear")) == (5, 5)
 
 
-def test_after_the_hands_the_robot_squares_up_to_the_cylinder_and_pushes_it():
-    """The unload plan: turn one way as long as demonstrated; if the front
-    sensor on that side still reads the cylinder closer, turn on until the
-    front pair reads it alike; then push, held as long as demonstrated, even
-    though the library would back off at once."""
+def test_after_the_hands_the_robot_turns_and_pushes_the_cylinder_steered_to_it():
+    """The unload plan: turn one way as long as demonstrated; then, with the
+    cylinder close ahead, push, steered towards the front sensor that reads
+    it closer, held as long as demonstrated (forward stages), then back off,
+    even though the library would back off at once."""
     discretizer = Discretizer()
     right, back = "u:3,-3", "u:-5,-5"
     library = _library([right, BLIND] * 5 + [back, "y:00220000"] * 10)
@@ -355,16 +346,14 @@ def test_after_the_hands_the_robot_squares_up_to_the_cylinder_and_pushes_it():
         return actions
 
     actions = after_hands()
-    # 5 spins demonstrated; then on while the right front sensor reads more
-    # (the decision after each of the 8 lopsided views is a spin).
-    assert actions[:9] == [(3, -3)] * 9
-    pushes = actions[9:]
-    first_back = pushes.index((-5, -5))
-    assert pushes[:first_back] == [(5, 5)] * first_back and 7 <= first_back <= 9
-    # Without square-up the turn stops after the demonstrated 5 spins.
-    assert after_hands(without("square-up"))[5:9] != [(3, -3)] * 4
+    assert actions[:5] == [(3, -3)] * 5  # the 5 spins demonstrated
+    assert actions[5] == (-5, -5)  # nothing close ahead yet: the library backs off
+    # Close ahead, the right front sensor reading more: the arc towards it,
+    # then straight on; 8 forward stages as demonstrated, then back.
+    assert actions[6:9] == [(5, 3)] * 3 and actions[9:14] == [(5, 5)] * 5
+    assert actions[14:] == [(-5, -5)] * len(actions[14:])
     # Without push the library backs off after the turn, never pushing.
-    assert (5, 5) not in after_hands(without("push"))[9:]
+    assert not any(a[0] > 0 and a[1] > 0 for a in after_hands(without("push"))[5:])
     # Without the plan the library backs off straight after its turn.
     plain = LibraryDriver({"unload": library}, discretizer)
     plain.reset()
@@ -396,13 +385,15 @@ def test_after_the_hands_the_turn_is_held_as_long_and_one_way_as_demonstrated():
     assert _drive_after_hands(plain, "load", 45)[:34] != [(3, -3)] * 34
 
 
-def test_the_gate_weighs_the_skills_by_what_the_robot_sees_not_by_its_own_actions():
+def test_the_gate_hands_the_driving_to_the_skill_that_predicts_what_the_robot_sees():
     """Both libraries predict the forward key; only one predicts the wall
-    ahead the robot sees: that skill takes over from the one driving."""
-    from khepera.app.control import GatedController, ObservationGate
+    ahead the robot sees: the gate (the Bayes filter) puts that skill ahead
+    and it takes over from the one driving."""
+    from khepera.app.control import GatedController
+    from psl.recognizers import BayesFilterComparison
     discretizer = Discretizer()
     libraries = {"open": _library([FORWARD, BLIND] * 30), "wall": _library([FORWARD, FRONT] * 30)}
-    gate = ObservationGate(libraries, switch_probability=0.01, epsilon=1e-3, tempering=1.0)
+    gate = BayesFilterComparison(libraries, switch_probability=0.01, epsilon=1e-3, tempering=1.0)
     controller = GatedController(libraries, discretizer, gate=gate)
     controller.next_action(None)
     assert controller.driving == "open"
@@ -413,18 +404,6 @@ def test_the_gate_weighs_the_skills_by_what_the_robot_sees_not_by_its_own_action
     lambdas = controller.lambdas()
     assert controller.driving == "wall" and lambdas["wall"] > 0.9
     assert abs(sum(lambdas.values()) - 1) < 1e-9
-
-
-@given(st.lists(st.dictionaries(st.sampled_from(["a", "b", "c"]),
-                                st.floats(0, 1, allow_nan=False), min_size=3, max_size=3),
-                max_size=30))
-def test_the_observation_gate_keeps_a_distribution(updates):
-    from khepera.app.control import ObservationGate
-    gate = ObservationGate(("a", "b", "c"), 0.01, 1e-3, 1.0)
-    for likelihoods in updates:
-        gate.update(likelihoods)
-    lambdas = gate.lambdas()
-    assert abs(sum(lambdas.values()) - 1) < 1e-9 and all(0 <= v <= 1 for v in lambdas.values())
 
 
 def _phased(lambdas, durations, plans=None, rules=RULE_NAMES):
@@ -561,32 +540,6 @@ def test_before_the_hands_a_skill_is_driven_by_its_approach_library():
     assert first_moves({"load": approach}, without("approach"))[1][-1] == (3, -3)
     after = _drive_after_hands(driver, "load", 5)
     assert driver.hand_owner == "load" and after[-1] == (3, -3)  # its own library, after them
-
-
-def test_a_skill_does_not_stop_for_the_hands_short_of_where_its_demonstrations_stopped():
-    """The library stops as soon as something is ahead; the demonstrations
-    stopped only once the front sensors read at least the plan's
-    stop_reading (raw): short of that the robot drives on."""
-    discretizer = Discretizer()
-    library = _library(([FORWARD, BLIND] * 5 + [FORWARD, FRONT] + [STOP, FRONT] * 3) * 3)
-    plan = {"moving": 50, "forward": 0, "turn": 0, "turn_way": None, "after_forward": None,
-            "demonstrations": 3, "stop_reading": 800}
-
-    def ahead(front, rules=RULE_NAMES):
-        driver = LibraryDriver({"load": library}, discretizer, collapse_waits=True,
-                               plans={"load": plan}, rules=rules)
-        driver.reset()
-        action = (5, 5)
-        for k in range(5):
-            driver.push(_stage(k, action))
-            action = driver.predict("load", FORWARD)
-        driver.push(Stage(k=5, t=0.5, action=action, proximity=(0, 0, front, front, 0, 0, 0, 0)))
-        return driver.predict("load", FORWARD)
-
-    assert discretizer.level(600) == discretizer.level(1000)  # the same observation
-    assert ahead(600) == (5, 5)   # 600 < 800: farther than any demonstration stopped
-    assert ahead(1000) == (0, 0)  # as close as they came: the stop for the hands
-    assert ahead(600, without("stop-short")) == (0, 0)
 
 
 def test_two_readings_flickering_at_a_threshold_do_not_hold_a_stopped_robot():

@@ -23,8 +23,7 @@ The package:
   one order the driver applies them (:data:`ACTION_RULES`);
 * :mod:`.driver`: :class:`LibraryDriver`, Algorithm 2 and the rules;
 * :mod:`.phases`: the gated controller's phases as a transition table;
-* :mod:`.gated`: :class:`PSLController`, :class:`ObservationGate`,
-  :class:`GatedController`;
+* :mod:`.gated`: :class:`PSLController`, :class:`GatedController`;
 * :mod:`.build`: :func:`controller_for`.
 
 Nothing here knows the simulated world; the benchmark's ground-truth judge
@@ -39,7 +38,6 @@ from .gated import (
     SWITCH_DWELL,
     SWITCH_MARGIN,
     GatedController,
-    ObservationGate,
     PSLController,
 )
 from .noise import DEFAULT_NOISE, MOVED_SIGMAS, READING_NOISE, ReadingNoise
@@ -86,7 +84,6 @@ __all__ = [
     "DriverState",
     "GatedController",
     "LibraryDriver",
-    "ObservationGate",
     "PSLController",
     "PhaseError",
     "ReadingNoise",

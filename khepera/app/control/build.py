@@ -7,7 +7,7 @@ from collections.abc import Callable
 from khepera.errors import ModelError
 
 from .driver import DEADLOCK_STAGES
-from .gated import GatedController, ObservationGate, PSLController
+from .gated import GatedController, PSLController
 from .noise import DEFAULT_NOISE, ReadingNoise
 from .plans import TaskPlan
 from .rules import enabled
@@ -44,18 +44,14 @@ def _approach_libraries(model, control) -> dict:
     return {skill: cache[skill] for skill in stored if skill in cache}
 
 
-def _gate(model, libraries, rules):
-    """A fresh gate over the skill libraries with the model's chosen
-    parameters (its own copy: the live recognizers keep theirs): the
-    :class:`ObservationGate` (rule ``observation-gate``), else the model's
-    Bayes filter over actions and observations."""
+def _gate(model, libraries):
+    """A fresh gate over the skill libraries: the model's Bayes filter over
+    actions and observations with its chosen parameters (its own copy: the
+    live recognizers keep theirs)."""
     from psl.recognizers import BayesFilterComparison
     bayes = model.recognizers.get(CONTROL_METHOD) or model.recognizers.get("bayes")
     if bayes is None:
         bayes = BayesFilterComparison(libraries)
-    if "observation-gate" in rules:
-        return ObservationGate(libraries, bayes.switch_probability, bayes.epsilon,
-                               bayes.tempering)
     return bayes.with_parameters()
 
 
@@ -101,7 +97,7 @@ def controller_for(model, kind: str = "gated", *, skill: str | None = None,
             raise ModelError("a gated_oracle controller needs the oracle (the true skill).")
         return GatedController(libraries, model.discretizer, oracle=oracle, plans=plans,
                                approach=approach, **common)
-    return GatedController(libraries, model.discretizer, gate=_gate(model, libraries, rules),
+    return GatedController(libraries, model.discretizer, gate=_gate(model, libraries),
                            plans=plans, successors=task.successors, handovers=task.handovers,
                            order=list(task.order), durations=list(task.durations), start=start,
                            approach=approach, **common)

@@ -139,10 +139,8 @@ class LibraryDriver:
         return y
 
     def _feed_trackers(self, u: str, y: str) -> None:
-        """Every library's tracker takes the stage; the gate's evidence is
-        how well each skill's library predicted what the robot saw (the raw
-        observation: one it never saw is no evidence for it), never the
-        action, which the controller chose itself."""
+        """Every library's tracker takes the stage (the idle start and a wait
+        that goes on excepted)."""
         s = self.state
         idle = not s.moved and "idle-start" in self.rules
         for name, tracker in self.trackers.items():
@@ -159,8 +157,6 @@ class LibraryDriver:
             else:
                 tracker.push(u)
                 events.append(u)
-            if name in self.names:
-                s.likelihoods[name] = tracker.predict_proba().get(y, 0.0)
             tracker.push(seen)
             events.append(seen)
             if len(events) > 2 * _KEPT_EVENTS:
@@ -225,7 +221,6 @@ class LibraryDriver:
         u, y = self.discretizer.stage_events(last)
         s.repeated_wait = (u == STOP_SYMBOL and s.last_stage == (u, y))
         s.last_stage = (u, y)
-        s.likelihoods = {}
         self._feed_trackers(u, y)
         action, readings = tuple(last.action), tuple(last.proximity)
         self._follow_hands(action, y, readings)
@@ -255,14 +250,6 @@ class LibraryDriver:
             return approach
         return name
 
-    def plan_done(self, name: str) -> bool:
-        """Skill ``name`` has done what its demonstrations do after the
-        hands (rule ``end``: its plan's moving stages since the hand episode
-        it waited for)."""
-        plan = self.plans.get(name)
-        return ("end" in self.rules and plan is not None and self.state.hand_owner == name
-                and self.state.after_hand_moving >= plan.moving)
-
     def _algorithm_2(self, name: str, u: str) -> tuple[str, bool]:
         """Library ``name``'s prediction (the head of the longest match), or,
         if it has none, its most probable action, else ``u``; and whether
@@ -286,8 +273,6 @@ class LibraryDriver:
                      self.discretizer.actions, fallback=fallback)
         for apply in self.walk:
             apply(self, d)
-            if d.over:
-                break
         if d.fallback:
             s.fallbacks += 1
         if d.pair != STOP:

@@ -5,13 +5,11 @@ which skill's library drives, through the task's phases
 
 from __future__ import annotations
 
-import math
 from collections.abc import Callable, Mapping
 
 from khepera.errors import ModelError
 from khepera.events import Discretizer
 from khepera.stage import Stage
-from psl.recognizers import switching_prior
 
 from ._events import STOP
 from .driver import DEADLOCK_STAGES, LibraryDriver
@@ -91,36 +89,6 @@ class PSLController(_DrivenByLibraries):
                 "switches": 0}
 
 
-class ObservationGate:
-    """The gate: a Bayes filter over the skills (the same recursion as
-    :class:`psl.recognizers.BayesFilterComparison`, with its parameters)
-    whose evidence is only the observations, as each skill's library
-    predicted them (rule ``observation-gate``). The actions are left out:
-    while a library drives, the actions are its own predictions, so
-    counting them makes the driving skill confirm itself."""
-
-    def __init__(self, skills, switch_probability: float, epsilon: float, tempering: float):
-        self.skills = tuple(skills)
-        self.switch_probability = float(switch_probability)
-        self.epsilon = float(epsilon)
-        self.tempering = float(tempering)
-        self.reset()
-
-    def reset(self) -> None:
-        self._posterior = {s: 1.0 / len(self.skills) for s in self.skills}
-
-    def update(self, likelihoods: Mapping[str, float]) -> None:
-        """One observation: ``likelihoods`` skill -> P(y | that library)."""
-        prior = switching_prior([self._posterior[s] for s in self.skills], self.switch_probability)
-        weighted = {s: p * max(likelihoods.get(s, 0.0), self.epsilon) ** self.tempering
-                    for s, p in zip(self.skills, prior)}
-        total = math.fsum(weighted.values())
-        self._posterior = {s: w / total for s, w in weighted.items()}
-
-    def lambdas(self) -> dict[str, float]:
-        return dict(self._posterior)
-
-
 class GatedController(_DrivenByLibraries):
     """One library per skill; the gate's lambdas (or an oracle) choose which
     drives.
@@ -128,9 +96,9 @@ class GatedController(_DrivenByLibraries):
     Args:
         libraries: skill -> frozen PSL library (the skill's demonstrations).
         discretizer: the model's.
-        gate: an :class:`ObservationGate`, or a recognizer with
-            ``update_one(event)``, ``lambdas()`` and ``reset()`` over the same
-            skills; used when ``oracle`` is None.
+        gate: a recognizer with ``update_one(event)``, ``lambdas()`` and
+            ``reset()`` over the same skills (the Bayes filter); used when
+            ``oracle`` is None.
         oracle: zero-argument callable returning the skill that should drive
             now (ground truth); replaces the gate.
         order, durations: the task's phases and their demonstrated moving
@@ -252,7 +220,7 @@ class GatedController(_DrivenByLibraries):
             return True
         if skill in self.handovers and s.hand_owner == skill:
             return s.after_hand_moving >= self.handovers[skill]
-        return d.plan_done(skill)
+        return False
 
     def _hand_over(self) -> None:
         """The driving skill is over: the skill that follows it (the next
@@ -306,14 +274,8 @@ class GatedController(_DrivenByLibraries):
     def _update_gate(self, u: str, y: str) -> None:
         if self.gate is None or (self.driver.collapse_waits and self.driver.state.repeated_wait):
             return
-        if isinstance(self.gate, ObservationGate):
-            if len(self.driver.state.likelihoods) == len(self.skills):
-                # (a library for which the same wait goes on has seen nothing
-                # new: no stage of evidence for any of them)
-                self.gate.update(self.driver.state.likelihoods)
-        else:
-            self.gate.update_one(u)
-            self.gate.update_one(y)
+        self.gate.update_one(u)
+        self.gate.update_one(y)
         self._lambdas = dict(self.gate.lambdas())
 
     def _choose(self) -> None:

@@ -10,8 +10,7 @@ Two kinds:
   each sees what the rules before it made of the action.
 * *Switches* acting elsewhere: on what a library is told it sees
   (``nearest-observation``), on which library drives (``approach``), on what
-  counts as a change (``raw-changes``), on the gate (``observation-gate``)
-  and on the gated controller's phases (``phases``, ``hand-over``,
+  counts as a change (``raw-changes``) and on the gated controller's phases (``phases``, ``hand-over``,
   ``hand-over-at-turn``).
 
 :data:`RULES` lists every rule; :func:`enabled` turns ``--without NAMES``
@@ -62,10 +61,8 @@ class Decision:
     fallback: bool = False
     #: ``settle`` made this stop: no later rule makes it a move.
     held: bool = False
-    #: ``turn`` or ``square-up`` chose this turn.
+    #: ``turn`` chose this turn.
     turned_now: bool = False
-    #: ``end``: the skill is over; no later rule applies.
-    over: bool = False
 
     def take_symbol(self, symbol: str) -> None:
         self.predicted, self.pair = symbol, self.actions.pair(symbol)
@@ -75,42 +72,6 @@ class Decision:
 
 
 # --- the action rules, in the order the driver applies them ----------------------
-
-def end(driver, d: Decision) -> None:
-    """``end``: after the demonstrations' median number of moving stages
-    after the hands (the plan's ``moving``) the skill is over and its own
-    controller stops. Assumes the demonstration's end is the skill's end."""
-    if driver.plan_done(d.name):
-        d.take_symbol(STOP_SYMBOL)
-        d.fallback, d.over = False, True
-        driver.state.nothing_to_predict = False
-
-
-def short_of_stop(driver, name: str) -> bool:
-    """Skill ``name`` waits for hands that have not come yet, the robot is
-    moving, and its front sensors read less than the demonstrations' did
-    where they stopped for the hands (the plan's ``stop_reading``)."""
-    s, plan = driver.state, driver.plans.get(name)
-    threshold = plan.stop_reading if plan else None
-    return (threshold is not None and s.hand_owner != name and s.last_pair != STOP and
-            bool(s.readings) and max(s.readings[i] for i in FRONT_SENSORS) < threshold)
-
-
-def stop_short(driver, d: Decision) -> None:
-    """``stop-short``: a stop predicted while moving, before the hands, with
-    the front readings below the farthest at which a demonstration stopped
-    for them, is not made: the forward key is kept (else the deadlock's way
-    out). Assumes the person acts only on a robot as close as the
-    demonstrations came."""
-    if d.pair == STOP and short_of_stop(driver, d.name):
-        last = driver.state.last_pair
-        moving = (d.actions.symbol(last) if is_forward(last) else
-                  driver.moving_choice(driver.library_for(d.name)))
-        if moving is not None:
-            d.take_symbol(moving)
-            d.fallback = True
-            driver.state.approached += 1
-
 
 def settle(driver, d: Decision) -> None:
     """``settle``: a stopped robot whose view changed less than
@@ -212,33 +173,6 @@ def turn(driver, d: Decision) -> None:
         d.turned_now = True
 
 
-def facing_side_closer(driver) -> bool:
-    """The front sensor on the side of the turn reads more than the other,
-    by more than the readings' noise (the robot does not face it yet)."""
-    s = driver.state
-    left, right = FRONT_SENSORS
-    side, other = (right, left) if s.turn_way[0] > 0 else (left, right)
-    p, q = s.readings[side], s.readings[other]
-    return p > q and driver.noise.moved((p,), (q,))
-
-
-def square_up(driver, d: Decision) -> None:
-    """``square-up``: a turn to something to push (the plan pushes) goes on
-    while the front sensor on the side it turns to reads more than the
-    other, at most to twice the plan's turn: the robot faces the cylinder
-    squarely, as a person lines up a push."""
-    s, plan = driver.state, driver.plans.get(d.name)
-    if d.turned_now or plan is None or not _turning_after_hands(driver, d.name):
-        return
-    if plan.forward and s.turn_way is not None and s.after_hand_turn < 2 * plan.turn and \
-            facing_side_closer(driver):
-        if d.pair != s.turn_way:
-            d.fallback = True
-            s.aligned += 1
-        d.take_pair(s.turn_way)
-        d.turned_now = True
-
-
 def push_key(driver) -> tuple[int, int]:
     """Forward, or the arc towards the front sensor that reads the cylinder
     closer (by more than the readings' noise)."""
@@ -317,23 +251,16 @@ RULES = (
          "it knows", _ALL),
     Rule("raw-changes", "a change of the still robot's view is a raw reading moved by more "
          "than the noise (else the levels)", _LIBRARIES),
-    Rule("end", "the skill is over after the plan's moving stages after the hands", _LIBRARIES,
-         end),
-    Rule("stop-short", "no stop for the hands short of where the demonstrations stopped",
-         _LIBRARIES, stop_short),
     Rule("settle", "a stopped robot whose view just changed stays stopped", _ALL, settle),
     Rule("deadlock", "a wait nothing ends is left by the best supported move", _ALL, deadlock),
     Rule("keep-clear", "a forward key with a wall close on one side arcs away", _LIBRARIES,
          keep_clear),
     Rule("turn", "after the hands, the plan's turn, held one way round", _LIBRARIES, turn),
-    Rule("square-up", "the turn goes on until the front pair reads the cylinder alike",
-         _LIBRARIES, square_up),
     Rule("push", "the push begins after the turn and is held as long as demonstrated",
          _LIBRARIES, push),
     Rule("back-off", "after the push, the demonstrations' next action (back)", _LIBRARIES,
          back_off),
     Rule("approach", "before the hands, the skill's approach library drives", _LIBRARIES),
-    Rule("observation-gate", "the gate weighs the skills by the observations only", _GATED),
     Rule("hand-over", "a skill that did its part after the hands hands over to the next",
          _GATED),
     Rule("hand-over-at-turn", "a skill that pushes nothing is over when its turn is done",
@@ -342,8 +269,7 @@ RULES = (
          _GATED),
 )
 RULE_NAMES = tuple(rule.name for rule in RULES)
-_ORDER = ("end", "stop-short", "settle", "deadlock", "idle-start", "keep-clear", "turn",
-          "square-up", "push", "back-off")
+_ORDER = ("settle", "deadlock", "idle-start", "keep-clear", "turn", "push", "back-off")
 #: The action rules, in the order the driver applies them.
 ACTION_RULES = tuple(next(r for r in RULES if r.name == name) for name in _ORDER)
 

@@ -26,12 +26,8 @@ class DriverState:
     substitutions: int = 0
     #: Moves held back while something moved next to the robot (rule ``settle``).
     holds: int = 0
-    #: Stops not made short of the demonstrations' (rule ``stop-short``).
-    approached: int = 0
     #: Stages the held turn after the hands changed (rule ``turn``).
     turned: int = 0
-    #: Stages the squaring up changed (rule ``square-up``).
-    aligned: int = 0
     #: Stages the push changed (rule ``push``), and those its end changed.
     pushes_held: int = 0
     capped: int = 0
@@ -47,8 +43,6 @@ class DriverState:
     last_pair: tuple[int, int] = STOP
     #: The skill asked last (:meth:`LibraryDriver.predict`).
     driving_now: str | None = None
-    #: skill -> P(y | that library) at the last stage (the gate's evidence).
-    likelihoods: dict = field(default_factory=dict)
 
     # -- the stream of stages
     #: The robot has moved since the reset (rule ``idle-start``).
