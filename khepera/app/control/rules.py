@@ -9,9 +9,9 @@ Two kinds:
   driver walks them in exactly the listed order after every prediction;
   each sees what the rules before it made of the action.
 * *Switches* acting elsewhere: on what a library is told it sees
-  (``nearest-observation``), on which library drives (``approach``), on what
-  counts as a change (``raw-changes``) and on the gated controller's phases (``phases``, ``hand-over``,
-  ``hand-over-at-turn``).
+  (``nearest-observation``), on which library drives (``approach``), on
+  what counts as a change (``raw-changes``) and on the gated controller's
+  phases (``phases``, ``hand-over``, ``hand-over-at-turn``).
 
 :data:`RULES` lists every rule; :func:`enabled` turns ``--without NAMES``
 into the set of rules in force (ConfigError, one sentence, for a name no
