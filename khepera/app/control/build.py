@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 from collections.abc import Callable
+from typing import Any
 
 from khepera.errors import ModelError
 
@@ -82,7 +83,7 @@ def controller_for(model, kind: str = "gated", *, skill: str | None = None,
     task = TaskPlan.from_dict(control)
     plans = task.plans
     approach = _approach_libraries(model, control) if "approach" in rules else {}
-    common = dict(deadlock_stages=deadlock_stages, collapse_waits=collapse, keep_clear=collapse,
+    common: dict[str, Any] = dict(deadlock_stages=deadlock_stages, collapse_waits=collapse, keep_clear=collapse,
                   rules=rules, noise=noise)
     if kind == "skill":
         if skill not in libraries:

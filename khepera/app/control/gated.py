@@ -192,8 +192,8 @@ class GatedController(_DrivenByLibraries):
     def _enter(self, skill: str, event: str) -> None:
         """``skill`` drives from now on, because of ``event``; the next phase
         begins when it is the next phase's skill (a transition of the table)."""
-        if skill == self._following():
-            if step(self.phase_state(), event) == NEXT:
+        if skill == self._following() and self.phase is not None:
+            if step(self.phase_state() or "", event) == NEXT:
                 self.phase += 1
                 self.phase_moving = 0
         if skill != self.driving:

@@ -22,6 +22,7 @@ from __future__ import annotations
 
 from collections.abc import Callable
 from dataclasses import dataclass
+from typing import Any
 
 from khepera.errors import ConfigError
 
@@ -56,7 +57,7 @@ class Decision:
     name: str
     predicted: str
     pair: tuple[int, int]
-    actions: object
+    actions: Any
     #: The action is not the plain Algorithm 2 prediction.
     fallback: bool = False
     #: ``settle`` made this stop: no later rule makes it a move.

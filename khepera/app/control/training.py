@@ -170,7 +170,11 @@ def skill_plan(sequences) -> SkillPlan | None:
     collapsed as the libraries see them), as medians over the
     demonstrations that have one (:class:`SkillPlan`). None for a skill
     without hands (the corridor)."""
-    moving, forward, after, turn, way = [], [], {}, [], {}
+    moving: list[int] = []
+    forward: list[int] = []
+    turn: list[int] = []
+    after: dict[tuple[int, int], int] = {}
+    way: dict[tuple[int, int], int] = {}
     for events in sequences:
         pairs = pairs_of(events)
         episodes = _hand_episodes(pairs)
@@ -309,12 +313,13 @@ def _skill_sequences(model, demonstrations, noise: ReadingNoise):
         # driver does at run time: before the waits are collapsed.
         plans[skill] = skill_plan([seq for seq in trimmed if seq])
         stops = approach_stop_readings(runs, model.discretizer)
-        if plans[skill] is not None and stops:
+        plan = plans[skill]
+        if plan is not None and stops:
             # How close the demonstrations came before they stopped for the
             # hands: the farthest of them, less the readings' noise.
             farthest = min(stops)
             plans[skill] = dataclasses.replace(
-                plans[skill], stop_reading=int(farthest - noise.margin(farthest)))
+                plan, stop_reading=int(farthest - noise.margin(farthest)))
         sequences = [seq for seq in (collapse_waits(seq) for seq in trimmed) if seq]
         if not sequences:
             raise ModelError(f"no demonstration of {skill!r} moves the robot; nothing to "
