@@ -12,8 +12,8 @@ from __future__ import annotations
 import logging
 import math
 from collections import Counter
+from collections.abc import Callable, Iterable, Iterator
 from dataclasses import dataclass, field
-from typing import Callable, Iterable, Iterator
 
 from khepera.canbus.codec import (COUNTER_MODULUS, LAMBDA_SCALE, TIME_MODULUS_MS, Frame,
                                   FrameError, FrameLayout, HeaderPart, LambdaPart,
@@ -66,7 +66,7 @@ class BusStats:
     lost: int = 0
     lambdas_incomplete: int = 0
     restarts: int = 0
-    reasons: Counter = field(default_factory=Counter)
+    reasons: Counter[str] = field(default_factory=Counter)
 
     @property
     def skipped(self) -> int:
@@ -130,7 +130,9 @@ class StageAssembler:
         return ahead == 0 or ahead >= COUNTER_MODULUS // 2
 
     def _behind(self, counter: int) -> int:
-        return (self._last_counter - counter) % COUNTER_MODULUS
+        last = self._last_counter
+        assert last is not None  # called only once _is_old found a last stage
+        return (last - counter) % COUNTER_MODULUS
 
     def _restart(self, counter: int) -> None:
         # Far behind the last stage: the publisher started a new stream.
@@ -210,6 +212,7 @@ class StageAssembler:
                     self.on_gap(self._last_k, k, lost)
         self._last_counter, self._last_k = counter, k
         header = pending.header
+        assert header is not None  # feed completes a stage only once it has its header
         if self._last_t_ms is not None and header.t_ms < self._last_t_ms:
             self._t_wraps += 1
         self._last_t_ms = header.t_ms
@@ -229,8 +232,9 @@ class StageAssembler:
     def _lambdas(self, pending: _Pending) -> tuple[dict[str, float] | None, str | None]:
         if not pending.lambdas:
             return None, None
-        parts = [pending.lambdas.get(j) for j in range(self.layout.lambda_frames)]
-        if None in parts or len({p.winner for p in parts}) != 1:
+        found = [pending.lambdas.get(j) for j in range(self.layout.lambda_frames)]
+        parts = [p for p in found if p is not None]
+        if len(parts) != len(found) or len({p.winner for p in parts}) != 1:
             self.stats.lambdas_incomplete += 1
             return None, None
         raw = [v for p in parts for v in p.values]

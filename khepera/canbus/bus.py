@@ -5,12 +5,16 @@ stages of a loop (:class:`CanPublisher`), rebuild them from a live bus
 from __future__ import annotations
 
 import time
-from typing import Callable, Iterator
+from collections.abc import Callable, Iterator
+from typing import TYPE_CHECKING
 
 from khepera.canbus.assembler import BusStats, ReceivedStage, StageAssembler
 from khepera.canbus.codec import Frame, FrameLayout, _import_can, encode_stage
 from khepera.errors import ConfigError, KheperaError
 from khepera.stage import Stage
+
+if TYPE_CHECKING:
+    import can
 
 
 class CanBusError(KheperaError):
@@ -38,19 +42,21 @@ def parse_bus_spec(spec: str, option: str = "the CAN bus") -> tuple[str, str]:
     return interface, channel
 
 
-def open_bus(spec: str, *, fd: bool = False, option: str = "the CAN bus"):
+def open_bus(spec: str, *, fd: bool = False, option: str = "the CAN bus") -> can.BusABC:
     """Open ``"INTERFACE:CHANNEL"`` with python-can, ignoring python-can's
     config files (the spec says everything). Raises ConfigError or
     CanBusError with one sentence that lists the interfaces python-can
     offers."""
     interface, channel = parse_bus_spec(spec, option)
-    can = _import_can()
-    options = {"fd": True} if fd else {}
+    can_ = _import_can()
+    options: dict[str, object] = {"fd": True} if fd else {}
     if interface == "virtual" and fd:
-        options = {"protocol": can.CanProtocol.CAN_FD}
+        options = {"protocol": can_.CanProtocol.CAN_FD}
     try:
-        return can.Bus(interface=interface, channel=channel, ignore_config=True, **options)
-    except (can.CanError, NotImplementedError, OSError, ImportError, ValueError,
+        bus: can.BusABC = can_.Bus(interface=interface, channel=channel, ignore_config=True,
+                                   **options)
+        return bus
+    except (can_.CanError, NotImplementedError, OSError, ImportError, ValueError,
             TypeError) as error:
         reason = str(error).strip().rstrip(".") or type(error).__name__
         raise CanBusError(f"{option} {spec!r}: python-can could not open channel {channel!r} "
@@ -69,7 +75,7 @@ class CanPublisher:
     goes on. ``owns_bus``: shut the bus down on ``close`` (True when the
     publisher opened it)."""
 
-    def __init__(self, bus, layout: FrameLayout, *, owns_bus: bool = False,
+    def __init__(self, bus: can.BusABC | None, layout: FrameLayout, *, owns_bus: bool = False,
                  name: str = "the CAN publisher"):
         self.bus = bus
         self.layout = layout
@@ -80,11 +86,12 @@ class CanPublisher:
 
     def on_stage(self, stage: Stage) -> None:
         frames = encode_stage(stage, self.layout, stage.lambdas)
-        can = _import_can()
+        can_ = _import_can()
+        assert self.bus is not None, "a closed publisher has no bus"
         for frame in frames:
             try:
                 self.bus.send(frame.to_message())
-            except can.CanError as error:
+            except can_.CanError as error:
                 raise CanBusError(f"{self.name}: sending stage k={stage.k} failed after "
                                   f"{self.stages_sent} stages: {error}.") from error
             self.frames_sent += 1
@@ -106,7 +113,7 @@ class CanStageSource:
     called. ``clock``: seconds, for timeouts (the machine's monotonic
     clock). ``stats`` says what was seen, gaps included."""
 
-    def __init__(self, bus, layout: FrameLayout, *, stage_timeout: float = 0.5,
+    def __init__(self, bus: can.BusABC | None, layout: FrameLayout, *, stage_timeout: float = 0.5,
                  idle_timeout: float | None = None, max_stages: int | None = None,
                  poll: float = 0.05, clock: Callable[[], float] = time.monotonic,
                  owns_bus: bool = False, on_gap: Callable[[int, int, int], None] | None = None,
@@ -131,15 +138,16 @@ class CanStageSource:
         self._stop = True
 
     def __iter__(self) -> Iterator[ReceivedStage]:
-        can = _import_can()
+        can_ = _import_can()
         last_stage = self.clock()
         try:
             while not self._stop:
                 if self.max_stages is not None and self.stats.stages >= self.max_stages:
                     return
                 try:
+                    assert self.bus is not None, "a finished source has no bus"
                     message = self.bus.recv(timeout=self.poll)
-                except can.CanError as error:
+                except can_.CanError as error:
                     raise CanBusError(f"{self.name}: receiving failed after "
                                       f"{self.stats.stages} stages: {error}.") from error
                 now = self.clock()

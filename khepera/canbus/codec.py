@@ -12,13 +12,18 @@ from __future__ import annotations
 
 import math
 import struct
+from collections.abc import Mapping, Sequence
 from dataclasses import dataclass
-from typing import Mapping, Sequence
+from types import ModuleType
+from typing import TYPE_CHECKING
 
 from khepera.errors import ConfigError
 # The robot's ranges: 8 sensors of 0..1023, speeds within +-127 (which an i8 holds).
 from khepera.protocol import SENSOR_COUNT, SENSOR_MAX, SPEED_MAX
 from khepera.stage import Stage
+
+if TYPE_CHECKING:
+    import can
 
 #: Default base identifier: offsets +0..+6 stay well inside 11 bits.
 DEFAULT_BASE = 0x180
@@ -114,20 +119,21 @@ class Frame:
     is_error_frame: bool = False
 
     @classmethod
-    def from_message(cls, message) -> "Frame":
+    def from_message(cls, message: can.Message) -> Frame:
         """A frame from a ``can.Message``."""
         return cls(int(message.arbitration_id), bytes(message.data), bool(message.is_fd),
                    bool(message.is_extended_id), bool(message.is_remote_frame),
                    bool(message.is_error_frame))
 
-    def to_message(self, timestamp: float = 0.0):
+    def to_message(self, timestamp: float = 0.0) -> can.Message:
         """The ``can.Message`` of this frame (imports python-can)."""
-        can = _import_can()
-        return can.Message(timestamp=timestamp, arbitration_id=self.arbitration_id,
+        can_ = _import_can()
+        message: can.Message = can_.Message(timestamp=timestamp, arbitration_id=self.arbitration_id,
                            data=self.data, is_fd=self.is_fd, bitrate_switch=self.is_fd,
                            is_extended_id=self.is_extended_id,
                            is_remote_frame=self.is_remote_frame,
                            is_error_frame=self.is_error_frame)
+        return message
 
 
 # -- encoding -------------------------------------------------------------------
@@ -148,7 +154,7 @@ def _fd_length(length: int) -> int:
     return next(size for size in FD_LENGTHS if size >= length)
 
 
-def _check_int(name: str, value, low: int, high: int, stage: Stage) -> int:
+def _check_int(name: str, value: object, low: int, high: int, stage: Stage) -> int:
     if isinstance(value, bool) or not isinstance(value, int) or not low <= value <= high:
         raise ConfigError(f"stage k={stage.k}: {name} {value!r} cannot go on the CAN bus "
                           f"(it must be an integer {low}..{high}).")
@@ -339,7 +345,7 @@ def decode_frame(frame: Frame, layout: FrameLayout) -> Part:
 
 # -- python-can, imported only when a frame meets a bus -------------------------
 
-def _import_can():
+def _import_can() -> ModuleType:
     try:
         import can
     except ImportError:

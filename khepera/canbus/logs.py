@@ -5,7 +5,8 @@
 from __future__ import annotations
 
 import os
-from typing import Iterable, Iterator
+from collections.abc import Generator, Iterable, Iterator
+from typing import TYPE_CHECKING
 
 from khepera.canbus.assembler import BusStats, ReceivedStage, StageAssembler, received_stages
 from khepera.canbus.bus import available_interfaces
@@ -13,10 +14,13 @@ from khepera.canbus.codec import Frame, FrameLayout, _import_can
 from khepera.errors import ConfigError
 from khepera.stage import Stage
 
+if TYPE_CHECKING:
+    import can
+
 LOG_SUFFIXES = (".blf", ".asc")
 
 
-def _check_log_path(path: str | os.PathLike) -> str:
+def _check_log_path(path: str | os.PathLike[str]) -> str:
     text = os.fspath(path)
     if not text.lower().endswith(LOG_SUFFIXES):
         raise ConfigError(f"{text}: a CAN log is a python-can .blf or .asc file (the name "
@@ -28,7 +32,7 @@ def _check_log_path(path: str | os.PathLike) -> str:
 _BLF_CHANNEL_LIMIT = 0xFFFF
 
 
-def loggable(message, path: str):
+def loggable(message: can.Message, path: str) -> can.Message:
     """``message`` fit for the log at ``path``: python-can's BLF writer takes
     a channel name's trailing digits as its number ("virtual:run20240611"
     -> 20240611), which overflows the format's 16 bits; such a channel is
@@ -40,12 +44,12 @@ def loggable(message, path: str):
     return message
 
 
-def write_log(path: str | os.PathLike, messages: Iterable) -> int:
+def write_log(path: str | os.PathLike[str], messages: Iterable[can.Message]) -> int:
     """Write ``can.Message`` objects to a .blf or .asc log with
     ``can.Logger``; returns how many."""
-    can = _import_can()
+    can_ = _import_can()
     text = _check_log_path(path)
-    writer = can.Logger(text)
+    writer = can_.Logger(text)
     count = 0
     try:
         for message in messages:
@@ -56,15 +60,16 @@ def write_log(path: str | os.PathLike, messages: Iterable) -> int:
     return count
 
 
-def read_log(path: str | os.PathLike, layout: FrameLayout, *, stage_timeout: float = 0.5,
-             assembler: StageAssembler | None = None) -> Iterator[ReceivedStage]:
+def read_log(path: str | os.PathLike[str], layout: FrameLayout, *, stage_timeout: float = 0.5,
+             assembler: StageAssembler | None = None
+             ) -> Generator[ReceivedStage, None, None]:
     """Stages rebuilt from a .blf or .asc log read with ``can.LogReader``
     (the log's timestamps drive the timeouts)."""
-    can = _import_can()
+    can_ = _import_can()
     text = _check_log_path(path)
     if not os.path.exists(text):
         raise FileNotFoundError(2, "No such file or directory", text)
-    reader = can.LogReader(text)
+    reader = can_.LogReader(text)
     try:
         frames = ((Frame.from_message(m), float(m.timestamp)) for m in reader)
         yield from received_stages(frames, layout, stage_timeout=stage_timeout,
@@ -90,7 +95,7 @@ class LogStageSource:
     :class:`CanStageSource`: iterate for :class:`ReceivedStage` records, or
     :meth:`stages`; ``stats`` is filled as the log is read."""
 
-    def __init__(self, path: str | os.PathLike, layout: FrameLayout, *,
+    def __init__(self, path: str | os.PathLike[str], layout: FrameLayout, *,
                  stage_timeout: float = 0.5, max_stages: int | None = None,
                  name: str | None = None):
         self.path = _check_log_path(path)
