@@ -42,8 +42,22 @@ import gzip
 import json
 import os
 import zlib
+from collections.abc import Hashable, Mapping
+from typing import Any, Protocol, cast
 
 from psl.errors import ModelFormatError
+
+
+class _HasState(Protocol):
+    """A library, as far as this module is concerned (it does not import the learner)."""
+
+    def state(self) -> dict[str, Any]: ...
+
+
+#: What the functions that write take: a library or its state.
+Library = _HasState | Mapping[str, Any]
+#: A path as ``open`` takes it.
+PathArg = str | os.PathLike[str]
 
 FORMAT = "psl-library"
 VERSION = 1
@@ -65,33 +79,34 @@ _IN_PIECE = 2**16
 _OUT_PIECE = 2**20
 
 
-def encode_event(event, where: str):
+def encode_event(event: object, where: str) -> Any:
     """An event as JSON: int and str as themselves, a tuple as ``{"tuple": [...]}``."""
     kind = type(event)
     if kind is str or kind is int:
         return event
     if kind is tuple:
-        return {"tuple": [encode_event(item, where) for item in event]}
+        return {"tuple": [encode_event(item, where) for item in cast(tuple[object, ...], event)]}
     raise TypeError(f"cannot save {where}: event {event!r} is a {kind.__name__}, and only "
                     "int, str and tuples of them round-trip through a PSL library file")
 
 
-def decode_event(value, source: str, where: str):
+def decode_event(value: Any, source: str, where: str) -> Hashable:
     kind = type(value)
     if kind is str or kind is int:
-        return value
+        event: Hashable = value
+        return event
     if kind is dict and len(value) == 1 and type(value.get("tuple")) is list:
         return tuple(decode_event(item, source, where) for item in value["tuple"])
     raise ModelFormatError(source, f"{where}: {_short(value)} is not an event "
                                    "(an integer, a string or {\"tuple\": [...]})")
 
 
-def _short(value) -> str:
+def _short(value: object) -> str:
     text = json.dumps(value) if _jsonable(value) else repr(value)
     return text if len(text) <= 60 else text[:57] + "..."
 
 
-def _jsonable(value) -> bool:
+def _jsonable(value: object) -> bool:
     try:
         json.dumps(value)
     except (TypeError, ValueError, RecursionError):
@@ -99,13 +114,16 @@ def _jsonable(value) -> bool:
     return True
 
 
-def _state(library) -> dict:
+def _state(library: Library) -> Mapping[str, Any]:
     """A library's state: ``library.state()`` for a library, else ``library``."""
     state = getattr(library, "state", None)
-    return state() if callable(state) else library
+    if callable(state):
+        made: dict[str, Any] = state()
+        return made
+    return cast(Mapping[str, Any], library)
 
 
-def library_to_dict(library) -> dict:
+def library_to_dict(library: Library) -> dict[str, Any]:
     """The file's JSON object for a library (or its state)."""
     state = _state(library)
     hypotheses = []
@@ -128,14 +146,14 @@ def library_to_dict(library) -> dict:
 _COUNT_LIMIT = 2**63
 
 
-def _count(value, source: str, where: str, minimum: int) -> int:
+def _count(value: Any, source: str, where: str, minimum: int) -> int:
     if type(value) is not int or not minimum <= value < _COUNT_LIMIT:
         raise ModelFormatError(source, f"{where} must be an integer from {minimum} to 2**63 - 1, "
                                        f"got {_short(value)}")
     return value
 
 
-def library_from_dict(data, source: str) -> dict:
+def library_from_dict(data: Any, source: str) -> dict[str, Any]:
     """The state (as :meth:`PSL.state` gives it) a file's JSON object holds,
     checked; ModelFormatError naming ``source`` when it is not well formed."""
     try:
@@ -144,7 +162,7 @@ def library_from_dict(data, source: str) -> dict:
         raise ModelFormatError(source, "events are nested too deeply to read") from None
 
 
-def _from_dict(data, source: str) -> dict:
+def _from_dict(data: Any, source: str) -> dict[str, Any]:
     if type(data) is not dict:
         raise ModelFormatError(source, f"a PSL library is a JSON object, got {type(data).__name__}")
     if data.get("format") != FORMAT:
@@ -196,13 +214,13 @@ def _from_dict(data, source: str) -> dict:
             "hypotheses": hypotheses}
 
 
-def dumps(library) -> bytes:
+def dumps(library: Library) -> bytes:
     """The file bytes of a library or its state (uncompressed JSON)."""
     return json.dumps(library_to_dict(library), ensure_ascii=True, allow_nan=False,
                       separators=(",", ":")).encode("ascii")
 
 
-def save(library, path) -> None:
+def save(library: Library, path: PathArg) -> None:
     """Write a library (or its state) to ``path``, gzip-compressed when the
     name ends in ``.gz``."""
     data = dumps(library)
@@ -266,7 +284,7 @@ def gunzip_bounded(raw: bytes, source: str, limit: int = MAX_DECOMPRESSED_BYTES,
         raw, size, offset = rest, len(rest), 0
 
 
-def read_bounded(path, limit: int = MAX_FILE_BYTES) -> bytes:
+def read_bounded(path: PathArg, limit: int = MAX_FILE_BYTES) -> bytes:
     """The bytes of the file at ``path``, refused (ModelFormatError) when it
     holds more than ``limit``; OSError as ``open`` raises it."""
     with open(path, "rb") as file:
@@ -277,7 +295,7 @@ def read_bounded(path, limit: int = MAX_FILE_BYTES) -> bytes:
     return raw
 
 
-def loads(raw: bytes, source: str) -> dict:
+def loads(raw: bytes, source: str) -> dict[str, Any]:
     """The checked state of a library from file bytes (JSON, or
     gzip-compressed JSON, told by its magic, decompressed within
     :data:`MAX_DECOMPRESSED_BYTES`); :meth:`PSL.from_state` makes it a
@@ -298,6 +316,6 @@ def loads(raw: bytes, source: str) -> dict:
     return library_from_dict(data, source)
 
 
-def load(path) -> dict:
+def load(path: PathArg) -> dict[str, Any]:
     """The checked state of the library file at ``path``."""
     return loads(read_bounded(path), os.fspath(path))

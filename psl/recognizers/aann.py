@@ -8,6 +8,7 @@ from collections.abc import Callable, Iterable, Mapping, Sequence
 from typing import Any
 
 import numpy as np
+import numpy.typing as npt
 
 from psl.aann import AutoEncoder
 from psl.recognizers.base import (
@@ -53,7 +54,7 @@ class AANNComparison(_Windowed):
     kind = "aann"
 
     def __init__(self, networks: Mapping[Skill, AutoEncoder], scales: Mapping[Skill, float],
-                 mean, std, *, nu: int, featurize: Callable[[Event, Event], Any],
+                 mean: npt.ArrayLike, std: npt.ArrayLike, *, nu: int, featurize: Callable[[Event, Event], Any],
                  is_action: Callable[[Event], bool] | None = None):
         super().__init__(networks)
         self.nu = _check_nu(nu)
@@ -84,6 +85,7 @@ class AANNComparison(_Windowed):
         # All skills' networks stacked, so a stage costs one batched pass
         # instead of one small numpy call per skill (when widths agree).
         nets = [self._networks[skill] for skill in self._skills]
+        self._stacked: tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray] | None
         if len({net.hidden for net in nets}) == 1:
             self._stacked = (np.stack([n.w1 for n in nets]), np.stack([n.b1 for n in nets]),
                              np.stack([n.w2 for n in nets]), np.stack([n.b2 for n in nets]))
@@ -131,7 +133,7 @@ class AANNComparison(_Windowed):
             scales[skill] = max(float(network.reconstruction_error(z).mean()), min_scale)
         return cls(networks, scales, mean, std, nu=nu, featurize=featurize, is_action=is_action)
 
-    def _arguments(self) -> tuple[tuple, dict[str, Any]]:
+    def _arguments(self) -> tuple[tuple[Any, ...], dict[str, Any]]:
         return ((self._networks, self._scales, self._mean, self._std),
                 {"featurize": self._featurize, "is_action": self._is_action})
 
@@ -167,7 +169,8 @@ class AANNComparison(_Windowed):
         else:
             errors = np.array([self._networks[skill].reconstruction_error(z)
                                for skill in self._skills])
-        return np.exp(-errors / self._scale_vector)
+        similarities: np.ndarray = np.exp(-errors / self._scale_vector)
+        return similarities
 
     def update_one(self, event: Event) -> None:
         self._absorb(self._closing(event))

@@ -14,13 +14,13 @@ import abc
 import itertools
 import math
 from collections.abc import Callable, Hashable, Iterable, Mapping, Sequence
-from typing import Any, ClassVar
+from typing import TYPE_CHECKING, Any, ClassVar, TypeVar
 
 import numpy as np
 
 # From the module, not the package: works even where ``psl`` was installed
 # (editable) as a namespace package before its __init__ existed.
-from psl.learner import PSL
+from psl.learner import PSL, Tracker
 
 FORMAT = "khepera-psl.recognizer"
 FORMAT_VERSION = 1
@@ -65,16 +65,16 @@ def _normalized_rows(raw: np.ndarray) -> np.ndarray:
     return uniform
 
 
-def _checked_reads(reads: Iterable[bool], events: int) -> list:
+def _checked_reads(reads: Iterable[bool], events: int) -> list[bool]:
     """``reads`` as a list, refused unless it has one entry per event."""
-    reads = list(reads)
-    if len(reads) != events:
+    checked = list(reads)
+    if len(checked) != events:
         raise RecognizerError(f"read must say for each of the {events} events whether to read "
-                              f"lambda, got {len(reads)} entries")
-    return reads
+                              f"lambda, got {len(checked)} entries")
+    return checked
 
 
-def _best_correct_ids(tracker, sequence: Iterable[Event]) -> np.ndarray:
+def _best_correct_ids(tracker: Tracker, sequence: Iterable[Event]) -> np.ndarray:
     """b(i) of PSLH at every event of ``sequence`` from a reset ``tracker``
     (pushing each event), -1 where no hypothesis is correct."""
     return np.array([-1 if found is None else found for found in tracker.best_correct_ids(sequence)],
@@ -164,6 +164,12 @@ class Recognizer(abc.ABC):
 
     kind: ClassVar[str]
 
+    if TYPE_CHECKING:
+        # Every kind loads its own saved state; AANN's needs keyword
+        # arguments (its featurize) the others do not take, so the common
+        # signature is only "a state in, a recognizer out".
+        from_dict: ClassVar[Callable[..., Recognizer]]
+
     def __init__(self, skills: Iterable[Skill]):
         skills = tuple(skills)
         if not skills:
@@ -222,7 +228,7 @@ class Recognizer(abc.ABC):
         if state.get("kind") != cls.kind:
             raise RecognizerError(f"recognizer state is of kind {state.get('kind')!r}, "
                                   f"expected {cls.kind!r}")
-        skills = _field(state, "skills", list, f"{cls.kind} state")
+        skills: list[Skill] = _field(state, "skills", list, f"{cls.kind} state")
         for skill in skills:
             _check_skill_name(skill)
         return skills
@@ -306,10 +312,15 @@ class _Windowed(Recognizer):
     nu: int
 
     @abc.abstractmethod
-    def _arguments(self) -> tuple[tuple, dict[str, Any]]:
+    def _arguments(self) -> tuple[tuple[Any, ...], dict[str, Any]]:
         """The constructor's positional and keyword arguments, but nu."""
 
-    def with_nu(self, nu: int):
+    def with_nu(self: _WindowedT, nu: int) -> _WindowedT:
         """The same trained state with window ``nu`` (events)."""
         args, kwargs = self._arguments()
-        return type(self)(*args, nu=nu, **kwargs)
+        # Each kind's constructor takes its _arguments() and nu.
+        make: Callable[..., _WindowedT] = type(self)
+        return make(*args, nu=nu, **kwargs)
+
+
+_WindowedT = TypeVar("_WindowedT", bound=_Windowed)

@@ -70,7 +70,7 @@ class PSLEComparison(_Windowed):
         """The frozen library of every skill."""
         return dict(self._libraries)
 
-    def _arguments(self) -> tuple[tuple, dict[str, Any]]:
+    def _arguments(self) -> tuple[tuple[Any, ...], dict[str, Any]]:
         return (self._libraries,), {}
 
     def reset(self) -> None:
@@ -103,7 +103,9 @@ class PSLEComparison(_Windowed):
                     for prediction, event in zip(tracker.predictions(events), events)]
                    for tracker in self._trackers]
         self.reset()
-        return np.array(columns, dtype=np.int64).reshape(len(self._skills), len(events)).T
+        right: np.ndarray = np.array(columns, dtype=np.int64).reshape(len(self._skills),
+                                                                     len(events)).T
+        return right
 
     @staticmethod
     def windowed_trace(right: np.ndarray, nu: int, read: np.ndarray | None = None) -> np.ndarray:
@@ -123,7 +125,9 @@ class PSLEComparison(_Windowed):
         total = raw.sum(axis=1, keepdims=True)
         uniform = np.full_like(raw, 1.0 / right.shape[1])
         with np.errstate(invalid="ignore", divide="ignore"):
-            return np.where(total > 0, raw / np.where(total > 0, total, 1.0), uniform)
+            trace: np.ndarray = np.where(total > 0, raw / np.where(total > 0, total, 1.0),
+                                         uniform)
+        return trace
 
     def _state(self) -> dict[str, Any]:
         return {"nu": self.nu, "libraries": _libraries_to_dict(self._libraries)}

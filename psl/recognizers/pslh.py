@@ -135,7 +135,7 @@ class PSLHComparison(_Windowed):
         """N_beta: per skill, the number of positions of its demonstrations."""
         return dict(self._positions)
 
-    def _arguments(self) -> tuple[tuple, dict[str, Any]]:
+    def _arguments(self) -> tuple[tuple[Any, ...], dict[str, Any]]:
         return (self._library, self._activations, self._positions), {}
 
     def reset(self) -> None:
@@ -216,9 +216,10 @@ class PSLHComparison(_Windowed):
         leaving = np.searchsorted(keys, keys + nu - 1, side="right") - rank
         terms = demo_terms[group[order]]
 
-        def step(after, before):
-            return (np.minimum(terms, totals * after[:, None])
-                    - np.minimum(terms, totals * before[:, None]))
+        def step(after: np.ndarray, before: np.ndarray) -> np.ndarray:
+            change: np.ndarray = (np.minimum(terms, totals * after[:, None])
+                                  - np.minimum(terms, totals * before[:, None]))
+            return change
 
         # Row ``length`` collects the leavings after the end (discarded).
         changes = np.zeros((length + 1, count), dtype=np.int64)

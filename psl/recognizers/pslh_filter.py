@@ -115,7 +115,8 @@ class PSLHFilter(Recognizer):
                                     / (self._positions[s] + self.pseudo_count * symbols))
                            for count, s in zip(counts, self._skills)])
         values *= self.tempering
-        return np.exp(values - values.max())
+        weights: np.ndarray = np.exp(values - values.max())
+        return weights
 
     @classmethod
     def train(cls, demos: Mapping[Skill, Iterable[Sequence[Event]]], *,
