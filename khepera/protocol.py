@@ -719,7 +719,7 @@ def min_reply_length(command: Command) -> int:
 MIN_REFUSAL_LENGTH = len(b"z,Error") + len(REPLY_TERMINATOR)
 
 
-def bytes_due(command: Command, pending: bytes) -> int:
+def bytes_due(command: Command, pending: bytes | bytearray) -> int:
     """Bytes certainly still to come before the reply to ``command`` is a
     complete line, given the ``pending`` start of that line (at least 1).
 

@@ -4,7 +4,8 @@ should, which replays into the general state machine
 
 from __future__ import annotations
 
-from typing import Callable, Protocol
+from collections.abc import Callable
+from typing import Protocol
 
 from khepera import protocol as p
 from khepera.connection.events import _DRAIN, Event, Read, Replies, Write, _Task

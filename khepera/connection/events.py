@@ -4,8 +4,8 @@ objects again and again)."""
 
 from __future__ import annotations
 
+from collections.abc import Generator
 from dataclasses import dataclass
-from typing import Generator, Union
 
 from khepera import protocol as p
 from khepera.errors import KheperaError
@@ -52,9 +52,9 @@ class Failed:
     error: KheperaError
 
 
-Event = Union[Write, Read, Drain, Replies, Failed]
+Event = Write | Read | Drain | Replies | Failed
 #: The one Drain the connection asks for (events are immutable).
 _DRAIN = Drain()
 #: What the connection's exchange generator yields, and what it is sent back
 #: (None after a Write, the bytes after a Read or Drain).
-_Task = Generator[Union[Write, Read, Drain], Union[bytes, None], list[p.Reply]]
+_Task = Generator[Write | Read | Drain, bytes | None, list[p.Reply]]

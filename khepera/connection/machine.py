@@ -7,7 +7,7 @@ from __future__ import annotations
 
 import logging
 import math
-from typing import Generator, Iterable, Sequence, Union
+from collections.abc import Generator, Iterable, Sequence
 
 from khepera import protocol as p
 from khepera.connection.clean import _CleanExchange
@@ -101,7 +101,7 @@ class Connection:
         self._reads: dict[tuple[int, float, int], Read] = {}
         # Write events and wire bytes by batch (see _write_event).
         self._writes: dict[tuple[p.Command, ...], tuple[Write, int]] = {}
-        self._retries: dict[tuple, int] = {}
+        self._retries: dict[tuple[tuple[p.Command, ...], int, float], int] = {}
 
     # --- the interface ---------------------------------------------------------
 
@@ -164,7 +164,9 @@ class Connection:
             self._task = clean.replay()
             self._now = now
         try:
-            event = self._task.send(answer)
+            # Not None: the check above found a task or a clean exchange, and a
+            # clean one that gave no event left its replay as the task.
+            event = self._task.send(answer)  # type: ignore[union-attr]
         except StopIteration as done:
             self._task = None
             return Replies(done.value)
@@ -401,7 +403,7 @@ class Connection:
                 self._leds[led] = state
                 self._settings[("L", led)] = p.build("L", led, state)
 
-    def _reapply_settings(self) -> Generator[Union[Write, Read, Drain], Union[bytes, None],
+    def _reapply_settings(self) -> Generator[Write | Read | Drain, bytes | None,
                                              None]:
         """After a reset: the power-on state is the robot's, the settings
         the driver has set are re-applied (then the caller's batch)."""
@@ -425,7 +427,7 @@ class Connection:
     # --- one attempt -------------------------------------------------------------------
 
     def _attempt(self, batch: list[p.Command], seen: bytearray, settle: bool = False
-                 ) -> Generator[Union[Write, Read, Drain], Union[bytes, None],
+                 ) -> Generator[Write | Read | Drain, bytes | None,
                                 tuple[p.ReplyMatcher, int]]:
         """Drain (first letting owed replies arrive, if ``settle``), send
         ``batch`` back to back, match lines until every reply is in, nothing
@@ -507,7 +509,7 @@ class Connection:
         return known
 
     def _bytes_due(self, batch: list[p.Command], matcher: p.ReplyMatcher,
-                   pending: bytes) -> int:
+                   pending: bytes | bytearray) -> int:
         """Bytes certainly still to come before the next line is complete
         (:func:`khepera.protocol.bytes_due`), ``pending`` being the partial
         line received: waiting for them in one read costs one wake-up
@@ -518,8 +520,8 @@ class Connection:
                 return p.bytes_due(batch[index], pending)
         return 1
 
-    def _drain(self, settle: bool = False) -> Generator[Union[Write, Read, Drain],
-                                                        Union[bytes, None], int]:
+    def _drain(self, settle: bool = False) -> Generator[Write | Read | Drain,
+                                                        bytes | None, int]:
         """Drop stale input: late replies, a partial line, a banner. A
         banner among them still means the robot restarted (between two
         batches), so the stale lines are looked at before they go. When
@@ -539,7 +541,7 @@ class Connection:
         self.stats.discarded_lines += len(lines)
         return sum(1 for line in lines if is_reset_banner(line))
 
-    def _settle(self) -> Generator[Union[Write, Read, Drain], Union[bytes, None], bytes]:
+    def _settle(self) -> Generator[Write | Read | Drain, bytes | None, bytes]:
         """Read until the line has been quiet for :attr:`poll` (one longest
         reply's time plus :data:`SETTLE_QUIET_S`), at most for the owed
         replies' time on the wire plus the timeout; return what came (to be
@@ -570,7 +572,7 @@ class Connection:
                    batch: list[p.Command] | None = None,
                    matcher: p.ReplyMatcher | None = None,
                    quiet_by: float | None = None
-                   ) -> Generator[Union[Write, Read, Drain], Union[bytes, None],
+                   ) -> Generator[Write | Read | Drain, bytes | None,
                                   bytes | None]:
         """The next complete line, or None at the deadline (or, with
         ``quiet_by``, when nothing came by then: a soft limit, checked
@@ -597,7 +599,8 @@ class Connection:
             if lf_due or matcher is None:
                 size = 1
             else:
-                size = self._bytes_due(batch, matcher, pending)
+                # A matcher is only ever given with its batch (the exchange's).
+                size = self._bytes_due(batch, matcher, pending)  # type: ignore[arg-type]
             wait = poll if remaining >= poll else remaining
             data = (yield self._read_event(size, wait, command)) or b""
             if not data and lf_due:
