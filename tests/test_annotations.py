@@ -21,12 +21,10 @@ APP = ROOT / "khepera" / "app"
 # branches); they are annotated, and leave this list, once merged.
 NOT_YET = {
     "khepera/app/control.py", "khepera/app/control",
-    "khepera/app/calibration.py", "khepera/app/hud.py",
+    "khepera/app/calibration.py",
     "khepera/app/bench/judge.py", "khepera/app/bench/report.py",
-    "khepera/app/recognition.py", "khepera/app/liveview.py", "khepera/app/dataset.py",
+    "khepera/app/dataset.py",
     "khepera/app/bench/control.py",
-    "khepera/app/commands/teleop.py", "khepera/app/commands/recognize.py",
-    "khepera/app/commands/can.py", "khepera/app/commands/demo.py",
     "khepera/app/commands/learn.py", "khepera/app/commands/record_teacher.py",
     "khepera/app/commands/bench.py",
 }

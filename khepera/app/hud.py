@@ -18,8 +18,10 @@ from __future__ import annotations
 import io
 import os
 import time
+from collections.abc import Mapping
 from dataclasses import dataclass, field
-from typing import Mapping, Protocol
+from types import TracebackType
+from typing import Protocol
 
 from rich import box
 from rich.console import Console, Group, RenderableType
@@ -236,10 +238,11 @@ def render(snapshot: HudSnapshot) -> RenderableType:
 
 def render_text(snapshot: HudSnapshot, width: int = 120) -> str:
     """:func:`render` as plain text, ``width`` columns (tests, logs)."""
-    console = Console(file=io.StringIO(), width=width, color_system=None, force_terminal=False,
+    buffer = io.StringIO()
+    console = Console(file=buffer, width=width, color_system=None, force_terminal=False,
                       legacy_windows=False, emoji=False, highlight=False)
     console.print(render(snapshot))
-    return console.file.getvalue()
+    return buffer.getvalue()
 
 
 class LiveHud:
@@ -263,12 +266,13 @@ class LiveHud:
         self._last = -float("inf")
         self.redraws = 0
 
-    def __enter__(self) -> "LiveHud":
+    def __enter__(self) -> LiveHud:
         self._live.__enter__()
         return self
 
-    def __exit__(self, *exc_info) -> None:
-        self._live.__exit__(*exc_info)
+    def __exit__(self, exc_type: type[BaseException] | None, exc: BaseException | None,
+                 traceback: TracebackType | None) -> None:
+        self._live.__exit__(exc_type, exc, traceback)
 
     def _fit_terminal(self) -> None:
         try:

@@ -13,16 +13,55 @@ display is not (a display that fails is dropped and the run goes on)."""
 from __future__ import annotations
 
 import json
+import os
 import sys
 import time
+from collections.abc import Callable, Iterable
+from dataclasses import replace
+from typing import TYPE_CHECKING, Protocol
 
 import numpy as np
-
-from dataclasses import replace
 
 from khepera.app.recognition import LiveRecognition
 from khepera.events import Discretizer
 from khepera.stage import Stage
+
+if TYPE_CHECKING:
+    from khepera.app.hud import HudSnapshot
+    from khepera.stream import SensorMotorLoop, StageFanout
+
+
+class SerialCounts(Protocol):
+    """The serial line's counts the HUD shows."""
+
+    @property
+    def retries(self) -> int: ...
+    @property
+    def timeouts(self) -> int: ...
+
+
+class Origin(Protocol):
+    """Where the stages come from, as the HUD names it: a robot
+    (:class:`~khepera.robot.Khepera`) or a bus (its name, no serial counts)."""
+
+    @property
+    def url(self) -> str: ...
+    @property
+    def stats(self) -> SerialCounts: ...
+
+
+class Display(Protocol):
+    """What shows the HUD's snapshots (:class:`~khepera.app.hud.LiveHud`)."""
+
+    def show(self, snapshot: HudSnapshot) -> None: ...
+
+
+class WorldView(Protocol):
+    """What the HUD shows of a simulated world."""
+
+    def text_map(self, cols: int = ..., rows: int = ...) -> str: ...
+    @property
+    def carrying(self) -> bool: ...
 
 
 class LiveView:
@@ -33,8 +72,10 @@ class LiveView:
 
     name = "the live view"
 
-    def __init__(self, robot, live: LiveRecognition, *, display=None, log_path=None,
-                 speed: float = 0.0, world=None, driver_name: str = "",
+    def __init__(self, robot: Origin, live: LiveRecognition, *, display: Display | None = None,
+                 log_path: str | os.PathLike[str] | None = None, speed: float = 0.0,
+                 world: WorldView | Callable[[], WorldView] | None = None,
+                 driver_name: str = "",
                  app_name: str = "recognize"):
         self.robot = robot
         self.live = live
@@ -47,7 +88,7 @@ class LiveView:
         # Line-buffered: every stage's line reaches the file before the next
         # stage, so a write that fails stops the run at that stage.
         self._log = open(log_path, "x", encoding="utf-8", buffering=1) if log_path else None
-        self._wall0 = None
+        self._wall0: float | None = None
         self._errors: list[float] = []
         self._wall_times: list[float] = []
         self.last: Stage | None = None
@@ -55,7 +96,7 @@ class LiveView:
         if log_path:
             self.name = f"the live view's log {log_path}"
 
-    def attach(self, loop) -> None:
+    def attach(self, loop: SensorMotorLoop | StageFanout) -> None:
         """Wire the view into ``loop`` (a SensorMotorLoop or a StageFanout):
         itself as an annotator (critical: it writes the log), the display
         as a non-critical sink."""
@@ -105,7 +146,7 @@ class LiveView:
         """Mean |lambda - lambda'| of the primary method over marked stages."""
         return float(np.mean(self._errors)) if self._errors else None
 
-    def snapshot(self):
+    def snapshot(self) -> HudSnapshot:
         from khepera.app.hud import HudSnapshot
         stage = self.last
         world = self.world() if callable(self.world) else self.world
@@ -161,7 +202,7 @@ def print_final_lambdas(head: str, view: LiveView, marks_of: str) -> None:
         print(f"mean error of {live.primary} against {marks_of}: {view.mean_error:.3f}")
 
 
-def print_dropped(command: str, dropped) -> None:
+def print_dropped(command: str, dropped: Iterable[str]) -> None:
     """The summary's line per sink that failed and was dropped (stderr)."""
     for sentence in dropped:
         print(f"khepera {command}: {sentence}", file=sys.stderr)

@@ -8,11 +8,16 @@ from __future__ import annotations
 import argparse
 import sys
 import time
+from typing import TYPE_CHECKING
 
 from khepera import canbus
 from khepera.app import options
 from khepera.app.commands._args import positive
 from khepera.errors import ConfigError
+
+if TYPE_CHECKING:
+    from khepera.app.options import Subparsers
+    from khepera.app.recognition import LiveRecognition
 
 
 def _skills(text: str) -> tuple[str, ...]:
@@ -23,7 +28,7 @@ def _skills(text: str) -> tuple[str, ...]:
     return names
 
 
-def register(subparsers) -> None:
+def register(subparsers: Subparsers) -> None:
     parser = subparsers.add_parser(
         "can", help="log, replay and watch stages on a CAN bus (python-can)",
         description="The CAN bus bridge: 'khepera recognize --can' and 'drive --can' "
@@ -81,7 +86,7 @@ def _stop_after(frames: int | None, seconds: float | None):
                           or (deadline is not None and time.monotonic() >= deadline))
 
 
-def run_log(args) -> int:
+def run_log(args: argparse.Namespace) -> int:
     can = canbus._import_can()
     path = canbus._check_log_path(args.file)
     done = _stop_after(args.frames, args.seconds)
@@ -106,7 +111,7 @@ def run_log(args) -> int:
     return 130 if interrupted else 0
 
 
-def run_replay(args) -> int:
+def run_replay(args: argparse.Namespace) -> int:
     can = canbus._import_can()
     path = canbus._check_log_path(args.file)
     reader = can.LogReader(path)
@@ -143,7 +148,7 @@ def _stage_line(received: canbus.ReceivedStage) -> str:
     return text
 
 
-def run_monitor(args) -> int:
+def run_monitor(args: argparse.Namespace) -> int:
     args.from_can = args.source
     source = options.source_from_arguments(args, args.skills)
     interrupted = False
@@ -170,7 +175,7 @@ class BusOrigin:
         self.stats = self._NoSerial()
 
 
-def recognize_from_can(args, live) -> int:
+def recognize_from_can(args: argparse.Namespace, live: LiveRecognition) -> int:
     """``khepera recognize MODEL --from-can SOURCE``: the model's recognizers
     on stages rebuilt from a bus (or a log), with the same display, log and
     summary as a live run, and what the bus lost."""

@@ -9,18 +9,23 @@ paper's numbers.
 
 from __future__ import annotations
 
+import argparse
 import random
 import sys
 import tempfile
 from pathlib import Path
+from typing import TYPE_CHECKING, cast
 
 from rich.console import Console
 
 from khepera.app.commands._args import non_negative, seed
 from khepera.events import distance_mm
 
+if TYPE_CHECKING:
+    from khepera.app.options import Subparsers
 
-def register(subparsers) -> None:
+
+def register(subparsers: Subparsers) -> None:
     parser = subparsers.add_parser(
         "demo", help="the main job on the simulated robot: record, train, recognize live, "
                      "reproduce Table I",
@@ -40,6 +45,7 @@ def register(subparsers) -> None:
 def _live_run(model, seed: int, speed: float, console: Console) -> float | None:
     """One full-task run by the teacher on a world none of the data came
     from, recognized live; returns the primary method's mean error."""
+    from fakes.protocol_sim import Serial as SimSerial
     from fakes.teacher import Teacher
     from khepera.app.commands.recognize import SIM_TEMPLATE
     from khepera.app.liveview import LiveView, print_dropped
@@ -51,7 +57,7 @@ def _live_run(model, seed: int, speed: float, console: Console) -> float | None:
     with Khepera(url) as robot:
         restore = stop_motors_on_signals(robot)
         try:
-            simulator = robot.port.simulator
+            simulator = cast(SimSerial, robot.port).simulator  # a sim:// URL's port
             world = lambda: simulator.world  # noqa: E731 (the world, synced to now)
             teacher = Teacher("task", world, random.Random(f"demo-live:{seed}"))
             view = LiveView(robot, live, speed=speed, world=world, driver_name="the teacher",
@@ -71,7 +77,7 @@ def _live_run(model, seed: int, speed: float, console: Console) -> float | None:
     return view.mean_error
 
 
-def run(args) -> int:
+def run(args: argparse.Namespace) -> int:
     from khepera.app.commands._experiment import run_experiment
     from khepera.app.commands.evaluate import paper_comparison, say_if_untested
 

@@ -13,12 +13,13 @@ watch it (0: as fast as it goes).
 
 from __future__ import annotations
 
+import argparse
 import random
 import sys
 
 from khepera.app.commands._args import non_negative, positive_int, seed
 from khepera.app.liveview import LiveView, print_dropped, print_final_lambdas
-from khepera.app.options import add_port_arguments
+from khepera.app.options import Subparsers, add_port_arguments
 from khepera.app.recognition import RecognitionModel
 from khepera.errors import ConfigError
 
@@ -27,7 +28,7 @@ DRIVERS = ("keyboard", "teacher", "psl")
 SIM_TEMPLATE = "sim://?arena=ltu&seed={seed}&realtime={realtime}"
 
 
-def add_live_arguments(parser, *, drivers: bool) -> None:
+def add_live_arguments(parser: argparse.ArgumentParser, *, drivers: bool) -> None:
     parser.add_argument("model", metavar="MODEL", help="a model file from 'khepera train'")
     add_port_arguments(parser)
     if drivers:
@@ -53,7 +54,7 @@ def add_live_arguments(parser, *, drivers: bool) -> None:
     add_can_arguments(parser, publish=True, receive=drivers)
 
 
-def register(subparsers) -> None:
+def register(subparsers: Subparsers) -> None:
     parser = subparsers.add_parser(
         "recognize", help="live lambda of every skill while the robot is driven",
         description="Run the model's recognizers on the live sensor-motor stream and show "
@@ -75,7 +76,7 @@ def _methods(model: RecognitionModel, text: str | None):
     return methods
 
 
-def run_live(args, driver: str) -> int:
+def run_live(args: argparse.Namespace, driver: str) -> int:
     from khepera.robot import Khepera, stop_motors_on_signals
     from khepera.stream import SensorMotorLoop
 
@@ -151,6 +152,6 @@ def _run_keyboard(args, live) -> int:
     return teleop.run(teleop_args)
 
 
-def run_recognize(args) -> int:
+def run_recognize(args: argparse.Namespace) -> int:
     return run_live(args, args.driver)
 

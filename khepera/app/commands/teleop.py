@@ -6,8 +6,13 @@ from __future__ import annotations
 import argparse
 import sys
 from pathlib import Path
+from typing import TYPE_CHECKING
 
 from khepera.app.commands._args import positive, positive_int
+
+if TYPE_CHECKING:
+    from khepera.app.options import Subparsers
+    from khepera.app.recognition import LiveRecognition
 
 #: The model file ``--learn`` writes when no name is given.
 DEFAULT_LEARN_MODEL = "live-model.json.gz"
@@ -32,7 +37,7 @@ def _skill(text: str) -> str:
     return text.strip()
 
 
-def register(subparsers) -> None:
+def register(subparsers: Subparsers) -> None:
     parser = subparsers.add_parser(
         "teleop",
         help="drive the robot from the keyboard, watch its sensors, record demonstrations",
@@ -78,7 +83,7 @@ def register(subparsers) -> None:
     parser.set_defaults(func=run)
 
 
-def load_recognizer(path: str):
+def load_recognizer(path: str) -> LiveRecognition:
     """The live recognizer of a model file (``khepera.app.recognition.load_model``)."""
     from khepera.app.recognition import load_model
     return load_model(path)
@@ -97,7 +102,7 @@ def _can_publisher(args, recognizer, learner=None):
     return publisher_from_arguments(args, skills=skills)
 
 
-def run(args) -> int:
+def run(args: argparse.Namespace) -> int:
     from khepera import DEFAULT_PORT
     from khepera.errors import ConfigError
     from khepera.ports import open_port

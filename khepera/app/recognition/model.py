@@ -12,9 +12,10 @@ from __future__ import annotations
 import gzip
 import json
 import os
+from collections.abc import Mapping, Sequence
 from dataclasses import dataclass, field, replace
 from pathlib import Path
-from typing import Mapping, Sequence
+from typing import Any, cast
 
 import numpy as np
 
@@ -26,6 +27,7 @@ from khepera.templates import template
 from psl import recognizers as rec
 from psl.errors import ModelFormatError
 from psl.evaluation import EvaluationError, Table, evaluate, majority_skill
+from psl.learner import PSL
 from psl.modelfile import gunzip_bounded, read_bounded
 
 FORMAT = "khepera-psl.recognition-model"
@@ -101,7 +103,7 @@ class RecognitionModel:
         os.replace(partial, path)
 
     @classmethod
-    def from_dict(cls, data, where: str = "the model") -> "RecognitionModel":
+    def from_dict(cls, data: Any, where: str = "the model") -> RecognitionModel:
         if not isinstance(data, dict) or data.get("format") != FORMAT:
             raise ModelError(f"{where} is not a khepera-psl recognition model.")
         if data.get("version") != VERSION:
@@ -134,7 +136,7 @@ class RecognitionModel:
             raise ModelError(f"{where} is not a valid recognition model: {text}.") from None
 
     @classmethod
-    def load(cls, path: str | os.PathLike) -> "RecognitionModel":
+    def load(cls, path: str | os.PathLike) -> RecognitionModel:
         """Read a model file; :class:`ModelError` naming the file and the
         problem for anything but a valid model."""
         path = Path(path)
@@ -196,11 +198,11 @@ class RecognitionModel:
         nu = {m: self.nu_stages[m] for m in methods if m in self.nu_stages}
         try:
             import scipy.stats  # noqa: F401 (the t-tests' library, the "stats" extra)
-            tests = None
+            t_tests: bool | None = None
         except ImportError:
-            tests = False
+            t_tests = False
         try:
-            table = evaluate(signals, templates, self.skills, nu=nu, tests=tests,
+            table = evaluate(signals, templates, self.skills, nu=nu, tests=t_tests,
                              majority=self.majority_skill())
         except EvaluationError as error:
             raise ModelError(f"cannot evaluate: {error}.") from None
@@ -228,15 +230,15 @@ class RecognitionModel:
         return "chosen" in self.choices.get("thresholds", {}) and \
             "note" not in self.choices.get("thresholds", {})
 
-    def live(self, methods: Sequence[str] | None = None) -> "LiveRecognition":
+    def live(self, methods: Sequence[str] | None = None) -> LiveRecognition:
         return LiveRecognition(self, methods)
 
-    def controller_library(self):
+    def controller_library(self) -> PSL:
         """The library PSL drives with: PSLH's H, trained on every skill."""
         pslh = self.recognizers.get("pslh")
         if pslh is None:
             raise ModelError("this model has no PSLH library to drive with.")
-        return pslh.library
+        return cast(rec.PSLHComparison, pslh).library  # the kind saved as "pslh"
 
 
 class LiveRecognition:
@@ -275,11 +277,13 @@ class LiveRecognition:
                 self.history[name].append([current[s] for s in self.model.skills])
         self.stages += 1
 
+    # A model's skills are the strings of its file (RecognitionModel.skills).
     def lambdas(self) -> dict[str, float]:
-        return self.model.recognizers[self.primary].lambdas()
+        return cast("dict[str, float]", self.model.recognizers[self.primary].lambdas())
 
     def all_lambdas(self) -> dict[str, dict[str, float]]:
-        return {m: self.model.recognizers[m].lambdas() for m in self.methods}
+        return {m: cast("dict[str, float]", self.model.recognizers[m].lambdas())
+                for m in self.methods}
 
     def close(self) -> None:
         pass

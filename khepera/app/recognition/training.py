@@ -7,8 +7,9 @@ discretizer's thresholds chosen on the validation runs
 from __future__ import annotations
 
 import functools
+from collections.abc import Callable, Mapping, Sequence
 from dataclasses import dataclass
-from typing import Callable, Mapping, Sequence
+from typing import Any, cast
 
 import numpy as np
 
@@ -20,7 +21,12 @@ from khepera.templates import template
 from khepera.app.recognition.model import (DEFAULT_NU_STAGES, EVENTS_PER_STAGE, METHODS,
                                            RecognitionModel, featurize)
 from psl import recognizers as rec
-from psl.evaluation import choose, minimize_compass
+from psl.evaluation import Choice, choose, minimize_compass
+
+#: What AANN-Comparison calls on a stage's (action, observation) events.
+_Featurize = Callable[[rec.Event, rec.Event], Any]
+#: The kinds with a window nu (:meth:`with_nu`).
+_WindowedKind = rec.PSLEComparison | rec.PSLHComparison | rec.AANNComparison
 
 #: Window candidates, stages, searched on the validation runs.
 NU_CANDIDATES_STAGES = (1, 2, 3, 5, 8, 12, 20, 30, 45, 60, 90, 120)
@@ -187,7 +193,8 @@ def _train_methods(demos, extra, validating: bool, methods, seed, say, reuse,
             say(f"training {method}")
             trained[method] = _train_method(method, demos, extra, seed, trained)
             if method == "psle" and validating:
-                psle_caps = _psle_by_cap(trained[method], demos, psle_max_lengths)
+                psle_caps = _psle_by_cap(cast(rec.PSLEComparison, trained[method]), demos,
+                                         psle_max_lengths)
     except rec.RecognizerError as error:
         raise ModelError(f"training failed: {str(error).rstrip('.')}.") from None
     return trained, nu_stages, choices, psle_caps
@@ -206,15 +213,16 @@ def _train_method(method: str, demos, extra, seed: int,
     if method == "pslh":
         return rec.PSLHComparison.train(demos, nu=nu0, unlabeled=extra)
     if method == "aann":
-        return rec.AANNComparison.train(demos, nu=nu0, featurize=featurize,
+        # The model's events are the discretizer's strings, what featurize reads.
+        return rec.AANNComparison.train(demos, nu=nu0, featurize=cast(_Featurize, featurize),
                                         is_action=is_action, seed=seed)
     if method == "bayes":
-        psle = trained.get("psle")
+        psle = cast("rec.PSLEComparison | None", trained.get("psle"))
         if psle is not None and psle_max_length(psle) is None:
             return rec.BayesFilterComparison(psle.libraries)
         return rec.BayesFilterComparison.train(demos)
     if method == "pslh-filter":
-        pslh = trained.get("pslh")
+        pslh = cast("rec.PSLHComparison | None", trained.get("pslh"))
         if pslh is not None:
             return rec.PSLHFilter.from_pslh(pslh)
         return rec.PSLHFilter.train(demos, unlabeled=extra)
@@ -239,13 +247,14 @@ def _choose_settings(method: str, recognizer: rec.Recognizer, runs, nu_candidate
     (stages) or the filter's parameters chosen on the validation ``runs``
     (the defaults without any). Returns (the recognizer with them, nu_stages
     or None for a filter, the model's record of the choice)."""
+    # Each method's recognizer is of the kind the method names (_train_method).
     if method == "bayes":
-        return _choose_bayes(recognizer, runs, say)
+        return _choose_bayes(cast(rec.BayesFilterComparison, recognizer), runs, say)
     if method == "pslh-filter":
-        return _choose_pslh_filter(recognizer, runs, say)
+        return _choose_pslh_filter(cast(rec.PSLHFilter, recognizer), runs, say)
     if runs and method == "psle":
         return _choose_psle(psle_caps, runs, nu_candidates, say, psle_run_score)
-    return _choose_window(method, recognizer, runs, nu_candidates, say)
+    return _choose_window(method, cast(_WindowedKind, recognizer), runs, nu_candidates, say)
 
 
 def _no_runs_choice(recognizer: rec.Recognizer, *names: str) -> dict:
@@ -287,6 +296,9 @@ def _choose_pslh_filter(recognizer: rec.PSLHFilter, runs, say
                                                  "pseudo_count")
     say("choosing the PSLH filter's tempering on the validation runs")
     rate = switch_rate(runs)
+    if rate is None:
+        raise ModelError("the validation runs hold no stages to choose the PSLH filter's "
+                         "switch probability on.")
     sticky = recognizer.with_parameters(switch_probability=rate)
     passes = _evidence(sticky, runs)
     search = minimize_compass(
@@ -313,14 +325,16 @@ def _choose_psle(psle_caps, runs, nu_candidates, say, psle_run_score: str
     error, or the mean over the runs), then the cap whose best is lowest
     (the earlier cap on a tie)."""
     say(f"choosing nu and the longest hypothesis for psle on {len(runs)} validation runs")
-    aggregate = max if psle_run_score == "worst_run" else np.mean
-    per_run = {}
-    by_length = {}
+    aggregate: Callable[[list[float]], Any] = max if psle_run_score == "worst_run" else np.mean
+    per_run: dict[int | None, dict[int, list[float]]] = {}
+    by_length: dict[int | None, tuple[rec.PSLEComparison, Choice]] = {}
     for length, candidate in psle_caps.items():
         per_run[length] = _psle_validation_errors(candidate, nu_candidates, runs)
-        by_length[length] = (candidate, choose(
-            list(nu_candidates), runs,
-            lambda nu, v, e=per_run[length]: float(aggregate(e[nu]))))
+
+        def run_score(nu: int, v: object, e: dict[int, list[float]] = per_run[length]) -> float:
+            return float(aggregate(e[nu]))
+
+        by_length[length] = (candidate, choose(list(nu_candidates), runs, run_score))
     order = list(psle_caps)
     length = min(order, key=lambda L: (by_length[L][1].scores[by_length[L][1].value],
                                        order.index(L)))
@@ -339,12 +353,12 @@ def _choose_psle(psle_caps, runs, nu_candidates, say, psle_run_score: str
     return recognizer.with_nu(nu * EVENTS_PER_STAGE), nu, record
 
 
-def _choose_window(method: str, recognizer: rec.Recognizer, runs, nu_candidates, say
+def _choose_window(method: str, recognizer: _WindowedKind, runs, nu_candidates, say
                    ) -> tuple[rec.Recognizer, int, dict]:
     """A windowed recognizer's nu (stages): the candidate with the lowest
     mean validation error, or DEFAULT_NU_STAGES without validation runs."""
     if not runs:
-        record = {"nu_stages": DEFAULT_NU_STAGES, "validation_error": None,
+        record: dict[str, object] = {"nu_stages": DEFAULT_NU_STAGES, "validation_error": None,
                   "note": "no validation runs: the default window"}
         return recognizer.with_nu(DEFAULT_NU_STAGES * EVENTS_PER_STAGE), DEFAULT_NU_STAGES, record
     say(f"choosing nu for {method} on {len(runs)} validation runs")
@@ -513,8 +527,8 @@ def _try_threshold_pairs(candidates, inputs: _TrainingInputs, selecting, train, 
     at each and scored (the worst or the mean of their best validation
     errors). Returns ([(score, pair, recognizers, nu_stages, choices)], the
     discretized inputs of every pair tried); both empty for one candidate."""
-    outcomes = []
-    events_of = {}
+    outcomes: list[tuple] = []
+    events_of: dict[tuple, tuple] = {}
     if len(candidates) == 1:
         return outcomes, events_of
     for pair in candidates:
