@@ -42,17 +42,22 @@ The signal guard, the watchdog and the immediate stop are in
 from __future__ import annotations
 
 from collections import deque
+from collections.abc import Callable, Sequence
 from dataclasses import dataclass, field, replace
 from datetime import datetime
 from pathlib import Path
 from types import SimpleNamespace
-from typing import Any, Callable, Protocol, Sequence
+from collections.abc import Sized
+from typing import TYPE_CHECKING, Any, Literal, Protocol
 
 from khepera.errors import KheperaError, ModelError, RecordingError
 from khepera.events import Discretizer
 from khepera.recording import SUFFIX, Recorder
 from khepera.stage import Stage
 from khepera.stream import LambdaAnnotator, SensorMotorLoop, StreamError
+
+if TYPE_CHECKING:
+    from khepera.robot import Khepera
 
 from teleop.control import LEARN_KEYS, Effect, KeyboardControl
 from teleop.keymap import KeyMap
@@ -76,6 +81,30 @@ class Recognizer(Protocol):
     def close(self) -> None: ...
 
     def lambdas(self) -> dict[str, float]: ...
+
+
+class LiveLearner(Protocol):
+    """What the app uses of a live learner (``khepera.app.live.LiveLearner``:
+    the application's, which teleop does not import)."""
+
+    @property
+    def skills(self) -> Sequence[str]: ...
+    @property
+    def discretizer(self) -> Discretizer: ...
+    @property
+    def settings(self) -> Any: ...
+    @property
+    def library(self) -> Sized: ...
+
+    def new_demonstration(self) -> None: ...
+
+    def stage(self, stage: Stage, autonomous: bool = False) -> None: ...
+
+    def lambdas(self) -> dict[str, float]: ...
+
+    def describe(self) -> str: ...
+
+    def save(self, path: str | Path) -> Any: ...
 
 
 class Display(Protocol):
@@ -147,7 +176,7 @@ class _HudSink:
 
     name = "the display"
 
-    def __init__(self, app: "TeleopApp"):
+    def __init__(self, app: TeleopApp):
         self.app = app
 
     def on_stage(self, stage: Stage) -> None:
@@ -175,12 +204,13 @@ class _LearnAnnotator:
     then learned unless PSL drove it (``app._stage_autonomous``, set when
     the stage's action was chosen); the stage goes on with the live lambdas."""
 
-    def __init__(self, app: "TeleopApp"):
+    def __init__(self, app: TeleopApp):
         self.app = app
 
     def annotate(self, stage: Stage) -> Stage:
         app = self.app
         learner = app.learner
+        assert learner is not None  # subscribed only with a learner (TeleopApp.__init__)
         if app._new_demonstration:
             app._new_demonstration = False
             learner.new_demonstration()
@@ -191,7 +221,8 @@ class _LearnAnnotator:
         pass
 
 
-def _discretizer(keymap: KeyMap, recognizer, learner=None) -> Discretizer:
+def _discretizer(keymap: KeyMap, recognizer: Recognizer | None,
+                 learner: LiveLearner | None = None) -> Discretizer:
     """The key map's actions, with the model's proximity thresholds when a
     recognizer built from a model (or a live learner) says which (so the
     HUD's levels and the recordings discretize as the model does). A key map
@@ -249,13 +280,13 @@ class TeleopApp:
     #: How the loop names the app (a critical sink: it writes the recording).
     name = "the teleop app"
 
-    def __init__(self, robot, keys: KeySource, keymap: KeyMap | None = None, *,
+    def __init__(self, robot: Khepera, keys: KeySource, keymap: KeyMap | None = None, *,
                  rate_hz: float = 10.0, record_dir: str | Path | None = None,
                  skill: str | None = None, skills: Sequence[str] = (),
                  recognizer: Recognizer | None = None, model_note: str | None = None,
                  deadman: float | None = None, display: Display | None = None,
-                 stall_limit: float | str | None = "auto", readings: Sequence[str] = (),
-                 metadata: dict | None = None, learner=None,
+                 stall_limit: float | Literal["auto"] | None = "auto", readings: Sequence[str] = (),
+                 metadata: dict | None = None, learner: LiveLearner | None = None,
                  autopilot_factory: Callable[[Any], Autopilot] | None = None,
                  model_path: str | Path | None = None,
                  snapshot_type: Callable[..., Any] = SimpleNamespace):
@@ -304,7 +335,9 @@ class TeleopApp:
         # The HUD is a display: if it fails it is dropped and the robot goes on.
         self.hud_sink = _HudSink(self)
         self.loop.subscribe(self.hud_sink, critical=False)
-        self.clock = self.loop.clock
+        clock = self.loop.clock
+        assert clock is not None  # the loop takes the robot's when given none
+        self.clock = clock
         if stall_limit == "auto":
             stall_limit = max(STALL_PERIODS * self.loop.period, 2 * getattr(robot, "timeout", 0.5))
         self.watchdog = StallWatchdog(stall_limit, lambda: write_stop(robot.port, "stall"))
@@ -438,7 +471,7 @@ class TeleopApp:
             self.message += " (not recording: r starts)"
         self.hud_sink.show(force=True)
 
-    def world(self):
+    def world(self) -> Any:
         """The simulated world (its teacher's hands and map), or None on a
         real robot."""
         simulator = getattr(self.robot.port, "simulator", None)
@@ -463,8 +496,10 @@ class TeleopApp:
     def _new_path(self) -> Path:
         stamp = datetime.now().strftime("%Y%m%d-%H%M%S")
         name = self.control.file_skill or "task"
+        record_dir = self.record_dir
+        assert record_dir is not None  # called only when recording is on
         for n in range(1, 1000):
-            path = self.record_dir / f"{name}-{stamp}-{n:02d}{SUFFIX}"
+            path = record_dir / f"{name}-{stamp}-{n:02d}{SUFFIX}"
             if not path.exists():
                 return path
         raise RecordingError(f"cannot choose a new file name in {self.record_dir}: "

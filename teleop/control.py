@@ -13,8 +13,8 @@ the key's auto-repeat, which is what the dead-man timeout uses: with
 
 from __future__ import annotations
 
+from collections.abc import Sequence
 from dataclasses import dataclass
-from typing import Sequence
 
 from khepera.errors import ConfigError
 

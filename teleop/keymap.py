@@ -40,8 +40,9 @@ from __future__ import annotations
 
 import json
 import os
+from collections.abc import Mapping
 from dataclasses import dataclass, field
-from typing import Any, Mapping
+from typing import Any
 
 from khepera.errors import ConfigError
 from khepera.events import TELEOP_KEYS, ActionSet, is_int
@@ -168,14 +169,14 @@ class KeyMap:
     # -- construction -----------------------------------------------------
 
     @classmethod
-    def default(cls) -> "KeyMap":
+    def default(cls) -> KeyMap:
         """The ROS teleop_twist_keyboard layout at the speeds of
         :data:`khepera.events.TELEOP_KEYS`, one level."""
         return cls(levels=(dict(TELEOP_KEYS),), aliases=dict(DEFAULT_ALIASES),
                    commands=dict(DEFAULT_COMMANDS))
 
     @classmethod
-    def from_dict(cls, data: Any, source: str = "key map") -> "KeyMap":
+    def from_dict(cls, data: Any, source: str = "key map") -> KeyMap:
         """Validate decoded JSON; ``source`` names it in errors (a file name)."""
         try:
             return cls._from_dict(data)
@@ -183,7 +184,7 @@ class KeyMap:
             raise ConfigError(f"{source}: {problem}.") from None
 
     @classmethod
-    def _from_dict(cls, data: Any) -> "KeyMap":
+    def _from_dict(cls, data: Any) -> KeyMap:
         if not isinstance(data, dict):
             raise _Problem("", f"the top level is {type(data).__name__}, not a JSON object")
         unknown = sorted(set(data) - _FIELDS, key=str)
@@ -241,7 +242,7 @@ class KeyMap:
         return cls(levels=tuple(levels), start_level=start, aliases=aliases, commands=commands)
 
     @classmethod
-    def load(cls, path: str | os.PathLike) -> "KeyMap":
+    def load(cls, path: str | os.PathLike) -> KeyMap:
         """Read a key-map file (JSON)."""
         name = os.fspath(path)
         try:

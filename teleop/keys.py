@@ -20,7 +20,11 @@ real terminal.
 from __future__ import annotations
 
 import string
-from typing import Iterable, Protocol, Sequence
+from collections.abc import Iterable, Sequence
+from typing import TYPE_CHECKING, Protocol
+
+if TYPE_CHECKING:
+    from khepera.clock import Clock
 
 ESC = 0x1B
 
@@ -116,7 +120,9 @@ class KeyDecoder:
         the Esc key; a cut sequence is ``"esc"`` and then its characters)."""
         keys: list[str] = []
         while self._pending:
-            length, key = self._take(final=True)
+            taken = self._take(final=True)
+            assert taken is not None  # final: nothing waits for more bytes
+            length, key = taken
             del self._pending[:length]
             if key is not None:
                 keys.append(key)
@@ -196,7 +202,7 @@ class ScriptedKeys:
     order. A key name that is not one is a ValueError at once.
     """
 
-    def __init__(self, script: Iterable[tuple[float, str]], clock=None):
+    def __init__(self, script: Iterable[tuple[float, str]], clock: Clock | None = None):
         entries = list(script)
         for index, entry in enumerate(entries):
             if not (isinstance(entry, (tuple, list)) and len(entry) == 2):
@@ -210,7 +216,7 @@ class ScriptedKeys:
         self.closed = False
 
     @classmethod
-    def at_stages(cls, keys_by_stage: dict[int, str | Sequence[str]]) -> "ScriptedKeys":
+    def at_stages(cls, keys_by_stage: dict[int, str | Sequence[str]]) -> ScriptedKeys:
         """``{stage: key or [keys]}`` as a script of poll numbers."""
         script = []
         for stage, keys in keys_by_stage.items():

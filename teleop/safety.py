@@ -9,7 +9,9 @@ import contextlib
 import logging
 import signal
 import threading
-from typing import Callable
+from collections.abc import Callable, Iterator
+from types import FrameType
+from typing import Any, Protocol
 
 import serial
 
@@ -22,12 +24,18 @@ log = logging.getLogger("teleop.app")
 STOP_BYTES = p.build("D", 0, 0).encode()
 
 
+class SupportsWrite(Protocol):
+    """A serial port, as far as a stop needs it."""
+
+    def write(self, data: bytes, /) -> int | None: ...
+
+
 class LoopStalled(StreamError):
     """No stage completed within the watchdog's limit; the motors were stopped."""
 
 
 
-def write_stop(port, why: str) -> None:
+def write_stop(port: SupportsWrite, why: str) -> None:
     """``D,0,0`` straight onto the wire, no reply awaited: safe inside a
     signal handler that may have interrupted an exchange (the driver drops
     the stray reply and resends)."""
@@ -58,10 +66,11 @@ class StallWatchdog:
         self.on_stall = on_stall
         self.enabled = (limit is not None
                         and threading.current_thread() is threading.main_thread())
-        self._previous = None
+        # The SIGALRM handler before this one, restored on exit.
+        self._previous: Callable[[int, FrameType | None], Any] | int | None = None
         self.fired = False
 
-    def __enter__(self) -> "StallWatchdog":
+    def __enter__(self) -> StallWatchdog:
         if self.enabled:
             self._previous = signal.signal(signal.SIGALRM, self._handle)
             self.feed()
@@ -70,10 +79,11 @@ class StallWatchdog:
     def feed(self) -> None:
         """A stage completed: the limit starts again."""
         if self.enabled:
+            assert self.limit is not None  # enabled only with a limit
             signal.setitimer(signal.ITIMER_REAL, self.limit)
 
     @contextlib.contextmanager
-    def held(self):
+    def held(self) -> Iterator[None]:
         """Disarmed for a known long step with the motors stopped (writing
         a model); armed again, with the full limit, afterwards."""
         if self.enabled:
@@ -83,12 +93,12 @@ class StallWatchdog:
         finally:
             self.feed()
 
-    def __exit__(self, *exc_info) -> None:
+    def __exit__(self, *exc_info: object) -> None:
         if self.enabled:
             signal.setitimer(signal.ITIMER_REAL, 0)
             signal.signal(signal.SIGALRM, self._previous)
 
-    def _handle(self, signum: int, frame) -> None:
+    def _handle(self, signum: int, frame: FrameType | None) -> None:
         self.fired = True
         self.on_stall()
         raise LoopStalled(f"the sensor-motor loop stalled: no stage completed within "

@@ -50,7 +50,7 @@ class RawTerminal:
         self.fd = fd
         self._saved: list | None = None
 
-    def __enter__(self) -> "RawTerminal":
+    def __enter__(self) -> RawTerminal:
         if not os.isatty(self.fd):
             raise TerminalError(NOT_A_TERMINAL)
         try:
@@ -60,7 +60,7 @@ class RawTerminal:
             raise TerminalError(f"cannot set the terminal to raw input: {error}.") from error
         return self
 
-    def __exit__(self, *exc_info) -> None:
+    def __exit__(self, *exc_info: object) -> None:
         self.restore()
 
     def restore(self) -> None:
@@ -106,11 +106,11 @@ class TerminalKeys:
         self._raw = RawTerminal(self.fd)
         self._decoder = KeyDecoder()
 
-    def __enter__(self) -> "TerminalKeys":
+    def __enter__(self) -> TerminalKeys:
         self._raw.__enter__()
         return self
 
-    def __exit__(self, *exc_info) -> None:
+    def __exit__(self, *exc_info: object) -> None:
         self.close()
 
     def _readable(self, timeout: float) -> bool:
