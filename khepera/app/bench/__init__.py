@@ -4,3 +4,29 @@ Every module here that defines ``register(subparsers)`` adds one benchmark
 under ``khepera bench``. Figures are quoted as ratios measured side by side in
 one run: these machines are shared and noisy.
 """
+
+from __future__ import annotations
+
+import datetime
+import subprocess
+from pathlib import Path
+
+
+def source_commit() -> str:
+    """The commit of the checkout this package runs from (``git describe
+    --always --dirty``), or ``"unknown"`` outside a git checkout."""
+    try:
+        done = subprocess.run(["git", "describe", "--always", "--dirty"],
+                              cwd=Path(__file__).resolve().parent, capture_output=True,
+                              text=True, timeout=10, check=False)
+    except (OSError, subprocess.SubprocessError):
+        return "unknown"
+    described = done.stdout.strip()
+    return described if done.returncode == 0 and described else "unknown"
+
+
+def run_metadata(command: str) -> dict:
+    """The ``meta`` block of a benchmark's JSON: the command that made it, the
+    commit and the UTC date (ISO 8601, seconds)."""
+    now = datetime.datetime.now(datetime.timezone.utc).replace(microsecond=0)
+    return {"command": command, "commit": source_commit(), "date": now.isoformat()}
