@@ -64,7 +64,8 @@ def with_meta(func: Callable[[argparse.Namespace], Any]) -> Callable[[argparse.N
         if not isinstance(result, dict):
             sys.stdout.write(text)
             return status
-        words = getattr(args, "bench_argv", None) or [getattr(args, "bench", "")]
+        result.setdefault("benchmark", args.bench)
+        words = getattr(args, "bench_argv", None) or [args.bench]
         result["meta"] = run_metadata("khepera bench " + shlex.join(words))
         print(json.dumps(result, indent=2))
         return status
