@@ -286,8 +286,8 @@ def _recognition(files: list[tuple[str, dict]]) -> str:
         seeds = [data["seed"] for _, data in members]
         parts.append(f"### {_condition_text(condition)[0].upper()}"
                      f"{_condition_text(condition)[1:]}\n")
-        parts.append(_provenance(members, seed_list(seeds)))
         if len(members) > 1:
+            parts.append(_provenance(members, seed_list(seeds)))
             parts.append(_recognition_aggregate(members))
         for name, data in members:
             parts.append(f"#### Seed {data['seed']}\n")
