@@ -2,7 +2,7 @@
 simulated robot, and the per-stage cost of each recognizer.
 
 Everything is recorded anew for the seed (the teacher's demonstrations, the
-validation and test runs), so a seed nobody tuned on gives an honest figure.
+validation and test runs), so each seed is a dataset of its own.
 """
 
 from __future__ import annotations
