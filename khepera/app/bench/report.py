@@ -327,6 +327,14 @@ def _recognition_aggregate(members: list[tuple[str, dict]]) -> str:
         notes.append("PSLE's cap (events; None: no cap) / nu (stages): " + ", ".join(
             f"{data['seed']}: {data['choices']['psle'].get('max_length')}/"
             f"{data['choices']['psle'].get('nu_stages')}" for _, data in members) + ".")
+    costs = {method: [data[method]["us_per_stage"] for _, data in members
+                      if isinstance((data.get(method) or {}).get("us_per_stage"), (int, float))]
+             for method in methods if method not in BASELINES}
+    if any(costs.values()):
+        notes.append("Per-stage cost, median over the seeds (process CPU microseconds, three "
+                     "skills): " + ", ".join(f"{LABELS.get(m, m).strip('*')} "
+                                             f"{statistics.median(c):.1f}"
+                                             for m, c in costs.items() if c) + ".")
     return table + ("\n" + "\n".join(notes) + "\n" if notes else "")
 
 
