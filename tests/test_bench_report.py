@@ -153,3 +153,10 @@ def test_seed_lists_name_every_seed_and_no_other(seeds):
         first, _, last = part.partition("-")
         named |= set(range(int(first), int(last or first) + 1))
     assert named == seeds
+
+
+def test_run_all_refuses_an_unknown_benchmark_in_one_sentence(tmp_path, capsys):
+    assert main(["bench", "run-all", str(tmp_path / "out"), "--only", "recognition,speed"]) == 1
+    err = capsys.readouterr().err.strip()
+    assert "--only" in err and "'recognition,speed'" in err and len(err.splitlines()) == 1
+    assert not (tmp_path / "out").exists()

@@ -37,8 +37,9 @@ BASELINES = ("majority", "uniform")
 #: The seeds are the ones the tables of docs/results.md use.
 RUNS = ([(f"recognition-{seed}", ["recognition", "--seed", str(seed)])
          for seed in range(2100, 2108)]
-        + [("recognition-fixed-2100", ["recognition", "--seed", "2100", "--thresholds", "fixed"]),
-           ("psl", ["psl"]), ("sim", ["sim"])]
+        + [(f"recognition-fixed-{seed}", ["recognition", "--seed", str(seed), "--thresholds",
+                                          "fixed"]) for seed in range(2100, 2108)]
+        + [("psl", ["psl"]), ("sim", ["sim"]), ("faults", ["faults"]), ("live", ["live"])]
         + [(f"control-train-{train}", ["control", "--seeds", "9000-9019", "--train-seed",
                                        str(train)]) for train in (0, 3, 4)])
 #: The same, small: a check that every benchmark and the report run.
