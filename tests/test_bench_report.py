@@ -143,6 +143,7 @@ def test_every_benchmark_json_gains_the_command_as_typed_and_the_commit(capsys):
     assert printed["meta"]["command"] == "khepera bench loop --seconds 0.5 --json"
     assert printed["meta"]["commit"]  # git describe, or "unknown" outside a checkout
     assert printed["meta"]["date"].endswith("+00:00")
+    assert "load_average" in printed["meta"]  # timings depend on it
     assert printed["results"] == {"9600": {"stages_per_s": 20.0}}
 
 

@@ -16,7 +16,7 @@ SET_UP = ("python -m pip install '.[demo]' && khepera demo",
 
 
 def test_the_readme_has_the_two_set_up_commands_in_code_blocks():
-    blocks = re.findall(r"```sh\n(.*?)```", README.read_text(encoding="utf-8"), re.S)
+    blocks = re.findall(r"```sh\n(.*?)```", README.read_text(encoding="utf-8"), re.DOTALL)
     lines = {line.strip() for block in blocks for line in block.splitlines()}
     for command in SET_UP:
         assert command in lines
@@ -36,7 +36,7 @@ def test_every_docs_link_in_the_readme_exists():
 
 def test_the_docs_tell_no_development_history():
     pattern = re.compile(r"this round|previous round|rounds? before|the lead|development seeds?",
-                         re.I)
+                         re.IGNORECASE)
     # docs/control.md is being rewritten on its own; every other page is checked.
     pages = [README] + [p for p in sorted((ROOT / "docs").glob("*.md")) if p.name != "control.md"]
     told = [f"{p.name}: {m.group(0)}" for p in pages

@@ -8,6 +8,7 @@ one run: these machines are shared and noisy.
 from __future__ import annotations
 
 import datetime
+import os
 import subprocess
 from pathlib import Path
 
@@ -27,6 +28,13 @@ def source_commit() -> str:
 
 def run_metadata(command: str) -> dict:
     """The ``meta`` block of a benchmark's JSON: the command that made it, the
-    commit and the UTC date (ISO 8601, seconds)."""
+    commit, the UTC date (ISO 8601, seconds) and the machine's one-minute load
+    average when the run ended (None where the system has none), since timings
+    on a shared machine depend on it."""
     now = datetime.datetime.now(datetime.timezone.utc).replace(microsecond=0)
-    return {"command": command, "commit": source_commit(), "date": now.isoformat()}
+    try:
+        load: float | None = round(os.getloadavg()[0], 1)
+    except (AttributeError, OSError):
+        load = None
+    return {"command": command, "commit": source_commit(), "date": now.isoformat(),
+            "load_average": load}

@@ -185,8 +185,13 @@ def _provenance(files: Iterable[tuple[str, dict]], seeds: str | None = None) -> 
         lines.append("Commands: " + ", ".join(f"`{c}`" for c in commands) + ".")
     if seeds:
         lines.append(f"Seeds: {seeds}.")
+    loads = [(data.get("meta") or {}).get("load_average") for _, data in files]
+    loads = [load for load in loads if isinstance(load, (int, float))]
     lines.append("Commit: " + ", ".join(f"`{c}`" for c in commits)
-                 + (f"; run {', '.join(dates)}" if dates else "") + ".")
+                 + (f"; run {', '.join(dates)}" if dates else "")
+                 + (f", load average {min(loads):g}" + (f"-{max(loads):g}" if max(loads) >
+                                                        min(loads) else "")
+                    + " at the end" if loads else "") + ".")
     lines.append("Files: " + ", ".join(f"`{name}`" for name, _ in files) + ".")
     return " ".join(lines) + "\n"
 
