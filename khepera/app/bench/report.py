@@ -401,8 +401,9 @@ def _control(files: list[tuple[str, dict]]) -> str:
                                        item[1].get("train_seed") or 0))
         span = f"{seeds[0]}-{seeds[-1]}" if seeds else "none"
         trains = [data.get("train_seed") for _, data in members]
-        parts.append(f"### Test seeds {span}, training sets "
-                     f"{' / '.join('a given model' if t is None else str(t) for t in trains)}\n")
+        names = " / ".join("a given model" if t is None else str(t) for t in trains)
+        parts.append(f"### Test seeds {span}, training set{'s' if len(trains) > 1 else ''} "
+                     f"{names}\n")
         parts.append(_provenance(members, f"test {span}; training "
                                  + ", ".join(str(t) for t in trains)))
         scenarios: list[str] = []
@@ -432,7 +433,8 @@ def _control(files: list[tuple[str, dict]]) -> str:
                     " / ".join("-" if c is None else _f(c.get(key), 2) for c in cells)
                     for key in ("median_time_s", "wall_contacts_per_run",
                                 "stuck_episodes_per_run", "fallback_rate")])
-        parts.append("Per run (training sets in the same order):\n")
+        parts.append("Per run" + (" (training sets in the same order)" if len(members) > 1
+                                  else "") + ":\n")
         parts.append(_markdown(["controller", "scenario", "median time s", "wall contacts",
                                 "stuck episodes", "fallback rate"], detail))
         for name, data in members:
