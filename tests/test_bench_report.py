@@ -161,3 +161,32 @@ def test_run_all_refuses_an_unknown_benchmark_in_one_sentence(tmp_path, capsys):
     err = capsys.readouterr().err.strip()
     assert "--only" in err and "'recognition,speed'" in err and len(err.splitlines()) == 1
     assert not (tmp_path / "out").exists()
+
+
+def test_control_learning_curves_and_ablations_get_tables_of_their_own(tmp_path):
+    cell = {"successes": 7, "runs": 20}
+    curve = {"benchmark": "control", "train_seed": 0, "train_noise": 1.0, "test_noise": 3.0,
+             "curve": [{"seeds": [9000, 9019], "per_skill": amount,
+                        "controllers": {"gated": {"task": {"successes": n, "runs": 20}}}}
+                       for amount, n in ((1, 2), (None, 18))],
+             "meta": {"command": "khepera bench control --curve 1,all --json", "commit": "c1"}}
+    ablation = {"benchmark": "control-ablation", "seeds": [200, 219], "train_seed": 1,
+                "all_on": {"gated": {"task": {"successes": 18, "runs": 20}},
+                           "flat": {"task": cell}},
+                "without": {"approach": {"acts_in": ["gated"],
+                                         "controllers": {"gated": {"task": cell},
+                                                         "flat": {"task": cell}}}},
+                "buy_nothing": [],
+                "meta": {"command": "khepera bench control --ablation --json", "commit": "c2"}}
+    write(tmp_path, "control-curve.json", curve)
+    write(tmp_path, "control-ablation.json", ablation)
+    assert report(tmp_path, tmp_path / "out.md") == 0
+    page = (tmp_path / "out.md").read_text()
+    assert "`khepera bench control --curve 1,all --json`" in page and "test noise 3.0" in page
+    assert "| 1 | 2/20 |" in page and "| all | 18/20 |" in page
+    assert "`khepera bench control --ablation --json`" in page
+    assert "| approach | 7/20 |" in page      # gated without the approach libraries
+    assert "| approach | = |" in page         # the rule does not act in flat
+    del ablation["all_on"]["gated"]["task"]["runs"]
+    write(tmp_path, "control-ablation.json", ablation)
+    assert report(tmp_path, tmp_path / "out.md") == 1
