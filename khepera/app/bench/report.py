@@ -40,6 +40,9 @@ RUNS = ([(f"recognition-{seed}", ["recognition", "--seed", str(seed)])
          for seed in range(2100, 2108)]
         + [(f"recognition-fixed-{seed}", ["recognition", "--seed", str(seed), "--thresholds",
                                           "fixed"]) for seed in range(2100, 2108)]
+        + [(f"recognition-noise{noise}-{seed}", ["recognition", "--seed", str(seed), "--noise",
+                                                 str(noise)])
+           for noise in (0, 3) for seed in range(2100, 2108)]
         + [("psl", ["psl"]), ("sim", ["sim"]), ("faults", ["faults"]), ("live", ["live"])]
         + [(f"control-train-{train}", ["control", "--seeds", "9000-9019", "--train-seed",
                                        str(train)]) for train in (0, 3, 4)])
@@ -289,7 +292,8 @@ def _recognition(files: list[tuple[str, dict]]) -> str:
         "1/3 each; a method that does not beat majority carries no information. \"Below "
         f"majority\" and \"below PSLH\" count the seeds where the method's error is lower with "
         f"p < {ALPHA:g} (paired two-sided t-test over the test runs).\n")]
-    for condition in sorted(groups, key=lambda c: (str(c[2]) != "chosen", c[1], str(c))):
+    for condition in sorted(groups, key=lambda c: (str(c[2]) != "chosen", c[1] != 1, c[1],
+                                                   str(c))):
         members = sorted(groups[condition], key=lambda item: item[1]["seed"])
         seeds = [data["seed"] for _, data in members]
         parts.append(f"### {_condition_text(condition)[0].upper()}"
