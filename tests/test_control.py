@@ -299,7 +299,11 @@ def test_bench_control_json_is_the_same_with_jobs(model_path, capsys):
     assert main(argv) == 0
     one = json.loads(capsys.readouterr().out)
     assert main(argv + ["--jobs", "2"]) == 0
-    assert json.loads(capsys.readouterr().out) == one
+    two = json.loads(capsys.readouterr().out)
+    # The meta block names the command as typed (--jobs included) and the time.
+    assert two.pop("meta")["command"].endswith("--jobs 2")
+    one.pop("meta")
+    assert two == one
     assert one["controllers"]["per_skill"]["load"]["runs"] == 2
 
 
