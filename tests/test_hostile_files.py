@@ -47,15 +47,24 @@ def measured(*argv: str) -> dict:
 
 @pytest.fixture(scope="module")
 def bomb(tmp_path_factory):
-    """1 GiB of zeros, gzip-compressed in 1 MiB pieces (about 1 MB of file)."""
+    """1 GiB of zeros as 16 gzip members of 64 MiB each (about 1 MB of file):
+    one member is compressed once and written 16 times, a valid gzip file
+    (RFC 1952 allows any number of members) made in a fraction of the time
+    that compressing 1 GiB takes."""
     path = tmp_path_factory.mktemp("hostile") / "model.json.gz"
     compressor = zlib.compressobj(9, zlib.DEFLATED, 31)
     zeros = bytes(2**20)
+    member = b"".join(compressor.compress(zeros) for _ in range(64)) + compressor.flush()
     with open(path, "wb") as file:
-        for _ in range(1024):
-            file.write(compressor.compress(zeros))
-        file.write(compressor.flush())
+        for _ in range(16):
+            file.write(member)
     assert path.stat().st_size < 2 * 2**20
+    # What it holds, counted in pieces (never in memory at once): 1 GiB.
+    inflater, pending, total = zlib.decompressobj(31), member, 0
+    while pending:
+        total += len(inflater.decompress(pending, 2**20))
+        pending = inflater.unconsumed_tail
+    assert inflater.eof and 16 * total == 2**30
     return path
 
 
