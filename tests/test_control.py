@@ -30,6 +30,16 @@ from khepera.app.control import (DEADLOCK_STAGES, SETTLE_STAGES, LibraryDriver, 
 from khepera.events import Discretizer
 from khepera.stage import Stage
 from psl import PSL
+from fakes.sensors import IR_NOISE_COUNTS, IR_NOISE_FRACTION
+from khepera.app.calibration import Calibration, NoiseModel
+
+#: The sensors the synthetic stages of some tests imitate (a driver built
+#: directly, not from a model, has no estimate of its own): the simulator's
+#: noise at its default scale, as the sd of a difference of two readings,
+#: and the stop rules' default stage counts.
+SIM_SENSORS = Calibration(NoiseModel(math.sqrt(2) * IR_NOISE_COUNTS,
+                                     math.sqrt(2) * IR_NOISE_FRACTION), 17, SETTLE_STAGES,
+                          DEADLOCK_STAGES)
 
 REPO = Path(__file__).resolve().parent.parent
 
@@ -563,7 +573,8 @@ def test_a_reading_flickering_at_a_threshold_is_no_hand_and_a_hand_is_one():
             "after_forward": None, "demonstrations": 3}
 
     def episodes(readings):
-        driver = LibraryDriver({"load": library}, discretizer, plans={"load": plan})
+        driver = LibraryDriver({"load": library}, discretizer, plans={"load": plan},
+                               calibration=SIM_SENSORS)
         # two sensors at the threshold, as in front of a wall
         k = _drive_then_stop(driver, "load", [(value,) * 2 + (0,) * 6 for value in readings])
         driver.push(Stage(k=k, t=k / 10, action=(5, 5), proximity=(0,) * 8))
@@ -585,7 +596,7 @@ def test_each_skill_turns_its_own_way_round_after_its_hands():
                       "after_forward": None, "demonstrations": 3},
              "unload": {"moving": 50, "forward": 0, "turn": 4, "turn_way": [3, -3],
                         "after_forward": None, "demonstrations": 3}}
-    driver = LibraryDriver(libraries, discretizer, plans=plans)
+    driver = LibraryDriver(libraries, discretizer, plans=plans, calibration=SIM_SENSORS)
     driver.reset()
     k, action = 0, (5, 5)
 
@@ -647,7 +658,8 @@ def test_after_the_hands_the_robot_squares_up_to_the_cylinder_and_pushes_it():
     library = _library([right, BLIND] * 5 + [back, "y:00220000"] * 10)
     plan = {"moving": 40, "forward": 8, "turn": 5, "turn_way": [3, -3],
             "after_forward": [-5, -5], "demonstrations": 3}
-    driver = LibraryDriver({"unload": library}, discretizer, plans={"unload": plan})
+    driver = LibraryDriver({"unload": library}, discretizer, plans={"unload": plan},
+                           calibration=SIM_SENSORS)
     k = _drive_then_stop(driver, "unload", [(0,) * 5 + (value, 0, 0) for value in
                                             [0] * 8 + [1000] * 6 + [0] * (SETTLE_STAGES + 2)])
     # The cylinder, after the hands: on the right; the robot turns to it.
@@ -1012,7 +1024,8 @@ def test_two_readings_flickering_at_a_threshold_do_not_hold_a_stopped_robot():
     flicker = [medium - 3 if k % 2 else medium + 3 for k in range(1, 3 * SETTLE_STAGES)]
 
     def after(readings, collapse):
-        driver = LibraryDriver({"x": library}, discretizer, collapse_waits=collapse)
+        driver = LibraryDriver({"x": library}, discretizer, collapse_waits=collapse,
+                               calibration=SIM_SENSORS)
         driver.reset()
         driver.push(_stage(0, (5, 5)))
         driver.predict("x", FORWARD)

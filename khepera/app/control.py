@@ -105,6 +105,7 @@ import math
 import statistics
 from typing import Callable, Mapping
 
+from khepera.app.calibration import Calibration, StillCalibration, calibrate, runs_of
 from khepera.errors import ModelError
 from khepera.events import TELEOP_KEYS, Discretizer, is_action
 from khepera.stage import Stage
@@ -234,19 +235,24 @@ def add_control_libraries(model, demonstrations, passes: int | None = None) -> N
     [Recording]}`` as for training; recordings of no skill are ignored."""
     from psl.recognizers import BayesFilterComparison
     demos, plans, trimmed_of = {}, {}, {}
+    # The robot's noise and the person's timing, from the demonstrations'
+    # raw readings (every recording: the skills' and the whole task's).
+    calibration = calibrate(runs_of([r for runs in demonstrations.values() for r in runs or []]),
+                            (HAND_STOP_STAGES, SETTLE_STAGES, DEADLOCK_STAGES))
+    hand_stop = calibration.hand_stop_stages
     for skill in model.skills:
         runs = demonstrations.get(skill) or []
         trimmed = trimmed_of[skill] = [trim_idle(model.discretizer.events(r.stages))
                                        for r in runs]
         # The plan counts real stages (a hand episode's length), as the
         # driver does at run time: before the waits are collapsed.
-        plans[skill] = skill_plan([seq for seq in trimmed if seq])
-        stops = approach_stop_readings(runs, model.discretizer)
+        plans[skill] = skill_plan([seq for seq in trimmed if seq], hand_stop)
+        stops = approach_stop_readings(runs, model.discretizer, hand_stop)
         if plans[skill] is not None and stops:
             # How close the demonstrations came before they stopped for the
             # hands: the farthest of them, less the readings' noise.
             farthest = min(stops)
-            plans[skill]["stop_reading"] = int(farthest - _noise_margin(farthest))
+            plans[skill]["stop_reading"] = int(farthest - _noise_margin(farthest, calibration))
         sequences = [collapse_waits(seq) for seq in trimmed]
         sequences = [seq for seq in sequences if seq]
         if not sequences:
@@ -267,7 +273,7 @@ def add_control_libraries(model, demonstrations, passes: int | None = None) -> N
     for skill in model.skills:
         if plans.get(skill) is None:
             continue
-        parts = [collapse_waits(before_hands(seq)) for seq in trimmed_of[skill]]
+        parts = [collapse_waits(before_hands(seq, hand_stop)) for seq in trimmed_of[skill]]
         parts = [seq for seq in parts if seq]
         if parts:
             approach[skill] = train_until_settled(parts, passes).to_dict()
@@ -279,7 +285,9 @@ def add_control_libraries(model, demonstrations, passes: int | None = None) -> N
         "order": task_order(demonstrations.get(None) or [], model.skills),
         "durations": phase_durations(demonstrations.get(None) or [], model.skills,
                                      model.discretizer),
-        "handovers": handovers(demonstrations.get(None) or [], model.skills, model.discretizer)}
+        "handovers": handovers(demonstrations.get(None) or [], model.skills, model.discretizer,
+                               hand_stop),
+        "calibration": calibration.to_dict()}
 
 
 #: A hand episode: the robot stopped at least this many stages (0.1 s) in a
@@ -309,32 +317,28 @@ def _pushing(pair, y: str) -> bool:
     return _is_forward(pair) and any(int(y[2 + i]) >= CLOSE_LEVEL for i in FRONT_SENSORS)
 
 
-#: One IR reading's noise at rest, sigma = counts + fraction of the value
-#: (docs/simulator.md's sensor model: Gaussian, 2 counts + 2 %).
-READING_NOISE = (2.0, 0.02)
 #: A reading "moved" (something came or went next to the still robot) when
-#: it differs from the stop's first by more than this many sigma of the
-#: difference of two noisy readings (sqrt 2 sigma of one): the noise alone
-#: does that about once in 10^9 readings; a hand or a block coming into the
-#: sensors' plane moves a reading by hundreds of counts (docs/control.md).
-MOVED_SIGMAS = 6.0
+#: it differs from the stop's first by more than the readings' noise can:
+#: the noise is estimated from the demonstrations (:mod:`khepera.app.calibration`,
+#: stored in the model's ``training["control"]["calibration"]``), the
+#: margin is a method choice (:data:`khepera.app.calibration.MOVED_SIGMAS`).
 
 
-def _noise_margin(reading: float) -> float:
+def _noise_margin(reading: float, noise) -> float:
     """How far two noisy readings about ``reading`` (raw counts) may differ
-    by noise alone: :data:`MOVED_SIGMAS` sigma of their difference."""
-    counts, fraction = READING_NOISE
-    return MOVED_SIGMAS * math.sqrt(2.0) * (counts + fraction * reading)
+    by noise alone (``noise``: a :class:`~khepera.app.calibration.Calibration`)."""
+    return noise.margin(reading)
 
 
-def _readings_moved(a, b) -> bool:
+def _readings_moved(a, b, noise) -> bool:
     """Some raw IR reading differs between ``a`` and ``b`` by more than noise."""
-    return any(abs(p - q) > _noise_margin(max(p, q)) for p, q in zip(a, b))
+    return noise.moved(a, b)
 
 
-def _hand_episodes(pairs) -> list[int]:
+def _hand_episodes(pairs, stop_stages: int = HAND_STOP_STAGES) -> list[int]:
     """Indices of the first move after each hand episode in a list of
-    (u, y) symbol pairs (see :data:`HAND_STOP_STAGES`)."""
+    (u, y) symbol pairs (a stop of ``stop_stages`` or more, see
+    :data:`HAND_STOP_STAGES`)."""
     found = []
     run, changed, ref = 0, False, None
     for i, (u, y) in enumerate(pairs):
@@ -345,25 +349,26 @@ def _hand_episodes(pairs) -> list[int]:
                 ref = y
             run += 1
         else:
-            if run >= HAND_STOP_STAGES and changed:
+            if run >= stop_stages and changed:
                 found.append(i)
             run, changed = 0, False
     return found
 
 
-def before_hands(events: list) -> list:
+def before_hands(events: list, stop_stages: int = HAND_STOP_STAGES) -> list:
     """A demonstration's events (u_0, y_0, ...) up to its first hand
     episode: the approach and the wait for the hands, without the first
     move after them and what follows ([] for a demonstration without
     hands: nothing to tell apart)."""
     pairs = _pairs(events)
-    episodes = _hand_episodes(pairs)
+    episodes = _hand_episodes(pairs, stop_stages)
     if not episodes:
         return []
     return [e for pair in pairs[:episodes[0]] for e in pair]
 
 
-def approach_stop_readings(recordings, discretizer) -> list[int]:
+def approach_stop_readings(recordings, discretizer,
+                           stop_stages: int = HAND_STOP_STAGES) -> list[int]:
     """For each demonstration with a hand episode: the larger raw reading of
     the two front sensors at the first stage of the stop the hands came in
     (how close the robot was to what it stopped at, before any hand)."""
@@ -374,7 +379,7 @@ def approach_stop_readings(recordings, discretizer) -> list[int]:
         first = next((i for i, (u, _) in enumerate(pairs) if u != STOP_SYMBOL), None)
         if first is None:
             continue
-        episodes = _hand_episodes(pairs[first:])  # the idle start is no wait for hands
+        episodes = _hand_episodes(pairs[first:], stop_stages)  # the idle start: no wait for hands
         if not episodes:
             continue
         k = first + episodes[0] - 1
@@ -384,7 +389,7 @@ def approach_stop_readings(recordings, discretizer) -> list[int]:
     return found
 
 
-def skill_plan(sequences) -> dict | None:
+def skill_plan(sequences, stop_stages: int = HAND_STOP_STAGES) -> dict | None:
     """What a skill's demonstrations do after the person's hands have come
     and gone (the last hand episode of each demonstration, trimmed and
     collapsed as the libraries see them), as medians over the
@@ -397,7 +402,7 @@ def skill_plan(sequences) -> dict | None:
     moving, forward, after, turn, way = [], [], {}, [], {}
     for events in sequences:
         pairs = _pairs(events)
-        episodes = _hand_episodes(pairs)
+        episodes = _hand_episodes(pairs, stop_stages)
         if not episodes:
             continue
         after_hand = [(_pair_of(u), y) for u, y in pairs[episodes[-1]:]]
@@ -430,7 +435,7 @@ def _pair_of(symbol: str) -> tuple[int, int]:
     return int(left), int(right)
 
 
-def handovers(task_runs, skills, discretizer) -> dict:
+def handovers(task_runs, skills, discretizer, stop_stages: int = HAND_STOP_STAGES) -> dict:
     """Where, in the whole-task demonstrations, the next skill begins after
     a skill's hand episode: ``{skill: moving stages}`` after the hands until
     a mark of another skill appears (the median over the hand episodes of
@@ -441,7 +446,7 @@ def handovers(task_runs, skills, discretizer) -> dict:
     for run in task_runs:
         events = discretizer.events(run.stages)
         pairs = _pairs(events)
-        for start in _hand_episodes(pairs):
+        for start in _hand_episodes(pairs, stop_stages):
             owner = [m for m in run.stages[start].marks if m in skills]
             if len(owner) != 1:
                 continue
@@ -583,9 +588,21 @@ class LibraryDriver:
     def __init__(self, libraries: Mapping[str, object], discretizer: Discretizer,
                  deadlock_stages: int = DEADLOCK_STAGES, collapse_waits: bool = False,
                  plans: Mapping[str, dict] | None = None, keep_clear: bool = False,
-                 approach: Mapping[str, object] | None = None):
+                 approach: Mapping[str, object] | None = None,
+                 calibration: Calibration | None = None):
         if not libraries:
             raise ModelError("a controller needs at least one library.")
+        #: The readings' noise and the stop rules' stage counts, estimated
+        #: from the demonstrations (:mod:`khepera.app.calibration`); None (a
+        #: model trained before them): the noise is estimated from the
+        #: robot's first still stages (:class:`StillCalibration`), changes
+        #: judged by the levels until then, and the stage counts are the
+        #: defaults.
+        self.calibration = calibration
+        self.hand_stop_stages = (calibration.hand_stop_stages if calibration is not None
+                                 else HAND_STOP_STAGES)
+        self.settle_stages = (calibration.settle_stages if calibration is not None
+                              else SETTLE_STAGES)
         self.names = tuple(libraries)
         #: skill -> its approach library (:func:`before_hands`): drives the
         #: skill until the hands it waits for have acted. Its tracker takes
@@ -672,6 +689,21 @@ class LibraryDriver:
         self.aligned = 0
         self.steered = 0
         self.driving_now: str | None = None
+        self._still_calibration = StillCalibration() if self.calibration is None else None
+
+    def _moved(self, a, b) -> bool:
+        """Some raw reading of ``a`` differs from ``b``'s by more than the
+        noise (the model's estimate, else the robot's own still readings'
+        once there are enough); without any estimate yet, more than a
+        flicker of the levels (a single reading: any level step)."""
+        noise = self.calibration
+        if noise is None and self._still_calibration is not None:
+            noise = self._still_calibration.noise
+        if noise is not None:
+            return _readings_moved(a, b, noise)
+        steps = sum(abs(self.discretizer.level(p) - self.discretizer.level(q))
+                    for p, q in zip(a, b))
+        return steps > (FLICKER_STEPS if len(a) > 1 else 0)
 
     def push(self, last: Stage) -> tuple[str, str]:
         """Feed one stage to every tracker; track how long the robot has been
@@ -712,18 +744,20 @@ class LibraryDriver:
                 del events[:-_KEPT_EVENTS]
         stopped = tuple(last.action) == STOP
         readings = tuple(last.proximity)
+        if self._still_calibration is not None:
+            self._still_calibration.push(last.action, readings)
         if stopped:
             # Something was at work next to the robot: a reading moved by
             # more than the sensors' noise can (a level flicker of a reading
             # that sits at a threshold is no hand).
-            if self._stop_run and _readings_moved(readings, self._stop_readings):
+            if self._stop_run and self._moved(readings, self._stop_readings):
                 self._stop_changed, self._stop_readings = True, readings
             if not self._stop_run:
                 self._stop_readings = readings
                 self._pending_way = None
             self._stop_run += 1
         else:
-            if self._stop_run >= HAND_STOP_STAGES and self._stop_changed:
+            if self._stop_run >= self.hand_stop_stages and self._stop_changed:
                 # The person's hands came and went while the robot waited:
                 # what follows is the plan of the skill that waited.
                 self.hand_episodes += 1
@@ -771,7 +805,7 @@ class LibraryDriver:
         threshold flicker their levels without anything moving); else more
         than a flicker of the levels."""
         if self.raw_changes and before:
-            return _readings_moved(readings, before)
+            return self._moved(readings, before)
         return _level_steps(y, y_before) > FLICKER_STEPS
 
     def _library_for(self, name: str) -> str:
@@ -874,7 +908,7 @@ class LibraryDriver:
         left, right = FRONT_SENSORS
         side, other = (right, left) if self._turn_way[0] > 0 else (left, right)
         p, q = self._readings[side], self._readings[other]
-        return p > q and _readings_moved((p,), (q,))
+        return p > q and self._moved((p,), (q,))
 
     def _push_key(self) -> tuple[int, int]:
         """Forward, or the arc towards the front sensor that reads the
@@ -883,7 +917,7 @@ class LibraryDriver:
         (left, right), actions = FRONT_SENSORS, self.discretizer.actions
         p, q = self._readings[left], self._readings[right]
         key = FORWARD_KEY
-        if _readings_moved((p,), (q,)):
+        if self._moved((p,), (q,)):
             key = ARC_LEFT_KEY if p > q else ARC_RIGHT_KEY
         return key if key in actions else FORWARD_KEY
 
@@ -950,7 +984,7 @@ class LibraryDriver:
                     predicted, fallback = moving, True
         else:
             self.in_deadlock = False
-            if self._was_stopped and self.stages - self._changed_at < SETTLE_STAGES:
+            if self._was_stopped and self.stages - self._changed_at < self.settle_stages:
                 # Something moves around the still robot (a hand at work):
                 # wait until it has been still for a moment.
                 predicted, fallback = STOP_SYMBOL, True
@@ -974,7 +1008,7 @@ class LibraryDriver:
         plan = self.plans.get(name)
         # The robot still stands where the hands just worked: this move is
         # the first after them (push() counts the episode at the next stage).
-        pending = self._stop_run >= HAND_STOP_STAGES and self._stop_changed and \
+        pending = self._stop_run >= self.hand_stop_stages and self._stop_changed and \
             self._was_stopped and plan is not None
         # A turn after the hands under way (the robot spinning, not standing:
         # no hand can be at work) goes on through a predicted stop.
@@ -1106,9 +1140,10 @@ class PSLController(_DrivenByLibraries):
     def __init__(self, library, discretizer: Discretizer, *, name: str = "flat",
                  deadlock_stages: int = DEADLOCK_STAGES, collapse_waits: bool = False,
                  plans: Mapping[str, dict] | None = None, keep_clear: bool = False,
-                 approach: Mapping[str, object] | None = None):
+                 approach: Mapping[str, object] | None = None,
+                 calibration: Calibration | None = None):
         self.driver = LibraryDriver({name: library}, discretizer, deadlock_stages,
-                                    collapse_waits, plans, keep_clear, approach)
+                                    collapse_waits, plans, keep_clear, approach, calibration)
         self.kind = "flat" if name == "flat" else "skill"
         self.driving = name
         self.discretizer = discretizer
@@ -1186,11 +1221,12 @@ class GatedController(_DrivenByLibraries):
                  handovers: Mapping[str, int] | None = None,
                  order: list | None = None, durations: list | None = None,
                  start: int | None = None, dwell: int | None = None,
-                 keep_clear: bool = False, approach: Mapping[str, object] | None = None):
+                 keep_clear: bool = False, approach: Mapping[str, object] | None = None,
+                 calibration: Calibration | None = None):
         if gate is None and oracle is None:
             raise ModelError("a gated controller needs a recognizer or an oracle.")
         self.driver = LibraryDriver(libraries, discretizer, deadlock_stages, collapse_waits,
-                                    plans, keep_clear, approach)
+                                    plans, keep_clear, approach, calibration)
         #: skill -> the skill that follows it in the whole-task demonstrations.
         self.successors = dict(successors or {})
         #: skill -> moving stages after its hands at which the next begins.
@@ -1433,6 +1469,25 @@ def _approach_libraries(model, control) -> dict:
     return {skill: cache[skill] for skill in stored if skill in cache}
 
 
+def _calibration(model, control) -> Calibration | None:
+    """The model's estimates of the noise and the stop rules' stage counts
+    (``training["control"]["calibration"]``), or None with a one-line
+    warning for a model trained before them (the driver then estimates the
+    noise from the robot's first still stages)."""
+    stored = control.get("calibration")
+    if stored is None:
+        import sys
+        print("warning: this model has no calibration (trained before it existed): the IR "
+              "noise is estimated from the robot's first still stages, the stop rules keep "
+              "their defaults; retrain it for estimates from the demonstrations.",
+              file=sys.stderr)
+        return None
+    try:
+        return Calibration.from_dict(stored)
+    except (KeyError, TypeError, ValueError) as error:
+        raise ModelError(f"the model's control calibration is damaged ({error}).") from None
+
+
 def _gate(model, libraries):
     """A fresh Bayes filter over the skill libraries, with the model's chosen
     parameters (its own copy: the live recognizers keep theirs)."""
@@ -1448,7 +1503,7 @@ def _gate(model, libraries):
 
 def controller_for(model, kind: str = "gated", *, skill: str | None = None,
                    oracle: Callable[[], str] | None = None,
-                   deadlock_stages: int = DEADLOCK_STAGES, start: int | None = None):
+                   deadlock_stages: int | None = None, start: int | None = None):
     """A controller for a :class:`khepera.app.recognition.RecognitionModel`.
 
     ``kind``: ``"flat"`` (PSLH's H drives), ``"skill"`` (``skill``'s own
@@ -1457,13 +1512,14 @@ def controller_for(model, kind: str = "gated", *, skill: str | None = None,
     The object has ``next_action(last_stage)``, ``status()`` (a dict:
     kind, driving, lambdas, fallbacks, deadlocks, stages, switches) and the
     counters as attributes. ModelError for a model that lacks what ``kind``
-    needs.
+    needs. ``deadlock_stages``: None for the model's estimate
+    (:mod:`khepera.app.calibration`), else :data:`DEADLOCK_STAGES`.
     """
     if kind not in KINDS:
         raise ModelError(f"unknown controller kind {kind!r}; choose from {', '.join(KINDS)}.")
     if kind == "flat":
         return PSLController(model.controller_library(), model.discretizer, name="flat",
-                             deadlock_stages=deadlock_stages)
+                             deadlock_stages=deadlock_stages or DEADLOCK_STAGES)
     libraries = _skill_libraries(model)
     collapse = CONTROL_METHOD in model.recognizers  # trained by add_control_libraries
     control = (model.training.get("control") or {}) if collapse else {}
@@ -1471,6 +1527,10 @@ def controller_for(model, kind: str = "gated", *, skill: str | None = None,
     follows = control.get("successors") or {}
     clear = KEEP_CLEAR and collapse  # the control libraries' controllers
     approach = _approach_libraries(model, control) if APPROACH_LIBRARIES else {}
+    calibration = _calibration(model, control) if collapse else None
+    if deadlock_stages is None:
+        deadlock_stages = (calibration.deadlock_stages if calibration is not None
+                           else DEADLOCK_STAGES)
     if kind == "skill":
         if skill not in libraries:
             raise ModelError(f"the model has no skill {skill!r} (it has "
@@ -1479,20 +1539,22 @@ def controller_for(model, kind: str = "gated", *, skill: str | None = None,
                              deadlock_stages=deadlock_stages, collapse_waits=collapse,
                              plans={skill: plans[skill]} if skill in plans else None,
                              keep_clear=clear,
-                             approach={skill: approach[skill]} if skill in approach else None)
+                             approach={skill: approach[skill]} if skill in approach else None,
+                             calibration=calibration)
     if kind == "gated_oracle":
         if oracle is None:
             raise ModelError("a gated_oracle controller needs the oracle (the true skill).")
         return GatedController(libraries, model.discretizer, oracle=oracle,
                                deadlock_stages=deadlock_stages, collapse_waits=collapse,
-                               plans=plans, keep_clear=clear, approach=approach)
+                               plans=plans, keep_clear=clear, approach=approach,
+                               calibration=calibration)
     return GatedController(libraries, model.discretizer, gate=_gate(model, libraries),
                            deadlock_stages=deadlock_stages, collapse_waits=collapse,
                            plans=plans, successors=follows,
                            handovers=control.get("handovers") or {},
                            order=control.get("order") or [],
                            durations=control.get("durations") or [], start=start,
-                           keep_clear=clear, approach=approach)
+                           keep_clear=clear, approach=approach, calibration=calibration)
 
 
 # --- the task judged from the simulator's ground truth ------------------------------
