@@ -59,13 +59,18 @@ from khepera.stage import Stage
 
 from fakes.arena import ROBOT_RADIUS, Pose, Region, Segment, point_segment_distance
 
-__all__ = ["SKILLS", "DEMONSTRATIONS", "Teacher", "Style", "Route", "PhaseRecord",
+__all__ = ["SKILLS", "DEMONSTRATIONS", "STYLES", "Teacher", "Style", "Route", "PhaseRecord",
            "wall_clearance", "ray_distance"]
 
 #: The paper's skills, as mark strings.
 SKILLS = ("load", "corridor", "unload")
 #: What a :class:`Teacher` can demonstrate: each skill, or the whole task.
 DEMONSTRATIONS = SKILLS + ("task",)
+#: The kinds of person a :class:`Teacher` plays (:meth:`Style.draw`):
+#: ``steady``, the consistent one (the default), and ``casual``, a less
+#: consistent one (turns either way round, waits of any length, a slow
+#: speed level in some runs, occasional corrections).
+STYLES = ("steady", "casual")
 
 # The keys of the teleoperation key map (khepera.events.TELEOP_KEYS).
 FORWARD = TELEOP_KEYS["i"]
@@ -274,6 +279,17 @@ class Style:
     pause_s: (low, high) pause between phases, s.
     handover_mm: how far before and after a region boundary both skills are
     marked (the overlap of the template).
+    name: the kind of person (:data:`STYLES`); the fields below are the
+    ``casual`` person's (the ``steady`` one's are their defaults):
+    after_hands_s: (low, high) wait after the hands have acted, s.
+    forward_share: share of the stages on which forward is pressed where it
+    is meant while driving (1: the cruising speed; below 1, tapping it: a
+    slower speed level, the robot covering that share of the distance).
+    correction_probability: chance per driving stage of a short wrong move
+    (an arc or spin key held 2-4 stages) undone at once (the reverse key as
+    long).
+    exit_either_way: the unload's last turn, towards the room's exit, is
+    made either way round (drawn per run), not always right.
     """
 
     lookahead_mm: float
@@ -284,10 +300,20 @@ class Style:
     creep_probability: float
     pause_s: tuple[float, float]
     handover_mm: float
+    name: str = "steady"
+    after_hands_s: tuple[float, float] = (0.5, 2.0)
+    forward_share: float = 1.0
+    correction_probability: float = 0.0
+    exit_either_way: bool = False
 
     @classmethod
-    def draw(cls, rng: random.Random) -> "Style":
-        return cls(
+    def draw(cls, rng: random.Random, name: str = "steady") -> "Style":
+        """One run's habits of the person ``name`` (:data:`STYLES`). The
+        ``steady`` person's draws are the first of the ``casual`` one's, so
+        a seed gives both the same base habits."""
+        if name not in STYLES:
+            raise ConfigError(f"teacher: unknown style {name!r}; known: {', '.join(STYLES)}.")
+        base = dict(
             lookahead_mm=rng.uniform(70.0, 110.0),
             arc_threshold_deg=rng.uniform(4.0, 8.0),
             spin_threshold_deg=rng.uniform(30.0, 45.0),
@@ -297,6 +323,14 @@ class Style:
             pause_s=(rng.uniform(0.2, 0.5), rng.uniform(0.8, 1.5)),
             handover_mm=rng.uniform(15.0, 45.0),
         )
+        if name == "steady":
+            return cls(**base)
+        # Waits of any length (up to 4 s), a slow speed level in half the
+        # runs, corrections now and then, the exit turn either way.
+        base["pause_s"] = (rng.uniform(0.1, 0.5), rng.uniform(1.5, 4.0))
+        return cls(**base, name=name, after_hands_s=(0.3, rng.uniform(2.0, 4.0)),
+                   forward_share=1.0 if rng.random() < 0.5 else rng.uniform(0.55, 0.75),
+                   correction_probability=rng.uniform(0.003, 0.01), exit_either_way=True)
 
 
 @dataclass
@@ -332,6 +366,7 @@ class Teacher:
             sets; the whole task has no shorter variant.
         direction: for ``"corridor"``: ``"down"`` (loading end to the room)
             or ``"up"``; default drawn from ``rng``.
+        style: the kind of person (:data:`STYLES`, default ``"steady"``).
 
     The constructor places the robot at the start (the teacher's hands; for
     ``"unload"`` it also puts the cylinder on the robot). Then the loop calls
@@ -347,7 +382,8 @@ class Teacher:
     """
 
     def __init__(self, demonstration: str, world, rng: random.Random, *,
-                 rate_hz: float = 10.0, short: bool = False, direction: str | None = None):
+                 rate_hz: float = 10.0, short: bool = False, direction: str | None = None,
+                 style: str = "steady"):
         if demonstration not in DEMONSTRATIONS:
             raise ConfigError(f"teacher: unknown demonstration {demonstration!r}; "
                               f"known: {', '.join(DEMONSTRATIONS)}.")
@@ -364,7 +400,7 @@ class Teacher:
         self.rng = rng
         self.rate_hz = float(rate_hz)
         self.short = bool(short)
-        self.style = Style.draw(rng)
+        self.style = Style.draw(rng, style)
         w = self._world()
         self.route = Route.from_walls(w.walls)
         self.load_region = w.arena.region("load")
@@ -419,8 +455,14 @@ class Teacher:
 
     def metadata(self) -> dict:
         """JSON-able description of the run's variation, for a recording header."""
+        habits = asdict(self.style)
+        if self.style.name == "steady":
+            # The steady person's header as it always was.
+            for key in ("name", "after_hands_s", "forward_share", "correction_probability",
+                        "exit_either_way"):
+                habits.pop(key)
         return {"demonstration": self.demonstration, "direction": self.direction,
-                "short": self.short, "style": asdict(self.style),
+                "short": self.short, "style": habits,
                 "start_pose": list(self.start_pose), "max_stages": self.max_stages}
 
     # --- helpers -------------------------------------------------------------------
@@ -474,6 +516,16 @@ class Teacher:
         key a stage too long (reaction time)."""
         if self._hold:
             return self._hold.pop()
+        style = self.style
+        if style.correction_probability and self.rng.random() < style.correction_probability:
+            # A short wrong move, undone at once (the reverse key as long).
+            wrong = self.rng.choice(_TURNING)
+            n = self.rng.randint(2, 4)
+            self._hold = [(-wrong[0], -wrong[1])] * n + [wrong] * (n - 1)
+            return wrong
+        if action == FORWARD and style.forward_share < 1.0 and \
+                self.rng.random() >= style.forward_share:
+            return STOP  # the slow speed level: forward tapped
         previous = self._previous
         if previous in _TURNING and action not in _TURNING and \
                 self.rng.random() < self.style.overshoot_probability / 4:
@@ -736,7 +788,7 @@ class Teacher:
             yield from self._creep("nudge", near(max(self._gap_to(self._world(),
                                                                   self._cylinder(self._world())) - 8, 0)),
                                    lambda w: aim_cylinder(w) or top, load, 3.0)
-        yield from self._wait("loaded", rng.uniform(0.5, 2.0), load)
+        yield from self._wait("loaded", rng.uniform(*self.style.after_hands_s), load)
         down = _wrap(math.atan2(self.route.vertical[0][1] - self.route.vertical[1][1],
                                 self.route.vertical[0][0] - self.route.vertical[1][0]))
         yield from self._turn_to("turn around", down, load,
@@ -787,7 +839,7 @@ class Teacher:
             for _ in range(2):
                 yield BACK, unload(None)
             yield STOP, unload(None)
-        yield from self._wait("unloaded", rng.uniform(0.5, 2.0), unload)
+        yield from self._wait("unloaded", rng.uniform(*self.style.after_hands_s), unload)
         if self.unload_placed is None:
             return  # nothing to push; the demonstration ends stopped
 
@@ -827,9 +879,12 @@ class Teacher:
         self._close(record)
         yield from self._pause(unload)
         ex, ey = self.route.entrance
+        way = -1
+        if self.style.exit_either_way and rng.random() < 0.5:
+            way = 1
         yield from self._turn_to("turn to go for another object",
                                  lambda w: math.atan2(ey - w.pose.y, ex - w.pose.x), unload,
-                                 direction=-1)
+                                 direction=way)
 
     def _unload_demo(self):
         unload = _fixed("unload")

@@ -52,7 +52,7 @@ from khepera.recording import Recorder
 from khepera.robot import Khepera
 from khepera.stream import SensorMotorLoop, StageLog, StreamStats
 
-from fakes.teacher import SKILLS, Teacher
+from fakes.teacher import SKILLS, STYLES, Teacher
 
 #: Version of the recipe below: bump it when a change alters the recordings.
 RECIPE_VERSION = 1
@@ -123,6 +123,17 @@ def sim_url(seed: int, noise: float = DEFAULT_NOISE, arena: str = ARENA) -> str:
     return url
 
 
+#: The teacher's default kind of person (:data:`fakes.teacher.STYLES`).
+DEFAULT_STYLE = "steady"
+
+
+def check_style(style: str) -> str:
+    """A teacher style name of :data:`fakes.teacher.STYLES` (ConfigError otherwise)."""
+    if style not in STYLES:
+        raise ConfigError(f"unknown teacher style {style!r}; choose from {', '.join(STYLES)}.")
+    return style
+
+
 @dataclass
 class Demonstration:
     """One finished run: the teacher (phases, hands, time-outs), the loop's
@@ -180,7 +191,8 @@ def run_demonstration(demonstration: str, seed: int, *, path: str | os.PathLike 
                       keep_stages: bool = False, start: datetime | str | None = None,
                       overwrite: bool = False, extra_metadata: dict | None = None,
                       observer: Callable[[object], None] | None = None,
-                      noise: float = DEFAULT_NOISE, arena: str = ARENA) -> Demonstration:
+                      noise: float = DEFAULT_NOISE, arena: str = ARENA,
+                      style: str = DEFAULT_STYLE) -> Demonstration:
     """Run one teacher demonstration on its own simulated robot.
 
     ``seed`` (>= 0) picks the arena variation, the sensor noise and the
@@ -191,7 +203,8 @@ def run_demonstration(demonstration: str, seed: int, *, path: str | os.PathLike 
     (ground truth for tests and tools; it must not change the world).
     ``noise`` scales the simulated sensor noise (1 = the simulator's
     default); ``arena`` is a built-in arena name or an arena file (default
-    ltu; the teacher expects the ltu layout, so a file should vary it).
+    ltu; the teacher expects the ltu layout, so a file should vary it);
+    ``style`` the kind of person the teacher plays (:data:`fakes.teacher.STYLES`).
     """
     if isinstance(seed, bool) or not isinstance(seed, int) or seed < 0:
         raise ConfigError(f"a demonstration seed must be an integer >= 0, not {seed!r}.")
@@ -200,7 +213,7 @@ def run_demonstration(demonstration: str, seed: int, *, path: str | os.PathLike 
         simulator = robot.port.simulator
         teacher = Teacher(demonstration, lambda: simulator.world,
                           random.Random(f"khepera-teacher:{seed}"), rate_hz=RATE_HZ,
-                          short=short, direction=direction)
+                          short=short, direction=direction, style=check_style(style))
         counter = _MarkCounter()
         subscribers: list = [counter]
         log = StageLog() if keep_stages else None
@@ -211,7 +224,7 @@ def run_demonstration(demonstration: str, seed: int, *, path: str | os.PathLike 
         if path is not None:
             versions = robot.version()
             metadata = {"teacher": teacher.metadata(), "arena": str(arena), "seed": seed,
-                        "noise": float(noise),
+                        "noise": float(noise), "style": style,
                         "recipe_version": RECIPE_VERSION, **(extra_metadata or {})}
             subscribers.append(Recorder(
                 path, port=url, rate_hz=RATE_HZ, baud=robot.baudrate,
@@ -248,7 +261,8 @@ def clear_dataset(outdir: str | os.PathLike) -> int:
 
 def record_dataset(outdir: str | os.PathLike, seed: int = 0, *, progress: Progress | None = None,
                    recipe: Recipe = FULL, overwrite: bool = False,
-                   noise: float = DEFAULT_NOISE, arena: str = ARENA) -> dict:
+                   noise: float = DEFAULT_NOISE, arena: str = ARENA,
+                   style: str = DEFAULT_STYLE) -> dict:
     """Record the demonstration set into ``outdir`` and write its manifest.
 
     Args:
@@ -264,12 +278,15 @@ def record_dataset(outdir: str | os.PathLike, seed: int = 0, *, progress: Progre
             default, 0 = none); recorded in the manifest.
         arena: built-in arena name or arena file (default ltu); recorded in
             the manifest.
+        style: the kind of person the teacher plays in every run
+            (:data:`fakes.teacher.STYLES`); recorded in the manifest.
 
     Returns the manifest (also written to ``outdir/manifest.json``).
     """
     if isinstance(seed, bool) or not isinstance(seed, int) or seed < 0:
         raise ConfigError(f"the dataset seed must be an integer >= 0, not {seed!r}.")
     noise = check_noise(noise)
+    style = check_style(style)
     outdir = Path(outdir)
     outdir.mkdir(parents=True, exist_ok=True)
     start = datetime.now(timezone.utc).isoformat(timespec="milliseconds")
@@ -289,7 +306,7 @@ def record_dataset(outdir: str | os.PathLike, seed: int = 0, *, progress: Progre
         result = run_demonstration(demonstration, run, path=path, short=recipe.short,
                                    start=start, overwrite=overwrite,
                                    extra_metadata={"dataset_seed": seed, "split": split},
-                                   noise=noise, arena=arena, **options)
+                                   noise=noise, arena=arena, style=style, **options)
         runs.append({"file": relative, "split": split, "demonstration": demonstration,
                      "seed": run, "stages": result.stats.stages,
                      "duration_s": round(result.duration_s, 3),
@@ -320,7 +337,7 @@ def record_dataset(outdir: str | os.PathLike, seed: int = 0, *, progress: Progre
     for i in range(recipe.test_runs):
         one("test", "task", i, f"test/{i:02d}.jsonl")
 
-    manifest = build_manifest(seed, recipe, runs, noise=noise, arena=arena)
+    manifest = build_manifest(seed, recipe, runs, noise=noise, arena=arena, style=style)
     text = json.dumps(manifest, indent=2) + "\n"
     manifest_path = outdir / MANIFEST_NAME
     if manifest_path.exists() and not overwrite:
@@ -332,7 +349,8 @@ def record_dataset(outdir: str | os.PathLike, seed: int = 0, *, progress: Progre
 
 
 def build_manifest(seed: int, recipe: Recipe, runs: Sequence[dict], *,
-                   noise: float = DEFAULT_NOISE, arena: str = ARENA) -> dict:
+                   noise: float = DEFAULT_NOISE, arena: str = ARENA,
+                   style: str = DEFAULT_STYLE) -> dict:
     """The manifest: what was recorded, how much of each, from which seed."""
     def minutes(select) -> float:
         return round(sum(r["duration_s"] for r in runs if select(r)) / 60, 3)
@@ -357,6 +375,7 @@ def build_manifest(seed: int, recipe: Recipe, runs: Sequence[dict], *,
                    "short": recipe.short},
         "arena": str(arena),
         "noise": float(noise),
+        "style": style,
         "rate_hz": RATE_HZ,
         "paper_minutes": dict(PAPER_MINUTES, task=PAPER_TASK_MINUTES),
         "counts": counts,

@@ -81,6 +81,19 @@ def register(subparsers) -> None:
                         help=f"comma-separated subset of {','.join(CONTROLLERS)}")
     parser.add_argument("--scenarios", default=",".join(SCENARIOS),
                         help=f"comma-separated subset of {','.join(SCENARIOS)}")
+    from khepera.app.commands._args import non_negative
+    parser.add_argument("--noise", type=non_negative, default=1.0,
+                        help="the simulator's sensor-noise scale for the training "
+                             "demonstrations and the test runs (1 = its default)")
+    parser.add_argument("--test-noise", type=non_negative, default=None, metavar="X",
+                        help="the sensor-noise scale of the test runs only (default: --noise)")
+    parser.add_argument("--style", default="steady",
+                        help="the kind of person the scripted teacher plays, in training and "
+                             "in the test runs' teacher: steady (default) or casual")
+    parser.add_argument("--curve", default=None, metavar="N,N,...",
+                        help="a learning curve: train on the first N demonstrations of each "
+                             "skill (and at most N whole-task runs) of the recorded set, for "
+                             "each N (or 'all'), and benchmark each model: one row per amount")
     parser.add_argument("--json", action="store_true", help="print JSON")
     parser.set_defaults(func=run)
 
@@ -113,34 +126,83 @@ def _subset(text: str, known: tuple[str, ...], what: str) -> tuple[str, ...]:
 
 # --- training --------------------------------------------------------------------
 
-def train(seed: int, say=lambda m: None, thresholds="auto", recipe=None):
+def parse_curve(text: str) -> list[int | None]:
+    """``1,2,4,all``: amounts of demonstrations per skill (None: all)."""
+    amounts: list[int | None] = []
+    for part in (p.strip() for p in text.split(",") if p.strip()):
+        if part == "all":
+            amounts.append(None)
+            continue
+        try:
+            amount = int(part)
+        except ValueError:
+            amount = 0
+        if amount < 1:
+            raise ConfigError(f"--curve: {part!r} is not a number of demonstrations >= 1 "
+                              f"or 'all'.")
+        amounts.append(amount)
+    if not amounts:
+        raise ConfigError("--curve needs at least one amount, e.g. 1,2,4,all.")
+    return amounts
+
+
+def first_demonstrations(demos: dict, per_skill: int | None) -> dict:
+    """The first ``per_skill`` recordings of each skill and of the
+    whole-task runs (None: all), in the recorded order."""
+    if per_skill is None:
+        return {key: list(runs) for key, runs in demos.items()}
+    return {key: list(runs)[:per_skill] for key, runs in demos.items()}
+
+
+def train(seed: int, say=lambda m: None, thresholds="auto", recipe=None, *,
+          noise: float = 1.0, style: str = "steady", per_skill=(None,)):
     """Record the demonstration set of dataset seed ``seed`` (the paper's
-    recipe without test runs, or ``recipe``) and train a model on it, with
-    the control libraries; returns (model, set of every run's seed).
-    ``thresholds``: as for :func:`khepera.app.recognition.train_model`."""
+    recipe without test runs, or ``recipe``; the simulator's sensor noise
+    scaled by ``noise``, the teacher playing the person ``style``) and train
+    a model on it, with the control libraries; returns (model, set of every
+    run's seed). ``thresholds``: as for
+    :func:`khepera.app.recognition.train_model`. ``per_skill``: a tuple of
+    amounts (:func:`first_demonstrations`; None: all) gives a list of
+    models, one per amount, all from the one recorded set."""
+    models = []
     from khepera.app.dataset import Recipe, record_dataset
-    from khepera.app.recognition import split_for_training, train_model
+    from khepera.app.recognition import split_for_training
     from khepera.recording import load_demonstrations
     recipe = recipe or Recipe(test_runs=0)
     with tempfile.TemporaryDirectory(prefix="khepera-bench-control-") as tmp:
         say(f"recording the demonstration set of seed {seed}")
-        manifest = record_dataset(tmp, seed, recipe=recipe)
+        manifest = record_dataset(tmp, seed, recipe=recipe, noise=noise, style=style)
         train_files, validation_files = split_for_training([tmp])
         from khepera.recording import open_recording
-        demos = load_demonstrations(train_files)
+        recorded = load_demonstrations(train_files)
         validation = [open_recording(p) for p in validation_files]
-        say("training the model (pslh, psle, bayes)")
-        # The recipe the controllers were developed and measured with: the
-        # thresholds chosen by the mean validation error of PSLH and an
-        # uncapped PSLE. The recognition rule (the worse method, PSLE's cap
-        # chosen) moved seed 0's thresholds and, on development seeds
-        # 100-119, the gated task from 20 to 12 of 20 (docs/control.md).
-        model = train_model(demos, validation, methods=("pslh", "psle", "bayes"), seed=seed,
-                            thresholds=thresholds, threshold_criterion="mean",
-                            psle_max_lengths=(None,), progress=say)
-        from khepera.app.control import add_control_libraries
-        add_control_libraries(model, demos)
-    return model, {r["seed"] for r in manifest["runs"]}
+        for amount in per_skill:
+            demos = first_demonstrations(recorded, amount)
+            models.append(train_on(demos, validation, seed, say, thresholds))
+    seeds = {r["seed"] for r in manifest["runs"]}
+    if tuple(per_skill) == (None,):
+        return models[0], seeds
+    return models, seeds
+
+
+def train_on(demos: dict, validation: list, seed: int, say=lambda m: None, thresholds="auto"):
+    """The benchmark's model from demonstrations ``{skill: [Recording]}``
+    (None: the whole-task runs) and validation runs: PSLH, PSLE and the
+    Bayes filter, thresholds chosen on the validation runs, and the control
+    libraries."""
+    from khepera.app.recognition import train_model
+    say("training the model (pslh, psle, bayes)")
+    # The recipe the controllers were developed and measured with: the
+    # thresholds chosen by the mean validation error of PSLH and an
+    # uncapped PSLE. The recognition rule (the worse method, PSLE's cap
+    # chosen) moved seed 0's thresholds and, on development seeds
+    # 100-119, the gated task from 20 to 12 of 20 (docs/control.md).
+    model = train_model(demos, validation, methods=("pslh", "psle", "bayes"), seed=seed,
+                        thresholds=thresholds, threshold_criterion="mean",
+                        psle_max_lengths=(None,), progress=say)
+    from khepera.app.control import add_control_libraries
+    add_control_libraries(model, demos)
+    return model
 
 
 # --- one run -------------------------------------------------------------------------
@@ -178,8 +240,9 @@ class _Episode:
 
 
 def run_one(scenario: str, seed: int, kind: str, model=None, budget: int | None = None,
-            hands: bool = True) -> Outcome:
-    """One run of controller ``kind`` on ``scenario`` in the world of ``seed``."""
+            hands: bool = True, noise: float = 1.0, style: str = "steady") -> Outcome:
+    """One run of controller ``kind`` on ``scenario`` in the world of ``seed``
+    (sensor noise scaled by ``noise``; the teacher playing ``style``)."""
     from fakes.teacher import Teacher
     from khepera.app.control import controller_for
     from khepera.app.dataset import sim_url
@@ -187,12 +250,12 @@ def run_one(scenario: str, seed: int, kind: str, model=None, budget: int | None 
     from khepera.stream import SensorMotorLoop
     demonstration = "corridor" if scenario.startswith("corridor") else scenario
     direction = scenario.split("_")[1] if scenario.startswith("corridor") else None
-    url = sim_url(seed) + ("" if hands else "&hands=0")
+    url = sim_url(seed, noise) + ("" if hands else "&hands=0")
     with Khepera(url) as robot:
         simulator = robot.port.simulator
         world = lambda: simulator.world  # noqa: E731
         teacher = Teacher(demonstration, world, random.Random(f"khepera-teacher:{seed}"),
-                          rate_hz=RATE_HZ, direction=direction)
+                          rate_hz=RATE_HZ, direction=direction, style=style)
         if kind == "teacher":
             controller = teacher
         elif kind == "flat":
@@ -249,14 +312,15 @@ def summarize(outcomes: list[Outcome]) -> dict:
 
 
 def benchmark(seeds, controllers=CONTROLLERS, scenarios=SCENARIOS, model=None,
-              training_seeds=frozenset(), say=lambda m: None, hands: bool = True) -> dict:
+              training_seeds=frozenset(), say=lambda m: None, hands: bool = True,
+              noise: float = 1.0, style: str = "steady") -> dict:
     overlap = sorted(set(seeds) & set(training_seeds))
     if overlap:
         raise ConfigError(f"test seeds {overlap[:5]} were used in training; choose others.")
     results: dict[str, dict[str, list[Outcome]]] = {c: {} for c in controllers}
     for scenario in scenarios:
         for seed in seeds:
-            teacher = run_one(scenario, seed, "teacher", hands=hands)
+            teacher = run_one(scenario, seed, "teacher", hands=hands, noise=noise, style=style)
             budget = int(math.ceil(BUDGET_FACTOR * teacher.stages))
             if "teacher" in controllers:
                 results["teacher"].setdefault(scenario, []).append(teacher)
@@ -264,12 +328,14 @@ def benchmark(seeds, controllers=CONTROLLERS, scenarios=SCENARIOS, model=None,
             for kind in controllers:
                 if kind == "teacher" or (kind == "per_skill" and _SKILL_OF[scenario] is None):
                     continue
-                outcome = run_one(scenario, seed, kind, model, budget, hands=hands)
+                outcome = run_one(scenario, seed, kind, model, budget, hands=hands, noise=noise,
+                                  style=style)
                 results[kind].setdefault(scenario, []).append(outcome)
                 line.append(f"{kind} {'ok' if outcome.success else outcome.ended}")
             say(", ".join(line))
     return {"benchmark": "control", "seeds": [seeds[0], seeds[-1]] if len(seeds) else [],
-            "budget_factor": BUDGET_FACTOR, "hands": hands,
+            "budget_factor": BUDGET_FACTOR, "hands": hands, "test_noise": noise,
+            "style": style,
             "controllers": {kind: {scenario: summarize(outs) for scenario, outs in per.items()}
                             for kind, per in results.items()}}
 
@@ -282,17 +348,56 @@ def run(args) -> int:
     def say(message: str) -> None:
         print(f"bench control: {message}", file=sys.stderr, flush=True)
 
+    from khepera.app.dataset import check_style
+    style = check_style(args.style)
+    test_noise = args.noise if args.test_noise is None else args.test_noise
+    curve = parse_curve(args.curve) if args.curve is not None else None
+    if curve is not None and args.model:
+        raise ConfigError("--curve trains its own models from --train-seed; it cannot use "
+                          "--model.")
+    if curve is not None and args.save_model:
+        raise ConfigError("--curve trains one model per amount; --save-model saves one.")
     training_seeds: set[int] = set()
     model = None
+    if curve is not None:
+        models, training_seeds = train(args.train_seed, say, noise=args.noise, style=style,
+                                       per_skill=tuple(curve))
+        rows = []
+        for amount, model in zip(curve, models):
+            say(f"{amount or 'all'} demonstrations per skill")
+            row = benchmark(list(args.seeds), controllers, scenarios, model, training_seeds,
+                            say, noise=test_noise, style=style)
+            row["per_skill"] = amount
+            row["demonstrations"] = {str(k): v for k, v in
+                                     model.training.get("skills", {}).items()} \
+                if isinstance(model.training.get("skills"), dict) else None
+            rows.append(row)
+        result = {"benchmark": "control", "curve": rows, "train_seed": args.train_seed,
+                  "train_noise": args.noise, "test_noise": test_noise, "style": style}
+        if args.json:
+            print(json.dumps(result, indent=2))
+            return 0
+        print(f"{'per skill':<10}" + "".join(f"{c + ' ' + s:>24}" for c in controllers
+                                               for s in scenarios))
+        for row in rows:
+            cells = []
+            for c in controllers:
+                for s in scenarios:
+                    r = row["controllers"].get(c, {}).get(s)
+                    cells.append(f"{r['successes']}/{r['runs']}" if r else "-")
+            print(f"{str(row['per_skill'] or 'all'):<10}" + "".join(f"{x:>24}" for x in cells))
+        return 0
     if any(c != "teacher" for c in controllers):
         if args.model:
             model = RecognitionModel.load(args.model)
         else:
-            model, training_seeds = train(args.train_seed, say)
+            model, training_seeds = train(args.train_seed, say, noise=args.noise, style=style)
             if args.save_model:
                 model.save(args.save_model)
-    result = benchmark(list(args.seeds), controllers, scenarios, model, training_seeds, say)
+    result = benchmark(list(args.seeds), controllers, scenarios, model, training_seeds, say,
+                       noise=test_noise, style=style)
     result["train_seed"] = None if args.model else args.train_seed
+    result["train_noise"] = None if args.model else args.noise
     if args.json:
         print(json.dumps(result, indent=2))
     else:

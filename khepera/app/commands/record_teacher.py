@@ -37,6 +37,11 @@ def register(subparsers) -> None:
     parser.add_argument("--noise", type=non_negative, default=1.0,
                         help="the simulator's sensor-noise scale (1 = its default, 0 = none, "
                              "3 = three times it); recorded in the manifest")
+    parser.add_argument("--style", default="steady",
+                        help="the kind of person the teacher plays: steady (default) or "
+                             "casual (turns either way round, waits of any length, a slow "
+                             "speed level in some runs, occasional corrections); recorded in "
+                             "the manifest")
     parser.add_argument("--arena", default="ltu",
                         help="built-in arena or arena file (default ltu; the teacher expects "
                              "the ltu layout); recorded in the manifest")
@@ -59,10 +64,11 @@ def run(args) -> int:
     from rich.progress import BarColumn, Progress, TextColumn, TimeElapsedColumn
     from rich.table import Table
 
-    from khepera.app.dataset import FULL, PAPER_MINUTES, PAPER_TASK_MINUTES, QUICK, clear_dataset, \
-        record_dataset
+    from khepera.app.dataset import FULL, PAPER_MINUTES, PAPER_TASK_MINUTES, QUICK, check_style, \
+        clear_dataset, record_dataset
 
     outdir = Path(args.outdir)
+    check_style(args.style)
     _check_outdir(outdir, args.force)
     if args.force and outdir.is_dir():
         clear_dataset(outdir)
@@ -78,13 +84,15 @@ def run(args) -> int:
             bar.update(task, completed=done, total=total, description=label)
 
         manifest = record_dataset(outdir, args.seed, progress=progress, recipe=recipe,
-                                  overwrite=args.force, noise=args.noise, arena=args.arena)
+                                  overwrite=args.force, noise=args.noise, arena=args.arena,
+                                  style=args.style)
     wall = time.perf_counter() - began
 
     paper = {"train/load": PAPER_MINUTES["load"], "train/corridor": PAPER_MINUTES["corridor"],
              "train/unload": PAPER_MINUTES["unload"], "train/task": PAPER_TASK_MINUTES}
     table = Table(title=f"Demonstrations in {outdir} (seed {args.seed}, noise {args.noise:g}"
                         f"{', arena ' + args.arena if args.arena != 'ltu' else ''}"
+                        f"{', style ' + args.style if args.style != 'steady' else ''}"
                         f"{', quick' if args.quick else ''})")
     for name, justify in (("set", "left"), ("runs", "right"), ("minutes", "right"),
                           ("paper minutes", "right")):
