@@ -56,7 +56,7 @@ MOVED_SIGMAS = 6.0
 #: The smallest standard deviation of the difference of two integer
 #: readings: the rounding of each (uniform, 1/12 count^2 each), so a
 #: noise-free sensor still needs a change of a few counts.
-FLOOR_SD = math.sqrt(2.0 / 12.0)
+FLOOR_SD = math.sqrt(2 / 12)
 #: Reading bins for the noise estimate, raw counts (doubling widths: the
 #: noise grows with the reading).
 BIN_EDGES = (0, 32, 64, 128, 256, 512, 1024)
@@ -145,7 +145,7 @@ def still_differences(runs: Iterable[Sequence[tuple[tuple[int, int], Sequence[in
         for k in range(1, len(stages) - 1):
             if stages[k - 1][0] == STOP and stages[k][0] == STOP and stages[k + 1][0] == STOP:
                 for p, q in zip(stages[k][1], stages[k + 1][1]):
-                    found.append(((p + q) / 2.0, float(q - p)))
+                    found.append(((p + q) / 2, float(q - p)))
     return found
 
 
@@ -172,15 +172,22 @@ def _theil_sen(points: Sequence[tuple[float, float]]) -> tuple[float, float]:
     return offset, slope
 
 
+def one_level(sd: float, level: float) -> NoiseModel:
+    """A noise line from one level's sd: exact there, half of it constant
+    and half growing in proportion to the reading (between the two extremes
+    a line ``offset + slope * reading`` with both >= 0 allows)."""
+    return NoiseModel(sd / 2, sd / (2 * max(level, 1.0)))
+
+
 def estimate_noise(differences: Sequence[tuple[float, float]]) -> tuple[NoiseModel, dict]:
     """The noise of the difference of two readings at rest, from
     (level, difference) pairs (:func:`still_differences`): per reading bin
     (:data:`BIN_EDGES`) with at least :data:`MIN_PER_BIN` differences a
     robust standard deviation, then a line ``offset + slope * level``
     through the bins (Theil-Sen), at least :data:`FLOOR_SD`. With one bin
-    only, the noise is taken to grow in proportion to the reading above
-    that bin's level (conservative: a larger margin where nothing was
-    measured). Returns the model and how it was found."""
+    only, the line through that bin's sd at its level with half of it
+    constant and half growing with the reading (:func:`one_level`).
+    Returns the model and how it was found."""
     bins = []
     for low, high in itertools.pairwise(BIN_EDGES):
         inside = [d for level, d in differences if low <= level < high]
@@ -195,9 +202,8 @@ def estimate_noise(differences: Sequence[tuple[float, float]]) -> tuple[NoiseMod
     if not bins:
         return NoiseModel(FLOOR_SD, 0.0), dict(how, note="no still stages: the floor only")
     if len(bins) == 1:
-        b = bins[0]
-        return (NoiseModel(b["sd"], b["sd"] / max(b["level"], 1.0)),
-                dict(how, note="one reading bin: grows in proportion above it"))
+        return (one_level(bins[0]["sd"], bins[0]["level"]),
+                dict(how, note="one reading bin: half constant, half growing with the reading"))
     offset, slope = _theil_sen([(b["level"], b["sd"]) for b in bins])
     return NoiseModel(max(FLOOR_SD, offset), slope), how
 
@@ -338,9 +344,8 @@ class StillCalibration:
     consecutive still stages (the robot stopped at both and the stage
     before, as :func:`still_differences` takes them). Until then
     :attr:`noise` is None (the caller judges changes by the levels). The
-    estimate is made conservative: the robust standard deviation over all
-    sensors as the offset, growing in proportion to the reading above their
-    median level."""
+    robust standard deviation over all sensors, at their median level
+    (:func:`one_level`)."""
 
     def __init__(self, needed: int = 10):
         self.needed = int(needed)
@@ -354,10 +359,9 @@ class StillCalibration:
             return
         stopped = tuple(action) == STOP
         if stopped and self._stopped >= 2 and self._last is not None:
-            self._pairs += [((p + q) / 2.0, float(q - p)) for p, q in zip(self._last, readings)]
+            self._pairs += [((p + q) / 2, float(q - p)) for p, q in zip(self._last, readings)]
             if len(self._pairs) >= self.needed * len(readings):
                 sd, _ = _robust_sd([d for _, d in self._pairs])
-                level = max(1.0, statistics.median(level for level, _ in self._pairs))
-                self.noise = NoiseModel(sd, sd / level)
+                self.noise = one_level(sd, statistics.median(level for level, _ in self._pairs))
         self._stopped = self._stopped + 1 if stopped else 0
         self._last = tuple(readings)
