@@ -68,7 +68,10 @@ PAPER_TASK_MINUTES = 2.0
 
 @dataclass(frozen=True)
 class Recipe:
-    """How many runs of what. ``short``: the teachers' shorter variants."""
+    """How many runs of what. ``short``: the teachers' shorter variants.
+    ``corridor_runs``: that many corridor runs instead of
+    ``corridor_minutes`` of them (the same runs as the first of a set
+    recorded by minutes)."""
 
     load_runs: int = 7
     corridor_minutes: float = PAPER_MINUTES["corridor"]
@@ -77,14 +80,17 @@ class Recipe:
     validation_runs: int = 3
     test_runs: int = 10
     short: bool = False
+    corridor_runs: int | None = None
 
     def expected_minutes(self) -> float:
         """A rough total, for progress bars only (minutes of demonstration)."""
         per_load = PAPER_MINUTES["load"] / 7 * (0.4 if self.short else 1.0)
         per_unload = PAPER_MINUTES["unload"] / 9 * (0.6 if self.short else 1.0)
         full = self.task_runs + self.validation_runs + self.test_runs
+        corridor = (self.corridor_minutes if self.corridor_runs is None
+                    else self.corridor_runs * 0.45 * (0.3 if self.short else 1.0))
         return (self.load_runs * per_load + self.unload_runs * per_unload
-                + self.corridor_minutes + full * 1.6)
+                + corridor + full * 1.6)
 
 
 #: The paper's set.
@@ -322,7 +328,8 @@ def record_dataset(outdir: str | os.PathLike, seed: int = 0, *, progress: Progre
     for i in range(recipe.load_runs):
         one("train", "load", i, f"train/load/{i:02d}.jsonl")
     corridor_s, i = 0.0, 0
-    while corridor_s < recipe.corridor_minutes * 60:
+    while (corridor_s < recipe.corridor_minutes * 60 if recipe.corridor_runs is None
+           else i < recipe.corridor_runs):
         # Alternate directions, so both are shown about equally.
         result = one("train", "corridor", i, f"train/corridor/{i:02d}.jsonl",
                      direction=("down", "up")[i % 2])
@@ -372,7 +379,9 @@ def build_manifest(seed: int, recipe: Recipe, runs: Sequence[dict], *,
         "recipe": {"load_runs": recipe.load_runs, "corridor_minutes": recipe.corridor_minutes,
                    "unload_runs": recipe.unload_runs, "task_runs": recipe.task_runs,
                    "validation_runs": recipe.validation_runs, "test_runs": recipe.test_runs,
-                   "short": recipe.short},
+                   "short": recipe.short,
+                   **({"corridor_runs": recipe.corridor_runs}
+                      if recipe.corridor_runs is not None else {})},
         "arena": str(arena),
         "noise": float(noise),
         "style": style,

@@ -13,6 +13,19 @@ drives) loads the cylinder onto a robot that waits in front of it and
 unloads it in the unloading corner. The report says what the robot achieved
 while it drove alone, from the simulator's ground truth (the person's
 finished hand actions): loaded? delivered?
+
+With ``--lessons N`` the teacher gives N demonstrations of each skill and
+a whole-task run, marked as a person marks them (each skill's stages with
+its skill; the whole task by where the robot is), and three more
+whole-task runs to choose the thresholds and the gate's parameters on:
+the first runs of ``khepera record-teacher --seed S``'s set, the very
+worlds and habits. The model is then trained from them as ``khepera bench
+control`` trains (the control libraries learn in repeated passes over
+every lesson, and the thresholds are chosen on the last three, so this
+step waits for the end of the lessons), and the robot tries the whole
+task alone on the test worlds ``--test-seeds``, judged as the benchmark
+judges. The model equals the one ``bench control --train-seed S --curve
+N`` trains on the same demonstrations, so the results do too.
 """
 
 from __future__ import annotations
@@ -54,6 +67,13 @@ def register(subparsers) -> None:
                         help="seconds the robot drives alone after each lesson (default 30)")
     parser.add_argument("--task", metavar="S", type=positive, default=240.0,
                         help="seconds the robot has for the whole task at the end (default 240)")
+    parser.add_argument("--lessons", metavar="N", type=int, default=None,
+                        help="teach N demonstrations of each skill and a whole-task run (the "
+                             "first runs of record-teacher --seed's set), train as bench "
+                             "control does, then try the whole task on --test-seeds")
+    parser.add_argument("--test-seeds", metavar="A-B", default="300-304",
+                        help="with --lessons: the worlds of the whole-task tries "
+                             "(default 300-304)")
     parser.add_argument("--json", action="store_true", help="print the report as JSON")
     parser.set_defaults(func=run)
 
@@ -205,6 +225,42 @@ def run_lessons(seed: int, *, takeover_s: float = 30.0, task_s: float = 240.0,
     return learner, report
 
 
+def lesson_recipe(lessons: int):
+    """The demonstrations of ``--lessons N``: N of each skill, one
+    whole-task run, three whole-task runs to choose on, no test runs."""
+    from khepera.app.dataset import Recipe
+    return Recipe(load_runs=lessons, corridor_runs=lessons, unload_runs=lessons, task_runs=1,
+                  validation_runs=3, test_runs=0)
+
+
+def run_lesson_set(seed: int, lessons: int, test_seeds, *, record_dir: Path | None = None,
+                   say=lambda message: None):
+    """Teach ``lessons`` demonstrations per skill (:func:`lesson_recipe`),
+    train, try the whole task on ``test_seeds``: (model, report dict)."""
+    import tempfile
+
+    from khepera.app.bench.control import benchmark, train_on
+    from khepera.app.dataset import record_dataset
+    from khepera.app.recognition import split_for_training
+    from khepera.recording import load_demonstrations, open_recording
+
+    with tempfile.TemporaryDirectory(prefix="khepera-learn-") as tmp:
+        where = record_dir if record_dir is not None else Path(tmp)
+        say(f"teaching {lessons} lesson(s) of each skill and the whole task (seed {seed})")
+        manifest = record_dataset(where, seed, recipe=lesson_recipe(lessons))
+        train_files, validation_files = split_for_training([where])
+        demos = load_demonstrations(train_files)
+        validation = [open_recording(p) for p in validation_files]
+        model = train_on(demos, validation, seed, say)
+    trained = {r["seed"] for r in manifest["runs"]}
+    result = benchmark(list(test_seeds), ("teacher", "gated"), ("task",), model, trained, say)
+    gated = result["controllers"]["gated"]["task"]
+    report = {"seed": seed, "lessons": lessons, "counts": manifest["counts"],
+              "minutes": manifest["minutes"], "test_seeds": [test_seeds[0], test_seeds[-1]],
+              "task": gated, "teacher": result["controllers"]["teacher"]["task"]}
+    return model, report
+
+
 def run(args) -> int:
     if not args.teacher:
         raise ConfigError("learn needs --teacher (the scripted teacher on the simulated robot); "
@@ -214,6 +270,8 @@ def run(args) -> int:
         raise ConfigError(f"-o {args.output} is a directory, not a model file.")
     if not output.parent.is_dir():
         raise ConfigError(f"-o {args.output}: the directory {output.parent} does not exist.")
+    if args.lessons is not None:
+        return _run_lessons(args, output)
     record_dir = None
     if args.record is not None:
         record_dir = Path(args.record)
@@ -237,6 +295,46 @@ def run(args) -> int:
           f"delivered {_yes(task['delivered'])} ({task['nothing_to_predict_stages']} stages "
           f"with nothing to predict).")
     print(f"wrote {output} ({report['hypotheses']} hypotheses in H).")
+    return 0
+
+
+def _run_lessons(args, output: Path) -> int:
+    import argparse
+    import sys
+
+    from khepera.app.bench.control import seed_range
+    if args.lessons < 1:
+        raise ConfigError(f"--lessons {args.lessons}: teach at least one lesson of each skill.")
+    try:
+        tests = seed_range(args.test_seeds)
+    except argparse.ArgumentTypeError as error:
+        raise ConfigError(f"--test-seeds: {error}") from None
+    record_dir = None
+    if args.record is not None:
+        record_dir = Path(args.record)
+        if record_dir.exists() and (not record_dir.is_dir() or any(record_dir.iterdir())):
+            raise ConfigError(f"--record {args.record}: it must be a new or empty directory.")
+
+    def say(message: str) -> None:
+        if not args.json:
+            print(f"learn: {message}", file=sys.stderr, flush=True)
+
+    model, report = run_lesson_set(args.seed, args.lessons, tests, record_dir=record_dir,
+                                   say=say)
+    model.save(output)
+    report["model"] = str(output)
+    if args.json:
+        print(json.dumps(report, indent=2))
+        return 0
+    counts = report["counts"]
+    task = report["task"]
+    print(f"taught {counts['train/load']} load, {counts['train/corridor']} corridor, "
+          f"{counts['train/unload']} unload and {counts['train/task']} whole-task "
+          f"demonstration(s), {counts['validation']} more whole-task runs to choose on.")
+    print(f"the whole task alone (gated), seeds {report['test_seeds'][0]}-"
+          f"{report['test_seeds'][1]}: done {task['successes']} of {task['runs']} "
+          f"(loaded {task['loaded']}, set down {task['unloaded']}).")
+    print(f"wrote {output}.")
     return 0
 
 
