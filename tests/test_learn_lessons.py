@@ -42,3 +42,10 @@ def test_lessons_below_one_are_refused_in_one_sentence(tmp_path, capsys):
     assert main(["learn", "--teacher", "--lessons", "0", "-o", str(tmp_path / "m.json")]) != 0
     err = capsys.readouterr().err
     assert "at least one lesson" in err and "Traceback" not in err
+
+
+def test_a_bad_curve_is_refused_in_one_sentence(capsys):
+    for curve in ("0", "two", ","):
+        assert main(["bench", "control", "--curve", curve, "--seeds", "300-300"]) != 0
+        err = capsys.readouterr().err
+        assert "--curve" in err and "Traceback" not in err

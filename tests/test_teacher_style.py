@@ -70,3 +70,11 @@ def test_an_unknown_style_is_refused_in_one_sentence():
     assert STYLES == ("steady", "casual")
     with pytest.raises(ConfigError, match="unknown teacher style"):
         run_demonstration("load", 1, style="sloppy")
+
+
+def test_bench_control_refuses_an_unknown_style_in_one_sentence(capsys):
+    from khepera.app.cli import main
+    assert main(["bench", "control", "--style", "sloppy", "--controllers", "teacher",
+                 "--seeds", "300-300"]) != 0
+    err = capsys.readouterr().err
+    assert "unknown teacher style 'sloppy'" in err and "Traceback" not in err
