@@ -7,6 +7,7 @@ import json
 import math
 import random
 
+import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
@@ -15,7 +16,9 @@ from khepera.app.calibration import (FLOOR_SD, MOVED_SIGMAS, Calibration, NoiseM
                                      StillCalibration, calibrate, estimate_noise, estimate_stops,
                                      still_differences)
 from khepera.app.cli import main
+from khepera.app.control import HAND_STOP_STAGES, controller_for
 from khepera.app.recognition import RecognitionModel
+from khepera.stage import Stage
 
 STOP, FORWARD = (0, 0), (5, 5)
 
@@ -102,18 +105,27 @@ def test_the_still_calibration_of_an_older_model_measures_the_robots_own_noise()
     assert still.noise.difference_sd(400) > still.noise.difference_sd(100)
 
 
-def _trained_calibration(tmp_path, noise: float) -> Calibration:
-    data, model = tmp_path / f"demos-{noise}", tmp_path / f"model-{noise}.json"
-    assert main(["record-teacher", str(data), "--quick", "--noise", str(noise), "--seed",
-                 "3"]) == 0
-    assert main(["train", str(data), "-o", str(model), "--methods", "bayes"]) == 0
-    stored = RecognitionModel.load(model).training["control"]["calibration"]
-    return Calibration.from_dict(stored)
+@pytest.fixture(scope="module")
+def trained(tmp_path_factory):
+    """Models trained (``khepera train``) on quick sets recorded at half and
+    three times the simulator's noise: {noise: model path}."""
+    tmp = tmp_path_factory.mktemp("noise")
+    paths = {}
+    for noise in (0.5, 3.0):
+        data, model = tmp / f"demos-{noise}", tmp / f"model-{noise}.json"
+        assert main(["record-teacher", str(data), "--quick", "--noise", str(noise), "--seed",
+                     "3"]) == 0
+        assert main(["train", str(data), "-o", str(model), "--methods", "bayes"]) == 0
+        paths[noise] = model
+    return paths
 
 
-def test_trained_at_half_and_three_times_the_noise_the_margins_follow_the_noise(tmp_path):
-    quiet = _trained_calibration(tmp_path, 0.5)
-    loud = _trained_calibration(tmp_path, 3.0)
+def _calibration(path) -> Calibration:
+    return Calibration.from_dict(RecognitionModel.load(path).training["control"]["calibration"])
+
+
+def test_trained_at_half_and_three_times_the_noise_the_margins_follow_the_noise(trained):
+    quiet, loud = _calibration(trained[0.5]), _calibration(trained[3.0])
     for level in (40, 150, 400):
         assert loud.margin(level) > 3 * quiet.margin(level)
         for calibration, noise in ((quiet, 0.5), (loud, 3.0)):
@@ -122,3 +134,25 @@ def test_trained_at_half_and_three_times_the_noise_the_margins_follow_the_noise(
             assert abs(calibration.margin(level) - truth) <= 0.3 * truth, \
                 (noise, level, calibration.how["noise"])
     assert quiet.how["stages"] > 0 and loud.how["noise"]["differences"] > 1000
+
+
+def test_a_model_without_estimates_warns_once_and_measures_the_noise_itself(trained, capsys):
+    model = RecognitionModel.load(trained[3.0])
+    stored = model.training["control"].pop("calibration")
+    controller = controller_for(model, "gated")
+    err = capsys.readouterr().err
+    assert err.count("\n") == 1 and "no calibration" in err
+    driver = controller.driver
+    assert driver.calibration is None and driver.hand_stop_stages == HAND_STOP_STAGES
+    # The robot stands still at three times the default noise: the driver's
+    # own estimate is that of the demonstrations within a factor of two.
+    rng = random.Random(0)
+    driver.push(Stage(k=0, t=0.0, action=(5, 5), proximity=(40,) * 8))
+    for k in range(1, 30):
+        noisy = tuple(int(round(40 + rng.gauss(0, 3.0 * (IR_NOISE_COUNTS + IR_NOISE_FRACTION
+                                                           * 40)))) for _ in range(8))
+        driver.push(Stage(k=k, t=k / 10, action=(0, 0), proximity=noisy))
+    own = driver._still_calibration.noise
+    from_demos = Calibration.from_dict(stored).noise
+    assert own is not None
+    assert 0.5 <= own.difference_sd(40) / from_demos.difference_sd(40) <= 2.0
