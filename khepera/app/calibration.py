@@ -222,8 +222,10 @@ class _Stop:
 def _stops(stages, noise: NoiseModel, sigmas: float) -> list[_Stop]:
     """The stop runs of one demonstration between its first and last moving
     stage (the idle start and end are no wait the skill holds), each with
-    where a reading moved, as the driver sees it: against the stop's first
-    reading, and after a move against the reading that moved."""
+    where a reading moved, as the driver sees it: against the stop's second
+    reading (the first was taken while the wheels came to rest: noise-free,
+    it differs from the next by up to 23 counts), and after a move against
+    the reading that moved."""
     moving = [k for k, (action, _) in enumerate(stages) if action != STOP]
     if not moving:
         return []
@@ -234,7 +236,9 @@ def _stops(stages, noise: NoiseModel, sigmas: float) -> list[_Stop]:
             continue
         start, ref, changes = k, stages[k][1], []
         while k <= moving[-1] and stages[k][0] == STOP:
-            if noise.moved(stages[k][1], ref, sigmas):
+            if k == start + 1:
+                ref = stages[k][1]
+            elif noise.moved(stages[k][1], ref, sigmas):
                 changes.append(k - start)
                 ref = stages[k][1]
             k += 1

@@ -750,7 +750,12 @@ class LibraryDriver:
             # Something was at work next to the robot: a reading moved by
             # more than the sensors' noise can (a level flicker of a reading
             # that sits at a threshold is no hand).
-            if self._stop_run and self._moved(readings, self._stop_readings):
+            if self._stop_run == 1:
+                # The stop's first reading was taken while the wheels came
+                # to rest (noise-free, it differs from the next by up to 23
+                # counts): the second is the still robot's view.
+                self._stop_readings = readings
+            elif self._stop_run and self._moved(readings, self._stop_readings):
                 self._stop_changed, self._stop_readings = True, readings
             if not self._stop_run:
                 self._stop_readings = readings
@@ -776,7 +781,10 @@ class LibraryDriver:
                     self.turning_after_hand = False
         self._pushed_last = _pushing(tuple(last.action), y)
         self._readings = readings
-        if stopped and self._was_stopped and self._observation is not None and \
+        at_rest = stopped and self._stop_run == 2  # the stop's first reading at rest
+        if at_rest and self.calibration is not None:
+            self._scene_from = self._still_readings = readings
+        elif stopped and self._was_stopped and self._observation is not None and \
                 self._changed(y, self._observation, readings, self._scene_from):
             self._changed_at = self.stages  # the scene changed around the still robot
             self._scene_from = readings
