@@ -340,11 +340,28 @@ def runs_of(recordings) -> list[list[tuple[tuple[int, int], tuple[int, ...]]]]:
     return [[(tuple(s.action), tuple(s.proximity)) for s in r.stages] for r in recordings]
 
 
-# --- without estimates: the robot's own still readings --------------------------------
+# --- the robot's own still readings ---------------------------------------------------
+
+@dataclass(frozen=True)
+class LargerNoise:
+    """Two noise estimates (each with ``margin(reading)``): a reading moved
+    when it moved by more than both allow (the larger margin)."""
+
+    first: object
+    second: object
+
+    def margin(self, reading: float) -> float:
+        return max(self.first.margin(reading), self.second.margin(reading))
+
+    def moved(self, a: Sequence[float], b: Sequence[float]) -> bool:
+        return any(abs(p - q) > self.margin(max(p, q)) for p, q in zip(a, b))
+
 
 class StillCalibration:
-    """The noise estimated at drive time, for a model without a
-    :class:`Calibration`: from the first :attr:`needed` pairs of
+    """The noise estimated at drive time (for a model without a
+    :class:`Calibration` the only estimate; with one, a check that the
+    robot is no noisier than its demonstrations were): from the first
+    :attr:`needed` pairs of
     consecutive still stages (the robot stopped at both and the stage
     before, as :func:`still_differences` takes them). Until then
     :attr:`noise` is None (the caller judges changes by the levels). The

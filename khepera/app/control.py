@@ -105,7 +105,8 @@ import math
 import statistics
 from typing import Callable, Mapping
 
-from khepera.app.calibration import Calibration, StillCalibration, calibrate, runs_of
+from khepera.app.calibration import (Calibration, LargerNoise, StillCalibration, calibrate,
+                                     runs_of)
 from khepera.errors import ModelError
 from khepera.events import TELEOP_KEYS, Discretizer, is_action
 from khepera.stage import Stage
@@ -177,6 +178,12 @@ STOP_SHORT = True
 #: raw readings (moved by more than the noise), as the hand episodes do,
 #: not from the levels (control libraries only; flat PSL as it was).
 RAW_CHANGES = True
+
+#: A reading moved only by more than the robot's own noise too, measured
+#: from its first still stages at drive time, when that is larger than the
+#: demonstrations' (trained at the default noise, run at three times it,
+#: the demonstrations' margin made the noise look like a hand for ever).
+ROBOT_NOISE = True
 
 #: Commit to a turn (tried, dropped: no gain on the development seeds,
 #: docs/control.md): a spin started from standing after the hands is not
@@ -689,16 +696,21 @@ class LibraryDriver:
         self.aligned = 0
         self.steered = 0
         self.driving_now: str | None = None
-        self._still_calibration = StillCalibration() if self.calibration is None else None
+        self._still_calibration = StillCalibration()
 
     def _moved(self, a, b) -> bool:
         """Some raw reading of ``a`` differs from ``b``'s by more than the
-        noise (the model's estimate, else the robot's own still readings'
-        once there are enough); without any estimate yet, more than a
-        flicker of the levels (a single reading: any level step)."""
+        noise: the model's estimate and, once there are enough, the robot's
+        own still readings' (the larger margin: a robot noisier now than
+        in its demonstrations does not see its own noise as a hand); without
+        any estimate yet, more than a flicker of the levels (a single
+        reading: any level step)."""
         noise = self.calibration
-        if noise is None and self._still_calibration is not None:
-            noise = self._still_calibration.noise
+        own = self._still_calibration.noise
+        if noise is not None and own is not None and ROBOT_NOISE:
+            noise = LargerNoise(noise, own)
+        elif noise is None:
+            noise = own
         if noise is not None:
             return _readings_moved(a, b, noise)
         steps = sum(abs(self.discretizer.level(p) - self.discretizer.level(q))
