@@ -156,3 +156,18 @@ def test_a_model_without_estimates_warns_once_and_measures_the_noise_itself(trai
     from_demos = Calibration.from_dict(stored).noise
     assert own is not None
     assert 0.5 <= own.difference_sd(40) / from_demos.difference_sd(40) <= 2.0
+
+
+def test_a_robot_noisier_than_its_demonstrations_gets_the_larger_margin():
+    taught = NoiseModel(2.8, 0.028)   # a difference's sd, as estimated from demonstrations
+    for factor in (1.0, 3.0):
+        rng = random.Random(int(factor))
+        still = StillCalibration(reference=taught)
+        still.push(FORWARD, (40,) * 8)
+        while still.noise is None:
+            levels = (40, 40, 150, 150, 300, 40, 40, 40)
+            still.push(STOP, tuple(int(round(v + rng.gauss(0, factor * taught.difference_sd(v)
+                                                          / math.sqrt(2)))) for v in levels))
+        for level in (40, 300):
+            ratio = still.noise.difference_sd(level) / taught.difference_sd(level)
+            assert ratio >= 1.0 and abs(ratio - factor) <= 0.3 * factor, (factor, level, ratio)

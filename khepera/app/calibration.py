@@ -342,21 +342,6 @@ def runs_of(recordings) -> list[list[tuple[tuple[int, int], tuple[int, ...]]]]:
 
 # --- the robot's own still readings ---------------------------------------------------
 
-@dataclass(frozen=True)
-class LargerNoise:
-    """Two noise estimates (each with ``margin(reading)``): a reading moved
-    when it moved by more than both allow (the larger margin)."""
-
-    first: object
-    second: object
-
-    def margin(self, reading: float) -> float:
-        return max(self.first.margin(reading), self.second.margin(reading))
-
-    def moved(self, a: Sequence[float], b: Sequence[float]) -> bool:
-        return any(abs(p - q) > self.margin(max(p, q)) for p, q in zip(a, b))
-
-
 class StillCalibration:
     """The noise estimated at drive time (for a model without a
     :class:`Calibration` the only estimate; with one, a check that the
@@ -366,10 +351,14 @@ class StillCalibration:
     before, as :func:`still_differences` takes them). Until then
     :attr:`noise` is None (the caller judges changes by the levels). The
     robust standard deviation over all sensors, at their median level
-    (:func:`one_level`)."""
+    (:func:`one_level`). With ``reference`` (the demonstrations' noise), the
+    robust sd of the differences in units of the reference's, and the
+    reference scaled by it when above 1 (the robot is noisier now than when
+    it was taught), else the reference itself."""
 
-    def __init__(self, needed: int = 10):
+    def __init__(self, needed: int = 10, reference: NoiseModel | None = None):
         self.needed = int(needed)
+        self.reference = reference
         self.noise: NoiseModel | None = None
         self._pairs: list[tuple[float, float]] = []
         self._last: tuple | None = None
@@ -382,7 +371,14 @@ class StillCalibration:
         if stopped and self._stopped >= 2 and self._last is not None:
             self._pairs += [((p + q) / 2, float(q - p)) for p, q in zip(self._last, readings)]
             if len(self._pairs) >= self.needed * len(readings):
-                sd, _ = _robust_sd([d for _, d in self._pairs])
-                self.noise = one_level(sd, statistics.median(level for level, _ in self._pairs))
+                if self.reference is not None:
+                    scale, _ = _robust_sd([d / self.reference.difference_sd(level)
+                                           for level, d in self._pairs])
+                    scale = max(1.0, scale)
+                    self.noise = NoiseModel(self.reference.offset * scale,
+                                            self.reference.slope * scale)
+                else:
+                    sd, _ = _robust_sd([d for _, d in self._pairs])
+                    self.noise = one_level(sd, statistics.median(lv for lv, _ in self._pairs))
         self._stopped = self._stopped + 1 if stopped else 0
         self._last = tuple(readings)

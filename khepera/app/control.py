@@ -105,8 +105,7 @@ import math
 import statistics
 from typing import Callable, Mapping
 
-from khepera.app.calibration import (Calibration, LargerNoise, StillCalibration, calibrate,
-                                     runs_of)
+from khepera.app.calibration import Calibration, StillCalibration, calibrate, runs_of
 from khepera.errors import ModelError
 from khepera.events import TELEOP_KEYS, Discretizer, is_action
 from khepera.stage import Stage
@@ -696,7 +695,8 @@ class LibraryDriver:
         self.aligned = 0
         self.steered = 0
         self.driving_now: str | None = None
-        self._still_calibration = StillCalibration()
+        self._still_calibration = StillCalibration(
+            reference=self.calibration.noise if self.calibration is not None else None)
 
     def _moved(self, a, b) -> bool:
         """Some raw reading of ``a`` differs from ``b``'s by more than the
@@ -706,10 +706,8 @@ class LibraryDriver:
         any estimate yet, more than a flicker of the levels (a single
         reading: any level step)."""
         noise = self.calibration
-        own = self._still_calibration.noise
-        if noise is not None and own is not None and ROBOT_NOISE:
-            noise = LargerNoise(noise, own)
-        elif noise is None:
+        own = self._still_calibration.noise  # at least the calibration's, if any
+        if own is not None and (noise is None or ROBOT_NOISE):
             noise = own
         if noise is not None:
             return _readings_moved(a, b, noise)
