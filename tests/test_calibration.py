@@ -12,9 +12,17 @@ from hypothesis import given, settings
 from hypothesis import strategies as st
 
 from fakes.sensors import IR_NOISE_COUNTS, IR_NOISE_FRACTION
-from khepera.app.calibration import (FLOOR_SD, MOVED_SIGMAS, Calibration, NoiseModel,
-                                     StillCalibration, calibrate, estimate_noise, estimate_stops,
-                                     still_differences)
+from khepera.app.calibration import (
+    FLOOR_SD,
+    MOVED_SIGMAS,
+    Calibration,
+    NoiseModel,
+    StillCalibration,
+    calibrate,
+    estimate_noise,
+    estimate_stops,
+    still_differences,
+)
 from khepera.app.cli import main
 from khepera.app.control import HAND_STOP_STAGES, controller_for
 from khepera.app.recognition import RecognitionModel
@@ -99,7 +107,7 @@ def test_the_still_calibration_of_an_older_model_measures_the_robots_own_noise()
     still = StillCalibration(needed=40)
     still.push(FORWARD, (100,) * 8)
     while still.noise is None:
-        still.push(STOP, tuple(int(round(100 + rng.gauss(0, 3.0))) for _ in range(8)))
+        still.push(STOP, tuple(round(100 + rng.gauss(0, 3.0)) for _ in range(8)))
     # one reading's sd 3: a difference's 4.2, at the level it was measured
     assert 3.5 <= still.noise.difference_sd(100) <= 5.0
     assert still.noise.difference_sd(400) > still.noise.difference_sd(100)
@@ -149,8 +157,8 @@ def test_a_model_without_estimates_warns_once_and_measures_the_noise_itself(trai
     rng = random.Random(0)
     driver.push(Stage(k=0, t=0.0, action=(5, 5), proximity=(40,) * 8))
     for k in range(1, 30):
-        noisy = tuple(int(round(40 + rng.gauss(0, 3.0 * (IR_NOISE_COUNTS + IR_NOISE_FRACTION
-                                                           * 40)))) for _ in range(8))
+        noisy = tuple(round(40 + rng.gauss(0, 3.0 * (IR_NOISE_COUNTS + IR_NOISE_FRACTION
+                                                           * 40))) for _ in range(8))
         driver.push(Stage(k=k, t=k / 10, action=(0, 0), proximity=noisy))
     own = driver._still_calibration.noise
     from_demos = Calibration.from_dict(stored).noise
@@ -166,8 +174,8 @@ def test_a_robot_noisier_than_its_demonstrations_gets_the_larger_margin():
         still.push(FORWARD, (40,) * 8)
         while still.noise is None:
             levels = (40, 40, 150, 150, 300, 40, 40, 40)
-            still.push(STOP, tuple(int(round(v + rng.gauss(0, factor * taught.difference_sd(v)
-                                                          / math.sqrt(2)))) for v in levels))
+            still.push(STOP, tuple(round(v + rng.gauss(0, factor * taught.difference_sd(v)
+                                                          / math.sqrt(2))) for v in levels))
         for level in (40, 300):
             ratio = still.noise.difference_sd(level) / taught.difference_sd(level)
             assert ratio >= 1.0 and abs(ratio - factor) <= 0.3 * factor, (factor, level, ratio)

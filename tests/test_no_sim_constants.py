@@ -8,9 +8,7 @@ from __future__ import annotations
 import ast
 from pathlib import Path
 
-import fakes.person as person
-import fakes.sensors as sensors
-import fakes.world as world
+from fakes import person, sensors, world
 
 ROOT = Path(__file__).resolve().parent.parent
 

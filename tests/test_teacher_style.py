@@ -3,9 +3,19 @@ consistent than the steady one, still doing the task."""
 
 from __future__ import annotations
 
+import itertools
+
 import pytest
 
-from fakes.teacher import ARC_LEFT, ARC_RIGHT, FORWARD, SPIN_LEFT, SPIN_RIGHT, STOP, STYLES
+from fakes.teacher import (
+    ARC_LEFT,
+    ARC_RIGHT,
+    FORWARD,
+    SPIN_LEFT,
+    SPIN_RIGHT,
+    STOP,
+    STYLES,
+)
 from khepera.app.bench.control import run_one
 from khepera.app.dataset import run_demonstration
 from khepera.errors import ConfigError
@@ -48,7 +58,7 @@ def test_the_casual_teacher_drives_at_two_speeds_and_corrects_itself():
         stop_shares.append(straight.count(STOP) / len(straight))
         corrected += any(a in REVERSE_ARCS for a in actions) or any(
             (a, b) in ((SPIN_LEFT, SPIN_RIGHT), (SPIN_RIGHT, SPIN_LEFT))
-            for a, b in zip(actions, actions[1:]))
+            for a, b in itertools.pairwise(actions))
         steady = run_demonstration("corridor", seed, keep_stages=True)
         assert not any(a in REVERSE_ARCS for a in _phase_actions(steady, "corridor pass"))
     # cruising (forward held) in some runs, tapping it (a slower level) in others
