@@ -164,7 +164,7 @@ def _run_with(scenario, seed, controller, budget) -> bool:
     from khepera.robot import Khepera
     from khepera.stream import SensorMotorLoop
     with Khepera(sim_url(seed)) as robot:
-        world = lambda: robot.port.simulator.world
+        world = lambda: robot.port.simulator.world  # noqa: E731
         teacher = Teacher(scenario, world, random.Random(f"khepera-teacher:{seed}"))
         judge = Judge(scenario, world, teacher, budget)
         SensorMotorLoop(robot, _Episode(controller, judge), subscribers=[judge]).run()
@@ -344,7 +344,7 @@ def test_drive_display_shows_the_controller_not_teleop_lines(model_path):
     model = RecognitionModel.load(model_path)
     controller = controller_for(model, "gated")
     with Khepera("sim://?realtime=0&arena=ltu&seed=9") as robot:
-        world = lambda: robot.port.simulator.world
+        world = lambda: robot.port.simulator.world  # noqa: E731
         watch = _Watch(controller, world, model.discretizer, budget_stages=None)
         SensorMotorLoop(robot, controller, subscribers=[watch]).run(30)
         console = Console(file=io.StringIO(), width=100, color_system=None)

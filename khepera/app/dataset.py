@@ -52,7 +52,7 @@ from khepera.recording import Recorder
 from khepera.robot import Khepera
 from khepera.stream import SensorMotorLoop, StageLog, StreamStats
 
-from fakes.teacher import SKILLS, Teacher
+from fakes.teacher import SKILLS, STYLES, Teacher
 
 #: Version of the recipe below: bump it when a change alters the recordings.
 RECIPE_VERSION = 1
@@ -68,7 +68,10 @@ PAPER_TASK_MINUTES = 2.0
 
 @dataclass(frozen=True)
 class Recipe:
-    """How many runs of what. ``short``: the teachers' shorter variants."""
+    """How many runs of what. ``short``: the teachers' shorter variants.
+    ``corridor_runs``: that many corridor runs instead of
+    ``corridor_minutes`` of them (the same runs as the first of a set
+    recorded by minutes)."""
 
     load_runs: int = 7
     corridor_minutes: float = PAPER_MINUTES["corridor"]
@@ -77,14 +80,17 @@ class Recipe:
     validation_runs: int = 3
     test_runs: int = 10
     short: bool = False
+    corridor_runs: int | None = None
 
     def expected_minutes(self) -> float:
         """A rough total, for progress bars only (minutes of demonstration)."""
         per_load = PAPER_MINUTES["load"] / 7 * (0.4 if self.short else 1.0)
         per_unload = PAPER_MINUTES["unload"] / 9 * (0.6 if self.short else 1.0)
         full = self.task_runs + self.validation_runs + self.test_runs
+        corridor = (self.corridor_minutes if self.corridor_runs is None
+                    else self.corridor_runs * 0.45 * (0.3 if self.short else 1.0))
         return (self.load_runs * per_load + self.unload_runs * per_unload
-                + self.corridor_minutes + full * 1.6)
+                + corridor + full * 1.6)
 
 
 #: The paper's set.
@@ -121,6 +127,17 @@ def sim_url(seed: int, noise: float = DEFAULT_NOISE, arena: str = ARENA) -> str:
     if check_noise(noise) != DEFAULT_NOISE:
         url += f"&noise={noise!r}"
     return url
+
+
+#: The teacher's default kind of person (:data:`fakes.teacher.STYLES`).
+DEFAULT_STYLE = "steady"
+
+
+def check_style(style: str) -> str:
+    """A teacher style name of :data:`fakes.teacher.STYLES` (ConfigError otherwise)."""
+    if style not in STYLES:
+        raise ConfigError(f"unknown teacher style {style!r}; choose from {', '.join(STYLES)}.")
+    return style
 
 
 @dataclass
@@ -180,7 +197,8 @@ def run_demonstration(demonstration: str, seed: int, *, path: str | os.PathLike 
                       keep_stages: bool = False, start: datetime | str | None = None,
                       overwrite: bool = False, extra_metadata: dict | None = None,
                       observer: Callable[[object], None] | None = None,
-                      noise: float = DEFAULT_NOISE, arena: str = ARENA) -> Demonstration:
+                      noise: float = DEFAULT_NOISE, arena: str = ARENA,
+                      style: str = DEFAULT_STYLE) -> Demonstration:
     """Run one teacher demonstration on its own simulated robot.
 
     ``seed`` (>= 0) picks the arena variation, the sensor noise and the
@@ -191,7 +209,8 @@ def run_demonstration(demonstration: str, seed: int, *, path: str | os.PathLike 
     (ground truth for tests and tools; it must not change the world).
     ``noise`` scales the simulated sensor noise (1 = the simulator's
     default); ``arena`` is a built-in arena name or an arena file (default
-    ltu; the teacher expects the ltu layout, so a file should vary it).
+    ltu; the teacher expects the ltu layout, so a file should vary it);
+    ``style`` the kind of person the teacher plays (:data:`fakes.teacher.STYLES`).
     """
     if isinstance(seed, bool) or not isinstance(seed, int) or seed < 0:
         raise ConfigError(f"a demonstration seed must be an integer >= 0, not {seed!r}.")
@@ -200,7 +219,7 @@ def run_demonstration(demonstration: str, seed: int, *, path: str | os.PathLike 
         simulator = robot.port.simulator
         teacher = Teacher(demonstration, lambda: simulator.world,
                           random.Random(f"khepera-teacher:{seed}"), rate_hz=RATE_HZ,
-                          short=short, direction=direction)
+                          short=short, direction=direction, style=check_style(style))
         counter = _MarkCounter()
         subscribers: list = [counter]
         log = StageLog() if keep_stages else None
@@ -211,7 +230,7 @@ def run_demonstration(demonstration: str, seed: int, *, path: str | os.PathLike 
         if path is not None:
             versions = robot.version()
             metadata = {"teacher": teacher.metadata(), "arena": str(arena), "seed": seed,
-                        "noise": float(noise),
+                        "noise": float(noise), "style": style,
                         "recipe_version": RECIPE_VERSION, **(extra_metadata or {})}
             subscribers.append(Recorder(
                 path, port=url, rate_hz=RATE_HZ, baud=robot.baudrate,
@@ -248,7 +267,8 @@ def clear_dataset(outdir: str | os.PathLike) -> int:
 
 def record_dataset(outdir: str | os.PathLike, seed: int = 0, *, progress: Progress | None = None,
                    recipe: Recipe = FULL, overwrite: bool = False,
-                   noise: float = DEFAULT_NOISE, arena: str = ARENA) -> dict:
+                   noise: float = DEFAULT_NOISE, arena: str = ARENA,
+                   style: str = DEFAULT_STYLE) -> dict:
     """Record the demonstration set into ``outdir`` and write its manifest.
 
     Args:
@@ -264,12 +284,15 @@ def record_dataset(outdir: str | os.PathLike, seed: int = 0, *, progress: Progre
             default, 0 = none); recorded in the manifest.
         arena: built-in arena name or arena file (default ltu); recorded in
             the manifest.
+        style: the kind of person the teacher plays in every run
+            (:data:`fakes.teacher.STYLES`); recorded in the manifest.
 
     Returns the manifest (also written to ``outdir/manifest.json``).
     """
     if isinstance(seed, bool) or not isinstance(seed, int) or seed < 0:
         raise ConfigError(f"the dataset seed must be an integer >= 0, not {seed!r}.")
     noise = check_noise(noise)
+    style = check_style(style)
     outdir = Path(outdir)
     outdir.mkdir(parents=True, exist_ok=True)
     start = datetime.now(timezone.utc).isoformat(timespec="milliseconds")
@@ -289,7 +312,7 @@ def record_dataset(outdir: str | os.PathLike, seed: int = 0, *, progress: Progre
         result = run_demonstration(demonstration, run, path=path, short=recipe.short,
                                    start=start, overwrite=overwrite,
                                    extra_metadata={"dataset_seed": seed, "split": split},
-                                   noise=noise, arena=arena, **options)
+                                   noise=noise, arena=arena, style=style, **options)
         runs.append({"file": relative, "split": split, "demonstration": demonstration,
                      "seed": run, "stages": result.stats.stages,
                      "duration_s": round(result.duration_s, 3),
@@ -305,7 +328,8 @@ def record_dataset(outdir: str | os.PathLike, seed: int = 0, *, progress: Progre
     for i in range(recipe.load_runs):
         one("train", "load", i, f"train/load/{i:02d}.jsonl")
     corridor_s, i = 0.0, 0
-    while corridor_s < recipe.corridor_minutes * 60:
+    while (corridor_s < recipe.corridor_minutes * 60 if recipe.corridor_runs is None
+           else i < recipe.corridor_runs):
         # Alternate directions, so both are shown about equally.
         result = one("train", "corridor", i, f"train/corridor/{i:02d}.jsonl",
                      direction=("down", "up")[i % 2])
@@ -320,7 +344,7 @@ def record_dataset(outdir: str | os.PathLike, seed: int = 0, *, progress: Progre
     for i in range(recipe.test_runs):
         one("test", "task", i, f"test/{i:02d}.jsonl")
 
-    manifest = build_manifest(seed, recipe, runs, noise=noise, arena=arena)
+    manifest = build_manifest(seed, recipe, runs, noise=noise, arena=arena, style=style)
     text = json.dumps(manifest, indent=2) + "\n"
     manifest_path = outdir / MANIFEST_NAME
     if manifest_path.exists() and not overwrite:
@@ -332,7 +356,8 @@ def record_dataset(outdir: str | os.PathLike, seed: int = 0, *, progress: Progre
 
 
 def build_manifest(seed: int, recipe: Recipe, runs: Sequence[dict], *,
-                   noise: float = DEFAULT_NOISE, arena: str = ARENA) -> dict:
+                   noise: float = DEFAULT_NOISE, arena: str = ARENA,
+                   style: str = DEFAULT_STYLE) -> dict:
     """The manifest: what was recorded, how much of each, from which seed."""
     def minutes(select) -> float:
         return round(sum(r["duration_s"] for r in runs if select(r)) / 60, 3)
@@ -354,9 +379,12 @@ def build_manifest(seed: int, recipe: Recipe, runs: Sequence[dict], *,
         "recipe": {"load_runs": recipe.load_runs, "corridor_minutes": recipe.corridor_minutes,
                    "unload_runs": recipe.unload_runs, "task_runs": recipe.task_runs,
                    "validation_runs": recipe.validation_runs, "test_runs": recipe.test_runs,
-                   "short": recipe.short},
+                   "short": recipe.short,
+                   **({"corridor_runs": recipe.corridor_runs}
+                      if recipe.corridor_runs is not None else {})},
         "arena": str(arena),
         "noise": float(noise),
+        "style": style,
         "rate_hz": RATE_HZ,
         "paper_minutes": dict(PAPER_MINUTES, task=PAPER_TASK_MINUTES),
         "counts": counts,

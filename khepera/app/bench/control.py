@@ -41,8 +41,12 @@ time to completion (virtual seconds).
 ``--ablation`` runs everything with all rules on and then with each rule off
 in turn (:func:`ablation`); ``--jobs N`` runs the units (one scenario in the
 world of one test seed) in N worker processes, collected in the units'
-order, so the results do not depend on N. The judge is
-:mod:`khepera.app.bench.judge`.
+order, so the results do not depend on N. ``--noise X`` scales the
+simulator's sensor noise in the training demonstrations and the test runs
+(``--test-noise`` in the test runs only), ``--style`` chooses the person the
+scripted teacher plays, ``--curve N,N,...`` trains one model per amount of
+demonstrations and benchmarks each; all combine with ``--jobs``. The judge
+is :mod:`khepera.app.bench.judge`.
 """
 
 from __future__ import annotations
@@ -104,6 +108,19 @@ def register(subparsers) -> None:
     parser.add_argument("--jobs", type=positive_int, default=1,
                         help="run the test seeds in this many processes (default 1; the "
                              "results do not depend on it)")
+    from khepera.app.commands._args import non_negative
+    parser.add_argument("--noise", type=non_negative, default=1.0,
+                        help="the simulator's sensor-noise scale for the training "
+                             "demonstrations and the test runs (1 = its default)")
+    parser.add_argument("--test-noise", type=non_negative, default=None, metavar="X",
+                        help="the sensor-noise scale of the test runs only (default: --noise)")
+    parser.add_argument("--style", default="steady",
+                        help="the kind of person the scripted teacher plays, in training and "
+                             "in the test runs' teacher: steady (default) or casual")
+    parser.add_argument("--curve", default=None, metavar="N,N,...",
+                        help="a learning curve: train on the first N demonstrations of each "
+                             "skill (and at most N whole-task runs) of the recorded set, for "
+                             "each N (or 'all'), and benchmark each model: one row per amount")
     parser.add_argument("--json", action="store_true", help="print JSON")
     parser.set_defaults(func=run)
 
@@ -136,34 +153,83 @@ def _subset(text: str, known: tuple[str, ...], what: str) -> tuple[str, ...]:
 
 # --- training --------------------------------------------------------------------
 
-def train(seed: int, say=lambda m: None, thresholds="auto", recipe=None):
+def parse_curve(text: str) -> list[int | None]:
+    """``1,2,4,all``: amounts of demonstrations per skill (None: all)."""
+    amounts: list[int | None] = []
+    for part in (p.strip() for p in text.split(",") if p.strip()):
+        if part == "all":
+            amounts.append(None)
+            continue
+        try:
+            amount = int(part)
+        except ValueError:
+            amount = 0
+        if amount < 1:
+            raise ConfigError(f"--curve: {part!r} is not a number of demonstrations >= 1 "
+                              f"or 'all'.")
+        amounts.append(amount)
+    if not amounts:
+        raise ConfigError("--curve needs at least one amount, e.g. 1,2,4,all.")
+    return amounts
+
+
+def first_demonstrations(demos: dict, per_skill: int | None) -> dict:
+    """The first ``per_skill`` recordings of each skill and of the
+    whole-task runs (None: all), in the recorded order."""
+    if per_skill is None:
+        return {key: list(runs) for key, runs in demos.items()}
+    return {key: list(runs)[:per_skill] for key, runs in demos.items()}
+
+
+def train(seed: int, say=lambda m: None, thresholds="auto", recipe=None, *,
+          noise: float = 1.0, style: str = "steady", per_skill=(None,)):
     """Record the demonstration set of dataset seed ``seed`` (the paper's
-    recipe without test runs, or ``recipe``) and train a model on it, with
-    the control libraries; returns (model, set of every run's seed).
-    ``thresholds``: as for :func:`khepera.app.recognition.train_model`."""
+    recipe without test runs, or ``recipe``; the simulator's sensor noise
+    scaled by ``noise``, the teacher playing the person ``style``) and train
+    a model on it, with the control libraries; returns (model, set of every
+    run's seed). ``thresholds``: as for
+    :func:`khepera.app.recognition.train_model`. ``per_skill``: a tuple of
+    amounts (:func:`first_demonstrations`; None: all) gives a list of
+    models, one per amount, all from the one recorded set."""
+    models = []
     from khepera.app.dataset import Recipe, record_dataset
-    from khepera.app.recognition import split_for_training, train_model
+    from khepera.app.recognition import split_for_training
     from khepera.recording import load_demonstrations
     recipe = recipe or Recipe(test_runs=0)
     with tempfile.TemporaryDirectory(prefix="khepera-bench-control-") as tmp:
         say(f"recording the demonstration set of seed {seed}")
-        manifest = record_dataset(tmp, seed, recipe=recipe)
+        manifest = record_dataset(tmp, seed, recipe=recipe, noise=noise, style=style)
         train_files, validation_files = split_for_training([tmp])
         from khepera.recording import open_recording
-        demos = load_demonstrations(train_files)
+        recorded = load_demonstrations(train_files)
         validation = [open_recording(p) for p in validation_files]
-        say("training the model (pslh, psle, bayes)")
-        # The recipe the controllers were developed and measured with: the
-        # thresholds chosen by the mean validation error of PSLH and an
-        # uncapped PSLE. The recognition rule (the worse method, PSLE's cap
-        # chosen) moved seed 0's thresholds and, on development seeds
-        # 100-119, the gated task from 20 to 12 of 20 (docs/control.md).
-        model = train_model(demos, validation, methods=("pslh", "psle", "bayes"), seed=seed,
-                            thresholds=thresholds, threshold_criterion="mean",
-                            psle_max_lengths=(None,), progress=say)
-        from khepera.app.control import add_control_libraries
-        add_control_libraries(model, demos)
-    return model, {r["seed"] for r in manifest["runs"]}
+        for amount in per_skill:
+            demos = first_demonstrations(recorded, amount)
+            models.append(train_on(demos, validation, seed, say, thresholds))
+    seeds = {r["seed"] for r in manifest["runs"]}
+    if tuple(per_skill) == (None,):
+        return models[0], seeds
+    return models, seeds
+
+
+def train_on(demos: dict, validation: list, seed: int, say=lambda m: None, thresholds="auto"):
+    """The benchmark's model from demonstrations ``{skill: [Recording]}``
+    (None: the whole-task runs) and validation runs: PSLH, PSLE and the
+    Bayes filter, thresholds chosen on the validation runs, and the control
+    libraries."""
+    from khepera.app.recognition import train_model
+    say("training the model (pslh, psle, bayes)")
+    # The recipe the controllers were developed and measured with: the
+    # thresholds chosen by the mean validation error of PSLH and an
+    # uncapped PSLE. The recognition rule (the worse method, PSLE's cap
+    # chosen) moved seed 0's thresholds and, on development seeds
+    # 100-119, the gated task from 20 to 12 of 20 (docs/control.md).
+    model = train_model(demos, validation, methods=("pslh", "psle", "bayes"), seed=seed,
+                        thresholds=thresholds, threshold_criterion="mean",
+                        psle_max_lengths=(None,), progress=say)
+    from khepera.app.control import add_control_libraries
+    add_control_libraries(model, demos)
+    return model
 
 
 # --- one run -------------------------------------------------------------------------
@@ -201,9 +267,11 @@ class _Episode:
 
 
 def run_one(scenario: str, seed: int, kind: str, model=None, budget: int | None = None,
-            hands: bool = True, without=frozenset()) -> Outcome:
+            hands: bool = True, without=frozenset(), noise: float = 1.0,
+            style: str = "steady") -> Outcome:
     """One run of controller ``kind`` on ``scenario`` in the world of ``seed``,
-    with the rules named in ``without`` switched off."""
+    with the rules named in ``without`` switched off (sensor noise scaled by
+    ``noise``; the teacher playing ``style``)."""
     from fakes.teacher import Teacher
     from khepera.app.control import controller_for
     from khepera.app.dataset import sim_url
@@ -211,12 +279,12 @@ def run_one(scenario: str, seed: int, kind: str, model=None, budget: int | None 
     from khepera.stream import SensorMotorLoop
     demonstration = "corridor" if scenario.startswith("corridor") else scenario
     direction = scenario.split("_")[1] if scenario.startswith("corridor") else None
-    url = sim_url(seed) + ("" if hands else "&hands=0")
+    url = sim_url(seed, noise) + ("" if hands else "&hands=0")
     with Khepera(url) as robot:
         simulator = robot.port.simulator
-        world = lambda: simulator.world
+        world = lambda: simulator.world  # noqa: E731
         teacher = Teacher(demonstration, world, random.Random(f"khepera-teacher:{seed}"),
-                          rate_hz=RATE_HZ, direction=direction)
+                          rate_hz=RATE_HZ, direction=direction, style=style)
         if kind == "teacher":
             controller = teacher
         elif kind == "flat":
@@ -281,19 +349,21 @@ _MODEL: list = [None]
 
 
 def _unit(scenario: str, seed: int, controllers, without=frozenset(), budget: int | None = None,
-          hands: bool = True):
-    """One scenario in the world of one seed: the teacher first (its
+          hands: bool = True, noise: float = 1.0, style: str = "steady"):
+    """One scenario in the world of one seed (sensor noise scaled by
+    ``noise``, the teacher playing ``style``): the teacher first (its
     duration sets the budget) unless ``budget`` is given, then each of
     ``controllers``. Returns (scenario, seed, budget, {kind: Outcome})."""
     out: dict[str, Outcome] = {}
     if budget is None:
-        out["teacher"] = run_one(scenario, seed, "teacher", hands=hands)
+        out["teacher"] = run_one(scenario, seed, "teacher", hands=hands, noise=noise,
+                                 style=style)
         budget = int(math.ceil(BUDGET_FACTOR * out["teacher"].stages))
     for kind in controllers:
         if kind == "teacher" or (kind == "per_skill" and _SKILL_OF[scenario] is None):
             continue
         out[kind] = run_one(scenario, seed, kind, _MODEL[0], budget, hands=hands,
-                            without=without)
+                            without=without, noise=noise, style=style)
     return scenario, seed, budget, out
 
 
@@ -361,12 +431,14 @@ def _summaries(per) -> dict:
 
 def benchmark(seeds, controllers=CONTROLLERS, scenarios=SCENARIOS, model=None,
               training_seeds=frozenset(), say=lambda m: None, hands: bool = True,
-              without=frozenset(), jobs: int = 1) -> dict:
+              without=frozenset(), jobs: int = 1, noise: float = 1.0,
+              style: str = "steady") -> dict:
     """Every controller of ``controllers`` on every scenario and test seed
-    (``jobs`` worker processes; the result does not depend on it)."""
+    (``jobs`` worker processes; the result does not depend on it), the
+    sensor noise scaled by ``noise`` and the teacher playing ``style``."""
     _check_disjoint(seeds, training_seeds)
     units = [dict(scenario=scenario, seed=seed, controllers=controllers,
-                  without=frozenset(without), hands=hands)
+                  without=frozenset(without), hands=hands, noise=noise, style=style)
              for scenario in scenarios for seed in seeds]
     runner = _Runner(model, jobs, say)
     try:
@@ -374,8 +446,8 @@ def benchmark(seeds, controllers=CONTROLLERS, scenarios=SCENARIOS, model=None,
     finally:
         runner.close()
     result = {"benchmark": "control", "seeds": [seeds[0], seeds[-1]] if len(seeds) else [],
-              "budget_factor": BUDGET_FACTOR, "hands": hands,
-              "controllers": _summaries(_collect(results, controllers))}
+              "budget_factor": BUDGET_FACTOR, "hands": hands, "test_noise": noise,
+              "style": style, "controllers": _summaries(_collect(results, controllers))}
     if without:
         result["without"] = sorted(without)
     return result
@@ -383,9 +455,10 @@ def benchmark(seeds, controllers=CONTROLLERS, scenarios=SCENARIOS, model=None,
 
 def ablation(seeds, controllers=CONTROLLERS, scenarios=SCENARIOS, model=None,
              training_seeds=frozenset(), say=lambda m: None, hands: bool = True,
-             jobs: int = 1, rules=None) -> dict:
+             jobs: int = 1, rules=None, noise: float = 1.0, style: str = "steady") -> dict:
     """The benchmark with every rule on, then with each rule of ``rules``
-    (default all) off in turn, with the all-on runs' budgets. A rule is run
+    (default all) off in turn, with the all-on runs' budgets (sensor noise
+    scaled by ``noise``, the teacher playing ``style``). A rule is run
     only with the controllers it can act in (:attr:`Rule.controllers`); in
     the others its cells are the all-on ones (``acts_in`` says which)."""
     from khepera.app.control.rules import RULES
@@ -395,7 +468,8 @@ def ablation(seeds, controllers=CONTROLLERS, scenarios=SCENARIOS, model=None,
     runner = _Runner(model, jobs, say)
     try:
         say("all rules on")
-        base = runner.run([dict(scenario=s, seed=seed, controllers=kinds, hands=hands)
+        common = dict(hands=hands, noise=noise, style=style)
+        base = runner.run([dict(scenario=s, seed=seed, controllers=kinds, **common)
                            for s in scenarios for seed in seeds])
         budgets = {(s, seed): budget for s, seed, budget, _ in base}
         all_on = _summaries(_collect(base, kinds))
@@ -403,7 +477,7 @@ def ablation(seeds, controllers=CONTROLLERS, scenarios=SCENARIOS, model=None,
         for r in chosen:
             acting = tuple(k for k in kinds if k in r.controllers)
             say(f"without {r.name} ({', '.join(acting) or 'no controller chosen'})")
-            runs = runner.run([dict(scenario=s, seed=seed, controllers=acting, hands=hands,
+            runs = runner.run([dict(scenario=s, seed=seed, controllers=acting, **common,
                                     without=frozenset({r.name}), budget=budgets[(s, seed)])
                                for s in scenarios for seed in seeds]) if acting else []
             cells = _summaries(_collect(runs, acting))
@@ -412,7 +486,8 @@ def ablation(seeds, controllers=CONTROLLERS, scenarios=SCENARIOS, model=None,
     finally:
         runner.close()
     return {"benchmark": "control-ablation", "seeds": [seeds[0], seeds[-1]] if seeds else [],
-            "budget_factor": BUDGET_FACTOR, "hands": hands, "all_on": all_on,
+            "budget_factor": BUDGET_FACTOR, "hands": hands, "test_noise": noise,
+            "style": style, "all_on": all_on,
             "without": without, "successes": _ablation_table(all_on, without, kinds),
             "buy_nothing": _buy_nothing(all_on, without, kinds)}
 
@@ -469,15 +544,17 @@ def print_ablation(result, scenarios) -> None:
             print(line)
     print("\nrules that buy nothing here (no cell worse by more than 1 run in 20): "
           + (", ".join(result["buy_nothing"]) or "none"))
-def _model_for(args, controllers, say):
-    """The model to drive with (loaded, or trained here) and the seeds of
-    the runs it was trained on."""
+
+
+def _model_for(args, controllers, say, style: str = "steady"):
+    """The model to drive with (loaded, or trained here at ``--noise`` with
+    the teacher playing ``style``) and the seeds of the runs it was trained on."""
     from khepera.app.recognition import RecognitionModel
     if not any(c != "teacher" for c in controllers):
         return None, set()
     if args.model:
         return RecognitionModel.load(args.model), set()
-    model, training_seeds = train(args.train_seed, say)
+    model, training_seeds = train(args.train_seed, say, noise=args.noise, style=style)
     if args.save_model:
         model.save(args.save_model)
     return model, training_seeds
@@ -489,6 +566,46 @@ def _print_table(result, scenarios) -> None:
         cells = [f"{per[s]['successes']}/{per[s]['runs']}" if per.get(s) else "-"
                  for s in scenarios]
         print(f"{kind:<13}" + "".join(f"{c:>15}" for c in cells))
+
+
+def _run_curve(args, controllers, scenarios, without, style, test_noise, say) -> int:
+    """``--curve``: one model per amount of demonstrations, all from the one
+    recorded set, each benchmarked; one row per amount."""
+    curve = parse_curve(args.curve)
+    if args.model:
+        raise ConfigError("--curve trains its own models from --train-seed; it cannot use "
+                          "--model.")
+    if args.save_model:
+        raise ConfigError("--curve trains one model per amount; --save-model saves one.")
+    models, training_seeds = train(args.train_seed, say, noise=args.noise, style=style,
+                                   per_skill=tuple(curve))
+    rows = []
+    for amount, model in zip(curve, models):
+        say(f"{amount or 'all'} demonstrations per skill")
+        row = benchmark(list(args.seeds), controllers, scenarios, model, training_seeds, say,
+                        without=without, jobs=args.jobs, noise=test_noise, style=style)
+        row["per_skill"] = amount
+        row["demonstrations"] = {str(k): v for k, v in
+                                 model.training.get("skills", {}).items()} \
+            if isinstance(model.training.get("skills"), dict) else None
+        rows.append(row)
+    result = {"benchmark": "control", "curve": rows, "train_seed": args.train_seed,
+              "train_noise": args.noise, "test_noise": test_noise, "style": style}
+    if without:
+        result["without"] = sorted(without)
+    if args.json:
+        print(json.dumps(result, indent=2))
+        return 0
+    print(f"{'per skill':<10}" + "".join(f"{c + ' ' + s:>24}" for c in controllers
+                                           for s in scenarios))
+    for row in rows:
+        cells = []
+        for c in controllers:
+            for s in scenarios:
+                r = row["controllers"].get(c, {}).get(s)
+                cells.append(f"{r['successes']}/{r['runs']}" if r else "-")
+        print(f"{str(row['per_skill'] or 'all'):<10}" + "".join(f"{x:>24}" for x in cells))
+    return 0
 
 
 def run(args) -> int:
@@ -507,14 +624,24 @@ def run(args) -> int:
     def say(message: str) -> None:
         print(f"bench control: {message}", file=sys.stderr, flush=True)
 
-    model, training_seeds = _model_for(args, controllers, say)
+    from khepera.app.dataset import check_style
+    style = check_style(args.style)
+    test_noise = args.noise if args.test_noise is None else args.test_noise
+    if args.curve is not None:
+        if args.ablation:
+            raise ConfigError("--curve benchmarks one model per amount; --ablation does not "
+                              "apply with it.")
+        return _run_curve(args, controllers, scenarios, without, style, test_noise, say)
+    model, training_seeds = _model_for(args, controllers, say, style)
+    options = dict(jobs=args.jobs, noise=test_noise, style=style)
     if args.ablation:
         result = ablation(list(args.seeds), controllers, scenarios, model, training_seeds, say,
-                          jobs=args.jobs)
+                          **options)
     else:
         result = benchmark(list(args.seeds), controllers, scenarios, model, training_seeds, say,
-                           without=without, jobs=args.jobs)
+                           without=without, **options)
     result["train_seed"] = None if args.model else args.train_seed
+    result["train_noise"] = None if args.model else args.noise
     if args.json:
         print(json.dumps(result, indent=2))
     elif args.ablation:

@@ -16,7 +16,9 @@ The package:
   :func:`task_order`, :func:`phase_durations`);
 * :mod:`.plans`: those plans as frozen dataclasses (:class:`SkillPlan`,
   :class:`TaskPlan`), read from and written to the model's JSON;
-* :mod:`.noise`: when a raw reading "moved" (:class:`ReadingNoise`);
+* :mod:`.noise`: when a raw reading "moved" (:class:`ReadingNoise`: the
+  model's calibration, :mod:`khepera.app.calibration`, and rule
+  ``robot-noise``);
 * :mod:`.state`: the driver's mutable state (:class:`DriverState`);
 * :mod:`.rules`: every rule on top of Algorithm 2, by name
   (:data:`RULES`; ``--without`` switches them off), the action rules in the
@@ -40,7 +42,7 @@ from .gated import (
     GatedController,
     PSLController,
 )
-from .noise import DEFAULT_NOISE, MOVED_SIGMAS, READING_NOISE, ReadingNoise
+from .noise import UNCALIBRATED, ReadingNoise
 from .phases import MAX_DWELL, MIN_DWELL, TRANSITIONS, PhaseError
 from .plans import SkillPlan, TaskPlan
 from .rules import ACTION_RULES, RULE_NAMES, RULES, SETTLE_STAGES, parse_without
@@ -67,20 +69,18 @@ __all__ = [
     "ACTION_RULES",
     "CONTROL_METHOD",
     "DEADLOCK_STAGES",
-    "DEFAULT_NOISE",
     "HAND_STOP_STAGES",
     "KINDS",
     "MAX_DWELL",
     "MAX_PASSES",
     "MIN_DWELL",
-    "MOVED_SIGMAS",
-    "READING_NOISE",
     "RULES",
     "RULE_NAMES",
     "SETTLE_STAGES",
     "SWITCH_DWELL",
     "SWITCH_MARGIN",
     "TRANSITIONS",
+    "UNCALIBRATED",
     "DriverState",
     "GatedController",
     "LibraryDriver",

@@ -27,14 +27,16 @@ from ._events import (
     nearest,
     pushing,
 )
-from .noise import DEFAULT_NOISE, ReadingNoise
+from .noise import UNCALIBRATED, ReadingNoise
 from .plans import plans_of
-from .rules import ACTION_RULES, RULE_NAMES, Decision
+from .rules import ACTION_RULES, RULE_NAMES, SETTLE_STAGES, Decision
 from .state import DriverState
 from .training import HAND_STOP_STAGES, known_observations
 
 #: Stages (0.1 s each) stopped with one unchanged observation after which a
-#: predicted stop is a deadlock (rule ``deadlock``): 3 s. The longest wait a
+#: predicted stop is a deadlock (rule ``deadlock``), where the model has no
+#: estimate (:func:`khepera.app.calibration.estimate_stops`, the longest
+#: still stretch of any demonstrated stop plus one): 3 s. The longest wait a
 #: demonstration holds on purpose is the person's pause before the hands act
 #: (reaction 0.5-1 s, docs/simulator.md) and the teacher's pauses (at most
 #: 2.5 s), and while the hands work the observation changes.
@@ -53,13 +55,16 @@ class LibraryDriver:
     wait is one stage here too. ``plans``: skill -> plan after the hands.
     ``keep_clear``: the wall rule may act (the control libraries only).
     ``approach``: skill -> its approach library. ``noise``: the raw
-    readings' noise (what counts as "moved")."""
+    readings' noise (what counts as "moved"; the model's calibration, with
+    the rule ``robot-noise``); its calibration's stage counts are the hand
+    stop's and the settle wait's (without one, :data:`HAND_STOP_STAGES` and
+    :data:`SETTLE_STAGES`)."""
 
     def __init__(self, libraries: Mapping[str, object], discretizer: Discretizer,
                  deadlock_stages: int = DEADLOCK_STAGES, collapse_waits: bool = False,
                  plans: Mapping | None = None, keep_clear: bool = False,
                  approach: Mapping[str, object] | None = None, *,
-                 rules=RULE_NAMES, noise: ReadingNoise = DEFAULT_NOISE):
+                 rules=RULE_NAMES, noise: ReadingNoise = UNCALIBRATED):
         if not libraries:
             raise ModelError("a controller needs at least one library.")
         self.rules = frozenset(rules)
@@ -84,6 +89,13 @@ class LibraryDriver:
         self.collapse_waits = bool(collapse_waits)
         self.plans = plans_of(plans)
         self.keep_clear = bool(keep_clear)
+        calibration = noise.calibration
+        self.hand_stop_stages = (calibration.hand_stop_stages if calibration is not None
+                                 else HAND_STOP_STAGES)
+        self.settle_stages = (calibration.settle_stages if calibration is not None
+                              else SETTLE_STAGES)
+        if "robot-noise" not in self.rules and noise.robot_noise:
+            noise = ReadingNoise(calibration, robot_noise=False)
         self.noise = noise
         #: Settle and deadlock see a change by the raw readings (rule
         #: ``raw-changes``), with the control libraries.
@@ -97,9 +109,28 @@ class LibraryDriver:
         for tracker in self.trackers.values():
             tracker.reset()
         self.state = DriverState(events={name: [] for name in self.libraries},
-                                 wait_began={name: 0 for name in self.libraries})
+                                 wait_began={name: 0 for name in self.libraries},
+                                 still_noise=self.noise.still())
+
+    def moved(self, a: tuple, b: tuple) -> bool:
+        """Some raw reading of ``a`` differs from ``b``'s by more than the
+        noise (:meth:`ReadingNoise.moved`, with the robot's own estimate so
+        far); without any estimate yet, more than a flicker of the levels (a
+        single reading: any level step)."""
+        found = self.noise.moved(a, b, self.state.still_noise.noise)
+        if found is not None:
+            return found
+        steps = sum(abs(self.discretizer.level(p) - self.discretizer.level(q))
+                    for p, q in zip(a, b))
+        return steps > (FLICKER_STEPS if len(a) > 1 else 0)
 
     # -- what controllers and displays read
+    @property
+    def calibration(self):
+        """The model's estimates (:class:`khepera.app.calibration.Calibration`),
+        or None for a model without them."""
+        return self.noise.calibration
+
     @property
     def fallbacks(self) -> int:
         return self.state.fallbacks
@@ -163,19 +194,24 @@ class LibraryDriver:
                 del events[:-_KEPT_EVENTS]
 
     def _follow_hands(self, action: tuple, y: str, readings: tuple) -> None:
-        """Hand episodes: the robot stopped :data:`HAND_STOP_STAGES` or more
+        """Hand episodes: the robot stopped the hand stop's stages or more
         while a raw reading moved by more than the noise, then driving on;
         and how far it has moved, pushed and turned since."""
         s = self.state
         if action == STOP:
-            if s.stop_run and self.noise.moved(readings, s.stop_readings):
+            if s.stop_run == 1:
+                # The stop's first reading was taken while the wheels came
+                # to rest (noise-free, it differs from the next by up to 23
+                # counts): the second is the still robot's view.
+                s.stop_readings = readings
+            elif s.stop_run and self.moved(readings, s.stop_readings):
                 s.stop_changed, s.stop_readings = True, readings
             if not s.stop_run:
                 s.stop_readings = readings
                 s.pending_way = None
             s.stop_run += 1
             return
-        if s.stop_run >= HAND_STOP_STAGES and s.stop_changed:
+        if s.stop_run >= self.hand_stop_stages and s.stop_changed:
             # The person's hands came and went while the robot waited: what
             # follows is the plan of the skill that waited.
             s.hand_episodes += 1
@@ -196,7 +232,10 @@ class LibraryDriver:
         """When the still robot's view last changed (rule ``settle``) and how
         long it has stood with one view (rule ``deadlock``)."""
         s = self.state
-        if stopped and s.was_stopped and s.observation is not None and \
+        at_rest = stopped and s.stop_run == 2  # the stop's first reading at rest
+        if at_rest and self.noise.calibration is not None:
+            s.scene_from = s.still_readings = readings
+        elif stopped and s.was_stopped and s.observation is not None and \
                 self._changed(y, s.observation, readings, s.scene_from):
             s.changed_at = s.stages  # the scene changed around the still robot
             s.scene_from = readings
@@ -223,6 +262,7 @@ class LibraryDriver:
         s.last_stage = (u, y)
         self._feed_trackers(u, y)
         action, readings = tuple(last.action), tuple(last.proximity)
+        s.still_noise.push(action, readings)
         self._follow_hands(action, y, readings)
         s.pushed_last = pushing(action, y)
         s.readings = readings
@@ -238,7 +278,7 @@ class LibraryDriver:
         can (two readings at a threshold flicker their levels with nothing
         moving); else more than a flicker of the levels."""
         if self.raw_changes and before:
-            return self.noise.moved(readings, before)
+            return self.moved(readings, before)
         return level_steps(y, y_before) > FLICKER_STEPS
 
     # -- one action out

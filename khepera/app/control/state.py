@@ -7,6 +7,8 @@ from __future__ import annotations
 
 from dataclasses import dataclass, field
 
+from khepera.app.calibration import StillCalibration
+
 from ._events import STOP
 
 
@@ -71,6 +73,10 @@ class DriverState:
     scene_from: tuple = ()
     in_deadlock: bool = False
     deadlock_from: str = ""
+
+    #: The robot's own noise, estimated from its first still stages (rule
+    #: ``robot-noise``; for a model without calibration the only estimate).
+    still_noise: StillCalibration = field(default_factory=StillCalibration)
 
     # -- hand episodes and what follows them
     stop_run: int = 0

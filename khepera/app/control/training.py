@@ -16,6 +16,7 @@ from __future__ import annotations
 import dataclasses
 import statistics
 
+from khepera.app.calibration import Calibration, calibrate, runs_of
 from khepera.errors import ModelError
 
 from ._events import (
@@ -30,7 +31,6 @@ from ._events import (
     pairs_of,
     pushing,
 )
-from .noise import DEFAULT_NOISE, ReadingNoise
 from .plans import SkillPlan, TaskPlan
 
 #: The model's recognizer holding the control libraries (a Bayes filter over
@@ -41,9 +41,10 @@ CONTROL_METHOD = "control"
 MAX_PASSES = 20
 #: A hand episode: the robot stopped at least this many stages (0.1 s) in a
 #: row while its observation changed (more than a flicker), then driving
-#: on. The person's quickest act is a 0.5 s reaction plus 1.2 s of work
-#: (docs/simulator.md): 17 stages; a pause with nothing at work never
-#: changes what the robot sees.
+#: on: the default where the demonstrations show no hand episode (the
+#: model's estimate, :func:`khepera.app.calibration.estimate_stops`, is what
+#: the controller uses): a 0.5 s reaction plus 1.2 s of work, 17 stages; a
+#: pause with nothing at work never changes what the robot sees.
 HAND_STOP_STAGES = 17
 
 
@@ -105,9 +106,10 @@ def known_observations(library) -> frozenset:
     return frozenset(e for e in seen if isinstance(e, str) and e.startswith("y:"))
 
 
-def _hand_episodes(pairs) -> list[int]:
+def _hand_episodes(pairs, stop_stages: int = HAND_STOP_STAGES) -> list[int]:
     """Indices of the first move after each hand episode in a list of
-    (u, y) symbol pairs (see :data:`HAND_STOP_STAGES`)."""
+    (u, y) symbol pairs (a stop of ``stop_stages`` or more, see
+    :data:`HAND_STOP_STAGES`)."""
     found = []
     run, changed, ref = 0, False, None
     for i, (u, y) in enumerate(pairs):
@@ -118,25 +120,26 @@ def _hand_episodes(pairs) -> list[int]:
                 ref = y
             run += 1
         else:
-            if run >= HAND_STOP_STAGES and changed:
+            if run >= stop_stages and changed:
                 found.append(i)
             run, changed = 0, False
     return found
 
 
-def before_hands(events: list) -> list:
+def before_hands(events: list, stop_stages: int = HAND_STOP_STAGES) -> list:
     """A demonstration's events (u_0, y_0, ...) up to its first hand
     episode: the approach and the wait for the hands, without the first
     move after them and what follows ([] for a demonstration without
     hands: nothing to tell apart)."""
     pairs = pairs_of(events)
-    episodes = _hand_episodes(pairs)
+    episodes = _hand_episodes(pairs, stop_stages)
     if not episodes:
         return []
     return [e for pair in pairs[:episodes[0]] for e in pair]
 
 
-def approach_stop_readings(recordings, discretizer) -> list[int]:
+def approach_stop_readings(recordings, discretizer,
+                           stop_stages: int = HAND_STOP_STAGES) -> list[int]:
     """For each demonstration with a hand episode: the larger raw reading of
     the two front sensors at the first stage of the stop the hands came in
     (how close the robot was to what it stopped at, before any hand)."""
@@ -146,7 +149,7 @@ def approach_stop_readings(recordings, discretizer) -> list[int]:
         first = next((i for i, (u, _) in enumerate(pairs) if u != STOP_SYMBOL), None)
         if first is None:
             continue
-        episodes = _hand_episodes(pairs[first:])  # the idle start is no wait for hands
+        episodes = _hand_episodes(pairs[first:], stop_stages)  # the idle start: no wait for hands
         if not episodes:
             continue
         k = first + episodes[0] - 1
@@ -164,7 +167,7 @@ def _majority(counts: dict, total: int):
     return best if counts[best] * 2 > total else None
 
 
-def skill_plan(sequences) -> SkillPlan | None:
+def skill_plan(sequences, stop_stages: int = HAND_STOP_STAGES) -> SkillPlan | None:
     """What a skill's demonstrations do after the person's hands have come
     and gone (the last hand episode of each demonstration, trimmed and
     collapsed as the libraries see them), as medians over the
@@ -177,7 +180,7 @@ def skill_plan(sequences) -> SkillPlan | None:
     way: dict[tuple[int, int], int] = {}
     for events in sequences:
         pairs = pairs_of(events)
-        episodes = _hand_episodes(pairs)
+        episodes = _hand_episodes(pairs, stop_stages)
         if not episodes:
             continue
         after_hand = [(pair_of(u), y) for u, y in pairs[episodes[-1]:]]
@@ -204,7 +207,7 @@ def skill_plan(sequences) -> SkillPlan | None:
                      after_forward=after_forward, demonstrations=len(moving))
 
 
-def handovers(task_runs, skills, discretizer) -> dict:
+def handovers(task_runs, skills, discretizer, stop_stages: int = HAND_STOP_STAGES) -> dict:
     """Where, in the whole-task demonstrations, the next skill begins after
     a skill's hand episode: ``{skill: moving stages}`` after the hands until
     a mark of another skill appears (the median over the hand episodes of
@@ -214,7 +217,7 @@ def handovers(task_runs, skills, discretizer) -> dict:
     found: dict = {}
     for run in task_runs:
         pairs = pairs_of(discretizer.events(run.stages))
-        for start in _hand_episodes(pairs):
+        for start in _hand_episodes(pairs, stop_stages):
             owner = [m for m in run.stages[start].marks if m in skills]
             if len(owner) != 1:
                 continue
@@ -300,10 +303,12 @@ def phase_durations(task_runs, skills, discretizer) -> list:
     return [int(statistics.median(v)) if v else None for v in found]
 
 
-def _skill_sequences(model, demonstrations, noise: ReadingNoise):
+def _skill_sequences(model, demonstrations, calibration: Calibration):
     """Per skill: its plan (with ``stop_reading``), its demonstrations
     idle-trimmed, and those with their waits collapsed (what its library
-    learns). ModelError for a skill none of whose demonstrations moves."""
+    learns), hand episodes as long as ``calibration`` says. ModelError for a
+    skill none of whose demonstrations moves."""
+    hand_stop = calibration.hand_stop_stages
     plans, trimmed_of, demos = {}, {}, {}
     for skill in model.skills:
         runs = demonstrations.get(skill) or []
@@ -311,15 +316,15 @@ def _skill_sequences(model, demonstrations, noise: ReadingNoise):
                                        for r in runs]
         # The plan counts real stages (a hand episode's length), as the
         # driver does at run time: before the waits are collapsed.
-        plans[skill] = skill_plan([seq for seq in trimmed if seq])
-        stops = approach_stop_readings(runs, model.discretizer)
+        plans[skill] = skill_plan([seq for seq in trimmed if seq], hand_stop)
+        stops = approach_stop_readings(runs, model.discretizer, hand_stop)
         plan = plans[skill]
         if plan is not None and stops:
             # How close the demonstrations came before they stopped for the
             # hands: the farthest of them, less the readings' noise.
             farthest = min(stops)
             plans[skill] = dataclasses.replace(
-                plan, stop_reading=int(farthest - noise.margin(farthest)))
+                plan, stop_reading=int(farthest - calibration.margin(farthest)))
         sequences = [seq for seq in (collapse_waits(seq) for seq in trimmed) if seq]
         if not sequences:
             raise ModelError(f"no demonstration of {skill!r} moves the robot; nothing to "
@@ -328,16 +333,24 @@ def _skill_sequences(model, demonstrations, noise: ReadingNoise):
     return plans, trimmed_of, demos
 
 
-def add_control_libraries(model, demonstrations, passes: int | None = None,
-                          noise: ReadingNoise = DEFAULT_NOISE) -> None:
+def add_control_libraries(model, demonstrations, passes: int | None = None) -> None:
     """Train the control libraries and put them in ``model`` (in place) as
     the recognizer :data:`CONTROL_METHOD`: one PSL library per skill on that
     skill's idle-trimmed demonstrations, inside a Bayes filter with the
-    model's chosen parameters (its gate), and the plans in
-    ``model.training["control"]``. ``demonstrations``: ``{skill:
-    [Recording]}`` as for training; recordings of no skill are ignored."""
+    model's chosen parameters (its gate), and the plans and the calibration
+    (the readings' noise and the stop rules' stage counts,
+    :func:`khepera.app.calibration.calibrate`, from every recording's raw
+    readings) in ``model.training["control"]``. ``demonstrations``:
+    ``{skill: [Recording]}`` as for training; recordings of no skill are
+    ignored."""
     from psl.recognizers import BayesFilterComparison
-    plans, trimmed_of, demos = _skill_sequences(model, demonstrations, noise)
+
+    from .driver import DEADLOCK_STAGES
+    from .rules import SETTLE_STAGES
+    calibration = calibrate(runs_of([r for runs in demonstrations.values() for r in runs or []]),
+                            (HAND_STOP_STAGES, SETTLE_STAGES, DEADLOCK_STAGES))
+    hand_stop = calibration.hand_stop_stages
+    plans, trimmed_of, demos = _skill_sequences(model, demonstrations, calibration)
     bayes = model.recognizers.get("bayes")
     parameters = ({"switch_probability": bayes.switch_probability, "tempering": bayes.tempering}
                   if bayes is not None else {})
@@ -352,7 +365,8 @@ def add_control_libraries(model, demonstrations, passes: int | None = None,
     for skill in model.skills:
         if plans.get(skill) is None:
             continue
-        parts = [seq for seq in (collapse_waits(before_hands(s)) for s in trimmed_of[skill]) if seq]
+        parts = [seq for seq in (collapse_waits(before_hands(s, hand_stop))
+                                 for s in trimmed_of[skill]) if seq]
         if parts:
             approach[skill] = train_until_settled(parts, passes).to_dict()
     model.__dict__.pop("_approach_cache", None)  # rebuilt from these by controller_for
@@ -361,5 +375,6 @@ def add_control_libraries(model, demonstrations, passes: int | None = None,
                     successors=successors(task_runs, model.skills),
                     order=tuple(task_order(task_runs, model.skills)),
                     durations=tuple(phase_durations(task_runs, model.skills, model.discretizer)),
-                    handovers=handovers(task_runs, model.skills, model.discretizer))
-    model.training["control"] = {"approach": approach, **task.to_dict()}
+                    handovers=handovers(task_runs, model.skills, model.discretizer, hand_stop))
+    model.training["control"] = {"approach": approach, **task.to_dict(),
+                                 "calibration": calibration.to_dict()}
