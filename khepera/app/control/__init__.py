@@ -45,11 +45,12 @@ from .gated import (
 from .noise import UNCALIBRATED, ReadingNoise
 from .phases import MAX_DWELL, MIN_DWELL, TRANSITIONS, PhaseError
 from .plans import SkillPlan, TaskPlan
-from .rules import ACTION_RULES, RULE_NAMES, RULES, SETTLE_STAGES, parse_without
+from .rules import ACTION_RULES, RULE_NAMES, RULES, parse_without
 from .state import DriverState
 from .training import (
     CONTROL_METHOD,
     HAND_STOP_STAGES,
+    SETTLE_STAGES,
     MAX_PASSES,
     add_control_libraries,
     approach_stop_readings,

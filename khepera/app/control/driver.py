@@ -29,18 +29,10 @@ from ._events import (
 )
 from .noise import UNCALIBRATED, ReadingNoise
 from .plans import plans_of
-from .rules import ACTION_RULES, RULE_NAMES, SETTLE_STAGES, Decision
+from .rules import ACTION_RULES, RULE_NAMES, Decision
 from .state import DriverState
-from .training import HAND_STOP_STAGES, known_observations
+from .training import DEADLOCK_STAGES, HAND_STOP_STAGES, SETTLE_STAGES, known_observations
 
-#: Stages (0.1 s each) stopped with one unchanged observation after which a
-#: predicted stop is a deadlock (rule ``deadlock``), where the model has no
-#: estimate (:func:`khepera.app.calibration.estimate_stops`, the longest
-#: still stretch of any demonstrated stop plus one): 3 s. The longest wait a
-#: demonstration holds on purpose is the person's pause before the hands act
-#: (reaction 0.5-1 s, docs/simulator.md) and the teacher's pauses (at most
-#: 2.5 s), and while the hands work the observation changes.
-DEADLOCK_STAGES = 30
 #: The name prefix of a skill's approach library inside the driver.
 _APPROACH = "approach:"
 #: Events of history kept per library for the deadlock's look back.

@@ -40,14 +40,6 @@ from ._events import (
     is_spin,
 )
 
-#: A stopped robot whose view changed (a raw reading moved by more than the
-#: noise) less than this many stages ago stays stopped, whatever is
-#: predicted (rule ``settle``): the default where the demonstrations show
-#: no hand at work (the model's estimate, the longest still stretch of a
-#: hand at work plus one, :func:`khepera.app.calibration.estimate_stops`, is
-#: what the driver uses): 0.8 s and one stage of sampling.
-SETTLE_STAGES = 9
-
 
 @dataclass
 class Decision:
@@ -76,7 +68,7 @@ class Decision:
 
 def settle(driver, d: Decision) -> None:
     """``settle``: a stopped robot whose view changed less than the driver's
-    settle stages (the model's estimate, else :data:`SETTLE_STAGES`) ago
+    settle stages (the model's estimate, else :data:`~khepera.app.control.training.SETTLE_STAGES`) ago
     stays stopped: something moves next to it (a hand at work), and a robot
     never drives into it."""
     s = driver.state

@@ -46,6 +46,21 @@ MAX_PASSES = 20
 #: the controller uses): a 0.5 s reaction plus 1.2 s of work, 17 stages; a
 #: pause with nothing at work never changes what the robot sees.
 HAND_STOP_STAGES = 17
+#: A stopped robot whose view changed (a raw reading moved by more than the
+#: noise) less than this many stages ago stays stopped, whatever is
+#: predicted (rule ``settle``): the default where the demonstrations show
+#: no hand at work (the model's estimate, the longest still stretch of a
+#: hand at work plus one, :func:`khepera.app.calibration.estimate_stops`, is
+#: what the driver uses): 0.8 s and one stage of sampling.
+SETTLE_STAGES = 9
+#: Stages (0.1 s each) stopped with one unchanged observation after which a
+#: predicted stop is a deadlock (rule ``deadlock``), where the model has no
+#: estimate (:func:`khepera.app.calibration.estimate_stops`, the longest
+#: still stretch of any demonstrated stop plus one): 3 s. The longest wait a
+#: demonstration holds on purpose is the person's pause before the hands act
+#: (reaction 0.5-1 s, docs/simulator.md) and the teacher's pauses (at most
+#: 2.5 s), and while the hands work the observation changes.
+DEADLOCK_STAGES = 30
 
 
 def trim_idle(events: list) -> list:
@@ -344,9 +359,6 @@ def add_control_libraries(model, demonstrations, passes: int | None = None) -> N
     ``{skill: [Recording]}`` as for training; recordings of no skill are
     ignored."""
     from psl.recognizers import BayesFilterComparison
-
-    from .driver import DEADLOCK_STAGES
-    from .rules import SETTLE_STAGES
     calibration = calibrate(runs_of([r for runs in demonstrations.values() for r in runs or []]),
                             (HAND_STOP_STAGES, SETTLE_STAGES, DEADLOCK_STAGES))
     hand_stop = calibration.hand_stop_stages
