@@ -583,3 +583,27 @@ def test_two_readings_flickering_at_a_threshold_do_not_hold_a_stopped_robot():
     hand = flicker[:14] + [1000] * 3 + [medium - 3] * 3
     assert after(hand, True) == (0, 0)
 
+
+
+def test_a_robot_noisier_than_its_demonstrations_is_not_held_by_its_own_noise():
+    """Rule ``robot-noise``: a model calibrated at the default noise, on a
+    robot three times as noisy, standing still with nothing near. With the
+    rule the driver measures the robot's noise from its first still stages
+    and the settle rule lets it drive on; switched off, the noise looks
+    like a hand at work at stage after stage and settle holds the robot."""
+    import random
+    library = _library([FORWARD, BLIND] * 20)
+    rng = random.Random(7)
+    sd = 3 * (IR_NOISE_COUNTS + IR_NOISE_FRACTION * 40)  # one reading's, three times the default
+    still = [tuple(max(0, round(40 + rng.gauss(0, sd))) for _ in range(8)) for _ in range(60)]
+
+    def held_at_the_end(rules):
+        driver = LibraryDriver({"x": library}, Discretizer(), collapse_waits=True, rules=rules,
+                               noise=SIM_SENSORS)
+        _drive_then_stop(driver, "x", still)
+        return driver.state.holds, driver.predict("x", STOP)
+
+    holds_on, action_on = held_at_the_end(RULE_NAMES)
+    holds_off, action_off = held_at_the_end(without("robot-noise"))
+    assert action_on != (0, 0) and action_off == (0, 0)
+    assert holds_off > holds_on
