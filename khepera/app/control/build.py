@@ -5,11 +5,12 @@ from __future__ import annotations
 from collections.abc import Callable
 from typing import Any
 
+from khepera.app.calibration import Calibration
 from khepera.errors import ModelError
 
 from .driver import DEADLOCK_STAGES
 from .gated import GatedController, PSLController
-from .noise import DEFAULT_NOISE, ReadingNoise
+from .noise import ReadingNoise
 from .plans import TaskPlan
 from .rules import enabled
 from .training import CONTROL_METHOD
@@ -45,6 +46,25 @@ def _approach_libraries(model, control) -> dict:
     return {skill: cache[skill] for skill in stored if skill in cache}
 
 
+def _calibration(model, control) -> Calibration | None:
+    """The model's estimates of the noise and the stop rules' stage counts
+    (``training["control"]["calibration"]``), or None with a one-line
+    warning for a model trained before them (the driver then estimates the
+    noise from the robot's first still stages)."""
+    stored = control.get("calibration")
+    if stored is None:
+        import sys
+        print("warning: this model has no calibration (trained before it existed): the IR "
+              "noise is estimated from the robot's first still stages, the stop rules keep "
+              "their defaults; retrain it for estimates from the demonstrations.",
+              file=sys.stderr)
+        return None
+    try:
+        return Calibration.from_dict(stored)
+    except (KeyError, TypeError, ValueError) as error:
+        raise ModelError(f"the model's control calibration is damaged ({error}).") from None
+
+
 def _gate(model, libraries):
     """A fresh gate over the skill libraries: the model's Bayes filter over
     actions and observations with its chosen parameters (its own copy: the
@@ -58,8 +78,8 @@ def _gate(model, libraries):
 
 def controller_for(model, kind: str = "gated", *, skill: str | None = None,
                    oracle: Callable[[], str] | None = None,
-                   deadlock_stages: int = DEADLOCK_STAGES, start: int | None = None,
-                   without=frozenset(), noise: ReadingNoise = DEFAULT_NOISE):
+                   deadlock_stages: int | None = None, start: int | None = None,
+                   without=frozenset()):
     """A controller for a :class:`khepera.app.recognition.RecognitionModel`.
 
     ``kind``: ``"flat"`` (PSLH's H drives), ``"skill"`` (``skill``'s own
@@ -69,22 +89,31 @@ def controller_for(model, kind: str = "gated", *, skill: str | None = None,
     The object has ``next_action(last_stage)``, ``status()`` (a dict:
     kind, driving, lambdas, fallbacks, deadlocks, stages, switches) and the
     counters as attributes. ModelError for a model that lacks what ``kind``
-    needs; ConfigError for a rule name no rule has.
+    needs; ConfigError for a rule name no rule has. ``deadlock_stages``:
+    None for the model's estimate (:mod:`khepera.app.calibration`; without
+    one :data:`DEADLOCK_STAGES`). The readings' noise is the model's
+    calibration (flat PSL and models trained before it: the robot's own,
+    from its first still stages).
     """
     if kind not in KINDS:
         raise ModelError(f"unknown controller kind {kind!r}; choose from {', '.join(KINDS)}.")
     rules = enabled(without)
     if kind == "flat":
         return PSLController(model.controller_library(), model.discretizer, name="flat",
-                             deadlock_stages=deadlock_stages, rules=rules, noise=noise)
+                             deadlock_stages=deadlock_stages or DEADLOCK_STAGES, rules=rules)
     libraries = _skill_libraries(model)
     collapse = CONTROL_METHOD in model.recognizers  # trained by add_control_libraries
     control = (model.training.get("control") or {}) if collapse else {}
     task = TaskPlan.from_dict(control)
     plans = task.plans
     approach = _approach_libraries(model, control) if "approach" in rules else {}
-    common: dict[str, Any] = dict(deadlock_stages=deadlock_stages, collapse_waits=collapse, keep_clear=collapse,
-                  rules=rules, noise=noise)
+    calibration = _calibration(model, control) if collapse else None
+    if deadlock_stages is None:
+        deadlock_stages = (calibration.deadlock_stages if calibration is not None
+                           else DEADLOCK_STAGES)
+    noise = ReadingNoise(calibration, robot_noise="robot-noise" in rules)
+    common: dict[str, Any] = dict(deadlock_stages=deadlock_stages, collapse_waits=collapse,
+                                  keep_clear=collapse, rules=rules, noise=noise)
     if kind == "skill":
         if skill not in libraries:
             raise ModelError(f"the model has no skill {skill!r} (it has "

@@ -13,7 +13,7 @@ from khepera.stage import Stage
 
 from ._events import STOP
 from .driver import DEADLOCK_STAGES, LibraryDriver
-from .noise import DEFAULT_NOISE, ReadingNoise
+from .noise import UNCALIBRATED, ReadingNoise
 from .phases import MAX_DWELL, NEXT, WINDOW, phase_state, step
 from .rules import RULE_NAMES
 
@@ -63,7 +63,7 @@ class PSLController(_DrivenByLibraries):
                  deadlock_stages: int = DEADLOCK_STAGES, collapse_waits: bool = False,
                  plans: Mapping | None = None, keep_clear: bool = False,
                  approach: Mapping[str, object] | None = None, rules=RULE_NAMES,
-                 noise: ReadingNoise = DEFAULT_NOISE):
+                 noise: ReadingNoise = UNCALIBRATED):
         self.driver = LibraryDriver({name: library}, discretizer, deadlock_stages,
                                     collapse_waits, plans, keep_clear, approach, rules=rules,
                                     noise=noise)
@@ -115,7 +115,7 @@ class GatedController(_DrivenByLibraries):
                  order: list | None = None, durations: list | None = None,
                  start: int | None = None, dwell: int | None = None,
                  keep_clear: bool = False, approach: Mapping[str, object] | None = None,
-                 rules=RULE_NAMES, noise: ReadingNoise = DEFAULT_NOISE):
+                 rules=RULE_NAMES, noise: ReadingNoise = UNCALIBRATED):
         if gate is None and oracle is None:
             raise ModelError("a gated controller needs a recognizer or an oracle.")
         self.rules = frozenset(rules)

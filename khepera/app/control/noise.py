@@ -1,56 +1,78 @@
 """When a raw IR reading "moved": changed by more than the sensors' noise can.
 
-One unit, :class:`ReadingNoise`, so that where the margins come from (a
-constant today, an estimate from the demonstrations tomorrow) is one
-parameter object handed to the driver and to training, never a module
-constant read inside the rules.
+The noise is the model's, estimated from its demonstrations
+(:class:`khepera.app.calibration.Calibration`, stored in
+``training["control"]["calibration"]``), never a constant of the robot
+written here. :class:`ReadingNoise` is what the driver is given: that
+estimate (None for a model trained before estimates existed) and whether
+the robot's own still readings at drive time may widen it (rule
+``robot-noise``). The robot's own estimate is state that grows while it
+drives (:class:`khepera.app.calibration.StillCalibration`); the driver
+keeps it in its :class:`~khepera.app.control.state.DriverState` and asks
+:meth:`ReadingNoise.moved` with it.
 """
 
 from __future__ import annotations
 
-import math
+from collections.abc import Sequence
 from dataclasses import dataclass
 
-#: One IR reading's noise at rest, sigma = counts + fraction of the value
-#: (the default; docs/control.md, "Settle").
-READING_NOISE = (2.0, 0.02)
-#: A reading "moved" (something came or went next to the still robot) when
-#: it differs from the stop's first by more than this many sigma of the
-#: difference of two noisy readings (sqrt 2 sigma of one): the noise alone
-#: does that about once in 10^9 readings; a hand or a block coming into the
-#: sensors' plane moves a reading by hundreds of counts (docs/control.md).
-MOVED_SIGMAS = 6.0
+from khepera.app.calibration import MOVED_SIGMAS, Calibration, NoiseModel, StillCalibration
 
 
 @dataclass(frozen=True)
 class ReadingNoise:
-    """The noise of one raw IR reading at rest, sigma = ``counts`` +
-    ``fraction`` x the reading (raw counts), and how many sigma of the
-    difference of two readings count as a move (``sigmas``)."""
+    """What counts as a moved reading at drive time.
 
-    counts: float = READING_NOISE[0]
-    fraction: float = READING_NOISE[1]
-    sigmas: float = MOVED_SIGMAS
+    ``calibration``: the model's estimates (None: a model without them; the
+    robot's own still readings are then the only estimate).
+    ``robot_noise``: rule ``robot-noise``; the robot's own estimate, once
+    it has one, replaces the model's (it is the model's noise scaled by
+    how much noisier the robot is now, at least 1:
+    :class:`StillCalibration`). Off, a calibrated model judges by its own
+    estimate only."""
+
+    calibration: Calibration | None = None
+    robot_noise: bool = True
+
+    def still(self) -> StillCalibration:
+        """A fresh estimate of the robot's own noise (one per driver reset),
+        relative to the model's when it has one."""
+        return StillCalibration(
+            reference=self.calibration.noise if self.calibration is not None else None)
+
+    def current(self, own: NoiseModel | None) -> tuple[NoiseModel, float] | None:
+        """The noise line and the margin in sigmas that apply with the
+        robot's own estimate ``own`` (None: none yet); None when there is no
+        estimate at all (a model without calibration, before the robot has
+        stood still long enough)."""
+        if own is not None and (self.calibration is None or self.robot_noise):
+            sigmas = self.calibration.moved_sigmas if self.calibration is not None \
+                else MOVED_SIGMAS
+            return own, sigmas
+        if self.calibration is not None:
+            return self.calibration.noise, self.calibration.moved_sigmas
+        return None
+
+    def moved(self, a: Sequence[float], b: Sequence[float],
+              own: NoiseModel | None = None) -> bool | None:
+        """Some raw reading of ``a`` differs from ``b``'s by more than the
+        noise can (raw counts); None when there is no estimate yet (the
+        caller then judges by the levels)."""
+        found = self.current(own)
+        if found is None:
+            return None
+        noise, sigmas = found
+        return noise.moved(a, b, sigmas)
 
     def margin(self, reading: float) -> float:
-        """How far two noisy readings about ``reading`` (raw counts) may
-        differ by noise alone (raw counts)."""
-        return self.sigmas * math.sqrt(2.0) * (self.counts + self.fraction * reading)
-
-    def moved(self, a, b) -> bool:
-        """Some raw IR reading differs between ``a`` and ``b`` by more than noise."""
-        return any(abs(p - q) > self.margin(max(p, q)) for p, q in zip(a, b))
+        """How far two readings about ``reading`` may differ by the model's
+        noise alone (raw counts); ValueError without a calibration."""
+        if self.calibration is None:
+            raise ValueError("no noise estimate: the model has no calibration.")
+        return self.calibration.margin(reading)
 
 
-#: The margins the controller uses unless it is given others.
-DEFAULT_NOISE = ReadingNoise()
-
-
-def _noise_margin(reading: float, noise: ReadingNoise = DEFAULT_NOISE) -> float:
-    """:meth:`ReadingNoise.margin` of ``noise``."""
-    return noise.margin(reading)
-
-
-def _readings_moved(a, b, noise: ReadingNoise = DEFAULT_NOISE) -> bool:
-    """:meth:`ReadingNoise.moved` of ``noise``."""
-    return noise.moved(a, b)
+#: No estimate: a driver built without a model (the robot's own still
+#: readings, or the levels until it has them).
+UNCALIBRATED = ReadingNoise()

@@ -10,7 +10,7 @@ Two kinds:
   each sees what the rules before it made of the action.
 * *Switches* acting elsewhere: on what a library is told it sees
   (``nearest-observation``), on which library drives (``approach``), on
-  what counts as a change (``raw-changes``) and on the gated controller's
+  what counts as a change (``raw-changes``, ``robot-noise``) and on the gated controller's
   phases (``phases``, ``hand-over``, ``hand-over-at-turn``).
 
 :data:`RULES` lists every rule; :func:`enabled` turns ``--without NAMES``
@@ -39,14 +39,6 @@ from ._events import (
     is_forward,
     is_spin,
 )
-from .training import HAND_STOP_STAGES
-
-#: A stopped robot whose view changed (a raw reading moved by more than the
-#: noise) less than this many stages ago stays stopped, whatever is
-#: predicted (rule ``settle``): the person's hand is in the sensors' plane
-#: up to 0.8 s before it lifts the cylinder and still while it grips
-#: (docs/simulator.md): 0.8 s and one stage of sampling.
-SETTLE_STAGES = 9
 
 
 @dataclass
@@ -75,11 +67,12 @@ class Decision:
 # --- the action rules, in the order the driver applies them ----------------------
 
 def settle(driver, d: Decision) -> None:
-    """``settle``: a stopped robot whose view changed less than
-    :data:`SETTLE_STAGES` stages ago stays stopped: something moves next to
-    it (a hand at work), and a robot never drives into it."""
+    """``settle``: a stopped robot whose view changed less than the driver's
+    settle stages (the model's estimate, else :data:`~khepera.app.control.training.SETTLE_STAGES`) ago
+    stays stopped: something moves next to it (a hand at work), and a robot
+    never drives into it."""
     s = driver.state
-    if d.pair != STOP and s.was_stopped and s.stages - s.changed_at < SETTLE_STAGES:
+    if d.pair != STOP and s.was_stopped and s.stages - s.changed_at < driver.settle_stages:
         d.take_symbol(STOP_SYMBOL)
         d.fallback, d.held = True, True
         s.holds += 1
@@ -139,7 +132,7 @@ def _hands_just_done(driver) -> bool:
     """The robot still stands where the hands just worked: this move is the
     first after them (the driver counts the episode at the next stage)."""
     s = driver.state
-    return s.stop_run >= HAND_STOP_STAGES and s.stop_changed and s.was_stopped
+    return s.stop_run >= driver.hand_stop_stages and s.stop_changed and s.was_stopped
 
 
 def _turning_after_hands(driver, name: str) -> bool:
@@ -180,7 +173,7 @@ def push_key(driver) -> tuple[int, int]:
     (left, right), actions = FRONT_SENSORS, driver.discretizer.actions
     p, q = driver.state.readings[left], driver.state.readings[right]
     key = FORWARD_KEY
-    if driver.noise.moved((p,), (q,)):
+    if driver.moved((p,), (q,)):
         key = ARC_LEFT_KEY if p > q else ARC_RIGHT_KEY
     return key if key in actions else FORWARD_KEY
 
@@ -252,6 +245,15 @@ RULES = (
          "it knows", _ALL),
     Rule("raw-changes", "a change of the still robot's view is a raw reading moved by more "
          "than the noise (else the levels)", _LIBRARIES),
+    #: ``robot-noise``: a model's noise was estimated from its demonstrations;
+    #: a robot noisier now than then (trained at the default noise, run at
+    #: three times it) would see its own noise as a hand for ever. The
+    #: driver measures the robot's noise from its first still stages
+    #: (:class:`khepera.app.calibration.StillCalibration`, the model's noise
+    #: scaled by at least 1) and judges by that once it has it
+    #: (:class:`khepera.app.control.noise.ReadingNoise`).
+    Rule("robot-noise", "a calibrated model's noise widened to the robot's own, when that is "
+         "larger (measured from its first still stages)", _LIBRARIES),
     Rule("settle", "a stopped robot whose view just changed stays stopped", _ALL, settle),
     Rule("deadlock", "a wait nothing ends is left by the best supported move", _ALL, deadlock),
     Rule("keep-clear", "a forward key with a wall close on one side arcs away", _LIBRARIES,
