@@ -158,7 +158,9 @@ class Arena:
     def __post_init__(self) -> None:
         segments = tuple(
             Segment(a[0], a[1], b[0], b[1])
-            for line in self.polylines for a, b in zip(line, line[1:]))
+            for line in self.polylines
+            for a, b in zip(line, line[1:])
+        )
         object.__setattr__(self, "walls", segments)
 
     @property
@@ -196,8 +198,10 @@ class Arena:
         v = self.variation
         last_problem = ""
         for _ in range(_VARIATION_ATTEMPTS):
+
             def jitter(amount: float) -> float:
                 return rng.uniform(-amount, amount)
+
             # One offset per distinct vertex, so a closed polyline (first point
             # repeated last) and walls drawn to meet at a point stay closed.
             moved: dict[tuple[float, float], tuple[float, float]] = {}
@@ -206,28 +210,35 @@ class Arena:
                     if p not in moved:
                         moved[p] = (p[0] + jitter(v.wall_jitter), p[1] + jitter(v.wall_jitter))
             polylines = tuple(tuple(moved[p] for p in line) for line in self.polylines)
-            start = Pose(self.start.x + jitter(v.start_shift),
-                         self.start.y + jitter(v.start_shift),
-                         _wrap(self.start.theta + math.radians(jitter(v.start_turn_deg))))
+            start = Pose(
+                self.start.x + jitter(v.start_shift),
+                self.start.y + jitter(v.start_shift),
+                _wrap(self.start.theta + math.radians(jitter(v.start_turn_deg))),
+            )
             cylinders = tuple(
                 c._replace(x=c.x + jitter(v.cylinder_shift), y=c.y + jitter(v.cylinder_shift))
-                for c in self.cylinders)
-            candidate = replace(self, polylines=polylines, start=start,
-                                cylinders=cylinders, variant=seed)
+                for c in self.cylinders
+            )
+            candidate = replace(
+                self, polylines=polylines, start=start, cylinders=cylinders, variant=seed
+            )
             problem = geometry_problem(candidate) or _moved_across_a_wall(self, candidate)
             if problem is None:
                 return candidate
             last_problem = problem[1]
         raise ConfigError(
             f"arena {self.source}: variation: no valid variant for seed {seed} in "
-            f"{_VARIATION_ATTEMPTS} draws (last problem: {last_problem}); reduce 'variation'.")
+            f"{_VARIATION_ATTEMPTS} draws (last problem: {last_problem}); reduce 'variation'."
+        )
 
 
 def segment_crosses(p: tuple[float, float], q: tuple[float, float], s: Segment) -> bool:
     """True when the line segment from p to q (mm) crosses wall ``s``
     (touching an end of either does not count)."""
+
     def side(ax: float, ay: float, bx: float, by: float, cx: float, cy: float) -> float:
         return (bx - ax) * (cy - ay) - (by - ay) * (cx - ax)
+
     d1 = side(s.x1, s.y1, s.x2, s.y2, *p)
     d2 = side(s.x1, s.y1, s.x2, s.y2, *q)
     d3 = side(*p, *q, s.x1, s.y1)
@@ -239,8 +250,10 @@ def _moved_across_a_wall(base: Arena, varied: Arena) -> tuple[str, str] | None:
     """A variation must not carry the start or a cylinder through a wall
     (out of the arena, into a neighbouring corridor)."""
     moves = [("start", (base.start.x, base.start.y), (varied.start.x, varied.start.y))]
-    moves += [(f"cylinders[{k}]", a.position, b.position)
-              for k, (a, b) in enumerate(zip(base.cylinders, varied.cylinders))]
+    moves += [
+        (f"cylinders[{k}]", a.position, b.position)
+        for k, (a, b) in enumerate(zip(base.cylinders, varied.cylinders))
+    ]
     for place, p, q in moves:
         for wall in varied.walls + base.walls:
             if segment_crosses(p, q, wall):
@@ -271,25 +284,36 @@ def geometry_problem(arena: Arena) -> tuple[str, str] | None:
     for i, line in enumerate(arena.polylines):
         for j, (a, b) in enumerate(zip(line, line[1:])):
             if math.hypot(b[0] - a[0], b[1] - a[1]) < 1e-9:
-                return (f"walls[{i}][{j + 1}]",
-                        f"zero-length wall segment (same point as walls[{i}][{j}], {a[0]:g}, {a[1]:g})")
+                return (
+                    f"walls[{i}][{j + 1}]",
+                    f"zero-length wall segment (same point as walls[{i}][{j}], {a[0]:g}, {a[1]:g})",
+                )
     s = arena.start
     for i, line in enumerate(arena.polylines):
         for j, (a, b) in enumerate(zip(line, line[1:])):
             d = point_segment_distance(s.x, s.y, Segment(a[0], a[1], b[0], b[1]))
             if d <= ROBOT_RADIUS:
-                return ("start", f"the robot (radius {ROBOT_RADIUS:g} mm) at ({s.x:g}, {s.y:g}) "
-                                 f"is inside or touching wall walls[{i}] segment {j} "
-                                 f"({d:.1f} mm from its centre)")
+                return (
+                    "start",
+                    f"the robot (radius {ROBOT_RADIUS:g} mm) at ({s.x:g}, {s.y:g}) "
+                    f"is inside or touching wall walls[{i}] segment {j} "
+                    f"({d:.1f} mm from its centre)",
+                )
     for k, c in enumerate(arena.cylinders):
         for i, line in enumerate(arena.polylines):
             for j, (a, b) in enumerate(zip(line, line[1:])):
                 d = point_segment_distance(c.x, c.y, Segment(a[0], a[1], b[0], b[1]))
                 if d <= c.radius:
-                    return (f"cylinders[{k}]", f"cylinder at ({c.x:g}, {c.y:g}) radius {c.radius:g} "
-                                               f"is inside or touching wall walls[{i}] segment {j}")
+                    return (
+                        f"cylinders[{k}]",
+                        f"cylinder at ({c.x:g}, {c.y:g}) radius {c.radius:g} "
+                        f"is inside or touching wall walls[{i}] segment {j}",
+                    )
         if math.hypot(c.x - s.x, c.y - s.y) <= c.radius + ROBOT_RADIUS:
-            return (f"cylinders[{k}]", f"cylinder at ({c.x:g}, {c.y:g}) overlaps the robot's start pose")
+            return (
+                f"cylinders[{k}]",
+                f"cylinder at ({c.x:g}, {c.y:g}) overlaps the robot's start pose",
+            )
         for m in range(k):
             o = arena.cylinders[m]
             if math.hypot(c.x - o.x, c.y - o.y) <= c.radius + o.radius:
@@ -299,11 +323,24 @@ def geometry_problem(arena: Arena) -> tuple[str, str] | None:
 
 # --- reading and checking the JSON form -----------------------------------
 
-_TOP_KEYS = {"version", "name", "description", "walls", "cylinders", "start",
-             "regions", "lights", "variation"}
+_TOP_KEYS = {
+    "version",
+    "name",
+    "description",
+    "walls",
+    "cylinders",
+    "start",
+    "regions",
+    "lights",
+    "variation",
+}
 _REQUIRED_TOP = ("version", "walls", "start")
-_VARIATION_KEYS = {"wall_jitter_mm": "wall_jitter", "start_shift_mm": "start_shift",
-                   "start_turn_deg": "start_turn_deg", "cylinder_shift_mm": "cylinder_shift"}
+_VARIATION_KEYS = {
+    "wall_jitter_mm": "wall_jitter",
+    "start_shift_mm": "start_shift",
+    "start_turn_deg": "start_turn_deg",
+    "cylinder_shift_mm": "cylinder_shift",
+}
 
 
 class _Reader:
@@ -320,14 +357,17 @@ class _Reader:
             raise self.fail(place, f"expected an object, got {_kind(obj)}")
         unknown = sorted(set(obj) - allowed)
         if unknown:
-            raise self.fail(place, f"unknown key {unknown[0]!r} (known: {', '.join(sorted(allowed))})")
+            raise self.fail(
+                place, f"unknown key {unknown[0]!r} (known: {', '.join(sorted(allowed))})"
+            )
         for key in required:
             if key not in obj:
                 raise self.fail(place, f"missing key {key!r}")
         return obj
 
-    def number(self, value: Any, place: str, *, positive: bool = False,
-               non_negative: bool = False) -> float:
+    def number(
+        self, value: Any, place: str, *, positive: bool = False, non_negative: bool = False
+    ) -> float:
         if isinstance(value, bool) or not isinstance(value, (int, float)):
             raise self.fail(place, f"expected a number, got {_kind(value)}")
         if not math.isfinite(value):
@@ -358,13 +398,22 @@ class _Reader:
         xs = self.array(value, place, 4)
         x0, y0, x1, y1 = (self.number(x, f"{place}[{i}]") for i, x in enumerate(xs))
         if not (x0 < x1 and y0 < y1):
-            raise self.fail(place, "a rectangle is [xmin, ymin, xmax, ymax] with xmin < xmax and ymin < ymax")
+            raise self.fail(
+                place, "a rectangle is [xmin, ymin, xmax, ymax] with xmin < xmax and ymin < ymax"
+            )
         return (x0, y0, x1, y1)
 
 
 def _kind(value: Any) -> str:
-    return {dict: "an object", list: "an array", str: "a string", bool: "a boolean",
-            type(None): "null", int: "a number", float: "a number"}.get(type(value), type(value).__name__)
+    return {
+        dict: "an object",
+        list: "an array",
+        str: "a string",
+        bool: "a boolean",
+        type(None): "null",
+        int: "a number",
+        float: "a number",
+    }.get(type(value), type(value).__name__)
 
 
 def arena_from_dict(doc: Any, *, source: str = "<memory>", default_name: str = "arena") -> Arena:
@@ -379,8 +428,11 @@ def arena_from_dict(doc: Any, *, source: str = "<memory>", default_name: str = "
     r.keys(doc, "top level", _TOP_KEYS, _REQUIRED_TOP)
     version = doc["version"]
     if isinstance(version, bool) or version != ARENA_FORMAT_VERSION:
-        raise r.fail("version", f"unsupported arena format version {version!r} "
-                                f"(this program reads version {ARENA_FORMAT_VERSION})")
+        raise r.fail(
+            "version",
+            f"unsupported arena format version {version!r} "
+            f"(this program reads version {ARENA_FORMAT_VERSION})",
+        )
     name = r.string(doc.get("name", default_name), "name")
     description = r.string(doc.get("description", ""), "description")
 
@@ -395,12 +447,20 @@ def arena_from_dict(doc: Any, *, source: str = "<memory>", default_name: str = "
     for k, c in enumerate(r.array(doc.get("cylinders", []), "cylinders")):
         place = f"cylinders[{k}]"
         r.keys(c, place, {"x", "y", "radius"}, ("x", "y", "radius"))
-        cylinders.append(Cylinder(r.number(c["x"], f"{place}.x"), r.number(c["y"], f"{place}.y"),
-                                  r.number(c["radius"], f"{place}.radius", positive=True)))
+        cylinders.append(
+            Cylinder(
+                r.number(c["x"], f"{place}.x"),
+                r.number(c["y"], f"{place}.y"),
+                r.number(c["radius"], f"{place}.radius", positive=True),
+            )
+        )
 
     s = r.keys(doc["start"], "start", {"x", "y", "heading_deg"}, ("x", "y", "heading_deg"))
-    start = Pose(r.number(s["x"], "start.x"), r.number(s["y"], "start.y"),
-                 _wrap(math.radians(r.number(s["heading_deg"], "start.heading_deg"))))
+    start = Pose(
+        r.number(s["x"], "start.x"),
+        r.number(s["y"], "start.y"),
+        _wrap(math.radians(r.number(s["heading_deg"], "start.heading_deg"))),
+    )
 
     regions = []
     region_doc = doc.get("regions", {})
@@ -410,27 +470,49 @@ def arena_from_dict(doc: Any, *, source: str = "<memory>", default_name: str = "
         r.keys(spec, place, {"rects", "point", "heading_deg"})
         if "rects" not in spec and "point" not in spec:
             raise r.fail(place, "a region needs 'rects', 'point' or both")
-        rects = tuple(r.rect(x, f"{place}.rects[{i}]")
-                      for i, x in enumerate(r.array(spec.get("rects", []), f"{place}.rects")))
+        rects = tuple(
+            r.rect(x, f"{place}.rects[{i}]")
+            for i, x in enumerate(r.array(spec.get("rects", []), f"{place}.rects"))
+        )
         point = r.point(spec["point"], f"{place}.point") if "point" in spec else None
-        heading = (_wrap(math.radians(r.number(spec["heading_deg"], f"{place}.heading_deg")))
-                   if "heading_deg" in spec else None)
+        heading = (
+            _wrap(math.radians(r.number(spec["heading_deg"], f"{place}.heading_deg")))
+            if "heading_deg" in spec
+            else None
+        )
         regions.append(Region(rname, rects, point, heading))
 
     lights = []
     for k, light in enumerate(r.array(doc.get("lights", []), "lights")):
         place = f"lights[{k}]"
         r.keys(light, place, {"x", "y", "intensity"}, ("x", "y", "intensity"))
-        lights.append(Light(r.number(light["x"], f"{place}.x"), r.number(light["y"], f"{place}.y"),
-                            r.number(light["intensity"], f"{place}.intensity", non_negative=True)))
+        lights.append(
+            Light(
+                r.number(light["x"], f"{place}.x"),
+                r.number(light["y"], f"{place}.y"),
+                r.number(light["intensity"], f"{place}.intensity", non_negative=True),
+            )
+        )
 
     vdoc = r.keys(doc.get("variation", {}), "variation", set(_VARIATION_KEYS))
-    variation = Variation(**{_VARIATION_KEYS[k]: r.number(x, f"variation.{k}", non_negative=True)
-                             for k, x in vdoc.items()})
+    variation = Variation(
+        **{
+            _VARIATION_KEYS[k]: r.number(x, f"variation.{k}", non_negative=True)
+            for k, x in vdoc.items()
+        }
+    )
 
-    arena = Arena(name=name, polylines=tuple(polylines), cylinders=tuple(cylinders), start=start,
-                  regions=tuple(regions), lights=tuple(lights), variation=variation,
-                  description=description, source=source)
+    arena = Arena(
+        name=name,
+        polylines=tuple(polylines),
+        cylinders=tuple(cylinders),
+        start=start,
+        regions=tuple(regions),
+        lights=tuple(lights),
+        variation=variation,
+        description=description,
+        source=source,
+    )
     problem = geometry_problem(arena)
     if problem is not None:
         raise r.fail(*problem)
@@ -446,8 +528,10 @@ def load_arena(name_or_path: str | Path) -> Arena:
         return _parse(text, f"built-in {name_or_path!r}", name_or_path)
     path = Path(name_or_path)
     if not path.is_file():
-        raise ConfigError(f"arena {str(name_or_path)!r} is neither a built-in arena "
-                          f"({', '.join(ARENA_NAMES)}) nor an existing file.")
+        raise ConfigError(
+            f"arena {str(name_or_path)!r} is neither a built-in arena "
+            f"({', '.join(ARENA_NAMES)}) nor an existing file."
+        )
     try:
         text = path.read_text("utf-8")
     except (OSError, UnicodeDecodeError) as exc:
@@ -459,8 +543,9 @@ def _parse(text: str, source: str, default_name: str) -> Arena:
     try:
         doc = json.loads(text)
     except json.JSONDecodeError as exc:
-        raise ConfigError(f"arena {source}: line {exc.lineno} column {exc.colno}: "
-                          f"not valid JSON ({exc.msg}).") from exc
+        raise ConfigError(
+            f"arena {source}: line {exc.lineno} column {exc.colno}: not valid JSON ({exc.msg})."
+        ) from exc
     except RecursionError:
         raise ConfigError(f"arena {source}: nested too deeply to be an arena.") from None
     return arena_from_dict(doc, source=source, default_name=default_name)

@@ -48,9 +48,14 @@ class ConstantBody:
     slip, as floats, except on a wheel held fast (``blocked[i] = True``).
     """
 
-    def __init__(self, proximity: Sequence[int] | SensorScript = DEFAULT_PROXIMITY,
-                 ambient: Sequence[int] | SensorScript = DEFAULT_AMBIENT):
-        self._proximity = proximity if callable(proximity) else _check_reading("proximity", proximity)
+    def __init__(
+        self,
+        proximity: Sequence[int] | SensorScript = DEFAULT_PROXIMITY,
+        ambient: Sequence[int] | SensorScript = DEFAULT_AMBIENT,
+    ):
+        self._proximity = (
+            proximity if callable(proximity) else _check_reading("proximity", proximity)
+        )
         self._ambient = ambient if callable(ambient) else _check_reading("ambient", ambient)
         self.time = 0.0
         self.speeds = (0.0, 0.0)

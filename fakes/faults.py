@@ -56,8 +56,8 @@ class FaultSpec:
     drop: float = 0.0
     corrupt: float = 0.0
     noise: float = 0.0
-    burst: tuple[float, int] = (0.0, 0)      # probability per reply, bytes
-    late: tuple[float, float] = (0.0, 0.0)   # probability, delay seconds
+    burst: tuple[float, int] = (0.0, 0)  # probability per reply, bytes
+    late: tuple[float, float] = (0.0, 0.0)  # probability, delay seconds
     stalls: tuple[tuple[float, float], ...] = ()  # (at, seconds)
     resets: tuple[float, ...] = ()
     disconnect: float | None = None
@@ -68,8 +68,11 @@ class FaultSpec:
 
     def __str__(self) -> str:
         """The spec as text that parses back to this spec."""
-        items = [f"{name}={_text(getattr(self, name))}" for name in ("drop", "corrupt", "noise")
-                 if getattr(self, name)]
+        items = [
+            f"{name}={_text(getattr(self, name))}"
+            for name in ("drop", "corrupt", "noise")
+            if getattr(self, name)
+        ]
         if self.burst[0]:
             items.append(f"burst={_text(self.burst[0])}:{self.burst[1]}")
         if self.late[0]:
@@ -103,8 +106,16 @@ def _probability(text: str, item: str) -> float:
     return value
 
 
-KNOWN_FAULTS = ("drop=P", "corrupt=P", "noise=P", "burst=P:BYTES", "late=P:SECONDS", "stall=SECONDS@T",
-                "reset@T", "disconnect@T")
+KNOWN_FAULTS = (
+    "drop=P",
+    "corrupt=P",
+    "noise=P",
+    "burst=P:BYTES",
+    "late=P:SECONDS",
+    "stall=SECONDS@T",
+    "reset@T",
+    "disconnect@T",
+)
 
 
 def parse_faults(text: str | None) -> FaultSpec:
@@ -129,30 +140,37 @@ def parse_faults(text: str | None) -> FaultSpec:
         elif name == "late" and sep == "=":
             p, colon, delay = value.partition(":")
             if not colon:
-                raise FaultSpecError(f"fault {item!r} needs a probability and a delay, like late=0.01:0.3.")
+                raise FaultSpecError(
+                    f"fault {item!r} needs a probability and a delay, like late=0.01:0.3."
+                )
             fields["late"] = (_probability(p, item), _number(delay, item, "delay"))
         elif name == "burst" and sep == "=":
             p, colon, size = value.partition(":")
             if not colon:
-                raise FaultSpecError(f"fault {item!r} needs a probability and a byte count, "
-                                     f"like burst=0.01:8.")
+                raise FaultSpecError(
+                    f"fault {item!r} needs a probability and a byte count, like burst=0.01:8."
+                )
             count = _number(size, item, "byte count")
             if count != int(count) or not 1 <= count <= 1000:
-                raise FaultSpecError(f"fault {item!r}: byte count {size!r} must be a whole "
-                                     f"number 1..1000.")
+                raise FaultSpecError(
+                    f"fault {item!r}: byte count {size!r} must be a whole number 1..1000."
+                )
             fields["burst"] = (_probability(p, item), int(count))
         elif name == "stall" and sep == "=":
             seconds, at_sign, at = value.partition("@")
             if not at_sign:
-                raise FaultSpecError(f"fault {item!r} needs a duration and a time, like stall=2@10.")
+                raise FaultSpecError(
+                    f"fault {item!r} needs a duration and a time, like stall=2@10."
+                )
             stalls.append((_number(at, item, "time"), _number(seconds, item, "duration")))
         elif name == "reset" and sep == "@":
             resets.append(_number(value, item, "time"))
         elif name == "disconnect" and sep == "@":
             fields["disconnect"] = _number(value, item, "time")
         else:
-            raise FaultSpecError(f"fault {item!r} is not understood; the known faults are "
-                                 f"{', '.join(KNOWN_FAULTS)}.")
+            raise FaultSpecError(
+                f"fault {item!r} is not understood; the known faults are {', '.join(KNOWN_FAULTS)}."
+            )
     return FaultSpec(stalls=tuple(sorted(stalls)), resets=tuple(sorted(resets)), **fields)
 
 

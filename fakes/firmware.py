@@ -22,17 +22,33 @@ from typing import Protocol
 from collections.abc import Iterable, Sequence
 
 from khepera.protocol import (
-    ADC_CHANNELS, BUS_ADDRESS_MAX, COMMANDS, COUNTER_MAX, COUNTER_MIN, LED_TOGGLE,
-    MAX_LINE_LENGTH, MEASURED_SPEED_MAX, MODE_POSITION, MODE_SPEED, PROTOCOL_ERROR_TEXT,
-    PWM_MAX, REFUSAL_PREFIX, REPLY_TERMINATOR, SENSOR_COUNT, SENSOR_MAX, SPEED_MAX,
-    UNKNOWN_COMMAND_TEXT, CommandSpec,
+    ADC_CHANNELS,
+    BUS_ADDRESS_MAX,
+    COMMANDS,
+    COUNTER_MAX,
+    COUNTER_MIN,
+    LED_TOGGLE,
+    MAX_LINE_LENGTH,
+    MEASURED_SPEED_MAX,
+    MODE_POSITION,
+    MODE_SPEED,
+    PROTOCOL_ERROR_TEXT,
+    PWM_MAX,
+    REFUSAL_PREFIX,
+    REPLY_TERMINATOR,
+    SENSOR_COUNT,
+    SENSOR_MAX,
+    SPEED_MAX,
+    UNKNOWN_COMMAND_TEXT,
+    CommandSpec,
 )
 
 #: One motor-control period, seconds.
 CONTROL_PERIOD = 0.01
 
-DEFAULT_BANNER = ("ROM of minirobot KHEPERA II, K-Team S.A. (simulated), "
-                  "BIOS Rev. 5.02, Protocol Rev. 5.01")
+DEFAULT_BANNER = (
+    "ROM of minirobot KHEPERA II, K-Team S.A. (simulated), BIOS Rev. 5.02, Protocol Rev. 5.01"
+)
 DEFAULT_VERSIONS = ("5.02", "5.01")
 DEFAULT_SPEED_PID = (3800, 800, 100)
 DEFAULT_POSITION_PID = (3000, 20, 4000)
@@ -132,12 +148,17 @@ _SENSOR_FIELDS = b",%d" * SENSOR_COUNT
 
 def _check_sensor_values(what: str, values: Sequence[int]) -> tuple[int, ...]:
     values = tuple(values)
-    if len(values) != SENSOR_COUNT or not all(map(isinstance, values, _INT_PER_SENSOR)) \
-            or min(values) < 0 or max(values) > SENSOR_MAX:
+    if (
+        len(values) != SENSOR_COUNT
+        or not all(map(isinstance, values, _INT_PER_SENSOR))
+        or min(values) < 0
+        or max(values) > SENSOR_MAX
+    ):
         # A body that returns impossible readings is a bug: never put a wrong
         # number on the wire.
-        raise ValueError(f"the body returned {what} {values!r}, not {SENSOR_COUNT} "
-                         f"integers 0..{SENSOR_MAX}.")
+        raise ValueError(
+            f"the body returned {what} {values!r}, not {SENSOR_COUNT} integers 0..{SENSOR_MAX}."
+        )
     return values
 
 
@@ -150,16 +171,25 @@ def _sensor_fields(what: str, values: Sequence[int]) -> bytes:
 class _Wheel:
     """Motion-controller state of one wheel."""
 
-    __slots__ = ("mode", "speed_command", "motor", "measured", "target",
-                 "profile_speed", "on_target", "offset", "last_pulses")
+    __slots__ = (
+        "mode",
+        "speed_command",
+        "motor",
+        "measured",
+        "target",
+        "profile_speed",
+        "on_target",
+        "offset",
+        "last_pulses",
+    )
 
     def __init__(self, pulses: float):
         self.mode = SPEED_MODE
-        self.speed_command = 0.0     # pulses/10 ms, speed mode (D, or P scaled)
-        self.motor = 0.0             # pulses/10 ms, what the body is told
-        self.measured = 0            # pulses in the last 10 ms tick
-        self.target = 0              # pulses, position mode
-        self.profile_speed = 0.0     # pulses/10 ms, signed, position mode
+        self.speed_command = 0.0  # pulses/10 ms, speed mode (D, or P scaled)
+        self.motor = 0.0  # pulses/10 ms, what the body is told
+        self.measured = 0  # pulses in the last 10 ms tick
+        self.target = 0  # pulses, position mode
+        self.profile_speed = 0.0  # pulses/10 ms, signed, position mode
         self.on_target = True
         self.offset = -round(pulses)  # counter = round(pulses) + offset
         self.last_pulses = pulses
@@ -180,9 +210,15 @@ class Firmware:
     ``time`` is the simulated time in seconds since creation.
     """
 
-    def __init__(self, body: Body, *, banner: str = DEFAULT_BANNER,
-                 versions: tuple[str, str] = DEFAULT_VERSIONS,
-                 adc: Sequence[int] = DEFAULT_ADC, turrets: dict | None = None):
+    def __init__(
+        self,
+        body: Body,
+        *,
+        banner: str = DEFAULT_BANNER,
+        versions: tuple[str, str] = DEFAULT_VERSIONS,
+        adc: Sequence[int] = DEFAULT_ADC,
+        turrets: dict | None = None,
+    ):
         if "\r" in banner or "\n" in banner:
             raise ValueError("the banner is one line: it must not contain CR or LF.")
         adc = tuple(adc)
@@ -194,8 +230,8 @@ class Firmware:
         self.adc = adc
         self.turrets = {1: RegisterTurret()} if turrets is None else dict(turrets)
         self.time = 0.0
-        self._ticks = 0               # control ticks run; tick k is at k * 10 ms
-        self._measured_tick = -1      # the tick of the last speed measurement
+        self._ticks = 0  # control ticks run; tick k is at k * 10 ms
+        self._measured_tick = -1  # the tick of the last speed measurement
         self._buffer = bytearray()
         self._overflowed = False
         # Valid command lines seen, with their handler and arguments (execute).
@@ -232,8 +268,10 @@ class Firmware:
     def counters(self) -> tuple[int, int]:
         """The position counters as ``H`` reports them, pulses (32-bit)."""
         pulses = self.body.wheel_pulses()
-        return (_wrap32(self._wheels[0].counter(pulses[0])),
-                _wrap32(self._wheels[1].counter(pulses[1])))
+        return (
+            _wrap32(self._wheels[0].counter(pulses[0])),
+            _wrap32(self._wheels[1].counter(pulses[1])),
+        )
 
     @property
     def speeds(self) -> tuple[float, float]:
@@ -286,8 +324,12 @@ class Firmware:
 
     def _steady(self) -> bool:
         left, right = self._wheels
-        return (left.mode == SPEED_MODE and right.mode == SPEED_MODE
-                and left.motor == left.speed_command and right.motor == right.speed_command)
+        return (
+            left.mode == SPEED_MODE
+            and right.mode == SPEED_MODE
+            and left.motor == left.speed_command
+            and right.motor == right.speed_command
+        )
 
     def advance_to(self, t: float) -> None:
         """Advance to simulated time ``t`` seconds (no-op if in the past)."""
@@ -328,7 +370,9 @@ class Firmware:
         toward = wheel.profile_speed * direction  # speed toward the target
         stopping_distance = toward * toward / (2 * acceleration) if acceleration else math.inf
         if toward < 0 or stopping_distance >= abs(error) or toward > max_speed:
-            toward = max(toward - acceleration, 0.0) if toward > 0 else min(toward + acceleration, 0.0)
+            toward = (
+                max(toward - acceleration, 0.0) if toward > 0 else min(toward + acceleration, 0.0)
+            )
         else:
             toward = min(toward + acceleration, max_speed)
         # Creep at least one acceleration step so discrete braking cannot
@@ -439,8 +483,14 @@ class Firmware:
         values = self.turrets[turret_id].handle(letter, tuple(int(t) for t in raw[2:]))
         if values is None:
             raise Refused(PROTOCOL_ERROR_REPLY)  # as for an absent turret
-        return (b"t," + raw[0] + b"," + letter.lower().encode("ascii")
-                + _ints(values) + REPLY_TERMINATOR)
+        return (
+            b"t,"
+            + raw[0]
+            + b","
+            + letter.lower().encode("ascii")
+            + _ints(values)
+            + REPLY_TERMINATOR
+        )
 
     # -- commands (return None for a bare acknowledgement, else the fields) --
 
@@ -468,8 +518,9 @@ class Firmware:
             wheel.profile_speed = 0.0
 
     def _cmd_E(self) -> bytes:
-        return _ints(max(-MEASURED_SPEED_MAX, min(MEASURED_SPEED_MAX, w.measured))
-                     for w in self._wheels)
+        return _ints(
+            max(-MEASURED_SPEED_MAX, min(MEASURED_SPEED_MAX, w.measured)) for w in self._wheels
+        )
 
     def _cmd_F(self, kp: int, ki: int, kd: int) -> None:
         self.position_pid = (kp, ki, kd)

@@ -48,8 +48,15 @@ import math
 import random
 from dataclasses import dataclass
 
-__all__ = ["Person", "HAND_RADIUS", "REACTION_S", "CORNER_MM", "LOAD_TIMELINE",
-           "UNLOAD_TIMELINE", "HandEvent"]
+__all__ = [
+    "Person",
+    "HAND_RADIUS",
+    "REACTION_S",
+    "CORNER_MM",
+    "LOAD_TIMELINE",
+    "UNLOAD_TIMELINE",
+    "HandEvent",
+]
 
 #: Radius of the disc the hand makes in the sensors' plane, mm: a hand
 #: closed around a 55 mm cylinder, about 60 mm across the fingers' side.
@@ -65,10 +72,10 @@ CORNER_MM = 60.0
 class Timeline:
     """Phases of one action, s from its start (after the reaction)."""
 
-    unseen_before: float   # hand moving above the sensors' plane
-    seen_before: float     # hand (and for unload the block) in the plane before the act
-    seen_after: float      # hand in the plane after the act
-    unseen_after: float    # hand above the plane again, finishing
+    unseen_before: float  # hand moving above the sensors' plane
+    seen_before: float  # hand (and for unload the block) in the plane before the act
+    seen_after: float  # hand in the plane after the act
+    unseen_after: float  # hand above the plane again, finishing
 
     @property
     def act(self) -> float:
@@ -157,12 +164,19 @@ class Person:
         x, y, theta = world.pose
         names = world.arena.region_names  # an arena without the task's regions: no task
         if not world.carrying:
-            if "load" in names and world.arena.region("load").contains(x, y) and \
-                    world.load_target() is not None:
+            if (
+                "load" in names
+                and world.arena.region("load").contains(x, y)
+                and world.load_target() is not None
+            ):
                 return "load"
             return None
-        if "unload" in names and world.arena.region("unload").contains(x, y) and \
-                world.front_gap() < CORNER_MM and world.unload_place() is not None:
+        if (
+            "unload" in names
+            and world.arena.region("unload").contains(x, y)
+            and world.front_gap() < CORNER_MM
+            and world.unload_place() is not None
+        ):
             return "unload"
         return None
 
@@ -188,7 +202,9 @@ class Person:
             self._finish(world, now)  # the robot drove off: hand back, nothing done
             return
         if not self._acted and elapsed >= timeline.act - 1e-9:
-            self._done = world.load_cylinder() if self._action == "load" else world.unload_cylinder()
+            self._done = (
+                world.load_cylinder() if self._action == "load" else world.unload_cylinder()
+            )
             self._acted = True
             if not self._done:
                 self._finish(world, now)
@@ -197,7 +213,7 @@ class Person:
             self._finish(world, now)
             return
         bodies = []
-        seen = (timeline.unseen_before - 1e-9 <= elapsed < timeline.act + timeline.seen_after - 1e-9)
+        seen = timeline.unseen_before - 1e-9 <= elapsed < timeline.act + timeline.seen_after - 1e-9
         if seen and self._place is not None:
             cx, cy, r = self._place
             bodies.append(self._hand_disc(world, cx, cy, r))
@@ -222,8 +238,14 @@ class Person:
 
     def _finish(self, world, now: float) -> None:
         # (called while an action runs: _action is set)
-        self.events.append(HandEvent(self._started, now, self._action,  # type: ignore[arg-type]
-                                     self._done))
+        self.events.append(
+            HandEvent(
+                self._started,
+                now,
+                self._action,  # type: ignore[arg-type]
+                self._done,
+            )
+        )
         self._action = None
         self._place = None
         self._spent_stop = True  # one try per stop

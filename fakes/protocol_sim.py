@@ -50,8 +50,18 @@ from fakes.simulator import DEFAULT_LATENCY, LineSettings, Simulator
 
 DEFAULT_ARENA = "box"
 WORLDLESS_ARENA = "none"
-KNOWN_OPTIONS = ("arena", "banner", "baud", "faults", "hands", "latency", "log", "noise",
-                 "realtime", "seed")
+KNOWN_OPTIONS = (
+    "arena",
+    "banner",
+    "baud",
+    "faults",
+    "hands",
+    "latency",
+    "log",
+    "noise",
+    "realtime",
+    "seed",
+)
 
 
 class SimOptionError(ConfigError, ValueError):
@@ -81,19 +91,27 @@ def parse_sim_url(url: str) -> dict[str, Any]:
     if parts.scheme != "sim":
         raise SimOptionError(f"{url!r} is not a sim:// URL.")
     if parts.netloc or parts.path.strip("/") or parts.fragment:
-        raise SimOptionError(f"sim:// URL {url!r} takes no host or path, only options "
-                             f"after '?', like sim://?arena=ltu&seed=1.")
+        raise SimOptionError(
+            f"sim:// URL {url!r} takes no host or path, only options "
+            f"after '?', like sim://?arena=ltu&seed=1."
+        )
     try:
-        pairs = urllib.parse.parse_qsl(parts.query, keep_blank_values=True, strict_parsing=True) \
-            if parts.query else []
+        pairs = (
+            urllib.parse.parse_qsl(parts.query, keep_blank_values=True, strict_parsing=True)
+            if parts.query
+            else []
+        )
     except ValueError:
-        raise SimOptionError(f"sim:// URL {url!r} has a malformed query; write options as "
-                             f"name=value joined by '&'.") from None
+        raise SimOptionError(
+            f"sim:// URL {url!r} has a malformed query; write options as name=value joined by '&'."
+        ) from None
     raw: dict[str, str] = {}
     for name, value in pairs:
         if name not in KNOWN_OPTIONS:
-            raise SimOptionError(f"sim:// URL option {name!r} is unknown; the known options are "
-                                 f"{', '.join(KNOWN_OPTIONS)}.")
+            raise SimOptionError(
+                f"sim:// URL option {name!r} is unknown; the known options are "
+                f"{', '.join(KNOWN_OPTIONS)}."
+            )
         if name in raw:
             raise SimOptionError(f"sim:// URL option {name!r} is given twice; give it once.")
         raw[name] = value
@@ -104,15 +122,18 @@ def parse_sim_url(url: str) -> dict[str, Any]:
     options["seed"] = int(seed)
     baud = raw.get("baud", str(DEFAULT_BAUD))
     if not baud.isdigit() or int(baud) not in BAUD_RATES:
-        raise SimOptionError(f"sim:// URL option baud={baud!r} is not a Khepera II rate; use one "
-                             f"of {', '.join(map(str, BAUD_RATES))}.")
+        raise SimOptionError(
+            f"sim:// URL option baud={baud!r} is not a Khepera II rate; use one "
+            f"of {', '.join(map(str, BAUD_RATES))}."
+        )
     options["baud"] = int(baud)
     options["realtime"] = _flag("realtime", raw.get("realtime", "1"))
     options["banner"] = _flag("banner", raw.get("banner", "0"))
     options["hands"] = _flag("hands", raw.get("hands", "1"))
     options["noise"] = _non_negative("noise", raw.get("noise", "1.0"))
-    options["latency"] = _non_negative("latency", raw.get("latency", str(DEFAULT_LATENCY)),
-                                       " (seconds)")
+    options["latency"] = _non_negative(
+        "latency", raw.get("latency", str(DEFAULT_LATENCY)), " (seconds)"
+    )
     try:
         options["faults"] = parse_faults(raw.get("faults", ""))
     except FaultSpecError as error:
@@ -137,8 +158,10 @@ def make_body(arena: str, *, seed: int = 0, noise: float = 1.0, hands: bool = Fa
         if error.name not in ("fakes.world", "fakes.arena"):
             raise
         if arena != DEFAULT_ARENA:
-            raise ConfigError(f"arena {arena!r} needs the simulated world (fakes.world), "
-                              f"which is not installed; use the arena 'none'.") from None
+            raise ConfigError(
+                f"arena {arena!r} needs the simulated world (fakes.world), "
+                f"which is not installed; use the arena 'none'."
+            ) from None
         return ConstantBody()
     # The seed varies the arena too (walls, start pose, cylinders), as the
     # paper's runs varied: the same seed gives the same world.
@@ -172,14 +195,23 @@ class Serial(SerialBase):
             raise SerialException("Port must be configured before it can be used.")
         options = parse_sim_url(self.portstr)  # type: ignore[arg-type]  # _port is set
         try:
-            body = make_body(options["arena"], seed=options["seed"], noise=options["noise"],
-                             hands=options["hands"])
+            body = make_body(
+                options["arena"],
+                seed=options["seed"],
+                noise=options["noise"],
+                hands=options["hands"],
+            )
         except ConfigError as error:
             raise SimOptionError(f"sim:// URL option arena={options['arena']!r}: {error}") from None
         self.simulator = Simulator(
-            body, baud=options["baud"], realtime=options["realtime"],
-            latency=options["latency"], faults=options["faults"], seed=options["seed"],
-            start_banner=options["banner"])
+            body,
+            baud=options["baud"],
+            realtime=options["realtime"],
+            latency=options["latency"],
+            faults=options["faults"],
+            seed=options["seed"],
+            start_banner=options["banner"],
+        )
         self.clock = self.simulator.clock
         self.options = options
         self._command_log = None
@@ -187,8 +219,10 @@ class Serial(SerialBase):
             try:
                 self._command_log = open(options["log"], "ab", buffering=0)
             except OSError as error:
-                raise SimOptionError(f"sim:// URL option log={options['log']!r}: cannot open "
-                                     f"it ({error.strerror or error}).") from None
+                raise SimOptionError(
+                    f"sim:// URL option log={options['log']!r}: cannot open "
+                    f"it ({error.strerror or error})."
+                ) from None
         self.is_open = True
         self._reconfigure_port()
 
@@ -203,9 +237,11 @@ class Serial(SerialBase):
         # pyserial calls this on every change of the timeout too, which a
         # driver does before most reads: the line settings rarely change.
         line = (self._baudrate, self._bytesize, self._parity, self._stopbits)
-        if line == getattr(self, "_line", None) and self.simulator is getattr(self, "_line_of", None):
+        if line == getattr(self, "_line", None) and self.simulator is getattr(
+            self, "_line_of", None
+        ):
             return
-        if not isinstance(self._baudrate, numbers.Integral) or not 0 < self._baudrate < 2 ** 32:
+        if not isinstance(self._baudrate, numbers.Integral) or not 0 < self._baudrate < 2**32:
             raise ValueError(f"invalid baudrate: {self._baudrate!r}")
         if self.simulator is not None:
             # The rate, data bits and parity must match the robot's 8N2

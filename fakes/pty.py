@@ -29,8 +29,11 @@ from fakes.simulator import Disconnected, LineSettings, Simulator
 MAX_IDLE_WAIT = 0.05
 
 # termios speed codes -> baud rates, for every rate this Python knows.
-_SPEEDS = {getattr(termios, name): int(name[1:]) for name in dir(termios)
-           if name[:1] == "B" and name[1:].isdigit()}
+_SPEEDS = {
+    getattr(termios, name): int(name[1:])
+    for name in dir(termios)
+    if name[:1] == "B" and name[1:].isdigit()
+}
 # A rate set by number (pyserial's custom rates) reads back as BOTHER; the
 # number itself is in struct termios2 (Linux's TCGETS2, as pyserial sets it).
 _BOTHER = 0o010000
@@ -66,8 +69,9 @@ def line_settings(fd: int) -> LineSettings:
         parity = "M" if cflag & termios.PARODD else "S"
     else:
         parity = "O" if cflag & termios.PARODD else "E"
-    return LineSettings(baud, _SIZES[cflag & termios.CSIZE], parity,
-                        2 if cflag & termios.CSTOPB else 1)
+    return LineSettings(
+        baud, _SIZES[cflag & termios.CSIZE], parity, 2 if cflag & termios.CSTOPB else 1
+    )
 
 
 class PseudoTerminal:
@@ -90,9 +94,14 @@ class PseudoTerminal:
         self.master = self.slave = -1
 
 
-def serve(simulator: Simulator, terminal: PseudoTerminal, *,
-          should_stop: Callable[[], bool] = lambda: False, lenient: bool = False,
-          on_line_change: Callable[[LineSettings, bool], None] | None = None) -> str:
+def serve(
+    simulator: Simulator,
+    terminal: PseudoTerminal,
+    *,
+    should_stop: Callable[[], bool] = lambda: False,
+    lenient: bool = False,
+    on_line_change: Callable[[LineSettings, bool], None] | None = None,
+) -> str:
     """Run the simulated robot on ``terminal`` until ``should_stop()`` is
     true (checked at least every 50 ms), an exception such as
     KeyboardInterrupt ends it, or the ``disconnect`` fault strikes. Returns
@@ -106,7 +115,7 @@ def serve(simulator: Simulator, terminal: PseudoTerminal, *,
     if the pty's own settings do not match)."""
     master = terminal.master
     clock = simulator.clock
-    pending = bytearray()   # robot bytes due but not yet taken by the pty
+    pending = bytearray()  # robot bytes due but not yet taken by the pty
     seen: list[LineSettings | None] = [None]
 
     def follow_the_client() -> None:

@@ -75,8 +75,14 @@ def text_map(world, cols: int = 60, rows: int = 24) -> str:
     return "\n".join("".join(line) for line in grid)
 
 
-def render_png(world, path: str | Path, path_history: Iterable[Sequence[float]] | None = None,
-               rays: bool = True, *, dpi: int = 120) -> Path:
+def render_png(
+    world,
+    path: str | Path,
+    path_history: Iterable[Sequence[float]] | None = None,
+    rays: bool = True,
+    *,
+    dpi: int = 120,
+) -> Path:
     """Draw the world to a PNG file at ``path``: walls, regions, cylinders,
     lights, the robot and its heading, optionally the IR rays of the latest
     refresh and the robot's path (an iterable of (x, y, ...) in mm).
@@ -87,8 +93,9 @@ def render_png(world, path: str | Path, path_history: Iterable[Sequence[float]] 
         from matplotlib.figure import Figure
         from matplotlib.patches import Circle, Rectangle
     except ImportError as exc:
-        raise ConfigError("render_png needs matplotlib: install the plot extra "
-                          "(pip install 'khepera-psl[plot]').") from exc
+        raise ConfigError(
+            "render_png needs matplotlib: install the plot extra (pip install 'khepera-psl[plot]')."
+        ) from exc
     fig = Figure(figsize=(6, 6), dpi=dpi)
     FigureCanvasAgg(fig)
     ax = fig.add_subplot(1, 1, 1)
@@ -98,8 +105,14 @@ def render_png(world, path: str | Path, path_history: Iterable[Sequence[float]] 
             ax.add_patch(Rectangle((x0, y0), x1 - x0, y1 - y0, color="#dde8f5", zorder=0))
         cx, cy = region.center
         ax.annotate(region.name, (cx, cy), fontsize=7, color="#5577aa", ha="center", zorder=1)
-    ax.add_collection(LineCollection([[(s.x1, s.y1), (s.x2, s.y2)] for s in world.walls],
-                                     colors="#555555", linewidths=2.5, zorder=2))
+    ax.add_collection(
+        LineCollection(
+            [[(s.x1, s.y1), (s.x2, s.y2)] for s in world.walls],
+            colors="#555555",
+            linewidths=2.5,
+            zorder=2,
+        )
+    )
     for light in world.arena.lights:
         ax.plot(light.x, light.y, marker="*", markersize=14, color="gold", zorder=2)
     if path_history is not None:
@@ -109,15 +122,35 @@ def render_png(world, path: str | Path, path_history: Iterable[Sequence[float]] 
     pose = world.pose
     if rays:
         starts, ends = world.sensor_rays()
-        ax.add_collection(LineCollection(list(zip(map(tuple, starts), map(tuple, ends))),
-                                         colors="#e55", linewidths=0.5, alpha=0.6, zorder=4))
-    ax.add_patch(Circle((pose.x, pose.y), world.robot_radius, facecolor="#9cf",
-                        edgecolor="#036", zorder=5))
-    ax.plot([pose.x, pose.x + world.robot_radius * math.cos(pose.theta)],
-            [pose.y, pose.y + world.robot_radius * math.sin(pose.theta)], color="#036", lw=2, zorder=6)
+        ax.add_collection(
+            LineCollection(
+                list(zip(map(tuple, starts), map(tuple, ends))),
+                colors="#e55",
+                linewidths=0.5,
+                alpha=0.6,
+                zorder=4,
+            )
+        )
+    ax.add_patch(
+        Circle((pose.x, pose.y), world.robot_radius, facecolor="#9cf", edgecolor="#036", zorder=5)
+    )
+    ax.plot(
+        [pose.x, pose.x + world.robot_radius * math.cos(pose.theta)],
+        [pose.y, pose.y + world.robot_radius * math.sin(pose.theta)],
+        color="#036",
+        lw=2,
+        zorder=6,
+    )
     for cyl in world.cylinders:
-        ax.add_patch(Circle((cyl.x, cyl.y), cyl.radius, facecolor="#8b5a2b",
-                            alpha=0.5 if cyl.carried else 1.0, zorder=7 if cyl.carried else 3))
+        ax.add_patch(
+            Circle(
+                (cyl.x, cyl.y),
+                cyl.radius,
+                facecolor="#8b5a2b",
+                alpha=0.5 if cyl.carried else 1.0,
+                zorder=7 if cyl.carried else 3,
+            )
+        )
     ax.autoscale_view()
     ax.set_xlabel("x (mm)")
     ax.set_ylabel("y (mm)")

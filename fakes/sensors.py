@@ -65,9 +65,18 @@ CONE_HALF_ANGLE_DEG = 15.0
 RAY_WEIGHTS = (1.0, 2.0, 3.0, 2.0, 1.0)
 #: IR response: (distance mm from the body, value). RoadNarrows' default
 #: calibration from 10 to 100 mm; 1023 at contact and 0 at 120 mm added.
-RESPONSE_CURVE = ((0.0, 1023.0), (10.0, 1000.0), (20.0, 450.0), (30.0, 275.0),
-                  (40.0, 190.0), (50.0, 150.0), (60.0, 125.0), (80.0, 100.0),
-                  (100.0, 80.0), (120.0, 0.0))
+RESPONSE_CURVE = (
+    (0.0, 1023.0),
+    (10.0, 1000.0),
+    (20.0, 450.0),
+    (30.0, 275.0),
+    (40.0, 190.0),
+    (50.0, 150.0),
+    (60.0, 125.0),
+    (80.0, 100.0),
+    (100.0, 80.0),
+    (120.0, 0.0),
+)
 #: Beyond this distance from the body an IR sensor sees nothing, mm.
 IR_RANGE = RESPONSE_CURVE[-1][0]
 #: Per-sensor floor (reading with nothing in range), inclusive range drawn
@@ -129,15 +138,15 @@ class WallTerms(NamedTuple):
     the ray-segment intersection written as matrix products, so a whole
     cone of rays costs a few numpy calls whatever the number of walls."""
 
-    cross_e: np.ndarray   # (2, m): [ey; -ex], so v @ cross_e = v x e
-    cross_a: np.ndarray   # (2, m): [ay; -ax], so v @ cross_a = v x a
+    cross_e: np.ndarray  # (2, m): [ey; -ex], so v @ cross_e = v x e
+    cross_a: np.ndarray  # (2, m): [ay; -ax], so v @ cross_a = v x a
     a_cross_e: np.ndarray  # (m,): a x e
     count: int  # type: ignore[assignment]  # hides tuple.count, which nothing calls
     # The same terms as rows, one per wall, for products laid out (walls,
     # rays): numpy reduces a C-ordered array along its first axis several
     # times faster than along its last, and its per-call cost dominates.
-    rows_cross_e: np.ndarray | None = None   # (m, 2)
-    rows_cross_a: np.ndarray | None = None   # (m, 2)
+    rows_cross_e: np.ndarray | None = None  # (m, 2)
+    rows_cross_a: np.ndarray | None = None  # (m, 2)
     rows_a_cross_e: np.ndarray | None = None  # (m, 1)
 
 
@@ -147,9 +156,15 @@ def prepare_walls(segments: np.ndarray) -> WallTerms:
     ax, ay = segments[:, 0], segments[:, 1]
     ex, ey = segments[:, 2] - ax, segments[:, 3] - ay
     cross_e, cross_a, a_cross_e = np.array([ey, -ex]), np.array([ay, -ax]), ax * ey - ay * ex
-    return WallTerms(cross_e, cross_a, a_cross_e, len(segments),
-                     np.ascontiguousarray(cross_e.T), np.ascontiguousarray(cross_a.T),
-                     a_cross_e[:, None])
+    return WallTerms(
+        cross_e,
+        cross_a,
+        a_cross_e,
+        len(segments),
+        np.ascontiguousarray(cross_e.T),
+        np.ascontiguousarray(cross_a.T),
+        a_cross_e[:, None],
+    )
 
 
 def _wall_rows(walls: WallTerms) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
@@ -166,9 +181,9 @@ class HeadingTerms(NamedTuple):
     and the walls only, not on where the rays start: the same for every
     pose with the same heading (:func:`heading_terms`)."""
 
-    directions: np.ndarray      # (n, 2)
-    inverse: np.ndarray         # (m, n): 1 / (d x e), NaN for parallel
-    neg_cross_a_d: np.ndarray   # (m, n): -(d x a) written as -(cross_a @ d)
+    directions: np.ndarray  # (n, 2)
+    inverse: np.ndarray  # (m, n): 1 / (d x e), NaN for parallel
+    neg_cross_a_d: np.ndarray  # (m, n): -(d x a) written as -(cross_a @ d)
 
 
 def heading_terms(directions: np.ndarray, walls: WallTerms) -> HeadingTerms:
@@ -185,8 +200,13 @@ def heading_terms(directions: np.ndarray, walls: WallTerms) -> HeadingTerms:
     return HeadingTerms(directions, inverse, -(cross_a @ d_t))
 
 
-def ray_hits(origins: np.ndarray, directions: np.ndarray, walls: WallTerms,
-             circles: np.ndarray, heading: HeadingTerms | None = None) -> np.ndarray:
+def ray_hits(
+    origins: np.ndarray,
+    directions: np.ndarray,
+    walls: WallTerms,
+    circles: np.ndarray,
+    heading: HeadingTerms | None = None,
+) -> np.ndarray:
     """Range (mm) along each ray to the nearest wall or circle; ``inf`` if none.
 
     ``origins``, ``directions``: (n, 2), directions of unit length.
@@ -294,8 +314,11 @@ class RefreshNoise:
         if block != self._block_index:
             rng = noise_generator(self.seed, block, self.stream)
             shape = (self.BLOCK, SENSOR_COUNT)
-            self._block = (rng.standard_normal(shape) if self.kind == "normal"
-                           else rng.uniform(-1.0, 1.0, shape))
+            self._block = (
+                rng.standard_normal(shape)
+                if self.kind == "normal"
+                else rng.uniform(-1.0, 1.0, shape)
+            )
             self._block_index = block
         return self._block[offset]
 
@@ -317,9 +340,18 @@ def sensor_floors(seed: int) -> tuple[int, ...]:
     return tuple(int(v) for v in rng.integers(lo, hi + 1, SENSOR_COUNT))
 
 
-def ir_values(x: float, y: float, theta: float, walls: WallTerms, circles: np.ndarray,
-              floors: np.ndarray | Sequence[int], *, z: np.ndarray | None = None,
-              noise: float = 1.0, cache: HeadingCache | None = None) -> tuple[int, ...]:
+def ir_values(
+    x: float,
+    y: float,
+    theta: float,
+    walls: WallTerms,
+    circles: np.ndarray,
+    floors: np.ndarray | Sequence[int],
+    *,
+    z: np.ndarray | None = None,
+    noise: float = 1.0,
+    cache: HeadingCache | None = None,
+) -> tuple[int, ...]:
     """The eight IR proximity values (ints 0..1023) of a robot at (x, y) mm,
     heading ``theta`` rad, among ``walls`` (:func:`prepare_walls`) and free cylinders
     ``circles`` (k, 3). ``z``: eight standard normal draws for this refresh
@@ -342,8 +374,11 @@ def _circles_in_range(x: float, y: float, circles: np.ndarray) -> np.ndarray:
     against (plain Python: there are a few, and numpy's per-call cost
     dominates)."""
     if len(circles):
-        near = [i for i, (cx, cy, r) in enumerate(circles.tolist())
-                if (cx - x) ** 2 + (cy - y) ** 2 < (ROBOT_RADIUS + IR_RANGE + r) ** 2]
+        near = [
+            i
+            for i, (cx, cy, r) in enumerate(circles.tolist())
+            if (cx - x) ** 2 + (cy - y) ** 2 < (ROBOT_RADIUS + IR_RANGE + r) ** 2
+        ]
         if len(near) < len(circles):
             circles = circles[near]
     return circles
@@ -356,8 +391,9 @@ def _cone_means(hits: np.ndarray) -> np.ndarray:
     return ir_response(hits - RAY_EXIT_RANGE) @ _CONE_WEIGHTS
 
 
-def _readings(clean: np.ndarray, floors: np.ndarray | Sequence[int],
-              z: np.ndarray | None, noise: float) -> tuple[int, ...]:
+def _readings(
+    clean: np.ndarray, floors: np.ndarray | Sequence[int], z: np.ndarray | None, noise: float
+) -> tuple[int, ...]:
     """The eight readings from the noise-free cone means: at least the
     floors, plus the noise, rounded and clipped."""
     clean = np.maximum(clean, floors)
@@ -369,7 +405,9 @@ def _readings(clean: np.ndarray, floors: np.ndarray | Sequence[int],
 #: Farthest from the robot's centre a ray can hit a wall and still read more
 #: than 0, mm: its origin's distance from the centre, plus its range inside
 #: the body, plus :data:`IR_RANGE`; and 1 mm to spare for rounding.
-CAST_REACH = float(np.max(np.hypot(RAY_ORIGINS[:, 0], RAY_ORIGINS[:, 1]) + RAY_EXIT_RANGE)) + IR_RANGE + 1.0
+CAST_REACH = (
+    float(np.max(np.hypot(RAY_ORIGINS[:, 0], RAY_ORIGINS[:, 1]) + RAY_EXIT_RANGE)) + IR_RANGE + 1.0
+)
 _NO_WALLS = prepare_walls(np.zeros((0, 4)))
 
 
@@ -391,16 +429,23 @@ class IrCast:
     not be changed in place between calls (the world replaces its arrays).
     """
 
-    def __init__(self, walls: WallTerms, floors: Sequence[float] | np.ndarray, *,
-                 slack: float = 100.0):
+    def __init__(
+        self, walls: WallTerms, floors: Sequence[float] | np.ndarray, *, slack: float = 100.0
+    ):
         self.walls = walls
         self.floors = np.array(floors, dtype=float)
         self._cache = HeadingCache(walls)
         # Each wall as a segment, from the terms (cross_a = [ay; -ax],
         # cross_e = [ey; -ex]): only for the distance cull.
-        self._segments = [Segment(ax, ay, ax + ex, ay + ey) for ax, ay, ex, ey in zip(
-            (-walls.cross_a[1]).tolist(), walls.cross_a[0].tolist(),
-            (-walls.cross_e[1]).tolist(), walls.cross_e[0].tolist())]
+        self._segments = [
+            Segment(ax, ay, ax + ex, ay + ey)
+            for ax, ay, ex, ey in zip(
+                (-walls.cross_a[1]).tolist(),
+                walls.cross_a[0].tolist(),
+                (-walls.cross_e[1]).tolist(),
+                walls.cross_e[0].tolist(),
+            )
+        ]
         self._slack = slack
         self._anchor: tuple[float, float] | None = None
         self._walls_near = False
@@ -408,8 +453,16 @@ class IrCast:
         self._last_circles: np.ndarray | None = None
         self._last_clean = np.zeros(SENSOR_COUNT)
 
-    def values(self, x: float, y: float, theta: float, circles: np.ndarray, *,
-               z: np.ndarray | None = None, noise: float = 1.0) -> tuple[int, ...]:
+    def values(
+        self,
+        x: float,
+        y: float,
+        theta: float,
+        circles: np.ndarray,
+        *,
+        z: np.ndarray | None = None,
+        noise: float = 1.0,
+    ) -> tuple[int, ...]:
         """``ir_values(x, y, theta, walls, circles, floors, z=z, noise=noise)``."""
         key = (x, y, theta)
         if key != self._last_key or circles is not self._last_circles:
@@ -423,18 +476,20 @@ class IrCast:
         if not walls.count and not len(circles):
             return np.zeros(SENSOR_COUNT)  # every ray reads 0, and so does every cone
         origins, heading = self._cache.rays(x, y, theta)
-        return _cone_means(ray_hits(origins, heading.directions, walls, circles,
-                                    heading if walls.count else None))
+        return _cone_means(
+            ray_hits(origins, heading.directions, walls, circles, heading if walls.count else None)
+        )
 
     def _any_wall_near(self, x: float, y: float) -> bool:
         """False only when no wall is within :data:`CAST_REACH` of (x, y)."""
         anchor = self._anchor
-        if anchor is None or (x - anchor[0]) ** 2 + (y - anchor[1]) ** 2 > self._slack ** 2:
+        if anchor is None or (x - anchor[0]) ** 2 + (y - anchor[1]) ** 2 > self._slack**2:
             # Near the anchor, within slack of it: so no wall this far from
             # the anchor can be within CAST_REACH of the robot.
             limit = CAST_REACH + self._slack
-            self._walls_near = any(point_segment_distance(x, y, segment) < limit
-                                   for segment in self._segments)
+            self._walls_near = any(
+                point_segment_distance(x, y, segment) < limit for segment in self._segments
+            )
             self._anchor = (x, y)
         return self._walls_near
 
@@ -444,8 +499,15 @@ def _counts(values: np.ndarray) -> tuple[int, ...]:
     return tuple(np.rint(np.minimum(np.maximum(values, 0.0), SENSOR_MAX)).astype(np.int64).tolist())
 
 
-def ambient_values(x: float, y: float, theta: float, lights: Sequence[Light], *,
-                   u: np.ndarray | None = None, noise: float = 1.0) -> tuple[int, ...]:
+def ambient_values(
+    x: float,
+    y: float,
+    theta: float,
+    lights: Sequence[Light],
+    *,
+    u: np.ndarray | None = None,
+    noise: float = 1.0,
+) -> tuple[int, ...]:
     """The eight ambient-light values (ints, lower = brighter, ~500 dark) of a
     robot at (x, y) mm heading ``theta`` rad. ``u``: eight uniform draws in
     [-1, 1) for this refresh (:func:`ambient_noise`), scaled by ``noise``;
@@ -462,7 +524,9 @@ def ambient_values(x: float, y: float, theta: float, lights: Sequence[Light], *,
             d = np.hypot(vx, vy)
             with np.errstate(divide="ignore", invalid="ignore"):
                 facing = np.where(d > 0, (vx * np.cos(axis) + vy * np.sin(axis)) / d, 1.0)
-            brightness += light.intensity * np.maximum(facing, 0.0) / (1.0 + (d / LIGHT_FALLOFF_MM) ** 2)
+            brightness += (
+                light.intensity * np.maximum(facing, 0.0) / (1.0 + (d / LIGHT_FALLOFF_MM) ** 2)
+            )
     value = AMBIENT_BRIGHT + (AMBIENT_DARK - AMBIENT_BRIGHT) / (1.0 + brightness)
     if u is not None and noise:
         value = value * (1.0 + AMBIENT_NOISE_FRACTION * noise * u)

@@ -79,13 +79,17 @@ class LineSettings(NamedTuple):
         only idle line (docs/simulator.md); the rate, the data bits and the
         parity bit move where the receiver samples every bit after the
         start bit."""
-        return (self.baud == robot_baud and self.bytesize == ROBOT_BYTESIZE
-                and self.parity == ROBOT_PARITY)
+        return (
+            self.baud == robot_baud
+            and self.bytesize == ROBOT_BYTESIZE
+            and self.parity == ROBOT_PARITY
+        )
 
 
 def _locked(method):
     """Host-side calls may come from a reader and a writer thread, as on a
     real port: one at a time through the simulator."""
+
     @functools.wraps(method)
     def locked(self, *args, **kwargs):
         # acquire/try/release rather than ``with``: the same, and cheaper
@@ -96,6 +100,7 @@ def _locked(method):
             return method(self, *args, **kwargs)
         finally:
             lock.release()
+
     return locked
 
 
@@ -117,9 +122,18 @@ class Simulator:
     the robot was switched on before the port opened, so nobody saw it).
     """
 
-    def __init__(self, target, *, baud: int = DEFAULT_BAUD, realtime: bool = False,
-                 latency: float = DEFAULT_LATENCY, faults: FaultSpec | str | None = None,
-                 clock=None, seed: int = 0, start_banner: bool = False):
+    def __init__(
+        self,
+        target,
+        *,
+        baud: int = DEFAULT_BAUD,
+        realtime: bool = False,
+        latency: float = DEFAULT_LATENCY,
+        faults: FaultSpec | str | None = None,
+        clock=None,
+        seed: int = 0,
+        start_banner: bool = False,
+    ):
         if latency < 0:
             raise ValueError(f"latency must be >= 0 seconds, got {latency!r}.")
         if baud <= 0:
@@ -157,7 +171,8 @@ class Simulator:
         self._slot_offsets: list[float] = []
         # fault events, in time order
         events: list[tuple[float, int, str, float | None]] = [
-            (self.origin + at, 0, "stall", seconds) for at, seconds in self.faults.stalls]
+            (self.origin + at, 0, "stall", seconds) for at, seconds in self.faults.stalls
+        ]
         events += [(self.origin + at, 1, "reset", None) for at in self.faults.resets]
         if self.faults.disconnect is not None:
             events.append((self.origin + self.faults.disconnect, 2, "disconnect", None))
@@ -242,15 +257,19 @@ class Simulator:
             return  # nothing queued: the common case while a reply is read
         now = self.clock.now()
         commands, events = self._commands, self._events
-        while (commands or self._event_index < self._event_count) \
-                and self.disconnected_at is None:
+        while (commands or self._event_index < self._event_count) and self.disconnected_at is None:
             # (_next_command_time and _next_event_time, inlined: the hot path)
-            command_time = (max(commands[0][0], self._robot_free) + self.latency
-                            if commands else None)
-            event_time = events[self._event_index][0] \
-                if self._event_index < self._event_count else None
-            if event_time is not None and event_time <= now and (
-                    command_time is None or event_time <= command_time):
+            command_time = (
+                max(commands[0][0], self._robot_free) + self.latency if commands else None
+            )
+            event_time = (
+                events[self._event_index][0] if self._event_index < self._event_count else None
+            )
+            if (
+                event_time is not None
+                and event_time <= now
+                and (command_time is None or event_time <= command_time)
+            ):
                 self._event(*events[self._event_index])
                 self._event_index += 1
             elif command_time is not None and command_time <= now:
@@ -333,8 +352,10 @@ class Simulator:
     def check_connected(self) -> None:
         """Raise :class:`Disconnected` once the ``disconnect`` fault struck."""
         if self.disconnected_at is not None:
-            raise Disconnected(f"the simulated robot was disconnected at "
-                               f"{self.disconnected_at - self.origin:g} s (fault).")
+            raise Disconnected(
+                f"the simulated robot was disconnected at "
+                f"{self.disconnected_at - self.origin:g} s (fault)."
+            )
 
     @_locked
     def write(self, data: bytes) -> int:
@@ -381,7 +402,7 @@ class Simulator:
             partial += data[begin:]
         if len(self._partial) > MAX_LINE_LENGTH + 1:
             # The firmware refuses an over-long line whatever its tail is.
-            del self._partial[MAX_LINE_LENGTH + 1:]
+            del self._partial[MAX_LINE_LENGTH + 1 :]
         self._host_line_free = start + len(data) * step
         self.stats["bytes_in"] += len(data)
         return len(data)
@@ -525,7 +546,8 @@ class Simulator:
                     if deadline is None:
                         raise SerialException(
                             f"{name}: read() with timeout=None would wait forever: "
-                            f"nothing is coming on the line in virtual time.")
+                            f"nothing is coming on the line in virtual time."
+                        )
                     wake = deadline
                 elif deadline is not None and wake > deadline:
                     wake = deadline

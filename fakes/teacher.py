@@ -59,8 +59,17 @@ from khepera.stage import Stage
 
 from fakes.arena import ROBOT_RADIUS, Pose, Region, Segment, point_segment_distance
 
-__all__ = ["SKILLS", "DEMONSTRATIONS", "STYLES", "Teacher", "Style", "Route", "PhaseRecord",
-           "wall_clearance", "ray_distance"]
+__all__ = [
+    "SKILLS",
+    "DEMONSTRATIONS",
+    "STYLES",
+    "Teacher",
+    "Style",
+    "Route",
+    "PhaseRecord",
+    "wall_clearance",
+    "ray_distance",
+]
 
 #: The paper's skills, as mark strings.
 SKILLS = ("load", "corridor", "unload")
@@ -111,6 +120,7 @@ def _wrap(angle: float) -> float:
 
 # --- geometry a person sees ---------------------------------------------------
 
+
 def wall_clearance(walls: Iterable[Segment], x: float, y: float) -> float:
     """Gap between the robot's rim at (x, y) and the nearest wall, mm."""
     return min(point_segment_distance(x, y, s) for s in walls) - ROBOT_RADIUS
@@ -126,8 +136,8 @@ def ray_distance(walls: Iterable[Segment], x: float, y: float, angle: float) -> 
         if abs(denominator) < 1e-12:
             continue
         wx, wy = s.x1 - x, s.y1 - y
-        t = (wx * ey - wy * ex) / denominator   # along the ray
-        u = (wx * dy - wy * dx) / denominator   # along the wall, 0..1
+        t = (wx * ey - wy * ex) / denominator  # along the ray
+        u = (wx * dy - wy * dx) / denominator  # along the wall, 0..1
         if t >= 0 and -1e-9 <= u <= 1 + 1e-9:
             best = min(best, t)
     return best
@@ -138,8 +148,10 @@ def _centred(walls: Sequence[Segment], x: float, y: float, across: float) -> tup
     ahead = ray_distance(walls, x, y, across)
     behind = ray_distance(walls, x, y, across + math.pi)
     if not (math.isfinite(ahead) and math.isfinite(behind)):
-        raise ConfigError(f"the teacher found no corridor walls on both sides of "
-                          f"({x:g}, {y:g}) mm; is this the ltu arena?")
+        raise ConfigError(
+            f"the teacher found no corridor walls on both sides of "
+            f"({x:g}, {y:g}) mm; is this the ltu arena?"
+        )
     shift = (ahead - behind) / 2
     return (x + shift * math.cos(across), y + shift * math.sin(across))
 
@@ -263,6 +275,7 @@ def region_depth(region: Region, x: float, y: float) -> float:
 
 # --- the person --------------------------------------------------------------------
 
+
 @dataclass(frozen=True)
 class Style:
     """One person's habits for one run (drawn by :meth:`draw`).
@@ -328,9 +341,14 @@ class Style:
         # Waits of any length (up to 4 s), a slow speed level in half the
         # runs, corrections now and then, the exit turn either way.
         base["pause_s"] = (rng.uniform(0.1, 0.5), rng.uniform(1.5, 4.0))
-        return cls(**base, name=name, after_hands_s=(0.3, rng.uniform(2.0, 4.0)),
-                   forward_share=1.0 if rng.random() < 0.5 else rng.uniform(0.55, 0.75),
-                   correction_probability=rng.uniform(0.003, 0.01), exit_either_way=True)
+        return cls(
+            **base,
+            name=name,
+            after_hands_s=(0.3, rng.uniform(2.0, 4.0)),
+            forward_share=1.0 if rng.random() < 0.5 else rng.uniform(0.55, 0.75),
+            correction_probability=rng.uniform(0.003, 0.01),
+            exit_either_way=True,
+        )
 
 
 @dataclass
@@ -381,20 +399,32 @@ class Teacher:
     hands put the cylinder, mm) and ``push_heading`` (rad).
     """
 
-    def __init__(self, demonstration: str, world, rng: random.Random, *,
-                 rate_hz: float = 10.0, short: bool = False, direction: str | None = None,
-                 style: str = "steady"):
+    def __init__(
+        self,
+        demonstration: str,
+        world,
+        rng: random.Random,
+        *,
+        rate_hz: float = 10.0,
+        short: bool = False,
+        direction: str | None = None,
+        style: str = "steady",
+    ):
         if demonstration not in DEMONSTRATIONS:
-            raise ConfigError(f"teacher: unknown demonstration {demonstration!r}; "
-                              f"known: {', '.join(DEMONSTRATIONS)}.")
+            raise ConfigError(
+                f"teacher: unknown demonstration {demonstration!r}; "
+                f"known: {', '.join(DEMONSTRATIONS)}."
+            )
         if not isinstance(rng, random.Random):
             raise ConfigError("teacher: rng must be a random.Random (seeded), never global state.")
         if not (isinstance(rate_hz, (int, float)) and math.isfinite(rate_hz) and rate_hz > 0):
-            raise ConfigError(f"teacher: the stage rate must be a positive number of Hz, "
-                              f"not {rate_hz!r}.")
+            raise ConfigError(
+                f"teacher: the stage rate must be a positive number of Hz, not {rate_hz!r}."
+            )
         if direction not in (None, "up", "down"):
-            raise ConfigError(f"teacher: corridor direction must be 'up' or 'down', "
-                              f"not {direction!r}.")
+            raise ConfigError(
+                f"teacher: corridor direction must be 'up' or 'down', not {direction!r}."
+            )
         self.demonstration = demonstration
         self._world = world if callable(world) else (lambda: world)
         self.rng = rng
@@ -418,8 +448,12 @@ class Teacher:
         if direction is None and demonstration == "corridor":
             direction = rng.choice(("up", "down"))
         self.direction = direction
-        scripts = {"load": self._load_demo, "corridor": self._corridor_demo,
-                   "unload": self._unload_demo, "task": self._task_demo}
+        scripts = {
+            "load": self._load_demo,
+            "corridor": self._corridor_demo,
+            "unload": self._unload_demo,
+            "task": self._task_demo,
+        }
         limits_s = {"load": 90.0, "corridor": 150.0, "unload": 120.0, "task": 360.0}
         self.max_stages = self._stages(limits_s[demonstration])
         self.start_pose = self._prepare()
@@ -458,12 +492,22 @@ class Teacher:
         habits = asdict(self.style)
         if self.style.name == "steady":
             # The steady person's header as it always was.
-            for key in ("name", "after_hands_s", "forward_share", "correction_probability",
-                        "exit_either_way"):
+            for key in (
+                "name",
+                "after_hands_s",
+                "forward_share",
+                "correction_probability",
+                "exit_either_way",
+            ):
                 habits.pop(key)
-        return {"demonstration": self.demonstration, "direction": self.direction,
-                "short": self.short, "style": habits,
-                "start_pose": list(self.start_pose), "max_stages": self.max_stages}
+        return {
+            "demonstration": self.demonstration,
+            "direction": self.direction,
+            "short": self.short,
+            "style": habits,
+            "start_pose": list(self.start_pose),
+            "max_stages": self.max_stages,
+        }
 
     # --- helpers -------------------------------------------------------------------
 
@@ -523,23 +567,39 @@ class Teacher:
             n = self.rng.randint(2, 4)
             self._hold = [(-wrong[0], -wrong[1])] * n + [wrong] * (n - 1)
             return wrong
-        if action == FORWARD and style.forward_share < 1.0 and \
-                self.rng.random() >= style.forward_share:
+        if (
+            action == FORWARD
+            and style.forward_share < 1.0
+            and self.rng.random() >= style.forward_share
+        ):
             return STOP  # the slow speed level: forward tapped
         previous = self._previous
-        if previous in _TURNING and action not in _TURNING and \
-                self.rng.random() < self.style.overshoot_probability / 4:
+        if (
+            previous in _TURNING
+            and action not in _TURNING
+            and self.rng.random() < self.style.overshoot_probability / 4
+        ):
             self._hold = [previous] * self.rng.randint(0, 2)
             return previous
-        if previous != action and previous != STOP and self.rng.random() < self.style.lag_probability:
+        if (
+            previous != action
+            and previous != STOP
+            and self.rng.random() < self.style.lag_probability
+        ):
             return previous
         return action
 
     # --- phases (generators: each yield is one stage) ------------------------------
 
-    def _drive(self, name: str, path: Polyline, done: Callable[[object], bool],
-               marks: MarkRule, bound_s: float, aim: Callable[[object], tuple] | None = None
-               ) -> Iterator[tuple[tuple[int, int], frozenset]]:
+    def _drive(
+        self,
+        name: str,
+        path: Polyline,
+        done: Callable[[object], bool],
+        marks: MarkRule,
+        bound_s: float,
+        aim: Callable[[object], tuple] | None = None,
+    ) -> Iterator[tuple[tuple[int, int], frozenset]]:
         """Follow ``path`` until ``done(world)``; ``aim(world)`` (a point)
         replaces the look-ahead point once it returns one."""
         record = self._phase(name)
@@ -559,8 +619,14 @@ class Teacher:
             yield self._human(self._steer(_wrap(desired - th))), marks(w)
         self._close(record, timed_out=True)
 
-    def _creep(self, name: str, done: Callable[[object], bool], aim: Callable[[object], tuple],
-               marks: MarkRule, bound_s: float):
+    def _creep(
+        self,
+        name: str,
+        done: Callable[[object], bool],
+        aim: Callable[[object], tuple],
+        marks: MarkRule,
+        bound_s: float,
+    ):
         """Tap forward (and steer) until ``done``: the slow last centimetres."""
         record = self._phase(name)
         for _ in range(self._stages(bound_s)):
@@ -597,8 +663,14 @@ class Teacher:
                 yield key, marks(self._world())
         yield STOP, marks(self._world())
 
-    def _turn_to(self, name: str, heading: Callable[[object], float] | float,
-                 marks: MarkRule, direction: int = 0, bound_s: float = 20.0):
+    def _turn_to(
+        self,
+        name: str,
+        heading: Callable[[object], float] | float,
+        marks: MarkRule,
+        direction: int = 0,
+        bound_s: float = 20.0,
+    ):
         """Spin until the heading is within a key's reach of the goal.
         ``direction`` +1 left, -1 right, 0 the shorter way. Sometimes the
         person overshoots, pauses and spins back."""
@@ -673,14 +745,20 @@ class Teacher:
         route = self.route
         if self.demonstration == "task":
             s = self._world().arena.start
-            return self._place(Pose(s.x + rng.uniform(-10, 10), s.y + rng.uniform(-10, 10),
-                                    s.theta + math.radians(rng.uniform(-5, 5))))
+            return self._place(
+                Pose(
+                    s.x + rng.uniform(-10, 10),
+                    s.y + rng.uniform(-10, 10),
+                    s.theta + math.radians(rng.uniform(-5, 5)),
+                )
+            )
         if self.demonstration == "load":
             y = rng.uniform(840, 900) if self.short else rng.uniform(650, 820)
             x, y = route.vertical_at(y)
-            self._load_back_y = (rng.uniform(820, 880) if self.short else rng.uniform(740, 840))
-            return self._place(Pose(x + rng.uniform(-10, 10), y,
-                                    math.pi / 2 + math.radians(rng.uniform(-8, 8))))
+            self._load_back_y = rng.uniform(820, 880) if self.short else rng.uniform(740, 840)
+            return self._place(
+                Pose(x + rng.uniform(-10, 10), y, math.pi / 2 + math.radians(rng.uniform(-8, 8)))
+            )
         if self.demonstration == "unload":
             # Hands: put the robot at the cylinder, lift the cylinder onto it,
             # and carry both to the start in the lower corridor.
@@ -690,12 +768,15 @@ class Teacher:
                 raise ConfigError("teacher: the arena has no cylinder to unload.")
             w.place_robot(Pose(c.x, c.y - c.radius - ROBOT_RADIUS - 10.0, math.pi / 2))
             if not w.load_cylinder():
-                raise ConfigError("teacher: could not put the cylinder on the robot "
-                                  "to start an unload demonstration.")
+                raise ConfigError(
+                    "teacher: could not put the cylinder on the robot "
+                    "to start an unload demonstration."
+                )
             x = rng.uniform(430, 480) if self.short else rng.uniform(600, 700)
             x, y = route.horizontal_at(x)
-            return self._place(Pose(x, y + rng.uniform(-10, 10),
-                                    math.pi + math.radians(rng.uniform(-8, 8))))
+            return self._place(
+                Pose(x, y + rng.uniform(-10, 10), math.pi + math.radians(rng.uniform(-8, 8)))
+            )
         # corridor: a pass between the loading end and the room
         path = route.down(_CORRIDOR_TOP_Y, _CORRIDOR_ROOM_X)
         if self.short:
@@ -767,13 +848,16 @@ class Teacher:
             return (c.x, c.y) if c is not None and self._gap_to(w, c) < 250 else None
 
         def near(limit):
-            return lambda w: (self._cylinder(w) is None
-                              or self._gap_to(w, self._cylinder(w)) <= limit)
+            return lambda w: (
+                self._cylinder(w) is None or self._gap_to(w, self._cylinder(w)) <= limit
+            )
 
-        yield from self._drive("up to the cylinder", path, near(creep_gap), marks_drive, 60.0,
-                               aim=aim_cylinder)
-        yield from self._creep("creep to the cylinder", near(stop_gap),
-                               lambda w: aim_cylinder(w) or top, load, 15.0)
+        yield from self._drive(
+            "up to the cylinder", path, near(creep_gap), marks_drive, 60.0, aim=aim_cylinder
+        )
+        yield from self._creep(
+            "creep to the cylinder", near(stop_gap), lambda w: aim_cylinder(w) or top, load, 15.0
+        )
         person = self._person()
         if person is None:
             yield from self._wait("wait to be loaded", rng.uniform(1.0, 2.5), load)
@@ -785,14 +869,23 @@ class Teacher:
             elif self._hand("load"):
                 break
             # Out of reach: the person nudges the robot a little closer.
-            yield from self._creep("nudge", near(max(self._gap_to(self._world(),
-                                                                  self._cylinder(self._world())) - 8, 0)),
-                                   lambda w: aim_cylinder(w) or top, load, 3.0)
+            yield from self._creep(
+                "nudge",
+                near(max(self._gap_to(self._world(), self._cylinder(self._world())) - 8, 0)),
+                lambda w: aim_cylinder(w) or top,
+                load,
+                3.0,
+            )
         yield from self._wait("loaded", rng.uniform(*self.style.after_hands_s), load)
-        down = _wrap(math.atan2(self.route.vertical[0][1] - self.route.vertical[1][1],
-                                self.route.vertical[0][0] - self.route.vertical[1][0]))
-        yield from self._turn_to("turn around", down, load,
-                                 direction=1 if rng.random() < 0.5 else -1)
+        down = _wrap(
+            math.atan2(
+                self.route.vertical[0][1] - self.route.vertical[1][1],
+                self.route.vertical[0][0] - self.route.vertical[1][0],
+            )
+        )
+        yield from self._turn_to(
+            "turn around", down, load, direction=1 if rng.random() < 0.5 else -1
+        )
         yield from self._pause(load)
 
     def _load_demo(self):
@@ -800,16 +893,22 @@ class Teacher:
         yield from self._pause(load)
         yield from self._approach_and_load(load)
         back_y = self._load_back_y
-        path = Polyline([self.route.vertical_at(self._world().pose.y), self.route.vertical_at(back_y - 200)])
+        path = Polyline(
+            [self.route.vertical_at(self._world().pose.y), self.route.vertical_at(back_y - 200)]
+        )
         yield from self._drive("drive back", path, lambda w: w.pose.y <= back_y, load, 30.0)
 
     def _corridor_demo(self):
         corridor = _fixed("corridor")
         path = self._corridor_path
         yield from self._pause(corridor)
-        yield from self._drive("corridor pass", path,
-                               lambda w: path.project(*w.pose[:2]) >= path.length - 5.0,
-                               corridor, 120.0)
+        yield from self._drive(
+            "corridor pass",
+            path,
+            lambda w: path.project(*w.pose[:2]) >= path.length - 5.0,
+            corridor,
+            120.0,
+        )
 
     def _unload(self, marks_drive: MarkRule):
         """Into the corner, stop, wait, hands unload, turn to the cylinder,
@@ -820,11 +919,21 @@ class Teacher:
         creep_gap = stop_gap + rng.uniform(30.0, 60.0)
         x, y, _ = self._world().pose
         path = Polyline([(x, y), self.route.entrance, self.route.horizontal_at(0.0)])
-        yield from self._drive("into the unloading corner", path,
-                               lambda w: self._front_gap(w) <= creep_gap, marks_drive, 90.0)
+        yield from self._drive(
+            "into the unloading corner",
+            path,
+            lambda w: self._front_gap(w) <= creep_gap,
+            marks_drive,
+            90.0,
+        )
         corner = self.route.horizontal_at(0.0)
-        yield from self._creep("creep into the corner", lambda w: self._front_gap(w) <= stop_gap,
-                               lambda w: corner, unload, 15.0)
+        yield from self._creep(
+            "creep into the corner",
+            lambda w: self._front_gap(w) <= stop_gap,
+            lambda w: corner,
+            unload,
+            15.0,
+        )
         person = self._person()
         if person is None:
             yield from self._wait("wait to be unloaded", rng.uniform(1.0, 2.5), unload)
@@ -860,8 +969,11 @@ class Teacher:
                 break
             # Keep the block in front of the robot: a person corrects early.
             error = _wrap(bearing(w) - w.pose.theta)
-            key = FORWARD if abs(error) < math.radians(3.0) else (
-                ARC_LEFT if error > 0 else ARC_RIGHT)
+            key = (
+                FORWARD
+                if abs(error) < math.radians(3.0)
+                else (ARC_LEFT if error > 0 else ARC_RIGHT)
+            )
             yield key, unload(w)
         else:
             self._close(record, timed_out=True)
@@ -882,9 +994,12 @@ class Teacher:
         way = -1
         if self.style.exit_either_way and rng.random() < 0.5:
             way = 1
-        yield from self._turn_to("turn to go for another object",
-                                 lambda w: math.atan2(ey - w.pose.y, ex - w.pose.x), unload,
-                                 direction=way)
+        yield from self._turn_to(
+            "turn to go for another object",
+            lambda w: math.atan2(ey - w.pose.y, ex - w.pose.x),
+            unload,
+            direction=way,
+        )
 
     def _unload_demo(self):
         unload = _fixed("unload")
@@ -914,6 +1029,11 @@ class Teacher:
         # unload phase takes over at the room's edge.
         x, y, _ = self._world().pose
         path = Polyline([self.route.vertical_at(y), self.route.turn, self.route.entrance])
-        yield from self._drive("down the corridor", path,
-                               lambda w: w.pose.x <= self.route.entrance[0] + 60.0, where, 120.0)
+        yield from self._drive(
+            "down the corridor",
+            path,
+            lambda w: w.pose.x <= self.route.entrance[0] + 60.0,
+            where,
+            120.0,
+        )
         yield from self._unload(where)

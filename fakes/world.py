@@ -47,8 +47,18 @@ from khepera.errors import ConfigError
 from . import sensors
 from .arena import ROBOT_RADIUS, Arena, Cylinder, Pose, Segment, segment_crosses
 
-__all__ = ["World", "Pose", "Cylinder", "Segment", "MM_PER_PULSE", "WHEEL_BASE",
-           "SPEED_UNIT_PERIOD", "SENSOR_REFRESH", "REACH", "UNLOAD_GAP"]
+__all__ = [
+    "World",
+    "Pose",
+    "Cylinder",
+    "Segment",
+    "MM_PER_PULSE",
+    "WHEEL_BASE",
+    "SPEED_UNIT_PERIOD",
+    "SENSOR_REFRESH",
+    "REACH",
+    "UNLOAD_GAP",
+]
 
 #: Distance the robot's wheel travels per encoder pulse, mm.
 MM_PER_PULSE = 0.08
@@ -99,21 +109,29 @@ class World:
 
     def __init__(self, arena: Arena, *, seed: int = 0, noise: float = 1.0, hands: bool = False):
         if not isinstance(arena, Arena):
-            raise ConfigError(f"World needs an Arena (see fakes.arena.load_arena), got {type(arena).__name__}.")
+            raise ConfigError(
+                f"World needs an Arena (see fakes.arena.load_arena), got {type(arena).__name__}."
+            )
         if isinstance(seed, bool) or not isinstance(seed, int):
             raise ConfigError(f"world seed must be an integer, got {seed!r}.")
-        if isinstance(noise, bool) or not isinstance(noise, (int, float)) or not (
-                math.isfinite(noise) and noise >= 0):
+        if (
+            isinstance(noise, bool)
+            or not isinstance(noise, (int, float))
+            or not (math.isfinite(noise) and noise >= 0)
+        ):
             raise ConfigError(f"world noise must be a finite number >= 0, got {noise!r}.")
         self.arena = arena
         self.seed = seed
         self.noise = float(noise)
-        self._wall_rays = sensors.prepare_walls(np.array([tuple(s) for s in arena.walls], dtype=float))
+        self._wall_rays = sensors.prepare_walls(
+            np.array([tuple(s) for s in arena.walls], dtype=float)
+        )
         # Per wall: start point, direction, 1 / squared length (arenas refuse
         # zero-length walls).
         self._wall_terms = tuple(
             (s.x1, s.y1, s.x2 - s.x1, s.y2 - s.y1, 1.0 / ((s.x2 - s.x1) ** 2 + (s.y2 - s.y1) ** 2))
-            for s in arena.walls)
+            for s in arena.walls
+        )
         self._floors = np.array(sensors.sensor_floors(seed), dtype=float)
         self._ir_cast = sensors.IrCast(self._wall_rays, self._floors)
         self._ir_noise = sensors.ir_noise(seed)
@@ -136,6 +154,7 @@ class World:
         self.person = None
         if hands:
             from .person import Person
+
             self.person = Person(seed)
         self._geometry_changed()
 
@@ -166,8 +185,14 @@ class World:
                 self._refresh += 1
                 if self.person is not None:
                     self.person.step(self)
-                self._snapshot = (self._refresh, self._edits, self._x, self._y, self._theta,
-                                  self._view())
+                self._snapshot = (
+                    self._refresh,
+                    self._edits,
+                    self._x,
+                    self._y,
+                    self._theta,
+                    self._view(),
+                )
                 remaining -= to_boundary
             else:
                 self._move(remaining)
@@ -184,8 +209,9 @@ class World:
         if self._ir_cache_key is not self._snapshot:
             refresh, _, x, y, theta, circles = self._snapshot
             # = sensors.ir_values(x, y, theta, self._wall_rays, circles, self._floors, ...)
-            self._ir_cache = self._ir_cast.values(x, y, theta, circles, z=self._ir_noise(refresh),
-                                                  noise=self.noise)
+            self._ir_cache = self._ir_cast.values(
+                x, y, theta, circles, z=self._ir_noise(refresh), noise=self.noise
+            )
             self._ir_cache_key = self._snapshot
         return self._ir_cache
 
@@ -194,8 +220,9 @@ class World:
         lower = brighter), of the latest 20 ms refresh."""
         if self._ambient_cache_key is not self._snapshot:
             refresh, _, x, y, theta, _ = self._snapshot
-            self._ambient_cache = sensors.ambient_values(x, y, theta, self.arena.lights,
-                                                         u=self._ambient_noise(refresh), noise=self.noise)
+            self._ambient_cache = sensors.ambient_values(
+                x, y, theta, self.arena.lights, u=self._ambient_noise(refresh), noise=self.noise
+            )
             self._ambient_cache_key = self._snapshot
         return self._ambient_cache
 
@@ -225,7 +252,8 @@ class World:
         """Every cylinder now; the carried one is at the robot's centre."""
         return tuple(
             Cylinder(self._x, self._y, r, True) if i == self._carried else Cylinder(x, y, r, False)
-            for i, (x, y, r) in enumerate(self._cyl))
+            for i, (x, y, r) in enumerate(self._cyl)
+        )
 
     @property
     def carrying(self) -> bool:
@@ -238,8 +266,10 @@ class World:
         mm; ``n`` = 8 sensors x rays per sensor, sensor-major."""
         _, _, x, y, theta, circles = self._snapshot
         origins, directions = sensors.rays_in_world(x, y, theta)
-        reach = np.minimum(sensors.ray_hits(origins, directions, self._wall_rays, circles),
-                           sensors.RAY_EXIT_RANGE + sensors.IR_RANGE)
+        reach = np.minimum(
+            sensors.ray_hits(origins, directions, self._wall_rays, circles),
+            sensors.RAY_EXIT_RANGE + sensors.IR_RANGE,
+        )
         starts = origins + directions * sensors.RAY_EXIT_RANGE[:, None]
         return starts, origins + directions * reach[:, None]
 
@@ -255,7 +285,9 @@ class World:
             raise ConfigError(f"cannot place the robot at ({x:g}, {y:g}): it would overlap a wall.")
         for i, (cx, cy, r) in enumerate(self._cyl):
             if i != self._carried and math.hypot(cx - x, cy - y) < ROBOT_RADIUS + r:
-                raise ConfigError(f"cannot place the robot at ({x:g}, {y:g}): it would overlap cylinder {i}.")
+                raise ConfigError(
+                    f"cannot place the robot at ({x:g}, {y:g}): it would overlap cylinder {i}."
+                )
         self._x, self._y, self._theta = x, y, math.remainder(theta, math.tau)
         self._geometry_changed()
 
@@ -269,7 +301,11 @@ class World:
             dx, dy = cx - self._x, cy - self._y
             gap = math.hypot(dx, dy) - ROBOT_RADIUS - r
             bearing = math.remainder(math.atan2(dy, dx) - self._theta, math.tau)
-            if gap < best_gap and abs(bearing) <= REACH_HALF_ANGLE and not self._wall_between(cx, cy):
+            if (
+                gap < best_gap
+                and abs(bearing) <= REACH_HALF_ANGLE
+                and not self._wall_between(cx, cy)
+            ):
                 best, best_gap = i, gap
         return best
 
@@ -355,6 +391,7 @@ class World:
         """A compact text picture: ``#`` walls, ``o`` cylinders, the robot as
         its heading glyph (``> ^ < v``). See :func:`fakes.render.text_map`."""
         from .render import text_map
+
         return text_map(self, cols=cols, rows=rows)
 
     # --- internals ----------------------------------------------------------
@@ -363,7 +400,8 @@ class World:
         """Cylinders or the robot moved outside the kinematics: rebuild the
         sensors' view, count a refresh at once, and redo the clearance."""
         self._circles = np.array(
-            [c for i, c in enumerate(self._cyl) if i != self._carried], dtype=float).reshape(-1, 3)
+            [c for i, c in enumerate(self._cyl) if i != self._carried], dtype=float
+        ).reshape(-1, 3)
         self._edits += 1
         self._snapshot = (self._refresh, self._edits, self._x, self._y, self._theta, self._view())
         self._ir_cache_key = self._ambient_cache_key = None
@@ -442,7 +480,15 @@ class World:
         # A robot jammed (say, pushing a block into a corner) stays jammed
         # while its pose, speeds and surroundings stay the same: skip the
         # solver, which would only find the same nothing again.
-        attempt = (x, y, theta, left, right, round(dt, 9), self._edits)  # dt to 1 ns: refresh splits jitter it
+        attempt = (
+            x,
+            y,
+            theta,
+            left,
+            right,
+            round(dt, 9),
+            self._edits,
+        )  # dt to 1 ns: refresh splits jitter it
         if attempt == self._jammed:
             return
         steps = max(1, math.ceil(travel / _SUBSTEP_MM))
@@ -520,19 +566,25 @@ class World:
         return True
 
 
-def _arc(x: float, y: float, theta: float, v: float, w: float, dt: float) -> tuple[float, float, float]:
+def _arc(
+    x: float, y: float, theta: float, v: float, w: float, dt: float
+) -> tuple[float, float, float]:
     """Exact differential-drive motion for ``dt`` s at linear speed ``v``
     mm/s and turn rate ``w`` rad/s: a circular arc (a line when w = 0)."""
     if abs(w) < 1e-9:
         return x + v * math.cos(theta) * dt, y + v * math.sin(theta) * dt, theta
     end = theta + w * dt
     k = v / w
-    return (x + k * (math.sin(end) - math.sin(theta)),
-            y - k * (math.cos(end) - math.cos(theta)),
-            math.remainder(end, math.tau))
+    return (
+        x + k * (math.sin(end) - math.sin(theta)),
+        y - k * (math.cos(end) - math.cos(theta)),
+        math.remainder(end, math.tau),
+    )
 
 
-def _separate(fx: float, fy: float, mx: float, my: float, reach: float) -> tuple[float, float] | None:
+def _separate(
+    fx: float, fy: float, mx: float, my: float, reach: float
+) -> tuple[float, float] | None:
     """If the disc at (mx, my) is closer than ``reach`` to the fixed one at
     (fx, fy), where it must move to (straight away from it); else None."""
     dx, dy = mx - fx, my - fy

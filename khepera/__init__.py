@@ -31,12 +31,20 @@ DEFAULT_PORT = "sim://"
 def __getattr__(name: str) -> Any:
     if name in ("Khepera", "probe"):
         from khepera import robot
+
         return getattr(robot, name)
     if name in ("register_sim_scheme", "SIM_HANDLER_PACKAGE"):
         from khepera import ports
+
         return getattr(ports, name)
     raise AttributeError(f"module 'khepera' has no attribute {name!r}")
 
 
-__all__ = ["Khepera", "probe", "DEFAULT_PORT", "SIM_HANDLER_PACKAGE", "register_sim_scheme",
-           "__version__"]
+__all__ = [
+    "Khepera",
+    "probe",
+    "DEFAULT_PORT",
+    "SIM_HANDLER_PACKAGE",
+    "register_sim_scheme",
+    "__version__",
+]

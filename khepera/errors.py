@@ -22,8 +22,14 @@ class ProtocolError(KheperaError):
     ``port`` (URL or None).
     """
 
-    def __init__(self, message: str, *, command: bytes | None = None,
-                 line: bytes | None = None, port: str | None = None):
+    def __init__(
+        self,
+        message: str,
+        *,
+        command: bytes | None = None,
+        line: bytes | None = None,
+        port: str | None = None,
+    ):
         super().__init__(message)
         self.command = command
         self.line = line
@@ -42,8 +48,14 @@ class UnexpectedLine(ProtocolError):
 class KheperaTimeout(KheperaError):
     """No complete reply arrived before the deadline, after every retry."""
 
-    def __init__(self, message: str, *, command: bytes | None = None,
-                 seen: bytes = b"", port: str | None = None):
+    def __init__(
+        self,
+        message: str,
+        *,
+        command: bytes | None = None,
+        seen: bytes = b"",
+        port: str | None = None,
+    ):
         super().__init__(message)
         self.command = command
         self.seen = seen

@@ -42,8 +42,16 @@ FAR, MEDIUM, CLOSE = 0, 1, 2
 #: The IR response on white paper (K-Team manual via RoadNarrows' default
 #: calibration): (distance mm, raw value). Used to document what thresholds
 #: mean; a real sensor varies with surface colour and from sensor to sensor.
-RESPONSE_CURVE_MM = ((10, 1000), (20, 450), (30, 275), (40, 190),
-                     (50, 150), (60, 125), (80, 100), (100, 80))
+RESPONSE_CURVE_MM = (
+    (10, 1000),
+    (20, 450),
+    (30, 275),
+    (40, 190),
+    (50, 150),
+    (60, 125),
+    (80, 100),
+    (100, 80),
+)
 
 #: Default thresholds on the raw 0..1023 proximity value.
 #: ``medium`` = 200 is just above the highest idle floor reported for real
@@ -82,16 +90,15 @@ def is_int(value: Any) -> bool:
     return isinstance(value, int) and not isinstance(value, bool)
 
 
-def _speed_pair(pair: Any, where: str,
-                error: type[KheperaError] = ConfigError) -> tuple[int, int]:
+def _speed_pair(pair: Any, where: str, error: type[KheperaError] = ConfigError) -> tuple[int, int]:
     """Validate one (left, right) speed pair, pulses per 10 ms."""
-    if (not isinstance(pair, (tuple, list)) or len(pair) != 2
-            or not all(is_int(v) for v in pair)):
+    if not isinstance(pair, (tuple, list)) or len(pair) != 2 or not all(is_int(v) for v in pair):
         raise error(f"{where}: {pair!r} is not a (left, right) pair of integer speeds.")
     left, right = pair
     if not (-SPEED_MAX <= left <= SPEED_MAX and -SPEED_MAX <= right <= SPEED_MAX):
-        raise error(f"{where}: speed pair {pair!r} is outside -{SPEED_MAX}..{SPEED_MAX} "
-                    "pulses per 10 ms.")
+        raise error(
+            f"{where}: speed pair {pair!r} is outside -{SPEED_MAX}..{SPEED_MAX} pulses per 10 ms."
+        )
     return int(left), int(right)
 
 
@@ -163,7 +170,8 @@ class ActionSet:
         if checked not in self._set:
             raise DiscretizationError(
                 f"action {list(checked)} is not in the action set "
-                f"{[list(p) for p in self._pairs]}; use nearest() to map it on purpose.")
+                f"{[list(p) for p in self._pairs]}; use nearest() to map it on purpose."
+            )
         return f"{ACTION_PREFIX}{checked[0]},{checked[1]}"
 
     def pair(self, symbol: str) -> tuple[int, int]:
@@ -185,8 +193,10 @@ class ActionSet:
         alphabet only through this call: :meth:`symbol` refuses to guess.
         """
         left, right = _speed_pair(pair, "action", error=DiscretizationError)
-        return min(self._pairs, key=lambda p: ((p[0] - left) ** 2 + (p[1] - right) ** 2,
-                                               abs(p[0]) + abs(p[1]), p))
+        return min(
+            self._pairs,
+            key=lambda p: ((p[0] - left) ** 2 + (p[1] - right) ** 2, abs(p[0]) + abs(p[1]), p),
+        )
 
     def to_dict(self) -> dict[str, Any]:
         return {"pairs": [list(p) for p in self._pairs]}
@@ -194,8 +204,9 @@ class ActionSet:
     @classmethod
     def from_dict(cls, data: Any) -> ActionSet:
         if not isinstance(data, Mapping) or set(data) != {"pairs"}:
-            raise ConfigError(f"action set: expected {{'pairs': [[left, right], ...]}}, "
-                              f"got {short_repr(data)}.")
+            raise ConfigError(
+                f"action set: expected {{'pairs': [[left, right], ...]}}, got {short_repr(data)}."
+            )
         if not isinstance(data["pairs"], list):
             raise ConfigError(f"action set: 'pairs' is {short_repr(data['pairs'])}, not a list.")
         return cls(data["pairs"])
@@ -220,9 +231,15 @@ SPIN = 3
 #: "back-left" is the twist (x=-1, th=-1) of teleop_twist_keyboard: reversing
 #: with the right wheel faster. Values: (left, right), pulses per 10 ms.
 TELEOP_KEYS: dict[str, tuple[int, int]] = {
-    "u": (ARC_INNER, CRUISE), "i": (CRUISE, CRUISE), "o": (CRUISE, ARC_INNER),
-    "j": (-SPIN, SPIN), "k": (0, 0), "l": (SPIN, -SPIN),
-    "m": (-ARC_INNER, -CRUISE), ",": (-CRUISE, -CRUISE), ".": (-CRUISE, -ARC_INNER),
+    "u": (ARC_INNER, CRUISE),
+    "i": (CRUISE, CRUISE),
+    "o": (CRUISE, ARC_INNER),
+    "j": (-SPIN, SPIN),
+    "k": (0, 0),
+    "l": (SPIN, -SPIN),
+    "m": (-ARC_INNER, -CRUISE),
+    ",": (-CRUISE, -CRUISE),
+    ".": (-CRUISE, -ARC_INNER),
 }
 
 #: The nine pairs of :data:`TELEOP_KEYS`: about ten actions, as in the paper.
@@ -284,16 +301,26 @@ class Discretizer:
         actions: the action alphabet; an action outside it is an error.
     """
 
-    def __init__(self, thresholds: tuple[int, int] = (DEFAULT_MEDIUM, DEFAULT_CLOSE),
-                 actions: ActionSet = DEFAULT_ACTIONS):
-        if (not isinstance(thresholds, (tuple, list)) or len(thresholds) != 2
-                or not all(is_int(v) for v in thresholds)):
-            raise ConfigError(f"discretizer thresholds: {short_repr(thresholds)} is not a pair of "
-                              "integers (medium, close).")
+    def __init__(
+        self,
+        thresholds: tuple[int, int] = (DEFAULT_MEDIUM, DEFAULT_CLOSE),
+        actions: ActionSet = DEFAULT_ACTIONS,
+    ):
+        if (
+            not isinstance(thresholds, (tuple, list))
+            or len(thresholds) != 2
+            or not all(is_int(v) for v in thresholds)
+        ):
+            raise ConfigError(
+                f"discretizer thresholds: {short_repr(thresholds)} is not a pair of "
+                "integers (medium, close)."
+            )
         medium, close = thresholds
         if not 0 < medium < close <= SENSOR_MAX:
-            raise ConfigError(f"discretizer thresholds: medium {medium} and close {close} must "
-                              f"satisfy 0 < medium < close <= {SENSOR_MAX}.")
+            raise ConfigError(
+                f"discretizer thresholds: medium {medium} and close {close} must "
+                f"satisfy 0 < medium < close <= {SENSOR_MAX}."
+            )
         if not isinstance(actions, ActionSet):
             raise ConfigError(f"discretizer actions: {short_repr(actions)} is not an ActionSet.")
         self.medium = int(medium)
@@ -311,15 +338,17 @@ class Discretizer:
     def level(self, value: int) -> int:
         """0 far, 1 medium, 2 close for one raw proximity value."""
         if not is_int(value) or not 0 <= value <= SENSOR_MAX:
-            raise DiscretizationError(f"proximity value {value!r} is not an integer in "
-                                      f"0..{SENSOR_MAX}.")
+            raise DiscretizationError(
+                f"proximity value {value!r} is not an integer in 0..{SENSOR_MAX}."
+            )
         return CLOSE if value >= self.close else MEDIUM if value >= self.medium else FAR
 
     def observation(self, proximity: Sequence[int]) -> str:
         """``"y:dddddddd"`` for the eight raw proximity values."""
         if isinstance(proximity, (str, bytes)) or len(proximity) != SENSOR_COUNT:
-            raise DiscretizationError(f"proximity {short_repr(proximity)} does not have "
-                                      f"{SENSOR_COUNT} values.")
+            raise DiscretizationError(
+                f"proximity {short_repr(proximity)} does not have {SENSOR_COUNT} values."
+            )
         return OBSERVATION_PREFIX + "".join(str(self.level(v)) for v in proximity)
 
     def action(self, pair: tuple[int, int]) -> str:
@@ -360,26 +389,40 @@ class Discretizer:
         if set(settings) != expected:
             missing = sorted(expected - set(settings))
             extra = sorted(set(settings) - expected, key=str)
-            raise ConfigError("discretizer settings: " + "; ".join(
-                part for part in (missing and f"missing {', '.join(missing)}",
-                                  extra and f"unknown {', '.join(_printable(k) for k in extra)}")
-                             if part)
-                + ".")
+            raise ConfigError(
+                "discretizer settings: "
+                + "; ".join(
+                    part
+                    for part in (
+                        missing and f"missing {', '.join(missing)}",
+                        extra and f"unknown {', '.join(_printable(k) for k in extra)}",
+                    )
+                    if part
+                )
+                + "."
+            )
         if settings["format"] != SETTINGS_FORMAT:
-            raise ConfigError(f"discretizer settings: format is {short_repr(settings['format'])}, "
-                              f"expected {SETTINGS_FORMAT!r}.")
+            raise ConfigError(
+                f"discretizer settings: format is {short_repr(settings['format'])}, "
+                f"expected {SETTINGS_FORMAT!r}."
+            )
         if not is_int(settings["version"]) or settings["version"] != SETTINGS_VERSION:
-            raise ConfigError(f"discretizer settings: version {short_repr(settings['version'])} "
-                              f"is not supported (this program reads version {SETTINGS_VERSION}).")
+            raise ConfigError(
+                f"discretizer settings: version {short_repr(settings['version'])} "
+                f"is not supported (this program reads version {SETTINGS_VERSION})."
+            )
         thresholds = settings["thresholds"]
         if not isinstance(thresholds, Mapping) or set(thresholds) != {"medium", "close"}:
-            raise ConfigError(f"discretizer settings: thresholds {short_repr(thresholds)} is not "
-                              "{'medium': int, 'close': int}.")
+            raise ConfigError(
+                f"discretizer settings: thresholds {short_repr(thresholds)} is not "
+                "{'medium': int, 'close': int}."
+            )
         if not isinstance(settings["actions"], list):
-            raise ConfigError(f"discretizer settings: actions {short_repr(settings['actions'])} "
-                              "is not a list of [left, right] pairs.")
-        return cls((thresholds["medium"], thresholds["close"]),
-                   ActionSet(settings["actions"]))
+            raise ConfigError(
+                f"discretizer settings: actions {short_repr(settings['actions'])} "
+                "is not a list of [left, right] pairs."
+            )
+        return cls((thresholds["medium"], thresholds["close"]), ActionSet(settings["actions"]))
 
     def __eq__(self, other: object) -> bool:
         if not isinstance(other, Discretizer):
@@ -401,14 +444,16 @@ class Discretizer:
             raise ConfigError(
                 f"{other_name} was discretized with other proximity thresholds: medium "
                 f"{other.medium}, close {other.close} there against medium {self.medium}, "
-                f"close {self.close} here.")
+                f"close {self.close} here."
+            )
         if self.actions != other.actions:
             only_here = sorted(set(self.actions) - set(other.actions))
             only_there = sorted(set(other.actions) - set(self.actions))
             raise ConfigError(
                 f"{other_name} uses another action set: "
                 f"{[list(p) for p in only_there] or 'nothing'} only there, "
-                f"{[list(p) for p in only_here] or 'nothing'} only here.")
+                f"{[list(p) for p in only_here] or 'nothing'} only here."
+            )
 
 
 def is_action(symbol: object) -> bool:
@@ -424,14 +469,29 @@ def is_observation(symbol: object) -> bool:
 def observation_levels(symbol: str) -> tuple[int, ...]:
     """The eight levels (0 far, 1 medium, 2 close) of an observation symbol."""
     if not is_observation(symbol):
-        raise DiscretizationError(f"{symbol!r} is not an observation symbol 'y:' + "
-                                  f"{SENSOR_COUNT} digits 0..2.")
-    return tuple(int(c) for c in symbol[len(OBSERVATION_PREFIX):])
+        raise DiscretizationError(
+            f"{symbol!r} is not an observation symbol 'y:' + {SENSOR_COUNT} digits 0..2."
+        )
+    return tuple(int(c) for c in symbol[len(OBSERVATION_PREFIX) :])
 
 
 __all__ = [
-    "ACTION_PREFIX", "OBSERVATION_PREFIX", "FAR", "MEDIUM", "CLOSE",
-    "RESPONSE_CURVE_MM", "proximity_value", "DEFAULT_MEDIUM", "DEFAULT_CLOSE", "TELEOP_KEYS",
-    "DEFAULT_ACTIONS", "ActionSet", "Discretizer", "DiscretizationError",
-    "distance_mm", "is_action", "is_observation", "observation_levels",
+    "ACTION_PREFIX",
+    "OBSERVATION_PREFIX",
+    "FAR",
+    "MEDIUM",
+    "CLOSE",
+    "RESPONSE_CURVE_MM",
+    "proximity_value",
+    "DEFAULT_MEDIUM",
+    "DEFAULT_CLOSE",
+    "TELEOP_KEYS",
+    "DEFAULT_ACTIONS",
+    "ActionSet",
+    "Discretizer",
+    "DiscretizationError",
+    "distance_mm",
+    "is_action",
+    "is_observation",
+    "observation_levels",
 ]

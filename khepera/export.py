@@ -40,15 +40,19 @@ INSTALL_HINT = "pip install 'khepera-psl[mcap]'"
 
 _INT = {"type": "integer"}
 _PAIR = {"type": "array", "items": _INT, "minItems": 2, "maxItems": 2}
-_EIGHT = {"type": "array", "items": {"type": "integer", "minimum": 0, "maximum": 1023},
-          "minItems": 8, "maxItems": 8}
+_EIGHT = {
+    "type": "array",
+    "items": {"type": "integer", "minimum": 0, "maximum": 1023},
+    "minItems": 8,
+    "maxItems": 8,
+}
 _NAMES = {"type": "array", "items": {"type": "string"}, "uniqueItems": True}
 
 STAGE_SCHEMA = {
     "$schema": "https://json-schema.org/draft/2020-12/schema",
     "title": "khepera.Stage",
     "description": "One stage of the sensor-motor loop: the action u_k and the observation "
-                   "after it.",
+    "after it.",
     "type": "object",
     "properties": {
         "k": {"type": "integer", "minimum": 0, "description": "stage index"},
@@ -100,8 +104,9 @@ def _writer_class() -> type[Writer]:
     try:
         from mcap.writer import Writer
     except ImportError:
-        raise MissingExtra(f"MCAP export needs the mcap package, which is not installed: "
-                           f"{INSTALL_HINT}.") from None
+        raise MissingExtra(
+            f"MCAP export needs the mcap package, which is not installed: {INSTALL_HINT}."
+        ) from None
     return Writer
 
 
@@ -120,13 +125,19 @@ def _epoch_ns(start: str | None) -> int:
     delta = moment - _EPOCH
     nanoseconds = ((delta.days * 86400 + delta.seconds) * 10**6 + delta.microseconds) * 1000
     if nanoseconds < 0:
-        raise RecordingError(f"the recording starts at {start}, before 1970, which MCAP's "
-                             "unsigned timestamps cannot hold.")
+        raise RecordingError(
+            f"the recording starts at {start}, before 1970, which MCAP's "
+            "unsigned timestamps cannot hold."
+        )
     return nanoseconds
 
 
-def export_mcap(recording: Recording | str | os.PathLike[str], out: str | os.PathLike[str], *,
-                overwrite: bool = False) -> ExportSummary:
+def export_mcap(
+    recording: Recording | str | os.PathLike[str],
+    out: str | os.PathLike[str],
+    *,
+    overwrite: bool = False,
+) -> ExportSummary:
     """Write ``recording`` (a :class:`Recording` or a path) as MCAP to ``out``.
 
     The file appears complete or not at all (written beside, then renamed).
@@ -145,8 +156,10 @@ def export_mcap(recording: Recording | str | os.PathLike[str], out: str | os.Pat
     for stage in recording.stages:
         log_time = base_ns + int(round(stage.t * 1e9))
         if log_time > _UINT64_MAX:
-            raise RecordingError(f"stage k={stage.k} at t={stage.t} s is too late for MCAP's "
-                                 "64-bit nanosecond timestamps.")
+            raise RecordingError(
+                f"stage k={stage.k} at t={stage.t} s is too late for MCAP's "
+                "64-bit nanosecond timestamps."
+            )
         times.append(log_time)
 
     partial = out.with_name(out.name + ".partial")
@@ -156,30 +169,46 @@ def export_mcap(recording: Recording | str | os.PathLike[str], out: str | os.Pat
             writer = Writer(stream)
             writer.start(profile=PROFILE, library="khepera-psl")
             stage_schema = writer.register_schema(
-                name="khepera.Stage", encoding="jsonschema",
-                data=json.dumps(STAGE_SCHEMA).encode())
+                name="khepera.Stage", encoding="jsonschema", data=json.dumps(STAGE_SCHEMA).encode()
+            )
             marks_schema = writer.register_schema(
-                name="khepera.Marks", encoding="jsonschema",
-                data=json.dumps(MARKS_SCHEMA).encode())
+                name="khepera.Marks", encoding="jsonschema", data=json.dumps(MARKS_SCHEMA).encode()
+            )
             stage_channel = writer.register_channel(
-                topic=STAGE_TOPIC, message_encoding="json", schema_id=stage_schema)
+                topic=STAGE_TOPIC, message_encoding="json", schema_id=stage_schema
+            )
             marks_channel = writer.register_channel(
-                topic=MARKS_TOPIC, message_encoding="json", schema_id=marks_schema)
-            writer.add_metadata(METADATA_NAME, {
-                key: json.dumps(value) for key, value in recording.header.to_dict().items()})
+                topic=MARKS_TOPIC, message_encoding="json", schema_id=marks_schema
+            )
+            writer.add_metadata(
+                METADATA_NAME,
+                {key: json.dumps(value) for key, value in recording.header.to_dict().items()},
+            )
             previous: frozenset[str] | None = None
             for sequence, (stage, log_time) in enumerate(zip(recording.stages, times)):
-                writer.add_message(channel_id=stage_channel, log_time=log_time,
-                                   publish_time=log_time, sequence=sequence,
-                                   data=json.dumps(stage_to_dict(stage)).encode())
+                writer.add_message(
+                    channel_id=stage_channel,
+                    log_time=log_time,
+                    publish_time=log_time,
+                    sequence=sequence,
+                    data=json.dumps(stage_to_dict(stage)).encode(),
+                )
                 if previous is None or stage.marks != previous:
                     before = previous or frozenset()
-                    change = {"k": stage.k, "t": stage.t, "marks": sorted(stage.marks),
-                              "started": sorted(stage.marks - before),
-                              "ended": sorted(before - stage.marks)}
-                    writer.add_message(channel_id=marks_channel, log_time=log_time,
-                                       publish_time=log_time, sequence=mark_changes,
-                                       data=json.dumps(change).encode())
+                    change = {
+                        "k": stage.k,
+                        "t": stage.t,
+                        "marks": sorted(stage.marks),
+                        "started": sorted(stage.marks - before),
+                        "ended": sorted(before - stage.marks),
+                    }
+                    writer.add_message(
+                        channel_id=marks_channel,
+                        log_time=log_time,
+                        publish_time=log_time,
+                        sequence=mark_changes,
+                        data=json.dumps(change).encode(),
+                    )
                     mark_changes += 1
                     previous = stage.marks
             writer.finish()
@@ -189,9 +218,16 @@ def export_mcap(recording: Recording | str | os.PathLike[str], out: str | os.Pat
     finally:
         if partial.exists():
             partial.unlink()
-    return ExportSummary(path=str(out), stages=len(recording.stages),
-                         mark_changes=mark_changes)
+    return ExportSummary(path=str(out), stages=len(recording.stages), mark_changes=mark_changes)
 
 
-__all__ = ["STAGE_TOPIC", "MARKS_TOPIC", "METADATA_NAME", "STAGE_SCHEMA", "MARKS_SCHEMA",
-           "MissingExtra", "ExportSummary", "export_mcap"]
+__all__ = [
+    "STAGE_TOPIC",
+    "MARKS_TOPIC",
+    "METADATA_NAME",
+    "STAGE_SCHEMA",
+    "MARKS_SCHEMA",
+    "MissingExtra",
+    "ExportSummary",
+    "export_mcap",
+]

@@ -15,6 +15,7 @@ import serial.tools.list_ports
 
 from khepera.errors import KheperaError, PortError
 
+
 class SerialPort(Protocol):
     """What the driver uses of a port: a pyserial port (a device, or a URL
     handler's such as ``sim://``) or a test's stand-in."""
@@ -48,14 +49,16 @@ def register_sim_scheme() -> None:
     if SIM_HANDLER_PACKAGE not in serial.protocol_handler_packages:
         serial.protocol_handler_packages.append(SIM_HANDLER_PACKAGE)
 
+
 #: Shown with the real ports: the simulated robot needs no hardware.
 SIMULATED_PORT_HINT = "sim:// (the simulated robot)"
 
 
 def available_ports() -> list[tuple[str, str]]:
     """The serial ports on this machine: (device, description), sorted."""
-    return sorted((port.device, port.description or "")
-                  for port in serial.tools.list_ports.comports())
+    return sorted(
+        (port.device, port.description or "") for port in serial.tools.list_ports.comports()
+    )
 
 
 def describe_available_ports() -> str:
@@ -87,8 +90,13 @@ def open_port(url: str, *, baudrate: int, timeout: float) -> SerialPort:
     do exist (or how to get access, for permission denied).
     """
     register_sim_scheme()
-    options: dict[str, Any] = dict(baudrate=baudrate, bytesize=serial.EIGHTBITS, parity=serial.PARITY_NONE,
-                   stopbits=serial.STOPBITS_TWO, timeout=timeout)
+    options: dict[str, Any] = dict(
+        baudrate=baudrate,
+        bytesize=serial.EIGHTBITS,
+        parity=serial.PARITY_NONE,
+        stopbits=serial.STOPBITS_TWO,
+        timeout=timeout,
+    )
     if not _is_url(url):
         # A device another program holds should fail loudly, not share bytes.
         options["exclusive"] = True
@@ -105,16 +113,22 @@ def _explain(url: str, baudrate: int, error: BaseException) -> str:
     text = str(error)
     if isinstance(error, ValueError) and "not known" in text:
         scheme = url.split("://", 1)[0]
-        return (f"cannot open {url}: no handler for URLs starting {scheme}:// "
-                f"({describe_available_ports()}).")
+        return (
+            f"cannot open {url}: no handler for URLs starting {scheme}:// "
+            f"({describe_available_ports()})."
+        )
     if number == errno.ENOENT or "No such file" in text or "could not find" in text.lower():
         return f"cannot open {url}: no such port ({describe_available_ports()})."
     if number in (errno.EACCES, errno.EPERM) or "Permission denied" in text:
-        return (f"cannot open {url}: permission denied; add yourself to the port's group "
-                f"(usually: sudo usermod -aG dialout $USER, then log in again).")
+        return (
+            f"cannot open {url}: permission denied; add yourself to the port's group "
+            f"(usually: sudo usermod -aG dialout $USER, then log in again)."
+        )
     if number in (errno.EBUSY, errno.EAGAIN) or "busy" in text.lower() or "lock" in text.lower():
-        return (f"cannot open {url}: the port is busy (another program has it open; "
-                f"close it and retry).")
+        return (
+            f"cannot open {url}: the port is busy (another program has it open; "
+            f"close it and retry)."
+        )
     if isinstance(error, KeyError):
         return f"cannot open {url}: pyserial does not accept an option of this URL ({text})."
     if isinstance(error, ValueError):

@@ -42,15 +42,15 @@ BITS_PER_BYTE = 11
 BAUD_RATES = (9600, 19200, 38400, 57600, 115200)
 DEFAULT_BAUD = 38400
 
-SPEED_MAX = 127                 # D: pulses per 10 ms (about 8 mm/s each)
-MEASURED_SPEED_MAX = 255        # E: plausibility bound for measured speed
+SPEED_MAX = 127  # D: pulses per 10 ms (about 8 mm/s each)
+MEASURED_SPEED_MAX = 255  # E: plausibility bound for measured speed
 POSITION_TARGET_MAX = 2**23 - 2  # C: encoder pulses
 COUNTER_MIN, COUNTER_MAX = -(2**31), 2**31 - 1  # G/H: 32-bit counters
-PWM_MAX = 255                   # P
-SENSOR_MAX = 1023               # N/O/I: 10-bit A/D
-PID_MAX = 32767                 # A/F gains
-ADC_CHANNELS = 6                # I: channels 0..5
-BUS_ADDRESS_MAX = 63            # R/W extension bus
+PWM_MAX = 255  # P
+SENSOR_MAX = 1023  # N/O/I: 10-bit A/D
+PID_MAX = 32767  # A/F gains
+ADC_CHANNELS = 6  # I: channels 0..5
+BUS_ADDRESS_MAX = 63  # R/W extension bus
 SENSOR_COUNT = 8
 
 
@@ -101,67 +101,160 @@ def _eight(prefix: str) -> tuple[Field, ...]:
     return tuple(Field(f"{prefix}{i}", 0, SENSOR_MAX) for i in range(SENSOR_COUNT))
 
 
-_LR_SPEED = (Field("left", -SPEED_MAX, SPEED_MAX, "pulses/10ms"),
-             Field("right", -SPEED_MAX, SPEED_MAX, "pulses/10ms"))
+_LR_SPEED = (
+    Field("left", -SPEED_MAX, SPEED_MAX, "pulses/10ms"),
+    Field("right", -SPEED_MAX, SPEED_MAX, "pulses/10ms"),
+)
 
-COMMANDS: dict[str, CommandSpec] = {spec.letter: spec for spec in (
-    CommandSpec("A", "set_speed_pid", _pid(""), (),
-                "speed controller PID gains; default 3800,800,100"),
-    CommandSpec("B", "version", (), (), "BIOS and protocol versions, e.g. b,5.02,5.01",
-                reply_kind="versions"),
-    CommandSpec("C", "move_to",
-                (Field("left", -POSITION_TARGET_MAX, POSITION_TARGET_MAX, "pulses"),
-                 Field("right", -POSITION_TARGET_MAX, POSITION_TARGET_MAX, "pulses")), (),
-                "position to reach (position mode), encoder pulses"),
-    CommandSpec("D", "set_speed", _LR_SPEED, (),
-                "wheel speeds, pulses per 10 ms (1 unit ~ 8 mm/s)"),
-    CommandSpec("E", "read_speed", (),
-                (Field("left", -MEASURED_SPEED_MAX, MEASURED_SPEED_MAX, "pulses/10ms"),
-                 Field("right", -MEASURED_SPEED_MAX, MEASURED_SPEED_MAX, "pulses/10ms")),
-                "instantaneous wheel speeds"),
-    CommandSpec("F", "set_position_pid", _pid(""), (),
-                "position controller PID gains; default 3000,20,4000"),
-    CommandSpec("G", "set_position",
-                (Field("left", COUNTER_MIN, COUNTER_MAX, "pulses"),
-                 Field("right", COUNTER_MIN, COUNTER_MAX, "pulses")), (),
-                "set the 32-bit position counters"),
-    CommandSpec("H", "read_position", (),
-                (Field("left", COUNTER_MIN, COUNTER_MAX, "pulses"),
-                 Field("right", COUNTER_MIN, COUNTER_MAX, "pulses")),
-                "read the position counters, ~12 pulses per mm"),
-    CommandSpec("I", "read_adc", (Field("channel", 0, ADC_CHANNELS - 1),),
-                (Field("value", 0, SENSOR_MAX),),
-                "10-bit A/D converter, 0..4.096 V"),
-    CommandSpec("J", "set_profile",
-                (Field("max_speed_left", 0, SPEED_MAX, "pulses/10ms"),
-                 Field("acceleration_left", 0, 255, "pulses/256/10ms^2"),
-                 Field("max_speed_right", 0, SPEED_MAX, "pulses/10ms"),
-                 Field("acceleration_right", 0, 255, "pulses/256/10ms^2")), (),
-                "speed profile of position mode; default 20,64,20,64"),
-    CommandSpec("K", "motion_status", (),
-                (Field("on_target_left", 0, 1), Field("mode_left", 0, 1),
-                 Field("error_left", COUNTER_MIN, COUNTER_MAX, "pulses"),
-                 Field("on_target_right", 0, 1), Field("mode_right", 0, 1),
-                 Field("error_right", COUNTER_MIN, COUNTER_MAX, "pulses")),
-                "motion controller status; mode 0 = speed, 1 = position"),
-    CommandSpec("L", "set_led", (Field("led", 0, 1), Field("action", 0, 2)), (),
-                "LED 0 or 1; action 0 off, 1 on, 2 toggle"),
-    CommandSpec("N", "read_proximity", (), _eight("ir"),
-                "eight IR proximity values, 0..1023, higher = closer"),
-    CommandSpec("O", "read_ambient", (), _eight("ambient"),
-                "eight ambient light values, 0..1023, lower = brighter, ~500 dark"),
-    CommandSpec("P", "set_pwm",
-                (Field("left", -PWM_MAX, PWM_MAX), Field("right", -PWM_MAX, PWM_MAX)), (),
-                "direct motor PWM"),
-    CommandSpec("R", "read_bus", (Field("address", 0, BUS_ADDRESS_MAX),),
-                (Field("byte", 0, 255),), "read the extension bus"),
-    CommandSpec("T", "turret", (Field("turret", 0, 255),), (),
-                "pass a command to a turret: T,id,LETTER[,args]; reply t,id,letter[,values]",
-                reply_kind="turret"),
-    CommandSpec("W", "write_bus",
-                (Field("data", 0, 255), Field("address", 0, BUS_ADDRESS_MAX)), (),
-                "write the extension bus (data first, then address)"),
-)}
+COMMANDS: dict[str, CommandSpec] = {
+    spec.letter: spec
+    for spec in (
+        CommandSpec(
+            "A", "set_speed_pid", _pid(""), (), "speed controller PID gains; default 3800,800,100"
+        ),
+        CommandSpec(
+            "B",
+            "version",
+            (),
+            (),
+            "BIOS and protocol versions, e.g. b,5.02,5.01",
+            reply_kind="versions",
+        ),
+        CommandSpec(
+            "C",
+            "move_to",
+            (
+                Field("left", -POSITION_TARGET_MAX, POSITION_TARGET_MAX, "pulses"),
+                Field("right", -POSITION_TARGET_MAX, POSITION_TARGET_MAX, "pulses"),
+            ),
+            (),
+            "position to reach (position mode), encoder pulses",
+        ),
+        CommandSpec(
+            "D", "set_speed", _LR_SPEED, (), "wheel speeds, pulses per 10 ms (1 unit ~ 8 mm/s)"
+        ),
+        CommandSpec(
+            "E",
+            "read_speed",
+            (),
+            (
+                Field("left", -MEASURED_SPEED_MAX, MEASURED_SPEED_MAX, "pulses/10ms"),
+                Field("right", -MEASURED_SPEED_MAX, MEASURED_SPEED_MAX, "pulses/10ms"),
+            ),
+            "instantaneous wheel speeds",
+        ),
+        CommandSpec(
+            "F",
+            "set_position_pid",
+            _pid(""),
+            (),
+            "position controller PID gains; default 3000,20,4000",
+        ),
+        CommandSpec(
+            "G",
+            "set_position",
+            (
+                Field("left", COUNTER_MIN, COUNTER_MAX, "pulses"),
+                Field("right", COUNTER_MIN, COUNTER_MAX, "pulses"),
+            ),
+            (),
+            "set the 32-bit position counters",
+        ),
+        CommandSpec(
+            "H",
+            "read_position",
+            (),
+            (
+                Field("left", COUNTER_MIN, COUNTER_MAX, "pulses"),
+                Field("right", COUNTER_MIN, COUNTER_MAX, "pulses"),
+            ),
+            "read the position counters, ~12 pulses per mm",
+        ),
+        CommandSpec(
+            "I",
+            "read_adc",
+            (Field("channel", 0, ADC_CHANNELS - 1),),
+            (Field("value", 0, SENSOR_MAX),),
+            "10-bit A/D converter, 0..4.096 V",
+        ),
+        CommandSpec(
+            "J",
+            "set_profile",
+            (
+                Field("max_speed_left", 0, SPEED_MAX, "pulses/10ms"),
+                Field("acceleration_left", 0, 255, "pulses/256/10ms^2"),
+                Field("max_speed_right", 0, SPEED_MAX, "pulses/10ms"),
+                Field("acceleration_right", 0, 255, "pulses/256/10ms^2"),
+            ),
+            (),
+            "speed profile of position mode; default 20,64,20,64",
+        ),
+        CommandSpec(
+            "K",
+            "motion_status",
+            (),
+            (
+                Field("on_target_left", 0, 1),
+                Field("mode_left", 0, 1),
+                Field("error_left", COUNTER_MIN, COUNTER_MAX, "pulses"),
+                Field("on_target_right", 0, 1),
+                Field("mode_right", 0, 1),
+                Field("error_right", COUNTER_MIN, COUNTER_MAX, "pulses"),
+            ),
+            "motion controller status; mode 0 = speed, 1 = position",
+        ),
+        CommandSpec(
+            "L",
+            "set_led",
+            (Field("led", 0, 1), Field("action", 0, 2)),
+            (),
+            "LED 0 or 1; action 0 off, 1 on, 2 toggle",
+        ),
+        CommandSpec(
+            "N",
+            "read_proximity",
+            (),
+            _eight("ir"),
+            "eight IR proximity values, 0..1023, higher = closer",
+        ),
+        CommandSpec(
+            "O",
+            "read_ambient",
+            (),
+            _eight("ambient"),
+            "eight ambient light values, 0..1023, lower = brighter, ~500 dark",
+        ),
+        CommandSpec(
+            "P",
+            "set_pwm",
+            (Field("left", -PWM_MAX, PWM_MAX), Field("right", -PWM_MAX, PWM_MAX)),
+            (),
+            "direct motor PWM",
+        ),
+        CommandSpec(
+            "R",
+            "read_bus",
+            (Field("address", 0, BUS_ADDRESS_MAX),),
+            (Field("byte", 0, 255),),
+            "read the extension bus",
+        ),
+        CommandSpec(
+            "T",
+            "turret",
+            (Field("turret", 0, 255),),
+            (),
+            "pass a command to a turret: T,id,LETTER[,args]; reply t,id,letter[,values]",
+            reply_kind="turret",
+        ),
+        CommandSpec(
+            "W",
+            "write_bus",
+            (Field("data", 0, 255), Field("address", 0, BUS_ADDRESS_MAX)),
+            (),
+            "write the extension bus (data first, then address)",
+        ),
+    )
+}
 
 
 # ---------------------------------------------------------------------------
@@ -191,6 +284,7 @@ _REPLY_SHAPE = re.compile(rb"[A-Za-z](?:,.*)?", re.DOTALL)
 
 
 # --- typed replies ---------------------------------------------------------
+
 
 @dataclass(frozen=True)
 class Ack:
@@ -286,8 +380,18 @@ class TurretReply:
     values: tuple[int, ...] = ()
 
 
-Reply = (Ack | Versions | Speed | Position | Proximity | Ambient | MotionStatus
-         | AdcValue | BusByte | TurretReply)
+Reply = (
+    Ack
+    | Versions
+    | Speed
+    | Position
+    | Proximity
+    | Ambient
+    | MotionStatus
+    | AdcValue
+    | BusByte
+    | TurretReply
+)
 
 # How the integer fields of each reading become its typed value.
 _READING_TYPES: dict[str, Callable[[Sequence[int]], Reply]] = {
@@ -310,8 +414,14 @@ def _reading_fields(reply: Reply) -> tuple[str, tuple[int, ...]]:
     if isinstance(reply, AdcValue):
         return "I", (reply.value,)
     if isinstance(reply, MotionStatus):
-        return "K", (int(reply.on_target_left), reply.mode_left, reply.error_left,
-                     int(reply.on_target_right), reply.mode_right, reply.error_right)
+        return "K", (
+            int(reply.on_target_left),
+            reply.mode_left,
+            reply.error_left,
+            int(reply.on_target_right),
+            reply.mode_right,
+            reply.error_right,
+        )
     if isinstance(reply, Proximity):
         return "N", tuple(reply.values)
     if isinstance(reply, Ambient):
@@ -323,6 +433,7 @@ def _reading_fields(reply: Reply) -> tuple[str, tuple[int, ...]]:
 
 # --- commands ----------------------------------------------------------------
 
+
 def _show(data: bytes, limit: int = 60) -> str:
     """Bytes for a message: Python's repr, cut to ``limit`` bytes."""
     if len(data) > limit:
@@ -333,12 +444,16 @@ def _show(data: bytes, limit: int = 60) -> str:
 def _check_int(letter: str, field: Field, value: object) -> int:
     # bool is an int subclass, but True as a wheel speed is a bug, not a 1.
     if isinstance(value, bool) or not isinstance(value, numbers.Integral):
-        raise ValueError(f"command {letter}: {field.name} must be an integer in "
-                         f"{field.lo}..{field.hi}, not {value!r}")
+        raise ValueError(
+            f"command {letter}: {field.name} must be an integer in "
+            f"{field.lo}..{field.hi}, not {value!r}"
+        )
     number = int(value)
     if not field.accepts(number):
-        raise ValueError(f"command {letter}: {field.name} = {number} is outside "
-                         f"{field.lo}..{field.hi}{' ' + field.unit if field.unit else ''}")
+        raise ValueError(
+            f"command {letter}: {field.name} = {number} is outside "
+            f"{field.lo}..{field.hi}{' ' + field.unit if field.unit else ''}"
+        )
     return number
 
 
@@ -362,33 +477,45 @@ class Command:
     def __post_init__(self) -> None:
         spec = COMMANDS.get(self.letter) if isinstance(self.letter, str) else None
         if spec is None:
-            raise ValueError(f"{self.letter!r} is not a command of the Khepera II "
-                             f"protocol (known: {' '.join(COMMANDS)})")
+            raise ValueError(
+                f"{self.letter!r} is not a command of the Khepera II "
+                f"protocol (known: {' '.join(COMMANDS)})"
+            )
         args = tuple(self.args)
         if spec.reply_kind == "turret":
             if len(args) < 1:
-                raise ValueError("command T: needs a turret id (0..255) and a turret command letter")
+                raise ValueError(
+                    "command T: needs a turret id (0..255) and a turret command letter"
+                )
             checked = [_check_int("T", spec.args[0], args[0])]
             checked += [_check_int("T", _TURRET_ARG, a) for a in args[1:]]
             turret_letter = self.turret_letter
-            if not (isinstance(turret_letter, str) and len(turret_letter) == 1
-                    and "A" <= turret_letter <= "Z"):
-                raise ValueError(f"command T: the turret command must be one upper-case "
-                                 f"letter A..Z, not {turret_letter!r}")
+            if not (
+                isinstance(turret_letter, str)
+                and len(turret_letter) == 1
+                and "A" <= turret_letter <= "Z"
+            ):
+                raise ValueError(
+                    f"command T: the turret command must be one upper-case "
+                    f"letter A..Z, not {turret_letter!r}"
+                )
         else:
             if self.turret_letter is not None:
                 raise ValueError(f"command {self.letter}: only T takes a turret command letter")
             fields = spec.args
             if len(args) == len(fields) and all(
-                    type(a) is int and f.lo <= a <= f.hi for f, a in zip(fields, args)):
+                type(a) is int and f.lo <= a <= f.hi for f, a in zip(fields, args)
+            ):
                 # The common case, plain ints in range: what _check_int would
                 # return, without its per-field calls (every stage builds D).
                 object.__setattr__(self, "args", args)
                 return
             if len(args) != len(spec.args):
                 names = ", ".join(f.name for f in spec.args) or "no arguments"
-                raise ValueError(f"command {self.letter} ({spec.name}) takes "
-                                 f"{len(spec.args)} argument(s) ({names}), not {len(args)}")
+                raise ValueError(
+                    f"command {self.letter} ({spec.name}) takes "
+                    f"{len(spec.args)} argument(s) ({names}), not {len(args)}"
+                )
             checked = [_check_int(self.letter, f, a) for f, a in zip(spec.args, args)]
         object.__setattr__(self, "args", tuple(checked))
 
@@ -414,7 +541,7 @@ class Command:
         return ",".join([self.letter] + fields).encode("ascii") + COMMAND_TERMINATOR
 
     def __str__(self) -> str:
-        return self.encode()[:-len(COMMAND_TERMINATOR)].decode("ascii")
+        return self.encode()[: -len(COMMAND_TERMINATOR)].decode("ascii")
 
 
 def build(letter: str, *args: object) -> Command:
@@ -441,6 +568,7 @@ def build_turret(turret: int, letter: str, *args: int) -> Command:
 
 # --- replies -----------------------------------------------------------------
 
+
 def _strip_terminator(line: bytes) -> bytes:
     if line.endswith(b"\r\n"):
         return line[:-2]
@@ -451,41 +579,56 @@ def _strip_terminator(line: bytes) -> bytes:
 
 def _parse_int(token: bytes, field: Field, letter: str, line: bytes) -> int:
     if not _INTEGER.fullmatch(token):
-        raise ProtocolError(f"the reply to {letter} has {field.name} = {_show(token)}, "
-                            f"which is not a decimal integer, in {_show(line)}", line=line)
+        raise ProtocolError(
+            f"the reply to {letter} has {field.name} = {_show(token)}, "
+            f"which is not a decimal integer, in {_show(line)}",
+            line=line,
+        )
     value = int(token)
     if not field.accepts(value):
-        raise ProtocolError(f"the reply to {letter} has {field.name} = {value}, outside "
-                            f"{field.lo}..{field.hi}, in {_show(line)}", line=line)
+        raise ProtocolError(
+            f"the reply to {letter} has {field.name} = {value}, outside "
+            f"{field.lo}..{field.hi}, in {_show(line)}",
+            line=line,
+        )
     return value
 
 
-def _parse_own(spec: CommandSpec, fields: list[bytes], line: bytes,
-               command: Command | None) -> Reply:
+def _parse_own(
+    spec: CommandSpec, fields: list[bytes], line: bytes, command: Command | None
+) -> Reply:
     """Parse a line whose first field is ``spec``'s reply letter."""
     letter = spec.letter
     values = fields[1:]
     if spec.reply_kind == "versions":
         if len(values) != 2 or not all(_VERSION.fullmatch(v) for v in values):
-            raise ProtocolError(f"the reply to B must be b,BIOS,PROTOCOL with dotted "
-                                f"version numbers, not {_show(line)}", line=line)
+            raise ProtocolError(
+                f"the reply to B must be b,BIOS,PROTOCOL with dotted "
+                f"version numbers, not {_show(line)}",
+                line=line,
+            )
         return Versions(values[0].decode("ascii"), values[1].decode("ascii"))
     if spec.reply_kind == "turret":
         if len(values) < 2 or len(values[1]) != 1 or not b"a" <= values[1] <= b"z":
-            raise ProtocolError(f"the reply to T must be t,ID,letter[,values], not "
-                                f"{_show(line)}", line=line)
+            raise ProtocolError(
+                f"the reply to T must be t,ID,letter[,values], not {_show(line)}", line=line
+            )
         turret = _parse_int(values[0], spec.args[0], letter, line)
         numbers_ = tuple(_parse_int(v, _TURRET_ARG, letter, line) for v in values[2:])
         reply = TurretReply(turret, values[1].decode("ascii"), numbers_)
         if command is not None:
             asked = cast(str, command.turret_letter)  # a T command's: checked when made
             if reply.turret != command.args[0] or reply.letter != asked.lower():
-                raise UnexpectedLine(f"{_show(line)} answers another turret command, not "
-                                     f"{command}", line=line)
+                raise UnexpectedLine(
+                    f"{_show(line)} answers another turret command, not {command}", line=line
+                )
         return reply
     if len(values) != len(spec.reply):
-        raise ProtocolError(f"the reply to {letter} must have {len(spec.reply)} value(s), "
-                            f"not {len(values)}: {_show(line)}", line=line)
+        raise ProtocolError(
+            f"the reply to {letter} must have {len(spec.reply)} value(s), "
+            f"not {len(values)}: {_show(line)}",
+            line=line,
+        )
     ints = [_parse_int(v, f, letter, line) for f, v in zip(spec.reply, values)]
     if spec.is_setter:
         return Ack(letter)
@@ -510,9 +653,12 @@ def is_banner(line: bytes) -> bool:
     body = _strip_terminator(line)
     if body[:1].isalpha() and body[1:2] in (b"", b","):
         return False  # shaped like a reply (the common case; see _REPLY_SHAPE)
-    return (bool(body) and _PRINTABLE.fullmatch(body) is not None
-            and re.search(rb"[A-Za-z]", body) is not None
-            and _REPLY_SHAPE.fullmatch(body) is None)
+    return (
+        bool(body)
+        and _PRINTABLE.fullmatch(body) is not None
+        and re.search(rb"[A-Za-z]", body) is not None
+        and _REPLY_SHAPE.fullmatch(body) is None
+    )
 
 
 def _well_formed_reply_to(line: bytes) -> str | None:
@@ -553,21 +699,28 @@ def parse_reply(expected: Command | CommandSpec | str, line: bytes) -> Reply:
     sent = command.encode() if command is not None else None
     try:
         if body.startswith(REFUSAL_PREFIX):
-            text = body[len(REFUSAL_PREFIX):].decode("ascii", "replace")
+            text = body[len(REFUSAL_PREFIX) :].decode("ascii", "replace")
             raise CommandRefused(f"the robot refused {shown}: {text!r}", line=line)
         if _PRINTABLE.fullmatch(body) is None:
-            raise ProtocolError(f"expected the reply to {shown} but got bytes that are not "
-                                f"text: {_show(body)}", line=line)
+            raise ProtocolError(
+                f"expected the reply to {shown} but got bytes that are not text: {_show(body)}",
+                line=line,
+            )
         fields = body.split(b",")
         if fields[0] == spec.reply_letter.encode("ascii"):
             return _parse_own(spec, fields, line, command)
         other = _well_formed_reply_to(body)
         if other is not None:
-            raise UnexpectedLine(f"expected the reply to {shown} but got {_show(body)}, "
-                                 f"a reply to {other}", line=line)
+            raise UnexpectedLine(
+                f"expected the reply to {shown} but got {_show(body)}, a reply to {other}",
+                line=line,
+            )
         if is_banner(body):
-            raise UnexpectedLine(f"expected the reply to {shown} but got {_show(body)}, "
-                                 f"a line that is no reply (a reset banner?)", line=line)
+            raise UnexpectedLine(
+                f"expected the reply to {shown} but got {_show(body)}, "
+                f"a line that is no reply (a reset banner?)",
+                line=line,
+            )
         raise ProtocolError(f"expected the reply to {shown} but got {_show(body)}", line=line)
     except ProtocolError as error:
         error.command = sent
@@ -591,16 +744,22 @@ def format_reply(reply: Reply) -> bytes:
 
 # The reply of an integer-reply command: its letter, then exactly one
 # ``,-?[0-9]+`` per field (what parse_reply checks field by field).
-_FAST_REPLY = {spec.letter: re.compile(re.escape(spec.reply_letter.encode("ascii"))
-                                       + rb",-?[0-9]+" * len(spec.reply))
-               for spec in COMMANDS.values() if spec.reply_kind == "ints"}
+_FAST_REPLY = {
+    spec.letter: re.compile(
+        re.escape(spec.reply_letter.encode("ascii")) + rb",-?[0-9]+" * len(spec.reply)
+    )
+    for spec in COMMANDS.values()
+    if spec.reply_kind == "ints"
+}
 
 
 # (lo, hi) of the commands whose reply fields all share one range (N, O:
 # 0..1023): one min/max instead of a check per field.
-_SHARED_BOUNDS = {spec.letter: (spec.reply[0].lo, spec.reply[0].hi) if spec.reply else (0, 0)
-                  for spec in COMMANDS.values() if spec.reply_kind == "ints"
-                  and len({(f.lo, f.hi) for f in spec.reply}) <= 1}
+_SHARED_BOUNDS = {
+    spec.letter: (spec.reply[0].lo, spec.reply[0].hi) if spec.reply else (0, 0)
+    for spec in COMMANDS.values()
+    if spec.reply_kind == "ints" and len({(f.lo, f.hi) for f in spec.reply}) <= 1
+}
 
 #: The widest range of a reply field that parse_clean_reply reads from a
 #: table of its tokens (N, O and I: 0..1023; E: -255..255; R: 0..255).
@@ -617,10 +776,10 @@ def _token_readings() -> dict[str, tuple[bytes, int, dict[bytes, int]]]:
     for letter, (lo, hi) in _SHARED_BOUNDS.items():
         spec = COMMANDS[letter]
         if spec.reply and hi - lo < TOKEN_TABLE_SPAN:
-            table = tables.setdefault((lo, hi), {str(v).encode("ascii"): v
-                                                 for v in range(lo, hi + 1)})
-            readings[letter] = (spec.reply_letter.encode("ascii") + b",", len(spec.reply),
-                                table)
+            table = tables.setdefault(
+                (lo, hi), {str(v).encode("ascii"): v for v in range(lo, hi + 1)}
+            )
+            readings[letter] = (spec.reply_letter.encode("ascii") + b",", len(spec.reply), table)
     return readings
 
 
@@ -678,8 +837,11 @@ def parse_clean_reply(letter: str, body: bytes) -> Reply | None:
 
 
 # The reply letter (a byte's value) and field count of each integer reply.
-_INT_REPLY_SHAPE = {spec.letter: (ord(spec.reply_letter), len(spec.reply))
-                    for spec in COMMANDS.values() if spec.reply_kind == "ints"}
+_INT_REPLY_SHAPE = {
+    spec.letter: (ord(spec.reply_letter), len(spec.reply))
+    for spec in COMMANDS.values()
+    if spec.reply_kind == "ints"
+}
 
 
 def max_reply_length(command: Command) -> int:
@@ -751,6 +913,7 @@ def bytes_due(command: Command, pending: bytes | bytearray) -> int:
 
 # --- framing -----------------------------------------------------------------
 
+
 class LineFramer:
     """Receive buffer: feed bytes as they come, get complete lines back.
 
@@ -791,7 +954,7 @@ class LineFramer:
                     self._buffer.clear()
                 return lines
             line = bytes(self._buffer[:end])
-            del self._buffer[:end + 1]
+            del self._buffer[: end + 1]
             if self._skipping:
                 self._skipping = False
                 continue
@@ -811,6 +974,7 @@ class LineFramer:
 
 
 # --- pipelining --------------------------------------------------------------
+
 
 class ReplyMatcher:
     """Matches reply lines to commands sent back to back, in order.
@@ -872,8 +1036,9 @@ class ReplyMatcher:
             if len({self.commands[k] for k in same}) > 1:
                 failed.update(k for k in same if k < u)
         first = min(failed)
-        failed.update(k for k in range(first + 1, len(self.commands))
-                      if not self.commands[k].spec.reply)
+        failed.update(
+            k for k in range(first + 1, len(self.commands)) if not self.commands[k].spec.reply
+        )
         resend = sorted(failed)
         for k in resend:
             self.replies[k] = None

@@ -41,7 +41,12 @@ from collections.abc import Callable, Iterable, Mapping
 from khepera.errors import ConfigError, RecordingError
 from khepera.events import Discretizer, is_int, short_repr
 from khepera.protocol import (
-    COUNTER_MAX, COUNTER_MIN, MEASURED_SPEED_MAX, SENSOR_COUNT, SENSOR_MAX, SPEED_MAX,
+    COUNTER_MAX,
+    COUNTER_MIN,
+    MEASURED_SPEED_MAX,
+    SENSOR_COUNT,
+    SENSOR_MAX,
+    SPEED_MAX,
 )
 from khepera.stage import Stage
 
@@ -55,8 +60,18 @@ MAX_LINE_BYTES = 1 << 20
 #: Wall-time seconds between fsyncs while recording.
 FSYNC_INTERVAL_S = 1.0
 
-_HEADER_REQUIRED = {"format", "version", "port", "baud", "rate_hz", "robot",
-                    "discretizer", "skill", "start", "metadata"}
+_HEADER_REQUIRED = {
+    "format",
+    "version",
+    "port",
+    "baud",
+    "rate_hz",
+    "robot",
+    "discretizer",
+    "skill",
+    "start",
+    "metadata",
+}
 _STAGE_REQUIRED = {"k", "t", "action", "proximity", "marks"}
 #: ``autonomous`` (true) marks a stage the robot drove itself (``teleop --learn``
 #: after a hand-over to PSL): recorded, never learned as a demonstration.
@@ -68,8 +83,7 @@ class _Invalid(Exception):
 
 
 def _is_number(value: Any) -> bool:
-    return (isinstance(value, (int, float)) and not isinstance(value, bool)
-            and math.isfinite(value))
+    return isinstance(value, (int, float)) and not isinstance(value, bool) and math.isfinite(value)
 
 
 def _int_list(value: Any, name: str, count: int, lo: int, hi: int, unit: str) -> tuple[int, ...]:
@@ -84,6 +98,7 @@ def _int_list(value: Any, name: str, count: int, lo: int, hi: int, unit: str) ->
 
 
 # -- header -----------------------------------------------------------------------
+
 
 @dataclass(frozen=True)
 class RecordingHeader:
@@ -111,9 +126,18 @@ class RecordingHeader:
     metadata: dict[str, Any] = field(default_factory=dict)
 
     def to_dict(self) -> dict[str, Any]:
-        return {"format": FORMAT, "version": VERSION, "port": self.port, "baud": self.baud,
-                "rate_hz": self.rate_hz, "robot": self.robot, "discretizer": self.discretizer,
-                "skill": self.skill, "start": self.start, "metadata": self.metadata}
+        return {
+            "format": FORMAT,
+            "version": VERSION,
+            "port": self.port,
+            "baud": self.baud,
+            "rate_hz": self.rate_hz,
+            "robot": self.robot,
+            "discretizer": self.discretizer,
+            "skill": self.skill,
+            "start": self.start,
+            "metadata": self.metadata,
+        }
 
     @classmethod
     def from_dict(cls, data: Any) -> RecordingHeader:
@@ -121,28 +145,45 @@ class RecordingHeader:
         if not isinstance(data, dict):
             raise _Invalid(f"the header is {short_repr(data)}, not a JSON object")
         if data.get("format") != FORMAT:
-            raise _Invalid(f"this is not a khepera recording (the header's format is "
-                           f"{short_repr(data.get('format'))}, expected {FORMAT!r})")
+            raise _Invalid(
+                f"this is not a khepera recording (the header's format is "
+                f"{short_repr(data.get('format'))}, expected {FORMAT!r})"
+            )
         if not is_int(data.get("version")) or data["version"] != VERSION:
-            raise _Invalid(f"format version {short_repr(data.get('version'))} is not supported "
-                           f"(this program reads version {VERSION})")
+            raise _Invalid(
+                f"format version {short_repr(data.get('version'))} is not supported "
+                f"(this program reads version {VERSION})"
+            )
         keys = set(data)
         if keys != _HEADER_REQUIRED:
             missing, extra = sorted(_HEADER_REQUIRED - keys), sorted(keys - _HEADER_REQUIRED)
-            raise _Invalid("the header " + " and ".join(
-                part for part in (missing and f"lacks {', '.join(missing)}",
-                                  extra and f"has unknown fields {', '.join(extra)}") if part))
+            raise _Invalid(
+                "the header "
+                + " and ".join(
+                    part
+                    for part in (
+                        missing and f"lacks {', '.join(missing)}",
+                        extra and f"has unknown fields {', '.join(extra)}",
+                    )
+                    if part
+                )
+            )
         port, baud, rate = data["port"], data["baud"], data["rate_hz"]
         if port is not None and not isinstance(port, str):
             raise _Invalid(f"port is {short_repr(port)}, not a URL string or null")
         if baud is not None and not (is_int(baud) and baud > 0):
             raise _Invalid(f"baud is {short_repr(baud)}, not a positive integer or null")
         if not (_is_number(rate) and rate > 0):
-            raise _Invalid(f"rate_hz is {short_repr(rate)}, not a positive number of stages per second")
+            raise _Invalid(
+                f"rate_hz is {short_repr(rate)}, not a positive number of stages per second"
+            )
         robot = data["robot"]
-        if robot is not None and not (isinstance(robot, dict)
-                                      and all(isinstance(v, str) for v in robot.values())):
-            raise _Invalid(f"robot is {short_repr(robot)}, not an object of version strings or null")
+        if robot is not None and not (
+            isinstance(robot, dict) and all(isinstance(v, str) for v in robot.values())
+        ):
+            raise _Invalid(
+                f"robot is {short_repr(robot)}, not an object of version strings or null"
+            )
         try:
             Discretizer.from_settings(data["discretizer"])
         except ConfigError as error:
@@ -160,17 +201,30 @@ class RecordingHeader:
                 raise _Invalid(f"start {short_repr(start)} is not an ISO 8601 time") from None
         if not isinstance(data["metadata"], dict):
             raise _Invalid(f"metadata is {short_repr(data['metadata'])}, not a JSON object")
-        return cls(port=port, rate_hz=float(rate), discretizer=data["discretizer"], baud=baud,
-                   robot=robot, skill=skill, start=start, metadata=data["metadata"])
+        return cls(
+            port=port,
+            rate_hz=float(rate),
+            discretizer=data["discretizer"],
+            baud=baud,
+            robot=robot,
+            skill=skill,
+            start=start,
+            metadata=data["metadata"],
+        )
 
 
 # -- stage lines ----------------------------------------------------------------
 
+
 def stage_to_dict(stage: Stage, autonomous: bool = False) -> dict[str, Any]:
     """The JSON object of one stage line (absent optional values are left out;
     ``"autonomous": true`` only on a stage the robot drove itself)."""
-    line: dict[str, Any] = {"k": stage.k, "t": stage.t, "action": list(stage.action),
-                            "proximity": list(stage.proximity)}
+    line: dict[str, Any] = {
+        "k": stage.k,
+        "t": stage.t,
+        "action": list(stage.action),
+        "proximity": list(stage.proximity),
+    }
     for name in ("ambient", "position", "speed"):
         value = getattr(stage, name)
         if value is not None:
@@ -193,9 +247,17 @@ def stage_from_dict(data: Any) -> Stage:
     if not _STAGE_REQUIRED <= keys or not keys <= _STAGE_REQUIRED | _STAGE_OPTIONAL:
         missing = sorted(_STAGE_REQUIRED - keys)
         extra = sorted(keys - _STAGE_REQUIRED - _STAGE_OPTIONAL)
-        raise _Invalid("the stage " + " and ".join(
-            part for part in (missing and f"lacks {', '.join(missing)}",
-                              extra and f"has unknown fields {', '.join(extra)}") if part))
+        raise _Invalid(
+            "the stage "
+            + " and ".join(
+                part
+                for part in (
+                    missing and f"lacks {', '.join(missing)}",
+                    extra and f"has unknown fields {', '.join(extra)}",
+                )
+                if part
+            )
+        )
     k, t = data["k"], data["t"]
     if not (is_int(k) and k >= 0):
         raise _Invalid(f"k is {short_repr(k)}, not a stage number >= 0")
@@ -205,9 +267,10 @@ def stage_from_dict(data: Any) -> Stage:
     proximity = _int_list(data["proximity"], "proximity", SENSOR_COUNT, 0, SENSOR_MAX, "")
     optional = {}
     for name, count, lo, hi, unit in (
-            ("ambient", SENSOR_COUNT, 0, SENSOR_MAX, ""),
-            ("position", 2, COUNTER_MIN, COUNTER_MAX, "pulses"),
-            ("speed", 2, -MEASURED_SPEED_MAX, MEASURED_SPEED_MAX, "pulses/10 ms")):
+        ("ambient", SENSOR_COUNT, 0, SENSOR_MAX, ""),
+        ("position", 2, COUNTER_MIN, COUNTER_MAX, "pulses"),
+        ("speed", 2, -MEASURED_SPEED_MAX, MEASURED_SPEED_MAX, "pulses/10 ms"),
+    ):
         value = data.get(name)
         optional[name] = None if value is None else _int_list(value, name, count, lo, hi, unit)
     marks = data["marks"]
@@ -221,12 +284,16 @@ def stage_from_dict(data: Any) -> Stage:
     if data.get("autonomous") is not None and not isinstance(data["autonomous"], bool):
         raise _Invalid(f"autonomous is {short_repr(data['autonomous'])}, not true or false")
     # (action, position and speed were read as lists of 2.)
-    return Stage(k=k, t=float(t),
-                 action=action,  # type: ignore[arg-type]
-                 proximity=proximity, ambient=optional["ambient"],
-                 position=optional["position"],  # type: ignore[arg-type]
-                 speed=optional["speed"],  # type: ignore[arg-type]
-                 marks=frozenset(marks))
+    return Stage(
+        k=k,
+        t=float(t),
+        action=action,  # type: ignore[arg-type]
+        proximity=proximity,
+        ambient=optional["ambient"],
+        position=optional["position"],  # type: ignore[arg-type]
+        speed=optional["speed"],  # type: ignore[arg-type]
+        marks=frozenset(marks),
+    )
 
 
 class _Sequence:
@@ -242,11 +309,12 @@ class _Sequence:
         last = self.last
         if last is not None:
             if stage.k <= last.k:
-                raise _Invalid(f"stage k={stage.k} follows k={last.k}: stage numbers must "
-                               "increase")
+                raise _Invalid(f"stage k={stage.k} follows k={last.k}: stage numbers must increase")
             if stage.t < last.t:
-                raise _Invalid(f"stage k={stage.k} at t={stage.t!r} s is earlier than "
-                               f"k={last.k} at t={last.t!r} s")
+                raise _Invalid(
+                    f"stage k={stage.k} at t={stage.t!r} s is earlier than "
+                    f"k={last.k} at t={last.t!r} s"
+                )
         self.last = stage
 
 
@@ -275,6 +343,7 @@ def _decode(raw: bytes) -> Any:
 
 # -- writing ---------------------------------------------------------------------
 
+
 class Recorder:
     """Write a recording as stages arrive: a :class:`StageSubscriber` and a
     context manager.
@@ -297,47 +366,71 @@ class Recorder:
     stream that stops closes its subscribers, and ``close`` fsyncs.
     """
 
-    def __init__(self, path: str | os.PathLike[str], *, port: str | None, rate_hz: float,
-                 discretizer: Discretizer | Mapping[str, Any] | None = None, baud: int | None = None,
-                 robot: Mapping[str, str] | None = None, skill: str | None = None,
-                 metadata: Mapping[str, Any] | None = None, start: datetime | str | None = None,
-                 overwrite: bool = False, fsync_interval: float = FSYNC_INTERVAL_S,
-                 monotonic: Callable[[], float] = time.monotonic):
+    def __init__(
+        self,
+        path: str | os.PathLike[str],
+        *,
+        port: str | None,
+        rate_hz: float,
+        discretizer: Discretizer | Mapping[str, Any] | None = None,
+        baud: int | None = None,
+        robot: Mapping[str, str] | None = None,
+        skill: str | None = None,
+        metadata: Mapping[str, Any] | None = None,
+        start: datetime | str | None = None,
+        overwrite: bool = False,
+        fsync_interval: float = FSYNC_INTERVAL_S,
+        monotonic: Callable[[], float] = time.monotonic,
+    ):
         self.path = Path(path)
         if discretizer is None:
             discretizer = Discretizer()
-        settings = (discretizer.settings() if isinstance(discretizer, Discretizer)
-                    else dict(discretizer))
+        settings = (
+            discretizer.settings() if isinstance(discretizer, Discretizer) else dict(discretizer)
+        )
         if start is None:
             start = datetime.now(timezone.utc)
         if isinstance(start, datetime):
             start = start.isoformat(timespec="milliseconds")
-        header = {"format": FORMAT, "version": VERSION, "port": port, "baud": baud,
-                  "rate_hz": rate_hz, "robot": None if robot is None else dict(robot),
-                  "discretizer": settings, "skill": skill, "start": start,
-                  "metadata": {} if metadata is None else dict(metadata)}
+        header = {
+            "format": FORMAT,
+            "version": VERSION,
+            "port": port,
+            "baud": baud,
+            "rate_hz": rate_hz,
+            "robot": None if robot is None else dict(robot),
+            "discretizer": settings,
+            "skill": skill,
+            "start": start,
+            "metadata": {} if metadata is None else dict(metadata),
+        }
         try:
             self.header = RecordingHeader.from_dict(header)
             header_line = _json_line(self.header.to_dict())
         except _Invalid as error:
             raise RecordingError(f"cannot record to {self.path}: {error}.") from None
         except (TypeError, ValueError) as error:
-            raise RecordingError(f"cannot record to {self.path}: the metadata is not "
-                                 f"JSON-able ({error}).") from None
+            raise RecordingError(
+                f"cannot record to {self.path}: the metadata is not JSON-able ({error})."
+            ) from None
         if len(header_line) > MAX_LINE_BYTES:
-            raise RecordingError(f"cannot record to {self.path}: the header is longer than "
-                                 f"{MAX_LINE_BYTES} bytes.")
+            raise RecordingError(
+                f"cannot record to {self.path}: the header is longer than {MAX_LINE_BYTES} bytes."
+            )
         self._sequence = _Sequence(Discretizer.from_settings(settings))
         self._fsync_interval = fsync_interval
         self._monotonic = monotonic
         try:
             self._file = open(self.path, "wb" if overwrite else "xb")
         except FileExistsError:
-            raise RecordingError(f"cannot record to {self.path}: the file exists (a recording "
-                                 "is never overwritten unless asked).") from None
+            raise RecordingError(
+                f"cannot record to {self.path}: the file exists (a recording "
+                "is never overwritten unless asked)."
+            ) from None
         except OSError as error:
-            raise RecordingError(f"cannot record to {self.path}: "
-                                 f"{error.strerror or error}.") from None
+            raise RecordingError(
+                f"cannot record to {self.path}: {error.strerror or error}."
+            ) from None
         self.stages_written = 0
         try:
             self._file.write(header_line)
@@ -345,8 +438,9 @@ class Recorder:
             _fsync_directory(self.path)
         except OSError as error:
             self._file.close()
-            raise RecordingError(f"cannot write the header of {self.path}: "
-                                 f"{error.strerror or error}.") from None
+            raise RecordingError(
+                f"cannot write the header of {self.path}: {error.strerror or error}."
+            ) from None
 
     @property
     def closed(self) -> bool:
@@ -361,27 +455,31 @@ class Recorder:
         """Write one stage, flushed; fsync when the interval has passed.
         ``autonomous``: the robot drove this stage itself (not a demonstration)."""
         if self._file.closed:
-            raise RecordingError(f"the recorder of {self.path} is closed; stage k={stage.k} "
-                                 "was not recorded.")
+            raise RecordingError(
+                f"the recorder of {self.path} is closed; stage k={stage.k} was not recorded."
+            )
         try:
             record = stage_to_dict(stage, autonomous)
             # the reader's own checks, so nothing is written that reads back wrong.
             self._sequence.check(stage_from_dict(record))
             line = _json_line(record)
         except _Invalid as error:
-            raise RecordingError(f"stage k={getattr(stage, 'k', '?')} cannot be recorded in "
-                                 f"{self.path}: {error}.") from None
+            raise RecordingError(
+                f"stage k={getattr(stage, 'k', '?')} cannot be recorded in {self.path}: {error}."
+            ) from None
         except (TypeError, ValueError, AttributeError) as error:
-            raise RecordingError(f"stage {short_repr(stage)} cannot be recorded in {self.path}: "
-                                 f"{error}.") from None
+            raise RecordingError(
+                f"stage {short_repr(stage)} cannot be recorded in {self.path}: {error}."
+            ) from None
         try:
             self._file.write(line)
             self._file.flush()
             if self._monotonic() - self._last_sync >= self._fsync_interval:
                 self._sync()
         except OSError as error:
-            raise RecordingError(f"could not write stage k={stage.k} to {self.path}: "
-                                 f"{error.strerror or error}.") from None
+            raise RecordingError(
+                f"could not write stage k={stage.k} to {self.path}: {error.strerror or error}."
+            ) from None
         self.stages_written += 1
 
     def close(self) -> None:
@@ -391,8 +489,9 @@ class Recorder:
         try:
             self._sync()
         except OSError as error:
-            raise RecordingError(f"could not finish {self.path}: "
-                                 f"{error.strerror or error}.") from None
+            raise RecordingError(
+                f"could not finish {self.path}: {error.strerror or error}."
+            ) from None
         finally:
             self._file.close()
 
@@ -415,6 +514,7 @@ def _fsync_directory(path: Path) -> None:
 
 
 # -- reading ---------------------------------------------------------------------
+
 
 @dataclass(frozen=True)
 class Recording:
@@ -478,14 +578,17 @@ def _read(handle: IO[bytes], name: str) -> Recording:
         try:
             raw = handle.readline(MAX_LINE_BYTES + 1)
         except OSError as error:
-            raise RecordingError(f"{name}: reading failed after line {number}: "
-                                 f"{error.strerror or error}.") from None
+            raise RecordingError(
+                f"{name}: reading failed after line {number}: {error.strerror or error}."
+            ) from None
         if not raw:
             break
         number += 1
         if len(raw) > MAX_LINE_BYTES:
-            raise RecordingError(f"{name}, line {number}: the line is longer than "
-                                 f"{MAX_LINE_BYTES} bytes, so this is not a recording.")
+            raise RecordingError(
+                f"{name}, line {number}: the line is longer than "
+                f"{MAX_LINE_BYTES} bytes, so this is not a recording."
+            )
         cut = not raw.endswith(b"\n")
         try:
             value = _decode(raw[:-1] if not cut else raw)
@@ -495,12 +598,16 @@ def _read(handle: IO[bytes], name: str) -> Recording:
             # A line without its newline at the end of the file is a write that
             # a crash interrupted: keep what came before, say that it was cut.
             if header is None:
-                raise RecordingError(f"{name}, line 1: the header is incomplete (the file "
-                                     "was cut off before the header was written).") from None
+                raise RecordingError(
+                    f"{name}, line 1: the header is incomplete (the file "
+                    "was cut off before the header was written)."
+                ) from None
             truncated = True
-            warnings.append(f"{name}, line {number}: the file was cut off in the middle of "
-                            f"this line ({len(raw)} bytes); the {len(stages)} complete stages "
-                            "before it were read.")
+            warnings.append(
+                f"{name}, line {number}: the file was cut off in the middle of "
+                f"this line ({len(raw)} bytes); the {len(stages)} complete stages "
+                "before it were read."
+            )
             break
         try:
             if header is None:
@@ -518,16 +625,25 @@ def _read(handle: IO[bytes], name: str) -> Recording:
             # A whole JSON object that only lacks its newline: the crash came
             # between the line and its newline, the line itself is complete.
             truncated = True
-            warnings.append(f"{name}, line {number}: the last line has no newline; it was "
-                            "complete and was read.")
+            warnings.append(
+                f"{name}, line {number}: the last line has no newline; it was "
+                "complete and was read."
+            )
     if header is None:
         raise RecordingError(f"{name}, line 1: the file is empty, there is no header.")
-    return Recording(path=name, header=header, stages=tuple(stages), truncated=truncated,
-                     warnings=tuple(warnings), autonomous=frozenset(autonomous))
+    return Recording(
+        path=name,
+        header=header,
+        stages=tuple(stages),
+        truncated=truncated,
+        warnings=tuple(warnings),
+        autonomous=frozenset(autonomous),
+    )
 
 
-def _recording_paths(source: str | os.PathLike[str] | Iterable[str | os.PathLike[str]]
-                     ) -> list[Path]:
+def _recording_paths(
+    source: str | os.PathLike[str] | Iterable[str | os.PathLike[str]],
+) -> list[Path]:
     if isinstance(source, (str, os.PathLike)):
         path = Path(source)
         if path.is_dir():
@@ -539,9 +655,10 @@ def _recording_paths(source: str | os.PathLike[str] | Iterable[str | os.PathLike
     return [Path(p) for p in source]
 
 
-def load_demonstrations(source: str | os.PathLike[str] | Iterable[str | os.PathLike[str]],
-                        discretizer: Discretizer | None = None
-                        ) -> dict[str | None, list[Recording]]:
+def load_demonstrations(
+    source: str | os.PathLike[str] | Iterable[str | os.PathLike[str]],
+    discretizer: Discretizer | None = None,
+) -> dict[str | None, list[Recording]]:
     """Read demonstrations grouped by the header's skill.
 
     Args:
@@ -601,8 +718,9 @@ def summarize(recording: Recording) -> dict[str, Any]:
         "last_k": stages[-1].k if stages else None,
         "missing_stages": span - len(stages),
         "duration_s": recording.duration,
-        "measured_rate_hz": ((len(stages) - 1) / recording.duration
-                             if recording.duration > 0 else None),
+        "measured_rate_hz": (
+            (len(stages) - 1) / recording.duration if recording.duration > 0 else None
+        ),
         "marks": dict(sorted(marks.items())),
         "unmarked_stages": sum(1 for stage in stages if not stage.marks),
         "overlapping_stages": sum(1 for stage in stages if len(stage.marks) > 1),
@@ -612,6 +730,17 @@ def summarize(recording: Recording) -> dict[str, Any]:
     }
 
 
-__all__ = ["FORMAT", "VERSION", "SUFFIX", "MAX_LINE_BYTES", "RecordingHeader", "Recording",
-           "Recorder", "open_recording", "load_demonstrations", "stage_to_dict",
-           "stage_from_dict", "summarize"]
+__all__ = [
+    "FORMAT",
+    "VERSION",
+    "SUFFIX",
+    "MAX_LINE_BYTES",
+    "RecordingHeader",
+    "Recording",
+    "Recorder",
+    "open_recording",
+    "load_demonstrations",
+    "stage_to_dict",
+    "stage_from_dict",
+    "summarize",
+]

@@ -49,11 +49,22 @@ import serial
 
 from khepera import protocol as p
 from khepera.clock import Clock, WallClock
-from khepera.connection import (DEFAULT_TIMEOUT, READ_ONLY, STRICT_COPIES, Connection,
-                                Drain, Failed, Read, Replies, Statistics, Write,
-                                is_reset_banner, strict_fits, strict_stage_seconds)
-from khepera.errors import (ConfigError, KheperaError, KheperaTimeout, PortError,
-                            ProtocolError)
+from khepera.connection import (
+    DEFAULT_TIMEOUT,
+    READ_ONLY,
+    STRICT_COPIES,
+    Connection,
+    Drain,
+    Failed,
+    Read,
+    Replies,
+    Statistics,
+    Write,
+    is_reset_banner,
+    strict_fits,
+    strict_stage_seconds,
+)
+from khepera.errors import ConfigError, KheperaError, KheperaTimeout, PortError, ProtocolError
 from khepera.ports import SerialPort, open_port
 
 log = logging.getLogger(__name__)
@@ -63,12 +74,34 @@ log = logging.getLogger(__name__)
 #: (:func:`khepera.connection.retries_for`; 5 for a stage at 38400 baud).
 DEFAULT_RETRIES: int | None = None
 STOP = p.build("D", 0, 0)
-_R = TypeVar("_R", p.Ack, p.Versions, p.Speed, p.Position, p.Proximity, p.Ambient,
-             p.MotionStatus, p.AdcValue, p.BusByte, p.TurretReply)
+_R = TypeVar(
+    "_R",
+    p.Ack,
+    p.Versions,
+    p.Speed,
+    p.Position,
+    p.Proximity,
+    p.Ambient,
+    p.MotionStatus,
+    p.AdcValue,
+    p.BusByte,
+    p.TurretReply,
+)
 
-__all__ = ["Khepera", "Statistics", "probe", "stop_motors_on_signals", "write_stop",
-           "SignalStop", "is_reset_banner", "DEFAULT_TIMEOUT", "DEFAULT_RETRIES",
-           "READ_ONLY", "STRICT_COPIES", "STOP"]
+__all__ = [
+    "Khepera",
+    "Statistics",
+    "probe",
+    "stop_motors_on_signals",
+    "write_stop",
+    "SignalStop",
+    "is_reset_banner",
+    "DEFAULT_TIMEOUT",
+    "DEFAULT_RETRIES",
+    "READ_ONLY",
+    "STRICT_COPIES",
+    "STOP",
+]
 
 
 class Khepera:
@@ -99,25 +132,41 @@ class Khepera:
     attempt that timed out.
     """
 
-    def __init__(self, url: str, baudrate: int = p.DEFAULT_BAUD,
-                 timeout: float = DEFAULT_TIMEOUT, retries: int | None = DEFAULT_RETRIES, *,
-                 port: SerialPort | None = None, strict: bool | None = False,
-                 strict_copies: int = STRICT_COPIES):
+    def __init__(
+        self,
+        url: str,
+        baudrate: int = p.DEFAULT_BAUD,
+        timeout: float = DEFAULT_TIMEOUT,
+        retries: int | None = DEFAULT_RETRIES,
+        *,
+        port: SerialPort | None = None,
+        strict: bool | None = False,
+        strict_copies: int = STRICT_COPIES,
+    ):
         if strict is not None and not isinstance(strict, bool):
-            raise ConfigError(f"strict must be True, False or None (by the stage rate), "
-                              f"not {strict!r}.")
-        self.connection = Connection(baudrate, timeout, retries,
-                                     strict=True if strict is None else strict,
-                                     strict_copies=strict_copies, name=url)
+            raise ConfigError(
+                f"strict must be True, False or None (by the stage rate), not {strict!r}."
+            )
+        self.connection = Connection(
+            baudrate,
+            timeout,
+            retries,
+            strict=True if strict is None else strict,
+            strict_copies=strict_copies,
+            name=url,
+        )
         self.url = url
         #: The strict mode asked for: True, False, or None (by the stage rate).
         self.strict_requested = strict
         #: Why strict reading is on or off, in one sentence (for a display).
-        self.strict_note = ("strict reading on (--strict)" if strict else
-                            "strict reading off" if strict is False else
-                            "strict reading on (no stage rate declared)")
-        self.port = port if port is not None else open_port(url, baudrate=baudrate,
-                                                            timeout=timeout)
+        self.strict_note = (
+            "strict reading on (--strict)"
+            if strict
+            else "strict reading off"
+            if strict is False
+            else "strict reading on (no stage rate declared)"
+        )
+        self.port = port if port is not None else open_port(url, baudrate=baudrate, timeout=timeout)
         self.clock: Clock = getattr(self.port, "clock", None) or WallClock()
         self._closed = False
         # The port whose timeout this driver last set, and to what: the
@@ -163,8 +212,9 @@ class Khepera:
 
     @retries.setter
     def retries(self, value: int | None) -> None:
-        if value is not None and (isinstance(value, bool) or not isinstance(value, int)
-                                  or value < 0):
+        if value is not None and (
+            isinstance(value, bool) or not isinstance(value, int) or value < 0
+        ):
             raise ConfigError(f"retries must be a whole number >= 0, not {value!r}.")
         self.connection.retries = value
 
@@ -189,15 +239,19 @@ class Khepera:
         fits = strict_fits(commands, self.baudrate, period_s, self.strict_copies)
         self.connection.strict = fits
         if fits:
-            self.strict_note = (f"strict reading on: a strict stage takes at most "
-                                f"{seconds * 1000:.0f} ms of the {period_s * 1000:.0f} ms "
-                                f"period at {self.baudrate} baud")
+            self.strict_note = (
+                f"strict reading on: a strict stage takes at most "
+                f"{seconds * 1000:.0f} ms of the {period_s * 1000:.0f} ms "
+                f"period at {self.baudrate} baud"
+            )
         else:
-            self.strict_note = (f"strict reading OFF: a strict stage would take up to "
-                                f"{seconds * 1000:.0f} ms on the wire at {self.baudrate} baud, "
-                                f"more than the {period_s * 1000:.0f} ms period, so a "
-                                f"damaged digit can pass (--strict forces it on; "
-                                f"docs/reliability.md)")
+            self.strict_note = (
+                f"strict reading OFF: a strict stage would take up to "
+                f"{seconds * 1000:.0f} ms on the wire at {self.baudrate} baud, "
+                f"more than the {period_s * 1000:.0f} ms period, so a "
+                f"damaged digit can pass (--strict forces it on; "
+                f"docs/reliability.md)"
+            )
             log.warning("%s: %s.", self.url, self.strict_note)
         return fits
 
@@ -206,8 +260,12 @@ class Khepera:
     def __enter__(self) -> Khepera:
         return self
 
-    def __exit__(self, exc_type: type[BaseException] | None, exc: BaseException | None,
-                 traceback: TracebackType | None) -> None:
+    def __exit__(
+        self,
+        exc_type: type[BaseException] | None,
+        exc: BaseException | None,
+        traceback: TracebackType | None,
+    ) -> None:
         # When the block failed, that error is the news; a robot that does
         # not acknowledge the stop as well is only worth a quieter note.
         self._close(quiet=exc_type is not None)
@@ -234,8 +292,12 @@ class Khepera:
         except (KheperaError, serial.SerialException, OSError) as error:
             # Best effort by design: the port may be gone, and the caller's
             # own exception (if any) is the one that matters. Say it, though.
-            log.log(logging.INFO if quiet else logging.WARNING,
-                    "could not stop the motors on %s before closing: %s", self.url, error)
+            log.log(
+                logging.INFO if quiet else logging.WARNING,
+                "could not stop the motors on %s before closing: %s",
+                self.url,
+                error,
+            )
         finally:
             try:
                 self.port.close()
@@ -262,12 +324,16 @@ class Khepera:
         """The reply to ``command``, which the codec parsed as ``kind``."""
         reply = self.exchange(command)
         if not isinstance(reply, kind):  # the codec parses by the command's letter
-            raise ProtocolError(f"{self.url} answered {command} with {reply!r}",
-                                command=command.encode(), port=self.url)
+            raise ProtocolError(
+                f"{self.url} answered {command} with {reply!r}",
+                command=command.encode(),
+                port=self.url,
+            )
         return reply
 
-    def _run(self, commands: Sequence[p.Command], retries: int | None = None,
-             closing: bool = False) -> list[p.Reply]:
+    def _run(
+        self, commands: Sequence[p.Command], retries: int | None = None, closing: bool = False
+    ) -> list[p.Reply]:
         """Pump one exchange of the connection through the port."""
         if self._closed and not closing:
             raise PortError(f"the connection to {self.url} is closed.")
@@ -305,8 +371,9 @@ class Khepera:
         try:
             self.port.write(data)
         except (serial.SerialException, OSError) as error:
-            raise PortError(f"lost the port {self.url} while sending {command}: {error}.") \
-                from error
+            raise PortError(
+                f"lost the port {self.url} while sending {command}: {error}."
+            ) from error
 
     def _set_timeout(self, seconds: float) -> None:
         if self.port is not self._timed_port or seconds != self._port_timeout:
@@ -393,13 +460,19 @@ class Khepera:
         """``F``: position controller gains (default 3000, 20, 4000)."""
         self.exchange(p.build("F", kp, ki, kd))
 
-    def set_profile(self, max_speed_left: int, acceleration_left: int,
-                    max_speed_right: int, acceleration_right: int) -> None:
+    def set_profile(
+        self,
+        max_speed_left: int,
+        acceleration_left: int,
+        max_speed_right: int,
+        acceleration_right: int,
+    ) -> None:
         """``J``: position-mode speed profile (default 20, 64, 20, 64):
         maximum speed, pulses per 10 ms; acceleration, 1/256 pulse per
         10 ms per 10 ms."""
-        self.exchange(p.build("J", max_speed_left, acceleration_left,
-                              max_speed_right, acceleration_right))
+        self.exchange(
+            p.build("J", max_speed_left, acceleration_left, max_speed_right, acceleration_right)
+        )
 
     def read_bus(self, address: int) -> p.BusByte:
         """``R``: read the extension bus at ``address`` (0..63)."""
@@ -437,8 +510,9 @@ class SignalStop:
     previous handlers come back on exit.
     """
 
-    def __init__(self, signals: Sequence[int] | None = None,
-                 on_signal: Iterable[Callable[[], None]] = ()):
+    def __init__(
+        self, signals: Sequence[int] | None = None, on_signal: Iterable[Callable[[], None]] = ()
+    ):
         if signals is None:
             signals = [signal.SIGTERM, signal.SIGINT]
             if hasattr(signal, "SIGHUP"):
@@ -447,7 +521,7 @@ class SignalStop:
         self.on_signal: list[Callable[[], None]] = list(on_signal)
         #: The signal that started the shutdown, or None.
         self.received: int | None = None
-        self._previous: dict[int, Any] = {}   # what signal.signal gave back
+        self._previous: dict[int, Any] = {}  # what signal.signal gave back
 
     def __enter__(self) -> SignalStop:
         for signum in self.signals:
@@ -471,8 +545,9 @@ class SignalStop:
         raise SystemExit(128 + signum)
 
 
-def stop_motors_on_signals(robot: Khepera,
-                           signals: Sequence[int] | None = None) -> Callable[[], None]:
+def stop_motors_on_signals(
+    robot: Khepera, signals: Sequence[int] | None = None
+) -> Callable[[], None]:
     """Install a :class:`SignalStop` whose signal writes ``D,0,0`` to
     ``robot``'s port at once (raw, no reply awaited, so it is safe in the
     middle of an exchange) and then unwinds. Call from the main thread.
@@ -482,8 +557,9 @@ def stop_motors_on_signals(robot: Khepera,
     return lambda: guard.__exit__(None, None, None)
 
 
-def probe(url: str, baud_rates: Sequence[int] | None = None,
-          timeout: float = 0.3, retries: int = 1) -> tuple[int, p.Versions]:
+def probe(
+    url: str, baud_rates: Sequence[int] | None = None, timeout: float = 0.3, retries: int = 1
+) -> tuple[int, p.Versions]:
     """Find the baud rate of the robot on ``url``: try ``B`` at each rate of
     ``baud_rates`` (default :data:`khepera.protocol.BAUD_RATES`, 38400
     first) and return (baud rate, versions) for the first that answers.
@@ -512,8 +588,10 @@ def probe(url: str, baud_rates: Sequence[int] | None = None,
             if not robot.closed:
                 robot._closed = True
                 robot.port.close()
-    message = (f"no Khepera answered B on {url} at any baud rate tried "
-               f"({'; '.join(outcomes)}); check the cable, the power and the mode switch.")
+    message = (
+        f"no Khepera answered B on {url} at any baud rate tried "
+        f"({'; '.join(outcomes)}); check the cable, the power and the mode switch."
+    )
     if garbled:
         raise ProtocolError(message, command=b"B\r", port=url)
     raise KheperaTimeout(message, command=b"B\r", port=url)

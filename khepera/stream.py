@@ -117,8 +117,9 @@ class ScriptedController:
     """Plays a fixed action sequence (replay of a recording), with its marks,
     then ends the stream."""
 
-    def __init__(self, actions: Sequence[tuple[int, int]],
-                 marks: Sequence[frozenset[str]] | None = None):
+    def __init__(
+        self, actions: Sequence[tuple[int, int]], marks: Sequence[frozenset[str]] | None = None
+    ):
         self.actions = [(int(a[0]), int(a[1])) for a in actions]
         self._marks = list(marks) if marks is not None else None
         self._index = -1
@@ -166,7 +167,7 @@ def _reason(part: object, error: BaseException) -> str:
     part's own name (a CAN publisher's errors start with it)."""
     text = str(error).strip().rstrip(".") or type(error).__name__
     prefix = f"{sink_name(part)}: "
-    return text[len(prefix):] if text.startswith(prefix) else text
+    return text[len(prefix) :] if text.startswith(prefix) else text
 
 
 def sink_name(sink: object) -> str:
@@ -188,8 +189,9 @@ class StageFanout:
     one sentence per non-critical sink that failed.
     """
 
-    def __init__(self, dropped: list[str] | None = None, *,
-                 outcome: str = "the stream stopped") -> None:
+    def __init__(
+        self, dropped: list[str] | None = None, *, outcome: str = "the stream stopped"
+    ) -> None:
         #: What a critical sink's failure leads to, for its sentence.
         self.outcome = outcome
         self.annotators: list[StageAnnotator] = []
@@ -237,8 +239,10 @@ class StageFanout:
         return stage
 
     def _failed(self, part: object, stage: Stage, error: BaseException) -> StreamError:
-        return StreamError(f"{sink_name(part)} failed at stage {stage.k}, so {self.outcome}: "
-                           f"{_reason(part, error)}.")
+        return StreamError(
+            f"{sink_name(part)} failed at stage {stage.k}, so {self.outcome}: "
+            f"{_reason(part, error)}."
+        )
 
     def drop(self, sink: StageSubscriber, error: BaseException, k: int | None = None) -> None:
         """Take a failed non-critical sink out: counted, said once, closed.
@@ -250,8 +254,10 @@ class StageFanout:
         self._gone.append(sink)
         where = f" at stage {k}" if k is not None else ""
         reason = _reason(sink, error)
-        sentence = (f"{sink_name(sink)} failed{where} and was dropped ({reason}); the robot "
-                    f"goes on and the other sinks get every stage.")
+        sentence = (
+            f"{sink_name(sink)} failed{where} and was dropped ({reason}); the robot "
+            f"goes on and the other sinks get every stage."
+        )
         self.dropped.append(sentence)
         log.warning("%s", sentence)
         try:
@@ -277,8 +283,9 @@ class StageFanout:
                 log.error("closing %s failed: %s", sink_name(part), error)
                 first_error = first_error or error
         if first_error is not None and failure is None:
-            raise StreamError(f"the stream ended but a subscriber failed to close: "
-                              f"{first_error}") from first_error
+            raise StreamError(
+                f"the stream ended but a subscriber failed to close: {first_error}"
+            ) from first_error
 
 
 @dataclass
@@ -304,15 +311,21 @@ class SensorMotorLoop:
     pace: bool = True
 
     def __post_init__(self) -> None:
-        if not (isinstance(self.rate_hz, (int, float)) and math.isfinite(self.rate_hz)
-                and self.rate_hz > 0):
-            raise ConfigError(f"the stage rate must be a positive number of Hz, "
-                              f"not {self.rate_hz!r}.")
+        if not (
+            isinstance(self.rate_hz, (int, float))
+            and math.isfinite(self.rate_hz)
+            and self.rate_hz > 0
+        ):
+            raise ConfigError(
+                f"the stage rate must be a positive number of Hz, not {self.rate_hz!r}."
+            )
         readings = tuple(str(r).upper() for r in self.readings)
         unknown = [r for r in readings if r not in OPTIONAL_READINGS]
         if unknown:
-            raise ConfigError(f"unknown reading {unknown[0]!r}: the loop reads N and "
-                              f"optionally {', '.join(OPTIONAL_READINGS)}.")
+            raise ConfigError(
+                f"unknown reading {unknown[0]!r}: the loop reads N and "
+                f"optionally {', '.join(OPTIONAL_READINGS)}."
+            )
         self.readings = readings
         if self.clock is None:
             self.clock = self.robot.clock
@@ -359,8 +372,13 @@ class SensorMotorLoop:
             reads = (self.readings, [p.build("N"), *(p.build(letter) for letter in self.readings)])
             self._read_commands = reads
         last = self.__dict__.get("_last_speed")
-        if not (last is not None and type(action) is tuple and last[0] == action
-                and type(action[0]) is int and type(action[1]) is int):
+        if not (
+            last is not None
+            and type(action) is tuple
+            and last[0] == action
+            and type(action[0]) is int
+            and type(action[1]) is int
+        ):
             # (Only plain ints are reused: 5.0 or True must reach build's check.)
             last = (action, p.build("D", action[0], action[1]))
             self._last_speed = last
@@ -415,11 +433,9 @@ class SensorMotorLoop:
                     next_tick += (missed - 1) * period
                     if self.on_overrun is not None:
                         self.on_overrun(stage.k, took)
-                    log.debug("stage %d took %.4f s, over its %.4f s period", stage.k,
-                              took, period)
+                    log.debug("stage %d took %.4f s, over its %.4f s period", stage.k, took, period)
             else:
-                stats.stop_reason = ("stop requested" if self._stop_requested
-                                     else f"{k} stages done")
+                stats.stop_reason = "stop requested" if self._stop_requested else f"{k} stages done"
         except BaseException as error:
             failure = error
             self._emergency_stop()
@@ -432,8 +448,9 @@ class SensorMotorLoop:
             self.fanout.close(failure)
         return stats
 
-    def _exchange(self, k: int, t: float, action: tuple[int, int],
-                  marks: frozenset[str], start: float) -> Stage:
+    def _exchange(
+        self, k: int, t: float, action: tuple[int, int], marks: frozenset[str], start: float
+    ) -> Stage:
         # Typed by position, not by the union: Ack, Proximity, then the readings'.
         replies: list[Any] = self.robot.pipeline(self.stage_commands(action))
         self._motors_moved = self._motors_moved or action != (0, 0)
@@ -444,7 +461,9 @@ class SensorMotorLoop:
         speed = values.get("E")
         ambient = values.get("O")
         return Stage(
-            k=k, t=t_observed, action=(int(action[0]), int(action[1])),
+            k=k,
+            t=t_observed,
+            action=(int(action[0]), int(action[1])),
             proximity=tuple(replies[1].values),
             ambient=tuple(ambient.values) if ambient is not None else None,
             position=(position.left, position.right) if position is not None else None,
@@ -482,8 +501,7 @@ class StageLog:
         self.closed = True
 
 
-def replay(stages: Iterable[Stage],
-           subscribers: Iterable[StageSubscriber] | StageFanout) -> int:
+def replay(stages: Iterable[Stage], subscribers: Iterable[StageSubscriber] | StageFanout) -> int:
     """Feed recorded stages through subscribers exactly as a live stream
     would (annotators, then ``on_stage`` per sink, ``close`` once, even on
     error); returns the number of stages fed. ``subscribers``: critical

@@ -33,8 +33,11 @@ if TYPE_CHECKING:
 UNMARKED_POLICIES = ("uniform", "carry", "exclude")
 
 
-def template(recording_or_stages: Recording | Iterable[Stage], skills: Sequence[str], unmarked: str = "uniform"
-             ) -> np.ndarray:
+def template(
+    recording_or_stages: Recording | Iterable[Stage],
+    skills: Sequence[str],
+    unmarked: str = "uniform",
+) -> np.ndarray:
     """lambda' for every stage: an array of shape (stages, skills), float64.
 
     Args:
@@ -60,10 +63,10 @@ def template(recording_or_stages: Recording | Iterable[Stage], skills: Sequence[
     """
     skill_list = _check_skills(skills)
     if unmarked not in UNMARKED_POLICIES:
-        raise ConfigError(f"unmarked policy {unmarked!r} is not one of "
-                          f"{', '.join(UNMARKED_POLICIES)}.")
-    stages: Iterable[Stage] = getattr(recording_or_stages, "stages",
-                                      recording_or_stages)  # type: ignore[arg-type]
+        raise ConfigError(
+            f"unmarked policy {unmarked!r} is not one of {', '.join(UNMARKED_POLICIES)}."
+        )
+    stages: Iterable[Stage] = getattr(recording_or_stages, "stages", recording_or_stages)  # type: ignore[arg-type]
     column = {skill: index for index, skill in enumerate(skill_list)}
     uniform = np.full(len(skill_list), 1.0 / len(skill_list))
     rows: list[np.ndarray] = []
@@ -73,8 +76,10 @@ def template(recording_or_stages: Recording | Iterable[Stage], skills: Sequence[
             row = np.zeros(len(skill_list))
             for mark in stage.marks:
                 if mark not in column:
-                    raise RecordingError(f"stage k={stage.k} is marked {mark!r}, which is not "
-                                         f"one of the skills {', '.join(skill_list)}.")
+                    raise RecordingError(
+                        f"stage k={stage.k} is marked {mark!r}, which is not "
+                        f"one of the skills {', '.join(skill_list)}."
+                    )
                 row[column[mark]] = 1.0 / len(stage.marks)
             last_marked = row
         elif unmarked == "uniform":

@@ -42,21 +42,21 @@ class AutoEncoder:
     b2 : array (d,)
     """
 
-    def __init__(self, w1: npt.ArrayLike, b1: npt.ArrayLike, w2: npt.ArrayLike,
-                 b2: npt.ArrayLike) -> None:
+    def __init__(
+        self, w1: npt.ArrayLike, b1: npt.ArrayLike, w2: npt.ArrayLike, b2: npt.ArrayLike
+    ) -> None:
         self.w1 = np.asarray(w1, dtype=float)
         self.b1 = np.asarray(b1, dtype=float)
         self.w2 = np.asarray(w2, dtype=float)
         self.b2 = np.asarray(b2, dtype=float)
         d, h = self.w1.shape if self.w1.ndim == 2 else (None, None)
-        if (d is None or self.b1.shape != (h,) or self.w2.shape != (h, d)
-                or self.b2.shape != (d,)):
+        if d is None or self.b1.shape != (h,) or self.w2.shape != (h, d) or self.b2.shape != (d,):
             raise ValueError(
                 "autoencoder weights have inconsistent shapes: "
                 f"w1 {self.w1.shape}, b1 {self.b1.shape}, w2 {self.w2.shape}, "
-                f"b2 {self.b2.shape}")
-        for name, array in (("w1", self.w1), ("b1", self.b1),
-                            ("w2", self.w2), ("b2", self.b2)):
+                f"b2 {self.b2.shape}"
+            )
+        for name, array in (("w1", self.w1), ("b1", self.b1), ("w2", self.w2), ("b2", self.b2)):
             if not np.all(np.isfinite(array)):
                 raise ValueError(f"autoencoder weight {name} holds a non-finite number")
 
@@ -71,8 +71,15 @@ class AutoEncoder:
         return int(self.w1.shape[1])
 
     @classmethod
-    def fit(cls, x: npt.ArrayLike, *, hidden: int = 8, epochs: int = 300,
-            learning_rate: float = 0.01, seed: int = 0) -> AutoEncoder:
+    def fit(
+        cls,
+        x: npt.ArrayLike,
+        *,
+        hidden: int = 8,
+        epochs: int = 300,
+        learning_rate: float = 0.01,
+        seed: int = 0,
+    ) -> AutoEncoder:
         """Train on the rows of ``x`` (n, d) by full-batch Adam.
 
         ``epochs`` full-batch steps exactly (no early stopping, so the cost is
@@ -81,8 +88,9 @@ class AutoEncoder:
         """
         x = np.asarray(x, dtype=np.float64)
         if x.ndim != 2 or x.shape[0] == 0 or x.shape[1] == 0:
-            raise ValueError(f"autoencoder training data must be a non-empty (n, d) array, "
-                             f"got shape {x.shape}")
+            raise ValueError(
+                f"autoencoder training data must be a non-empty (n, d) array, got shape {x.shape}"
+            )
         if not np.all(np.isfinite(x)):
             raise ValueError("autoencoder training data holds a non-finite number")
         if not (isinstance(hidden, int) and hidden >= 1):
@@ -94,10 +102,12 @@ class AutoEncoder:
         n, d = x.shape
         rng = np.random.default_rng(seed)
         # Glorot-style scale keeps tanh out of saturation at the start.
-        params = [rng.normal(scale=1.0 / math.sqrt(d), size=(d, hidden)),
-                  np.zeros(hidden),
-                  rng.normal(scale=1.0 / math.sqrt(hidden), size=(hidden, d)),
-                  np.zeros(d)]
+        params = [
+            rng.normal(scale=1.0 / math.sqrt(d), size=(d, hidden)),
+            np.zeros(hidden),
+            rng.normal(scale=1.0 / math.sqrt(hidden), size=(hidden, d)),
+            np.zeros(d),
+        ]
         first = [np.zeros_like(p) for p in params]
         second = [np.zeros_like(p) for p in params]
         beta1, beta2, tiny = 0.9, 0.999, 1e-8
@@ -116,8 +126,8 @@ class AutoEncoder:
             for i, g in enumerate(grads):
                 first[i] = beta1 * first[i] + (1 - beta1) * g
                 second[i] = beta2 * second[i] + (1 - beta2) * g * g
-                m_hat = first[i] / (1 - beta1 ** step)
-                v_hat = second[i] / (1 - beta2 ** step)
+                m_hat = first[i] / (1 - beta1**step)
+                v_hat = second[i] / (1 - beta2**step)
                 params[i] = params[i] - learning_rate * m_hat / (np.sqrt(v_hat) + tiny)
         return cls(*params)
 
@@ -132,16 +142,23 @@ class AutoEncoder:
         in the squared units of ``x``; a scalar array for one vector (d,)."""
         rows = np.asarray(x, dtype=np.float64)
         if rows.shape[-1] != self.inputs:
-            raise ValueError(f"the autoencoder takes vectors of length {self.inputs}, "
-                             f"got length {rows.shape[-1]}")
+            raise ValueError(
+                f"the autoencoder takes vectors of length {self.inputs}, "
+                f"got length {rows.shape[-1]}"
+            )
         residual = self.reconstruct(rows) - rows
         error: FloatArray = np.mean(residual * residual, axis=-1)
         return error
 
     def to_dict(self) -> dict[str, Any]:
         """JSON-able state (nested lists of floats), versioned."""
-        return {"version": FORMAT_VERSION, "w1": self.w1.tolist(), "b1": self.b1.tolist(),
-                "w2": self.w2.tolist(), "b2": self.b2.tolist()}
+        return {
+            "version": FORMAT_VERSION,
+            "w1": self.w1.tolist(),
+            "b1": self.b1.tolist(),
+            "w2": self.w2.tolist(),
+            "b2": self.b2.tolist(),
+        }
 
     @classmethod
     def from_dict(cls, state: dict[str, Any]) -> AutoEncoder:
@@ -149,8 +166,10 @@ class AutoEncoder:
         if not isinstance(state, dict):
             raise ValueError(f"autoencoder state must be a JSON object, got {type(state).__name__}")
         if state.get("version") != FORMAT_VERSION:
-            raise ValueError(f"autoencoder state has version {state.get('version')!r}, "
-                             f"this program reads version {FORMAT_VERSION}")
+            raise ValueError(
+                f"autoencoder state has version {state.get('version')!r}, "
+                f"this program reads version {FORMAT_VERSION}"
+            )
         missing = [k for k in ("w1", "b1", "w2", "b2") if k not in state]
         if missing:
             raise ValueError(f"autoencoder state lacks {', '.join(missing)}")

@@ -26,8 +26,9 @@ def activation(model: PSL, sequence: Sequence[Hashable]) -> list[int | None]:
     return ids
 
 
-def activation_histogram(model: PSL, sequence: Sequence[Hashable], start: int = 0,
-                         stop: int | None = None) -> dict[int, float]:
+def activation_histogram(
+    model: PSL, sequence: Sequence[Hashable], start: int = 0, stop: int | None = None
+) -> dict[int, float]:
     """Algorithm 3's a_h for every hypothesis activated in positions ``start..stop-1``.
 
     Returns ``{id: share}``: the number of positions in ``range(start, stop)``
@@ -42,8 +43,10 @@ def activation_histogram(model: PSL, sequence: Sequence[Hashable], start: int = 
     length = len(sequence)
     stop = length if stop is None else stop
     if type(start) is not int or type(stop) is not int or not 0 <= start <= stop <= length:
-        raise ValueError(f"activation range {start!r}..{stop!r} does not fit a sequence of "
-                         f"{length} events: need 0 <= start <= stop <= {length}")
+        raise ValueError(
+            f"activation range {start!r}..{stop!r} does not fit a sequence of "
+            f"{length} events: need 0 <= start <= stop <= {length}"
+        )
     if stop == start:
         return {}
     ids = activation(model, sequence[:stop])

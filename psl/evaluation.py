@@ -81,14 +81,26 @@ BASELINE_DEFINITION = (
 
 PAPER_TABLE_I = {
     # Billing, Hellstrom, Janlert, Table I: real Khepera II, 10 test runs.
-    "aann": {"mean_error": 0.405, "variance": 0.027,
-             "per_skill": {"load": 0.350, "corridor": 0.423, "unload": 0.442}},
-    "s": {"mean_error": 0.228, "variance": 0.030,
-          "per_skill": {"load": 0.231, "corridor": 0.298, "unload": 0.155}},
-    "psle": {"mean_error": 0.217, "variance": 0.050,
-             "per_skill": {"load": 0.234, "corridor": 0.310, "unload": 0.107}},
-    "pslh": {"mean_error": 0.147, "variance": 0.036,
-             "per_skill": {"load": 0.198, "corridor": 0.212, "unload": 0.032}},
+    "aann": {
+        "mean_error": 0.405,
+        "variance": 0.027,
+        "per_skill": {"load": 0.350, "corridor": 0.423, "unload": 0.442},
+    },
+    "s": {
+        "mean_error": 0.228,
+        "variance": 0.030,
+        "per_skill": {"load": 0.231, "corridor": 0.298, "unload": 0.155},
+    },
+    "psle": {
+        "mean_error": 0.217,
+        "variance": 0.050,
+        "per_skill": {"load": 0.234, "corridor": 0.310, "unload": 0.107},
+    },
+    "pslh": {
+        "mean_error": 0.147,
+        "variance": 0.036,
+        "per_skill": {"load": 0.198, "corridor": 0.212, "unload": 0.032},
+    },
 }
 
 
@@ -96,8 +108,9 @@ class EvaluationError(ValueError):
     """Signals and templates that do not fit together, or a bad parameter."""
 
 
-def _as_signal(values: Any, skills: int | None, what: str, *,
-               excluded_rows: bool = False) -> np.ndarray:
+def _as_signal(
+    values: Any, skills: int | None, what: str, *, excluded_rows: bool = False
+) -> np.ndarray:
     array = np.asarray(values, dtype=float)
     if array.ndim != 2:
         raise EvaluationError(f"{what} must be a (stages, skills) array, got shape {array.shape}")
@@ -111,8 +124,10 @@ def _as_signal(values: Any, skills: int | None, what: str, *,
         # non-finite is a broken number.
         bad = ~finite & ~np.isnan(array).all(axis=1, keepdims=True)
         if np.any(bad):
-            raise EvaluationError(f"{what} holds a non-finite number outside a row of NaN "
-                                  f"(stage {int(np.argwhere(bad)[0][0])})")
+            raise EvaluationError(
+                f"{what} holds a non-finite number outside a row of NaN "
+                f"(stage {int(np.argwhere(bad)[0][0])})"
+            )
     elif not np.all(finite):
         raise EvaluationError(f"{what} holds a non-finite number")
     inside = array[finite]
@@ -132,8 +147,10 @@ def recognition_error(lambdas: Any, template: Any) -> np.ndarray:
     template = _as_signal(template, None, "the template", excluded_rows=True)
     lambdas = _as_signal(lambdas, template.shape[1], "the responsibility signal")
     if lambdas.shape != template.shape:
-        raise EvaluationError(f"the responsibility signal has {lambdas.shape[0]} stages, "
-                              f"the template {template.shape[0]}")
+        raise EvaluationError(
+            f"the responsibility signal has {lambdas.shape[0]} stages, "
+            f"the template {template.shape[0]}"
+        )
     error: np.ndarray = np.abs(lambdas - template)
     return error
 
@@ -162,19 +179,25 @@ class MethodResult:
     variance: float
 
     def to_dict(self) -> dict[str, Any]:
-        return {"name": self.name, "mean_error": self.mean_error, "variance": self.variance,
-                "per_skill": {str(k): v for k, v in self.per_skill.items()},
-                "per_demonstration": list(self.per_demonstration)}
+        return {
+            "name": self.name,
+            "mean_error": self.mean_error,
+            "variance": self.variance,
+            "per_skill": {str(k): v for k, v in self.per_skill.items()},
+            "per_demonstration": list(self.per_demonstration),
+        }
 
 
-def method_result(name: str, signals: Sequence[Any], templates: Sequence[Any],
-                  skills: Sequence[Any]) -> MethodResult:
+def method_result(
+    name: str, signals: Sequence[Any], templates: Sequence[Any], skills: Sequence[Any]
+) -> MethodResult:
     """Errors of one method: ``signals[j]`` against ``templates[j]`` for every
     test demonstration j."""
     skills = list(skills)
     if len(signals) != len(templates):
-        raise EvaluationError(f"method {name!r} has {len(signals)} signals for "
-                              f"{len(templates)} test demonstrations")
+        raise EvaluationError(
+            f"method {name!r} has {len(signals)} signals for {len(templates)} test demonstrations"
+        )
     if not templates:
         raise EvaluationError("there is no test demonstration to evaluate on")
     per_demo, per_skill_rows, variances = [], [], []
@@ -184,16 +207,22 @@ def method_result(name: str, signals: Sequence[Any], templates: Sequence[Any],
         except EvaluationError as problem:
             raise EvaluationError(f"method {name!r}, test demonstration {j}: {problem}") from None
         if error.shape[1] != len(skills):
-            raise EvaluationError(f"test demonstration {j} has {error.shape[1]} skill columns "
-                                  f"for {len(skills)} skills")
+            raise EvaluationError(
+                f"test demonstration {j} has {error.shape[1]} skill columns "
+                f"for {len(skills)} skills"
+            )
         error = _kept(error, f"method {name!r}, test demonstration {j}")
         per_demo.append(float(error.mean()))
         per_skill_rows.append(error.mean(axis=0))
         variances.append(float(error.var()))
     per_skill = np.mean(per_skill_rows, axis=0)
-    return MethodResult(name=name, per_demonstration=tuple(per_demo),
-                        per_skill={skill: float(v) for skill, v in zip(skills, per_skill)},
-                        mean_error=float(np.mean(per_demo)), variance=float(np.mean(variances)))
+    return MethodResult(
+        name=name,
+        per_demonstration=tuple(per_demo),
+        per_skill={skill: float(v) for skill, v in zip(skills, per_skill)},
+        mean_error=float(np.mean(per_demo)),
+        variance=float(np.mean(variances)),
+    )
 
 
 def _kept(error: np.ndarray, where: str) -> np.ndarray:
@@ -222,9 +251,14 @@ class PairedTest:
     p_value: float | None
 
     def to_dict(self) -> dict[str, Any]:
-        return {"first": self.first, "second": self.second,
-                "demonstrations": self.demonstrations, "mean_difference": self.mean_difference,
-                "statistic": self.statistic, "p_value": self.p_value}
+        return {
+            "first": self.first,
+            "second": self.second,
+            "demonstrations": self.demonstrations,
+            "mean_difference": self.mean_difference,
+            "statistic": self.statistic,
+            "p_value": self.p_value,
+        }
 
 
 def paired_t_test(first: MethodResult, second: MethodResult) -> PairedTest:
@@ -232,11 +266,12 @@ def paired_t_test(first: MethodResult, second: MethodResult) -> PairedTest:
     a = np.asarray(first.per_demonstration)
     b = np.asarray(second.per_demonstration)
     if a.shape != b.shape:
-        raise EvaluationError(f"methods {first.name!r} and {second.name!r} were evaluated on "
-                              f"{a.size} and {b.size} demonstrations; a paired test needs the same")
+        raise EvaluationError(
+            f"methods {first.name!r} and {second.name!r} were evaluated on "
+            f"{a.size} and {b.size} demonstrations; a paired test needs the same"
+        )
     if a.size < 2:
-        raise EvaluationError("a paired t-test needs at least 2 test demonstrations, "
-                              f"got {a.size}")
+        raise EvaluationError(f"a paired t-test needs at least 2 test demonstrations, got {a.size}")
     from scipy import stats  # the "stats" extra, only when a test is asked for
 
     difference = a - b
@@ -245,8 +280,9 @@ def paired_t_test(first: MethodResult, second: MethodResult) -> PairedTest:
     else:
         result = stats.ttest_rel(a, b)
         statistic, p_value = float(result.statistic), float(result.pvalue)
-    return PairedTest(first.name, second.name, int(a.size), float(difference.mean()),
-                      statistic, p_value)
+    return PairedTest(
+        first.name, second.name, int(a.size), float(difference.mean()), statistic, p_value
+    )
 
 
 @dataclass(frozen=True)
@@ -275,8 +311,10 @@ class Table:
         for result in self.methods + self.baselines:
             if result.name == name:
                 return result
-        raise KeyError(f"no method {name!r} in the table; it has "
-                       f"{[m.name for m in self.methods + self.baselines]}")
+        raise KeyError(
+            f"no method {name!r} in the table; it has "
+            f"{[m.name for m in self.methods + self.baselines]}"
+        )
 
     def against_majority(self, name: str) -> PairedTest | None:
         """The paired t-test of method ``name`` against the majority baseline."""
@@ -303,9 +341,14 @@ class Table:
             if result.name == "majority":
                 entry["skill"] = str(self.majority_skill)
             methods[result.name] = entry
-        data = {"skills": [str(s) for s in self.skills], "demonstrations": self.demonstrations,
-                "methods": methods, "tests": [t.to_dict() for t in self.tests],
-                "variance_definition": VARIANCE_DEFINITION, "test_definition": TEST_DEFINITION}
+        data = {
+            "skills": [str(s) for s in self.skills],
+            "demonstrations": self.demonstrations,
+            "methods": methods,
+            "tests": [t.to_dict() for t in self.tests],
+            "variance_definition": VARIANCE_DEFINITION,
+            "test_definition": TEST_DEFINITION,
+        }
         if self.baselines:
             data["baseline_definition"] = BASELINE_DEFINITION
             data["majority_skill"] = str(self.majority_skill)
@@ -322,11 +365,15 @@ class Table:
         columns = [max(8, len(h)) for h in heads]
         versus = bool(self.baseline_tests)
         lines = [f"Recognition error over {self.demonstrations} test demonstrations"]
-        lines.append("  ".join(["Algorithm".ljust(width)] + [h.rjust(c) for h, c in zip(heads, columns)])
-                     + ("  nu".ljust(6) if self.nu else "")
-                     + ("  vs majority: diff, p" if versus else ""))
+        lines.append(
+            "  ".join(["Algorithm".ljust(width)] + [h.rjust(c) for h, c in zip(heads, columns)])
+            + ("  nu".ljust(6) if self.nu else "")
+            + ("  vs majority: diff, p" if versus else "")
+        )
         for result in self.methods + self.baselines:
-            values = [result.mean_error, result.variance] + [result.per_skill[s] for s in self.skills]
+            values = [result.mean_error, result.variance] + [
+                result.per_skill[s] for s in self.skills
+            ]
             cells = [f"{v:.3f}".rjust(c) for v, c in zip(values, columns)]
             nu = ""
             if self.nu:
@@ -347,8 +394,10 @@ class Table:
                     stat = "t undefined (all differences equal)"
                 else:
                     stat = f"t = {test.statistic:+.2f}, p = {_format_p(test.p_value)}"
-                lines.append(f"  {label[test.first]} vs {label[test.second]}: "
-                             f"mean difference {test.mean_difference:+.3f}, {stat}")
+                lines.append(
+                    f"  {label[test.first]} vs {label[test.second]}: "
+                    f"mean difference {test.mean_difference:+.3f}, {stat}"
+                )
         return "\n".join(lines)
 
     def __str__(self) -> str:
@@ -366,8 +415,9 @@ def majority_skill(stage_counts: Mapping[Any, int]) -> Any:
     return max(stage_counts, key=lambda skill: stage_counts[skill])
 
 
-def baseline_signals(templates: Sequence[Any], skills: Sequence[Any],
-                     majority: Any) -> dict[str, list[np.ndarray]]:
+def baseline_signals(
+    templates: Sequence[Any], skills: Sequence[Any], majority: Any
+) -> dict[str, list[np.ndarray]]:
     """The signals of the baselines on test runs shaped like ``templates``:
     ``majority`` (one-hot on the skill ``majority``) and ``uniform`` (1/K)."""
     skills = list(skills)
@@ -384,11 +434,16 @@ def baseline_signals(templates: Sequence[Any], skills: Sequence[Any],
     return result
 
 
-def evaluate(signals: Mapping[str, Sequence[Any]], templates: Sequence[Any],
-             skills: Sequence[Any], *, tests: bool | None = None,
-             labels: Mapping[str, str] | None = None,
-             nu: Mapping[str, int] | None = None,
-             majority: Any = None) -> Table:
+def evaluate(
+    signals: Mapping[str, Sequence[Any]],
+    templates: Sequence[Any],
+    skills: Sequence[Any],
+    *,
+    tests: bool | None = None,
+    labels: Mapping[str, str] | None = None,
+    nu: Mapping[str, int] | None = None,
+    majority: Any = None,
+) -> Table:
     """Table I from ``signals[method][j]`` (S_j, K) against ``templates[j]``.
 
     ``tests``: run the paired t-tests between every pair of methods (in the
@@ -411,19 +466,29 @@ def evaluate(signals: Mapping[str, Sequence[Any]], templates: Sequence[Any],
         tests = len(templates) >= 2 and (len(results) >= 2 or majority is not None)
     pairs: tuple[PairedTest, ...] = ()
     if tests:
-        pairs = tuple(paired_t_test(a, b) for i, a in enumerate(results) for b in results[i + 1:])
+        pairs = tuple(paired_t_test(a, b) for i, a in enumerate(results) for b in results[i + 1 :])
     baselines: tuple[MethodResult, ...] = ()
     versus: tuple[PairedTest, ...] = ()
     if majority is not None:
-        baselines = tuple(method_result(name, runs, templates, skills)
-                          for name, runs in baseline_signals(templates, skills, majority).items())
+        baselines = tuple(
+            method_result(name, runs, templates, skills)
+            for name, runs in baseline_signals(templates, skills, majority).items()
+        )
         if tests:
             versus = tuple(paired_t_test(result, baselines[0]) for result in results)
     shown = {name: LABELS[name] for name in list(signals) + list(BASELINES) if name in LABELS}
     shown.update(labels or {})
-    return Table(skills=tuple(skills), methods=results, tests=pairs,
-                 demonstrations=len(templates), labels=shown, nu=dict(nu or {}),
-                 baselines=baselines, majority_skill=majority, baseline_tests=versus)
+    return Table(
+        skills=tuple(skills),
+        methods=results,
+        tests=pairs,
+        demonstrations=len(templates),
+        labels=shown,
+        nu=dict(nu or {}),
+        baselines=baselines,
+        majority_skill=majority,
+        baseline_tests=versus,
+    )
 
 
 def mean_error(signals: Sequence[Any], templates: Sequence[Any]) -> float:
@@ -431,8 +496,14 @@ def mean_error(signals: Sequence[Any], templates: Sequence[Any]) -> float:
     mean over stages and skills of |lambda - lambda'|."""
     if len(signals) != len(templates) or not templates:
         raise EvaluationError(f"{len(signals)} signals for {len(templates)} templates")
-    return float(np.mean([_kept(recognition_error(s, t), f"test demonstration {j}").mean()
-                          for j, (s, t) in enumerate(zip(signals, templates))]))
+    return float(
+        np.mean(
+            [
+                _kept(recognition_error(s, t), f"test demonstration {j}").mean()
+                for j, (s, t) in enumerate(zip(signals, templates))
+            ]
+        )
+    )
 
 
 @dataclass(frozen=True)
@@ -448,8 +519,9 @@ class Choice:
         return self.value
 
 
-def choose(candidates: Iterable[Any], validation_runs: Any,
-           evaluate_fn: Callable[[Any, Any], float]) -> Choice:
+def choose(
+    candidates: Iterable[Any], validation_runs: Any, evaluate_fn: Callable[[Any, Any], float]
+) -> Choice:
     """Pick the candidate with the lowest ``evaluate_fn(candidate, validation_runs)``.
 
     Any sortable candidates (e.g. the Bayes filter's switch probability).
@@ -463,17 +535,22 @@ def choose(candidates: Iterable[Any], validation_runs: Any,
     scores: dict[Any, float] = {}
     for candidate in candidates:
         score = evaluate_fn(candidate, validation_runs)
-        if (isinstance(score, bool) or not isinstance(score, (int, float, np.floating))
-                or not math.isfinite(score)):
-            raise EvaluationError(f"the validation score of candidate {candidate!r} is "
-                                  f"{score!r}, not a finite number")
+        if (
+            isinstance(score, bool)
+            or not isinstance(score, (int, float, np.floating))
+            or not math.isfinite(score)
+        ):
+            raise EvaluationError(
+                f"the validation score of candidate {candidate!r} is {score!r}, not a finite number"
+            )
         scores[candidate] = float(score)
     best = min(scores, key=lambda candidate: (scores[candidate], candidate))
     return Choice(value=best, scores=scores)
 
 
-def choose_nu(candidates: Iterable[int], validation_runs: Any,
-              evaluate_fn: Callable[[int, Any], float]) -> Choice:
+def choose_nu(
+    candidates: Iterable[int], validation_runs: Any, evaluate_fn: Callable[[int, Any], float]
+) -> Choice:
     """Pick the window nu (events) with the lowest ``evaluate_fn(nu,
     validation_runs)``, as :func:`choose`; ties go to the shortest window
     (the least lag). ``choice.nu`` is the window, ``choice.scores`` every
@@ -484,7 +561,9 @@ def choose_nu(candidates: Iterable[int], validation_runs: Any,
         raise EvaluationError("choose_nu needs at least one candidate window")
     for nu in candidates:
         if isinstance(nu, bool) or not isinstance(nu, int) or nu < 1:
-            raise EvaluationError(f"candidate window {nu!r} is not a positive whole number of events")
+            raise EvaluationError(
+                f"candidate window {nu!r} is not a positive whole number of events"
+            )
     return choose(candidates, validation_runs, evaluate_fn)
 
 
@@ -506,9 +585,14 @@ class Search:
     local_minimum: bool
 
 
-def minimize_compass(fn: Callable[[tuple[float, ...]], float], start: Sequence[float],
-                     step: Sequence[float], *, min_step: float = 1 / 16,
-                     max_evaluations: int = 400) -> Search:
+def minimize_compass(
+    fn: Callable[[tuple[float, ...]], float],
+    start: Sequence[float],
+    step: Sequence[float],
+    *,
+    min_step: float = 1 / 16,
+    max_evaluations: int = 400,
+) -> Search:
     """Minimize ``fn`` (e.g. a validation error) by compass search.
 
     From ``start``, score the 2 d neighbours (each coordinate moved by +- its
@@ -521,8 +605,14 @@ def minimize_compass(fn: Callable[[tuple[float, ...]], float], start: Sequence[f
     """
     point = tuple(float(v) for v in start)
     steps = [float(v) for v in step]
-    if len(steps) != len(point) or not point or any(not (v > 0 and math.isfinite(v)) for v in steps):
-        raise EvaluationError("compass search needs a start point and a positive step per coordinate")
+    if (
+        len(steps) != len(point)
+        or not point
+        or any(not (v > 0 and math.isfinite(v)) for v in steps)
+    ):
+        raise EvaluationError(
+            "compass search needs a start point and a positive step per coordinate"
+        )
     floor = [v * min_step for v in steps]
     cache: dict[tuple[float, ...], float] = {}
 
@@ -530,9 +620,14 @@ def minimize_compass(fn: Callable[[tuple[float, ...]], float], start: Sequence[f
         key = tuple(round(v, 12) for v in x)
         if key not in cache:
             value = fn(x)
-            if (isinstance(value, bool) or not isinstance(value, (int, float, np.floating))
-                    or not math.isfinite(value)):
-                raise EvaluationError(f"the validation score at {x} is {value!r}, not a finite number")
+            if (
+                isinstance(value, bool)
+                or not isinstance(value, (int, float, np.floating))
+                or not math.isfinite(value)
+            ):
+                raise EvaluationError(
+                    f"the validation score at {x} is {value!r}, not a finite number"
+                )
             cache[key] = float(value)
         return cache[key]
 
@@ -556,5 +651,6 @@ def minimize_compass(fn: Callable[[tuple[float, ...]], float], start: Sequence[f
             break
         steps = [s / 2 for s in steps]
     local = all(score(n) >= best for n in neighbours(point))
-    return Search(point=point, score=best, step=tuple(steps), evaluations=dict(cache),
-                  local_minimum=local)
+    return Search(
+        point=point, score=best, step=tuple(steps), evaluations=dict(cache), local_minimum=local
+    )

@@ -74,8 +74,9 @@ class Hypothesis:
         self._id = id
 
     def __eq__(self, other: object) -> bool:
-        return (isinstance(other, Hypothesis) and other._model is self._model
-                and other._id == self._id)
+        return (
+            isinstance(other, Hypothesis) and other._model is self._model and other._id == self._id
+        )
 
     def __hash__(self) -> int:
         return hash((id(self._model), self._id))
@@ -121,8 +122,10 @@ class Hypothesis:
         return self._model._updated[self._id]
 
     def __repr__(self) -> str:
-        return (f"Hypothesis(id={self._id}, body={self.body!r}, head={self.head!r}, "
-                f"hits={self.hits}, misses={self.misses}, updated={self.updated})")
+        return (
+            f"Hypothesis(id={self._id}, body={self.body!r}, head={self.head!r}, "
+            f"hits={self.hits}, misses={self.misses}, updated={self.updated})"
+        )
 
 
 class _Node(dict[Hashable, "_Node"]):
@@ -135,8 +138,18 @@ class _Node(dict[Hashable, "_Node"]):
     nothing more. Nodes are compared by identity only (``is``).
     """
 
-    __slots__ = ("key", "parent", "depth", "top", "heads", "best", "best_head", "goto", "goto2",
-                 "heap")
+    __slots__ = (
+        "key",
+        "parent",
+        "depth",
+        "top",
+        "heads",
+        "best",
+        "best_head",
+        "goto",
+        "goto2",
+        "heap",
+    )
 
     def __init__(self, key: Hashable, parent: _Node | None, depth: int) -> None:
         self.key = key
@@ -382,7 +395,9 @@ def _levels(m: PSL, node: _Node | None) -> list[list[tuple[Hashable, float]]]:
     levels: list[list[tuple[Hashable, float]]] = []
     while node is not None and node.depth:
         if node.heads:
-            levels.append([(head, hits[i] / (hits[i] + misses[i])) for head, i in node.heads.items()])
+            levels.append(
+                [(head, hits[i] / (hits[i] + misses[i])) for head, i in node.heads.items()]
+            )
         node = node.parent
     return levels
 
@@ -453,16 +468,33 @@ class PSL:
     'C'
     """
 
-    __slots__ = ("_counting", "_max_length", "_root", "_clock", "_history", "_depth",
-                 "_trim_at", "_fast_hits", "_reached",
-                 "_head", "_node", "_hits", "_misses", "_updated")
+    __slots__ = (
+        "_counting",
+        "_max_length",
+        "_root",
+        "_clock",
+        "_history",
+        "_depth",
+        "_trim_at",
+        "_fast_hits",
+        "_reached",
+        "_head",
+        "_node",
+        "_hits",
+        "_misses",
+        "_updated",
+    )
 
     def __init__(self, counting: str = "paper", max_length: int | None = None):
         if counting not in COUNTING_POLICIES:
-            raise ValueError(f"counting must be one of {', '.join(map(repr, COUNTING_POLICIES))}, "
-                             f"got {counting!r}")
+            raise ValueError(
+                f"counting must be one of {', '.join(map(repr, COUNTING_POLICIES))}, "
+                f"got {counting!r}"
+            )
         if max_length is not None and (type(max_length) is not int or max_length < 1):
-            raise ValueError(f"max_length must be None or an integer >= 1 (events), got {max_length!r}")
+            raise ValueError(
+                f"max_length must be None or an integer >= 1 (events), got {max_length!r}"
+            )
         self._counting = counting
         self._max_length = max_length
         self._root = _Node(None, None, 0)
@@ -504,14 +536,17 @@ class PSL:
         return (Hypothesis(self, i) for i in range(len(self._head)))
 
     def __repr__(self) -> str:
-        return (f"PSL(counting={self._counting!r}, max_length={self._max_length!r}) "
-                f"with {len(self._head)} hypotheses")
+        return (
+            f"PSL(counting={self._counting!r}, max_length={self._max_length!r}) "
+            f"with {len(self._head)} hypotheses"
+        )
 
     def hypothesis(self, id: int) -> Hypothesis:
         """The hypothesis with this id (creation order, from 0)."""
         if type(id) is not int or not 0 <= id < len(self._head):
-            raise KeyError(f"no hypothesis with id {id!r}: this library has ids 0 to "
-                           f"{len(self._head) - 1}")
+            raise KeyError(
+                f"no hypothesis with id {id!r}: this library has ids 0 to {len(self._head) - 1}"
+            )
         return Hypothesis(self, id)
 
     def counts_by_length(self) -> dict[int, int]:
@@ -762,8 +797,10 @@ class PSL:
     def fit(self, sequences: Iterable[Iterable[Hashable]]) -> PSL:
         """Learn each sequence in turn, the history reset before each and after the last."""
         if isinstance(sequences, (str, bytes)):
-            raise TypeError("fit takes an iterable of sequences, got a single "
-                            f"{type(sequences).__name__}: wrap it in a list")
+            raise TypeError(
+                "fit takes an iterable of sequences, got a single "
+                f"{type(sequences).__name__}: wrap it in a list"
+            )
         learn_one = self.learn_one
         for sequence in sequences:
             self.reset()
@@ -803,10 +840,15 @@ class PSL:
         head, hits, misses, updated)`` tuples in creation order (the index
         is the id). The history is not part of it: :meth:`from_state` gives
         a library that starts a new sequence."""
-        return {"counting": self._counting, "max_length": self._max_length,
-                "clock": self._clock,
-                "hypotheses": [(h.body, h.head, self._hits[h.id], self._misses[h.id],
-                                self._updated[h.id]) for h in self]}
+        return {
+            "counting": self._counting,
+            "max_length": self._max_length,
+            "clock": self._clock,
+            "hypotheses": [
+                (h.body, h.head, self._hits[h.id], self._misses[h.id], self._updated[h.id])
+                for h in self
+            ],
+        }
 
     @classmethod
     def from_state(cls, state: dict[str, Any], source: str = "the PSL library state") -> PSL:
@@ -826,23 +868,33 @@ class PSL:
             if not body:
                 raise ModelFormatError(source, f"{where}: body is empty")
             if model._max_length is not None and len(body) > model._max_length:
-                raise ModelFormatError(source, f"{where}: body of {len(body)} events is longer "
-                                               f"than max_length {model._max_length}")
+                raise ModelFormatError(
+                    source,
+                    f"{where}: body of {len(body)} events is longer "
+                    f"than max_length {model._max_length}",
+                )
             if hits < 1 or misses < 0:
-                raise ModelFormatError(source, f"{where}: {hits} hits and {misses} misses; a "
-                                               "hypothesis has at least 1 hit")
+                raise ModelFormatError(
+                    source,
+                    f"{where}: {hits} hits and {misses} misses; a hypothesis has at least 1 hit",
+                )
             if updated < 1:
                 raise ModelFormatError(source, f"{where} has stamp {updated}; stamps start at 1")
             if updated > clock:
-                raise ModelFormatError(source, f"{where} was updated at {updated}, after the "
-                                               f"library's clock {clock}")
+                raise ModelFormatError(
+                    source, f"{where} was updated at {updated}, after the library's clock {clock}"
+                )
             if updated in stamps:
-                raise ModelFormatError(source, f"{where} shares the stamp updated={updated} "
-                                               "with another hypothesis; stamps are unique")
+                raise ModelFormatError(
+                    source,
+                    f"{where} shares the stamp updated={updated} "
+                    "with another hypothesis; stamps are unique",
+                )
             stamps.add(updated)
             if not model._insert(body, head, hits, misses, updated):
-                raise ModelFormatError(source, f"{where} repeats the body and head of an "
-                                               "earlier hypothesis")
+                raise ModelFormatError(
+                    source, f"{where} repeats the body and head of an earlier hypothesis"
+                )
         model._clock = clock
         return model
 
@@ -864,7 +916,9 @@ class PSL:
         """Read a library written by :meth:`save`; ModelFormatError when it is not one."""
         return cls.from_state(modelfile.load(path), os.fspath(path))
 
-    def _insert(self, body: tuple[Hashable, ...], head: Hashable, hits: int, misses: int, updated: int) -> bool:
+    def _insert(
+        self, body: tuple[Hashable, ...], head: Hashable, hits: int, misses: int, updated: int
+    ) -> bool:
         """Add a hypothesis (from a state); False when (body, head) exists already."""
         node = self._root
         for depth, key in enumerate(reversed(body), start=1):
@@ -918,8 +972,9 @@ class Tracker:
         del self._history[:-keep]
         self._trim_at = 4 * keep
 
-    def _follow(self, sequence: Iterable[Hashable],
-                ask: Callable[[_Node | None, Hashable], _T]) -> list[_T]:
+    def _follow(
+        self, sequence: Iterable[Hashable], ask: Callable[[_Node | None, Hashable], _T]
+    ) -> list[_T]:
         """``ask(end, event)`` before each event of ``sequence``, ``end`` the
         deepest node on the path of the history so far, then the event
         pushed: the answers of the one-event queries asked in turn, in one

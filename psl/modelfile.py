@@ -86,8 +86,10 @@ def encode_event(event: object, where: str) -> Any:
         return event
     if kind is tuple:
         return {"tuple": [encode_event(item, where) for item in cast(tuple[object, ...], event)]}
-    raise TypeError(f"cannot save {where}: event {event!r} is a {kind.__name__}, and only "
-                    "int, str and tuples of them round-trip through a PSL library file")
+    raise TypeError(
+        f"cannot save {where}: event {event!r} is a {kind.__name__}, and only "
+        "int, str and tuples of them round-trip through a PSL library file"
+    )
 
 
 def decode_event(value: Any, source: str, where: str) -> Hashable:
@@ -97,8 +99,10 @@ def decode_event(value: Any, source: str, where: str) -> Hashable:
         return event
     if kind is dict and len(value) == 1 and type(value.get("tuple")) is list:
         return tuple(decode_event(item, source, where) for item in value["tuple"])
-    raise ModelFormatError(source, f"{where}: {_short(value)} is not an event "
-                                   "(an integer, a string or {\"tuple\": [...]})")
+    raise ModelFormatError(
+        source,
+        f'{where}: {_short(value)} is not an event (an integer, a string or {{"tuple": [...]}})',
+    )
 
 
 def _short(value: object) -> str:
@@ -129,8 +133,16 @@ def library_to_dict(library: Library) -> dict[str, Any]:
     hypotheses = []
     for id_, (body, head, hits, misses, updated) in enumerate(state["hypotheses"]):
         where = f"hypothesis {id_}"
-        hypotheses.append([id_, [encode_event(e, where) for e in body],
-                           encode_event(head, where), hits, misses, updated])
+        hypotheses.append(
+            [
+                id_,
+                [encode_event(e, where) for e in body],
+                encode_event(head, where),
+                hits,
+                misses,
+                updated,
+            ]
+        )
     return {
         "format": FORMAT,
         "version": VERSION,
@@ -148,8 +160,9 @@ _COUNT_LIMIT = 2**63
 
 def _count(value: Any, source: str, where: str, minimum: int) -> int:
     if type(value) is not int or not minimum <= value < _COUNT_LIMIT:
-        raise ModelFormatError(source, f"{where} must be an integer from {minimum} to 2**63 - 1, "
-                                       f"got {_short(value)}")
+        raise ModelFormatError(
+            source, f"{where} must be an integer from {minimum} to 2**63 - 1, got {_short(value)}"
+        )
     return value
 
 
@@ -166,12 +179,17 @@ def _from_dict(data: Any, source: str) -> dict[str, Any]:
     if type(data) is not dict:
         raise ModelFormatError(source, f"a PSL library is a JSON object, got {type(data).__name__}")
     if data.get("format") != FORMAT:
-        raise ModelFormatError(source, f"not a PSL library (format is {_short(data.get('format'))}, "
-                                       f"expected {FORMAT!r})")
+        raise ModelFormatError(
+            source,
+            f"not a PSL library (format is {_short(data.get('format'))}, expected {FORMAT!r})",
+        )
     version = data.get("version")
     if version != VERSION or type(version) is not int:
-        raise ModelFormatError(source, f"PSL library version {_short(version)} is not supported "
-                                       f"(this program reads version {VERSION})")
+        raise ModelFormatError(
+            source,
+            f"PSL library version {_short(version)} is not supported "
+            f"(this program reads version {VERSION})",
+        )
     expected = {"format", "version", "counting", "max_length", "clock", "fields", "hypotheses"}
     if set(data) != expected:
         extra = sorted(set(data) - expected)
@@ -195,29 +213,38 @@ def _from_dict(data: Any, source: str) -> dict[str, Any]:
     for index, row in enumerate(rows):
         where = f"hypothesis {index}"
         if type(row) is not list or len(row) != len(FIELDS):
-            raise ModelFormatError(source, f"{where} must be a list of {len(FIELDS)} fields "
-                                           f"{FIELDS}, got {_short(row)}")
+            raise ModelFormatError(
+                source,
+                f"{where} must be a list of {len(FIELDS)} fields {FIELDS}, got {_short(row)}",
+            )
         id_, body, head, hits, misses, updated = row
         if type(id_) is not int or id_ != index:
-            raise ModelFormatError(source, f"{where} has id {_short(id_)}; ids must count from 0 "
-                                           "in creation order")
+            raise ModelFormatError(
+                source, f"{where} has id {_short(id_)}; ids must count from 0 in creation order"
+            )
         if type(body) is not list or not body:
-            raise ModelFormatError(source, f"{where}: body must be a non-empty list of events, "
-                                           f"got {_short(body)}")
+            raise ModelFormatError(
+                source, f"{where}: body must be a non-empty list of events, got {_short(body)}"
+            )
         body = tuple(decode_event(event, source, f"{where} body") for event in body)
         head = decode_event(head, source, f"{where} head")
         hits = _count(hits, source, f"{where} hits", 1)
         misses = _count(misses, source, f"{where} misses", 0)
         updated = _count(updated, source, f"{where} updated", 1)
         hypotheses.append((body, head, hits, misses, updated))
-    return {"counting": counting, "max_length": max_length, "clock": clock,
-            "hypotheses": hypotheses}
+    return {
+        "counting": counting,
+        "max_length": max_length,
+        "clock": clock,
+        "hypotheses": hypotheses,
+    }
 
 
 def dumps(library: Library) -> bytes:
     """The file bytes of a library or its state (uncompressed JSON)."""
-    return json.dumps(library_to_dict(library), ensure_ascii=True, allow_nan=False,
-                      separators=(",", ":")).encode("ascii")
+    return json.dumps(
+        library_to_dict(library), ensure_ascii=True, allow_nan=False, separators=(",", ":")
+    ).encode("ascii")
 
 
 def save(library: Library, path: PathArg) -> None:
@@ -235,8 +262,9 @@ def _mib(count: int) -> str:
     return f"{count / 2**20:g} MiB"
 
 
-def gunzip_bounded(raw: bytes, source: str, limit: int = MAX_DECOMPRESSED_BYTES,
-                   ratio: int = MAX_RATIO) -> bytes:
+def gunzip_bounded(
+    raw: bytes, source: str, limit: int = MAX_DECOMPRESSED_BYTES, ratio: int = MAX_RATIO
+) -> bytes:
     """``raw`` (one or more gzip members) decompressed, in pieces, never
     holding more than ``limit`` bytes of output (plus one piece, 1 MiB).
 
@@ -254,32 +282,43 @@ def gunzip_bounded(raw: bytes, source: str, limit: int = MAX_DECOMPRESSED_BYTES,
         while not inflater.eof:
             if not pending:
                 if offset >= size:
-                    raise ModelFormatError(source, "not a readable gzip file (corrupt or "
-                                                   "truncated: it ends before the end of its "
-                                                   "compressed stream)")
-                pending = raw[offset:offset + _IN_PIECE]
+                    raise ModelFormatError(
+                        source,
+                        "not a readable gzip file (corrupt or "
+                        "truncated: it ends before the end of its "
+                        "compressed stream)",
+                    )
+                pending = raw[offset : offset + _IN_PIECE]
                 offset += len(pending)
             try:
                 piece = inflater.decompress(pending, _OUT_PIECE)
             except zlib.error as error:
-                raise ModelFormatError(source, f"not a readable gzip file (corrupt or "
-                                               f"truncated: {error})") from None
+                raise ModelFormatError(
+                    source, f"not a readable gzip file (corrupt or truncated: {error})"
+                ) from None
             pending = inflater.unconsumed_tail
             produced += len(piece)
             read = offset - len(pending)
             if produced > limit:
-                raise ModelFormatError(source, f"decompresses to more than {_mib(limit)}, the "
-                                               "most a model file may hold; refused")
+                raise ModelFormatError(
+                    source,
+                    f"decompresses to more than {_mib(limit)}, the "
+                    "most a model file may hold; refused",
+                )
             if produced > _RATIO_FLOOR and produced > ratio * read:
-                raise ModelFormatError(source, f"decompresses more than {ratio} times its "
-                                               "compressed size, as a gzip bomb does; refused")
+                raise ModelFormatError(
+                    source,
+                    f"decompresses more than {ratio} times its "
+                    "compressed size, as a gzip bomb does; refused",
+                )
             pieces.append(piece)
         rest = inflater.unused_data + pending + raw[offset:]
         if not rest.strip(b"\x00"):
             return b"".join(pieces)
         if rest[:2] != _GZIP_MAGIC:
-            raise ModelFormatError(source, "not a readable gzip file (data follows its "
-                                           "compressed stream)")
+            raise ModelFormatError(
+                source, "not a readable gzip file (data follows its compressed stream)"
+            )
         # Another member: start over on what follows.
         raw, size, offset = rest, len(rest), 0
 
@@ -290,8 +329,10 @@ def read_bounded(path: PathArg, limit: int = MAX_FILE_BYTES) -> bytes:
     with open(path, "rb") as file:
         raw = file.read(limit + 1)
     if len(raw) > limit:
-        raise ModelFormatError(os.fspath(path), f"holds more than {_mib(limit)}, the most a "
-                                                "model file may hold; refused")
+        raise ModelFormatError(
+            os.fspath(path),
+            f"holds more than {_mib(limit)}, the most a model file may hold; refused",
+        )
     return raw
 
 
@@ -309,8 +350,11 @@ def loads(raw: bytes, source: str) -> dict[str, Any]:
     try:
         data = json.loads(text)
     except json.JSONDecodeError as error:
-        raise ModelFormatError(source, f"not valid JSON (line {error.lineno}, column "
-                                       f"{error.colno}: {error.msg}); truncated or corrupt?") from None
+        raise ModelFormatError(
+            source,
+            f"not valid JSON (line {error.lineno}, column "
+            f"{error.colno}: {error.msg}); truncated or corrupt?",
+        ) from None
     except (ValueError, RecursionError) as error:
         raise ModelFormatError(source, f"not readable JSON ({error})") from None
     return library_from_dict(data, source)

@@ -47,8 +47,15 @@ class Record:
 
     __slots__ = ("id", "body", "head", "hits", "misses", "updated")
 
-    def __init__(self, id: int, body: tuple[Hashable, ...], head: Hashable, hits: int,
-                 misses: int, updated: int) -> None:
+    def __init__(
+        self,
+        id: int,
+        body: tuple[Hashable, ...],
+        head: Hashable,
+        hits: int,
+        misses: int,
+        updated: int,
+    ) -> None:
         self.id = id
         self.body = body
         self.head = head
@@ -61,8 +68,10 @@ class Record:
         return self.hits / (self.hits + self.misses)
 
     def __repr__(self) -> str:
-        return (f"Record(id={self.id}, body={self.body!r}, head={self.head!r}, "
-                f"hits={self.hits}, misses={self.misses}, updated={self.updated})")
+        return (
+            f"Record(id={self.id}, body={self.body!r}, head={self.head!r}, "
+            f"hits={self.hits}, misses={self.misses}, updated={self.updated})"
+        )
 
 
 def _selection_key(h: HypothesisLike) -> tuple[int, Fraction, int]:
@@ -81,7 +90,7 @@ def matching(library: Iterable[_H], history: Sequence[Hashable]) -> list[_H]:
             continue
         suffix = suffixes.get(length)
         if suffix is None:
-            suffix = suffixes[length] = tuple(history[n - length:])
+            suffix = suffixes[length] = tuple(history[n - length :])
         if suffix == body:
             found.append(h)
     return found
@@ -99,15 +108,15 @@ def predict(library: Iterable[HypothesisLike], history: Sequence[Hashable]) -> H
     return None if h is None else h.head
 
 
-def best_correct(library: Iterable[_H], history: Sequence[Hashable],
-                 event: Hashable) -> _H | None:
+def best_correct(library: Iterable[_H], history: Sequence[Hashable], event: Hashable) -> _H | None:
     """Algorithm 3 lines 3-6: h_max of M' = {h in M | head is ``event``}, or None."""
     found = [h for h in matching(library, history) if h.head == event]
     return max(found, key=_selection_key) if found else None
 
 
-def predict_proba(library: Iterable[HypothesisLike],
-                  history: Sequence[Hashable]) -> dict[Hashable, float]:
+def predict_proba(
+    library: Iterable[HypothesisLike], history: Sequence[Hashable]
+) -> dict[Hashable, float]:
     """The back-off distribution (docs/psl.md, "Prediction"), from its
     definition, in exact fractions, with M found by scanning; written apart
     from :func:`psl.backoff_proba` so that one checks the other.
@@ -126,8 +135,9 @@ def predict_proba(library: Iterable[HypothesisLike],
         if unplaced == 0:
             break
         # One context per length (the last `length` events); in creation order.
-        fresh = sorted((h for h in found if len(h.body) == length and h.head not in placed),
-                       key=lambda h: h.id)
+        fresh = sorted(
+            (h for h in found if len(h.body) == length and h.head not in placed), key=lambda h: h.id
+        )
         confidence = {h.head: Fraction(h.hits, h.hits + h.misses) for h in fresh}
         s = sum(confidence.values(), Fraction(0))
         if s == 0:
@@ -149,8 +159,13 @@ def activation(library: Sequence[HypothesisLike], sequence: Sequence[Hashable]) 
     return ids
 
 
-def hact(library: Sequence[HypothesisLike], sequence: Sequence[Hashable], hypothesis_id: int,
-         start: int, stop: int) -> float:
+def hact(
+    library: Sequence[HypothesisLike],
+    sequence: Sequence[Hashable],
+    hypothesis_id: int,
+    start: int,
+    stop: int,
+) -> float:
     """Algorithm 3 for one hypothesis, over positions ``start..stop-1``, step by step."""
     a_h = 0.0
     for t in range(start, stop):
@@ -194,7 +209,7 @@ class PSL:
             return  # the history is too short for that body
         if self.max_length is not None and length > self.max_length:
             return
-        body = tuple(self.history[len(self.history) - length:])
+        body = tuple(self.history[len(self.history) - length :])
         self.library.append(Record(len(self.library), body, event, 1, 0, self._stamp()))
 
     def learn_one(self, event: Hashable) -> None:

@@ -221,8 +221,9 @@ class _LearnAnnotator:
         pass
 
 
-def _discretizer(keymap: KeyMap, recognizer: Recognizer | None,
-                 learner: LiveLearner | None = None) -> Discretizer:
+def _discretizer(
+    keymap: KeyMap, recognizer: Recognizer | None, learner: LiveLearner | None = None
+) -> Discretizer:
     """The key map's actions, with the model's proximity thresholds when a
     recognizer built from a model (or a live learner) says which (so the
     HUD's levels and the recordings discretize as the model does). A key map
@@ -236,10 +237,12 @@ def _discretizer(keymap: KeyMap, recognizer: Recognizer | None,
         return Discretizer(actions=actions)
     unknown = [list(pair) for pair in actions if pair not in model.actions]
     if unknown:
-        raise ModelError(f"the model was trained on other actions than this key map commands: "
-                         f"{unknown} are not in its action set "
-                         f"{[list(p) for p in model.actions]}; use the key map it was trained "
-                         f"with.")
+        raise ModelError(
+            f"the model was trained on other actions than this key map commands: "
+            f"{unknown} are not in its action set "
+            f"{[list(p) for p in model.actions]}; use the key map it was trained "
+            f"with."
+        )
     return Discretizer(model.thresholds, actions)
 
 
@@ -280,33 +283,48 @@ class TeleopApp:
     #: How the loop names the app (a critical sink: it writes the recording).
     name = "the teleop app"
 
-    def __init__(self, robot: Khepera, keys: KeySource, keymap: KeyMap | None = None, *,
-                 rate_hz: float = 10.0, record_dir: str | Path | None = None,
-                 skill: str | None = None, skills: Sequence[str] = (),
-                 recognizer: Recognizer | None = None, model_note: str | None = None,
-                 deadman: float | None = None, display: Display | None = None,
-                 stall_limit: float | Literal["auto"] | None = "auto", readings: Sequence[str] = (),
-                 metadata: dict | None = None, learner: LiveLearner | None = None,
-                 autopilot_factory: Callable[[Any], Autopilot] | None = None,
-                 model_path: str | Path | None = None,
-                 snapshot_type: Callable[..., Any] = SimpleNamespace):
+    def __init__(
+        self,
+        robot: Khepera,
+        keys: KeySource,
+        keymap: KeyMap | None = None,
+        *,
+        rate_hz: float = 10.0,
+        record_dir: str | Path | None = None,
+        skill: str | None = None,
+        skills: Sequence[str] = (),
+        recognizer: Recognizer | None = None,
+        model_note: str | None = None,
+        deadman: float | None = None,
+        display: Display | None = None,
+        stall_limit: float | Literal["auto"] | None = "auto",
+        readings: Sequence[str] = (),
+        metadata: dict | None = None,
+        learner: LiveLearner | None = None,
+        autopilot_factory: Callable[[Any], Autopilot] | None = None,
+        model_path: str | Path | None = None,
+        snapshot_type: Callable[..., Any] = SimpleNamespace,
+    ):
         self.robot = robot
         self.keys = keys
         self.keymap = keymap if keymap is not None else KeyMap.default()
         skills = list(skills)
         if skill is not None and skill not in skills:
             skills.append(skill)
-        self.control = KeyboardControl(self.keymap, skills, deadman=deadman, file_skill=skill,
-                                       learning=learner is not None)
+        self.control = KeyboardControl(
+            self.keymap, skills, deadman=deadman, file_skill=skill, learning=learner is not None
+        )
         self.discretizer = _discretizer(self.keymap, recognizer, learner)
         self.learner = learner
         self.model_path = Path(model_path) if model_path is not None else None
         self.autopilot: Autopilot | None = None
         if learner is not None:
             if autopilot_factory is None:
-                raise TypeError("a live learner needs an autopilot_factory (the "
-                                "application's khepera.app.live.Autopilot) for p to hand "
-                                "the wheels over")
+                raise TypeError(
+                    "a live learner needs an autopilot_factory (the "
+                    "application's khepera.app.live.Autopilot) for p to hand "
+                    "the wheels over"
+                )
             self.autopilot = autopilot_factory(learner)
         self.snapshot_type = snapshot_type
         #: Who drives the next stage: "teacher" (the keys) or "PSL".
@@ -323,8 +341,9 @@ class TeleopApp:
         self.model_note = model_note
         self.display = display
         self.metadata = dict(metadata or {})
-        self.loop = SensorMotorLoop(robot, controller=self, rate_hz=rate_hz, readings=readings,
-                                    subscribers=[self])
+        self.loop = SensorMotorLoop(
+            robot, controller=self, rate_hz=rate_hz, readings=readings, subscribers=[self]
+        )
         if recognizer is not None:
             # The stages the app and every other sink get carry its lambdas.
             self.loop.annotate(LambdaAnnotator(recognizer))
@@ -389,8 +408,7 @@ class TeleopApp:
         self.driver = "PSL"
         if self.autopilot is not None:
             self.autopilot.take_over()  # built over what has been taught so far
-        self.message = ("PSL drives with what it has learned so far; a movement key takes "
-                        "back")
+        self.message = "PSL drives with what it has learned so far; a movement key takes back"
 
     def _take_back(self, message: str) -> None:
         self.driver = "teacher"
@@ -484,14 +502,22 @@ class TeleopApp:
             return
         if what == "load":
             done = world.load_cylinder()
-            self.message = ("teacher: cylinder loaded onto the robot" if done else
-                            "teacher: no cylinder within reach in front of the robot"
-                            if not world.carrying else "teacher: already carrying a cylinder")
+            self.message = (
+                "teacher: cylinder loaded onto the robot"
+                if done
+                else "teacher: no cylinder within reach in front of the robot"
+                if not world.carrying
+                else "teacher: already carrying a cylinder"
+            )
         else:
             done = world.unload_cylinder()
-            self.message = ("teacher: cylinder placed to the robot's right" if done else
-                            "teacher: not carrying a cylinder" if not world.carrying else
-                            "teacher: no free place to the robot's right")
+            self.message = (
+                "teacher: cylinder placed to the robot's right"
+                if done
+                else "teacher: not carrying a cylinder"
+                if not world.carrying
+                else "teacher: no free place to the robot's right"
+            )
 
     def _new_path(self) -> Path:
         stamp = datetime.now().strftime("%Y%m%d-%H%M%S")
@@ -502,8 +528,9 @@ class TeleopApp:
             path = record_dir / f"{name}-{stamp}-{n:02d}{SUFFIX}"
             if not path.exists():
                 return path
-        raise RecordingError(f"cannot choose a new file name in {self.record_dir}: "
-                             f"{name}-{stamp}-01..999 all exist.")
+        raise RecordingError(
+            f"cannot choose a new file name in {self.record_dir}: {name}-{stamp}-01..999 all exist."
+        )
 
     def _start_recording(self) -> None:
         if self.record_dir is None:
@@ -512,12 +539,21 @@ class TeleopApp:
         skill = self.control.file_skill
         url = self.robot.url
         recorder = Recorder(
-            self._new_path(), port=url, rate_hz=self.loop.rate_hz, discretizer=self.discretizer,
+            self._new_path(),
+            port=url,
+            rate_hz=self.loop.rate_hz,
+            discretizer=self.discretizer,
             baud=None if url.startswith("sim://") else self.robot.baudrate,
-            robot=self.versions, skill=skill,
-            metadata={"program": "khepera teleop", "skills": list(self.control.skills),
-                      "keymap": self.keymap.to_dict(), **self._learn_metadata(),
-                      **self.metadata})
+            robot=self.versions,
+            skill=skill,
+            metadata={
+                "program": "khepera teleop",
+                "skills": list(self.control.skills),
+                "keymap": self.keymap.to_dict(),
+                **self._learn_metadata(),
+                **self.metadata,
+            },
+        )
         self.recording = _ActiveRecording(recorder, skill)
         self.message = f"recording to {recorder.path}"
 
@@ -528,8 +564,13 @@ class TeleopApp:
             return {}
         self._parts += 1
         settings = self.learner.settings
-        return {"learn": {"session": self._session, "part": self._parts,
-                          "nu_stages": settings.nu_stages}}
+        return {
+            "learn": {
+                "session": self._session,
+                "part": self._parts,
+                "nu_stages": settings.nu_stages,
+            }
+        }
 
     def save_model(self) -> Path | None:
         """Write the live model to ``model_path`` (the format ``khepera
@@ -543,8 +584,10 @@ class TeleopApp:
             self.message = f"model not written: {str(error).rstrip('.')}"
             return None
         self.model_saves += 1
-        self.message = (f"saved the model {self.model_path} ({', '.join(model.skills)}; "
-                        f"{len(self.learner.library)} hypotheses)")
+        self.message = (
+            f"saved the model {self.model_path} ({', '.join(model.skills)}; "
+            f"{len(self.learner.library)} hypotheses)"
+        )
         return self.model_path
 
     def _stop_recording(self) -> None:
@@ -601,8 +644,11 @@ class TeleopApp:
             k=stage.k if stage is not None else None,
             t=stage.t if stage is not None else 0.0,
             proximity=stage.proximity if stage is not None else None,
-            levels=(tuple(self.discretizer.level(v) for v in stage.proximity)
-                    if stage is not None else None),
+            levels=(
+                tuple(self.discretizer.level(v) for v in stage.proximity)
+                if stage is not None
+                else None
+            ),
             action=self._shown_action(),
             action_symbol=self.discretizer.action(self._shown_action()),
             drive_key=control.drive_key,
@@ -615,16 +661,27 @@ class TeleopApp:
             overruns=self.loop.stats.overruns,
             strict_note=getattr(self.robot, "strict_note", None),
             record_dir=str(self.record_dir) if self.record_dir is not None else None,
-            recording=(RecordingState(str(recording.recorder.path),
-                                      recording.recorder.stages_written, recording.last_t,
-                                      recording.skill) if recording is not None else None),
+            recording=(
+                RecordingState(
+                    str(recording.recorder.path),
+                    recording.recorder.stages_written,
+                    recording.last_t,
+                    recording.skill,
+                )
+                if recording is not None
+                else None
+            ),
             recordings_done=len(self.result.recordings),
             file_skill=control.file_skill,
             skills=control.skills,
             marks=frozenset(control.marks),
-            lambdas=(dict(stage.lambdas) if stage is not None and stage.lambdas is not None
-                     else dict(self.recognizer.lambdas()) if self.recognizer is not None
-                     else None),
+            lambdas=(
+                dict(stage.lambdas)
+                if stage is not None and stage.lambdas is not None
+                else dict(self.recognizer.lambdas())
+                if self.recognizer is not None
+                else None
+            ),
             model_note=self.model_note,
             world_map=world.text_map(MAP_COLS, MAP_ROWS) if world is not None else None,
             carrying=world.carrying if world is not None else None,
@@ -632,8 +689,11 @@ class TeleopApp:
             message=self.message,
             help_lines=tuple(self.keymap.help_lines(control.level)) + self._learn_help(),
             driver=self.driver if self.learner is not None else None,
-            driver_skill=(self.autopilot.skill() if self.autopilot is not None
-                          and self.driver == "PSL" else None),
+            driver_skill=(
+                self.autopilot.skill()
+                if self.autopilot is not None and self.driver == "PSL"
+                else None
+            ),
             learning=self._learning_line(),
         )
 
@@ -653,5 +713,15 @@ class TeleopApp:
         return self.learner.describe() if self.learner is not None else None
 
 
-__all__ = ["TeleopApp", "TeleopResult", "SignalGuard", "StallWatchdog", "LoopStalled",
-           "Recognizer", "Display", "Autopilot", "RecordingState", "write_stop"]
+__all__ = [
+    "TeleopApp",
+    "TeleopResult",
+    "SignalGuard",
+    "StallWatchdog",
+    "LoopStalled",
+    "Recognizer",
+    "Display",
+    "Autopilot",
+    "RecordingState",
+    "write_stop",
+]

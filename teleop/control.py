@@ -53,19 +53,28 @@ class KeyboardControl:
             map that uses them is refused.
     """
 
-    def __init__(self, keymap: KeyMap, skills: Sequence[str] = (), deadman: float | None = None,
-                 file_skill: str | None = None, learning: bool = False):
+    def __init__(
+        self,
+        keymap: KeyMap,
+        skills: Sequence[str] = (),
+        deadman: float | None = None,
+        file_skill: str | None = None,
+        learning: bool = False,
+    ):
         if len(skills) > len(MARK_KEYS):
-            raise ConfigError(f"at most {len(MARK_KEYS)} skills can have mark keys (1-9), "
-                              f"got {len(skills)}.")
+            raise ConfigError(
+                f"at most {len(MARK_KEYS)} skills can have mark keys (1-9), got {len(skills)}."
+            )
         if deadman is not None and not deadman > 0:
             raise ConfigError(f"the dead-man timeout must be > 0 seconds, got {deadman!r}.")
         if learning:
             for key in LEARN_KEYS:
                 if keymap.drive_key(key) is not None or keymap.command(key) is not None:
-                    raise ConfigError(f"the key map binds {describe_key(key)}, which live "
-                                      f"learning needs ({LEARN_KEYS[key]}); bind it to "
-                                      f"nothing in the key map to use --learn.")
+                    raise ConfigError(
+                        f"the key map binds {describe_key(key)}, which live "
+                        f"learning needs ({LEARN_KEYS[key]}); bind it to "
+                        f"nothing in the key map to use --learn."
+                    )
         self.learning = learning
         self.keymap = keymap
         self.skills = tuple(skills)
@@ -87,8 +96,9 @@ class KeyboardControl:
             self.action = keymap.speed(drive, self.level)
             if self.action == STOP:
                 self.drive_key = None
-            return Effect("drive", f"{describe_key(key)}: wheels {self.action[0]:+d},"
-                                   f"{self.action[1]:+d}", key)
+            return Effect(
+                "drive", f"{describe_key(key)}: wheels {self.action[0]:+d},{self.action[1]:+d}", key
+            )
         command = keymap.command(key)
         if command in ("faster", "slower"):
             return self._change_level(+1 if command == "faster" else -1, key)
@@ -96,8 +106,9 @@ class KeyboardControl:
             choices = (None, *self.skills)
             index = choices.index(self.file_skill) if self.file_skill in choices else 0
             self.file_skill = choices[(index + 1) % len(choices)]
-            return Effect("skill", f"next recording: skill "
-                                   f"{self.file_skill or '(none: full task)'}", key)
+            return Effect(
+                "skill", f"next recording: skill {self.file_skill or '(none: full task)'}", key
+            )
         if command is not None:
             return Effect(command, COMMAND_MESSAGES[command], key)
         if self.learning and key in LEARN_KEYS:

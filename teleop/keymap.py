@@ -63,11 +63,15 @@ COMMANDS = {
     "quit": "quit (motors stop)",
 }
 DEFAULT_COMMANDS: dict[str, tuple[str, ...]] = {
-    "faster": ("q",), "slower": ("z",), "record": ("r",), "skill": ("s",),
-    "load": ("L",), "unload": ("U",), "quit": ("ctrl-c",),
+    "faster": ("q",),
+    "slower": ("z",),
+    "record": ("r",),
+    "skill": ("s",),
+    "load": ("L",),
+    "unload": ("U",),
+    "quit": ("ctrl-c",),
 }
-DEFAULT_ALIASES: dict[str, str] = {"space": "k", "up": "i", "down": ",", "left": "j",
-                                   "right": "l"}
+DEFAULT_ALIASES: dict[str, str] = {"space": "k", "up": "i", "down": ",", "left": "j", "right": "l"}
 #: Keys that toggle skill marks: ``1`` is the first skill of ``--skills``.
 MARK_KEYS = tuple("123456789")
 #: How the drive keys are laid out on screen (ROS teleop_twist_keyboard).
@@ -86,14 +90,17 @@ class _Problem(Exception):
 
 
 def _pair(value: Any, place: str) -> tuple[int, int]:
-    if not (isinstance(value, (list, tuple)) and len(value) == 2
-            and all(is_int(v) for v in value)):
-        raise _Problem(place, f"{json.dumps(value) if _jsonable(value) else value!r} is not a "
-                              "[left, right] pair of integer speeds")
+    if not (isinstance(value, (list, tuple)) and len(value) == 2 and all(is_int(v) for v in value)):
+        raise _Problem(
+            place,
+            f"{json.dumps(value) if _jsonable(value) else value!r} is not a "
+            "[left, right] pair of integer speeds",
+        )
     for speed in value:
         if not -SPEED_MAX <= speed <= SPEED_MAX:
-            raise _Problem(place, f"speed {speed} is outside -{SPEED_MAX}..{SPEED_MAX} "
-                                  "pulses per 10 ms")
+            raise _Problem(
+                place, f"speed {speed} is outside -{SPEED_MAX}..{SPEED_MAX} pulses per 10 ms"
+            )
     return int(value[0]), int(value[1])
 
 
@@ -107,9 +114,12 @@ def _jsonable(value: Any) -> bool:
 
 def _key(name: Any, place: str) -> str:
     if not is_key_name(name):
-        raise _Problem(place, f"{name!r} is not a key name (one character, or one of space, "
-                              "enter, tab, backspace, esc, up, down, left, right, home, end, "
-                              "pgup, pgdn, insert, delete, ctrl-a..ctrl-z)")
+        raise _Problem(
+            place,
+            f"{name!r} is not a key name (one character, or one of space, "
+            "enter, tab, backspace, esc, up, down, left, right, home, end, "
+            "pgup, pgdn, insert, delete, ctrl-a..ctrl-z)",
+        )
     if name in MARK_KEYS:
         raise _Problem(place, f"the digit {name!r} is reserved for toggling skill marks")
     return name
@@ -123,9 +133,12 @@ def _check(levels, aliases, commands) -> None:
     for index, level in enumerate(levels):
         if set(level) != drive_keys:
             differ = sorted(set(level) ^ drive_keys)
-            raise _Problem(f"levels[{index}]", f"it binds other keys than levels[0] "
-                                               f"({', '.join(differ)}); every level must "
-                                               "bind the same drive keys")
+            raise _Problem(
+                f"levels[{index}]",
+                f"it binds other keys than levels[0] "
+                f"({', '.join(differ)}); every level must "
+                "bind the same drive keys",
+            )
     for name, target in aliases.items():
         if target not in drive_keys:
             raise _Problem(f"aliases.{name}", f"{target!r} is not a drive key of the levels")
@@ -136,8 +149,9 @@ def _check(levels, aliases, commands) -> None:
     for command, keys in commands.items():
         for key in keys:
             if key in owner:
-                raise _Problem(f"commands.{command}", f"{describe_key(key)} is already "
-                                                      f"{owner[key]}")
+                raise _Problem(
+                    f"commands.{command}", f"{describe_key(key)} is already {owner[key]}"
+                )
             owner[key] = f"the key of {command!r}"
     if not commands.get("quit"):
         raise _Problem("commands.quit", "no key quits; bind at least one (e.g. ctrl-c)")
@@ -172,8 +186,11 @@ class KeyMap:
     def default(cls) -> KeyMap:
         """The ROS teleop_twist_keyboard layout at the speeds of
         :data:`khepera.events.TELEOP_KEYS`, one level."""
-        return cls(levels=(dict(TELEOP_KEYS),), aliases=dict(DEFAULT_ALIASES),
-                   commands=dict(DEFAULT_COMMANDS))
+        return cls(
+            levels=(dict(TELEOP_KEYS),),
+            aliases=dict(DEFAULT_ALIASES),
+            commands=dict(DEFAULT_COMMANDS),
+        )
 
     @classmethod
     def from_dict(cls, data: Any, source: str = "key map") -> KeyMap:
@@ -189,13 +206,16 @@ class KeyMap:
             raise _Problem("", f"the top level is {type(data).__name__}, not a JSON object")
         unknown = sorted(set(data) - _FIELDS, key=str)
         if unknown:
-            raise _Problem("", f"unknown field {unknown[0]!r} (known: "
-                               f"{', '.join(sorted(_FIELDS))})")
+            raise _Problem(
+                "", f"unknown field {unknown[0]!r} (known: {', '.join(sorted(_FIELDS))})"
+            )
         if "format" in data and data["format"] != FORMAT:
             raise _Problem("format", f"{data['format']!r} is not {FORMAT!r}")
         if "version" in data and data["version"] != VERSION:
-            raise _Problem("version", f"{data['version']!r} is not supported (this program "
-                                      f"reads version {VERSION})")
+            raise _Problem(
+                "version",
+                f"{data['version']!r} is not supported (this program reads version {VERSION})",
+            )
         default = cls.default()
         levels_data = data.get("levels", [dict(level) for level in default.levels])
         if not isinstance(levels_data, list) or not levels_data:
@@ -205,8 +225,12 @@ class KeyMap:
             place = f"levels[{index}]"
             if not isinstance(level, dict) or not level:
                 raise _Problem(place, "it must be a non-empty {key: [left, right]} object")
-            levels.append({_key(name, f"{place}, key {name!r}"):
-                           _pair(pair, f"{place}.{name}") for name, pair in level.items()})
+            levels.append(
+                {
+                    _key(name, f"{place}, key {name!r}"): _pair(pair, f"{place}.{name}")
+                    for name, pair in level.items()
+                }
+            )
         drive_keys = set(levels[0])
         if "aliases" in data:
             aliases_data = data["aliases"]
@@ -214,22 +238,27 @@ class KeyMap:
                 raise _Problem("aliases", "it must be a {key: drive key} object")
         else:
             # The default aliases, for the drive keys this map has.
-            aliases_data = {k: v for k, v in DEFAULT_ALIASES.items()
-                            if v in drive_keys and k not in drive_keys}
-        aliases = {_key(name, f"aliases, key {name!r}"): target
-                   for name, target in aliases_data.items()}
+            aliases_data = {
+                k: v for k, v in DEFAULT_ALIASES.items() if v in drive_keys and k not in drive_keys
+            }
+        aliases = {
+            _key(name, f"aliases, key {name!r}"): target for name, target in aliases_data.items()
+        }
         commands_data = data.get("commands", {})
         if not isinstance(commands_data, dict):
             raise _Problem("commands", "it must be a {command: [keys]} object")
         # Defaults for the commands the file does not bind, less the keys the
         # file drives with (a WASD map takes "s" from "skill").
         taken = set(drive_keys) | set(aliases)
-        commands = {name: tuple(k for k in keys if k not in taken)
-                    for name, keys in DEFAULT_COMMANDS.items()}
+        commands = {
+            name: tuple(k for k in keys if k not in taken)
+            for name, keys in DEFAULT_COMMANDS.items()
+        }
         for name, keys in commands_data.items():
             if name not in COMMANDS:
-                raise _Problem("commands", f"unknown command {name!r} (known: "
-                                           f"{', '.join(COMMANDS)})")
+                raise _Problem(
+                    "commands", f"unknown command {name!r} (known: {', '.join(COMMANDS)})"
+                )
             if isinstance(keys, str):
                 keys = [keys]
             if not isinstance(keys, list):
@@ -249,25 +278,32 @@ class KeyMap:
             with open(path, "rb") as file:
                 raw = file.read()
         except OSError as error:
-            raise ConfigError(f"key map {name}: cannot read it ({error.strerror or error}).") \
-                from None
+            raise ConfigError(
+                f"key map {name}: cannot read it ({error.strerror or error})."
+            ) from None
         try:
             data = json.loads(raw.decode("utf-8"))
         except UnicodeDecodeError as error:
             raise ConfigError(f"key map {name}: byte {error.start} is not UTF-8 text.") from None
         except json.JSONDecodeError as error:
-            raise ConfigError(f"key map {name}: line {error.lineno}, column {error.colno}: "
-                              f"not valid JSON ({error.msg}).") from None
+            raise ConfigError(
+                f"key map {name}: line {error.lineno}, column {error.colno}: "
+                f"not valid JSON ({error.msg})."
+            ) from None
         except RecursionError:
             raise ConfigError(f"key map {name}: nested too deeply to be a key map.") from None
         return cls.from_dict(data, source=f"key map {name}")
 
     def to_dict(self) -> dict:
         """The JSON form (what :meth:`from_dict` reads; saved in recordings)."""
-        return {"format": FORMAT, "version": VERSION,
-                "levels": [{k: list(v) for k, v in level.items()} for level in self.levels],
-                "start_level": self.start_level, "aliases": dict(self.aliases),
-                "commands": {k: list(v) for k, v in self.commands.items()}}
+        return {
+            "format": FORMAT,
+            "version": VERSION,
+            "levels": [{k: list(v) for k, v in level.items()} for level in self.levels],
+            "start_level": self.start_level,
+            "aliases": dict(self.aliases),
+            "commands": {k: list(v) for k, v in self.commands.items()},
+        }
 
     # -- lookups --------------------------------------------------------------
 
@@ -306,16 +342,16 @@ class KeyMap:
         lines = []
         drive_keys = set(speeds)
         for row in LAYOUT:
-            cells = [f"{k} {speeds[k][0]:+d},{speeds[k][1]:+d}" if k in speeds else ""
-                     for k in row]
+            cells = [f"{k} {speeds[k][0]:+d},{speeds[k][1]:+d}" if k in speeds else "" for k in row]
             if any(cells):
                 lines.append("  ".join(f"{c:<9}" for c in cells).rstrip())
         extra = sorted(drive_keys - {k for row in LAYOUT for k in row})
         if extra:
             lines.append("  ".join(f"{k} {speeds[k][0]:+d},{speeds[k][1]:+d}" for k in extra))
         if self.aliases:
-            lines.append(", ".join(f"{describe_key(a)}={describe_key(t)}"
-                                   for a, t in self.aliases.items()))
+            lines.append(
+                ", ".join(f"{describe_key(a)}={describe_key(t)}" for a, t in self.aliases.items())
+            )
         for name, keys in self.commands.items():
             if keys:
                 lines.append(f"{'/'.join(describe_key(k) for k in keys)}: {COMMANDS[name]}")

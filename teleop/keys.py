@@ -29,26 +29,52 @@ if TYPE_CHECKING:
 ESC = 0x1B
 
 #: Named keys that are one byte (besides the ctrl-letters).
-_SINGLE_BYTE = {0x20: "space", 0x0D: "enter", 0x0A: "enter", 0x09: "tab",
-                0x7F: "backspace", 0x08: "backspace"}
+_SINGLE_BYTE = {
+    0x20: "space",
+    0x0D: "enter",
+    0x0A: "enter",
+    0x09: "tab",
+    0x7F: "backspace",
+    0x08: "backspace",
+}
 #: The final byte of ``ESC [`` or ``ESC O`` sequences without parameters.
 _FINAL = {"A": "up", "B": "down", "C": "right", "D": "left", "H": "home", "F": "end"}
 #: ``ESC [ n ~`` sequences (vt220 and xterm, rxvt).
-_TILDE = {"1": "home", "7": "home", "2": "insert", "3": "delete", "4": "end", "8": "end",
-          "5": "pgup", "6": "pgdn"}
+_TILDE = {
+    "1": "home",
+    "7": "home",
+    "2": "insert",
+    "3": "delete",
+    "4": "end",
+    "8": "end",
+    "5": "pgup",
+    "6": "pgdn",
+}
 
 NAMED_KEYS = frozenset(
     {"space", "enter", "tab", "backspace", "esc", "unknown", "insert", "delete", "pgup", "pgdn"}
     | set(_FINAL.values())
-    | {f"ctrl-{c}" for c in string.ascii_lowercase if c not in "hijm"})
+    | {f"ctrl-{c}" for c in string.ascii_lowercase if c not in "hijm"}
+)
 
 #: What each named key sends on a usual terminal (xterm, tmux), for tests and
 #: scripts that type into a real terminal.
 KEY_BYTES = {
-    "space": b" ", "enter": b"\r", "tab": b"\t", "backspace": b"\x7f", "esc": b"\x1b",
-    "up": b"\x1b[A", "down": b"\x1b[B", "right": b"\x1b[C", "left": b"\x1b[D",
-    "home": b"\x1b[H", "end": b"\x1b[F", "insert": b"\x1b[2~", "delete": b"\x1b[3~",
-    "pgup": b"\x1b[5~", "pgdn": b"\x1b[6~",
+    "space": b" ",
+    "enter": b"\r",
+    "tab": b"\t",
+    "backspace": b"\x7f",
+    "esc": b"\x1b",
+    "up": b"\x1b[A",
+    "down": b"\x1b[B",
+    "right": b"\x1b[C",
+    "left": b"\x1b[D",
+    "home": b"\x1b[H",
+    "end": b"\x1b[F",
+    "insert": b"\x1b[2~",
+    "delete": b"\x1b[3~",
+    "pgup": b"\x1b[5~",
+    "pgdn": b"\x1b[6~",
     **{f"ctrl-{c}": bytes([ord(c) - 0x60]) for c in string.ascii_lowercase if c not in "hijm"},
 }
 
@@ -220,7 +246,7 @@ class ScriptedKeys:
         """``{stage: key or [keys]}`` as a script of poll numbers."""
         script = []
         for stage, keys in keys_by_stage.items():
-            for key in ([keys] if isinstance(keys, str) else keys):
+            for key in [keys] if isinstance(keys, str) else keys:
                 script.append((stage, key))
         return cls(script)
 
@@ -250,6 +276,13 @@ def describe_key(name: str) -> str:
     return {"pgup": "PgUp", "pgdn": "PgDn", "esc": "Esc"}.get(name, name.capitalize())
 
 
-__all__ = ["KeyDecoder", "KeySource", "ScriptedKeys", "NAMED_KEYS", "KEY_BYTES",
-           "is_key_name", "key_bytes", "describe_key"]
-
+__all__ = [
+    "KeyDecoder",
+    "KeySource",
+    "ScriptedKeys",
+    "NAMED_KEYS",
+    "KEY_BYTES",
+    "is_key_name",
+    "key_bytes",
+    "describe_key",
+]

@@ -34,7 +34,6 @@ class LoopStalled(StreamError):
     """No stage completed within the watchdog's limit; the motors were stopped."""
 
 
-
 def write_stop(port: SupportsWrite, why: str) -> None:
     """``D,0,0`` straight onto the wire, no reply awaited: safe inside a
     signal handler that may have interrupted an exchange (the driver drops
@@ -64,8 +63,7 @@ class StallWatchdog:
     def __init__(self, limit: float | None, on_stall: Callable[[], None]):
         self.limit = limit
         self.on_stall = on_stall
-        self.enabled = (limit is not None
-                        and threading.current_thread() is threading.main_thread())
+        self.enabled = limit is not None and threading.current_thread() is threading.main_thread()
         # The SIGALRM handler before this one, restored on exit.
         self._previous: Callable[[int, FrameType | None], Any] | int | None = None
         self.fired = False
@@ -101,6 +99,7 @@ class StallWatchdog:
     def _handle(self, signum: int, frame: FrameType | None) -> None:
         self.fired = True
         self.on_stall()
-        raise LoopStalled(f"the sensor-motor loop stalled: no stage completed within "
-                          f"{self.limit:g} s, so the motors were stopped.")
-
+        raise LoopStalled(
+            f"the sensor-motor loop stalled: no stage completed within "
+            f"{self.limit:g} s, so the motors were stopped."
+        )

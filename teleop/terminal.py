@@ -31,8 +31,10 @@ log = logging.getLogger(__name__)
 #: Terminals send a sequence in one write; 50 ms covers ssh and tmux.
 ESCAPE_WAIT = 0.05
 READ_SIZE = 256
-NOT_A_TERMINAL = ("standard input is not a terminal; khepera teleop reads single key presses, "
-                  "so run it in a terminal (not from a pipe or a file).")
+NOT_A_TERMINAL = (
+    "standard input is not a terminal; khepera teleop reads single key presses, "
+    "so run it in a terminal (not from a pipe or a file)."
+)
 
 
 class TerminalError(KheperaError):
@@ -79,8 +81,15 @@ def raw_input_mode(mode: list) -> list:
     """``mode`` (from ``termios.tcgetattr``) with raw input and output kept:
     what ``cfmakeraw`` does to the input and local flags, minus OPOST."""
     iflag, oflag, cflag, lflag, ispeed, ospeed, cc = mode
-    iflag &= ~(termios.BRKINT | termios.ICRNL | termios.INPCK | termios.ISTRIP
-               | termios.IXON | termios.INLCR | termios.IGNCR)
+    iflag &= ~(
+        termios.BRKINT
+        | termios.ICRNL
+        | termios.INPCK
+        | termios.ISTRIP
+        | termios.IXON
+        | termios.INLCR
+        | termios.IGNCR
+    )
     lflag &= ~(termios.ECHO | termios.ICANON | termios.ISIG | termios.IEXTEN)
     cc = list(cc)
     cc[termios.VMIN] = 1

@@ -34,6 +34,7 @@ settings.register_profile(
 settings.register_profile("thorough", max_examples=2000, deadline=None)
 settings.load_profile("ci")
 
+
 @pytest.hookimpl(optionalhook=True)
 def pytest_xdist_auto_num_workers(config) -> int:
     """``-n auto``: one worker more than the cores this process may use, so
@@ -108,9 +109,12 @@ def teacher_set(shared_artifact) -> TeacherSet:
 
     def build(folder: Path) -> None:
         calls = []
-        manifest = record_dataset(folder / "set", seed=TEACHER_SET_SEED, recipe=QUICK,
-                                  progress=lambda done, total, label:
-                                  calls.append((done, total, label)))
+        manifest = record_dataset(
+            folder / "set",
+            seed=TEACHER_SET_SEED,
+            recipe=QUICK,
+            progress=lambda done, total, label: calls.append((done, total, label)),
+        )
         # Pickled, not JSON: the tests see exactly what was returned.
         (folder / "returned.pickle").write_bytes(pickle.dumps((manifest, calls)))
 

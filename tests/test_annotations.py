@@ -20,12 +20,15 @@ APP = ROOT / "khepera" / "app"
 # rewriting when this test was written (the new ones by their names on those
 # branches); they are annotated, and leave this list, once merged.
 NOT_YET = {
-    "khepera/app/control.py", "khepera/app/control",
+    "khepera/app/control.py",
+    "khepera/app/control",
     "khepera/app/calibration.py",
-    "khepera/app/bench/judge.py", "khepera/app/bench/report.py",
+    "khepera/app/bench/judge.py",
+    "khepera/app/bench/report.py",
     "khepera/app/dataset.py",
     "khepera/app/bench/control.py",
-    "khepera/app/commands/learn.py", "khepera/app/commands/record_teacher.py",
+    "khepera/app/commands/learn.py",
+    "khepera/app/commands/record_teacher.py",
     "khepera/app/commands/bench.py",
 }
 
@@ -43,8 +46,9 @@ def unannotated(source: str, where: str) -> list[str]:
         a = function.args
         params = [*a.posonlyargs, *a.args, *a.kwonlyargs]
         params += [p for p in (a.vararg, a.kwarg) if p is not None]
-        static = any(isinstance(d, ast.Name) and d.id == "staticmethod"
-                     for d in function.decorator_list)
+        static = any(
+            isinstance(d, ast.Name) and d.id == "staticmethod" for d in function.decorator_list
+        )
         if method and not static:
             params = params[1:]  # self or cls: the checker knows their type
         missing = [p.arg for p in params if p.annotation is None]

@@ -10,8 +10,7 @@ import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
-from fakes.arena import (ARENA_NAMES, Arena, geometry_problem, load_arena,
-                         point_segment_distance)
+from fakes.arena import ARENA_NAMES, Arena, geometry_problem, load_arena, point_segment_distance
 from khepera.errors import ConfigError
 
 GOOD = {
@@ -49,6 +48,7 @@ def changed(**changes) -> dict:
 
 # --- built-ins ------------------------------------------------------------------
 
+
 @pytest.mark.parametrize("name", ARENA_NAMES)
 def test_built_in_arenas_load_and_are_valid(name):
     arena = load_arena(name)
@@ -62,10 +62,10 @@ def test_the_ltu_arena_has_the_papers_parts():
     arena = load_arena("ltu")
     assert {"load", "unload", "corridor", "start"} <= set(arena.region_names)
     (block,) = arena.cylinders
-    assert 25 <= block.radius <= 30                            # the wood block
-    assert arena.region("load").contains(block.x, block.y)     # at the loading end
+    assert 25 <= block.radius <= 30  # the wood block
+    assert arena.region("load").contains(block.x, block.y)  # at the loading end
     for x0, y0, x1, y1 in arena.region("corridor").rects:
-        assert 150 <= min(x1 - x0, y1 - y0) <= 200             # corridor width
+        assert 150 <= min(x1 - x0, y1 - y0) <= 200  # corridor width
     # The start pose heads up the corridor towards the block.
     assert arena.start.theta == pytest.approx(math.pi / 2)
     assert arena.region("corridor").contains(arena.start.x, arena.start.y)
@@ -103,6 +103,7 @@ def test_unknown_region_lists_the_known_ones():
 
 
 # --- validation: file, place, problem ---------------------------------------------
+
 
 def test_unknown_top_level_key(tmp_path):
     message = refused(tmp_path, changed(wals=[]))
@@ -181,8 +182,11 @@ def test_top_level_not_an_object(tmp_path):
 
 
 def test_non_finite_number(tmp_path):
-    message = refused(tmp_path, '{"version": 1, "walls": [[[0, 0], [1, NaN]]], '
-                                '"start": {"x": 0, "y": 0, "heading_deg": 0}}')
+    message = refused(
+        tmp_path,
+        '{"version": 1, "walls": [[[0, 0], [1, NaN]]], '
+        '"start": {"x": 0, "y": 0, "heading_deg": 0}}',
+    )
     assert "walls[0][1][1]" in message and "finite" in message
 
 
@@ -192,6 +196,7 @@ def test_message_is_one_sentence(tmp_path):
 
 
 # --- variation ---------------------------------------------------------------------
+
 
 @pytest.mark.parametrize("name", ARENA_NAMES)
 def test_varied_arenas_stay_valid_for_many_seeds(name):
@@ -228,10 +233,13 @@ def test_variation_moves_walls_and_start():
 
 def test_impossible_variation_is_refused(tmp_path):
     # A cylinder with 0.1 mm to spare on each side cannot move 100 mm freely.
-    doc = changed(walls=[[[0, 0], [500, 0], [500, 100], [0, 100], [0, 0]]],
-                  start={"x": 100, "y": 50, "heading_deg": 0},
-                  cylinders=[{"x": 400, "y": 50, "radius": 49.9}], regions={},
-                  variation={"cylinder_shift_mm": 100, "wall_jitter_mm": 0})
+    doc = changed(
+        walls=[[[0, 0], [500, 0], [500, 100], [0, 100], [0, 0]]],
+        start={"x": 100, "y": 50, "heading_deg": 0},
+        cylinders=[{"x": 400, "y": 50, "radius": 49.9}],
+        regions={},
+        variation={"cylinder_shift_mm": 100, "wall_jitter_mm": 0},
+    )
     arena = load_arena(write(tmp_path, doc))
     with pytest.raises(ConfigError, match="variation"):
         arena.varied(1)
@@ -239,9 +247,13 @@ def test_impossible_variation_is_refused(tmp_path):
 
 def test_variation_never_carries_the_start_out_of_the_arena(tmp_path):
     # A 100 mm box with a 5000 mm start shift: only draws that stay inside pass.
-    doc = changed(walls=[[[0, 0], [500, 0], [500, 100], [0, 100], [0, 0]]],
-                  start={"x": 100, "y": 50, "heading_deg": 0}, cylinders=[], regions={},
-                  variation={"start_shift_mm": 5000, "wall_jitter_mm": 0})
+    doc = changed(
+        walls=[[[0, 0], [500, 0], [500, 100], [0, 100], [0, 0]]],
+        start={"x": 100, "y": 50, "heading_deg": 0},
+        cylinders=[],
+        regions={},
+        variation={"start_shift_mm": 5000, "wall_jitter_mm": 0},
+    )
     arena = load_arena(write(tmp_path, doc))
     for seed in range(5):
         try:

@@ -38,15 +38,17 @@ def bad(tmp_path_factory):
         "cut_header.jsonl": lines[0][:40],
         "wrong_version.jsonl": json.dumps({**header, "version": 99}).encode() + b"\n",
         "wrong_types.jsonl": lines[0] + b'{"k": "zero", "t": 0, "action": [5, 5], '
-                             b'"proximity": [1, 1, 1, 1, 1, 1, 1, 1], "marks": []}\n' + lines[1],
+        b'"proximity": [1, 1, 1, 1, 1, 1, 1, 1], "marks": []}\n' + lines[1],
         "out_of_range.jsonl": lines[0] + lines[1].replace(b"[1,1,1", b"[1,5000,1"),
         "binary.jsonl": bytes(range(256)) * 64,
         "long_line.jsonl": b'{"format": "' + b"x" * (2 << 20) + b'"}\n',
         "deep.json": b"[" * 100_000 + b"]" * 100_000,
-        "model_wrong_version.json": json.dumps({"format": "khepera-recognition-model",
-                                                "version": 99}).encode(),
-        "model_wrong_types.json": json.dumps({"format": "khepera-recognition-model",
-                                              "version": 1, "skills": 7}).encode(),
+        "model_wrong_version.json": json.dumps(
+            {"format": "khepera-recognition-model", "version": 99}
+        ).encode(),
+        "model_wrong_types.json": json.dumps(
+            {"format": "khepera-recognition-model", "version": 1, "skills": 7}
+        ).encode(),
         "model_cut.json.gz": gzip.compress(b'{"format": "khepera-recognition-model", "ver')[:-6],
         "keys_cut.json": json.dumps(KeyMap.default().to_dict()).encode()[:50],
         "keys_wrong_types.json": b'{"format": "khepera-keymap", "version": 1, "levels": 5}',
@@ -89,21 +91,32 @@ SUBPROCESS_CASES = [
 ]
 
 
-@pytest.mark.parametrize("argv,words", SUBPROCESS_CASES, ids=[" ".join(c[0][:2]) + f" {i}"
-                                                              for i, c in
-                                                              enumerate(SUBPROCESS_CASES)])
+@pytest.mark.parametrize(
+    "argv,words",
+    SUBPROCESS_CASES,
+    ids=[" ".join(c[0][:2]) + f" {i}" for i, c in enumerate(SUBPROCESS_CASES)],
+)
 def test_a_person_gets_one_sentence_and_a_failure_exit(bad, argv, words):
     argv = [a.format(bad=bad) for a in argv]
-    done = subprocess.run([sys.executable, "-m", "khepera", *argv], capture_output=True,
-                          text=True, timeout=120, stdin=subprocess.DEVNULL)
+    done = subprocess.run(
+        [sys.executable, "-m", "khepera", *argv],
+        capture_output=True,
+        text=True,
+        timeout=120,
+        stdin=subprocess.DEVNULL,
+    )
     assert done.returncode == 1
     sentence = _one_sentence(done.stderr)
     assert sentence.startswith(f"khepera {argv[0]}: ") and words in sentence
 
 
 def test_a_bad_argument_is_a_usage_error_naming_it():
-    done = subprocess.run([sys.executable, "-m", "khepera", "bench", "faults", "--stages", "x"],
-                          capture_output=True, text=True, timeout=120)
+    done = subprocess.run(
+        [sys.executable, "-m", "khepera", "bench", "faults", "--stages", "x"],
+        capture_output=True,
+        text=True,
+        timeout=120,
+    )
     assert done.returncode == 2
     assert "--stages: 'x' is not a whole number" in _argparse_error(done.stderr)
 
@@ -125,10 +138,14 @@ IN_PROCESS_CASES = [
     (["replay", "{bad}/wrong_version.jsonl"], "version 99"),
     (["train", "{bad}/binary.jsonl", "-o", "{bad}/out.json"], "binary.jsonl"),
     (["train", "{bad}/missing", "-o", "{bad}/out.json"], "missing"),
-    (["recognize", "{bad}/model_wrong_version.json", "--no-hud", "--stages", "2"],
-     "model_wrong_version.json"),
-    (["recognize", "{bad}/model_wrong_types.json", "--no-hud", "--stages", "2"],
-     "model_wrong_types.json"),
+    (
+        ["recognize", "{bad}/model_wrong_version.json", "--no-hud", "--stages", "2"],
+        "model_wrong_version.json",
+    ),
+    (
+        ["recognize", "{bad}/model_wrong_types.json", "--no-hud", "--stages", "2"],
+        "model_wrong_types.json",
+    ),
     (["recognize", "{bad}/binary.jsonl", "--no-hud", "--stages", "2"], "binary.jsonl"),
     (["evaluate", "{bad}/model_wrong_types.json", "{bad}/good.jsonl"], "model_wrong_types"),
     (["drive", "{bad}/model_cut.json.gz", "--stages", "2"], "model_cut.json.gz"),
@@ -152,8 +169,11 @@ IN_PROCESS_CASES = [
 ]
 
 
-@pytest.mark.parametrize("argv,words", IN_PROCESS_CASES,
-                         ids=[" ".join(c[0][:2]) + f" {i}" for i, c in enumerate(IN_PROCESS_CASES)])
+@pytest.mark.parametrize(
+    "argv,words",
+    IN_PROCESS_CASES,
+    ids=[" ".join(c[0][:2]) + f" {i}" for i, c in enumerate(IN_PROCESS_CASES)],
+)
 def test_bad_input_is_one_sentence_naming_it(bad, capsys, argv, words):
     argv = [a.format(bad=bad) for a in argv]
     assert main(argv) == 1
@@ -166,13 +186,16 @@ def test_a_key_map_nested_too_deeply_is_one_sentence(bad, capsys):
     _one_sentence(capsys.readouterr().err)
 
 
-@pytest.mark.parametrize("argv,words", [
-    (["sensors", "--baud", "1234"], "--baud: invalid choice: 1234"),
-    (["sim", "--pty", "--seed", "-3"], "--seed: '-3' is not an integer >= 0"),
-    (["bench", "faults", "--stages", "0"], "--stages: '0' must be >= 1"),
-    (["bench", "faults", "--retries", "-1"], "--retries: '-1' must be >= 0"),
-    (["train", "-o"], "-o/--output: expected one argument"),
-])
+@pytest.mark.parametrize(
+    "argv,words",
+    [
+        (["sensors", "--baud", "1234"], "--baud: invalid choice: 1234"),
+        (["sim", "--pty", "--seed", "-3"], "--seed: '-3' is not an integer >= 0"),
+        (["bench", "faults", "--stages", "0"], "--stages: '0' must be >= 1"),
+        (["bench", "faults", "--retries", "-1"], "--retries: '-1' must be >= 0"),
+        (["train", "-o"], "-o/--output: expected one argument"),
+    ],
+)
 def test_bad_arguments_are_usage_errors_naming_the_argument(capsys, argv, words):
     with pytest.raises(SystemExit) as caught:
         main(argv)

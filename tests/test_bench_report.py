@@ -18,43 +18,88 @@ SKILLS = ("load", "corridor", "unload")
 
 
 def _method(error: float, per_demo: list[float], **extra) -> dict:
-    return {"mean_error": error, "variance": 0.04, "per_demonstration": per_demo,
-            "per_skill": {s: error for s in SKILLS}, **extra}
+    return {
+        "mean_error": error,
+        "variance": 0.04,
+        "per_demonstration": per_demo,
+        "per_skill": {s: error for s in SKILLS},
+        **extra,
+    }
 
 
 def _test(first: str, second: str, difference: float, p: float) -> dict:
-    return {"first": first, "second": second, "demonstrations": 3,
-            "mean_difference": difference, "statistic": -5.0, "p_value": p}
+    return {
+        "first": first,
+        "second": second,
+        "demonstrations": 3,
+        "mean_difference": difference,
+        "statistic": -5.0,
+        "p_value": p,
+    }
 
 
 def recognition(seed: int, pslh: float, p_vs_majority: float, commit: str = "abc1234") -> dict:
     majority = 0.293
     return {
-        "benchmark": "recognition", "seed": seed, "noise": 1.0, "arena": "ltu",
-        "thresholds": [100, 150], "thresholds_mm": [80.0, 50.0], "thresholds_chosen": True,
+        "benchmark": "recognition",
+        "seed": seed,
+        "noise": 1.0,
+        "arena": "ltu",
+        "thresholds": [100, 150],
+        "thresholds_mm": [80.0, 50.0],
+        "thresholds_chosen": True,
         "test_runs": 3,
-        "psle": _method(0.25, [0.25] * 3, us_per_stage=10.0, nu_stages=20,
-                        vs_majority=_test("psle", "majority", 0.25 - majority, 1e-4)),
-        "pslh": _method(pslh, [pslh] * 3, us_per_stage=11.0, nu_stages=5,
-                        vs_majority=_test("pslh", "majority", pslh - majority, p_vs_majority)),
+        "psle": _method(
+            0.25,
+            [0.25] * 3,
+            us_per_stage=10.0,
+            nu_stages=20,
+            vs_majority=_test("psle", "majority", 0.25 - majority, 1e-4),
+        ),
+        "pslh": _method(
+            pslh,
+            [pslh] * 3,
+            us_per_stage=11.0,
+            nu_stages=5,
+            vs_majority=_test("pslh", "majority", pslh - majority, p_vs_majority),
+        ),
         "majority": _method(majority, [majority] * 3, baseline=True, skill="corridor"),
         "uniform": _method(0.432, [0.432] * 3, baseline=True),
         "tests": [_test("psle", "pslh", 0.25 - pslh, 0.5)],
-        "baseline_tests": [], "choices": {"psle": {"max_length": 1, "nu_stages": 20}},
+        "baseline_tests": [],
+        "choices": {"psle": {"max_length": 1, "nu_stages": 20}},
         "paper": {"pslh": {"mean_error": 0.147}},
-        "meta": {"command": f"khepera bench recognition --seed {seed} --json",
-                 "commit": commit, "date": "2026-12-23T12:00:00+00:00"}}
+        "meta": {
+            "command": f"khepera bench recognition --seed {seed} --json",
+            "commit": commit,
+            "date": "2026-12-23T12:00:00+00:00",
+        },
+    }
 
 
 def control() -> dict:
-    summary = {"successes": 18, "runs": 20, "median_time_s": 79.0,
-               "wall_contacts_per_run": 0.5, "stuck_episodes_per_run": 0.0,
-               "fallback_rate": 0.12}
-    return {"benchmark": "control", "seeds": [9000, 9019], "budget_factor": 3.0, "hands": True,
-            "train_seed": 0, "controllers": {"gated": {"task": summary}},
-            "ablation": {"no approach libraries": {"successes": 3, "runs": 20}},
-            "meta": {"command": "khepera bench control --seeds 9000-9019 --json",
-                     "commit": "def5678", "date": "2026-12-23T13:00:00+00:00"}}
+    summary = {
+        "successes": 18,
+        "runs": 20,
+        "median_time_s": 79.0,
+        "wall_contacts_per_run": 0.5,
+        "stuck_episodes_per_run": 0.0,
+        "fallback_rate": 0.12,
+    }
+    return {
+        "benchmark": "control",
+        "seeds": [9000, 9019],
+        "budget_factor": 3.0,
+        "hands": True,
+        "train_seed": 0,
+        "controllers": {"gated": {"task": summary}},
+        "ablation": {"no approach libraries": {"successes": 3, "runs": 20}},
+        "meta": {
+            "command": "khepera bench control --seeds 9000-9019 --json",
+            "commit": "def5678",
+            "date": "2026-12-23T13:00:00+00:00",
+        },
+    }
 
 
 def write(folder, name: str, data) -> None:
@@ -165,19 +210,35 @@ def test_run_all_refuses_an_unknown_benchmark_in_one_sentence(tmp_path, capsys):
 
 def test_control_learning_curves_and_ablations_get_tables_of_their_own(tmp_path):
     cell = {"successes": 7, "runs": 20}
-    curve = {"benchmark": "control", "train_seed": 0, "train_noise": 1.0, "test_noise": 3.0,
-             "curve": [{"seeds": [9000, 9019], "per_skill": amount,
-                        "controllers": {"gated": {"task": {"successes": n, "runs": 20}}}}
-                       for amount, n in ((1, 2), (None, 18))],
-             "meta": {"command": "khepera bench control --curve 1,all --json", "commit": "c1"}}
-    ablation = {"benchmark": "control-ablation", "seeds": [200, 219], "train_seed": 1,
-                "all_on": {"gated": {"task": {"successes": 18, "runs": 20}},
-                           "flat": {"task": cell}},
-                "without": {"approach": {"acts_in": ["gated"],
-                                         "controllers": {"gated": {"task": cell},
-                                                         "flat": {"task": cell}}}},
-                "buy_nothing": [],
-                "meta": {"command": "khepera bench control --ablation --json", "commit": "c2"}}
+    curve = {
+        "benchmark": "control",
+        "train_seed": 0,
+        "train_noise": 1.0,
+        "test_noise": 3.0,
+        "curve": [
+            {
+                "seeds": [9000, 9019],
+                "per_skill": amount,
+                "controllers": {"gated": {"task": {"successes": n, "runs": 20}}},
+            }
+            for amount, n in ((1, 2), (None, 18))
+        ],
+        "meta": {"command": "khepera bench control --curve 1,all --json", "commit": "c1"},
+    }
+    ablation = {
+        "benchmark": "control-ablation",
+        "seeds": [200, 219],
+        "train_seed": 1,
+        "all_on": {"gated": {"task": {"successes": 18, "runs": 20}}, "flat": {"task": cell}},
+        "without": {
+            "approach": {
+                "acts_in": ["gated"],
+                "controllers": {"gated": {"task": cell}, "flat": {"task": cell}},
+            }
+        },
+        "buy_nothing": [],
+        "meta": {"command": "khepera bench control --ablation --json", "commit": "c2"},
+    }
     write(tmp_path, "control-curve.json", curve)
     write(tmp_path, "control-ablation.json", ablation)
     assert report(tmp_path, tmp_path / "out.md") == 0
@@ -185,8 +246,8 @@ def test_control_learning_curves_and_ablations_get_tables_of_their_own(tmp_path)
     assert "`khepera bench control --curve 1,all --json`" in page and "test noise 3.0" in page
     assert "| 1 | 2/20 |" in page and "| all | 18/20 |" in page
     assert "`khepera bench control --ablation --json`" in page
-    assert "| approach | 7/20 |" in page      # gated without the approach libraries
-    assert "| approach | = |" in page         # the rule does not act in flat
+    assert "| approach | 7/20 |" in page  # gated without the approach libraries
+    assert "| approach | = |" in page  # the rule does not act in flat
     del ablation["all_on"]["gated"]["task"]["runs"]
     write(tmp_path, "control-ablation.json", ablation)
     assert report(tmp_path, tmp_path / "out.md") == 1

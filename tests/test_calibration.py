@@ -37,9 +37,10 @@ def _true_difference_sd(noise: float, reading: float) -> float:
 
 
 @settings(max_examples=25, deadline=None)
-@given(offset=st.floats(1.0, 10.0), slope=st.floats(0.0, 0.1), seed=st.integers(0, 10 ** 6))
+@given(offset=st.floats(1.0, 10.0), slope=st.floats(0.0, 0.1), seed=st.integers(0, 10**6))
 def test_the_noise_line_is_recovered_from_still_differences_with_hands_among_them(
-        offset, slope, seed):
+    offset, slope, seed
+):
     rng = random.Random(seed)
     pairs = []
     for level in (25, 45, 100, 150, 330, 700):
@@ -54,8 +55,13 @@ def test_the_noise_line_is_recovered_from_still_differences_with_hands_among_the
 
 
 def test_still_differences_take_only_stages_where_the_robot_stood_still():
-    stages = [(FORWARD, (100,) * 8), (STOP, (200,) * 8), (STOP, (210,) * 8),
-              (STOP, (214,) * 8), (FORWARD, (500,) * 8)]
+    stages = [
+        (FORWARD, (100,) * 8),
+        (STOP, (200,) * 8),
+        (STOP, (210,) * 8),
+        (STOP, (214,) * 8),
+        (FORWARD, (500,) * 8),
+    ]
     # Only (2, 3): stage 1 was the first stop after moving.
     assert still_differences([stages]) == [(212.0, 4.0)] * 8
 
@@ -78,12 +84,12 @@ def _run(stops):
 
 def test_the_stop_counts_come_from_how_long_the_hands_and_the_waits_lasted():
     noise = NoiseModel(2.0, 0.0)
-    hand = [40] * 6 + [400] * 3 + [40] * 4 + [400] * 2 + [40] * 12   # moves at 6, 9, 13, 15
+    hand = [40] * 6 + [400] * 3 + [40] * 4 + [400] * 2 + [40] * 12  # moves at 6, 9, 13, 15
     pause = [40] * 8
     values, how = estimate_stops([_run([pause, hand, pause]), _run([[40] * 5, hand])], noise)
     assert how["hand_stop_stages"]["stops_with_a_move"] == 2
-    assert values["settle_stages"] == 4 + 1                 # the longest gap between moves: 4
-    assert values["deadlock_stages"] == 12 + 1              # still 12 stages after the last move
+    assert values["settle_stages"] == 4 + 1  # the longest gap between moves: 4
+    assert values["deadlock_stages"] == 12 + 1  # still 12 stages after the last move
     # between the longest pause (8) and the shortest hand stop (27), at most
     # the quickest act (16 stages to the last move) + settle - 1
     assert values["hand_stop_stages"] == min((8 + 27 + 1) // 2, 16 + 5 - 1)
@@ -121,8 +127,10 @@ def trained(tmp_path_factory):
     paths = {}
     for noise in (0.5, 3.0):
         data, model = tmp / f"demos-{noise}", tmp / f"model-{noise}.json"
-        assert main(["record-teacher", str(data), "--quick", "--noise", str(noise), "--seed",
-                     "3"]) == 0
+        assert (
+            main(["record-teacher", str(data), "--quick", "--noise", str(noise), "--seed", "3"])
+            == 0
+        )
         assert main(["train", str(data), "-o", str(model), "--methods", "bayes"]) == 0
         paths[noise] = model
     return paths
@@ -139,8 +147,11 @@ def test_trained_at_half_and_three_times_the_noise_the_margins_follow_the_noise(
         for calibration, noise in ((quiet, 0.5), (loud, 3.0)):
             truth = MOVED_SIGMAS * _true_difference_sd(noise, level)
             # near the simulator's true noise (the judge here), within 30 %
-            assert abs(calibration.margin(level) - truth) <= 0.3 * truth, \
-                (noise, level, calibration.how["noise"])
+            assert abs(calibration.margin(level) - truth) <= 0.3 * truth, (
+                noise,
+                level,
+                calibration.how["noise"],
+            )
     assert quiet.how["stages"] > 0 and loud.how["noise"]["differences"] > 1000
 
 
@@ -157,8 +168,10 @@ def test_a_model_without_estimates_warns_once_and_measures_the_noise_itself(trai
     rng = random.Random(0)
     driver.push(Stage(k=0, t=0.0, action=(5, 5), proximity=(40,) * 8))
     for k in range(1, 30):
-        noisy = tuple(round(40 + rng.gauss(0, 3.0 * (IR_NOISE_COUNTS + IR_NOISE_FRACTION
-                                                           * 40))) for _ in range(8))
+        noisy = tuple(
+            round(40 + rng.gauss(0, 3.0 * (IR_NOISE_COUNTS + IR_NOISE_FRACTION * 40)))
+            for _ in range(8)
+        )
         driver.push(Stage(k=k, t=k / 10, action=(0, 0), proximity=noisy))
     own = driver.state.still_noise.noise
     from_demos = Calibration.from_dict(stored).noise
@@ -167,15 +180,20 @@ def test_a_model_without_estimates_warns_once_and_measures_the_noise_itself(trai
 
 
 def test_a_robot_noisier_than_its_demonstrations_gets_the_larger_margin():
-    taught = NoiseModel(2.8, 0.028)   # a difference's sd, as estimated from demonstrations
+    taught = NoiseModel(2.8, 0.028)  # a difference's sd, as estimated from demonstrations
     for factor in (1.0, 3.0):
         rng = random.Random(int(factor))
         still = StillCalibration(reference=taught)
         still.push(FORWARD, (40,) * 8)
         while still.noise is None:
             levels = (40, 40, 150, 150, 300, 40, 40, 40)
-            still.push(STOP, tuple(round(v + rng.gauss(0, factor * taught.difference_sd(v)
-                                                          / math.sqrt(2))) for v in levels))
+            still.push(
+                STOP,
+                tuple(
+                    round(v + rng.gauss(0, factor * taught.difference_sd(v) / math.sqrt(2)))
+                    for v in levels
+                ),
+            )
         for level in (40, 300):
             ratio = still.noise.difference_sd(level) / taught.difference_sd(level)
             assert ratio >= 1.0 and abs(ratio - factor) <= 0.3 * factor, (factor, level, ratio)

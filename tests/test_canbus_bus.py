@@ -23,8 +23,15 @@ can = pytest.importorskip("can", reason="python-can is not installed (the 'can' 
 
 from khepera.app.dataset import QUICK, record_dataset
 from khepera import canbus
-from khepera.canbus import (CanPublisher, CanStageSource, Frame, FrameLayout, LogStageSource,
-                            encode_stage, write_log)
+from khepera.canbus import (
+    CanPublisher,
+    CanStageSource,
+    Frame,
+    FrameLayout,
+    LogStageSource,
+    encode_stage,
+    write_log,
+)
 from khepera.app.cli import main
 from khepera.errors import ConfigError
 from khepera.app.recognition import LiveRecognition, RecognitionModel
@@ -64,8 +71,9 @@ def model_path(tmp_path_factory):
     root = tmp_path_factory.mktemp("canbus")
     record_dataset(root / "teacher", seed=5, recipe=QUICK)
     path = root / "model.json.gz"
-    assert main(["train", str(root / "teacher"), "-o", str(path),
-                 "--methods", "psle,pslh,bayes"]) == 0
+    assert (
+        main(["train", str(root / "teacher"), "-o", str(path), "--methods", "psle,pslh,bayes"]) == 0
+    )
     return path
 
 
@@ -75,10 +83,16 @@ ACTIONS = [(3, 5), (5, 5), (5, 3), (-3, 3), (0, 0), (3, -3), (-3, -5), (-5, -5),
 
 def synthetic_stages(count, seed=0):
     rng = random.Random(seed)
-    return [Stage(k=k, t=k / 10, action=rng.choice(ACTIONS),
-                  proximity=tuple(rng.randint(0, 1023) for _ in range(8)),
-                  marks=frozenset(rng.sample(SKILLS, rng.randint(0, 2))))
-            for k in range(count)]
+    return [
+        Stage(
+            k=k,
+            t=k / 10,
+            action=rng.choice(ACTIONS),
+            proximity=tuple(rng.randint(0, 1023) for _ in range(8)),
+            marks=frozenset(rng.sample(SKILLS, rng.randint(0, 2))),
+        )
+        for k in range(count)
+    ]
 
 
 def receive_all(bus, layout, count, **kwargs):
@@ -91,9 +105,12 @@ def test_stages_published_on_one_node_are_rebuilt_on_another(buses, fd):
     layout = FrameLayout(skills=SKILLS, fd=fd)
     sender, receiver = buses(fd), buses(fd)
     stages = synthetic_stages(40)
-    annotated = [replace(stage, lambdas={"load": 0.5, "corridor": 0.5 * (k % 2),
-                                         "unload": 0.5 * (1 - k % 2)})
-                 for k, stage in enumerate(stages)]
+    annotated = [
+        replace(
+            stage, lambdas={"load": 0.5, "corridor": 0.5 * (k % 2), "unload": 0.5 * (1 - k % 2)}
+        )
+        for k, stage in enumerate(stages)
+    ]
     publisher = CanPublisher(sender, layout)
     replay(annotated, [publisher])
     assert publisher.frames_sent == 40 * (3 if fd else 5)
@@ -120,8 +137,12 @@ class LossyBus:
 
 def test_lost_frames_are_gaps_the_subscriber_counts_and_says(buses, caplog):
     layout = FrameLayout(skills=SKILLS)
-    sender = LossyBus(buses(), lambda counter, identifier: counter in (5, 6, 20)
-                      or (counter == 30 and identifier == layout.base + 2))
+    sender = LossyBus(
+        buses(),
+        lambda counter, identifier: (
+            counter in (5, 6, 20) or (counter == 30 and identifier == layout.base + 2)
+        ),
+    )
     receiver = buses()
     replay(synthetic_stages(50), [CanPublisher(sender, layout)])
     with caplog.at_level(logging.WARNING, logger="khepera.canbus"):
@@ -140,11 +161,14 @@ def test_other_traffic_and_garbage_on_the_bus_never_become_stages(buses):
     stages = synthetic_stages(10)
     for stage in stages:
         for frame in encode_stage(stage, layout):
-            sender.send(can.Message(arbitration_id=0x7E0, data=b"\x01\x02",
-                                    is_extended_id=False))
-            sender.send(can.Message(arbitration_id=layout.base + 1,
-                                    data=bytes(rng.randrange(256) for _ in range(5)),
-                                    is_extended_id=False))
+            sender.send(can.Message(arbitration_id=0x7E0, data=b"\x01\x02", is_extended_id=False))
+            sender.send(
+                can.Message(
+                    arbitration_id=layout.base + 1,
+                    data=bytes(rng.randrange(256) for _ in range(5)),
+                    is_extended_id=False,
+                )
+            )
             sender.send(frame.to_message())
     received, stats = receive_all(receiver, layout, 10)
     assert [r.stage for r in received] == stages
@@ -153,6 +177,7 @@ def test_other_traffic_and_garbage_on_the_bus_never_become_stages(buses):
 
 def run_teacher(model, subscribers, stages=150, seed=7, annotators=()):
     from fakes.teacher import Teacher
+
     with Khepera(f"sim://?arena=ltu&seed={seed}&realtime=0") as robot:
         world = robot.port.simulator.world
         teacher = Teacher("task", lambda: world, random.Random(f"can:{seed}"))
@@ -163,8 +188,9 @@ def run_teacher(model, subscribers, stages=150, seed=7, annotators=()):
 
 
 @pytest.mark.parametrize("suffix", [".blf", ".asc"])
-def test_a_log_replayed_into_a_recognizer_gives_the_live_lambda(model_path, buses, tmp_path,
-                                                                 suffix):
+def test_a_log_replayed_into_a_recognizer_gives_the_live_lambda(
+    model_path, buses, tmp_path, suffix
+):
     model = RecognitionModel.load(model_path)
     layout = FrameLayout(skills=model.skills)
     live = recognizer_with_history(model)
@@ -193,8 +219,9 @@ def recognizer_with_history(model):
     return LiveRecognition(model, keep_history=True)
 
 
-def test_recognize_publishes_and_another_node_recognizes_the_log(model_path, channel,
-                                                                 tmp_path, capsys):
+def test_recognize_publishes_and_another_node_recognizes_the_log(
+    model_path, channel, tmp_path, capsys
+):
     receiver = virtual(channel)
     messages = []
     done = threading.Event()
@@ -209,8 +236,22 @@ def test_recognize_publishes_and_another_node_recognizes_the_log(model_path, cha
     thread.start()
     live_log, bus_log = tmp_path / "live.jsonl", tmp_path / "bus.jsonl"
     try:
-        assert main(["recognize", str(model_path), "--no-hud", "--stages", "120",
-                     "--can", f"virtual:{channel}", "--log", str(live_log)]) == 0
+        assert (
+            main(
+                [
+                    "recognize",
+                    str(model_path),
+                    "--no-hud",
+                    "--stages",
+                    "120",
+                    "--can",
+                    f"virtual:{channel}",
+                    "--log",
+                    str(live_log),
+                ]
+            )
+            == 0
+        )
     finally:
         done.set()
         thread.join()
@@ -220,8 +261,20 @@ def test_recognize_publishes_and_another_node_recognizes_the_log(model_path, cha
     log_file = tmp_path / "bus.blf"
     write_log(log_file, messages)
     capsys.readouterr()
-    assert main(["recognize", str(model_path), "--no-hud", "--from-can", str(log_file),
-                 "--log", str(bus_log)]) == 0
+    assert (
+        main(
+            [
+                "recognize",
+                str(model_path),
+                "--no-hud",
+                "--from-can",
+                str(log_file),
+                "--log",
+                str(bus_log),
+            ]
+        )
+        == 0
+    )
     out = capsys.readouterr().out
     assert "120 stages from --from-can" in out and "0 gaps" in out
     live_rows = [json.loads(line) for line in live_log.read_text().splitlines()]
@@ -230,8 +283,7 @@ def test_recognize_publishes_and_another_node_recognizes_the_log(model_path, cha
     assert [r["marks"] for r in bus_rows] == [r["marks"] for r in live_rows]
 
 
-def test_recognize_from_a_live_bus_says_what_the_bus_lost(model_path, channel, monkeypatch,
-                                                          capsys):
+def test_recognize_from_a_live_bus_says_what_the_bus_lost(model_path, channel, monkeypatch, capsys):
     model = RecognitionModel.load(model_path)
     layout = FrameLayout(skills=model.skills)
     opened = signal_when_opened(monkeypatch)
@@ -244,8 +296,19 @@ def test_recognize_from_a_live_bus_says_what_the_bus_lost(model_path, channel, m
     thread = threading.Thread(target=publish)
     thread.start()
     try:
-        status = main(["recognize", str(model_path), "--no-hud", "--from-can",
-                       f"virtual:{channel}", "--stages", "58", "--can-idle", "2"])
+        status = main(
+            [
+                "recognize",
+                str(model_path),
+                "--no-hud",
+                "--from-can",
+                f"virtual:{channel}",
+                "--stages",
+                "58",
+                "--can-idle",
+                "2",
+            ]
+        )
     finally:
         thread.join()
         sender.bus.shutdown()
@@ -305,8 +368,12 @@ def test_can_log_writes_what_the_bus_carries(channel, tmp_path, capsys, monkeypa
     thread = threading.Thread(target=publish)
     thread.start()
     try:
-        assert main(["can", "log", f"virtual:{channel}", str(path), "--frames", "12",
-                     "--seconds", "10"]) == 0
+        assert (
+            main(
+                ["can", "log", f"virtual:{channel}", str(path), "--frames", "12", "--seconds", "10"]
+            )
+            == 0
+        )
     finally:
         thread.join()
         sender.shutdown()
@@ -314,15 +381,17 @@ def test_can_log_writes_what_the_bus_carries(channel, tmp_path, capsys, monkeypa
     assert [r.stage.k for r in LogStageSource(path, layout)] == [0, 1, 2, 3]
 
 
-@pytest.mark.parametrize("spec, words", [
-    ("nosuchbus:can0", "python-can has no interface 'nosuchbus'; it offers "),
-    ("virtual", "expected INTERFACE:CHANNEL, e.g. virtual:demo"),
-    ("virtual:", "expected INTERFACE:CHANNEL"),
-    (":can0", "expected INTERFACE:CHANNEL"),
-])
+@pytest.mark.parametrize(
+    "spec, words",
+    [
+        ("nosuchbus:can0", "python-can has no interface 'nosuchbus'; it offers "),
+        ("virtual", "expected INTERFACE:CHANNEL, e.g. virtual:demo"),
+        ("virtual:", "expected INTERFACE:CHANNEL"),
+        (":can0", "expected INTERFACE:CHANNEL"),
+    ],
+)
 def test_a_bus_spec_that_does_not_parse_is_one_sentence(spec, words, model_path, capsys):
-    assert main(["recognize", str(model_path), "--no-hud", "--stages", "3",
-                 "--can", spec]) == 1
+    assert main(["recognize", str(model_path), "--no-hud", "--stages", "3", "--can", spec]) == 1
     # The last line; the one before says the simulated robot is the default.
     err = capsys.readouterr().err.strip().splitlines()[-1]
     assert words in err
@@ -337,11 +406,14 @@ def test_a_channel_that_cannot_be_opened_names_it_and_the_interfaces(capsys):
     assert "virtual" in err and "\n" not in err
 
 
-@pytest.mark.parametrize("argv, words", [
-    (["can", "monitor", "frames.txt"], "expected INTERFACE:CHANNEL"),
-    (["can", "log", "virtual:x", "out.txt"], "a CAN log is a python-can .blf or .asc file"),
-    (["can", "monitor", "missing.blf"], "missing.blf"),
-])
+@pytest.mark.parametrize(
+    "argv, words",
+    [
+        (["can", "monitor", "frames.txt"], "expected INTERFACE:CHANNEL"),
+        (["can", "log", "virtual:x", "out.txt"], "a CAN log is a python-can .blf or .asc file"),
+        (["can", "monitor", "missing.blf"], "missing.blf"),
+    ],
+)
 def test_bad_files_are_one_sentence(argv, words, capsys, tmp_path, monkeypatch):
     monkeypatch.chdir(tmp_path)
     assert main(argv) == 1
@@ -350,11 +422,11 @@ def test_bad_files_are_one_sentence(argv, words, capsys, tmp_path, monkeypatch):
 
 
 def test_from_can_refuses_a_port_or_a_second_bus(model_path, capsys):
-    assert main(["recognize", str(model_path), "--from-can", "virtual:a", "--port",
-                 "sim://"]) == 1
+    assert main(["recognize", str(model_path), "--from-can", "virtual:a", "--port", "sim://"]) == 1
     assert "--port sim:// has no robot to drive" in capsys.readouterr().err
-    assert main(["recognize", str(model_path), "--from-can", "virtual:a", "--can",
-                 "virtual:b"]) == 1
+    assert (
+        main(["recognize", str(model_path), "--from-can", "virtual:a", "--can", "virtual:b"]) == 1
+    )
     assert "echo the bus onto itself" in capsys.readouterr().err
 
 
@@ -373,9 +445,9 @@ def test_frame_to_message_and_back_is_the_same_frame():
 def test_the_live_display_shows_the_bus_as_its_port(model_path):
     from khepera.app.commands.can import BusOrigin
     from khepera.app.liveview import LiveView
+
     model = RecognitionModel.load(model_path)
-    view = LiveView(BusOrigin("--from-can virtual:demo"), model.live(),
-                    driver_name="another node")
+    view = LiveView(BusOrigin("--from-can virtual:demo"), model.live(), driver_name="another node")
     replay(synthetic_stages(3), [view])
     snapshot = view.snapshot()
     assert snapshot.port == "--from-can virtual:demo" and snapshot.k == 2
@@ -401,6 +473,7 @@ def test_a_channel_named_with_a_large_number_still_logs_to_blf(tmp_path):
 
 # -- a bus that fails mid-session, a log that fails ----------------------------------------
 
+
 class BreaksAfter:
     """A bus whose sends fail (as a bus-off controller's do) after ``frames``."""
 
@@ -420,47 +493,77 @@ class BreaksAfter:
 
 def failing_bus_on_open(monkeypatch, frames):
     real = canbus.open_bus
-    monkeypatch.setattr(canbus, "open_bus",
-                        lambda spec, **kwargs: BreaksAfter(real(spec, **kwargs), frames))
+    monkeypatch.setattr(
+        canbus, "open_bus", lambda spec, **kwargs: BreaksAfter(real(spec, **kwargs), frames)
+    )
 
 
 @pytest.mark.parametrize("command", ["recognize", "drive"])
 def test_a_bus_that_fails_mid_session_leaves_the_robot_driving_and_the_log_whole(
-        command, model_path, channel, tmp_path, monkeypatch, capsys):
+    command, model_path, channel, tmp_path, monkeypatch, capsys
+):
     failing_bus_on_open(monkeypatch, frames=5 * 20 + 2)  # stage 20 fails in its third frame
     wire, live_log = tmp_path / "wire.log", tmp_path / "live.jsonl"
-    status = main([command, str(model_path), "--no-hud", "--stages", "80", "--log",
-                   str(live_log), "--can", f"virtual:{channel}",
-                   "--port", f"sim://?arena=ltu&seed=3&realtime=0&log={wire}"])
+    status = main(
+        [
+            command,
+            str(model_path),
+            "--no-hud",
+            "--stages",
+            "80",
+            "--log",
+            str(live_log),
+            "--can",
+            f"virtual:{channel}",
+            "--port",
+            f"sim://?arena=ltu&seed=3&realtime=0&log={wire}",
+        ]
+    )
     captured = capsys.readouterr()
     assert status == 0, captured.err
     assert "80 stages" in captured.out
     rows = [json.loads(line) for line in live_log.read_text().splitlines()]
     assert [r["k"] for r in rows] == list(range(80))
     drops = [line for line in captured.err.splitlines() if "dropped" in line]
-    assert drops == [f"khepera {command}: the CAN publisher (--can virtual:{channel}) failed "
-                     f"at stage 20 and was dropped (sending stage k=20 failed after 20 stages: Transmit buffer full); the "
-                     f"robot goes on and the other sinks get every stage."]
+    assert drops == [
+        f"khepera {command}: the CAN publisher (--can virtual:{channel}) failed "
+        f"at stage 20 and was dropped (sending stage k=20 failed after 20 stages: Transmit buffer full); the "
+        f"robot goes on and the other sinks get every stage."
+    ]
     drives = [line for line in wire.read_text().splitlines() if line.startswith("D,")]
     assert len(drives) >= 80
 
 
 @pytest.mark.parametrize("command", ["recognize", "drive"])
 def test_a_log_that_cannot_be_written_stops_the_robot_with_one_sentence(
-        command, model_path, tmp_path, monkeypatch, capsys):
+    command, model_path, tmp_path, monkeypatch, capsys
+):
     from khepera.app import liveview
     from test_stream import FullDisk
+
     monkeypatch.setattr(liveview, "open", FullDisk(lines=30), raising=False)
     wire, live_log = tmp_path / "wire.log", tmp_path / "live.jsonl"
-    status = main([command, str(model_path), "--no-hud", "--stages", "200", "--log",
-                   str(live_log), "--port", f"sim://?arena=ltu&seed=3&realtime=0&log={wire}"])
+    status = main(
+        [
+            command,
+            str(model_path),
+            "--no-hud",
+            "--stages",
+            "200",
+            "--log",
+            str(live_log),
+            "--port",
+            f"sim://?arena=ltu&seed=3&realtime=0&log={wire}",
+        ]
+    )
     err = capsys.readouterr().err
     assert status == 1
-    assert err.splitlines() == [f"khepera {command}: the live view's log {live_log} failed at "
-                                f"stage 30, so the loop stopped the robot: [Errno 28] No space "
-                                f"left on device."]
-    assert [json.loads(line)["k"] for line in live_log.read_text().splitlines()] == \
-        list(range(30))
+    assert err.splitlines() == [
+        f"khepera {command}: the live view's log {live_log} failed at "
+        f"stage 30, so the loop stopped the robot: [Errno 28] No space "
+        f"left on device."
+    ]
+    assert [json.loads(line)["k"] for line in live_log.read_text().splitlines()] == list(range(30))
     commands = wire.read_text().splitlines()
     assert commands[-1] == "D,0,0"
 
@@ -469,6 +572,7 @@ def test_teleop_with_a_bus_that_fails_keeps_driving_and_recording(channel, tmp_p
     from khepera.recording import open_recording
     from teleop.app import TeleopApp
     from teleop.keys import ScriptedKeys
+
     layout = FrameLayout(skills=SKILLS)
     # No model: three frames a stage (no lambda frames); stage 8 fails.
     publisher = CanPublisher(BreaksAfter(virtual(channel), frames=3 * 8), layout, owns_bus=True)
@@ -478,8 +582,8 @@ def test_teleop_with_a_bus_that_fails_keeps_driving_and_recording(channel, tmp_p
         app.loop.subscribe(publisher, critical=False)
         result = app.run(max_stages=100)
     assert result.stages == 41 and result.stop_reason == "quit (ctrl-c)"
-    assert len(open_recording(result.recordings[0]).stages) == 38   # stages 2..39, whole
-    assert publisher.stages_sent == 8 and publisher.bus is None     # dropped, bus shut down
+    assert len(open_recording(result.recordings[0]).stages) == 38  # stages 2..39, whole
+    assert publisher.stages_sent == 8 and publisher.bus is None  # dropped, bus shut down
     (sentence,) = app.loop.stats.dropped
     assert sentence.startswith("the CAN publisher failed at stage 8 and was dropped")
 
@@ -499,5 +603,7 @@ def test_the_live_view_goes_on_when_its_display_raises(model_path):
     view.attach(fanout)
     assert replay(synthetic_stages(30), fanout) == 30
     assert view.live.stages == 30 and view.last.k == 29
-    assert fanout.dropped == ["the live display failed at stage 0 and was dropped (the terminal "
-                              "is gone); the robot goes on and the other sinks get every stage."]
+    assert fanout.dropped == [
+        "the live display failed at stage 0 and was dropped (the terminal "
+        "is gone); the robot goes on and the other sinks get every stage."
+    ]

@@ -13,9 +13,20 @@ import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
-from khepera.canbus import (COUNTER_MODULUS, DEFAULT_BASE, LAMBDA_SCALE, MAX_SKILLS,
-                            TIME_MODULUS_MS, Frame, FrameError, FrameLayout, StageAssembler,
-                            decode_frame, encode_stage, received_stages)
+from khepera.canbus import (
+    COUNTER_MODULUS,
+    DEFAULT_BASE,
+    LAMBDA_SCALE,
+    MAX_SKILLS,
+    TIME_MODULUS_MS,
+    Frame,
+    FrameError,
+    FrameLayout,
+    StageAssembler,
+    decode_frame,
+    encode_stage,
+    received_stages,
+)
 from khepera.errors import ConfigError
 from khepera.stage import Stage
 
@@ -35,21 +46,25 @@ def assemble(frames, layout=LAYOUT, now=0.0, assembler=None):
     return out, assembler
 
 
-skill_lists = st.lists(st.text("abcdefgh", min_size=1, max_size=5), unique=True,
-                       max_size=MAX_SKILLS)
+skill_lists = st.lists(
+    st.text("abcdefgh", min_size=1, max_size=5), unique=True, max_size=MAX_SKILLS
+)
 
 
 @st.composite
 def stages_and_layouts(draw):
     skills = tuple(draw(skill_lists))
-    layout = FrameLayout(base=draw(st.integers(0, 0x7FF - 6)), skills=skills,
-                         fd=draw(st.booleans()))
+    layout = FrameLayout(
+        base=draw(st.integers(0, 0x7FF - 6)), skills=skills, fd=draw(st.booleans())
+    )
     ms = draw(st.integers(0, TIME_MODULUS_MS - 1))
     the_stage = Stage(
-        k=draw(st.integers(0, COUNTER_MODULUS - 1)), t=ms / 1000,
+        k=draw(st.integers(0, COUNTER_MODULUS - 1)),
+        t=ms / 1000,
         action=(draw(st.integers(-127, 127)), draw(st.integers(-127, 127))),
         proximity=tuple(draw(st.lists(st.integers(0, 1023), min_size=8, max_size=8))),
-        marks=frozenset(draw(st.sets(st.sampled_from(skills))) if skills else ()))
+        marks=frozenset(draw(st.sets(st.sampled_from(skills))) if skills else ()),
+    )
     lambdas = None
     if skills and draw(st.booleans()):
         lambdas = {s: draw(st.floats(0, 1)) for s in skills}
@@ -77,8 +92,9 @@ def test_every_field_survives_the_round_trip(case):
 
 
 def test_header_bytes_are_the_documented_layout():
-    frames = encode_stage(stage(k=0x10203, t=1.5, action=(-3, 127), marks={"unload", "load"}),
-                          LAYOUT)
+    frames = encode_stage(
+        stage(k=0x10203, t=1.5, action=(-3, 127), marks={"unload", "load"}), LAYOUT
+    )
     header = frames[-1]
     assert header.arbitration_id == DEFAULT_BASE
     counter, left, right, marks = struct.unpack_from("<HbbB", header.data)
@@ -112,49 +128,64 @@ def test_classic_lambda_frames_carry_two_skills_each_and_the_winner():
     assert struct.unpack_from("<2H", lambdas[1].data, 4) == (round(0.75 * 65535), 0)
 
 
-@pytest.mark.parametrize("bad, words", [
-    (stage(action=(128, 0)), "left speed 128"),
-    (stage(proximity=(0,) * 7 + (1024,)), "proximity 7 1024"),
-    (stage(proximity=(0,) * 7), "7 proximity values"),
-    (stage(marks={"dance"}), "marks 'dance'"),
-    (stage(t=-0.1), "time -0.1"),
-    (stage(t=float("nan")), "time nan"),
-])
+@pytest.mark.parametrize(
+    "bad, words",
+    [
+        (stage(action=(128, 0)), "left speed 128"),
+        (stage(proximity=(0,) * 7 + (1024,)), "proximity 7 1024"),
+        (stage(proximity=(0,) * 7), "7 proximity values"),
+        (stage(marks={"dance"}), "marks 'dance'"),
+        (stage(t=-0.1), "time -0.1"),
+        (stage(t=float("nan")), "time nan"),
+    ],
+)
 def test_values_the_bus_cannot_carry_are_refused_not_wrapped(bad, words):
     with pytest.raises(ConfigError, match=words):
         encode_stage(bad, LAYOUT)
 
 
-@pytest.mark.parametrize("lambdas, words", [
-    ({"load": 1.0}, "name skills load"),
-    ({"load": 1.5, "corridor": 0.0, "unload": 0.0}, "only 0..1"),
-    ({"load": float("nan"), "corridor": 0.0, "unload": 0.0}, "only 0..1"),
-])
+@pytest.mark.parametrize(
+    "lambdas, words",
+    [
+        ({"load": 1.0}, "name skills load"),
+        ({"load": 1.5, "corridor": 0.0, "unload": 0.0}, "only 0..1"),
+        ({"load": float("nan"), "corridor": 0.0, "unload": 0.0}, "only 0..1"),
+    ],
+)
 def test_lambdas_the_bus_cannot_carry_are_refused(lambdas, words):
     with pytest.raises(ConfigError, match=words):
         encode_stage(stage(), LAYOUT, lambdas)
 
 
-@pytest.mark.parametrize("kwargs, words", [
-    (dict(skills=tuple("abcdefghi")), "at most 8 skills"),
-    (dict(skills=("a", "a")), "twice"),
-    (dict(base=0x7FC), "11-bit identifiers end at 0x7FF"),
-    (dict(base=-1), "11-bit"),
-])
+@pytest.mark.parametrize(
+    "kwargs, words",
+    [
+        (dict(skills=tuple("abcdefghi")), "at most 8 skills"),
+        (dict(skills=("a", "a")), "twice"),
+        (dict(base=0x7FC), "11-bit identifiers end at 0x7FF"),
+        (dict(base=-1), "11-bit"),
+    ],
+)
 def test_layouts_that_do_not_fit_are_refused(kwargs, words):
     with pytest.raises(ConfigError, match=words):
         FrameLayout(**kwargs)
 
 
 def good_frames(k=0, **kwargs):
-    return encode_stage(stage(k=k, **kwargs), LAYOUT,
-                        {"load": 0.5, "corridor": 0.25, "unload": 0.25})
+    return encode_stage(
+        stage(k=k, **kwargs), LAYOUT, {"load": 0.5, "corridor": 0.25, "unload": 0.25}
+    )
 
 
 def replace(frame, **changes):
-    fields = dict(arbitration_id=frame.arbitration_id, data=frame.data, is_fd=frame.is_fd,
-                  is_extended_id=frame.is_extended_id, is_remote_frame=frame.is_remote_frame,
-                  is_error_frame=frame.is_error_frame)
+    fields = dict(
+        arbitration_id=frame.arbitration_id,
+        data=frame.data,
+        is_fd=frame.is_fd,
+        is_extended_id=frame.is_extended_id,
+        is_remote_frame=frame.is_remote_frame,
+        is_error_frame=frame.is_error_frame,
+    )
     fields.update(changes)
     return Frame(**fields)
 
@@ -168,19 +199,22 @@ def corrupt(data: bytes, at: int, value: int) -> bytes:
 HEADER_AT, LOW_AT, LAMBDA_AT = -1, 0, 2
 
 
-@pytest.mark.parametrize("index, change, kind", [
-    (HEADER_AT, lambda f: replace(f, data=f.data[:7]), "malformed"),
-    (HEADER_AT, lambda f: replace(f, data=corrupt(f.data, 4, 0b1000)), "malformed"),
-    (HEADER_AT, lambda f: replace(f, data=corrupt(f.data, 2, 0x80)), "malformed"),  # -128
-    (LOW_AT, lambda f: replace(f, data=corrupt(f.data, 7, 0xF0)), "malformed"),  # lane > 1023
-    (LOW_AT, lambda f: replace(f, is_fd=True), "unexpected"),
-    (LOW_AT, lambda f: replace(f, is_remote_frame=True), "unexpected"),
-    (LOW_AT, lambda f: replace(f, is_error_frame=True), "unexpected"),
-    (LAMBDA_AT, lambda f: replace(f, data=corrupt(f.data, 3, 4)), "unexpected"),  # 4 skills
-    (LAMBDA_AT, lambda f: replace(f, data=corrupt(f.data, 2, 3)), "malformed"),  # winner 3
-    (LOW_AT, lambda f: replace(f, is_extended_id=True), "foreign"),
-    (LOW_AT, lambda f: replace(f, arbitration_id=0x7FF), "foreign"),
-])
+@pytest.mark.parametrize(
+    "index, change, kind",
+    [
+        (HEADER_AT, lambda f: replace(f, data=f.data[:7]), "malformed"),
+        (HEADER_AT, lambda f: replace(f, data=corrupt(f.data, 4, 0b1000)), "malformed"),
+        (HEADER_AT, lambda f: replace(f, data=corrupt(f.data, 2, 0x80)), "malformed"),  # -128
+        (LOW_AT, lambda f: replace(f, data=corrupt(f.data, 7, 0xF0)), "malformed"),  # lane > 1023
+        (LOW_AT, lambda f: replace(f, is_fd=True), "unexpected"),
+        (LOW_AT, lambda f: replace(f, is_remote_frame=True), "unexpected"),
+        (LOW_AT, lambda f: replace(f, is_error_frame=True), "unexpected"),
+        (LAMBDA_AT, lambda f: replace(f, data=corrupt(f.data, 3, 4)), "unexpected"),  # 4 skills
+        (LAMBDA_AT, lambda f: replace(f, data=corrupt(f.data, 2, 3)), "malformed"),  # winner 3
+        (LOW_AT, lambda f: replace(f, is_extended_id=True), "foreign"),
+        (LOW_AT, lambda f: replace(f, arbitration_id=0x7FF), "foreign"),
+    ],
+)
 def test_bad_frames_are_counted_and_never_become_stages(index, change, kind):
     frames = good_frames()
     frames[index] = change(frames[index])
@@ -264,8 +298,9 @@ def test_header_before_proximity_still_assembles():
 
 def test_counter_and_time_unwrap_past_their_moduli():
     top_ms = TIME_MODULUS_MS - 1
-    frames = (encode_stage(stage(k=COUNTER_MODULUS - 1, t=top_ms / 1000), LAYOUT)
-              + encode_stage(stage(k=COUNTER_MODULUS, t=(top_ms + 2) / 1000), LAYOUT))
+    frames = encode_stage(stage(k=COUNTER_MODULUS - 1, t=top_ms / 1000), LAYOUT) + encode_stage(
+        stage(k=COUNTER_MODULUS, t=(top_ms + 2) / 1000), LAYOUT
+    )
     out, assembler = assemble(frames)
     assert [r.stage.k for r in out] == [COUNTER_MODULUS - 1, COUNTER_MODULUS]
     assert out[1].stage.t == (top_ms + 2) / 1000

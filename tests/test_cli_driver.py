@@ -23,8 +23,11 @@ def run(capsys, *argv):
 
 
 def test_ports_lists_each_serial_port_and_the_simulated_robot(capsys, monkeypatch):
-    monkeypatch.setattr(ports_command, "available_ports",
-                        lambda: [("/dev/ttyUSB0", "FT232R USB UART"), ("/dev/ttyS0", "n/a")])
+    monkeypatch.setattr(
+        ports_command,
+        "available_ports",
+        lambda: [("/dev/ttyUSB0", "FT232R USB UART"), ("/dev/ttyS0", "n/a")],
+    )
     status, out, err = run(capsys, "ports")
     lines = out.splitlines()
     assert status == 0 and err == ""
@@ -42,8 +45,9 @@ def test_ports_says_so_when_there_are_none(capsys, monkeypatch):
 def test_probe_reports_the_rate_and_versions(capsys):
     status, out, err = run(capsys, "probe", "--port", SIM + "&baud=57600")
     assert status == 0 and err == ""
-    assert out.strip() == (f"Khepera II on {SIM}&baud=57600 at 57600 baud: "
-                           f"BIOS 5.02, protocol 5.01")
+    assert out.strip() == (
+        f"Khepera II on {SIM}&baud=57600 at 57600 baud: BIOS 5.02, protocol 5.01"
+    )
 
 
 def test_sensors_shows_every_reading(capsys):
@@ -65,8 +69,14 @@ def test_sensors_json_is_one_object_with_every_reading(capsys):
     assert readings["versions"] == {"bios": "5.02", "protocol": "5.01"}
     assert len(readings["ambient"]) == 8 and len(readings["adc"]) == 6
     assert readings["adc"][0] == {"channel": 0, "counts": 512, "volts": 2.048}
-    assert set(readings["motion"]) == {"on_target_left", "mode_left", "error_left",
-                                       "on_target_right", "mode_right", "error_right"}
+    assert set(readings["motion"]) == {
+        "on_target_left",
+        "mode_left",
+        "error_left",
+        "on_target_right",
+        "mode_right",
+        "error_right",
+    }
     assert readings["link"]["retries"] == 0
 
 
@@ -76,13 +86,16 @@ def test_without_a_port_the_simulated_robot_is_used_and_said(capsys):
     assert err.strip() == "khepera probe: no --port given, using the simulated robot (sim://)."
 
 
-@pytest.mark.parametrize("argv,words", [
-    (["sensors", "--port", "/dev/ttyNOPE"], ["/dev/ttyNOPE", "no such port", "ports here"]),
-    (["probe", "--port", "/dev/ttyNOPE"], ["/dev/ttyNOPE", "no such port"]),
-    (["sensors", "--port", SIM + "&baud=9600"], ["no reply to B", "wrong baud rate"]),
-    (["sensors", "--port", "sim://?arena=none&bogus=1"], ["bogus"]),
-    (["probe", "--port", "nope://x"], ["no handler", "nope://"]),
-])
+@pytest.mark.parametrize(
+    "argv,words",
+    [
+        (["sensors", "--port", "/dev/ttyNOPE"], ["/dev/ttyNOPE", "no such port", "ports here"]),
+        (["probe", "--port", "/dev/ttyNOPE"], ["/dev/ttyNOPE", "no such port"]),
+        (["sensors", "--port", SIM + "&baud=9600"], ["no reply to B", "wrong baud rate"]),
+        (["sensors", "--port", "sim://?arena=none&bogus=1"], ["bogus"]),
+        (["probe", "--port", "nope://x"], ["no handler", "nope://"]),
+    ],
+)
 def test_bad_input_ends_with_one_sentence_and_exit_1(capsys, argv, words):
     status, out, err = run(capsys, *argv)
     assert status == 1 and out == ""
@@ -106,8 +119,12 @@ def test_a_baud_rate_the_robot_cannot_have_is_a_usage_error(capsys):
 
 
 def test_the_installed_command_prints_no_traceback():
-    result = subprocess.run([sys.executable, "-m", "khepera", "sensors", "--port", "/dev/ttyNOPE"],
-                            capture_output=True, text=True, timeout=60)
+    result = subprocess.run(
+        [sys.executable, "-m", "khepera", "sensors", "--port", "/dev/ttyNOPE"],
+        capture_output=True,
+        text=True,
+        timeout=60,
+    )
     assert result.returncode == 1
     assert "Traceback" not in result.stderr
     assert result.stderr.count("\n") == 1 and "no such port" in result.stderr

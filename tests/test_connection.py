@@ -16,8 +16,18 @@ from hypothesis import given, settings
 from hypothesis import strategies as st
 
 from khepera import protocol as p
-from khepera.connection import (RIDE_OUT_S, Connection, Drain, Failed, Read, Replies, Write,
-                                exchange_bytes, retries_for, strict_fits)
+from khepera.connection import (
+    RIDE_OUT_S,
+    Connection,
+    Drain,
+    Failed,
+    Read,
+    Replies,
+    Write,
+    exchange_bytes,
+    retries_for,
+    strict_fits,
+)
 from khepera.errors import CommandRefused, KheperaTimeout, ProtocolError
 from tests.test_robot_fakeport import BANNER, TinyRobot
 
@@ -44,8 +54,8 @@ class Wire:
         self.latency = latency
         self.stall = stall
         self.t = 0.0
-        self.arrivals: list[tuple[float, int]] = []   # (time, byte), in time order
-        self.line_free = 0.0                          # the robot's transmitter
+        self.arrivals: list[tuple[float, int]] = []  # (time, byte), in time order
+        self.line_free = 0.0  # the robot's transmitter
         self.replies = 0
         self.writes: list[bytes] = []
         self.reads: list[Read] = []
@@ -89,9 +99,9 @@ class Wire:
         self.writes.append(data)
         sent = self.t
         for command in data.split(b"\r")[:-1]:
-            sent += (len(command) + 1) * BYTE_S   # the command arrives ...
+            sent += (len(command) + 1) * BYTE_S  # the command arrives ...
             for line in self.respond(command + b"\r").splitlines(keepends=True):
-                self._reply(line, sent + self.latency)   # ... then is answered
+                self._reply(line, sent + self.latency)  # ... then is answered
 
     # the pump's side (pyserial's semantics) ---------------------------------------
 
@@ -123,8 +133,9 @@ class Wire:
                 self._written(event.data)
             elif isinstance(event, Read):
                 self.reads.append(event)
-                link.receive_data(self.read(max(event.size, self._waiting()), event.timeout),
-                                  self.t)
+                link.receive_data(
+                    self.read(max(event.size, self._waiting()), event.timeout), self.t
+                )
             elif isinstance(event, Drain):
                 stale = self._take(self._waiting())
                 self.arrivals = [(at, b) for at, b in self.arrivals if at > self.t]
@@ -146,6 +157,7 @@ def replies(outcome) -> list[p.Reply]:
 
 
 # --- the plain exchange --------------------------------------------------------------
+
 
 def test_a_clean_exchange_is_one_write_and_its_typed_replies():
     wire, connection = Wire(), link()
@@ -190,7 +202,7 @@ def test_the_events_must_be_answered_in_turn():
     with pytest.raises(RuntimeError, match="in progress"):
         connection.send([N], 0.0)
     connection.abandon()
-    connection.send([E], 0.0)          # after abandon, a new exchange starts
+    connection.send([E], 0.0)  # after abandon, a new exchange starts
     assert isinstance(connection.next_event(0.0), Drain)
 
 
@@ -201,9 +213,16 @@ def test_receive_data_without_a_read_is_a_mistake():
 
 # --- garbage, drops, delays, partial and stray lines ------------------------------------
 
-@pytest.mark.parametrize("fault,counter", [("garble", "discarded_lines"),
-                                           ("noise", "discarded_lines"),
-                                           ("drop", "timeouts"), ("late", "timeouts")])
+
+@pytest.mark.parametrize(
+    "fault,counter",
+    [
+        ("garble", "discarded_lines"),
+        ("noise", "discarded_lines"),
+        ("drop", "timeouts"),
+        ("late", "timeouts"),
+    ],
+)
 def test_a_damaged_or_missing_reply_is_asked_again(fault, counter):
     wire, connection = Wire(faults={0: fault}), link()
     assert replies(wire.run(connection, [N])) == [PROXIMITY]
@@ -228,7 +247,7 @@ def test_a_reply_late_within_the_deadline_is_taken_without_a_resend():
 def test_a_reply_later_than_its_deadline_is_not_taken_for_the_next_command():
     wire, connection = Wire(faults={0: "late"}), link()
     assert replies(wire.run(connection, [p.build("I", 1)])) == [p.AdcValue(100)]
-    wire.t += TIMEOUT                               # the late i,100 is in now
+    wire.t += TIMEOUT  # the late i,100 is in now
     assert replies(wire.run(connection, [p.build("I", 3)])) == [p.AdcValue(300)]
     assert connection.stats.drained_bytes >= len(b"i,100\r\n")
 
@@ -241,7 +260,7 @@ def test_a_stray_reply_is_skipped_without_a_resend():
 
 def test_stale_bytes_on_the_line_are_drained_before_sending():
     wire, connection = Wire(), link()
-    wire._send_bytes(0.0, b"n,9,9,9,9,9,9,9,9\r\nh,1")   # before anything was asked
+    wire._send_bytes(0.0, b"n,9,9,9,9,9,9,9,9\r\nh,1")  # before anything was asked
     wire.t = 0.01
     assert replies(wire.run(connection, [N])) == [PROXIMITY]
     assert connection.stats.drained_bytes == len(b"n,9,9,9,9,9,9,9,9\r\nh,1")
@@ -278,13 +297,12 @@ def test_a_reply_whose_line_feed_was_lost_is_taken_at_its_cr():
     wire, connection = Wire(faults={0: "lose_lf"}), link()
     assert replies(wire.run(connection, [E])) == [p.Speed(3, -3)]
     assert connection.stats.lost_line_feeds == 1 and connection.stats.retries == 0
-    assert wire.t < 2 * connection.poll       # not the deadline
+    assert wire.t < 2 * connection.poll  # not the deadline
 
 
 def test_two_replies_run_together_by_a_lost_line_feed_are_split():
     wire, connection = Wire(faults={0: "lose_lf"}), link()
-    assert replies(wire.run(connection, [p.build("D", 1, 1), E])) == [p.Ack("D"),
-                                                                      p.Speed(3, -3)]
+    assert replies(wire.run(connection, [p.build("D", 1, 1), E])) == [p.Ack("D"), p.Speed(3, -3)]
     assert connection.stats.retries == 0
 
 
@@ -305,6 +323,7 @@ def test_garbage_every_time_is_a_protocol_error_quoting_it():
 
 
 # --- give-up and stalls ------------------------------------------------------------------
+
 
 @pytest.mark.parametrize("retries", [0, 1, 2, 5])
 def test_silence_gives_up_after_exactly_retries_plus_one_sends(retries):
@@ -328,8 +347,11 @@ def test_the_default_retries_ride_out_a_stall_that_meets_a_damaged_reply():
     stage = [p.build("D", 5, 5), N, H, E]
     wire = Wire(stall=(0.0, RIDE_OUT_S), faults={0: "garble"})
     connection = link(retries=None)
-    assert replies(wire.run(connection, stage))[1:] == [PROXIMITY, p.Position(100, -100),
-                                                      p.Speed(3, -3)]
+    assert replies(wire.run(connection, stage))[1:] == [
+        PROXIMITY,
+        p.Position(100, -100),
+        p.Speed(3, -3),
+    ]
     assert connection.stats.timeouts >= 3
     assert replies(wire.run(connection, [p.build("I", 2)])) == [p.AdcValue(200)]
 
@@ -353,15 +375,15 @@ def test_retries_are_sized_from_the_line_timing():
 
 # --- resets ---------------------------------------------------------------------------------
 
+
 def test_a_banner_mid_exchange_re_applies_the_settings_then_resends_the_batch():
     wire, connection = Wire(), link()
     replies(wire.run(connection, [p.build("A", 3000, 700, 90), p.build("L", 0, 1)]))
     replies(wire.run(connection, [p.build("D", 4, -4)]))
-    wire.faults = {wire.replies + 1: "banner"}     # the robot restarts after D's reply
+    wire.faults = {wire.replies + 1: "banner"}  # the robot restarts after D's reply
     outcome = wire.run(connection, [p.build("D", 4, -4), N])
     assert replies(outcome) == [p.Ack("D"), PROXIMITY]
-    assert wire.writes[-3:] == [b"D,4,-4\rN\r", b"A,3000,700,90\rL,0,1\rD,4,-4\r",
-                                b"D,4,-4\rN\r"]
+    assert wire.writes[-3:] == [b"D,4,-4\rN\r", b"A,3000,700,90\rL,0,1\rD,4,-4\r", b"D,4,-4\rN\r"]
     assert connection.stats.resets_seen == 1 and connection.stats.state_reapplied == 1
 
 
@@ -372,7 +394,7 @@ def test_a_banner_between_exchanges_is_noticed_at_the_next():
     wire.t += 0.1
     replies(wire.run(connection, [E]))
     assert connection.stats.resets_seen == 1
-    assert b"D,3,3\r" in wire.writes[-2]           # re-applied before E went out
+    assert b"D,3,3\r" in wire.writes[-2]  # re-applied before E went out
 
 
 def test_a_reply_that_lost_its_comma_is_damage_not_a_reset():
@@ -384,6 +406,7 @@ def test_a_reply_that_lost_its_comma_is_damage_not_a_reset():
 
 # --- strict mode ------------------------------------------------------------------------------
 
+
 def test_strict_sends_each_reading_three_times_and_setters_once():
     wire, connection = Wire(), link(strict=True)
     assert replies(wire.run(connection, [p.build("D", 2, 2), N])) == [p.Ack("D"), PROXIMITY]
@@ -391,7 +414,7 @@ def test_strict_sends_each_reading_three_times_and_setters_once():
 
 
 def test_strict_copies_that_disagree_are_all_read_again():
-    changed = lambda line: [(0.0, line.replace(b",1023", b",1022"))]   # noqa: E731
+    changed = lambda line: [(0.0, line.replace(b",1023", b",1022"))]  # noqa: E731
     wire, connection = Wire(faults={1: changed}), link(strict=True)
     assert replies(wire.run(connection, [N])) == [PROXIMITY]
     assert wire.commands_written() == [b"N"] * 6
@@ -407,8 +430,7 @@ def test_strict_copies_that_never_agree_give_up_naming_the_noisy_line():
 
 
 def test_strict_counters_that_jumped_faster_than_a_wheel_can_are_read_again():
-    script = iter([b"h,299857,333097"] * 3 + [b"h,29918,333158"] * 3
-                  + [b"h,299918,333158"] * 3)
+    script = iter([b"h,299857,333097"] * 3 + [b"h,29918,333158"] * 3 + [b"h,299918,333158"] * 3)
     wire = Wire(respond=lambda data: next(script) + b"\r\n")
     connection = link(strict=True)
     assert replies(wire.run(connection, [H])) == [p.Position(299857, 333097)]
@@ -428,8 +450,8 @@ def test_strict_counters_zeroed_by_a_reset_whose_banner_was_lost_are_taken_once_
     assert replies(wire.run(connection, [H])) == [p.Position(0, 0)]
     assert connection.stats.counter_jumps == 1 and len(wire.commands_written()) == 9
     wire.t += 0.1
-    assert replies(wire.run(connection, [H])) == [p.Position(5, 5)]   # plausible again
-    assert connection.stats.state_reapplied == 1      # taken for the reset it was
+    assert replies(wire.run(connection, [H])) == [p.Position(5, 5)]  # plausible again
+    assert connection.stats.state_reapplied == 1  # taken for the reset it was
 
 
 def test_strict_counters_moving_with_the_wheels_are_taken_when_two_neighbours_agree():
@@ -442,16 +464,20 @@ def _damage(line: bytes, kind: str, at: int, byte: int) -> bytes:
     body = line[:-2]
     at %= len(body)
     if kind == "change":
-        return body[:at] + bytes([byte]) + body[at + 1:] + b"\r\n"
+        return body[:at] + bytes([byte]) + body[at + 1 :] + b"\r\n"
     if kind == "drop":
-        return body[:at] + body[at + 1:] + b"\r\n"
+        return body[:at] + body[at + 1 :] + b"\r\n"
     return body[:at] + bytes([byte]) + body[at:] + b"\r\n"
 
 
 @settings(max_examples=300, deadline=None)
-@given(copy=st.integers(0, 2), kind=st.sampled_from(["change", "drop", "insert"]),
-       at=st.integers(0, 40), byte=st.integers(0, 255),
-       letter=st.sampled_from(["N", "E", "H"]))
+@given(
+    copy=st.integers(0, 2),
+    kind=st.sampled_from(["change", "drop", "insert"]),
+    at=st.integers(0, 40),
+    byte=st.integers(0, 255),
+    letter=st.sampled_from(["N", "E", "H"]),
+)
 def test_in_strict_mode_a_corrupted_reply_never_becomes_a_value(copy, kind, at, byte, letter):
     command = p.build(letter)
     truth = TinyRobot()(command.encode())
@@ -463,24 +489,30 @@ def test_in_strict_mode_a_corrupted_reply_never_becomes_a_value(copy, kind, at, 
 
 
 @settings(max_examples=150, deadline=None)
-@given(faults=st.dictionaries(st.integers(0, 14),
-                              st.sampled_from(["drop", "garble", "noise", "banner", "stray",
-                                               "lose_lf", "late"]), max_size=4),
-       commands=st.lists(st.sampled_from([N, E, H, p.build("I", 3), p.build("D", 2, 2)]),
-                         min_size=1, max_size=5),
-       strict=st.booleans())
-def test_under_faults_an_exchange_never_gives_a_reply_to_another_command(faults, commands,
-                                                                          strict):
+@given(
+    faults=st.dictionaries(
+        st.integers(0, 14),
+        st.sampled_from(["drop", "garble", "noise", "banner", "stray", "lose_lf", "late"]),
+        max_size=4,
+    ),
+    commands=st.lists(
+        st.sampled_from([N, E, H, p.build("I", 3), p.build("D", 2, 2)]), min_size=1, max_size=5
+    ),
+    strict=st.booleans(),
+)
+def test_under_faults_an_exchange_never_gives_a_reply_to_another_command(faults, commands, strict):
     wire = Wire(faults=faults)
     outcome = wire.run(link(retries=3, strict=strict), commands)
     if isinstance(outcome, Failed):
         assert faults
         return
-    assert [p.format_reply(r) for r in outcome.replies] \
-        == [TinyRobot()(c.encode()) for c in commands]
+    assert [p.format_reply(r) for r in outcome.replies] == [
+        TinyRobot()(c.encode()) for c in commands
+    ]
 
 
 # --- the strict rule ----------------------------------------------------------------------------
+
 
 def test_strict_fits_when_a_strict_stage_takes_no_longer_than_the_period():
     stage = [p.build("D", -127, -127), N, H, E]
@@ -493,13 +525,17 @@ def test_strict_fits_when_a_strict_stage_takes_no_longer_than_the_period():
 def test_the_connection_imports_without_pyserial():
     import subprocess
     import sys
-    code = ("import sys; sys.modules['serial'] = None\n"   # an import of it now fails
-            "import khepera.connection\n"
-            "assert 'serial' not in sys.modules or sys.modules['serial'] is None\n")
+
+    code = (
+        "import sys; sys.modules['serial'] = None\n"  # an import of it now fails
+        "import khepera.connection\n"
+        "assert 'serial' not in sys.modules or sys.modules['serial'] is None\n"
+    )
     subprocess.run([sys.executable, "-c", code], check=True)
 
 
 # --- the clean path ------------------------------------------------------------------------------
+
 
 class _Recorded(Connection):
     """A connection that keeps every event it gave, with its time."""
@@ -517,11 +553,20 @@ class _Recorded(Connection):
 
 def _state(connection: Connection) -> tuple:
     """What an exchange leaves behind in a connection, all of it."""
-    outcome = (connection.stats, connection.settings, connection._owed,
-               connection._reset_pending, connection._last_counters, connection._implausible,
-               list(connection._lines), connection._framer.pending,
-               connection._framer.discarded_lines, connection._framer._skipping,
-               connection._leds, connection.busy)
+    outcome = (
+        connection.stats,
+        connection.settings,
+        connection._owed,
+        connection._reset_pending,
+        connection._last_counters,
+        connection._implausible,
+        list(connection._lines),
+        connection._framer.pending,
+        connection._framer.discarded_lines,
+        connection._framer._skipping,
+        connection._leds,
+        connection.busy,
+    )
     return repr(outcome)
 
 
@@ -545,8 +590,22 @@ class _SlowHostWire(Wire):
         return super().read(max(size, self._waiting()), timeout)
 
 
-CLEAN_PATH_FAULTS = ["drop", "garble", "noise", "banner", "stray", "lose_lf", "late",
-                     "split", "extra", "twice", "blank", "long", "bare_lf", "lost_field"]
+CLEAN_PATH_FAULTS = [
+    "drop",
+    "garble",
+    "noise",
+    "banner",
+    "stray",
+    "lose_lf",
+    "late",
+    "split",
+    "extra",
+    "twice",
+    "blank",
+    "long",
+    "bare_lf",
+    "lost_field",
+]
 
 
 def _fault(name):
@@ -594,27 +653,56 @@ def _both_paths(faults, exchanges, stall=None, retries=3, lag=0.0) -> list:
 
 
 @settings(max_examples=300, deadline=None)
-@given(faults=st.dictionaries(st.integers(0, 30), st.sampled_from(CLEAN_PATH_FAULTS),
-                              max_size=5),
-       exchanges=st.lists(st.tuples(
-           st.lists(st.sampled_from([N, E, H, p.build("I", 3), p.build("D", 2, 2),
-                                     p.build("D", 0, 0), p.build("G", 5, 5), p.build("B"),
-                                     p.build("L", 1, 2)]), min_size=1, max_size=4),
-           st.booleans(), st.booleans()), min_size=1, max_size=6),
-       stall=st.none() | st.tuples(st.floats(0, 1), st.floats(0.1, 2.5)),
-       retries=st.none() | st.integers(0, 3),
-       lag=st.sampled_from([0.0, 0.0, 0.0005, 0.003]))
-def test_the_clean_path_takes_every_decision_the_general_path_takes(faults, exchanges, stall,
-                                                                    retries, lag):
+@given(
+    faults=st.dictionaries(st.integers(0, 30), st.sampled_from(CLEAN_PATH_FAULTS), max_size=5),
+    exchanges=st.lists(
+        st.tuples(
+            st.lists(
+                st.sampled_from(
+                    [
+                        N,
+                        E,
+                        H,
+                        p.build("I", 3),
+                        p.build("D", 2, 2),
+                        p.build("D", 0, 0),
+                        p.build("G", 5, 5),
+                        p.build("B"),
+                        p.build("L", 1, 2),
+                    ]
+                ),
+                min_size=1,
+                max_size=4,
+            ),
+            st.booleans(),
+            st.booleans(),
+        ),
+        min_size=1,
+        max_size=6,
+    ),
+    stall=st.none() | st.tuples(st.floats(0, 1), st.floats(0.1, 2.5)),
+    retries=st.none() | st.integers(0, 3),
+    lag=st.sampled_from([0.0, 0.0, 0.0005, 0.003]),
+)
+def test_the_clean_path_takes_every_decision_the_general_path_takes(
+    faults, exchanges, stall, retries, lag
+):
     stall = None if stall is None else (stall[0], stall[0] + stall[1])
     _both_paths(faults, exchanges, stall, retries, lag)
 
 
-@pytest.mark.parametrize("fault,reply,counter", [
-    ("extra", 1, "drained_bytes"),    # a byte after the last reply, in its read
-    ("twice", 1, "drained_bytes"),    # a whole line after it, in the same read
-    ("long", 1, "discarded_lines"), ("lost_field", 0, "retries"),
-    ("blank", 1, None), ("bare_lf", 1, None), ("split", 0, None)])  # (None: taken as is)
+@pytest.mark.parametrize(
+    "fault,reply,counter",
+    [
+        ("extra", 1, "drained_bytes"),  # a byte after the last reply, in its read
+        ("twice", 1, "drained_bytes"),  # a whole line after it, in the same read
+        ("long", 1, "discarded_lines"),
+        ("lost_field", 0, "retries"),
+        ("blank", 1, None),
+        ("bare_lf", 1, None),
+        ("split", 0, None),
+    ],
+)  # (None: taken as is)
 def test_the_clean_path_and_the_general_path_agree_on_each_odd_line(fault, reply, counter):
     # Each oddity once, in a stage's replies, with a host slow enough to read
     # what follows a line in the same read (the last reply, a short "d", is
@@ -635,14 +723,20 @@ def test_a_clean_exchange_never_starts_the_general_path(monkeypatch):
 
     monkeypatch.setattr(connection, "_exchange", general)
     for _ in range(3):
-        assert replies(wire.run(connection, [p.build("D", 2, 2), N, E])) \
-            == [p.Ack("D"), PROXIMITY, p.Speed(3, -3)]
+        assert replies(wire.run(connection, [p.build("D", 2, 2), N, E])) == [
+            p.Ack("D"),
+            PROXIMITY,
+            p.Speed(3, -3),
+        ]
     assert connection.stats.commands == 9 and connection.stats.sent == 9
 
 
 def test_a_damaged_reply_hands_the_exchange_to_the_general_path_where_it_stood():
     wire, connection = Wire(faults={1: "garble"}), link()
-    assert replies(wire.run(connection, [p.build("D", 2, 2), N, E])) \
-        == [p.Ack("D"), PROXIMITY, p.Speed(3, -3)]
-    assert wire.commands_written() == [b"D,2,2", b"N", b"E", b"N"]   # only N again
+    assert replies(wire.run(connection, [p.build("D", 2, 2), N, E])) == [
+        p.Ack("D"),
+        PROXIMITY,
+        p.Speed(3, -3),
+    ]
+    assert wire.commands_written() == [b"D,2,2", b"N", b"E", b"N"]  # only N again
     assert connection.stats.retries == 1 and connection.stats.discarded_lines == 1

@@ -30,6 +30,7 @@ REPO = Path(__file__).resolve().parent.parent
 
 # --- the person's hands ---------------------------------------------------------------
 
+
 def _at_the_cylinder(hands: bool, gap: float = 20.0) -> World:
     """The ltu world with the robot stopped ``gap`` mm in front of the cylinder."""
     world = World(load_arena("ltu"), seed=3, hands=hands)
@@ -60,7 +61,7 @@ def test_the_hand_is_seen_by_the_ir_sensors_while_it_works():
         seen.advance(0.02)
         blind.advance(0.02)
         if seen.hand_bodies:
-            (hx, hy, radius), = seen.hand_bodies
+            ((hx, hy, radius),) = seen.hand_bodies
             assert radius == HAND_RADIUS
             # Same world, same noise: the only difference is the hand.
             best = max(best, max(a - b for a, b in zip(seen.proximity(), blind.proximity())))
@@ -98,6 +99,7 @@ def test_the_person_unloads_in_the_corner_only_and_the_block_is_seen_coming_down
 
 def test_hands_can_be_switched_off_in_the_sim_url():
     from fakes.protocol_sim import SimOptionError, parse_sim_url
+
     assert parse_sim_url("sim://?arena=ltu")["hands"] is True
     assert parse_sim_url("sim://?arena=ltu&hands=0")["hands"] is False
     with pytest.raises(SimOptionError, match="hands"):
@@ -106,6 +108,7 @@ def test_hands_can_be_switched_off_in_the_sim_url():
 
 def test_the_teacher_waits_for_the_person_and_every_demonstration_still_succeeds():
     from khepera.app.dataset import run_demonstration
+
     for demonstration in ("load", "unload"):
         result = run_demonstration(demonstration, 11)
         assert [ok for _, kind, ok in result.teacher.hands] == [True]
@@ -114,13 +117,21 @@ def test_the_teacher_waits_for_the_person_and_every_demonstration_still_succeeds
 
 # --- control on the simulated task, judged from ground truth ------------------------------
 
+
 @pytest.fixture(scope="module")
 def model_path(tmp_path_factory):
     """A model trained on a short demonstration set of one dataset seed."""
     from khepera.app.bench.control import train
     from khepera.app.dataset import Recipe
-    recipe = Recipe(load_runs=7, corridor_minutes=4.0, unload_runs=9, task_runs=1,
-                    validation_runs=1, test_runs=0)
+
+    recipe = Recipe(
+        load_runs=7,
+        corridor_minutes=4.0,
+        unload_runs=9,
+        task_runs=1,
+        validation_runs=1,
+        test_runs=0,
+    )
     model, seeds = train(0, thresholds=(100, 190), recipe=recipe)
     assert not seeds & set(TEST_SEEDS)
     path = tmp_path_factory.mktemp("control") / "model.json.gz"
@@ -136,6 +147,7 @@ def test_each_skill_library_reproduces_loading_and_the_corridor_on_fixed_seeds(m
     one of three runs loads the cylinder, and one passes the corridor."""
     from khepera.app.bench.control import run_one
     from khepera.app.recognition import RecognitionModel
+
     model = RecognitionModel.load(model_path)
     for scenario in ("load", "corridor_down"):
         outcomes = []
@@ -150,6 +162,7 @@ def test_a_controller_that_only_waits_never_succeeds(model_path):
     """The judge is not fooled: without moving, nothing is loaded."""
     from khepera.app.bench.control import run_one
     from khepera.stream import ConstantController
+
     teacher = run_one("load", 100, "teacher")
     assert not _run_with("load", 100, ConstantController((0, 0)), 3 * teacher.stages)
 
@@ -163,6 +176,7 @@ def _run_with(scenario, seed, controller, budget) -> bool:
     from khepera.app.dataset import sim_url
     from khepera.robot import Khepera
     from khepera.stream import SensorMotorLoop
+
     with Khepera(sim_url(seed)) as robot:
         world = lambda: robot.port.simulator.world  # noqa: E731
         teacher = Teacher(scenario, world, random.Random(f"khepera-teacher:{seed}"))
@@ -175,6 +189,7 @@ def test_the_gated_controller_reports_what_drives_and_the_lambdas(model_path):
     from khepera.app.recognition import RecognitionModel
     from khepera.robot import Khepera
     from khepera.stream import SensorMotorLoop
+
     model = RecognitionModel.load(model_path)
     controller = controller_for(model, "gated")
     with Khepera("sim://?realtime=0&arena=ltu&seed=9") as robot:
@@ -188,6 +203,7 @@ def test_the_gated_controller_reports_what_drives_and_the_lambdas(model_path):
 def test_controller_for_refuses_what_the_model_cannot_do(model_path):
     from khepera.app.recognition import RecognitionModel
     from khepera.errors import ModelError
+
     model = RecognitionModel.load(model_path)
     with pytest.raises(ModelError, match="unknown controller kind"):
         controller_for(model, "magic")
@@ -198,6 +214,7 @@ def test_controller_for_refuses_what_the_model_cannot_do(model_path):
 
 
 # --- khepera drive ------------------------------------------------------------------------
+
 
 def test_drive_summary_after_stages(model_path, capsys):
     assert main(["drive", str(model_path), "--no-hud", "--stages", "40", "--seed", "5"]) == 0
@@ -212,11 +229,14 @@ def test_drive_summary_when_the_budget_is_spent(model_path, capsys):
     assert "drive: budget spent after 30 stages" in out and "flat controller" in out
 
 
-@pytest.mark.parametrize("argv, words", [
-    (["--port", "loop://", "--seed", "3"], "--seed"),
-    (["--port", "sim://?arena=ltu&realtime=0", "--speed", "2"], "--speed"),
-    (["--port", "sim://?arena=ltu&realtime=0", "--seed", "2"], "--seed"),
-])
+@pytest.mark.parametrize(
+    "argv, words",
+    [
+        (["--port", "loop://", "--seed", "3"], "--seed"),
+        (["--port", "sim://?arena=ltu&realtime=0", "--speed", "2"], "--speed"),
+        (["--port", "sim://?arena=ltu&realtime=0", "--seed", "2"], "--seed"),
+    ],
+)
 def test_drive_refuses_options_that_do_not_apply(model_path, capsys, argv, words):
     assert main(["drive", str(model_path), "--no-hud", *argv]) == 1
     err = capsys.readouterr().err
@@ -235,17 +255,33 @@ def test_drive_gated_and_flat_are_exclusive(model_path, capsys):
     assert exit_.value.code == 2
 
 
-@pytest.mark.parametrize("signum, words, code", [
-    (signal.SIGTERM, "terminated (signal 15)", 128 + 15),
-    (signal.SIGINT, "interrupted (Ctrl-C)", None),
-])
+@pytest.mark.parametrize(
+    "signum, words, code",
+    [
+        (signal.SIGTERM, "terminated (signal 15)", 128 + 15),
+        (signal.SIGINT, "interrupted (Ctrl-C)", None),
+    ],
+)
 def test_drive_summary_and_stop_on_a_signal(model_path, tmp_path, signum, words, code):
     wire = tmp_path / "wire.log"
     env = dict(os.environ, PYTHONPATH=str(REPO))
     process = subprocess.Popen(
-        [sys.executable, "-m", "khepera", "drive", str(model_path), "--no-hud",
-         "--port", f"sim://?arena=ltu&seed=4&realtime=1&log={wire}"],
-        stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True, env=env, cwd=tmp_path)
+        [
+            sys.executable,
+            "-m",
+            "khepera",
+            "drive",
+            str(model_path),
+            "--no-hud",
+            "--port",
+            f"sim://?arena=ltu&seed=4&realtime=1&log={wire}",
+        ],
+        stdout=subprocess.PIPE,
+        stderr=subprocess.PIPE,
+        text=True,
+        env=env,
+        cwd=tmp_path,
+    )
     try:
         deadline = time.monotonic() + 60
         while time.monotonic() < deadline:  # until it drives (commands on the wire)
@@ -268,15 +304,34 @@ def test_drive_summary_and_stop_on_a_signal(model_path, tmp_path, signum, words,
 
 # --- khepera bench control ----------------------------------------------------------------
 
+
 def test_bench_control_json_shape_with_the_teacher(capsys):
-    assert main(["bench", "control", "--seeds", "100-101", "--controllers", "teacher",
-                 "--scenarios", "load,unload", "--json"]) == 0
+    assert (
+        main(
+            [
+                "bench",
+                "control",
+                "--seeds",
+                "100-101",
+                "--controllers",
+                "teacher",
+                "--scenarios",
+                "load,unload",
+                "--json",
+            ]
+        )
+        == 0
+    )
     result = json.loads(capsys.readouterr().out)
     for scenario in ("load", "unload"):
         cell = result["controllers"]["teacher"][scenario]
         assert cell["success_rate"] == 1.0 and cell["runs"] == 2
-        assert {"median_time_s", "wall_contacts_per_run", "stuck_episodes_per_run",
-                "fallback_rate"} <= set(cell)
+        assert {
+            "median_time_s",
+            "wall_contacts_per_run",
+            "stuck_episodes_per_run",
+            "fallback_rate",
+        } <= set(cell)
 
 
 def test_bench_control_refuses_unknown_names(capsys):
@@ -286,6 +341,7 @@ def test_bench_control_refuses_unknown_names(capsys):
 
 def test_bench_control_without_an_unknown_rule_is_one_sentence_and_exit_2(capsys):
     from khepera.app.control import RULE_NAMES
+
     assert main(["bench", "control", "--without", "settle,nosuchrule", "--seeds", "100"]) == 2
     err = capsys.readouterr().err
     assert "nosuchrule" in err and err.count("\n") == 1 and "Traceback" not in err
@@ -294,8 +350,19 @@ def test_bench_control_without_an_unknown_rule_is_one_sentence_and_exit_2(capsys
 
 
 def test_bench_control_json_is_the_same_with_jobs(model_path, capsys):
-    argv = ["bench", "control", "--model", str(model_path), "--seeds", "100-101",
-            "--controllers", "per_skill", "--scenarios", "load", "--json"]
+    argv = [
+        "bench",
+        "control",
+        "--model",
+        str(model_path),
+        "--seeds",
+        "100-101",
+        "--controllers",
+        "per_skill",
+        "--scenarios",
+        "load",
+        "--json",
+    ]
     assert main(argv) == 0
     one = json.loads(capsys.readouterr().out)
     assert main(argv + ["--jobs", "2"]) == 0
@@ -314,6 +381,7 @@ def test_without_a_rule_that_matters_the_gated_task_is_judged_differently(model_
     without the hand-over."""
     from khepera.app.bench.control import run_one
     from khepera.app.recognition import RecognitionModel
+
     model = RecognitionModel.load(model_path)
     budget = 3 * run_one("task", 100, "teacher").stages
     on = run_one("task", 100, "gated", model, budget)
@@ -322,11 +390,14 @@ def test_without_a_rule_that_matters_the_gated_task_is_judged_differently(model_
 
 
 def test_the_controller_never_imports_the_simulator():
-    code = ("import sys, khepera.app.control, khepera.app.control.build; "
-            "print(sorted(m for m in sys.modules if m == 'fakes' or m.startswith('fakes.') "
-            "or m.startswith('khepera.app.bench')))")
-    out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True,
-                         cwd=REPO, check=True).stdout
+    code = (
+        "import sys, khepera.app.control, khepera.app.control.build; "
+        "print(sorted(m for m in sys.modules if m == 'fakes' or m.startswith('fakes.') "
+        "or m.startswith('khepera.app.bench')))"
+    )
+    out = subprocess.run(
+        [sys.executable, "-c", code], capture_output=True, text=True, cwd=REPO, check=True
+    ).stdout
     assert out.strip() == "[]"
 
 
@@ -345,6 +416,7 @@ def test_drive_display_shows_the_controller_not_teleop_lines(model_path):
     from khepera.app.recognition import RecognitionModel
     from khepera.robot import Khepera
     from khepera.stream import SensorMotorLoop
+
     model = RecognitionModel.load(model_path)
     controller = controller_for(model, "gated")
     with Khepera("sim://?realtime=0&arena=ltu&seed=9") as robot:
@@ -368,6 +440,7 @@ def test_a_model_without_control_libraries_still_drives_skill_by_skill(model_pat
     from khepera.app.recognition import RecognitionModel
     from khepera.robot import Khepera
     from khepera.stream import SensorMotorLoop
+
     model = RecognitionModel.load(model_path)
     del model.recognizers[CONTROL_METHOD]
     controller = controller_for(model, "gated")
@@ -378,21 +451,37 @@ def test_a_model_without_control_libraries_still_drives_skill_by_skill(model_pat
 
 
 def test_drive_without_the_task_in_the_world_says_it_cannot_judge(model_path, capsys):
-    assert main(["drive", str(model_path), "--no-hud", "--stages", "10",
-                 "--port", "sim://?arena=box&realtime=0"]) == 0
+    assert (
+        main(
+            [
+                "drive",
+                str(model_path),
+                "--no-hud",
+                "--stages",
+                "10",
+                "--port",
+                "sim://?arena=box&realtime=0",
+            ]
+        )
+        == 0
+    )
     assert "loaded / delivered: unknown" in capsys.readouterr().out
 
 
 # --- khepera train and khepera sim --pty ---------------------------------------------------
 
+
 def test_khepera_train_adds_the_control_libraries_drive_uses(tmp_path, capsys):
     from khepera.app.control import CONTROL_METHOD
     from khepera.app.dataset import QUICK, record_dataset
     from khepera.app.recognition import RecognitionModel
+
     record_dataset(tmp_path / "teacher", seed=7, recipe=QUICK)
     path = tmp_path / "model.json.gz"
-    assert main(["train", str(tmp_path / "teacher"), "-o", str(path),
-                 "--methods", "pslh,psle,bayes"]) == 0
+    assert (
+        main(["train", str(tmp_path / "teacher"), "-o", str(path), "--methods", "pslh,psle,bayes"])
+        == 0
+    )
     assert "control libraries: one per skill" in capsys.readouterr().out
     model = RecognitionModel.load(path)
     assert set(model.recognizers[CONTROL_METHOD].libraries) == set(model.skills)
@@ -404,6 +493,7 @@ def test_khepera_train_adds_the_control_libraries_drive_uses(tmp_path, capsys):
 def test_sim_pty_has_the_person_unless_no_hands():
     from khepera.app.cli import build_parser
     from khepera.app.commands.sim import make_body_for
+
     parser = build_parser()
     with_person = make_body_for(parser.parse_args(["sim", "--pty", "--arena", "ltu"]))
     assert with_person.person is not None and with_person.person.enabled
@@ -413,6 +503,7 @@ def test_sim_pty_has_the_person_unless_no_hands():
 
 def test_the_trained_model_has_the_plans_and_the_task_order(model_path):
     from khepera.app.recognition import RecognitionModel
+
     control = RecognitionModel.load(model_path).training["control"]
     assert set(control["plans"]) == {"load", "unload"}  # the corridor has no hands
     assert control["plans"]["unload"]["forward"] > 0 and control["plans"]["load"]["moving"] > 0
@@ -427,6 +518,7 @@ def test_the_unload_skill_pushes_the_cylinder_as_far_as_demonstrated_on_fixed_se
     length from the demonstrations)."""
     from khepera.app.bench.control import run_one
     from khepera.app.recognition import RecognitionModel
+
     model = RecognitionModel.load(model_path)
     outcomes = []
     for seed in range(100, 106):
@@ -443,6 +535,7 @@ def test_the_gated_controller_does_the_whole_task_on_fixed_seeds(model_path):
     and 1 set down on 100-111): loaded, carried back, unloaded and pushed."""
     from khepera.app.bench.control import run_one
     from khepera.app.recognition import RecognitionModel
+
     model = RecognitionModel.load(model_path)
     outcomes = []
     for seed in range(100, 108):
@@ -458,16 +551,19 @@ def test_the_benchmark_starts_the_gated_controller_in_the_scenario_s_phase():
     from types import SimpleNamespace
 
     from khepera.app.bench.control import start_phase
-    model = SimpleNamespace(training={"control": {"order": ["corridor", "load", "corridor",
-                                                            "unload"]}})
-    assert [start_phase(model, s) for s in ("task", "corridor_up", "load", "corridor_down",
-                                             "unload")] == [0, 0, 1, 2, 3]
+
+    model = SimpleNamespace(
+        training={"control": {"order": ["corridor", "load", "corridor", "unload"]}}
+    )
+    assert [
+        start_phase(model, s) for s in ("task", "corridor_up", "load", "corridor_down", "unload")
+    ] == [0, 0, 1, 2, 3]
     assert start_phase(SimpleNamespace(training={}), "unload") is None
 
 
-
-@pytest.mark.parametrize("kind, scenario", [("flat", "load"), ("per_skill", "unload"),
-                                            ("gated_oracle", "unload")])
+@pytest.mark.parametrize(
+    "kind, scenario", [("flat", "load"), ("per_skill", "unload"), ("gated_oracle", "unload")]
+)
 def test_rules_off_change_nothing_in_a_controller_they_do_not_act_in(model_path, kind, scenario):
     """The ablation runs a rule only with the controllers it can act in
     (Rule.controllers) and copies the others' cells: switching off every
@@ -475,9 +571,11 @@ def test_rules_off_change_nothing_in_a_controller_they_do_not_act_in(model_path,
     from khepera.app.bench.control import run_one
     from khepera.app.control import RULES
     from khepera.app.recognition import RecognitionModel
+
     model = RecognitionModel.load(model_path)
     idle = {r.name for r in RULES if kind not in r.controllers}
     assert idle  # there is something to switch off
     budget = 2 * run_one(scenario, 101, "teacher").stages
-    assert run_one(scenario, 101, kind, model, budget) == \
-        run_one(scenario, 101, kind, model, budget, without=idle)
+    assert run_one(scenario, 101, kind, model, budget) == run_one(
+        scenario, 101, kind, model, budget, without=idle
+    )

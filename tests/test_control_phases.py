@@ -40,9 +40,18 @@ def test_each_allowed_transition_leads_where_the_table_says(state, event):
     assert step(state, event) == ALLOWED[(state, event)]
 
 
-@pytest.mark.parametrize("state, event", [(HANDS, "gate"), (HANDS, "max-dwell"),
-                                          (DWELL, "gate"), (DWELL, "max-dwell"),
-                                          (LAST, "over"), (LAST, "gate"), (HANDS, "hands")])
+@pytest.mark.parametrize(
+    "state, event",
+    [
+        (HANDS, "gate"),
+        (HANDS, "max-dwell"),
+        (DWELL, "gate"),
+        (DWELL, "max-dwell"),
+        (LAST, "over"),
+        (LAST, "gate"),
+        (HANDS, "hands"),
+    ],
+)
 def test_a_forbidden_transition_is_refused(state, event):
     """A phase that waits for the hands never ends by the gate or the clock;
     a corridor phase is not cut short by the gate; nothing follows the last."""
@@ -55,9 +64,12 @@ def test_the_table_is_exactly_the_allowed_transitions():
     assert {s for s, _ in TRANSITIONS} <= set(STATES) and {e for _, e in TRANSITIONS} <= set(EVENTS)
 
 
-@given(st.booleans(), st.booleans(), st.integers(-100, 400), st.one_of(st.none(), st.integers(1, 300)))
-def test_a_phase_s_state_follows_from_what_it_waits_for_and_its_clock(has_plan, is_last, moving,
-                                                                       demonstrated):
+@given(
+    st.booleans(), st.booleans(), st.integers(-100, 400), st.one_of(st.none(), st.integers(1, 300))
+)
+def test_a_phase_s_state_follows_from_what_it_waits_for_and_its_clock(
+    has_plan, is_last, moving, demonstrated
+):
     state = phase_state(has_plan, is_last, moving, demonstrated)
     if is_last:
         assert state == LAST
@@ -76,11 +88,18 @@ def test_the_gated_controller_refuses_a_phase_change_the_table_forbids():
     from khepera.app.control import GatedController
     from khepera.events import Discretizer
     from psl import PSL
+
     libraries = {name: PSL().fit([["u:5,5", "y:00000000"] * 5]) for name in ("corridor", "load")}
     plan = {"moving": 5}
-    controller = GatedController(libraries, Discretizer(), oracle=lambda: "corridor",
-                                 plans={"load": plan}, order=["corridor", "load", "corridor"],
-                                 durations=[10, None, 10], start=1)
+    controller = GatedController(
+        libraries,
+        Discretizer(),
+        oracle=lambda: "corridor",
+        plans={"load": plan},
+        order=["corridor", "load", "corridor"],
+        durations=[10, None, 10],
+        start=1,
+    )
     assert controller.phase_state() == HANDS
     with pytest.raises(PhaseError):
         controller._enter("corridor", "gate")

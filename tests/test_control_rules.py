@@ -27,9 +27,14 @@ from psl import PSL
 #: directly, not from a model, has no estimate of its own): the simulator's
 #: noise at its default scale, as the sd of a difference of two readings,
 #: and the stop rules' default stage counts.
-SIM_SENSORS = ReadingNoise(Calibration(NoiseModel(math.sqrt(2) * IR_NOISE_COUNTS,
-                                                  math.sqrt(2) * IR_NOISE_FRACTION),
-                                       HAND_STOP_STAGES, SETTLE_STAGES, DEADLOCK_STAGES))
+SIM_SENSORS = ReadingNoise(
+    Calibration(
+        NoiseModel(math.sqrt(2) * IR_NOISE_COUNTS, math.sqrt(2) * IR_NOISE_FRACTION),
+        HAND_STOP_STAGES,
+        SETTLE_STAGES,
+        DEADLOCK_STAGES,
+    )
+)
 
 
 def without(*names):
@@ -56,8 +61,7 @@ def test_a_predicted_stop_that_nothing_ends_is_a_deadlock_with_a_moving_way_out(
     demo = [FORWARD, BLIND] * 3 + [STOP, BLIND] * 50
 
     def drive(rules):
-        controller = PSLController(_library(demo * 2), discretizer, name="corridor",
-                                   rules=rules)
+        controller = PSLController(_library(demo * 2), discretizer, name="corridor", rules=rules)
         action = controller.next_action(None)
         actions = []
         for k in range(3 * DEADLOCK_STAGES):
@@ -106,8 +110,19 @@ def test_a_stopped_robot_waits_while_something_moves_next_to_it():
 
 def test_an_observation_a_library_never_saw_is_read_as_the_nearest_it_knows():
     discretizer = Discretizer()
-    library = _library([FORWARD, "y:00000000", FORWARD, "y:00000000", "u:3,-3", "y:22222222",
-                        "u:3,-3", "y:22222222"] * 3)
+    library = _library(
+        [
+            FORWARD,
+            "y:00000000",
+            FORWARD,
+            "y:00000000",
+            "u:3,-3",
+            "y:22222222",
+            "u:3,-3",
+            "y:22222222",
+        ]
+        * 3
+    )
 
     def driven(proximity, rules=RULE_NAMES):
         driver = LibraryDriver({"x": library}, discretizer, rules=rules)
@@ -116,8 +131,8 @@ def test_an_observation_a_library_never_saw_is_read_as_the_nearest_it_knows():
         driver.push(Stage(k=0, t=0.0, action=(3, -3), proximity=proximity))
         return driver, driver.predict("x", "u:3,-3")
 
-    novel, novel_action = driven((1000,) * 7 + (300,))   # y:22222221, never seen
-    known, known_action = driven((1000,) * 8)            # y:22222222
+    novel, novel_action = driven((1000,) * 7 + (300,))  # y:22222221, never seen
+    known, known_action = driven((1000,) * 8)  # y:22222222
     assert novel.state.substitutions == 1 and known.state.substitutions == 0
     assert novel_action == known_action
     # Without the rule the library is told what it never saw: nothing matches
@@ -140,8 +155,14 @@ FRONT = "y:00220000"  # something close ahead (sensors 2 and 3)
 def _hand_demo(pushes: int) -> list:
     """Drive up, wait 20 stages while a hand comes and goes (the
     observation changes in the wait), push ``pushes`` stages, back off 5."""
-    return ([FORWARD, BLIND] * 5 + [STOP, BLIND] * 8 + [STOP, "y:22000000"] * 4
-            + [STOP, BLIND] * 8 + [FORWARD, FRONT] * pushes + [BACK, BLIND] * 5)
+    return (
+        [FORWARD, BLIND] * 5
+        + [STOP, BLIND] * 8
+        + [STOP, "y:22000000"] * 4
+        + [STOP, BLIND] * 8
+        + [FORWARD, FRONT] * pushes
+        + [BACK, BLIND] * 5
+    )
 
 
 def _drive_after_hands(driver, name, stages):
@@ -150,12 +171,16 @@ def _drive_after_hands(driver, name, stages):
     driver.reset()
     k, action = 0, (5, 5)
     for level in [0] * 3:
-        driver.push(_stage(k, action, level)); driver.predict(name, FORWARD); k += 1
+        driver.push(_stage(k, action, level))
+        driver.predict(name, FORWARD)
+        k += 1
     action = (0, 0)
     # The robot held still (whatever predicted); the hand has gone for longer
     # than the settle rule waits.
     for level in [0] * 8 + [2] * 4 + [0] * (SETTLE_STAGES + 1):
-        driver.push(_stage(k, action, level)); driver.predict(name, STOP); k += 1
+        driver.push(_stage(k, action, level))
+        driver.predict(name, STOP)
+        k += 1
     actions = []
     action = driver.predict(name, STOP)  # the first move after the hands
     actions.append(action)
@@ -184,26 +209,39 @@ def test_the_push_lasts_as_demonstrated_and_then_the_robot_backs_off():
     pushes = _drive_after_hands(plain, "unload", 30)
     assert (-5, -5) not in pushes and pushes[-20:] == [(5, 5)] * 20
     # Without back-off the push is held and then the library pushes on: no back.
-    no_back = LibraryDriver({"unload": library}, discretizer, plans={"unload": plan},
-                            rules=without("back-off"))
+    no_back = LibraryDriver(
+        {"unload": library}, discretizer, plans={"unload": plan}, rules=without("back-off")
+    )
     assert (-5, -5) not in _drive_after_hands(no_back, "unload", 30)
 
 
 def test_a_gated_skill_that_is_over_hands_over_to_the_next_in_the_task():
     from khepera.app.control import GatedController
+
     discretizer = Discretizer()
     libraries = {"load": _library([FORWARD, BLIND] * 20), "corridor": _library([SPIN, BLIND] * 20)}
     plan = {"moving": 5, "forward": 0, "after_forward": None, "demonstrations": 3}
 
     class Gate:
-        def update_one(self, event): pass
-        def reset(self): pass
-        def lambdas(self): return {"load": 0.9, "corridor": 0.1}
+        def update_one(self, event):
+            pass
+
+        def reset(self):
+            pass
+
+        def lambdas(self):
+            return {"load": 0.9, "corridor": 0.1}
 
     def drive(rules):
-        controller = GatedController(libraries, discretizer, oracle=lambda: "load",
-                                     plans={"load": plan}, successors={"load": "corridor"},
-                                     handovers={"load": 5}, rules=rules)
+        controller = GatedController(
+            libraries,
+            discretizer,
+            oracle=lambda: "load",
+            plans={"load": plan},
+            successors={"load": "corridor"},
+            handovers={"load": 5},
+            rules=rules,
+        )
         controller.oracle = None  # the gate decides (a fake that keeps load ahead)
         controller.gate = Gate()
         controller.next_action(None)
@@ -246,12 +284,19 @@ def test_a_reading_flickering_at_a_threshold_is_no_hand_and_a_hand_is_one():
     discretizer = Discretizer()  # medium threshold: the default's
     medium = discretizer.thresholds[0]
     library = _library([FORWARD, BLIND] * 20)
-    plan = {"moving": 50, "forward": 0, "turn": 10, "turn_way": [3, -3],
-            "after_forward": None, "demonstrations": 3}
+    plan = {
+        "moving": 50,
+        "forward": 0,
+        "turn": 10,
+        "turn_way": [3, -3],
+        "after_forward": None,
+        "demonstrations": 3,
+    }
 
     def episodes(readings):
-        driver = LibraryDriver({"load": library}, discretizer, plans={"load": plan},
-                               noise=SIM_SENSORS)
+        driver = LibraryDriver(
+            {"load": library}, discretizer, plans={"load": plan}, noise=SIM_SENSORS
+        )
         # two sensors at the threshold, as in front of a wall
         k = _drive_then_stop(driver, "load", [(value,) * 2 + (0,) * 6 for value in readings])
         driver.push(Stage(k=k, t=k / 10, action=(5, 5), proximity=(0,) * 8))
@@ -269,10 +314,24 @@ def test_each_skill_turns_its_own_way_round_after_its_hands():
     unload's, later, right (not the way the previous hands' turn went)."""
     discretizer = Discretizer()
     libraries = {name: _library([FORWARD, BLIND] * 20) for name in ("load", "unload")}
-    plans = {"load": {"moving": 50, "forward": 0, "turn": 4, "turn_way": [-3, 3],
-                      "after_forward": None, "demonstrations": 3},
-             "unload": {"moving": 50, "forward": 0, "turn": 4, "turn_way": [3, -3],
-                        "after_forward": None, "demonstrations": 3}}
+    plans = {
+        "load": {
+            "moving": 50,
+            "forward": 0,
+            "turn": 4,
+            "turn_way": [-3, 3],
+            "after_forward": None,
+            "demonstrations": 3,
+        },
+        "unload": {
+            "moving": 50,
+            "forward": 0,
+            "turn": 4,
+            "turn_way": [3, -3],
+            "after_forward": None,
+            "demonstrations": 3,
+        },
+    }
     driver = LibraryDriver(libraries, discretizer, plans=plans, noise=SIM_SENSORS)
     driver.reset()
     k, action = 0, (5, 5)
@@ -289,8 +348,7 @@ def test_each_skill_turns_its_own_way_round_after_its_hands():
         nonlocal k, action
         action = (0, 0)
         for value in [0] * 8 + [1000] * 6 + [0] * (SETTLE_STAGES + 4):
-            driver.push(Stage(k=k, t=k / 10, action=(0, 0),
-                              proximity=(value,) + (0,) * 7))
+            driver.push(Stage(k=k, t=k / 10, action=(0, 0), proximity=(value,) + (0,) * 7))
             driver.predict(name, STOP)
             k += 1
         return [step(name) for _ in range(4)]
@@ -340,20 +398,37 @@ def test_after_the_hands_the_robot_turns_and_pushes_the_cylinder_steered_to_it()
     discretizer = Discretizer()
     right, back = "u:3,-3", "u:-5,-5"
     library = _library([right, BLIND] * 5 + [back, "y:00220000"] * 10)
-    plan = {"moving": 40, "forward": 8, "turn": 5, "turn_way": [3, -3],
-            "after_forward": [-5, -5], "demonstrations": 3}
+    plan = {
+        "moving": 40,
+        "forward": 8,
+        "turn": 5,
+        "turn_way": [3, -3],
+        "after_forward": [-5, -5],
+        "demonstrations": 3,
+    }
 
     def after_hands(rules=RULE_NAMES):
-        driver = LibraryDriver({"unload": library}, discretizer, plans={"unload": plan},
-                               rules=rules, noise=SIM_SENSORS)
-        k = _drive_then_stop(driver, "unload", [(0,) * 5 + (value, 0, 0) for value in
-                                                [0] * 8 + [1000] * 6 + [0] * (SETTLE_STAGES + 2)])
+        driver = LibraryDriver(
+            {"unload": library}, discretizer, plans={"unload": plan}, rules=rules, noise=SIM_SENSORS
+        )
+        k = _drive_then_stop(
+            driver,
+            "unload",
+            [
+                (0,) * 5 + (value, 0, 0)
+                for value in [0] * 8 + [1000] * 6 + [0] * (SETTLE_STAGES + 2)
+            ],
+        )
         # The cylinder, after the hands: on the right; the robot turns to it.
-        seen = [(0, 0, 0, 300, 900, 0, 0, 0)] * 5 + [(0, 0, 400, 1000, 200, 0, 0, 0)] * 3 + \
-            [(0, 0, 1000, 1000, 0, 0, 0, 0)] * 20
+        seen = (
+            [(0, 0, 0, 300, 900, 0, 0, 0)] * 5
+            + [(0, 0, 400, 1000, 200, 0, 0, 0)] * 3
+            + [(0, 0, 1000, 1000, 0, 0, 0, 0)] * 20
+        )
         actions = [driver.predict("unload", STOP)]
         for proximity in seen:
-            driver.push(Stage(k=k, t=k / 10, action=actions[-1], proximity=proximity)); k += 1
+            driver.push(Stage(k=k, t=k / 10, action=actions[-1], proximity=proximity))
+            k += 1
             actions.append(driver.predict("unload", discretizer.actions.symbol(actions[-1])))
         return actions
 
@@ -379,17 +454,26 @@ def test_after_the_hands_the_turn_is_held_as_long_and_one_way_as_demonstrated():
     around either way) turns one way round for the demonstrations' median
     number of spin stages after the hands, then drives as it predicts."""
     from khepera.app.control import skill_plan
+
     left, right = "u:-3,3", "u:3,-3"
-    turns = [[FORWARD, BLIND] * 5 + [STOP, BLIND] * 8 + [STOP, "y:20000000"] * 4
-             + [STOP, BLIND] * 8 + [way, BLIND] * n + [FORWARD, BLIND] * 10
-             for way, n in ((right, 30), (right, 34), (left, 40))]
+    turns = [
+        [FORWARD, BLIND] * 5
+        + [STOP, BLIND] * 8
+        + [STOP, "y:20000000"] * 4
+        + [STOP, BLIND] * 8
+        + [way, BLIND] * n
+        + [FORWARD, BLIND] * 10
+        for way, n in ((right, 30), (right, 34), (left, 40))
+    ]
     plan = skill_plan(turns)
     assert plan.turn == 34 and plan.turn_way == (3, -3)
     # Blind while turning: which way is a coin.
     from khepera.app.control import train_until_settled
+
     flipping = train_until_settled([collapse_waits(t) for t in turns])
-    driver = LibraryDriver({"load": flipping}, Discretizer(), plans={"load": plan},
-                           collapse_waits=True)
+    driver = LibraryDriver(
+        {"load": flipping}, Discretizer(), plans={"load": plan}, collapse_waits=True
+    )
     actions = _drive_after_hands(driver, "load", 45)
     assert actions[:34] == [(3, -3)] * 34
     assert actions[34:] != [(3, -3)] * 11  # then the library is free again
@@ -403,6 +487,7 @@ def test_the_gate_hands_the_driving_to_the_skill_that_predicts_what_the_robot_se
     and it takes over from the one driving."""
     from khepera.app.control import GatedController
     from psl.recognizers import BayesFilterComparison
+
     discretizer = Discretizer()
     libraries = {"open": _library([FORWARD, BLIND] * 30), "wall": _library([FORWARD, FRONT] * 30)}
     gate = BayesFilterComparison(libraries, switch_probability=0.01, epsilon=1e-3, tempering=1.0)
@@ -422,17 +507,32 @@ def _phased(lambdas, durations, plans=None, rules=RULE_NAMES):
     """A gated controller over three blind libraries whose gate always
     says ``lambdas``, with the task order corridor, load, corridor, unload."""
     from khepera.app.control import GatedController
+
     libraries = {name: _library([FORWARD, BLIND] * 20) for name in ("corridor", "load", "unload")}
-    controller = GatedController(libraries, Discretizer(), oracle=lambda: "corridor",
-                                 plans=plans or {}, order=["corridor", "load", "corridor", "unload"],
-                                 durations=durations, rules=rules)
+    controller = GatedController(
+        libraries,
+        Discretizer(),
+        oracle=lambda: "corridor",
+        plans=plans or {},
+        order=["corridor", "load", "corridor", "unload"],
+        durations=durations,
+        rules=rules,
+    )
     controller.oracle = None
 
     class Gate:
-        def update_one(self, event): pass
-        def update(self, likelihoods): pass
-        def reset(self): pass
-        def lambdas(self): return dict(lambdas)
+        def update_one(self, event):
+            pass
+
+        def update(self, likelihoods):
+            pass
+
+        def reset(self):
+            pass
+
+        def lambdas(self):
+            return dict(lambdas)
+
     controller.gate = Gate()
     return controller
 
@@ -451,6 +551,7 @@ def test_the_next_phase_takes_over_only_after_the_demonstrated_duration():
     moving stages in the demonstrations) still drives for all of them (a
     minimum dwell), then load takes over."""
     from khepera.app.control import MIN_DWELL
+
     controller = _phased({"corridor": 0.1, "load": 0.8, "unload": 0.1}, [10, None, 30, None])
     seen = _drive(controller, 20)
     first_load = next(k for k, (_, d) in enumerate(seen) if d == "load")
@@ -463,6 +564,7 @@ def test_a_phase_the_gate_never_ends_is_over_after_its_demonstrated_duration():
     """The gate keeps the corridor ahead: at MAX_DWELL times the
     demonstrated 10 moving stages the load phase begins anyway."""
     from khepera.app.control import MAX_DWELL
+
     controller = _phased({"corridor": 0.9, "load": 0.05, "unload": 0.05}, [10, None, 30, None])
     seen = _drive(controller, 30)
     first_load = next(k for k, (_, d) in enumerate(seen) if d == "load")
@@ -475,21 +577,34 @@ def test_after_the_load_s_hands_and_turn_the_corridor_drives_on_the_task_s_clock
     the whole-task runs mark it only 12 moving stages after the hands; that
     phase's demonstrated duration counts from their mark, so its clock
     starts 12 - 4 stages before zero."""
-    plan = {"moving": 50, "forward": 0, "turn": 4, "turn_way": [3, -3],
-            "after_forward": None, "demonstrations": 3}
+    plan = {
+        "moving": 50,
+        "forward": 0,
+        "turn": 4,
+        "turn_way": [3, -3],
+        "after_forward": None,
+        "demonstrations": 3,
+    }
 
     def after_hands(rules=RULE_NAMES):
-        controller = _phased({"corridor": 0.9, "load": 0.05, "unload": 0.05},
-                             [5, None, 30, None], plans={"load": plan}, rules=rules)
+        controller = _phased(
+            {"corridor": 0.9, "load": 0.05, "unload": 0.05},
+            [5, None, 30, None],
+            plans={"load": plan},
+            rules=rules,
+        )
         controller.handovers = {"load": 12}
         action = controller.next_action(None)
         k = 0
         while controller.phase == 0:  # the first corridor phase, then load
-            action = controller.next_action(_stage(k, (5, 5))); k += 1
+            action = controller.next_action(_stage(k, (5, 5)))
+            k += 1
         assert controller.driving == "load"
         for value in [0] * 8 + [1000] * 6 + [0] * (SETTLE_STAGES + 4):  # the hands at work
-            action = controller.next_action(Stage(k=k, t=k / 10, action=(0, 0),
-                                                  proximity=(value,) + (0,) * 7)); k += 1
+            action = controller.next_action(
+                Stage(k=k, t=k / 10, action=(0, 0), proximity=(value,) + (0,) * 7)
+            )
+            k += 1
         seen = [(controller.driving, action, controller.phase_moving)]  # the first move
         for _ in range(12):
             action = controller.next_action(_stage(k, action))
@@ -512,16 +627,29 @@ def test_a_skill_of_a_later_part_of_the_task_never_drives_before_the_hands():
     """Before loading, unload may not drive however far ahead the gate
     puts it: the part of the task under way is corridor then load, and
     load (it waits for the hands) ends only with them."""
-    plan = {"moving": 5, "forward": 0, "turn": 0, "turn_way": None, "after_forward": None,
-            "demonstrations": 3}
-    controller = _phased({"corridor": 0.05, "load": 0.05, "unload": 0.9}, [10, None, 30, None],
-                         plans={"load": plan, "unload": plan})
+    plan = {
+        "moving": 5,
+        "forward": 0,
+        "turn": 0,
+        "turn_way": None,
+        "after_forward": None,
+        "demonstrations": 3,
+    }
+    controller = _phased(
+        {"corridor": 0.05, "load": 0.05, "unload": 0.9},
+        [10, None, 30, None],
+        plans={"load": plan, "unload": plan},
+    )
     seen = _drive(controller, 60)
     assert {driving for _, driving in seen} == {"corridor", "load"}
     assert seen[-1] == (1, "load")
     # Without the phases the gate alone chooses: unload drives at once.
-    controller = _phased({"corridor": 0.05, "load": 0.05, "unload": 0.9}, [10, None, 30, None],
-                         plans={"load": plan, "unload": plan}, rules=without("phases"))
+    controller = _phased(
+        {"corridor": 0.05, "load": 0.05, "unload": 0.9},
+        [10, None, 30, None],
+        plans={"load": plan, "unload": plan},
+        rules=without("phases"),
+    )
     seen = _drive(controller, 5)
     assert controller.order == [] and seen[0] == (None, "unload")
 
@@ -532,12 +660,24 @@ def test_before_the_hands_a_skill_is_driven_by_its_approach_library():
     hands have acted; after them its own library drives."""
     discretizer = Discretizer()
     whole, approach = _library([SPIN, BLIND] * 20), _library([FORWARD, BLIND] * 20)
-    plan = {"moving": 50, "forward": 0, "turn": 0, "turn_way": None, "after_forward": None,
-            "demonstrations": 3}
+    plan = {
+        "moving": 50,
+        "forward": 0,
+        "turn": 0,
+        "turn_way": None,
+        "after_forward": None,
+        "demonstrations": 3,
+    }
 
     def first_moves(approach_libraries, rules=RULE_NAMES):
-        driver = LibraryDriver({"load": whole}, discretizer, collapse_waits=True,
-                               plans={"load": plan}, approach=approach_libraries, rules=rules)
+        driver = LibraryDriver(
+            {"load": whole},
+            discretizer,
+            collapse_waits=True,
+            plans={"load": plan},
+            approach=approach_libraries,
+            rules=rules,
+        )
         driver.reset()
         actions, action = [], (5, 5)
         for k in range(5):
@@ -567,8 +707,9 @@ def test_two_readings_flickering_at_a_threshold_do_not_hold_a_stopped_robot():
     flicker = [medium - 3 if k % 2 else medium + 3 for k in range(1, 3 * SETTLE_STAGES)]
 
     def after(readings, collapse, rules=RULE_NAMES):
-        driver = LibraryDriver({"x": library}, discretizer, collapse_waits=collapse, rules=rules,
-                               noise=SIM_SENSORS)
+        driver = LibraryDriver(
+            {"x": library}, discretizer, collapse_waits=collapse, rules=rules, noise=SIM_SENSORS
+        )
         driver.reset()
         driver.push(_stage(0, (5, 5)))
         driver.predict("x", FORWARD)
@@ -584,7 +725,6 @@ def test_two_readings_flickering_at_a_threshold_do_not_hold_a_stopped_robot():
     assert after(hand, True) == (0, 0)
 
 
-
 def test_a_robot_noisier_than_its_demonstrations_is_not_held_by_its_own_noise():
     """Rule ``robot-noise``: a model calibrated at the default noise, on a
     robot three times as noisy, standing still with nothing near. With the
@@ -592,14 +732,16 @@ def test_a_robot_noisier_than_its_demonstrations_is_not_held_by_its_own_noise():
     and the settle rule lets it drive on; switched off, the noise looks
     like a hand at work at stage after stage and settle holds the robot."""
     import random
+
     library = _library([FORWARD, BLIND] * 20)
     rng = random.Random(7)
     sd = 3 * (IR_NOISE_COUNTS + IR_NOISE_FRACTION * 40)  # one reading's, three times the default
     still = [tuple(max(0, round(40 + rng.gauss(0, sd))) for _ in range(8)) for _ in range(60)]
 
     def held_at_the_end(rules):
-        driver = LibraryDriver({"x": library}, Discretizer(), collapse_waits=True, rules=rules,
-                               noise=SIM_SENSORS)
+        driver = LibraryDriver(
+            {"x": library}, Discretizer(), collapse_waits=True, rules=rules, noise=SIM_SENSORS
+        )
         _drive_then_stop(driver, "x", still)
         return driver.state.holds, driver.predict("x", STOP)
 

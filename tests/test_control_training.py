@@ -16,8 +16,10 @@ from psl import PSL
 from tests.test_control_rules import BLIND, FORWARD, STOP, _hand_demo
 
 
-@given(st.lists(st.sampled_from([STOP, FORWARD, "u:3,-3"]), min_size=0, max_size=30),
-       st.lists(st.sampled_from([BLIND, "y:10000000", "y:22000000"]), min_size=30, max_size=30))
+@given(
+    st.lists(st.sampled_from([STOP, FORWARD, "u:3,-3"]), min_size=0, max_size=30),
+    st.lists(st.sampled_from([BLIND, "y:10000000", "y:22000000"]), min_size=30, max_size=30),
+)
 def test_trimming_and_collapsing_keep_the_moves_and_drop_only_idle_and_repeated_waits(actions, ys):
     events = [e for u, y in zip(actions, ys) for e in (u, y)]
     trimmed = trim_idle(events)
@@ -37,27 +39,48 @@ def test_trimming_and_collapsing_keep_the_moves_and_drop_only_idle_and_repeated_
 
 def test_the_plan_after_the_hands_is_the_demonstrations_median():
     from khepera.app.control import skill_plan
+
     plan = skill_plan([_hand_demo(8), _hand_demo(10), _hand_demo(30)])
     assert plan.forward == 10 and plan.moving == 15 and plan.after_forward == (-5, -5)
     # A wait in which nothing changes, or a short one, is no hand episode.
     assert skill_plan([[FORWARD, BLIND] * 5 + [STOP, BLIND] * 30 + [FORWARD, BLIND] * 5]) is None
-    assert skill_plan([[FORWARD, BLIND] * 5 + [STOP, BLIND] * 3 + [STOP, "y:22000000"] * 3
-                       + [FORWARD, BLIND] * 5]) is None
+    assert (
+        skill_plan(
+            [
+                [FORWARD, BLIND] * 5
+                + [STOP, BLIND] * 3
+                + [STOP, "y:22000000"] * 3
+                + [FORWARD, BLIND] * 5
+            ]
+        )
+        is None
+    )
 
 
 def test_successors_come_from_the_whole_task_runs_marks():
     from khepera.app.control import successors
-    marks = [{"corridor"}, {"corridor", "load"}, {"load"}, {"corridor", "load"}, {"corridor"},
-             {"corridor", "unload"}, {"unload"}]
+
+    marks = [
+        {"corridor"},
+        {"corridor", "load"},
+        {"load"},
+        {"corridor", "load"},
+        {"corridor"},
+        {"corridor", "unload"},
+        {"unload"},
+    ]
     run = SimpleNamespace(stages=[SimpleNamespace(marks=frozenset(m)) for m in marks])
-    assert successors([run], ("load", "corridor", "unload")) == {"corridor": "unload",
-                                                                  "load": "corridor"}
+    assert successors([run], ("load", "corridor", "unload")) == {
+        "corridor": "unload",
+        "load": "corridor",
+    }
 
 
 def test_repeated_passes_grow_the_context_a_turn_needs():
     """One pass leaves a context too short to tell which way a turn goes;
     the passes of train_until_settled grow it where the data needs it."""
     from khepera.app.control import train_until_settled
+
     left, right = "u:-3,3", "u:3,-3"
     a = [STOP, "y:10000000", left, "y:01000000", left, "y:01000000", left, "y:00000000"]
     b = [STOP, "y:00000001", right, "y:01000000", right, "y:01000000", right, "y:00000000"]
@@ -73,31 +96,46 @@ def test_repeated_passes_grow_the_context_a_turn_needs():
             if seq[i + 1].startswith("u:") and tracker.predict() != seq[i + 1]:
                 wrong += 1
         return wrong
-    assert replay(one, a) + replay(one, b) > 0   # one pass: the turn flips
+
+    assert replay(one, a) + replay(one, b) > 0  # one pass: the turn flips
     assert replay(settled, a) + replay(settled, b) == 0
 
 
 def test_handovers_come_from_where_the_task_runs_mark_the_next_skill():
     from khepera.app.control import handovers
+
     discretizer = Discretizer()
     actions = [(5, 5)] * 5 + [(0, 0)] * 20 + [(3, -3)] * 30 + [(5, 5)] * 20
     levels = [0] * 5 + [0] * 8 + [2] * 4 + [0] * 8 + [0] * 50
     marks = [{"load"}] * 60 + [{"load", "corridor"}] * 10 + [{"corridor"}] * 5
-    stages = [Stage(k=k, t=k / 10, action=a, proximity=({0: 0, 2: 1000}[v],) + (0,) * 7,
-                    marks=frozenset(m)) for k, (a, v, m) in enumerate(zip(actions, levels, marks))]
+    stages = [
+        Stage(
+            k=k, t=k / 10, action=a, proximity=({0: 0, 2: 1000}[v],) + (0,) * 7, marks=frozenset(m)
+        )
+        for k, (a, v, m) in enumerate(zip(actions, levels, marks))
+    ]
     run = SimpleNamespace(stages=stages)
     assert handovers([run], ("load", "corridor", "unload"), discretizer) == {"load": 35}
 
 
 def test_the_task_order_and_phase_durations_come_from_the_whole_task_runs():
     from khepera.app.control import phase_durations, task_order
+
     skills = ("load", "corridor", "unload")
-    marks = ([{"corridor"}] * 10 + [{"corridor", "load"}] * 2 + [{"load"}] * 6
-             + [{"load", "corridor"}] * 2 + [{"corridor"}] * 20 + [{"corridor", "unload"}] * 2
-             + [{"unload"}] * 8)
+    marks = (
+        [{"corridor"}] * 10
+        + [{"corridor", "load"}] * 2
+        + [{"load"}] * 6
+        + [{"load", "corridor"}] * 2
+        + [{"corridor"}] * 20
+        + [{"corridor", "unload"}] * 2
+        + [{"unload"}] * 8
+    )
     actions = [(5, 5)] * 14 + [(0, 0)] * 4 + [(5, 5)] * 36
-    stages = [Stage(k=k, t=k / 10, action=a, proximity=(0,) * 8, marks=frozenset(m))
-              for k, (a, m) in enumerate(zip(actions, marks))]
+    stages = [
+        Stage(k=k, t=k / 10, action=a, proximity=(0,) * 8, marks=frozenset(m))
+        for k, (a, m) in enumerate(zip(actions, marks))
+    ]
     run = SimpleNamespace(stages=stages)
     assert task_order([run], skills) == ["corridor", "load", "corridor", "unload"]
     # corridor until load's mark appears, load (4 of its 8 stages stopped)
@@ -108,12 +146,12 @@ def test_the_task_order_and_phase_durations_come_from_the_whole_task_runs():
 
 def test_before_hands_keeps_a_demonstration_up_to_its_hand_episode():
     from khepera.app.control import before_hands
+
     demo = _hand_demo(8)
     approach = before_hands(demo)
     # The drive up and the whole wait for the hands; not the push after them.
-    assert approach == demo[:2 * (5 + 20)]
+    assert approach == demo[: 2 * (5 + 20)]
     assert before_hands([FORWARD, BLIND] * 5 + [STOP, BLIND] * 30) == []  # no hands: nothing
-
 
 
 def test_plans_keep_the_stored_form_and_old_model_files_load():
@@ -121,18 +159,37 @@ def test_plans_keep_the_stored_form_and_old_model_files_load():
     a plan of an older file (no turn, no stop_reading) loads with defaults,
     and a full one round-trips unchanged."""
     from khepera.app.control import SkillPlan, TaskPlan
-    stored = {"plans": {"load": {"moving": 99, "forward": 0, "turn": 35, "turn_way": [3, -3],
-                                 "after_forward": None, "demonstrations": 7, "stop_reading": 181},
-                        "unload": {"moving": 80, "forward": 27, "after_forward": [-5, -5],
-                                   "demonstrations": 9}},
-              "successors": {"load": "corridor", "corridor": "unload"},
-              "order": ["corridor", "load", "corridor", "unload"],
-              "durations": [148, 81, None, 181], "handovers": {"load": 50}}
+
+    stored = {
+        "plans": {
+            "load": {
+                "moving": 99,
+                "forward": 0,
+                "turn": 35,
+                "turn_way": [3, -3],
+                "after_forward": None,
+                "demonstrations": 7,
+                "stop_reading": 181,
+            },
+            "unload": {"moving": 80, "forward": 27, "after_forward": [-5, -5], "demonstrations": 9},
+        },
+        "successors": {"load": "corridor", "corridor": "unload"},
+        "order": ["corridor", "load", "corridor", "unload"],
+        "durations": [148, 81, None, 181],
+        "handovers": {"load": 50},
+    }
     task = TaskPlan.from_dict(stored)
     assert task.plans["load"].turn_way == (3, -3) and task.plans["load"].stop_reading == 181
     old = task.plans["unload"]
-    assert (old.turn, old.turn_way, old.stop_reading, old.after_forward) == (0, None, None, (-5, -5))
-    assert task.order == ("corridor", "load", "corridor", "unload") and task.handovers == {"load": 50}
+    assert (old.turn, old.turn_way, old.stop_reading, old.after_forward) == (
+        0,
+        None,
+        None,
+        (-5, -5),
+    )
+    assert task.order == ("corridor", "load", "corridor", "unload") and task.handovers == {
+        "load": 50
+    }
     assert task.to_dict()["plans"]["load"] == stored["plans"]["load"]
     assert TaskPlan.from_dict(task.to_dict()) == task
     assert SkillPlan.from_dict(task.plans["load"].to_dict()) == task.plans["load"]
@@ -144,5 +201,6 @@ def test_a_damaged_plan_is_one_model_error():
 
     from khepera.app.control import SkillPlan
     from khepera.errors import ModelError
+
     with pytest.raises(ModelError, match="plan"):
         SkillPlan.from_dict({"forward": 3})

@@ -11,8 +11,10 @@ from khepera.app.bench.report import load, render
 
 ROOT = Path(__file__).resolve().parent.parent
 README = ROOT / "README.md"
-SET_UP = ("python -m pip install '.[demo]' && khepera demo",
-          "python -m pip install '.[test]' && python -m pytest -q")
+SET_UP = (
+    "python -m pip install '.[demo]' && khepera demo",
+    "python -m pip install '.[test]' && python -m pytest -q",
+)
 
 
 def test_the_readme_has_the_two_set_up_commands_in_code_blocks():
@@ -35,16 +37,21 @@ def test_every_docs_link_in_the_readme_exists():
 
 
 def test_the_docs_tell_no_development_history():
-    pattern = re.compile(r"this round|previous round|rounds? before|the lead|development seeds?",
-                         re.IGNORECASE)
+    pattern = re.compile(
+        r"this round|previous round|rounds? before|the lead|development seeds?", re.IGNORECASE
+    )
     # docs/control.md is being rewritten on its own; every other page is checked.
     pages = [README] + [p for p in sorted((ROOT / "docs").glob("*.md")) if p.name != "control.md"]
-    told = [f"{p.name}: {m.group(0)}" for p in pages
-            for m in pattern.finditer(p.read_text(encoding="utf-8"))]
+    told = [
+        f"{p.name}: {m.group(0)}"
+        for p in pages
+        for m in pattern.finditer(p.read_text(encoding="utf-8"))
+    ]
     assert told == []
 
 
 def test_the_results_page_is_what_the_committed_json_makes():
     page = (ROOT / "docs" / "results.md").read_text(encoding="utf-8")
     assert page == render(load(ROOT / "bench" / "results")), (
-        "docs/results.md is stale: run `khepera bench report bench/results`")
+        "docs/results.md is stale: run `khepera bench report bench/results`"
+    )

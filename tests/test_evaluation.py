@@ -40,16 +40,23 @@ def literal_statistics(signals, templates):
     """Mean error, per-skill errors and variance by plain loops."""
     per_demo, per_skill, variances = [], [[] for _ in SKILLS], []
     for signal, template in zip(signals, templates):
-        errors = [abs(signal[k][b] - template[k][b])
-                  for k in range(len(template)) for b in range(len(SKILLS))]
+        errors = [
+            abs(signal[k][b] - template[k][b])
+            for k in range(len(template))
+            for b in range(len(SKILLS))
+        ]
         m = sum(errors) / len(errors)
         per_demo.append(m)
         variances.append(sum((e - m) ** 2 for e in errors) / len(errors))
         for b in range(len(SKILLS)):
             column = [abs(signal[k][b] - template[k][b]) for k in range(len(template))]
             per_skill[b].append(sum(column) / len(column))
-    return (sum(per_demo) / len(per_demo), [sum(c) / len(c) for c in per_skill],
-            sum(variances) / len(variances), per_demo)
+    return (
+        sum(per_demo) / len(per_demo),
+        [sum(c) / len(c) for c in per_skill],
+        sum(variances) / len(variances),
+        per_demo,
+    )
 
 
 @settings(max_examples=40)
@@ -77,19 +84,24 @@ def test_each_demonstration_weighs_the_same_whatever_its_length():
     assert result.per_skill == pytest.approx({"load": 0.5, "corridor": 0.5, "unload": 0.0})
 
 
-@given(hnp.arrays(float, (4, 3), elements=st.floats(0, 1)),
-       hnp.arrays(float, (4, 3), elements=st.floats(0, 1)))
+@given(
+    hnp.arrays(float, (4, 3), elements=st.floats(0, 1)),
+    hnp.arrays(float, (4, 3), elements=st.floats(0, 1)),
+)
 def test_recognition_error_is_the_absolute_difference(a, b):
     np.testing.assert_array_equal(recognition_error(a, b), np.abs(a - b))
 
 
-@pytest.mark.parametrize("signal, template, message", [
-    (np.zeros((3, 3)), np.zeros((4, 3)), "3 stages, the template 4"),
-    (np.zeros((3, 2)), np.zeros((3, 3)), "2 skill columns, expected 3"),
-    (np.full((3, 3), np.nan), np.zeros((3, 3)), "non-finite"),
-    (np.full((3, 3), 1.5), np.zeros((3, 3)), "outside \\[0, 1\\]"),
-    (np.zeros(3), np.zeros((3, 3)), "shape \\(3,\\)"),
-])
+@pytest.mark.parametrize(
+    "signal, template, message",
+    [
+        (np.zeros((3, 3)), np.zeros((4, 3)), "3 stages, the template 4"),
+        (np.zeros((3, 2)), np.zeros((3, 3)), "2 skill columns, expected 3"),
+        (np.full((3, 3), np.nan), np.zeros((3, 3)), "non-finite"),
+        (np.full((3, 3), 1.5), np.zeros((3, 3)), "outside \\[0, 1\\]"),
+        (np.zeros(3), np.zeros((3, 3)), "shape \\(3,\\)"),
+    ],
+)
 def test_signals_that_do_not_fit_their_template_are_refused(signal, template, message):
     with pytest.raises(EvaluationError, match=message):
         recognition_error(signal, template)
@@ -196,12 +208,15 @@ def test_choose_nu_breaks_ties_towards_the_shorter_window():
     assert choose_nu([40, 20, 60], None, lambda nu, runs: 0.1).nu == 20
 
 
-@pytest.mark.parametrize("candidates, score, message", [
-    ([], lambda nu, runs: 0.0, "at least one candidate"),
-    ([0, 10], lambda nu, runs: 0.0, "candidate window 0"),
-    ([10], lambda nu, runs: float("nan"), "candidate 10 is nan"),
-    ([10], lambda nu, runs: None, "candidate 10 is None"),
-])
+@pytest.mark.parametrize(
+    "candidates, score, message",
+    [
+        ([], lambda nu, runs: 0.0, "at least one candidate"),
+        ([0, 10], lambda nu, runs: 0.0, "candidate window 0"),
+        ([10], lambda nu, runs: float("nan"), "candidate 10 is nan"),
+        ([10], lambda nu, runs: None, "candidate 10 is None"),
+    ],
+)
 def test_choose_nu_refuses_bad_candidates_and_scores(candidates, score, message):
     with pytest.raises(EvaluationError, match=message):
         choose_nu(candidates, None, score)
@@ -225,9 +240,11 @@ def test_baselines_score_the_trivial_answers_beside_the_methods():
     by_hand = np.mean([np.abs(np.eye(3)[[1] * len(t)] - t).mean() for t in templates])
     assert majority.mean_error == pytest.approx(by_hand)
     assert uniform.mean_error == pytest.approx(
-        np.mean([np.abs(np.full(t.shape, 1 / 3) - t).mean() for t in templates]))
+        np.mean([np.abs(np.full(t.shape, 1 / 3) - t).mean() for t in templates])
+    )
     # Every method is tested against the majority baseline, with scipy's numbers.
     from scipy import stats
+
     test = table.against_majority("pslh")
     expected = stats.ttest_rel(table.method("pslh").per_demonstration, majority.per_demonstration)
     assert test.p_value == pytest.approx(float(expected.pvalue))
@@ -272,8 +289,9 @@ def test_baseline_signals_are_one_hot_and_uniform_rows():
 def test_compass_search_finds_the_minimum_of_a_bowl_wherever_it_lies(a, b):
     # Unbounded coordinates: the minimum is found even far from the start,
     # where a fixed grid around the start would end at its edge.
-    search = minimize_compass(lambda x: (x[0] - a) ** 2 + 3 * (x[1] - b) ** 2, (0.0, 0.0),
-                              (1.0, 1.0))
+    search = minimize_compass(
+        lambda x: (x[0] - a) ** 2 + 3 * (x[1] - b) ** 2, (0.0, 0.0), (1.0, 1.0)
+    )
     assert search.point == pytest.approx((a, b), abs=0.07)
     assert search.local_minimum
     assert search.score == min(search.evaluations.values())

@@ -9,8 +9,18 @@ from hypothesis import given, strategies as st
 
 from khepera.errors import ConfigError, KheperaError
 from khepera.events import (
-    CLOSE, DEFAULT_ACTIONS, FAR, MEDIUM, RESPONSE_CURVE_MM, TELEOP_KEYS, ActionSet,
-    DiscretizationError, Discretizer, distance_mm, is_action, is_observation,
+    CLOSE,
+    DEFAULT_ACTIONS,
+    FAR,
+    MEDIUM,
+    RESPONSE_CURVE_MM,
+    TELEOP_KEYS,
+    ActionSet,
+    DiscretizationError,
+    Discretizer,
+    distance_mm,
+    is_action,
+    is_observation,
     observation_levels,
 )
 from khepera.stage import Stage
@@ -21,6 +31,7 @@ readings = st.lists(st.integers(0, 1023), min_size=8, max_size=8).map(tuple)
 
 
 # -- the default alphabet -------------------------------------------------------
+
 
 def test_default_key_map_follows_teleop_twist_keyboard():
     forward_left, forward, forward_right = TELEOP_KEYS["u"], TELEOP_KEYS["i"], TELEOP_KEYS["o"]
@@ -49,6 +60,7 @@ def test_default_speeds_suit_a_corridor_at_ten_hertz():
 
 
 # -- ActionSet ------------------------------------------------------------------
+
 
 @given(pairs)
 def test_every_pair_of_a_set_round_trips_through_its_symbol(pair):
@@ -86,23 +98,27 @@ def test_nearest_of_a_member_is_itself_and_joystick_values_snap():
     assert DEFAULT_ACTIONS.nearest((1, 0)) == (0, 0)
 
 
-@pytest.mark.parametrize("symbol", ["u:5", "u:5,5,5", "u: 5,5", "u:05,5", "u:-0,0", "y:5,5",
-                                    "u:1,1", 5, None])
+@pytest.mark.parametrize(
+    "symbol", ["u:5", "u:5,5,5", "u: 5,5", "u:05,5", "u:-0,0", "y:5,5", "u:1,1", 5, None]
+)
 def test_malformed_or_foreign_action_symbols_are_errors(symbol):
     with pytest.raises(DiscretizationError):
         DEFAULT_ACTIONS.pair(symbol)
     assert symbol not in DEFAULT_ACTIONS
 
 
-@pytest.mark.parametrize("pairs, fragment", [
-    ([], "empty"),
-    ([(1, 1), (1, 1)], "twice"),
-    ([(128, 0)], "outside"),
-    ([(1.5, 0)], "integer"),
-    ([(True, 0)], "integer"),
-    ([(1, 2, 3)], "pair"),
-    ("u:1,1", "not a list"),
-])
+@pytest.mark.parametrize(
+    "pairs, fragment",
+    [
+        ([], "empty"),
+        ([(1, 1), (1, 1)], "twice"),
+        ([(128, 0)], "outside"),
+        ([(1.5, 0)], "integer"),
+        ([(True, 0)], "integer"),
+        ([(1, 2, 3)], "pair"),
+        ("u:1,1", "not a list"),
+    ],
+)
 def test_bad_action_sets_are_config_errors(pairs, fragment):
     with pytest.raises(ConfigError, match=fragment):
         ActionSet(pairs)
@@ -117,9 +133,20 @@ def test_action_set_dict_round_trip_through_json(pair_list):
 
 # -- thresholds and observations ---------------------------------------------------
 
-@pytest.mark.parametrize("distance, level", [
-    (10, CLOSE), (20, CLOSE), (30, MEDIUM), (40, FAR), (50, FAR), (60, FAR), (80, FAR),
-    (100, FAR)])
+
+@pytest.mark.parametrize(
+    "distance, level",
+    [
+        (10, CLOSE),
+        (20, CLOSE),
+        (30, MEDIUM),
+        (40, FAR),
+        (50, FAR),
+        (60, FAR),
+        (80, FAR),
+        (100, FAR),
+    ],
+)
 def test_default_thresholds_map_the_documented_distances(distance, level):
     # Documented: close nearer than 20 mm, medium nearer than about 39 mm.
     value = dict(RESPONSE_CURVE_MM)[distance]
@@ -157,13 +184,16 @@ def test_observation_is_monotone_in_each_sensor(low, high):
     # moving any obstacle closer never makes a sensor read farther.
     pointwise_max = tuple(max(x, y) for x, y in zip(low, high))
     d = Discretizer()
-    for lo_level, hi_level in zip(observation_levels(d.observation(low)),
-                                  observation_levels(d.observation(pointwise_max))):
+    for lo_level, hi_level in zip(
+        observation_levels(d.observation(low)), observation_levels(d.observation(pointwise_max))
+    ):
         assert hi_level >= lo_level
 
 
-@pytest.mark.parametrize("proximity", [(0,) * 7, (0,) * 9, (0,) * 7 + (1024,),
-                                       (0,) * 7 + (-1,), (0,) * 7 + (1.0,), "00000000"])
+@pytest.mark.parametrize(
+    "proximity",
+    [(0,) * 7, (0,) * 9, (0,) * 7 + (1024,), (0,) * 7 + (-1,), (0,) * 7 + (1.0,), "00000000"],
+)
 def test_bad_proximity_readings_are_errors(proximity):
     with pytest.raises(DiscretizationError):
         Discretizer().observation(proximity)
@@ -180,8 +210,10 @@ def test_action_and_observation_symbols_are_disjoint(pair, proximity):
 
 def test_events_interleave_actions_and_observations_in_stage_order():
     d = Discretizer()
-    stages = [Stage(k=0, t=0.0, action=(5, 5), proximity=(0,) * 8),
-              Stage(k=1, t=0.1, action=(0, 0), proximity=(1000,) + (300,) * 7)]
+    stages = [
+        Stage(k=0, t=0.0, action=(5, 5), proximity=(0,) * 8),
+        Stage(k=1, t=0.1, action=(0, 0), proximity=(1000,) + (300,) * 7),
+    ]
     assert d.events(stages) == ["u:5,5", "y:00000000", "u:0,0", "y:21111111"]
 
 
@@ -192,8 +224,12 @@ def test_a_stage_outside_the_alphabet_names_its_stage():
 
 # -- settings -------------------------------------------------------------------
 
-@given(st.integers(1, 1022), st.integers(1, 1022),
-       st.lists(pairs, min_size=1, max_size=12, unique=True))
+
+@given(
+    st.integers(1, 1022),
+    st.integers(1, 1022),
+    st.lists(pairs, min_size=1, max_size=12, unique=True),
+)
 def test_settings_round_trip_through_json(a, b, pair_list):
     if a == b:
         return
@@ -209,21 +245,24 @@ def _settings(**changes):
     return settings
 
 
-@pytest.mark.parametrize("settings, fragment", [
-    ([], "not a dict"),
-    ({k: v for k, v in _settings().items() if k != "actions"}, "missing actions"),
-    (_settings(extra=1), "unknown extra"),
-    (_settings(format="psl-model"), "format"),
-    (_settings(version=2), "version 2 is not supported"),
-    (_settings(version=True), "version True"),
-    (_settings(thresholds={"medium": 500, "close": 400}), "medium < close"),
-    (_settings(thresholds={"medium": 0, "close": 400}), "0 < medium"),
-    (_settings(thresholds={"medium": 100, "close": 1024}), "close <= 1023"),
-    (_settings(thresholds={"medium": 100.5, "close": 400}), "integers"),
-    (_settings(thresholds=[200, 450]), "thresholds"),
-    (_settings(actions="u:5,5"), "actions"),
-    (_settings(actions=[[5, 5], [5, 5]]), "twice"),
-])
+@pytest.mark.parametrize(
+    "settings, fragment",
+    [
+        ([], "not a dict"),
+        ({k: v for k, v in _settings().items() if k != "actions"}, "missing actions"),
+        (_settings(extra=1), "unknown extra"),
+        (_settings(format="psl-model"), "format"),
+        (_settings(version=2), "version 2 is not supported"),
+        (_settings(version=True), "version True"),
+        (_settings(thresholds={"medium": 500, "close": 400}), "medium < close"),
+        (_settings(thresholds={"medium": 0, "close": 400}), "0 < medium"),
+        (_settings(thresholds={"medium": 100, "close": 1024}), "close <= 1023"),
+        (_settings(thresholds={"medium": 100.5, "close": 400}), "integers"),
+        (_settings(thresholds=[200, 450]), "thresholds"),
+        (_settings(actions="u:5,5"), "actions"),
+        (_settings(actions=[[5, 5], [5, 5]]), "twice"),
+    ],
+)
 def test_invalid_settings_say_what_is_wrong(settings, fragment):
     with pytest.raises(ConfigError, match=fragment) as caught:
         Discretizer.from_settings(settings)
@@ -256,6 +295,7 @@ def test_discretization_errors_are_project_errors():
 
 def test_proximity_value_inverts_distance_on_the_response_curve():
     from khepera.events import RESPONSE_CURVE_MM, distance_mm, proximity_value
+
     for distance, value in RESPONSE_CURVE_MM:
         assert proximity_value(distance) == value
         assert distance_mm(value) == distance

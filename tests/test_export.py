@@ -14,7 +14,11 @@ from hypothesis import given, settings
 from khepera.app.commands import export as export_command
 from khepera.errors import KheperaError, RecordingError
 from khepera.export import (
-    MARKS_TOPIC, METADATA_NAME, STAGE_TOPIC, MissingExtra, export_mcap,
+    MARKS_TOPIC,
+    METADATA_NAME,
+    STAGE_TOPIC,
+    MissingExtra,
+    export_mcap,
 )
 from khepera.recording import Recorder, open_recording, stage_from_dict
 from khepera.stage import Stage
@@ -50,8 +54,9 @@ def _read_mcap(path):
                 assert channel.topic == MARKS_TOPIC
                 marks.append((message.log_time, body))
         for record in reader.iter_metadata():
-            metadata[record.name] = {key: json.loads(value)
-                                     for key, value in record.metadata.items()}
+            metadata[record.name] = {
+                key: json.loads(value) for key, value in record.metadata.items()
+            }
     return stages, marks, stage_times, metadata
 
 
@@ -78,9 +83,10 @@ def test_exported_stages_read_back_with_mcaps_reader_unchanged(stages):
 
 
 def test_mark_changes_say_what_started_and_ended(tmp_path):
-    stages = [Stage(k, k * 0.1, (5, 5), (0,) * 8, marks=frozenset(m))
-              for k, m in enumerate([{"load"}, {"load"}, {"load", "corridor"}, {"corridor"},
-                                     set()])]
+    stages = [
+        Stage(k, k * 0.1, (5, 5), (0,) * 8, marks=frozenset(m))
+        for k, m in enumerate([{"load"}, {"load"}, {"load", "corridor"}, {"corridor"}, set()])
+    ]
     export_mcap(_record(tmp_path / "d.jsonl", stages), tmp_path / "d.mcap")
     _, marks, _, _ = _read_mcap(tmp_path / "d.mcap")
     assert [body for _, body in marks] == [
@@ -164,7 +170,8 @@ def test_the_export_command_warns_about_a_cut_recording(tmp_path, capsys):
 
 
 def test_through_the_khepera_command_a_missing_extra_is_one_line_and_exit_1(
-        tmp_path, monkeypatch, capsys):
+    tmp_path, monkeypatch, capsys
+):
     from khepera.app.cli import main
 
     source = _record(tmp_path / "d.jsonl", [])

@@ -22,8 +22,7 @@ from fakes.sensors import prepare_walls, ray_hits, rays_in_world
 from khepera import protocol as p
 from khepera.errors import ProtocolError
 
-INT_LETTERS = sorted(letter for letter, spec in p.COMMANDS.items()
-                     if spec.reply_kind == "ints")
+INT_LETTERS = sorted(letter for letter, spec in p.COMMANDS.items() if spec.reply_kind == "ints")
 
 
 def _general_parse(command: p.Command, line: bytes):
@@ -49,11 +48,20 @@ def _command(letter: str) -> p.Command:
 def test_a_well_shaped_integer_reply_parses_as_the_general_path_does(letter, data):
     spec = p.COMMANDS[letter]
     # Values in range and just outside it, with the field count right or off.
-    count = data.draw(st.sampled_from([len(spec.reply), len(spec.reply),
-                                       max(0, len(spec.reply) - 1), len(spec.reply) + 1]))
-    values = [data.draw(st.integers(min_value=(spec.reply[i].lo if i < len(spec.reply) else -9) - 2,
-                                    max_value=(spec.reply[i].hi if i < len(spec.reply) else 9) + 2))
-              for i in range(count)]
+    count = data.draw(
+        st.sampled_from(
+            [len(spec.reply), len(spec.reply), max(0, len(spec.reply) - 1), len(spec.reply) + 1]
+        )
+    )
+    values = [
+        data.draw(
+            st.integers(
+                min_value=(spec.reply[i].lo if i < len(spec.reply) else -9) - 2,
+                max_value=(spec.reply[i].hi if i < len(spec.reply) else 9) + 2,
+            )
+        )
+        for i in range(count)
+    ]
     body = b",".join([spec.reply_letter.encode()] + [str(v).encode() for v in values])
     line = body + data.draw(st.sampled_from([b"", b"\r\n", b"\n", b"\r"]))
     command = _command(letter)
@@ -61,8 +69,10 @@ def test_a_well_shaped_integer_reply_parses_as_the_general_path_does(letter, dat
 
 
 @settings(max_examples=300, deadline=None)
-@given(letter=st.sampled_from(INT_LETTERS),
-       body=st.binary(max_size=24) | st.from_regex(rb"\A[a-z](,-?[0-9+ ]{0,5}){0,9}\Z"))
+@given(
+    letter=st.sampled_from(INT_LETTERS),
+    body=st.binary(max_size=24) | st.from_regex(rb"\A[a-z](,-?[0-9+ ]{0,5}){0,9}\Z"),
+)
 def test_any_line_parses_as_the_general_path_does_or_fails_the_same_way(letter, body):
     command = _command(letter)
     fast = _outcome(p.parse_reply, command, body)
@@ -74,8 +84,9 @@ def _clean_reference(letter: str, body: bytes):
     """parse_clean_reply as it was first written: the reply letter and one
     ``,(-?[0-9]+)`` group per field, int() of each, then the fields' ranges."""
     spec = p.COMMANDS[letter]
-    match = re.fullmatch(re.escape(spec.reply_letter.encode()) + rb",(-?[0-9]+)" * len(spec.reply),
-                         body)
+    match = re.fullmatch(
+        re.escape(spec.reply_letter.encode()) + rb",(-?[0-9]+)" * len(spec.reply), body
+    )
     if match is None:
         return None
     ints = [int(v) for v in match.groups()]
@@ -91,12 +102,13 @@ def _reply_body(letter: str, data) -> bytes:
     spec = p.COMMANDS[letter]
     if data.draw(st.booleans()):
         return data.draw(st.binary(max_size=30))
-    count = data.draw(st.sampled_from([len(spec.reply)] * 3 + [len(spec.reply) + 1,
-                                                               max(0, len(spec.reply) - 1)]))
+    count = data.draw(
+        st.sampled_from([len(spec.reply)] * 3 + [len(spec.reply) + 1, max(0, len(spec.reply) - 1)])
+    )
     fields = []
     for i in range(count):
         field = spec.reply[min(i, len(spec.reply) - 1)] if spec.reply else p.Field("x", -9, 9)
-        value = data.draw(st.integers(max(field.lo - 2, -2**40), min(field.hi + 2, 2**40)))
+        value = data.draw(st.integers(max(field.lo - 2, -(2**40)), min(field.hi + 2, 2**40)))
         text = str(value)
         form = data.draw(st.sampled_from(["plain"] * 6 + ["zero", "minus", "space"]))
         if form == "zero":
@@ -139,9 +151,9 @@ def test_bytes_due_is_what_it_was(letter, data, as_bytearray):
     kind = data.draw(st.sampled_from(["bytes", "reply", "refusal"]))
     if kind == "bytes":
         pending = data.draw(st.binary(max_size=3) | st.binary(max_size=40))
-    elif kind == "reply":   # the start of a reply, as it comes or damaged
+    elif kind == "reply":  # the start of a reply, as it comes or damaged
         body = _reply_body(letter if letter in INT_LETTERS else "N", data) + b"\r"
-        pending = body[:data.draw(st.integers(0, len(body)))]
+        pending = body[: data.draw(st.integers(0, len(body)))]
     else:
         pending = data.draw(st.sampled_from([b"z,", b"z,Err", b"z,Command not found"]))
     command = p.build_turret(1, "A") if letter == "T" else _command(letter)
@@ -151,9 +163,12 @@ def test_bytes_due_is_what_it_was(letter, data, as_bytearray):
 
 def _banner_reference(line: bytes) -> bool:
     body = p._strip_terminator(line)
-    return (bool(body) and re.fullmatch(rb"[\x20-\x7e]*", body) is not None
-            and re.search(rb"[A-Za-z]", body) is not None
-            and re.fullmatch(rb"[A-Za-z](?:,.*)?", body, re.DOTALL) is None)
+    return (
+        bool(body)
+        and re.fullmatch(rb"[\x20-\x7e]*", body) is not None
+        and re.search(rb"[A-Za-z]", body) is not None
+        and re.fullmatch(rb"[A-Za-z](?:,.*)?", body, re.DOTALL) is None
+    )
 
 
 @settings(max_examples=400, deadline=None)
@@ -223,39 +238,58 @@ coordinate = st.floats(-300, 300, allow_nan=False)
 
 
 @settings(max_examples=200, deadline=None)
-@given(pose=st.tuples(coordinate, coordinate, st.floats(-4, 4)),
-       segments=st.lists(st.tuples(coordinate, coordinate, coordinate, coordinate)
-                         .filter(lambda s: (s[2] - s[0]) ** 2 + (s[3] - s[1]) ** 2 > 1), max_size=6),
-       circles=st.lists(st.tuples(coordinate, coordinate, st.floats(5, 50)), max_size=3))
+@given(
+    pose=st.tuples(coordinate, coordinate, st.floats(-4, 4)),
+    segments=st.lists(
+        st.tuples(coordinate, coordinate, coordinate, coordinate).filter(
+            lambda s: (s[2] - s[0]) ** 2 + (s[3] - s[1]) ** 2 > 1
+        ),
+        max_size=6,
+    ),
+    circles=st.lists(st.tuples(coordinate, coordinate, st.floats(5, 50)), max_size=3),
+)
 def test_ray_hits_agree_with_a_ray_by_ray_reference(pose, segments, circles):
     origins, directions = rays_in_world(*pose)
     circles = np.array(circles, dtype=float).reshape(-1, 3)
     # Keep cylinders off the body, as the world does (rays start inside it).
-    circles = circles[np.hypot(circles[:, 0] - pose[0], circles[:, 1] - pose[1])
-                      > circles[:, 2] + 40]
+    circles = circles[
+        np.hypot(circles[:, 0] - pose[0], circles[:, 1] - pose[1]) > circles[:, 2] + 40
+    ]
     # (A ray almost parallel to a drawn wall overflows 1 / (d x e) to inf,
     # which only says "no hit": the same as the world's walls would.)
     with np.errstate(over="ignore"):
-        got = ray_hits(origins, directions, prepare_walls(np.array(segments).reshape(-1, 4)),
-                       circles)
+        got = ray_hits(
+            origins, directions, prepare_walls(np.array(segments).reshape(-1, 4)), circles
+        )
     want = _reference_hits(origins, directions, segments, circles.tolist())
     assert got.shape == want.shape
     # inf (no hit) as a far range, so a miss must match a miss.
-    assert np.allclose(np.where(np.isinf(got), 1e9, got), np.where(np.isinf(want), 1e9, want),
-                       rtol=1e-9, atol=1e-6)
+    assert np.allclose(
+        np.where(np.isinf(got), 1e9, got), np.where(np.isinf(want), 1e9, want), rtol=1e-9, atol=1e-6
+    )
 
 
 @settings(max_examples=100, deadline=None)
-@given(poses=st.lists(st.tuples(coordinate, coordinate, st.sampled_from([0.0, 1.0, -2.5, 3.1])),
-                      min_size=1, max_size=8),
-       segments=st.lists(st.tuples(coordinate, coordinate, coordinate, coordinate)
-                         .filter(lambda s: (s[2] - s[0]) ** 2 + (s[3] - s[1]) ** 2 > 1),
-                         min_size=1, max_size=6),
-       seed=st.integers(0, 50))
+@given(
+    poses=st.lists(
+        st.tuples(coordinate, coordinate, st.sampled_from([0.0, 1.0, -2.5, 3.1])),
+        min_size=1,
+        max_size=8,
+    ),
+    segments=st.lists(
+        st.tuples(coordinate, coordinate, coordinate, coordinate).filter(
+            lambda s: (s[2] - s[0]) ** 2 + (s[3] - s[1]) ** 2 > 1
+        ),
+        min_size=1,
+        max_size=6,
+    ),
+    seed=st.integers(0, 50),
+)
 def test_heading_cache_gives_the_very_readings_of_the_uncached_cast(poses, segments, seed):
     # Poses that repeat headings, as a robot driving straight gives: the
     # cached heading terms must give the same readings, bit for bit.
     from fakes.sensors import HeadingCache, ir_values, sensor_floors
+
     walls = prepare_walls(np.array(segments).reshape(-1, 4))
     cache = HeadingCache(walls)
     floors = np.array(sensor_floors(seed), dtype=float)
@@ -283,17 +317,21 @@ def _reference_lines(chunks, step):
             if len(partial) > 1:
                 out.append((start + end * step, partial))
             partial = b""
-        partial = (partial + data[begin:])[:p.MAX_LINE_LENGTH + 1]
+        partial = (partial + data[begin:])[: p.MAX_LINE_LENGTH + 1]
         free = start + len(data) * step
     return out
 
 
 @settings(max_examples=200, deadline=None)
-@given(chunks=st.lists(st.binary(max_size=12).map(
-    lambda b: bytes(b"DN,5\r\n"[x % 6] for x in b)), max_size=8))
+@given(
+    chunks=st.lists(
+        st.binary(max_size=12).map(lambda b: bytes(b"DN,5\r\n"[x % 6] for x in b)), max_size=8
+    )
+)
 def test_host_writes_frame_into_the_same_commands_at_the_same_times(chunks):
     from fakes.bodies import ConstantBody
     from fakes.simulator import Simulator
+
     sim = Simulator(ConstantBody())
     got = []
     for data in chunks:
@@ -311,13 +349,39 @@ class _NoMemory(dict):
 
 
 @settings(max_examples=100, deadline=None)
-@given(lines=st.lists(st.sampled_from(
-    [b"D,5,5", b"D,-20,20", b"D,200,1", b"D,5", b"N", b"E", b"H", b"K", b"G,100,-7", b"C,300,-300",
-     b"J,20,64,20,64", b"L,0,2", b"T,1,B", b"T,1,B,7", b"I,0", b"I,9", b"Z", b"DD,1,1", b"P,100,-100"]),
-    max_size=30), ticks=st.lists(st.integers(0, 5), min_size=30, max_size=30))
+@given(
+    lines=st.lists(
+        st.sampled_from(
+            [
+                b"D,5,5",
+                b"D,-20,20",
+                b"D,200,1",
+                b"D,5",
+                b"N",
+                b"E",
+                b"H",
+                b"K",
+                b"G,100,-7",
+                b"C,300,-300",
+                b"J,20,64,20,64",
+                b"L,0,2",
+                b"T,1,B",
+                b"T,1,B,7",
+                b"I,0",
+                b"I,9",
+                b"Z",
+                b"DD,1,1",
+                b"P,100,-100",
+            ]
+        ),
+        max_size=30,
+    ),
+    ticks=st.lists(st.integers(0, 5), min_size=30, max_size=30),
+)
 def test_remembered_command_lines_give_the_replies_of_a_fresh_parse(lines, ticks):
     from fakes.bodies import ConstantBody
     from fakes.firmware import Firmware
+
     remembering, parsing = Firmware(ConstantBody()), Firmware(ConstantBody())
     parsing._parsed = _NoMemory()
     for line, tick in zip(lines, ticks):
@@ -331,6 +395,7 @@ def _numpy_ir_values(x, y, theta, walls, circles, floors, z, noise):
     """ir_values as it was before this branch: no heading cache, and the
     in-body ranges clamped to 0 mm before the response curve."""
     from fakes import sensors as s
+
     origins, directions = rays_in_world(x, y, theta)
     distance = ray_hits(origins, directions, walls, circles) - s.RAY_EXIT_RANGE
     clean = s.ir_response(np.maximum(distance, 0.0)) @ s._CONE_WEIGHTS
@@ -341,17 +406,26 @@ def _numpy_ir_values(x, y, theta, walls, circles, floors, z, noise):
 
 
 @settings(max_examples=200, deadline=None)
-@given(pose=st.tuples(coordinate, coordinate, st.floats(-4, 4)),
-       segments=st.lists(st.tuples(coordinate, coordinate, coordinate, coordinate)
-                         .filter(lambda s: (s[2] - s[0]) ** 2 + (s[3] - s[1]) ** 2 > 1),
-                         min_size=1, max_size=6),
-       seed=st.integers(0, 50), noise=st.sampled_from([0.0, 1.0, 3.0, 40.0]))
+@given(
+    pose=st.tuples(coordinate, coordinate, st.floats(-4, 4)),
+    segments=st.lists(
+        st.tuples(coordinate, coordinate, coordinate, coordinate).filter(
+            lambda s: (s[2] - s[0]) ** 2 + (s[3] - s[1]) ** 2 > 1
+        ),
+        min_size=1,
+        max_size=6,
+    ),
+    seed=st.integers(0, 50),
+    noise=st.sampled_from([0.0, 1.0, 3.0, 40.0]),
+)
 def test_ir_readings_are_the_readings_of_the_cast_before_the_shortcuts(pose, segments, seed, noise):
     from fakes.sensors import ir_values, sensor_floors
+
     walls = prepare_walls(np.array(segments).reshape(-1, 4))
     floors = np.array(sensor_floors(seed), dtype=float)
     z = np.random.default_rng(seed).standard_normal(8)
     circles = np.array([[pose[0] + 80.0, pose[1] - 30.0, 27.5]])
     with np.errstate(over="ignore"):
-        assert ir_values(*pose, walls, circles, floors, z=z, noise=noise) == \
-            _numpy_ir_values(*pose, walls, circles, floors, z, noise)
+        assert ir_values(*pose, walls, circles, floors, z=z, noise=noise) == _numpy_ir_values(
+            *pose, walls, circles, floors, z, noise
+        )

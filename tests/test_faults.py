@@ -22,8 +22,9 @@ EXCHANGE = (2 + len(N_REPLY)) * BYTE + DEFAULT_LATENCY  # one N, request to last
 
 
 def port_with(faults: str, seed: int = 0, timeout: float = 0.05):
-    return serial.serial_for_url(f"sim://?arena=none&realtime=0&seed={seed}&faults={faults}",
-                                 baudrate=38400, timeout=timeout)
+    return serial.serial_for_url(
+        f"sim://?arena=none&realtime=0&seed={seed}&faults={faults}", baudrate=38400, timeout=timeout
+    )
 
 
 def burst(port, count: int = 200) -> bytes:
@@ -44,11 +45,20 @@ CLEAN = N_REPLY * 200
 
 # -- the spec -----------------------------------------------------------------
 
+
 def test_full_spec_parses():
-    spec = parse_faults("drop=0.01,corrupt=0.001,noise=0.002,late=0.01:0.3,stall=2@10,"
-                        "reset@30,disconnect@60")
-    assert spec == FaultSpec(drop=0.01, corrupt=0.001, noise=0.002, late=(0.01, 0.3),
-                             stalls=((10.0, 2.0),), resets=(30.0,), disconnect=60.0)
+    spec = parse_faults(
+        "drop=0.01,corrupt=0.001,noise=0.002,late=0.01:0.3,stall=2@10,reset@30,disconnect@60"
+    )
+    assert spec == FaultSpec(
+        drop=0.01,
+        corrupt=0.001,
+        noise=0.002,
+        late=(0.01, 0.3),
+        stalls=((10.0, 2.0),),
+        resets=(30.0,),
+        disconnect=60.0,
+    )
 
 
 def test_empty_spec_is_no_faults():
@@ -60,27 +70,37 @@ probability = st.floats(0, 1, allow_nan=False).map(lambda p: round(p, 4))
 seconds = st.floats(0, 1000, allow_nan=False).map(lambda s: round(s, 3))
 
 
-@given(st.builds(FaultSpec, drop=probability, corrupt=probability, noise=probability,
-                 late=st.tuples(probability, seconds),
-                 stalls=st.lists(st.tuples(seconds, seconds), max_size=3).map(lambda x: tuple(sorted(x))),
-                 resets=st.lists(seconds, max_size=3).map(lambda x: tuple(sorted(x))),
-                 disconnect=st.none() | seconds))
+@given(
+    st.builds(
+        FaultSpec,
+        drop=probability,
+        corrupt=probability,
+        noise=probability,
+        late=st.tuples(probability, seconds),
+        stalls=st.lists(st.tuples(seconds, seconds), max_size=3).map(lambda x: tuple(sorted(x))),
+        resets=st.lists(seconds, max_size=3).map(lambda x: tuple(sorted(x))),
+        disconnect=st.none() | seconds,
+    )
+)
 def test_spec_text_round_trips(spec):
     if spec.late[0] == 0:
         spec = FaultSpec(**{**spec.__dict__, "late": (0.0, 0.0)})
     assert parse_faults(str(spec)) == spec
 
 
-@pytest.mark.parametrize("text, message", [
-    ("drop=1.5", "probability '1.5' must be between 0 and 1"),
-    ("drop=lots", "probability 'lots' is not a number"),
-    ("late=0.1", "needs a probability and a delay"),
-    ("stall=2", "needs a duration and a time"),
-    ("reset@-1", "time '-1' must be a finite number >= 0"),
-    ("drop=0.1,drop=0.2", "'drop' is given twice"),
-    ("explode@3", "the known faults are drop=P"),
-    ("reset=3", "is not understood"),
-])
+@pytest.mark.parametrize(
+    "text, message",
+    [
+        ("drop=1.5", "probability '1.5' must be between 0 and 1"),
+        ("drop=lots", "probability 'lots' is not a number"),
+        ("late=0.1", "needs a probability and a delay"),
+        ("stall=2", "needs a duration and a time"),
+        ("reset@-1", "time '-1' must be a finite number >= 0"),
+        ("drop=0.1,drop=0.2", "'drop' is given twice"),
+        ("explode@3", "the known faults are drop=P"),
+        ("reset=3", "is not understood"),
+    ],
+)
 def test_bad_specs_name_the_item_and_the_problem(text, message):
     with pytest.raises(FaultSpecError, match=message) as caught:
         parse_faults(text)
@@ -88,6 +108,7 @@ def test_bad_specs_name_the_item_and_the_problem(text, message):
 
 
 # -- byte faults ----------------------------------------------------------------
+
 
 def test_drop_loses_bytes_and_only_loses_bytes():
     data = burst(port_with("drop=0.1", seed=5))
@@ -112,8 +133,10 @@ def test_noise_injects_bytes_between_the_robots_bytes():
     assert 0.03 * len(CLEAN) < extra < 0.07 * len(CLEAN)
 
 
-@pytest.mark.parametrize("faults", ["drop=0.05", "corrupt=0.05", "noise=0.05",
-                                    "drop=0.02,corrupt=0.02,noise=0.02,late=0.2:0.1"])
+@pytest.mark.parametrize(
+    "faults",
+    ["drop=0.05", "corrupt=0.05", "noise=0.05", "drop=0.02,corrupt=0.02,noise=0.02,late=0.2:0.1"],
+)
 def test_byte_faults_are_reproducible_for_a_seed(faults):
     assert burst(port_with(faults, seed=9)) == burst(port_with(faults, seed=9))
     assert burst(port_with(faults, seed=9)) != burst(port_with(faults, seed=10))
@@ -126,6 +149,7 @@ def test_one_fault_does_not_shift_the_draws_of_another():
 
 
 # -- timing faults --------------------------------------------------------------
+
 
 def exchange_time(port) -> float:
     start = port.clock.now()
@@ -149,6 +173,7 @@ def test_late_strikes_some_replies_at_seeded_choices():
     def delays(seed):
         port = port_with("late=0.5:0.3", seed=seed, timeout=1.0)
         return [round(exchange_time(port) - EXCHANGE, 9) for _ in range(40)]
+
     first = delays(1)
     assert set(first) == {0.0, 0.3}
     assert 8 < first.count(0.3) < 32
@@ -208,10 +233,14 @@ def test_disconnect_makes_every_io_raise_from_its_time_on():
     assert exchange_time(port) == pytest.approx(EXCHANGE)
     port.clock.advance_to(0.9)
     with pytest.raises(serial.SerialException, match="disconnected at 1 s"):
-        port.read(1)   # the wait runs into the disconnect
+        port.read(1)  # the wait runs into the disconnect
     assert port.clock.now() == pytest.approx(1.0)
-    for io in (lambda: port.write(b"N\r"), lambda: port.in_waiting, lambda: port.read(1),
-               port.reset_input_buffer):
+    for io in (
+        lambda: port.write(b"N\r"),
+        lambda: port.in_waiting,
+        lambda: port.read(1),
+        port.reset_input_buffer,
+    ):
         with pytest.raises(serial.SerialException):
             io()
 

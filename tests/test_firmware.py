@@ -12,7 +12,10 @@ from hypothesis import given, settings, strategies as st
 from khepera.protocol import COMMANDS, COUNTER_MAX, COUNTER_MIN, MAX_LINE_LENGTH
 from fakes.bodies import ConstantBody
 from fakes.firmware import (
-    DEFAULT_BANNER, PROTOCOL_ERROR_REPLY, UNKNOWN_COMMAND_REPLY, Firmware,
+    DEFAULT_BANNER,
+    PROTOCOL_ERROR_REPLY,
+    UNKNOWN_COMMAND_REPLY,
+    Firmware,
 )
 
 PROXIMITY = (11, 22, 333, 444, 5, 1023, 0, 77)
@@ -61,7 +64,11 @@ def test_setters_change_what_the_readers_report():
     assert robot.receive(b"W,42,17\rR,17\rR,16\r") == b"w\r\nr,42\r\nr,0\r\n"
     assert robot.receive(b"T,1,D,7,8\rT,1,D\r") == b"t,1,d\r\nt,1,d,7,8\r\n"
     robot.receive(b"A,1,2,3\rF,4,5,6\rJ,10,20,30,40\r")
-    assert (robot.speed_pid, robot.position_pid, robot.profile) == ((1, 2, 3), (4, 5, 6), (10, 20, 30, 40))
+    assert (robot.speed_pid, robot.position_pid, robot.profile) == (
+        (1, 2, 3),
+        (4, 5, 6),
+        (10, 20, 30, 40),
+    )
 
 
 def test_leds_switch_on_off_and_toggle():
@@ -87,7 +94,9 @@ def test_a_turret_query_of_unknown_format_is_answered_as_for_an_absent_turret():
     assert robot.receive(b"T,1,B,7,8\rT,1,B\r") == b"t,1,b\r\nt,1,b,7,8\r\n"
 
 
-@pytest.mark.parametrize("letter", sorted(set(string.ascii_letters + string.digits + ",;*") - set(COMMANDS)))
+@pytest.mark.parametrize(
+    "letter", sorted(set(string.ascii_letters + string.digits + ",;*") - set(COMMANDS))
+)
 def test_unknown_letter_is_not_found(letter):
     assert firmware().receive(letter.encode() + b"\r") == UNKNOWN_COMMAND_REPLY
 
@@ -96,15 +105,28 @@ def _bad_argument_lists(spec):
     n = len(spec.args)
     yield from ([b"1"] * k for k in range(n + 3) if k != n)
     for i, field in enumerate(spec.args):
-        for bad in (str(field.lo - 1).encode(), str(field.hi + 1).encode(), b"x", b"1.5",
-                    b"", b" 1", b"+1", b"0x10", b"99999999999"):
+        for bad in (
+            str(field.lo - 1).encode(),
+            str(field.hi + 1).encode(),
+            b"x",
+            b"1.5",
+            b"",
+            b" 1",
+            b"+1",
+            b"0x10",
+            b"99999999999",
+        ):
             args = [str(f.lo).encode() for f in spec.args]
             args[i] = bad
             yield args
 
 
-BAD = [(letter, args) for letter, spec in COMMANDS.items() if letter != "T"
-       for args in _bad_argument_lists(spec)]
+BAD = [
+    (letter, args)
+    for letter, spec in COMMANDS.items()
+    if letter != "T"
+    for args in _bad_argument_lists(spec)
+]
 
 
 @pytest.mark.parametrize("letter, args", BAD)
@@ -113,8 +135,22 @@ def test_bad_arguments_are_a_protocol_error(letter, args):
     assert firmware().receive(line) == PROTOCOL_ERROR_REPLY
 
 
-@pytest.mark.parametrize("line", [b"T", b"T,1", b"T,x,B", b"T,1,b", b"T,1,BB", b"T,256,B",
-                                  b"T,-1,B", b"T,1,D,x", b"NN", b"D5,5", b"D,5,5,"])
+@pytest.mark.parametrize(
+    "line",
+    [
+        b"T",
+        b"T,1",
+        b"T,x,B",
+        b"T,1,b",
+        b"T,1,BB",
+        b"T,256,B",
+        b"T,-1,B",
+        b"T,1,D,x",
+        b"NN",
+        b"D5,5",
+        b"D,5,5,",
+    ],
+)
 def test_malformed_lines_are_a_protocol_error(line):
     assert firmware().receive(line + b"\r") == PROTOCOL_ERROR_REPLY
 
@@ -127,8 +163,10 @@ def test_refused_command_changes_nothing():
 
 
 def test_over_long_line_is_refused_once():
-    assert firmware().receive(b"N" * (MAX_LINE_LENGTH + 1) + b"\rB\r") == \
-        PROTOCOL_ERROR_REPLY + b"b,5.02,5.01\r\n"
+    assert (
+        firmware().receive(b"N" * (MAX_LINE_LENGTH + 1) + b"\rB\r")
+        == PROTOCOL_ERROR_REPLY + b"b,5.02,5.01\r\n"
+    )
 
 
 @st.composite
@@ -148,21 +186,37 @@ def test_every_valid_command_is_answered_with_its_letter(command):
 
 @given(st.integers(COUNTER_MIN, COUNTER_MAX), st.integers(COUNTER_MIN, COUNTER_MAX))
 def test_counters_read_back_what_was_set(left, right):
-    assert firmware().receive(b"G,%d,%d\rH\r" % (left, right)) == b"g\r\nh,%d,%d\r\n" % (left, right)
+    assert firmware().receive(b"G,%d,%d\rH\r" % (left, right)) == b"g\r\nh,%d,%d\r\n" % (
+        left,
+        right,
+    )
 
 
 any_line = st.one_of(
     valid_commands(),
-    st.sampled_from([b"X", b"D,1", b"D,999,0", b"T,1,Q,3", b"T,1,Q", b"T,9,B", b"",
-                     b"N" * (MAX_LINE_LENGTH + 5)]),
+    st.sampled_from(
+        [
+            b"X",
+            b"D,1",
+            b"D,999,0",
+            b"T,1,Q,3",
+            b"T,1,Q",
+            b"T,9,B",
+            b"",
+            b"N" * (MAX_LINE_LENGTH + 5),
+        ]
+    ),
     st.binary(max_size=12).map(lambda b: b.replace(b"\r", b"").replace(b"\n", b"")),
 )
 
 
 @settings(max_examples=60)
-@given(st.lists(st.tuples(any_line, st.sampled_from([b"\r", b"\n", b"\r\n", b"\r\n\r\n"])),
-                max_size=8),
-       st.lists(st.integers(1, 40), max_size=30))
+@given(
+    st.lists(
+        st.tuples(any_line, st.sampled_from([b"\r", b"\n", b"\r\n", b"\r\n\r\n"])), max_size=8
+    ),
+    st.lists(st.integers(1, 40), max_size=30),
+)
 def test_line_ends_and_chunking_do_not_change_the_replies(lines, cuts):
     reference = firmware()
     expected = b"".join(reference.receive(line + b"\r") for line, _ in lines)
@@ -170,7 +224,7 @@ def test_line_ends_and_chunking_do_not_change_the_replies(lines, cuts):
     robot = firmware()
     replies, position = [], 0
     for cut in cuts:
-        replies.append(robot.receive(stream[position:position + cut]))
+        replies.append(robot.receive(stream[position : position + cut]))
         position += cut
     replies.append(robot.receive(stream[position:]))
     assert b"".join(replies) == expected
@@ -195,7 +249,7 @@ def test_speed_takes_effect_at_the_next_control_tick():
     robot = firmware()
     robot.advance(0.015)
     robot.receive(b"D,10,10\r")
-    robot.advance(0.005)   # to the tick at 20 ms: not moved yet
+    robot.advance(0.005)  # to the tick at 20 ms: not moved yet
     assert robot.counters == (0, 0)
     robot.advance(0.010)
     assert robot.counters == (10, 10)
@@ -226,7 +280,9 @@ def test_position_mode_reaches_its_target_and_k_reports_it(target):
     max_speed = 0
     for _ in range(2000):  # 20 s
         robot.advance(0.01)
-        max_speed = max(max_speed, *(abs(v) for v in map(int, robot.receive(b"E\r")[2:-2].split(b","))))
+        max_speed = max(
+            max_speed, *(abs(v) for v in map(int, robot.receive(b"E\r")[2:-2].split(b",")))
+        )
         if robot.receive(b"K\r") == b"k,1,1,0,1,1,0\r\n":
             break
     assert robot.receive(b"H\rK\r") == b"h,%d,%d\r\nk,1,1,0,1,1,0\r\n" % target

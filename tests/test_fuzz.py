@@ -42,9 +42,31 @@ FEW = settings(max_examples=40 * SCALE, deadline=None, suppress_health_check=_QU
 LETTERS = sorted(p.COMMANDS)
 # Bytes that look like the protocol more often than random bytes do.
 WIRE_BYTES = st.binary(max_size=60) | st.lists(
-    st.sampled_from([b"n", b"e", b"h", b"b", b"t", b"z", b",", b"-", b"0", b"1", b"5", b"9",
-                     b"1023", b"\r", b"\n", b".", b"x", b"\xff", b" "]),
-    max_size=30).map(b"".join)
+    st.sampled_from(
+        [
+            b"n",
+            b"e",
+            b"h",
+            b"b",
+            b"t",
+            b"z",
+            b",",
+            b"-",
+            b"0",
+            b"1",
+            b"5",
+            b"9",
+            b"1023",
+            b"\r",
+            b"\n",
+            b".",
+            b"x",
+            b"\xff",
+            b" ",
+        ]
+    ),
+    max_size=30,
+).map(b"".join)
 
 
 def mutate(data: bytes, seed: int) -> bytes:
@@ -57,13 +79,14 @@ def mutate(data: bytes, seed: int) -> bytes:
     if kind == 0:
         return data[:i]
     if kind == 1:
-        return data[:i] + bytes([rng.randrange(256)]) + data[i + 1:]
+        return data[:i] + bytes([rng.randrange(256)]) + data[i + 1 :]
     if kind == 2:
-        return data[:i] + data[i + 1:]
+        return data[:i] + data[i + 1 :]
     return data[:i] + bytes(rng.randrange(256) for _ in range(rng.randrange(1, 8))) + data[i:]
 
 
 # -- the codec ---------------------------------------------------------------------
+
 
 @FUZZ
 @given(letter=st.sampled_from(LETTERS), line=WIRE_BYTES)
@@ -105,11 +128,12 @@ def test_the_framer_gives_the_same_lines_however_the_bytes_are_chunked(data, cut
 
 
 @FUZZ
-@given(letters=st.lists(st.sampled_from("DNEHBK"), min_size=1, max_size=5),
-       lines=st.lists(WIRE_BYTES, max_size=10))
+@given(
+    letters=st.lists(st.sampled_from("DNEHBK"), min_size=1, max_size=5),
+    lines=st.lists(WIRE_BYTES, max_size=10),
+)
 def test_the_matcher_only_ever_pairs_a_command_with_a_reply_to_it(letters, lines):
-    commands = [p.build(letter, 1, 1) if letter == "D" else p.build(letter)
-                for letter in letters]
+    commands = [p.build(letter, 1, 1) if letter == "D" else p.build(letter) for letter in letters]
     matcher = p.ReplyMatcher(commands)
     for line in lines:
         matcher.feed(line)
@@ -133,10 +157,12 @@ class JunkPort(BufferedPort):
 
 
 @FEW
-@given(chunks=st.lists(WIRE_BYTES, max_size=8), strict=st.booleans(),
-       letters=st.lists(st.sampled_from("NEHB"), min_size=1, max_size=3))
-def test_the_driver_on_a_port_that_sends_junk_raises_only_its_typed_errors(chunks, strict,
-                                                                           letters):
+@given(
+    chunks=st.lists(WIRE_BYTES, max_size=8),
+    strict=st.booleans(),
+    letters=st.lists(st.sampled_from("NEHB"), min_size=1, max_size=3),
+)
+def test_the_driver_on_a_port_that_sends_junk_raises_only_its_typed_errors(chunks, strict, letters):
     port = JunkPort(chunks)
     robot = Khepera("junk://", port=port, retries=2, strict=strict)
     commands = [p.build(letter) for letter in letters]
@@ -153,14 +179,22 @@ def test_the_driver_on_a_port_that_sends_junk_raises_only_its_typed_errors(chunk
 
 # -- recordings ---------------------------------------------------------------------
 
+
 @pytest.fixture(scope="module")
 def recording_bytes(tmp_path_factory) -> bytes:
     path = tmp_path_factory.mktemp("fuzz") / "demo.jsonl"
     with Recorder(path, port="sim://", rate_hz=10.0, skill="load") as recorder:
         for k in range(5):
-            recorder.on_stage(Stage(k=k, t=0.1 * k, action=(5, 5),
-                                    proximity=(10 * k, 1, 2, 3, 4, 500, 1023, 0),
-                                    position=(k, -k), marks=frozenset({"load"})))
+            recorder.on_stage(
+                Stage(
+                    k=k,
+                    t=0.1 * k,
+                    action=(5, 5),
+                    proximity=(10 * k, 1, 2, 3, 4, 500, 1023, 0),
+                    position=(k, -k),
+                    marks=frozenset({"load"}),
+                )
+            )
     return path.read_bytes()
 
 
@@ -177,7 +211,8 @@ def _read_recording(tmp_path, data: bytes):
 @FUZZ
 @given(seed=st.integers())
 def test_a_damaged_recording_reads_as_its_intact_stages_or_a_recording_error(
-        tmp_path, recording_bytes, seed):
+    tmp_path, recording_bytes, seed
+):
     recording = _read_recording(tmp_path, mutate(recording_bytes, seed))
     if recording is not None:
         assert len(recording.stages) <= 5
@@ -192,6 +227,7 @@ def test_junk_is_never_a_recording(tmp_path, data):
 
 
 # -- models ------------------------------------------------------------------------------
+
 
 @pytest.fixture(scope="module")
 def library_bytes() -> bytes:
@@ -209,14 +245,25 @@ def test_a_damaged_psl_library_loads_as_a_library_or_a_model_format_error(librar
         assert "fuzzed.json" in str(error)
 
 
-JSON = st.recursive(st.none() | st.booleans() | st.integers() | st.floats() | st.text(max_size=8),
-                    lambda inner: st.lists(inner, max_size=4)
-                    | st.dictionaries(st.text(max_size=8), inner, max_size=4), max_leaves=12)
+JSON = st.recursive(
+    st.none() | st.booleans() | st.integers() | st.floats() | st.text(max_size=8),
+    lambda inner: (
+        st.lists(inner, max_size=4) | st.dictionaries(st.text(max_size=8), inner, max_size=4)
+    ),
+    max_leaves=12,
+)
 
 
 @FUZZ
-@given(data=st.dictionaries(st.sampled_from(["skills", "discretizer", "recognizers", "nu_stages",
-                                             "choices", "training", "extra"]), JSON, max_size=6))
+@given(
+    data=st.dictionaries(
+        st.sampled_from(
+            ["skills", "discretizer", "recognizers", "nu_stages", "choices", "training", "extra"]
+        ),
+        JSON,
+        max_size=6,
+    )
+)
 def test_a_recognition_model_of_wrong_types_is_a_model_error(data):
     document = {"format": "khepera-recognition-model", "version": 1, **data}
     try:
@@ -235,6 +282,7 @@ def test_junk_is_never_a_recognition_model(tmp_path, data):
 
 
 # -- key maps, arenas, discretizer settings, fault specs, sim URLs -----------------------
+
 
 @FUZZ
 @given(seed=st.integers())
@@ -259,6 +307,7 @@ def test_a_key_map_of_wrong_types_is_a_config_error(data):
 @pytest.fixture(scope="module")
 def arena_text() -> str:
     from importlib import resources
+
     return resources.files("fakes").joinpath("arenas", "box.json").read_text("utf-8")
 
 

@@ -40,8 +40,13 @@ print(json.dumps({"code": done.returncode, "peak_kb": peak, "err": done.stderr})
 
 
 def measured(*argv: str) -> dict:
-    done = subprocess.run([sys.executable, "-c", MEASURE, *argv], capture_output=True,
-                          text=True, check=True, timeout=120)
+    done = subprocess.run(
+        [sys.executable, "-c", MEASURE, *argv],
+        capture_output=True,
+        text=True,
+        check=True,
+        timeout=120,
+    )
     return json.loads(done.stdout)
 
 
@@ -69,8 +74,7 @@ def bomb(tmp_path_factory):
 
 
 @pytest.mark.parametrize("command", [["drive"], ["evaluate", "--json"]])
-def test_a_gzip_bomb_model_is_refused_in_one_sentence_and_bounded_memory(bomb, command,
-                                                                         tmp_path):
+def test_a_gzip_bomb_model_is_refused_in_one_sentence_and_bounded_memory(bomb, command, tmp_path):
     argv = [sys.executable, "-m", "khepera", *command, str(bomb)]
     if command[0] == "evaluate":
         argv.append(str(tmp_path))
@@ -84,13 +88,17 @@ def test_a_gzip_bomb_model_is_refused_in_one_sentence_and_bounded_memory(bomb, c
 
 
 def test_a_gzip_bomb_psl_library_is_refused_in_bounded_memory(bomb):
-    program = ("import sys\nfrom psl.learner import PSL\nfrom psl.errors import ModelFormatError\n"
-               "try:\n    PSL.load(sys.argv[1])\nexcept ModelFormatError as error:\n"
-               "    sys.exit(str(error))\n")
+    program = (
+        "import sys\nfrom psl.learner import PSL\nfrom psl.errors import ModelFormatError\n"
+        "try:\n    PSL.load(sys.argv[1])\nexcept ModelFormatError as error:\n"
+        "    sys.exit(str(error))\n"
+    )
     result = measured(sys.executable, "-c", program, str(bomb))
     assert result["code"] != 0
-    assert result["err"].strip() == (f"{bomb}: decompresses more than {psl.modelfile.MAX_RATIO} "
-                                     "times its compressed size, as a gzip bomb does; refused")
+    assert result["err"].strip() == (
+        f"{bomb}: decompresses more than {psl.modelfile.MAX_RATIO} "
+        "times its compressed size, as a gzip bomb does; refused"
+    )
     assert result["peak_kb"] < PEAK_LIMIT_KB, result
 
 
@@ -136,10 +144,18 @@ def test_a_normal_gzip_model_still_loads(tmp_path):
     learner = LiveLearner(discretizer, ["load", "unload"])
     for k in range(60):
         skill = "load" if k < 30 else "unload"
-        proximity = tuple((900 if (k // 3) % 2 else 0) if i < 2 else 300 * (k % 3)
-                          for i in range(8))
-        learner.stage(Stage(k=k, t=k / 10, action=actions[k % 3 if k < 30 else 3],
-                            proximity=proximity, marks=frozenset([skill])))
+        proximity = tuple(
+            (900 if (k // 3) % 2 else 0) if i < 2 else 300 * (k % 3) for i in range(8)
+        )
+        learner.stage(
+            Stage(
+                k=k,
+                t=k / 10,
+                action=actions[k % 3 if k < 30 else 3],
+                proximity=proximity,
+                marks=frozenset([skill]),
+            )
+        )
     model = learner.model()
     path = tmp_path / "model.json.gz"
     model.save(path)

@@ -46,8 +46,9 @@ def modules() -> dict[str, Path]:
     return found
 
 
-def imported_names(tree: ast.AST, name: str, is_package: bool,
-                   known: frozenset[str] | set[str] = frozenset()) -> set[str]:
+def imported_names(
+    tree: ast.AST, name: str, is_package: bool, known: frozenset[str] | set[str] = frozenset()
+) -> set[str]:
     """Every module name an import statement anywhere in ``tree`` names.
     ``from X import y`` names X.y when that is a module in ``known`` (a
     submodule: X's ``__init__`` runs on the way, as for every import of
@@ -60,7 +61,7 @@ def imported_names(tree: ast.AST, name: str, is_package: bool,
         elif isinstance(node, ast.ImportFrom):
             if node.level:
                 base = package.split(".")
-                base = base[:len(base) - (node.level - 1)]
+                base = base[: len(base) - (node.level - 1)]
                 target = ".".join(base + ([node.module] if node.module else []))
             else:
                 target = node.module or ""
@@ -91,8 +92,13 @@ def layer(name: str) -> str:
 
 
 #: What each layer may import, besides itself.
-ALLOWED = {"core": set(), "psl": set(), "fakes": {"core"}, "teleop": {"core", "psl", "fakes"},
-           "app": {"core", "psl", "fakes", "teleop"}}
+ALLOWED = {
+    "core": set(),
+    "psl": set(),
+    "fakes": {"core"},
+    "teleop": {"core", "psl", "fakes"},
+    "app": {"core", "psl", "fakes", "teleop"},
+}
 
 
 def cycles(graph: dict[str, set[str]]) -> list[list[str]]:
@@ -133,10 +139,16 @@ def cycles(graph: dict[str, set[str]]) -> list[list[str]]:
 
 
 def test_the_graph_sees_function_level_and_relative_imports():
-    tree = ast.parse("import a.b\nfrom c import d\ndef f():\n    from . import e, x\n"
-                     "    from .g import h\n")
-    assert imported_names(tree, "pkg.mod", False, {"pkg.e"}) == {"a.b", "c", "pkg", "pkg.e",
-                                                                 "pkg.g"}
+    tree = ast.parse(
+        "import a.b\nfrom c import d\ndef f():\n    from . import e, x\n    from .g import h\n"
+    )
+    assert imported_names(tree, "pkg.mod", False, {"pkg.e"}) == {
+        "a.b",
+        "c",
+        "pkg",
+        "pkg.e",
+        "pkg.g",
+    }
 
 
 def test_the_cycle_finder_finds_a_cycle_and_no_false_one():
@@ -146,8 +158,13 @@ def test_the_cycle_finder_finds_a_cycle_and_no_false_one():
 
 def test_the_graph_is_not_empty():
     graph = import_graph()
-    assert {"khepera.protocol", "psl.learner", "teleop.app", "fakes.firmware",
-            "khepera.app.cli"} <= set(graph)
+    assert {
+        "khepera.protocol",
+        "psl.learner",
+        "teleop.app",
+        "fakes.firmware",
+        "khepera.app.cli",
+    } <= set(graph)
     assert "khepera.protocol" in graph["khepera.stream"]
 
 
@@ -156,24 +173,35 @@ def test_no_import_cycles():
 
 
 def test_each_layer_imports_only_the_layers_below_it():
-    wrong = sorted(f"{source} ({layer(source)}) imports {target} ({layer(target)})"
-                   for source, targets in import_graph().items() for target in targets
-                   if layer(target) != layer(source) and layer(target) not in ALLOWED[layer(source)])
+    wrong = sorted(
+        f"{source} ({layer(source)}) imports {target} ({layer(target)})"
+        for source, targets in import_graph().items()
+        for target in targets
+        if layer(target) != layer(source) and layer(target) not in ALLOWED[layer(source)]
+    )
     assert wrong == []
 
 
 #: Run before the import: pyserial cannot be imported (as on a machine without it).
-NO_PYSERIAL = ("import sys; sys.modules['serial'] = None; "
-               "import khepera.protocol, khepera.events, khepera.stage, khepera.canbus; "
-               "assert khepera.protocol.build('D', 1, 2).encode() == b'D,1,2\\r'; "
-               "print(sorted(m for m in sys.modules if m.split('.')[0] in "
-               "('serial', 'fakes', 'teleop', 'psl') and sys.modules[m] is not None))")
+NO_PYSERIAL = (
+    "import sys; sys.modules['serial'] = None; "
+    "import khepera.protocol, khepera.events, khepera.stage, khepera.canbus; "
+    "assert khepera.protocol.build('D', 1, 2).encode() == b'D,1,2\\r'; "
+    "print(sorted(m for m in sys.modules if m.split('.')[0] in "
+    "('serial', 'fakes', 'teleop', 'psl') and sys.modules[m] is not None))"
+)
 
 
 def test_the_codec_imports_without_pyserial_and_imports_no_other_layer():
     env = dict(os.environ, PYTHONPATH=str(ROOT) + os.pathsep + os.environ.get("PYTHONPATH", ""))
-    done = subprocess.run([sys.executable, "-c", NO_PYSERIAL], capture_output=True, text=True,
-                          env=env, cwd=ROOT, timeout=60)
+    done = subprocess.run(
+        [sys.executable, "-c", NO_PYSERIAL],
+        capture_output=True,
+        text=True,
+        env=env,
+        cwd=ROOT,
+        timeout=60,
+    )
     assert done.returncode == 0, done.stderr
     assert done.stdout.strip() == "[]"
 
@@ -181,20 +209,30 @@ def test_the_codec_imports_without_pyserial_and_imports_no_other_layer():
 def test_without_pyserial_the_driver_says_so():
     """The guard of the test above is real: the driver itself needs pyserial."""
     env = dict(os.environ, PYTHONPATH=str(ROOT) + os.pathsep + os.environ.get("PYTHONPATH", ""))
-    done = subprocess.run([sys.executable, "-c", "import sys; sys.modules['serial'] = None; "
-                           "import khepera.robot"], capture_output=True, text=True, env=env,
-                          cwd=ROOT, timeout=60)
+    done = subprocess.run(
+        [sys.executable, "-c", "import sys; sys.modules['serial'] = None; import khepera.robot"],
+        capture_output=True,
+        text=True,
+        env=env,
+        cwd=ROOT,
+        timeout=60,
+    )
     assert done.returncode != 0 and "serial" in done.stderr
 
 
-@pytest.mark.parametrize("source, target", [("khepera.stream", "psl.learner"),
-                                            ("psl.learner", "khepera.protocol"),
-                                            ("fakes.world", "teleop.app"),
-                                            ("fakes.world", "khepera.app.hud"),
-                                            ("khepera.robot", "khepera.app.cli"),
-                                            ("teleop.app", "khepera.app.live"),
-                                            ("teleop.app", "khepera.app"),
-                                            ("teleop.keys", "khepera.__main__")])
+@pytest.mark.parametrize(
+    "source, target",
+    [
+        ("khepera.stream", "psl.learner"),
+        ("psl.learner", "khepera.protocol"),
+        ("fakes.world", "teleop.app"),
+        ("fakes.world", "khepera.app.hud"),
+        ("khepera.robot", "khepera.app.cli"),
+        ("teleop.app", "khepera.app.live"),
+        ("teleop.app", "khepera.app"),
+        ("teleop.keys", "khepera.__main__"),
+    ],
+)
 def test_a_forbidden_edge_is_seen(source, target):
     assert layer(target) not in ALLOWED[layer(source)] | {layer(source)}
 
@@ -209,8 +247,9 @@ def application_imports_of_teleop() -> list[str]:
         tree = ast.parse(path.read_text(encoding="utf-8"), filename=str(path))
         for node in ast.walk(tree):
             if isinstance(node, (ast.Import, ast.ImportFrom)):
-                targets = imported_names(ast.Module(body=[node], type_ignores=[]), name,
-                                         path.name == "__init__.py")
+                targets = imported_names(
+                    ast.Module(body=[node], type_ignores=[]), name, path.name == "__init__.py"
+                )
                 if any(layer(t) == "app" for t in targets):
                     found.append(f"{name}:{node.lineno}")
     return found
@@ -227,9 +266,11 @@ def test_an_import_of_the_application_inside_a_teleop_function_is_seen(tmp_path,
     package = tmp_path / "teleop"
     package.mkdir()
     (package / "__init__.py").write_text("")
-    (package / "app.py").write_text("def autopilot(learner):\n"
-                                    "    from khepera.app.live import Autopilot\n"
-                                    "    return Autopilot(learner)\n")
+    (package / "app.py").write_text(
+        "def autopilot(learner):\n"
+        "    from khepera.app.live import Autopilot\n"
+        "    return Autopilot(learner)\n"
+    )
     monkeypatch.setattr(sys.modules[__name__], "ROOT", tmp_path)
     monkeypatch.setattr(sys.modules[__name__], "PACKAGES", ("teleop",))
     assert application_imports_of_teleop() == ["teleop.app:2"]
@@ -247,7 +288,11 @@ def dynamic_imports(tree: ast.AST) -> list[int]:
 
 
 def test_below_the_application_every_import_is_one_the_graph_sees():
-    found = [f"{name}:{line}" for name, path in modules().items() if layer(name) != "app"
-             for line in dynamic_imports(ast.parse(path.read_text(encoding="utf-8")))]
+    found = [
+        f"{name}:{line}"
+        for name, path in modules().items()
+        if layer(name) != "app"
+        for line in dynamic_imports(ast.parse(path.read_text(encoding="utf-8")))
+    ]
     assert found == []
     assert dynamic_imports(ast.parse("import importlib\nimportlib.import_module('x')")) == [2]

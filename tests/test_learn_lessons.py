@@ -15,8 +15,24 @@ SEED = 23
 
 def test_the_lessons_model_is_the_benchmarks_model_of_the_same_demonstrations(tmp_path, capsys):
     path = tmp_path / "lessons.json"
-    assert main(["learn", "--teacher", "--lessons", "1", "--seed", str(SEED), "-o", str(path),
-                 "--test-seeds", "300-300", "--json"]) == 0
+    assert (
+        main(
+            [
+                "learn",
+                "--teacher",
+                "--lessons",
+                "1",
+                "--seed",
+                str(SEED),
+                "-o",
+                str(path),
+                "--test-seeds",
+                "300-300",
+                "--json",
+            ]
+        )
+        == 0
+    )
     report = json.loads(capsys.readouterr().out)
     assert report["counts"]["train/load"] == report["counts"]["train/unload"] == 1
     assert report["counts"]["train/corridor"] == 1 and report["counts"]["train/task"] == 1
@@ -33,8 +49,11 @@ def test_the_lessons_model_is_the_benchmarks_model_of_the_same_demonstrations(tm
 
 def test_first_demonstrations_are_the_first_of_each_skill_in_order():
     demos = {"load": ["l0", "l1", "l2"], "corridor": ["c0", "c1"], None: ["t0"]}
-    assert first_demonstrations(demos, 2) == {"load": ["l0", "l1"], "corridor": ["c0", "c1"],
-                                              None: ["t0"]}
+    assert first_demonstrations(demos, 2) == {
+        "load": ["l0", "l1"],
+        "corridor": ["c0", "c1"],
+        None: ["t0"],
+    }
     assert first_demonstrations(demos, None) == demos
 
 

@@ -17,8 +17,14 @@ import random
 import pytest
 from hypothesis import HealthCheck, given, settings, strategies as st
 
-from khepera.app.live import (Autopilot, LiveLearner, LiveSettings, _PSLHWindow,
-                              replay_recordings, train_from_recordings)
+from khepera.app.live import (
+    Autopilot,
+    LiveLearner,
+    LiveSettings,
+    _PSLHWindow,
+    replay_recordings,
+    train_from_recordings,
+)
 from khepera.app.recognition import RecognitionModel
 from khepera.errors import ModelError, RecordingError
 from khepera.events import Discretizer
@@ -33,13 +39,17 @@ SKILLS = ("load", "corridor", "unload")
 
 
 def _stage(k: int, action: int, proximity: tuple[int, ...], marks) -> Stage:
-    return Stage(k=k, t=k / 10, action=ACTIONS[action], proximity=proximity,
-                 marks=frozenset(marks))
+    return Stage(k=k, t=k / 10, action=ACTIONS[action], proximity=proximity, marks=frozenset(marks))
 
 
 # One step of a session: (action, sensors, mark toggled or None, autonomous, new file).
-steps = st.tuples(st.integers(0, 3), st.integers(0, 5), st.one_of(st.none(), st.sampled_from(SKILLS)),
-                  st.booleans(), st.booleans())
+steps = st.tuples(
+    st.integers(0, 3),
+    st.integers(0, 5),
+    st.one_of(st.none(), st.sampled_from(SKILLS)),
+    st.booleans(),
+    st.booleans(),
+)
 
 
 def _proximity(code: int) -> tuple[int, ...]:
@@ -58,12 +68,18 @@ def run_session(plan, nu_stages: int = 30, auto_rate: int = 6, file_rate: int = 
 
     def close_file():
         if stages:
-            header = RecordingHeader(port="sim://", rate_hz=10.0,
-                                     discretizer=DISCRETIZER.settings(),
-                                     start="2026-12-15T07:00:00.000+00:00",
-                                     metadata={"learn": {"session": "s", "part": len(recordings)}})
-            recordings.append(Recording(path=None, header=header, stages=tuple(stages),
-                                        autonomous=frozenset(autonomous)))
+            header = RecordingHeader(
+                port="sim://",
+                rate_hz=10.0,
+                discretizer=DISCRETIZER.settings(),
+                start="2026-12-15T07:00:00.000+00:00",
+                metadata={"learn": {"session": "s", "part": len(recordings)}},
+            )
+            recordings.append(
+                Recording(
+                    path=None, header=header, stages=tuple(stages), autonomous=frozenset(autonomous)
+                )
+            )
 
     for index, (action, sensors, toggle, auto, new_file) in enumerate(plan):
         if new_file and index % file_rate == 0 and stages:
@@ -104,8 +120,16 @@ def test_the_incremental_profile_is_what_makes_them_equal(monkeypatch):
     """Without moving positions to the hypotheses H makes later, PSLH's
     profile would be that of the library at the time: the property fails."""
     rng = random.Random(3)
-    plan = [(rng.randrange(4), rng.randrange(6), rng.choice((None, None, None, "load", "corridor")),
-             False, False) for _ in range(300)]
+    plan = [
+        (
+            rng.randrange(4),
+            rng.randrange(6),
+            rng.choice((None, None, None, "load", "corridor")),
+            False,
+            False,
+        )
+        for _ in range(300)
+    ]
     learner, recordings = run_session(plan)
     assert learner.to_dict() == train_from_recordings(recordings).to_dict()
     monkeypatch.setattr(LiveLearner, "_created", lambda self, *args: None)
@@ -131,8 +155,10 @@ def test_autonomous_stages_are_not_learned_and_end_the_demonstration():
 
 def test_the_saved_model_loads_as_trained_models_do(tmp_path):
     rng = random.Random(5)
-    plan = [(rng.randrange(4), rng.randrange(6), rng.choice((None,) * 8 + SKILLS), False, False)
-            for _ in range(400)]
+    plan = [
+        (rng.randrange(4), rng.randrange(6), rng.choice((None,) * 8 + SKILLS), False, False)
+        for _ in range(400)
+    ]
     learner, recordings = run_session(plan)
     path = tmp_path / "live.json.gz"
     learner.save(path)
@@ -149,9 +175,11 @@ def test_the_live_pslh_lambda_is_eq4_with_the_current_profile():
     """Once nothing more is learned, the live window's lambda is
     PSLHComparison's on the same stream."""
     rng = random.Random(7)
-    plan = [(rng.randrange(4), rng.randrange(6), rng.choice((None,) * 6 + SKILLS[:2]), False,
-             False) for _ in range(500)]
-    learner, _ = run_session(plan, auto_rate=10 ** 6)
+    plan = [
+        (rng.randrange(4), rng.randrange(6), rng.choice((None,) * 6 + SKILLS[:2]), False, False)
+        for _ in range(500)
+    ]
+    learner, _ = run_session(plan, auto_rate=10**6)
     model = learner.model()
     pslh = model.recognizers["pslh"]
     pslh.reset()
@@ -168,15 +196,17 @@ def test_the_live_pslh_lambda_is_eq4_with_the_current_profile():
 
 def test_extending_a_model_keeps_its_skills_and_learns_on(tmp_path):
     rng = random.Random(9)
-    plan = [(rng.randrange(4), rng.randrange(6), rng.choice((None,) * 6 + SKILLS[:2]), False,
-             False) for _ in range(300)]
+    plan = [
+        (rng.randrange(4), rng.randrange(6), rng.choice((None,) * 6 + SKILLS[:2]), False, False)
+        for _ in range(300)
+    ]
     first, _ = run_session(plan)
     path = tmp_path / "m.json"
     first.save(path)
     base = RecognitionModel.load(path)
     size = len(base.recognizers["pslh"].library)
     learner = LiveLearner(DISCRETIZER, ["unload"], base=base)
-    assert learner.skills[:len(base.skills)] == list(base.skills)
+    assert learner.skills[: len(base.skills)] == list(base.skills)
     for k in range(200):
         learner.stage(_stage(k, rng.randrange(4), _proximity(rng.randrange(6)), {"unload"}))
     model = learner.model()
@@ -232,8 +262,9 @@ def test_a_recording_marks_autonomous_stages_and_reads_them_back(tmp_path):
 
 
 def test_recordings_are_put_in_session_order():
-    learner, recordings = run_session([(i % 4, i % 6, "load" if i == 0 else None, False,
-                                        True) for i in range(120)], file_rate=25)
+    learner, recordings = run_session(
+        [(i % 4, i % 6, "load" if i == 0 else None, False, True) for i in range(120)], file_rate=25
+    )
     assert len(recordings) > 2
     shuffled = list(reversed(recordings))
     assert train_from_recordings(shuffled).to_dict() == learner.to_dict()
@@ -242,14 +273,20 @@ def test_recordings_are_put_in_session_order():
 
 def test_plain_train_says_when_it_learns_autonomous_stages(tmp_path, capsys):
     from khepera.app.cli import main
+
     for skill in ("load", "corridor"):
-        with Recorder(tmp_path / f"{skill}.jsonl", port="sim://", rate_hz=10.0,
-                      skill=skill) as recorder:
+        with Recorder(
+            tmp_path / f"{skill}.jsonl", port="sim://", rate_hz=10.0, skill=skill
+        ) as recorder:
             for k in range(30):
-                recorder.on_stage(_stage(k, k % 4, _proximity(k % 6), {skill}),
-                                  autonomous=skill == "load" and k >= 25)
-    assert main(["train", str(tmp_path), "-o", str(tmp_path / "m.json"), "--methods",
-                 "psle,pslh"]) == 0
+                recorder.on_stage(
+                    _stage(k, k % 4, _proximity(k % 6), {skill}),
+                    autonomous=skill == "load" and k >= 25,
+                )
+    assert (
+        main(["train", str(tmp_path), "-o", str(tmp_path / "m.json"), "--methods", "psle,pslh"])
+        == 0
+    )
     assert "the recordings hold 5 stages the robot drove itself" in capsys.readouterr().err
 
 

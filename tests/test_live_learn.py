@@ -15,8 +15,26 @@ from khepera.app.recognition import RecognitionModel
 @pytest.mark.parametrize("seed", [11, 4242])
 def test_learn_from_the_teacher_then_recognize_evaluate_and_drive(tmp_path, capsys, seed):
     model = tmp_path / "m.json"
-    assert main(["learn", "--teacher", "--seed", str(seed), "-o", str(model), "--record",
-                 str(tmp_path / "rec"), "--takeover", "5", "--task", "20", "--json"]) == 0
+    assert (
+        main(
+            [
+                "learn",
+                "--teacher",
+                "--seed",
+                str(seed),
+                "-o",
+                str(model),
+                "--record",
+                str(tmp_path / "rec"),
+                "--takeover",
+                "5",
+                "--task",
+                "20",
+                "--json",
+            ]
+        )
+        == 0
+    )
     report = json.loads(capsys.readouterr().out)
     assert [lesson["skill"] for lesson in report["lessons"]] == ["load", "corridor", "unload"]
     for lesson in report["lessons"]:
@@ -26,7 +44,8 @@ def test_learn_from_the_teacher_then_recognize_evaluate_and_drive(tmp_path, caps
     loaded = RecognitionModel.load(model)
     assert loaded.skills == ("load", "corridor", "unload")
     assert {s: v["stages"] for s, v in loaded.training["skills"].items()} == {
-        lesson["skill"]: lesson["taught_stages"] for lesson in report["lessons"]}
+        lesson["skill"]: lesson["taught_stages"] for lesson in report["lessons"]
+    }
     # The recordings mark the robot's own stages and rebuild the same model.
     assert main(["train", "--marks", str(tmp_path / "rec"), "-o", str(tmp_path / "r.json")]) == 0
     assert RecognitionModel.load(tmp_path / "r.json").to_dict() == loaded.to_dict()
@@ -44,21 +63,64 @@ def test_learn_says_what_it_needs(tmp_path, capsys):
     assert "does not exist" in capsys.readouterr().err
     (tmp_path / "full").mkdir()
     (tmp_path / "full" / "x").write_text("")
-    assert main(["learn", "--teacher", "-o", str(tmp_path / "m.json"), "--record",
-                 str(tmp_path / "full")]) == 1
+    assert (
+        main(
+            [
+                "learn",
+                "--teacher",
+                "-o",
+                str(tmp_path / "m.json"),
+                "--record",
+                str(tmp_path / "full"),
+            ]
+        )
+        == 1
+    )
     assert "new or empty directory" in capsys.readouterr().err
 
 
 def test_train_marks_refuses_what_it_cannot_honour(tmp_path, capsys):
-    assert main(["learn", "--teacher", "--seed", "1", "-o", str(tmp_path / "m.json"), "--record",
-                 str(tmp_path / "rec"), "--takeover", "1", "--task", "1"]) == 0
+    assert (
+        main(
+            [
+                "learn",
+                "--teacher",
+                "--seed",
+                "1",
+                "-o",
+                str(tmp_path / "m.json"),
+                "--record",
+                str(tmp_path / "rec"),
+                "--takeover",
+                "1",
+                "--task",
+                "1",
+            ]
+        )
+        == 0
+    )
     capsys.readouterr()
-    assert main(["train", "--marks", str(tmp_path / "rec"), "-o", str(tmp_path / "r.json"),
-                 "--methods", "aann"]) == 1
+    assert (
+        main(
+            [
+                "train",
+                "--marks",
+                str(tmp_path / "rec"),
+                "-o",
+                str(tmp_path / "r.json"),
+                "--methods",
+                "aann",
+            ]
+        )
+        == 1
+    )
     assert "--marks trains psle, pslh, bayes" in capsys.readouterr().err
-    assert main(["train", str(tmp_path / "rec"), "-o", str(tmp_path / "r.json"),
-                 "--nu", "5"]) == 1
+    assert main(["train", str(tmp_path / "rec"), "-o", str(tmp_path / "r.json"), "--nu", "5"]) == 1
     assert "--nu is for --marks" in capsys.readouterr().err
-    assert main(["train", "--marks", "--nu", "5", str(tmp_path / "rec"), "-o",
-                 str(tmp_path / "r.json")]) == 0
+    assert (
+        main(
+            ["train", "--marks", "--nu", "5", str(tmp_path / "rec"), "-o", str(tmp_path / "r.json")]
+        )
+        == 0
+    )
     assert RecognitionModel.load(tmp_path / "r.json").nu_stages == {"psle": 5, "pslh": 5}

@@ -55,8 +55,9 @@ def test_the_controller_does_not_import_the_simulator():
                 modules = [node.module or ""]
             else:
                 continue
-            assert not any(m == "fakes" or m.startswith("fakes.") for m in modules), \
+            assert not any(m == "fakes" or m.startswith("fakes.") for m in modules), (
                 f"{path.relative_to(ROOT)}:{node.lineno} imports {modules}"
+            )
 
 
 def test_no_constant_of_the_simulator_is_written_into_the_controller():
@@ -65,6 +66,7 @@ def test_no_constant_of_the_simulator_is_written_into_the_controller():
     for path in control_modules():
         for node in ast.walk(ast.parse(path.read_text(), str(path))):
             if isinstance(node, ast.Constant) and type(node.value) is float:
-                assert node.value not in floats, \
-                    (f"{path.relative_to(ROOT)}:{node.lineno}: {node.value!r} is the "
-                     f"simulator's {floats[node.value]}")
+                assert node.value not in floats, (
+                    f"{path.relative_to(ROOT)}:{node.lineno}: {node.value!r} is the "
+                    f"simulator's {floats[node.value]}"
+                )

@@ -35,8 +35,13 @@ print(matplotlib.get_backend(), "matplotlib.pyplot" in sys.modules,
 
 def test_plots_leave_the_backend_alone_and_write_every_figure(tmp_path):
     env = dict(os.environ, PYTHONPATH=str(ROOT) + os.pathsep + os.environ.get("PYTHONPATH", ""))
-    done = subprocess.run([sys.executable, "-c", PROGRAM, str(tmp_path)], capture_output=True,
-                          text=True, env=env, timeout=120)
+    done = subprocess.run(
+        [sys.executable, "-c", PROGRAM, str(tmp_path)],
+        capture_output=True,
+        text=True,
+        env=env,
+        timeout=120,
+    )
     assert done.returncode == 0, done.stderr
     assert done.stdout.split(" ", 2)[:2] == ["svg", "False"]
     assert "['figure3-template.png', 'figure4-a.png', 'figure5-b.png'] True" in done.stdout

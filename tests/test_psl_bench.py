@@ -25,8 +25,7 @@ def test_a_second_draw_continues_the_stream():
 
 
 def test_the_report_compares_the_learner_with_the_oracle_at_the_smallest_size():
-    report = measure((300, 600), seed=1, counting="paper", oracle_size=300, repeats=1,
-                     memory=True)
+    report = measure((300, 600), seed=1, counting="paper", oracle_size=300, repeats=1, memory=True)
     json.dumps(report)
     small, large = report["sizes"]
     assert small["events"] == 300 and large["events"] == 600

@@ -26,7 +26,10 @@ def test_abccabcc_under_paper_gives_the_papers_library():
 def test_abccabcc_creates_hypotheses_in_the_papers_order():
     model = psl.PSL().fit(["ABCCABCC"])
     assert [(h.id, h.body, h.head) for h in model] == [
-        (0, ("A",), "B"), (1, ("B",), "C"), (2, ("C",), "C"), (3, ("C",), "A"),
+        (0, ("A",), "B"),
+        (1, ("B",), "C"),
+        (2, ("C",), "C"),
+        (3, ("C",), "A"),
         (4, ("B", "C"), "C"),
     ]
 
@@ -133,10 +136,17 @@ def test_predict_proba_backs_off_to_shorter_contexts():
 
 def test_predict_proba_gives_a_doubtful_context_s_leftover_to_shorter_ones():
     # Hand-built: XY=>A at 1/4 over Y=>B at 1: A keeps 1/4, B gets the rest.
-    model = psl.PSL.from_dict({
-        "format": "psl-library", "version": 1, "counting": "paper", "max_length": None,
-        "clock": 2, "fields": ["id", "body", "head", "hits", "misses", "updated"],
-        "hypotheses": [[0, ["Y"], "B", 1, 0, 1], [1, ["X", "Y"], "A", 1, 3, 2]]})
+    model = psl.PSL.from_dict(
+        {
+            "format": "psl-library",
+            "version": 1,
+            "counting": "paper",
+            "max_length": None,
+            "clock": 2,
+            "fields": ["id", "body", "head", "hits", "misses", "updated"],
+            "hypotheses": [[0, ["Y"], "B", 1, 0, 1], [1, ["X", "Y"], "A", 1, 3, 2]],
+        }
+    )
     tracker = model.tracker()
     tracker.push("X")
     tracker.push("Y")
@@ -195,15 +205,18 @@ def test_long_sequences_keep_only_recent_history_but_predict_the_same():
     pattern = "ABCDABCEABCDABCF" * 40
     model = psl.PSL().fit([pattern])
     from psl import oracle
+
     reference = oracle.PSL().fit([pattern])
-    assert [(h.body, h.head, h.hits, h.misses) for h in model] == \
-        [(r.body, r.head, r.hits, r.misses) for r in reference]
+    assert [(h.body, h.head, h.hits, h.misses) for h in model] == [
+        (r.body, r.head, r.hits, r.misses) for r in reference
+    ]
 
 
 def test_the_docstring_examples_run():
     import doctest
 
     import psl.learner
+
     failed, tried = doctest.testmod(psl.learner)
     assert tried > 0 and failed == 0
 
@@ -217,4 +230,7 @@ def test_hypotheses_are_live_views_equal_by_library_and_id():
     for event in "AB":
         model.learn_one(event)
     assert view.hits == hits + 1
-    assert repr(view) == f"Hypothesis(id=0, body=('A',), head='B', hits={hits + 1}, misses=0, updated=11)"
+    assert (
+        repr(view)
+        == f"Hypothesis(id=0, body=('A',), head='B', hits={hits + 1}, misses=0, updated=11)"
+    )

@@ -12,7 +12,7 @@ from hypothesis import strategies as st
 import psl
 from psl import ModelFormatError
 
-atoms = st.one_of(st.integers(-5, 5), st.text(max_size=3), st.integers(-2**70, 2**70))
+atoms = st.one_of(st.integers(-5, 5), st.text(max_size=3), st.integers(-(2**70), 2**70))
 events = st.recursive(atoms, lambda inner: st.tuples(inner, inner) | st.tuples(inner), max_leaves=4)
 tmp = settings(suppress_health_check=[HealthCheck.function_scoped_fixture])
 
@@ -26,10 +26,16 @@ def trained(seqs, counting="paper", max_length=None):
 
 
 @tmp
-@given(st.lists(st.lists(st.sampled_from([1, "a", (1, "a"), ((2,), "b"), "é\ud800"]),
-                         max_size=30), min_size=1, max_size=3),
-       st.sampled_from(psl.COUNTING_POLICIES), st.sampled_from([None, 2]),
-       st.sampled_from(["model.json", "model.json.gz"]))
+@given(
+    st.lists(
+        st.lists(st.sampled_from([1, "a", (1, "a"), ((2,), "b"), "é\ud800"]), max_size=30),
+        min_size=1,
+        max_size=3,
+    ),
+    st.sampled_from(psl.COUNTING_POLICIES),
+    st.sampled_from([None, 2]),
+    st.sampled_from(["model.json", "model.json.gz"]),
+)
 def test_save_load_save_is_byte_identical(tmp_path, seqs, counting, cap, name):
     model = trained(seqs, counting, cap)
     first = tmp_path / name
@@ -42,8 +48,9 @@ def test_save_load_save_is_byte_identical(tmp_path, seqs, counting, cap, name):
     assert (loaded.counting, loaded.max_length, loaded.clock) == (counting, cap, model.clock)
 
 
-@given(st.lists(st.lists(events, max_size=20), min_size=1, max_size=2),
-       st.lists(events, max_size=20))
+@given(
+    st.lists(st.lists(events, max_size=20), min_size=1, max_size=2), st.lists(events, max_size=20)
+)
 def test_a_loaded_library_learns_and_predicts_as_the_original(seqs, more):
     model = trained(seqs)
     loaded = psl.PSL.from_dict(json.loads(json.dumps(model.to_dict())))
@@ -89,23 +96,38 @@ def valid_dict() -> dict:
     return trained(["ABCCABCCABCC"]).to_dict()
 
 
-@pytest.mark.parametrize("change, problem", [
-    (lambda d: d.update(version=2), "version 2 is not supported"),
-    (lambda d: d.update(format="other"), "not a PSL library"),
-    (lambda d: d.update(counting="greedy"), "counting must be one of"),
-    (lambda d: d.update(max_length=1), "longer than max_length 1"),
-    (lambda d: d.update(clock=3), "after the library's clock 3"),
-    (lambda d: d["hypotheses"][2].__setitem__(3, -1), "hypothesis 2 hits must be an integer from 1"),
-    (lambda d: d["hypotheses"][2].__setitem__(3, 2**64), "hypothesis 2 hits must be an integer from 1"),
-    (lambda d: d["hypotheses"][2].__setitem__(4, "1"), "hypothesis 2 misses must be an integer"),
-    (lambda d: d["hypotheses"][1].__setitem__(0, 7), "hypothesis 1 has id 7"),
-    (lambda d: d["hypotheses"][1].__setitem__(1, []), "body must be a non-empty list"),
-    (lambda d: d["hypotheses"][1].__setitem__(2, 1.5), "hypothesis 1 head: 1.5 is not an event"),
-    (lambda d: d["hypotheses"][1].__setitem__(5, d["hypotheses"][0][5]), "shares the stamp"),
-    (lambda d: append_copy_of_first(d), "repeats the body and head"),
-    (lambda d: d.pop("clock"), "missing keys ['clock']"),
-    (lambda d: d["hypotheses"].append([6, ["A"]]), "must be a list of 6 fields"),
-])
+@pytest.mark.parametrize(
+    "change, problem",
+    [
+        (lambda d: d.update(version=2), "version 2 is not supported"),
+        (lambda d: d.update(format="other"), "not a PSL library"),
+        (lambda d: d.update(counting="greedy"), "counting must be one of"),
+        (lambda d: d.update(max_length=1), "longer than max_length 1"),
+        (lambda d: d.update(clock=3), "after the library's clock 3"),
+        (
+            lambda d: d["hypotheses"][2].__setitem__(3, -1),
+            "hypothesis 2 hits must be an integer from 1",
+        ),
+        (
+            lambda d: d["hypotheses"][2].__setitem__(3, 2**64),
+            "hypothesis 2 hits must be an integer from 1",
+        ),
+        (
+            lambda d: d["hypotheses"][2].__setitem__(4, "1"),
+            "hypothesis 2 misses must be an integer",
+        ),
+        (lambda d: d["hypotheses"][1].__setitem__(0, 7), "hypothesis 1 has id 7"),
+        (lambda d: d["hypotheses"][1].__setitem__(1, []), "body must be a non-empty list"),
+        (
+            lambda d: d["hypotheses"][1].__setitem__(2, 1.5),
+            "hypothesis 1 head: 1.5 is not an event",
+        ),
+        (lambda d: d["hypotheses"][1].__setitem__(5, d["hypotheses"][0][5]), "shares the stamp"),
+        (lambda d: append_copy_of_first(d), "repeats the body and head"),
+        (lambda d: d.pop("clock"), "missing keys ['clock']"),
+        (lambda d: d["hypotheses"].append([6, ["A"]]), "must be a list of 6 fields"),
+    ],
+)
 def test_a_wrong_file_names_itself_and_the_problem(tmp_path, change, problem):
     data = valid_dict()
     change(data)
@@ -153,8 +175,11 @@ def test_arbitrary_gzip_payloads_raise_model_format_error_only(raw):
 
 json_values = st.recursive(
     st.none() | st.booleans() | st.integers() | st.floats(allow_nan=False) | st.text(max_size=5),
-    lambda inner: st.lists(inner, max_size=4) | st.dictionaries(st.text(max_size=5), inner, max_size=4),
-    max_leaves=12)
+    lambda inner: (
+        st.lists(inner, max_size=4) | st.dictionaries(st.text(max_size=5), inner, max_size=4)
+    ),
+    max_leaves=12,
+)
 
 
 @given(json_values)

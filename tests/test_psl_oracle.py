@@ -44,8 +44,9 @@ def learn_in_lockstep(seqs, counting, cap, *, every_step: bool):
         for event in sequence:
             assert fast.predict_one() == slow.predict_one()
             if every_step:
-                assert fast.predict_proba_one() == pytest.approx(slow.predict_proba_one(),
-                                                                 rel=1e-12)
+                assert fast.predict_proba_one() == pytest.approx(
+                    slow.predict_proba_one(), rel=1e-12
+                )
             fast.learn_one(event)
             slow.learn_one(event)
             if every_step:
@@ -117,9 +118,12 @@ def test_activation_histogram_is_hact_for_every_hypothesis(data, probe, draw):
     assert sum(histogram.values()) <= 1.0 + 1e-12
 
 
-@given(training(), st.sampled_from("ABCD"), st.sampled_from(["paper", "reference"]),
-       st.integers(1, 30))
-def test_a_sequence_the_library_predicts_perfectly_teaches_nothing_new(data, first, counting, length):
+@given(
+    training(), st.sampled_from("ABCD"), st.sampled_from(["paper", "reference"]), st.integers(1, 30)
+)
+def test_a_sequence_the_library_predicts_perfectly_teaches_nothing_new(
+    data, first, counting, length
+):
     # Not under "support": counting every match can change a shorter
     # context's best on the way, which then mispredicts later in the same
     # sequence (found by this test, e.g. library "CCBACCA", sequence "ACCB").
@@ -160,10 +164,13 @@ def test_activation_marks_the_first_position_and_unknown_events_none():
 
 
 @pytest.mark.parametrize("heap_from, exact_below", [(0, 1 << 26), (1, 4)])
-def test_the_candidate_heap_of_wide_nodes_agrees_with_the_oracle(monkeypatch, heap_from, exact_below):
+def test_the_candidate_heap_of_wide_nodes_agrees_with_the_oracle(
+    monkeypatch, heap_from, exact_below
+):
     # Wide nodes (many heads) keep a heap of candidates; force it on small
     # alphabets, and force its fall-back to exact rescans with tiny counts.
     import psl.learner
+
     monkeypatch.setattr(psl.learner, "_HEAP_FROM", heap_from)
     monkeypatch.setattr(psl.learner, "_EXACT_BELOW", exact_below)
 
@@ -176,8 +183,11 @@ def test_the_candidate_heap_of_wide_nodes_agrees_with_the_oracle(monkeypatch, he
 
 
 @settings(max_examples=10)
-@given(st.lists(st.sampled_from([f"y:{i}" for i in range(40)] + ["u:0", "u:1"]),
-                min_size=100, max_size=300))
+@given(
+    st.lists(
+        st.sampled_from([f"y:{i}" for i in range(40)] + ["u:0", "u:1"]), min_size=100, max_size=300
+    )
+)
 def test_wide_nodes_over_a_robot_sized_alphabet_agree_with_the_oracle(sequence):
     interleaved = [e for y in sequence for e in ("u:0" if len(y) % 2 else "u:1", y)]
     fast = psl.PSL().fit([interleaved])
@@ -198,10 +208,16 @@ def test_a_tracker_follows_a_library_that_is_still_learning(data, more, counting
         tracker.push(event)
 
 
-@given(training(), st.text(alphabet="ABCD", max_size=12), st.text(alphabet="ABCD", max_size=30),
-       st.text(alphabet="ABCD", max_size=12), policies)
-def test_a_tracker_answers_a_whole_run_as_it_answers_event_by_event(data, before, probe,
-                                                                   grown, counting):
+@given(
+    training(),
+    st.text(alphabet="ABCD", max_size=12),
+    st.text(alphabet="ABCD", max_size=30),
+    st.text(alphabet="ABCD", max_size=12),
+    policies,
+)
+def test_a_tracker_answers_a_whole_run_as_it_answers_event_by_event(
+    data, before, probe, grown, counting
+):
     # Recognizers score a validation run in one call per library; every
     # answer must be the one-event query's, also on a tracker whose library
     # grew since its last push.
@@ -264,25 +280,38 @@ def test_under_support_a_frozen_perfect_prediction_can_still_teach():
 @st.composite
 def arbitrary_libraries(draw):
     """Libraries no learner would build: contexts without their shorter suffixes."""
-    keys = draw(st.lists(st.tuples(st.text(alphabet="ABC", min_size=1, max_size=4),
-                                   st.sampled_from("ABC")), unique=True, max_size=12))
+    keys = draw(
+        st.lists(
+            st.tuples(st.text(alphabet="ABC", min_size=1, max_size=4), st.sampled_from("ABC")),
+            unique=True,
+            max_size=12,
+        )
+    )
     stamps = draw(st.permutations(range(1, len(keys) + 1)))
     rows_ = []
     for index, ((body, head), stamp) in enumerate(zip(keys, stamps)):
         hits = draw(st.integers(1, 5))
         misses = draw(st.integers(0, 5))
         rows_.append([index, list(body), head, hits, misses, stamp])
-    return {"format": "psl-library", "version": 1, "counting": draw(policies),
-            "max_length": None, "clock": len(keys),
-            "fields": ["id", "body", "head", "hits", "misses", "updated"], "hypotheses": rows_}
+    return {
+        "format": "psl-library",
+        "version": 1,
+        "counting": draw(policies),
+        "max_length": None,
+        "clock": len(keys),
+        "fields": ["id", "body", "head", "hits", "misses", "updated"],
+        "hypotheses": rows_,
+    }
 
 
 @given(arbitrary_libraries(), sequences("ABC", max_size=25))
 def test_a_loaded_library_with_gaps_learns_and_predicts_as_the_oracle(data, seqs):
     fast = psl.PSL.from_dict(data)
     slow = oracle.PSL(counting=data["counting"])
-    slow.library = [oracle.Record(i, tuple(body), head, hits, misses, updated)
-                    for i, body, head, hits, misses, updated in data["hypotheses"]]
+    slow.library = [
+        oracle.Record(i, tuple(body), head, hits, misses, updated)
+        for i, body, head, hits, misses, updated in data["hypotheses"]
+    ]
     slow.clock = data["clock"]
     assert rows(fast) == rows(slow)
     tracker = fast.tracker()
@@ -294,7 +323,9 @@ def test_a_loaded_library_with_gaps_learns_and_predicts_as_the_oracle(data, seqs
             assert fast.predict_one() == slow.predict_one()
             assert tracker.predict() == slow.predict_one()
             assert fast.predict_proba_one() == pytest.approx(slow.predict_proba_one(), rel=1e-12)
-            assert tracker.best_correct(event) == oracle.best_correct(list(fast), slow.history, event)
+            assert tracker.best_correct(event) == oracle.best_correct(
+                list(fast), slow.history, event
+            )
             fast.learn_one(event)
             slow.learn_one(event)
             tracker.push(event)
@@ -302,10 +333,14 @@ def test_a_loaded_library_with_gaps_learns_and_predicts_as_the_oracle(data, seqs
 
 
 @settings(max_examples=25)
-@given(st.lists(st.sampled_from(["AB", "AC", "AD", "BA", "BC"]), min_size=30, max_size=120),
-       st.lists(st.sampled_from(["AB", "AC", "AD", "BA", "BC"]), min_size=5, max_size=40), policies)
+@given(
+    st.lists(st.sampled_from(["AB", "AC", "AD", "BA", "BC"]), min_size=30, max_size=120),
+    st.lists(st.sampled_from(["AB", "AC", "AD", "BA", "BC"]), min_size=5, max_size=40),
+    policies,
+)
 def test_contexts_followed_by_different_events_in_turn_learn_and_track_as_the_oracle(
-        pairs, probe_pairs, counting):
+    pairs, probe_pairs, counting
+):
     # The same context followed by one event, then another, then the first
     # again: the walk's shortcut from the last step must never lead to a
     # context that is not on the path, in the learner or in a tracker.
@@ -328,25 +363,35 @@ def test_contexts_followed_by_different_events_in_turn_learn_and_track_as_the_or
 
 # -- the oracle's distribution, checked by hand (not against the learner) ------------------
 
+
 def record(id, body, head, hits, misses):
     return oracle.Record(id, tuple(body), head, hits, misses, updated=id + 1)
 
 
-@pytest.mark.parametrize("library, history, expected", [
-    # docs/psl.md: XY=>A at 1/4 over Y=>B at 1 gives A 0.25, B 0.75.
-    ([record(0, "Y", "B", 1, 0), record(1, "XY", "A", 1, 3)], "XY", {"A": 0.25, "B": 0.75}),
-    # A sure context (confidences summing to 1 or more) keeps all the mass.
-    ([record(0, "Y", "B", 1, 0), record(1, "XY", "A", 1, 0), record(2, "XY", "C", 1, 1)],
-     "XY", {"A": 2 / 3, "C": 1 / 3}),
-    # A head a longer context placed is not placed again by a shorter one: XY
-    # gives A 1/2 and leaves 1/2; Y gives B half of that (1/4) and leaves 1/4,
-    # spread by normalizing: A 2/3, B 1/3.
-    ([record(0, "Y", "A", 1, 0), record(1, "Y", "B", 1, 1), record(2, "XY", "A", 1, 1)],
-     "XY", {"A": 2 / 3, "B": 1 / 3}),
-    # Mass left after the shortest context is spread by normalizing.
-    ([record(0, "Y", "B", 1, 3)], "XY", {"B": 1.0}),
-    ([record(0, "Z", "B", 1, 0)], "XY", {}),
-])
+@pytest.mark.parametrize(
+    "library, history, expected",
+    [
+        # docs/psl.md: XY=>A at 1/4 over Y=>B at 1 gives A 0.25, B 0.75.
+        ([record(0, "Y", "B", 1, 0), record(1, "XY", "A", 1, 3)], "XY", {"A": 0.25, "B": 0.75}),
+        # A sure context (confidences summing to 1 or more) keeps all the mass.
+        (
+            [record(0, "Y", "B", 1, 0), record(1, "XY", "A", 1, 0), record(2, "XY", "C", 1, 1)],
+            "XY",
+            {"A": 2 / 3, "C": 1 / 3},
+        ),
+        # A head a longer context placed is not placed again by a shorter one: XY
+        # gives A 1/2 and leaves 1/2; Y gives B half of that (1/4) and leaves 1/4,
+        # spread by normalizing: A 2/3, B 1/3.
+        (
+            [record(0, "Y", "A", 1, 0), record(1, "Y", "B", 1, 1), record(2, "XY", "A", 1, 1)],
+            "XY",
+            {"A": 2 / 3, "B": 1 / 3},
+        ),
+        # Mass left after the shortest context is spread by normalizing.
+        ([record(0, "Y", "B", 1, 3)], "XY", {"B": 1.0}),
+        ([record(0, "Z", "B", 1, 0)], "XY", {}),
+    ],
+)
 def test_the_oracle_s_distribution_is_the_documented_back_off(library, history, expected):
     proba = oracle.predict_proba(library, list(history))
     assert proba == pytest.approx(expected, rel=1e-12)

@@ -20,7 +20,9 @@ pytestmark = pytest.mark.skipif(not hasattr(os, "openpty"), reason="needs pseudo
 def simulated_robot():
     process = subprocess.Popen(
         [sys.executable, "-m", "khepera", "sim", "--pty", "--arena", "none", "--seed", "1"],
-        stdout=subprocess.PIPE, stderr=subprocess.PIPE)
+        stdout=subprocess.PIPE,
+        stderr=subprocess.PIPE,
+    )
     try:
         path = process.stdout.readline().decode().strip()
         assert path.startswith("/dev/"), (path, process.stderr.read() if process.poll() else "")
@@ -73,8 +75,10 @@ def test_ctrl_c_stops_it_even_when_started_with_sigint_ignored():
     # stop" holds all the same (the command installs its own handler).
     process = subprocess.Popen(
         [sys.executable, "-m", "khepera", "sim", "--pty", "--arena", "none"],
-        stdout=subprocess.PIPE, stderr=subprocess.PIPE,
-        preexec_fn=lambda: signal.signal(signal.SIGINT, signal.SIG_IGN))
+        stdout=subprocess.PIPE,
+        stderr=subprocess.PIPE,
+        preexec_fn=lambda: signal.signal(signal.SIGINT, signal.SIG_IGN),
+    )
     try:
         path = process.stdout.readline().decode().strip()
         with serial.Serial(path, 38400, timeout=2) as port:
@@ -89,17 +93,34 @@ def test_ctrl_c_stops_it_even_when_started_with_sigint_ignored():
 
 
 def test_bad_option_is_one_sentence_and_exit_1():
-    result = subprocess.run([sys.executable, "-m", "khepera", "sim", "--pty", "--faults", "drop=7"],
-                            capture_output=True, timeout=30)
+    result = subprocess.run(
+        [sys.executable, "-m", "khepera", "sim", "--pty", "--faults", "drop=7"],
+        capture_output=True,
+        timeout=30,
+    )
     assert result.returncode == 1
-    assert result.stderr.decode().strip() == \
-        "khepera sim: fault 'drop=7': probability '7' must be between 0 and 1."
+    assert (
+        result.stderr.decode().strip()
+        == "khepera sim: fault 'drop=7': probability '7' must be between 0 and 1."
+    )
 
 
 def test_disconnect_fault_hangs_up_the_device_and_exits_0():
     process = subprocess.Popen(
-        [sys.executable, "-m", "khepera", "sim", "--pty", "--arena", "none",
-         "--faults", "disconnect@1.5"], stdout=subprocess.PIPE, stderr=subprocess.PIPE)
+        [
+            sys.executable,
+            "-m",
+            "khepera",
+            "sim",
+            "--pty",
+            "--arena",
+            "none",
+            "--faults",
+            "disconnect@1.5",
+        ],
+        stdout=subprocess.PIPE,
+        stderr=subprocess.PIPE,
+    )
     try:
         path = process.stdout.readline().decode().strip()
         with serial.Serial(path, 38400, timeout=2) as port:
@@ -118,8 +139,11 @@ def test_disconnect_fault_hangs_up_the_device_and_exits_0():
 
 
 def test_unknown_arena_is_one_sentence_and_exit_1():
-    result = subprocess.run([sys.executable, "-m", "khepera", "sim", "--pty", "--arena", "atlantis"],
-                            capture_output=True, timeout=30)
+    result = subprocess.run(
+        [sys.executable, "-m", "khepera", "sim", "--pty", "--arena", "atlantis"],
+        capture_output=True,
+        timeout=30,
+    )
     assert result.returncode == 1
     message = result.stderr.decode().strip()
     assert message.startswith("khepera sim: arena 'atlantis' is neither a built-in arena")
@@ -130,7 +154,9 @@ def start_sim(*options: str):
     """``khepera sim --pty`` with ``options``; returns (process, device path)."""
     process = subprocess.Popen(
         [sys.executable, "-m", "khepera", "sim", "--pty", "--arena", "none", *options],
-        stdout=subprocess.PIPE, stderr=subprocess.PIPE)
+        stdout=subprocess.PIPE,
+        stderr=subprocess.PIPE,
+    )
     path = process.stdout.readline().decode().strip()
     assert path.startswith("/dev/"), (path, process.stderr.read() if process.poll() else "")
     return process, path
@@ -164,9 +190,15 @@ def poll_line(port) -> bytes:
     return line
 
 
-EXCHANGES = [(b"B", b"b,5.02,5.01\r\n"), (b"N", b"n,40,35,50,45,30,40,25,35\r\n"),
-             (b"D,0,0", b"d\r\n"), (b"H", b"h,0,0\r\n"), (b"E", b"e,0,0\r\n"),
-             (b"X", b"z,Command not found\r\n"), (b"O", b"o,480,485,490,495,490,485,480,475\r\n")]
+EXCHANGES = [
+    (b"B", b"b,5.02,5.01\r\n"),
+    (b"N", b"n,40,35,50,45,30,40,25,35\r\n"),
+    (b"D,0,0", b"d\r\n"),
+    (b"H", b"h,0,0\r\n"),
+    (b"E", b"e,0,0\r\n"),
+    (b"X", b"z,Command not found\r\n"),
+    (b"O", b"o,480,485,490,495,490,485,480,475\r\n"),
+]
 
 
 def test_a_byte_polling_client_never_loses_step():
@@ -220,13 +252,18 @@ def test_lenient_accepts_any_rate():
 def test_probe_on_the_pty_finds_the_robots_rate():
     process, path = start_sim("--baud", "9600")
     try:
-        result = subprocess.run([sys.executable, "-m", "khepera", "probe", "--port", path],
-                                capture_output=True, timeout=60)
+        result = subprocess.run(
+            [sys.executable, "-m", "khepera", "probe", "--port", path],
+            capture_output=True,
+            timeout=60,
+        )
     finally:
         stop_sim(process)
     assert result.returncode == 0, result.stderr
-    assert result.stdout.decode().strip() == \
-        f"Khepera II on {path} at 9600 baud: BIOS 5.02, protocol 5.01"
+    assert (
+        result.stdout.decode().strip()
+        == f"Khepera II on {path} at 9600 baud: BIOS 5.02, protocol 5.01"
+    )
 
 
 def test_link_gives_a_stable_name_and_is_removed_on_exit(tmp_path):
@@ -252,12 +289,16 @@ def test_link_replaces_a_stale_link_and_refuses_anything_else(tmp_path):
         stop_sim(process)
     taken = tmp_path / "taken"
     taken.write_text("a user's file\n")
-    result = subprocess.run([sys.executable, "-m", "khepera", "sim", "--pty", "--arena", "none",
-                             "--link", str(taken)], capture_output=True, timeout=30)
+    result = subprocess.run(
+        [sys.executable, "-m", "khepera", "sim", "--pty", "--arena", "none", "--link", str(taken)],
+        capture_output=True,
+        timeout=30,
+    )
     assert result.returncode == 1
     assert result.stderr.decode().strip() == (
         f"khepera sim: --link {taken}: it exists (a file) and is not a stale link of khepera "
-        f"sim; remove it or choose another path.")
+        f"sim; remove it or choose another path."
+    )
     assert taken.read_text() == "a user's file\n"
 
 
@@ -278,8 +319,10 @@ def test_banner_is_on_the_device_at_start():
             os.close(fd)
     finally:
         stop_sim(process)
-    assert data == b"ROM of minirobot KHEPERA II, K-Team S.A. (simulated), BIOS Rev. 5.02, " \
-                   b"Protocol Rev. 5.01\r\n"
+    assert (
+        data == b"ROM of minirobot KHEPERA II, K-Team S.A. (simulated), BIOS Rev. 5.02, "
+        b"Protocol Rev. 5.01\r\n"
+    )
 
 
 def test_a_client_with_odd_parity_reads_garbage():

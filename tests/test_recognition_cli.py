@@ -109,8 +109,7 @@ def evaluated_with_figures(model_path, dataset, tmp_path_factory):
     figures = tmp_path_factory.mktemp("figures")
     out, err = io.StringIO(), io.StringIO()
     with contextlib.redirect_stdout(out), contextlib.redirect_stderr(err):
-        code = main(["evaluate", str(model_path), str(dataset), "--json", "--plot",
-                     str(figures)])
+        code = main(["evaluate", str(model_path), str(dataset), "--json", "--plot", str(figures)])
     return code, out.getvalue(), err.getvalue(), figures
 
 
@@ -125,17 +124,27 @@ def test_evaluate_writes_the_figures(evaluated_with_figures):
     code, _, _, figures = evaluated_with_figures
     assert code == 0
     names = sorted(p.name for p in figures.glob("*.png"))
-    assert names == ["figure3-template.png", "figure4-load.png", "figure5-corridor.png",
-                     "figure6-unload.png"] or len(names) == 4
+    assert (
+        names
+        == [
+            "figure3-template.png",
+            "figure4-load.png",
+            "figure5-corridor.png",
+            "figure6-unload.png",
+        ]
+        or len(names) == 4
+    )
     assert all(p.stat().st_size > 1000 for p in figures.glob("*.png"))
 
 
-def test_a_recording_with_other_discretizer_settings_is_refused(model_path, dataset, tmp_path,
-                                                                capsys):
+def test_a_recording_with_other_discretizer_settings_is_refused(
+    model_path, dataset, tmp_path, capsys
+):
     source = open_recording(sorted((dataset / "test").glob("*.jsonl"))[0])
     other = tmp_path / "other.jsonl"
-    with Recorder(other, port="sim://", rate_hz=10.0,
-                  discretizer=Discretizer(thresholds=(150, 400))) as recorder:
+    with Recorder(
+        other, port="sim://", rate_hz=10.0, discretizer=Discretizer(thresholds=(150, 400))
+    ) as recorder:
         for stage in source.stages[:50]:
             recorder.on_stage(stage)
     assert main(["evaluate", str(model_path), str(other)]) == 1
@@ -144,9 +153,16 @@ def test_a_recording_with_other_discretizer_settings_is_refused(model_path, data
     assert len(err.strip().splitlines()) == 1
 
 
-@pytest.mark.parametrize("content", [b"", b"not json", b'{"format": "nope"}',
-                                     b'{"format": "khepera-psl.recognition-model", "version": 99}',
-                                     gzip.compress(b'{"format": "khepera-psl.recog', mtime=0)])
+@pytest.mark.parametrize(
+    "content",
+    [
+        b"",
+        b"not json",
+        b'{"format": "nope"}',
+        b'{"format": "khepera-psl.recognition-model", "version": 99}',
+        gzip.compress(b'{"format": "khepera-psl.recog', mtime=0),
+    ],
+)
 def test_a_corrupt_model_names_the_file_and_the_problem(dataset, tmp_path, capsys, content):
     bad = tmp_path / "bad.json.gz"
     bad.write_bytes(content)
@@ -167,8 +183,22 @@ def test_a_model_with_a_tampered_recognizer_is_refused(model_path, tmp_path, cap
 
 def test_recognize_with_the_teacher_logs_every_stage(model_path, tmp_path, capsys):
     log = tmp_path / "live.jsonl"
-    assert main(["recognize", str(model_path), "--driver", "teacher", "--no-hud",
-                 "--stages", "300", "--log", str(log)]) == 0
+    assert (
+        main(
+            [
+                "recognize",
+                str(model_path),
+                "--driver",
+                "teacher",
+                "--no-hud",
+                "--stages",
+                "300",
+                "--log",
+                str(log),
+            ]
+        )
+        == 0
+    )
     out = capsys.readouterr().out
     assert "300 stages" in out and "against the teacher's marks" in out
     lines = [json.loads(line) for line in log.read_text().splitlines()]
@@ -211,8 +241,7 @@ def test_recognize_with_a_teacher_on_a_real_port_is_refused(model_path, capsys):
 
 
 def test_bench_recognition_json_has_every_method_and_the_baselines(capsys):
-    assert main(["bench", "recognition", "--quick", "--json", "--seed", "3",
-                 "--noise", "0"]) == 0
+    assert main(["bench", "recognition", "--quick", "--json", "--seed", "3", "--noise", "0"]) == 0
     result = json.loads(capsys.readouterr().out)
     for method in METHODS:
         entry = result[method]
@@ -227,8 +256,10 @@ def test_bench_recognition_json_has_every_method_and_the_baselines(capsys):
 
 
 def test_bench_and_record_teacher_refuse_a_bad_noise_in_one_sentence(tmp_path, capsys):
-    for argv in (["bench", "recognition", "--noise", "-1"],
-                 ["record-teacher", str(tmp_path / "x"), "--noise", "loud"]):
+    for argv in (
+        ["bench", "recognition", "--noise", "-1"],
+        ["record-teacher", str(tmp_path / "x"), "--noise", "loud"],
+    ):
         with pytest.raises(SystemExit) as exit_info:
             main(argv)
         assert exit_info.value.code == 2
@@ -254,8 +285,13 @@ def test_the_live_view_shows_lambda_bars_and_the_world(model_path):
     model = RecognitionModel.load(model_path)
     with Khepera("sim://?realtime=0&arena=ltu&seed=4") as robot:
         simulator = robot.port.simulator
-        view = LiveView(robot, model.live(), world=lambda: simulator.world,
-                        driver_name="a test", app_name="recognize")
+        view = LiveView(
+            robot,
+            model.live(),
+            world=lambda: simulator.world,
+            driver_name="a test",
+            app_name="recognize",
+        )
         SensorMotorLoop(robot, ConstantController((5, 5)), subscribers=[view]).run(20)
         text = render_text(view.snapshot())
     assert "khepera recognize" in text
@@ -269,6 +305,7 @@ def test_thresholds_chosen_on_validation_runs_only(model_path, teacher_model_out
     # The default (--thresholds auto) model: the pair is chosen by PSLE and
     # PSLH (THRESHOLD_METHODS), the other methods trained at it.
     from khepera.app.recognition import THRESHOLD_CANDIDATES, THRESHOLD_METHODS
+
     model = RecognitionModel.load(model_path)
     assert model.choices["thresholds"]["by"] == list(THRESHOLD_METHODS) == ["psle", "pslh"]
     choice = model.choices["thresholds"]
@@ -283,6 +320,7 @@ def test_thresholds_chosen_on_validation_runs_only(model_path, teacher_model_out
     # PSLE's cap on its hypotheses is chosen with nu, on validation only,
     # and the model's libraries are the chosen ones.
     from khepera.app.recognition import PSLE_MAX_LENGTH_CANDIDATES, psle_max_length
+
     psle = model.choices["psle"]
     tried = psle["by_max_length"]
     assert [None if k == "None" else int(k) for k in tried] == list(PSLE_MAX_LENGTH_CANDIDATES)
@@ -294,14 +332,19 @@ def test_thresholds_chosen_on_validation_runs_only(model_path, teacher_model_out
 
 
 def test_a_model_with_other_thresholds_rediscretizes_recordings_like_its_training(
-        dataset, tmp_path, capsys):
+    dataset, tmp_path, capsys
+):
     # Training applied 125,275 to the recordings' raw values; the test runs,
     # recorded like the training runs, get the same treatment (the same
     # numbers as an explicit --rediscretize), while a recording made with yet
     # other thresholds is still refused (test above).
     path = tmp_path / "m.json"
-    assert main(["train", str(dataset), "-o", str(path), "--thresholds", "125,275",
-                 "--methods", "pslh"]) == 0
+    assert (
+        main(
+            ["train", str(dataset), "-o", str(path), "--thresholds", "125,275", "--methods", "pslh"]
+        )
+        == 0
+    )
     capsys.readouterr()
     assert main(["evaluate", str(path), str(dataset), "--json"]) == 0
     implicit = json.loads(capsys.readouterr().out)
@@ -337,17 +380,35 @@ def test_bad_thresholds_argument_is_one_sentence(dataset, tmp_path, capsys):
 def test_recognize_with_the_keyboard_needs_a_terminal(model_path, tmp_path):
     import subprocess
     import sys
-    result = subprocess.run([sys.executable, "-m", "khepera", "recognize", str(model_path),
-                             "--driver", "keyboard"], stdin=subprocess.DEVNULL,
-                            capture_output=True, text=True, timeout=60)
+
+    result = subprocess.run(
+        [sys.executable, "-m", "khepera", "recognize", str(model_path), "--driver", "keyboard"],
+        stdin=subprocess.DEVNULL,
+        capture_output=True,
+        text=True,
+        timeout=60,
+    )
     assert result.returncode == 1
     assert "terminal" in result.stderr and "Traceback" not in result.stderr
 
 
 def test_train_skills_sets_the_columns_and_refuses_unknown_ones(dataset, tmp_path, capsys):
     path = tmp_path / "ordered.json"
-    assert main(["train", str(dataset), "-o", str(path), "--methods", "psle",
-                 "--skills", "load,corridor,unload"]) == 0
+    assert (
+        main(
+            [
+                "train",
+                str(dataset),
+                "-o",
+                str(path),
+                "--methods",
+                "psle",
+                "--skills",
+                "load,corridor,unload",
+            ]
+        )
+        == 0
+    )
     assert RecognitionModel.load(path).skills == ("load", "corridor", "unload")
     assert main(["train", str(dataset), "-o", str(path), "--skills", "load,fly"]) == 1
     assert "'fly'" in capsys.readouterr().err
@@ -358,27 +419,37 @@ def test_the_bayes_filter_keeps_uncapped_libraries_whatever_psles_cap(dataset, m
     # reach it (here the only cap offered is 1 event).
     from khepera.app import recognition
     from khepera.app.recognition import psle_max_length
+
     monkeypatch.setattr(recognition, "PSLE_MAX_LENGTH_CANDIDATES", (1,))
     train_files, validation_files = split_for_training([dataset])
-    model = recognition.train_model(load_demonstrations(train_files),
-                                    [open_recording(p) for p in validation_files],
-                                    methods=["psle", "bayes"], thresholds="fixed")
+    model = recognition.train_model(
+        load_demonstrations(train_files),
+        [open_recording(p) for p in validation_files],
+        methods=["psle", "bayes"],
+        thresholds="fixed",
+    )
     assert psle_max_length(model.recognizers["psle"]) == 1
-    assert {library.max_length for library in model.recognizers["bayes"].libraries.values()} \
-        == {None}
+    assert {library.max_length for library in model.recognizers["bayes"].libraries.values()} == {
+        None
+    }
 
 
 def test_the_control_benchs_recipe_mean_criterion_and_uncapped_psle(dataset):
     # khepera bench control trains with the previous rule: each pair scores
     # the mean of the methods' errors, and PSLE stays the paper's uncapped PSL.
-    from khepera.app.recognition import (ModelError, psle_max_length, split_for_training,
-                                         train_model)
+    from khepera.app.recognition import ModelError, psle_max_length, split_for_training, train_model
     from khepera.recording import load_demonstrations, open_recording
+
     train_files, validation_files = split_for_training([dataset])
     demos = load_demonstrations(train_files)
     validation = [open_recording(p) for p in validation_files]
-    model = train_model(demos, validation, methods=("pslh", "psle"),
-                        threshold_criterion="mean", psle_max_lengths=(None,))
+    model = train_model(
+        demos,
+        validation,
+        methods=("pslh", "psle"),
+        threshold_criterion="mean",
+        psle_max_lengths=(None,),
+    )
     choice = model.choices["thresholds"]
     assert choice["criterion"].startswith("the mean")
     for pair, score in choice["validation_error"].items():
@@ -397,11 +468,17 @@ def test_psles_cap_and_window_are_judged_by_the_worst_validation_run(dataset, cr
     # worst run, so one that is good on two runs and poor on the third
     # loses; bench control's mean recipe keeps the mean over the runs.
     from khepera.app.recognition import split_for_training, find_test_recordings, train_model
+
     train_files, validation_files = split_for_training([dataset])
     runs = [open_recording(p) for p in validation_files + find_test_recordings([dataset])]
     assert len(runs) >= 3
-    model = train_model(load_demonstrations(train_files), runs, methods=("psle",),
-                        thresholds="fixed", threshold_criterion=criterion)
+    model = train_model(
+        load_demonstrations(train_files),
+        runs,
+        methods=("psle",),
+        thresholds="fixed",
+        threshold_criterion=criterion,
+    )
     psle = model.choices["psle"]
     errors = psle["validation_runs_error"]
     assert len(errors) == len(runs) and max(errors) > min(errors)

@@ -23,8 +23,15 @@ from khepera.app.recognition import find_test_recordings, split_for_training, tr
 from khepera.recording import load_demonstrations, open_recording
 
 #: Small: about 2 minutes of demonstration, recorded in a few seconds.
-SMALL = Recipe(load_runs=2, corridor_minutes=0.6, unload_runs=2, task_runs=1,
-               validation_runs=1, test_runs=3, short=True)
+SMALL = Recipe(
+    load_runs=2,
+    corridor_minutes=0.6,
+    unload_runs=2,
+    task_runs=1,
+    validation_runs=1,
+    test_runs=3,
+    short=True,
+)
 #: Thresholds at about 80 and 40 mm, where the observations carry information
 #: (the default 39 / 20 mm read far almost everywhere in the corridor).
 INFORMATIVE = (100, 190)
@@ -35,10 +42,13 @@ def table(tmp_path_factory):
     root = tmp_path_factory.mktemp("small-teacher-set")
     record_dataset(root, seed=7, recipe=SMALL)
     train_files, validation_files = split_for_training([root])
-    model = train_model(load_demonstrations(train_files),
-                        [open_recording(p) for p in validation_files],
-                        methods=["psle", "pslh", "pslh-filter"], skills=SKILLS,
-                        thresholds=INFORMATIVE)
+    model = train_model(
+        load_demonstrations(train_files),
+        [open_recording(p) for p in validation_files],
+        methods=["psle", "pslh", "pslh-filter"],
+        skills=SKILLS,
+        thresholds=INFORMATIVE,
+    )
     tests = [open_recording(p) for p in find_test_recordings([root])]
     result, _ = model.evaluate(tests)
     return result

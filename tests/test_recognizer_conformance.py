@@ -54,8 +54,11 @@ def featurize(action, observation):
 def demos():
     """Three skills, each a noisy cycle of its own (two demonstrations each)."""
     rng = random.Random(7)
-    cycles = {"load": [("a0", "o0"), ("a1", "o1")], "corridor": [("a2", "o2"), ("a2", "o3")],
-              "unload": [("a1", "o3"), ("a0", "o2"), ("a2", "o1")]}
+    cycles = {
+        "load": [("a0", "o0"), ("a1", "o1")],
+        "corridor": [("a2", "o2"), ("a2", "o3")],
+        "unload": [("a1", "o3"), ("a0", "o2"), ("a2", "o1")],
+    }
     result = {}
     for skill, cycle in cycles.items():
         runs = []
@@ -134,10 +137,12 @@ def factory(name: str) -> Callable[[], Recognizer]:
     return lambda: load(state)
 
 
-stages = st.tuples(st.sampled_from(ACTIONS + [UNSEEN_ACTION]),
-                   st.sampled_from(OBSERVATIONS + [UNSEEN_OBSERVATION]))
+stages = st.tuples(
+    st.sampled_from(ACTIONS + [UNSEEN_ACTION]), st.sampled_from(OBSERVATIONS + [UNSEEN_OBSERVATION])
+)
 sequences = st.lists(stages, min_size=0, max_size=25).map(
-    lambda pairs: [event for pair in pairs for event in pair])
+    lambda pairs: [event for pair in pairs for event in pair]
+)
 
 
 @pytest.mark.parametrize("name", NAMES)
@@ -195,12 +200,23 @@ class LateTrace(PSLHFilter):
 
 BROKEN = [
     (ForgetfulReset, lambda cls: cls(trained("psle").libraries, nu=6), "reset()"),
-    (Unnormalized, lambda cls: cls(trained("pslh").library, trained("pslh").activations,
-                                   trained("pslh").positions, nu=6), "lambdas are a distribution"),
-    (LosesTempering, lambda cls: cls(trained("bayes").libraries, switch_probability=0.05,
-                                     tempering=0.5), "round-trips"),
-    (LateTrace, lambda cls: cls.from_pslh(trained("pslh"), tempering=0.5),
-     "trace_evidence(evidence()) equals trace()"),
+    (
+        Unnormalized,
+        lambda cls: cls(
+            trained("pslh").library, trained("pslh").activations, trained("pslh").positions, nu=6
+        ),
+        "lambdas are a distribution",
+    ),
+    (
+        LosesTempering,
+        lambda cls: cls(trained("bayes").libraries, switch_probability=0.05, tempering=0.5),
+        "round-trips",
+    ),
+    (
+        LateTrace,
+        lambda cls: cls.from_pslh(trained("pslh"), tempering=0.5),
+        "trace_evidence(evidence()) equals trace()",
+    ),
 ]
 
 
@@ -227,6 +243,9 @@ def test_a_reset_that_keeps_only_the_history_is_caught_on_the_events_after_it():
     events = ["a0", "o0", "a1", "o1"] * 3
     make = lambda: ForgetsHistory(trained("psle").libraries, nu=6)
     assert make().lambdas() == {skill: 1 / 3 for skill in make().skills}
-    with pytest.raises(AssertionError, match=r"^ForgetsHistory fails 'reset\(\) equals a fresh "
-                                             r"recognizer': after 12 events and reset, at reading 0"):
+    with pytest.raises(
+        AssertionError,
+        match=r"^ForgetsHistory fails 'reset\(\) equals a fresh "
+        r"recognizer': after 12 events and reset, at reading 0",
+    ):
         check_reset_equals_fresh(make, events)

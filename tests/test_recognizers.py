@@ -69,8 +69,9 @@ def sample(source, stages, rng, purity=0.9):
     for _ in range(stages):
         choices = action_after[observation]
         action = choices[0] if rng.random() < purity else rng.choice(ACTIONS)
-        observation = (observation_after[action][0] if rng.random() < purity
-                       else rng.choice(OBSERVATIONS))
+        observation = (
+            observation_after[action][0] if rng.random() < purity else rng.choice(OBSERVATIONS)
+        )
         events += [action, observation]
     return events
 
@@ -78,8 +79,10 @@ def sample(source, stages, rng, purity=0.9):
 def random_demos(seed, skills=3, demos_per_skill=2, stages=30):
     rng = random.Random(seed)
     sources = {f"s{k}": markov_source(seed * 10 + k) for k in range(skills)}
-    demos = {skill: [sample(source, stages, rng, purity=0.8) for _ in range(demos_per_skill)]
-             for skill, source in sources.items()}
+    demos = {
+        skill: [sample(source, stages, rng, purity=0.8) for _ in range(demos_per_skill)]
+        for skill, source in sources.items()
+    }
     return sources, demos
 
 
@@ -87,9 +90,12 @@ def random_demos(seed, skills=3, demos_per_skill=2, stages=30):
 
 
 def literal_matches(library, history):
-    return [h for h in library
-            if len(h.body) <= len(history)
-            and tuple(history[len(history) - len(h.body):]) == tuple(h.body)]
+    return [
+        h
+        for h in library
+        if len(h.body) <= len(history)
+        and tuple(history[len(history) - len(h.body) :]) == tuple(h.body)
+    ]
 
 
 def selection_key(h):
@@ -112,20 +118,26 @@ def literal_best_correct(library, history, event):
 def literal_psle(libraries, sequence, nu):
     """Eq. 2-3 recomputed over the window at each position: raw lambda rows."""
     hypotheses = {skill: list(library) for skill, library in libraries.items()}
-    right = {skill: [literal_predict(hyps, sequence[:i]) == sequence[i]
-                     for i in range(len(sequence))]
-             for skill, hyps in hypotheses.items()}
+    right = {
+        skill: [literal_predict(hyps, sequence[:i]) == sequence[i] for i in range(len(sequence))]
+        for skill, hyps in hypotheses.items()
+    }
     rows = []
     for t in range(len(sequence)):
         window = range(max(0, t - nu + 1), t + 1)
-        rows.append({skill: sum(1 - (0 if right[skill][i] else 1) for i in window) / nu
-                     for skill in libraries})
+        rows.append(
+            {
+                skill: sum(1 - (0 if right[skill][i] else 1) for i in window) / nu
+                for skill in libraries
+            }
+        )
     return rows
 
 
 def literal_activation(hypotheses, sequence):
-    return [literal_best_correct(hypotheses, sequence[:i], sequence[i])
-            for i in range(len(sequence))]
+    return [
+        literal_best_correct(hypotheses, sequence[:i], sequence[i]) for i in range(len(sequence))
+    ]
 
 
 def literal_pslh(library, demos, sequence, nu):
@@ -139,12 +151,19 @@ def literal_pslh(library, demos, sequence, nu):
     b_test = literal_activation(hypotheses, sequence)
     rows = []
     for t in range(len(sequence)):
-        window = b_test[max(0, t - nu + 1): t + 1]
+        window = b_test[max(0, t - nu + 1) : t + 1]
         a_t = {h.id: Fraction(window.count(h.id), nu) for h in hypotheses}
         total = sum(a_t.values())
-        rows.append({skill: (sum(min(a_skill[skill][h], a_t[h]) for h in a_t) / total
-                             if total else Fraction(0))
-                     for skill in demos})
+        rows.append(
+            {
+                skill: (
+                    sum(min(a_skill[skill][h], a_t[h]) for h in a_t) / total
+                    if total
+                    else Fraction(0)
+                )
+                for skill in demos
+            }
+        )
     return rows
 
 
@@ -175,13 +194,17 @@ def test_psle_equals_equation_2_recomputed_over_the_window(seed, nu):
     test = sample(sources["s1"], 25, random.Random(seed + 1), purity=0.6)
     rows = literal_psle(recognizer.libraries, test, nu)
     assert_rows_close(recognizer, test, rows)
-    assert_rows_close(recognizer, test, [literal_normalize(r) for r in rows],
-                      read=lambda r: r.lambdas())
+    assert_rows_close(
+        recognizer, test, [literal_normalize(r) for r in rows], read=lambda r: r.lambdas()
+    )
 
 
 @settings(max_examples=15)
-@given(seed=st.integers(0, 10_000), nus=st.lists(st.integers(1, 40), min_size=1, max_size=4),
-       max_length=st.sampled_from([None, 1, 2]))
+@given(
+    seed=st.integers(0, 10_000),
+    nus=st.lists(st.integers(1, 40), min_size=1, max_size=4),
+    max_length=st.sampled_from([None, 1, 2]),
+)
 def test_psle_one_pass_of_predictions_gives_the_trace_of_every_window(seed, nus, max_length):
     # Choosing nu (and the libraries' cap) on validation runs scores every
     # window from one pass of Delta; it must be the trace the recognizer gives.
@@ -193,8 +216,9 @@ def test_psle_one_pass_of_predictions_gives_the_trace_of_every_window(seed, nus,
     for nu in nus:
         expected = recognizer.with_nu(nu).trace(test)
         assert np.allclose(PSLEComparison.windowed_trace(right, nu), expected, atol=1e-12)
-        assert np.allclose(PSLEComparison.windowed_trace(right, nu, read), expected[read],
-                           atol=1e-12)
+        assert np.allclose(
+            PSLEComparison.windowed_trace(right, nu, read), expected[read], atol=1e-12
+        )
 
 
 def test_psle_counts_no_prediction_as_wrong():
@@ -278,14 +302,24 @@ def literal_aann(recognizer, sequence):
             sims.append(None)
         else:
             z = (featurize(last_action, event) - recognizer._mean) / recognizer._std
-            sims.append({skill: math.exp(-float(recognizer._networks[skill].reconstruction_error(z))
-                                         / recognizer._scales[skill])
-                         for skill in recognizer.skills})
+            sims.append(
+                {
+                    skill: math.exp(
+                        -float(recognizer._networks[skill].reconstruction_error(z))
+                        / recognizer._scales[skill]
+                    )
+                    for skill in recognizer.skills
+                }
+            )
     rows = []
     for t in range(len(sequence)):
-        window = [s for s in sims[max(0, t - recognizer.nu + 1): t + 1] if s is not None]
-        rows.append({skill: (sum(s[skill] for s in window) / len(window) if window else 0.0)
-                     for skill in recognizer.skills})
+        window = [s for s in sims[max(0, t - recognizer.nu + 1) : t + 1] if s is not None]
+        rows.append(
+            {
+                skill: (sum(s[skill] for s in window) / len(window) if window else 0.0)
+                for skill in recognizer.skills
+            }
+        )
     return rows
 
 
@@ -293,16 +327,18 @@ def literal_aann(recognizer, sequence):
 @given(seed=st.integers(0, 10_000), nu=st.integers(1, 9))
 def test_aann_equals_mean_similarity_over_the_window(seed, nu):
     sources, demos = random_demos(seed, stages=15)
-    recognizer = AANNComparison.train(demos, nu=nu, featurize=featurize, is_action=is_action,
-                                      hidden=3, epochs=40)
+    recognizer = AANNComparison.train(
+        demos, nu=nu, featurize=featurize, is_action=is_action, hidden=3, epochs=40
+    )
     test = sample(sources["s2"], 40, random.Random(seed + 3), purity=0.5)
     assert_rows_close(recognizer, test, literal_aann(recognizer, test))
 
 
 def test_aann_alternation_pairs_like_an_explicit_action_test():
     sources, demos = random_demos(3, stages=15)
-    explicit = AANNComparison.train(demos, nu=6, featurize=featurize, is_action=is_action,
-                                    hidden=3, epochs=30)
+    explicit = AANNComparison.train(
+        demos, nu=6, featurize=featurize, is_action=is_action, hidden=3, epochs=30
+    )
     by_parity = AANNComparison.train(demos, nu=6, featurize=featurize, hidden=3, epochs=30)
     test = sample(sources["s0"], 20, random.Random(5))
     np.testing.assert_allclose(explicit.trace(test), by_parity.trace(test))
@@ -351,19 +387,23 @@ def literal_proba(library, history):
     scanning every hypothesis, the back-off in exact fractions from its
     definition (psl/oracle.py), nothing shared with the tracker the filter uses."""
     from psl import oracle
+
     return oracle.predict_proba(list(library), list(history))
 
 
 @settings(max_examples=10)
-@given(seed=st.integers(0, 10_000), switch=st.sampled_from([0.0, 0.05, 0.3]),
-       tempering=st.sampled_from([1.0, 0.5]))
+@given(
+    seed=st.integers(0, 10_000),
+    switch=st.sampled_from([0.0, 0.05, 0.3]),
+    tempering=st.sampled_from([1.0, 0.5]),
+)
 def test_bayes_filter_equals_the_sum_over_all_skill_paths(seed, switch, tempering):
     sources, demos = random_demos(seed, skills=2, stages=15)
-    recognizer = BayesFilterComparison.train(demos, switch_probability=switch,
-                                             epsilon=0.01, tempering=tempering)
+    recognizer = BayesFilterComparison.train(
+        demos, switch_probability=switch, epsilon=0.01, tempering=tempering
+    )
     test = sample(sources["s0"], 4, random.Random(seed + 4), purity=0.6)
-    assert_rows_close(recognizer, test, literal_bayes(recognizer, test),
-                      read=lambda r: r.lambdas())
+    assert_rows_close(recognizer, test, literal_bayes(recognizer, test), read=lambda r: r.lambdas())
 
 
 def test_bayes_filter_follows_a_switch_within_a_few_events():
@@ -383,21 +423,31 @@ def test_bayes_filter_follows_a_switch_within_a_few_events():
 
 
 def train_all(demos, nu):
-    return [PSLEComparison.train(demos, nu=nu), PSLHComparison.train(demos, nu=nu),
-            AANNComparison.train(demos, nu=nu, featurize=featurize, is_action=is_action,
-                                 hidden=3, epochs=20),
-            BayesFilterComparison.train(demos, switch_probability=0.02),
-            PSLHFilter.train(demos, switch_probability=0.02, tempering=0.7)]
+    return [
+        PSLEComparison.train(demos, nu=nu),
+        PSLHComparison.train(demos, nu=nu),
+        AANNComparison.train(
+            demos, nu=nu, featurize=featurize, is_action=is_action, hidden=3, epochs=20
+        ),
+        BayesFilterComparison.train(demos, switch_probability=0.02),
+        PSLHFilter.train(demos, switch_probability=0.02, tempering=0.7),
+    ]
 
 
 toy_events = st.lists(st.sampled_from(ACTIONS + OBSERVATIONS), min_size=1, max_size=40)
 
 
 @settings(max_examples=25)
-@given(demos=st.dictionaries(st.sampled_from(["load", "corridor", "unload", "x"]),
-                             st.lists(toy_events, min_size=1, max_size=3), min_size=1, max_size=3),
-       test=st.lists(st.sampled_from(ACTIONS + OBSERVATIONS + ["a9", "o9"]), max_size=60),
-       nu=st.integers(1, 20))
+@given(
+    demos=st.dictionaries(
+        st.sampled_from(["load", "corridor", "unload", "x"]),
+        st.lists(toy_events, min_size=1, max_size=3),
+        min_size=1,
+        max_size=3,
+    ),
+    test=st.lists(st.sampled_from(ACTIONS + OBSERVATIONS + ["a9", "o9"]), max_size=60),
+    nu=st.integers(1, 20),
+)
 def test_every_lambda_lies_in_0_1_and_sums_to_1_at_every_event(demos, test, nu):
     def toy_featurize(action, observation):
         # Unknown symbols (a9, o9) map to zeros: a featurizer decides that.
@@ -409,10 +459,14 @@ def test_every_lambda_lies_in_0_1_and_sums_to_1_at_every_event(demos, test, nu):
         return vector
 
     try:
-        recognizers = [PSLEComparison.train(demos, nu=nu), PSLHComparison.train(demos, nu=nu),
-                       BayesFilterComparison.train(demos)]
-        recognizers.append(AANNComparison.train(demos, nu=nu, featurize=toy_featurize,
-                                                hidden=2, epochs=10))
+        recognizers = [
+            PSLEComparison.train(demos, nu=nu),
+            PSLHComparison.train(demos, nu=nu),
+            BayesFilterComparison.train(demos),
+        ]
+        recognizers.append(
+            AANNComparison.train(demos, nu=nu, featurize=toy_featurize, hidden=2, epochs=10)
+        )
     except RecognizerError as error:
         # Random demonstrations may hold no (action, observation) stage.
         assert "no stage" in str(error)
@@ -432,13 +486,15 @@ def test_every_lambda_lies_in_0_1_and_sums_to_1_at_every_event(demos, test, nu):
 def test_each_recognizer_ranks_the_true_skill_first_on_held_out_sequences(kind):
     rng = random.Random(11)
     sources = {f"s{k}": markov_source(100 + k) for k in range(3)}
-    demos = {skill: [sample(source, 150, rng) for _ in range(3)]
-             for skill, source in sources.items()}
+    demos = {
+        skill: [sample(source, 150, rng) for _ in range(3)] for skill, source in sources.items()
+    }
     recognizer = {
         "psle": lambda: PSLEComparison.train(demos, nu=20),
         "pslh": lambda: PSLHComparison.train(demos, nu=20),
-        "aann": lambda: AANNComparison.train(demos, nu=20, featurize=featurize,
-                                             is_action=is_action, hidden=4, epochs=200),
+        "aann": lambda: AANNComparison.train(
+            demos, nu=20, featurize=featurize, is_action=is_action, hidden=4, epochs=200
+        ),
         "bayes": lambda: BayesFilterComparison.train(demos, switch_probability=0.01),
         "pslh-filter": lambda: PSLHFilter.train(demos, switch_probability=0.01),
     }[kind]()
@@ -451,9 +507,13 @@ def test_each_recognizer_ranks_the_true_skill_first_on_held_out_sequences(kind):
 
 
 @settings(max_examples=20, deadline=None)
-@given(seed=st.integers(0, 10_000), stages=st.integers(0, 40),
-       nus=st.lists(st.integers(1, 50), min_size=1, max_size=3),
-       every_event=st.booleans(), noise=st.sampled_from([0.6, 1.0]))
+@given(
+    seed=st.integers(0, 10_000),
+    stages=st.integers(0, 40),
+    nus=st.lists(st.integers(1, 50), min_size=1, max_size=3),
+    every_event=st.booleans(),
+    noise=st.sampled_from([0.6, 1.0]),
+)
 def test_trace_from_evidence_is_the_trace_bit_for_bit(seed, stages, nus, every_event, noise):
     # Choosing nu and the filters' parameters on validation runs draws each
     # run's evidence once and traces every candidate from it: the lambdas
@@ -469,17 +529,23 @@ def test_trace_from_evidence_is_the_trace_bit_for_bit(seed, stages, nus, every_e
         return featurize(action if action in ACTIONS else ACTIONS[0], observation)
 
     trained = train_all(demos, nu=1)
-    trained[2] = AANNComparison.train(demos, nu=1, featurize=toy_featurize,
-                                      is_action=is_action, hidden=3, epochs=20)
-    copies = [r.with_nu(nu) for r in trained[:3] for nu in nus] + [
-        trained[3].with_parameters(switch_probability=s, tempering=t)
-        for s, t in [(0.001, 0.25), (0.03, 1.0)]] + [
-        trained[4].with_parameters(tempering=t) for t in (0.3, 1.0, 4.0)]
+    trained[2] = AANNComparison.train(
+        demos, nu=1, featurize=toy_featurize, is_action=is_action, hidden=3, epochs=20
+    )
+    copies = (
+        [r.with_nu(nu) for r in trained[:3] for nu in nus]
+        + [
+            trained[3].with_parameters(switch_probability=s, tempering=t)
+            for s, t in [(0.001, 0.25), (0.03, 1.0)]
+        ]
+        + [trained[4].with_parameters(tempering=t) for t in (0.3, 1.0, 4.0)]
+    )
     evidence = {id(r): r.evidence(test) for r in trained}
     for recognizer in copies:
         source = next(r for r in trained if type(r) is type(recognizer))
-        expected = recognizer.trace(test, read_after=None if read is None else
-                                    (lambda e: not is_action(e)))
+        expected = recognizer.trace(
+            test, read_after=None if read is None else (lambda e: not is_action(e))
+        )
         got = recognizer.trace_evidence(evidence[id(source)], read)
         assert got.shape == expected.shape
         assert np.array_equal(got, expected), recognizer.kind
@@ -488,8 +554,9 @@ def test_trace_from_evidence_is_the_trace_bit_for_bit(seed, stages, nus, every_e
 @pytest.mark.parametrize("kind", ["psle", "pslh", "aann", "bayes", "pslh-filter"])
 def test_reads_that_do_not_match_the_evidence_are_refused(kind):
     sources, demos = random_demos(5)
-    recognizer = dict(zip(["psle", "pslh", "aann", "bayes", "pslh-filter"],
-                          train_all(demos, nu=4)))[kind]
+    recognizer = dict(
+        zip(["psle", "pslh", "aann", "bayes", "pslh-filter"], train_all(demos, nu=4))
+    )[kind]
     test = sample(sources["s0"], 5, random.Random(5))
     with pytest.raises(RecognizerError, match="each of the 10 events"):
         recognizer.trace_evidence(recognizer.evidence(test), [True] * 9)
@@ -501,8 +568,9 @@ def test_reads_that_do_not_match_the_evidence_are_refused(kind):
 @pytest.mark.parametrize("kind", ["psle", "pslh", "aann", "bayes", "pslh-filter"])
 def test_saved_recognizer_reloads_through_json_and_gives_the_same_lambdas(kind):
     sources, demos = random_demos(21, stages=25)
-    recognizer = dict(zip(["psle", "pslh", "aann", "bayes", "pslh-filter"],
-                          train_all(demos, nu=8)))[kind]
+    recognizer = dict(
+        zip(["psle", "pslh", "aann", "bayes", "pslh-filter"], train_all(demos, nu=8))
+    )[kind]
     text = json.dumps(recognizer.to_dict())
     extra = {"featurize": featurize, "is_action": is_action} if kind == "aann" else {}
     loaded = from_dict(json.loads(text), **extra)
@@ -512,17 +580,20 @@ def test_saved_recognizer_reloads_through_json_and_gives_the_same_lambdas(kind):
     np.testing.assert_array_equal(loaded.trace(test), recognizer.trace(test))
 
 
-@pytest.mark.parametrize("corrupt, message", [
-    (lambda d: d.update(version=99), "version 99"),
-    (lambda d: d.update(kind="magic"), "unknown recognizer kind 'magic'"),
-    (lambda d: d.pop("nu"), "lacks the field 'nu'"),
-    (lambda d: d.update(nu="8"), "field 'nu' is a string, expected an integer"),
-    (lambda d: d.update(nu=0), "positive whole number"),
-    (lambda d: d.update(positions=[1, 2]), "positions and activations for every skill"),
-    (lambda d: d["activations"][0].append([10**9, 1]), "not in the library"),
-    (lambda d: d["activations"][0].append(["x", 1]), "pairs of integers"),
-    (lambda d: d.update(library="garbage"), "not a valid PSL library"),
-])
+@pytest.mark.parametrize(
+    "corrupt, message",
+    [
+        (lambda d: d.update(version=99), "version 99"),
+        (lambda d: d.update(kind="magic"), "unknown recognizer kind 'magic'"),
+        (lambda d: d.pop("nu"), "lacks the field 'nu'"),
+        (lambda d: d.update(nu="8"), "field 'nu' is a string, expected an integer"),
+        (lambda d: d.update(nu=0), "positive whole number"),
+        (lambda d: d.update(positions=[1, 2]), "positions and activations for every skill"),
+        (lambda d: d["activations"][0].append([10**9, 1]), "not in the library"),
+        (lambda d: d["activations"][0].append(["x", 1]), "pairs of integers"),
+        (lambda d: d.update(library="garbage"), "not a valid PSL library"),
+    ],
+)
 def test_a_corrupt_pslh_state_says_what_is_wrong(corrupt, message):
     _, demos = random_demos(2, stages=15)
     state = json.loads(json.dumps(PSLHComparison.train(demos, nu=4).to_dict()))
@@ -533,8 +604,9 @@ def test_a_corrupt_pslh_state_says_what_is_wrong(corrupt, message):
 
 def test_a_corrupt_aann_state_says_what_is_wrong():
     _, demos = random_demos(2, stages=15)
-    recognizer = AANNComparison.train(demos, nu=4, featurize=featurize, is_action=is_action,
-                                      hidden=2, epochs=5)
+    recognizer = AANNComparison.train(
+        demos, nu=4, featurize=featurize, is_action=is_action, hidden=2, epochs=5
+    )
     state = recognizer.to_dict()
     state["networks"][1]["w1"] = [[1.0, 2.0]]
     with pytest.raises(RecognizerError, match="skill 's1'.*inconsistent shapes"):
@@ -543,8 +615,9 @@ def test_a_corrupt_aann_state_says_what_is_wrong():
 
 def test_loading_aann_without_its_featurizer_is_refused():
     _, demos = random_demos(2, stages=15)
-    state = AANNComparison.train(demos, nu=4, featurize=featurize, is_action=is_action,
-                                 hidden=2, epochs=5).to_dict()
+    state = AANNComparison.train(
+        demos, nu=4, featurize=featurize, is_action=is_action, hidden=2, epochs=5
+    ).to_dict()
     with pytest.raises(TypeError, match="featurize"):
         from_dict(state)
 
@@ -552,12 +625,15 @@ def test_loading_aann_without_its_featurizer_is_refused():
 # ------------------------------------------------------------- bad input
 
 
-@pytest.mark.parametrize("demos, message", [
-    ({}, "non-empty mapping"),
-    ({"a": "abab"}, "list of sequences"),
-    ({"a": [[]]}, "no demonstration events"),
-    ({("a", 1): ["ab"]}, "strings or integers"),
-])
+@pytest.mark.parametrize(
+    "demos, message",
+    [
+        ({}, "non-empty mapping"),
+        ({"a": "abab"}, "list of sequences"),
+        ({"a": [[]]}, "no demonstration events"),
+        ({("a", 1): ["ab"]}, "strings or integers"),
+    ],
+)
 def test_bad_demonstrations_are_refused_with_a_reason(demos, message):
     with pytest.raises(RecognizerError, match=message):
         PSLEComparison.train(demos, nu=3)
@@ -569,8 +645,9 @@ def test_a_window_that_is_not_a_positive_count_is_refused(nu):
         PSLHComparison.train({"a": ["ab"]}, nu=nu)
 
 
-@pytest.mark.parametrize("train", [PSLEComparison.train, PSLHComparison.train,
-                                   BayesFilterComparison.train])
+@pytest.mark.parametrize(
+    "train", [PSLEComparison.train, PSLHComparison.train, BayesFilterComparison.train]
+)
 def test_bad_psl_parameters_are_refused_as_recognizer_errors(train):
     kwargs = {} if train == BayesFilterComparison.train else {"nu": 3}
     with pytest.raises(RecognizerError, match="counting must be one of"):
@@ -587,6 +664,7 @@ def test_bayes_parameters_outside_their_range_are_refused():
 def test_a_featurizer_that_changes_its_length_is_refused():
     def ragged(action, observation):
         return np.zeros(3 if action == "a0" else 4)
+
     with pytest.raises(RecognizerError, match="one length"):
         AANNComparison.train({"a": [["a0", "o0", "a1", "o1"]]}, nu=2, featurize=ragged)
 
@@ -612,13 +690,22 @@ def test_update_stage_is_the_action_then_the_observation():
 
 def test_aann_with_networks_of_different_widths_matches_the_window_mean():
     sources, demos = random_demos(9, stages=15)
-    trained = AANNComparison.train(demos, nu=5, featurize=featurize, is_action=is_action,
-                                   hidden=3, epochs=20)
+    trained = AANNComparison.train(
+        demos, nu=5, featurize=featurize, is_action=is_action, hidden=3, epochs=20
+    )
     x = stage_vectors(demos["s0"], featurize, is_action)
-    networks = trained._networks | {"s0": AutoEncoder.fit(
-        (x - trained._mean) / trained._std, hidden=5, epochs=20)}
-    mixed = AANNComparison(networks, trained._scales, trained._mean, trained._std, nu=5,
-                           featurize=featurize, is_action=is_action)
+    networks = trained._networks | {
+        "s0": AutoEncoder.fit((x - trained._mean) / trained._std, hidden=5, epochs=20)
+    }
+    mixed = AANNComparison(
+        networks,
+        trained._scales,
+        trained._mean,
+        trained._std,
+        nu=5,
+        featurize=featurize,
+        is_action=is_action,
+    )
     test = sample(sources["s1"], 20, random.Random(8))
     assert_rows_close(mixed, test, literal_aann(mixed, test))
 
@@ -626,9 +713,13 @@ def test_aann_with_networks_of_different_widths_matches_the_window_mean():
 @pytest.mark.parametrize("kind", ["psle", "pslh", "aann"])
 def test_with_nu_equals_training_with_that_window(kind):
     sources, demos = random_demos(13, stages=20)
-    train = {"psle": PSLEComparison.train, "pslh": PSLHComparison.train,
-             "aann": lambda demos, nu: AANNComparison.train(
-                 demos, nu=nu, featurize=featurize, is_action=is_action, hidden=3, epochs=20)}[kind]
+    train = {
+        "psle": PSLEComparison.train,
+        "pslh": PSLHComparison.train,
+        "aann": lambda demos, nu: AANNComparison.train(
+            demos, nu=nu, featurize=featurize, is_action=is_action, hidden=3, epochs=20
+        ),
+    }[kind]
     test = sample(sources["s2"], 30, random.Random(3), purity=0.6)
     original = train(demos, nu=4)
     before = original.trace(test)
@@ -666,8 +757,15 @@ def literal_pslh_filter(recognizer, demos, sequence):
         b = [x for seq in demos[skill] for x in literal_activation(hypotheses, seq)]
         counts[skill] = (b, len(b))
     b_test = literal_activation(hypotheses, sequence)
-    e = np.array([[((counts[skill][0].count(h) + alpha) / (counts[skill][1] + alpha * symbols)) ** tau
-                   for skill in skills] for h in b_test])
+    e = np.array(
+        [
+            [
+                ((counts[skill][0].count(h) + alpha) / (counts[skill][1] + alpha * symbols)) ** tau
+                for skill in skills
+            ]
+            for h in b_test
+        ]
+    )
     transition = np.full((k, k), s / (k - 1) if k > 1 else 0.0)
     np.fill_diagonal(transition, 1 - s if k > 1 else 1.0)
     rows = []
@@ -683,15 +781,21 @@ def literal_pslh_filter(recognizer, demos, sequence):
 
 
 @settings(max_examples=10)
-@given(seed=st.integers(0, 10_000), switch=st.sampled_from([0.01, 0.3]),
-       tempering=st.sampled_from([1.0, 0.4, 2.0]), alpha=st.sampled_from([1.0, 0.25]))
+@given(
+    seed=st.integers(0, 10_000),
+    switch=st.sampled_from([0.01, 0.3]),
+    tempering=st.sampled_from([1.0, 0.4, 2.0]),
+    alpha=st.sampled_from([1.0, 0.25]),
+)
 def test_pslh_filter_equals_the_sum_over_all_skill_paths(seed, switch, tempering, alpha):
     sources, demos = random_demos(seed, skills=2, stages=15)
-    recognizer = PSLHFilter.train(demos, switch_probability=switch, tempering=tempering,
-                                  pseudo_count=alpha)
+    recognizer = PSLHFilter.train(
+        demos, switch_probability=switch, tempering=tempering, pseudo_count=alpha
+    )
     test = sample(sources["s1"], 4, random.Random(seed + 4), purity=0.6)
-    assert_rows_close(recognizer, test, literal_pslh_filter(recognizer, demos, test),
-                      read=lambda r: r.lambdas())
+    assert_rows_close(
+        recognizer, test, literal_pslh_filter(recognizer, demos, test), read=lambda r: r.lambdas()
+    )
 
 
 def test_pslh_filter_shares_pslh_counts_and_follows_a_switch_within_a_few_events():
@@ -709,8 +813,11 @@ def test_pslh_filter_shares_pslh_counts_and_follows_a_switch_within_a_few_events
 
 
 @settings(max_examples=20)
-@given(seed=st.integers(0, 10_000), switch=st.sampled_from([1e-4, 0.01, 0.2]),
-       tempering=st.sampled_from([0.3, 1.0, 3.0]))
+@given(
+    seed=st.integers(0, 10_000),
+    switch=st.sampled_from([1e-4, 0.01, 0.2]),
+    tempering=st.sampled_from([0.3, 1.0, 3.0]),
+)
 def test_pslh_filter_posterior_never_falls_below_its_bound(seed, switch, tempering):
     # The robustness argument of docs/recognition.md: after the transition
     # every skill has prior >= s / (K - 1), and one position's evidence
@@ -728,13 +835,16 @@ def test_pslh_filter_posterior_never_falls_below_its_bound(seed, switch, temperi
     assert trace.min() >= bound * (1 - 1e-9)
 
 
-@pytest.mark.parametrize("parameters, message", [
-    ({"switch_probability": 0.0}, "in \\(0, 1\\)"),
-    ({"switch_probability": 1.0}, "in \\(0, 1\\)"),
-    ({"tempering": 0.0}, "tempering must be a finite number > 0"),
-    ({"tempering": float("inf")}, "tempering must be a finite number > 0"),
-    ({"pseudo_count": -1.0}, "pseudo_count must be a finite number > 0"),
-])
+@pytest.mark.parametrize(
+    "parameters, message",
+    [
+        ({"switch_probability": 0.0}, "in \\(0, 1\\)"),
+        ({"switch_probability": 1.0}, "in \\(0, 1\\)"),
+        ({"tempering": 0.0}, "tempering must be a finite number > 0"),
+        ({"tempering": float("inf")}, "tempering must be a finite number > 0"),
+        ({"pseudo_count": -1.0}, "pseudo_count must be a finite number > 0"),
+    ],
+)
 def test_pslh_filter_parameters_outside_their_range_are_refused(parameters, message):
     demos = {"ab": ["abab"], "cd": ["cdcd"]}
     with pytest.raises(RecognizerError, match=message):
@@ -749,4 +859,6 @@ def test_pslh_filter_with_parameters_equals_training_with_them():
     changed = base.with_parameters(switch_probability=0.2, tempering=1.5)
     test = sample(sources["s2"], 30, random.Random(3))
     np.testing.assert_array_equal(
-        changed.trace(test), PSLHFilter.train(demos, switch_probability=0.2, tempering=1.5).trace(test))
+        changed.trace(test),
+        PSLHFilter.train(demos, switch_probability=0.2, tempering=1.5).trace(test),
+    )

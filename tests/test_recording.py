@@ -14,22 +14,29 @@ from hypothesis import given, settings, strategies as st
 from khepera.errors import RecordingError
 from khepera.events import ActionSet, Discretizer
 from khepera.recording import (
-    MAX_LINE_BYTES, Recorder, load_demonstrations, open_recording,
+    MAX_LINE_BYTES,
+    Recorder,
+    load_demonstrations,
+    open_recording,
 )
 from khepera.stage import Stage
 from test_recording_strategies import stage_lists
 
 json_values = st.recursive(
-    st.none() | st.booleans() | st.integers(-10**6, 10**6) | st.text(max_size=5)
+    st.none()
+    | st.booleans()
+    | st.integers(-(10**6), 10**6)
+    | st.text(max_size=5)
     | st.floats(allow_nan=False, allow_infinity=False),
-    lambda inner: st.lists(inner, max_size=3) | st.dictionaries(st.text(max_size=5), inner,
-                                                                max_size=3),
-    max_leaves=8)
+    lambda inner: (
+        st.lists(inner, max_size=3) | st.dictionaries(st.text(max_size=5), inner, max_size=3)
+    ),
+    max_leaves=8,
+)
 
 
 def _stage(k, t=None, action=(5, 5), proximity=(0,) * 8, **fields):
-    return Stage(k=k, t=k * 0.1 if t is None else t, action=action, proximity=proximity,
-                 **fields)
+    return Stage(k=k, t=k * 0.1 if t is None else t, action=action, proximity=proximity, **fields)
 
 
 def _write(path, stages, **header):
@@ -49,24 +56,41 @@ def recording_file(tmp_path):
 
 # -- round trips ------------------------------------------------------------------
 
+
 @settings(max_examples=60)
-@given(stages=stage_lists(),
-       skill=st.none() | st.text(min_size=1, max_size=10),
-       metadata=st.dictionaries(st.text(max_size=8), json_values, max_size=4),
-       baud=st.none() | st.sampled_from([9600, 38400, 115200]),
-       robot=st.none() | st.just({"bios": "5.02", "protocol": "5.01"}),
-       rate=st.floats(0.1, 1000))
+@given(
+    stages=stage_lists(),
+    skill=st.none() | st.text(min_size=1, max_size=10),
+    metadata=st.dictionaries(st.text(max_size=8), json_values, max_size=4),
+    baud=st.none() | st.sampled_from([9600, 38400, 115200]),
+    robot=st.none() | st.just({"bios": "5.02", "protocol": "5.01"}),
+    rate=st.floats(0.1, 1000),
+)
 def test_arbitrary_stages_and_headers_round_trip(stages, skill, metadata, baud, robot, rate):
     with tempfile.TemporaryDirectory() as directory:
         path = Path(directory) / "run.jsonl"
-        _write(path, stages, skill=skill, metadata=metadata, baud=baud, robot=robot,
-               rate_hz=rate, port="/dev/ttyUSB0")
+        _write(
+            path,
+            stages,
+            skill=skill,
+            metadata=metadata,
+            baud=baud,
+            robot=robot,
+            rate_hz=rate,
+            port="/dev/ttyUSB0",
+        )
         recording = open_recording(path)
     assert list(recording.stages) == stages
     assert not recording.truncated and recording.warnings == ()
     header = recording.header
-    assert (header.skill, header.metadata, header.baud, header.robot, header.rate_hz,
-            header.port) == (skill, metadata, baud, robot, rate, "/dev/ttyUSB0")
+    assert (
+        header.skill,
+        header.metadata,
+        header.baud,
+        header.robot,
+        header.rate_hz,
+        header.port,
+    ) == (skill, metadata, baud, robot, rate, "/dev/ttyUSB0")
     assert recording.discretizer == Discretizer()
 
 
@@ -81,14 +105,18 @@ def test_each_stage_is_on_disk_as_soon_as_on_stage_returns(tmp_path):
 
 def test_recording_discretizes_with_its_own_settings(tmp_path):
     actions = ActionSet([(2, 2), (0, 0)])
-    path = _write(tmp_path / "d.jsonl", [_stage(0, action=(2, 2), proximity=(500,) * 8)],
-                  discretizer=Discretizer((100, 400), actions))
+    path = _write(
+        tmp_path / "d.jsonl",
+        [_stage(0, action=(2, 2), proximity=(500,) * 8)],
+        discretizer=Discretizer((100, 400), actions),
+    )
     recording = open_recording(path)
     assert recording.discretizer == Discretizer((100, 400), actions)
     assert recording.events() == ["u:2,2", "y:22222222"]
 
 
 # -- cut files ------------------------------------------------------------------
+
 
 @settings(max_examples=40)
 @given(stage_lists(max_size=6), st.data())
@@ -128,6 +156,7 @@ def test_a_file_cut_inside_its_header_is_an_error(recording_file):
 
 # -- corrupt files --------------------------------------------------------------
 
+
 def _replace_line(path, number, text):
     lines = path.read_bytes().split(b"\n")
     lines[number - 1] = text if isinstance(text, bytes) else text.encode()
@@ -146,29 +175,31 @@ def _edit_stage(path, number, **changes):
     path.write_text("\n".join(lines))
 
 
-@pytest.mark.parametrize("changes, problem", [
-    ({"proximity": [0] * 7}, r"proximity is .*not a list of 8 integers"),
-    ({"proximity": [0] * 7 + [1024]}, r"proximity value 1024 is outside 0\.\.1023"),
-    ({"proximity": "00000000"}, r"proximity is '00000000'"),
-    ({"action": [5, 5.0]}, r"action holds 5\.0, which is not an integer"),
-    ({"action": [200, 0]}, r"action value 200 is outside -127\.\.127"),
-    ({"action": [9, 9]}, r"action \[9, 9\] is not in the header's action set"),
-    ({"ambient": [True] * 8}, r"ambient holds True"),
-    ({"position": [2**31, 0]}, r"position value 2147483648 is outside"),
-    ({"speed": [0]}, r"speed is \[0\]"),
-    ({"k": -1}, r"k is -1"),
-    ({"k": "3"}, r"k is '3'"),
-    ({"k": 2}, r"stage k=2 follows k=2: stage numbers must increase"),
-    ({"t": 0.05}, r"stage k=3 at t=0\.05 s is earlier than k=2"),
-    ({"t": None}, r"t is None"),
-    ({"marks": "load"}, r"marks is 'load'"),
-    ({"marks": ["load", "load"]}, r"names a skill twice"),
-    ({"marks": [""]}, r"marks holds ''"),
-    ({"marks": KeyError}, r"the stage lacks marks"),
-    ({"colour": "red"}, r"unknown fields colour"),
-])
-def test_wrong_types_and_values_name_the_file_line_and_problem(recording_file, changes,
-                                                               problem):
+@pytest.mark.parametrize(
+    "changes, problem",
+    [
+        ({"proximity": [0] * 7}, r"proximity is .*not a list of 8 integers"),
+        ({"proximity": [0] * 7 + [1024]}, r"proximity value 1024 is outside 0\.\.1023"),
+        ({"proximity": "00000000"}, r"proximity is '00000000'"),
+        ({"action": [5, 5.0]}, r"action holds 5\.0, which is not an integer"),
+        ({"action": [200, 0]}, r"action value 200 is outside -127\.\.127"),
+        ({"action": [9, 9]}, r"action \[9, 9\] is not in the header's action set"),
+        ({"ambient": [True] * 8}, r"ambient holds True"),
+        ({"position": [2**31, 0]}, r"position value 2147483648 is outside"),
+        ({"speed": [0]}, r"speed is \[0\]"),
+        ({"k": -1}, r"k is -1"),
+        ({"k": "3"}, r"k is '3'"),
+        ({"k": 2}, r"stage k=2 follows k=2: stage numbers must increase"),
+        ({"t": 0.05}, r"stage k=3 at t=0\.05 s is earlier than k=2"),
+        ({"t": None}, r"t is None"),
+        ({"marks": "load"}, r"marks is 'load'"),
+        ({"marks": ["load", "load"]}, r"names a skill twice"),
+        ({"marks": [""]}, r"marks holds ''"),
+        ({"marks": KeyError}, r"the stage lacks marks"),
+        ({"colour": "red"}, r"unknown fields colour"),
+    ],
+)
+def test_wrong_types_and_values_name_the_file_line_and_problem(recording_file, changes, problem):
     path, _ = recording_file
     _edit_stage(path, 5, **changes)
     with pytest.raises(RecordingError, match=rf"demo\.jsonl, line 5: .*{problem}") as caught:
@@ -177,15 +208,19 @@ def test_wrong_types_and_values_name_the_file_line_and_problem(recording_file, c
     assert message.endswith(".") and "\n" not in message
 
 
-@pytest.mark.parametrize("line, problem", [
-    (b"{\"k\": 3,", r"not valid JSON"),
-    (b"", r"not valid JSON"),
-    (b"\xff\xfe\x00garbage", r"byte 0 is not UTF-8"),
-    (b"[1, 2, 3]", r"not a JSON object"),
-    (b'{"k": NaN}', r"not valid JSON"),
-    (b'{"k": 1' + b"1" * 5000 + b"}", r"not valid JSON"),
-    (b"[" * 100_000 + b"]" * 100_000, r"nested too deeply|not valid JSON"),
-], ids=["cut", "empty", "binary", "array", "nan", "long-int", "deep"])
+@pytest.mark.parametrize(
+    "line, problem",
+    [
+        (b'{"k": 3,', r"not valid JSON"),
+        (b"", r"not valid JSON"),
+        (b"\xff\xfe\x00garbage", r"byte 0 is not UTF-8"),
+        (b"[1, 2, 3]", r"not a JSON object"),
+        (b'{"k": NaN}', r"not valid JSON"),
+        (b'{"k": 1' + b"1" * 5000 + b"}", r"not valid JSON"),
+        (b"[" * 100_000 + b"]" * 100_000, r"nested too deeply|not valid JSON"),
+    ],
+    ids=["cut", "empty", "binary", "array", "nan", "long-int", "deep"],
+)
 def test_a_corrupt_line_in_the_middle_is_an_error_naming_it(recording_file, line, problem):
     path, _ = recording_file
     _replace_line(path, 4, line)
@@ -208,18 +243,21 @@ def _edit_header(path, **changes):
     path.write_text("\n".join(lines))
 
 
-@pytest.mark.parametrize("changes, problem", [
-    ({"version": 2}, r"format version 2 is not supported"),
-    ({"format": "rosbag"}, r"not a khepera recording"),
-    ({"rate_hz": 0}, r"rate_hz is 0"),
-    ({"baud": "fast"}, r"baud is 'fast'"),
-    ({"skill": ""}, r"skill is ''"),
-    ({"start": "yesterday"}, r"start 'yesterday' is not an ISO 8601 time"),
-    ({"metadata": []}, r"metadata is \[\]"),
-    ({"robot": {"bios": 5.02}}, r"robot is"),
-    ({"discretizer": {"format": "khepera-discretizer"}}, r"discretizer settings: missing"),
-    ({"extra": 1}, r"unknown fields extra"),
-])
+@pytest.mark.parametrize(
+    "changes, problem",
+    [
+        ({"version": 2}, r"format version 2 is not supported"),
+        ({"format": "rosbag"}, r"not a khepera recording"),
+        ({"rate_hz": 0}, r"rate_hz is 0"),
+        ({"baud": "fast"}, r"baud is 'fast'"),
+        ({"skill": ""}, r"skill is ''"),
+        ({"start": "yesterday"}, r"start 'yesterday' is not an ISO 8601 time"),
+        ({"metadata": []}, r"metadata is \[\]"),
+        ({"robot": {"bios": 5.02}}, r"robot is"),
+        ({"discretizer": {"format": "khepera-discretizer"}}, r"discretizer settings: missing"),
+        ({"extra": 1}, r"unknown fields extra"),
+    ],
+)
 def test_a_bad_header_is_an_error_naming_line_one(recording_file, changes, problem):
     path, _ = recording_file
     _edit_header(path, **changes)
@@ -277,7 +315,7 @@ def test_damaged_recordings_give_a_typed_error_or_well_formed_stages(data):
         content = bytearray(original)
         for _ in range(data.draw(st.integers(1, 4), label="edits")):
             position = data.draw(st.integers(0, len(content) - 1), label="position")
-            content[position:position + 1] = data.draw(st.binary(max_size=3), label="bytes")
+            content[position : position + 1] = data.draw(st.binary(max_size=3), label="bytes")
         path.write_bytes(bytes(content))
         try:
             recording = open_recording(path)
@@ -292,13 +330,17 @@ def test_damaged_recordings_give_a_typed_error_or_well_formed_stages(data):
 
 # -- the recorder refuses what it could not read back ------------------------------
 
-@pytest.mark.parametrize("stage, problem", [
-    (_stage(1, proximity=(0,) * 7), "proximity"),
-    (_stage(1, action=(9, 9)), r"action \[9, 9\] is not in the header's action set"),
-    (_stage(1, t=float("nan")), "t is nan"),
-    (_stage(1, marks=frozenset({3})), "marks holds 3"),
-    (_stage(1, ambient=(0.5,) * 8), "ambient holds 0.5"),
-])
+
+@pytest.mark.parametrize(
+    "stage, problem",
+    [
+        (_stage(1, proximity=(0,) * 7), "proximity"),
+        (_stage(1, action=(9, 9)), r"action \[9, 9\] is not in the header's action set"),
+        (_stage(1, t=float("nan")), "t is nan"),
+        (_stage(1, marks=frozenset({3})), "marks holds 3"),
+        (_stage(1, ambient=(0.5,) * 8), "ambient holds 0.5"),
+    ],
+)
 def test_the_recorder_refuses_a_stage_it_could_not_read_back(tmp_path, stage, problem):
     path = tmp_path / "r.jsonl"
     with Recorder(path, port="sim://", rate_hz=10) as recorder:
@@ -357,10 +399,9 @@ def test_fsync_at_least_once_a_second_of_wall_time_and_on_close(tmp_path, monkey
 
     monkeypatch.setattr("khepera.recording.os.fsync", counting_fsync)
     now = [0.0]
-    recorder = Recorder(tmp_path / "r.jsonl", port="sim://", rate_hz=10,
-                        monotonic=lambda: now[0])
+    recorder = Recorder(tmp_path / "r.jsonl", port="sim://", rate_hz=10, monotonic=lambda: now[0])
     recorder_box["recorder"] = recorder
-    for k in range(25):          # 0.25 s of wall time per stage: 6.25 s in all
+    for k in range(25):  # 0.25 s of wall time per stage: 6.25 s in all
         recorder.on_stage(_stage(k))
         now[0] += 0.25
     recorder.close()
@@ -370,9 +411,14 @@ def test_fsync_at_least_once_a_second_of_wall_time_and_on_close(tmp_path, monkey
 
 # -- loading a set of demonstrations ------------------------------------------------
 
+
 def test_demonstrations_are_grouped_by_skill_in_file_order(tmp_path):
-    for name, skill in [("b_load.jsonl", "load"), ("a_load.jsonl", "load"),
-                        ("c_unload.jsonl", "unload"), ("d_full.jsonl", None)]:
+    for name, skill in [
+        ("b_load.jsonl", "load"),
+        ("a_load.jsonl", "load"),
+        ("c_unload.jsonl", "unload"),
+        ("d_full.jsonl", None),
+    ]:
         _write(tmp_path / name, [_stage(0)], skill=skill)
     (tmp_path / "notes.txt").write_text("not a recording")
     groups = load_demonstrations(tmp_path)
@@ -385,8 +431,11 @@ def test_demonstrations_are_grouped_by_skill_in_file_order(tmp_path):
 def test_demonstrations_made_with_other_settings_are_refused(tmp_path):
     _write(tmp_path / "a.jsonl", [_stage(0)], skill="load")
     _write(tmp_path / "b.jsonl", [_stage(0)], skill="load", discretizer=Discretizer((250, 450)))
-    with pytest.raises(RecordingError, match=r"b\.jsonl was discretized with other proximity "
-                                             r"thresholds"):
+    with pytest.raises(
+        RecordingError,
+        match=r"b\.jsonl was discretized with other proximity "
+        r"thresholds",
+    ):
         load_demonstrations(tmp_path)
     with pytest.raises(RecordingError, match=r"a\.jsonl was discretized"):
         load_demonstrations([tmp_path / "a.jsonl"], discretizer=Discretizer((250, 450)))

@@ -49,8 +49,9 @@ def expected_stage(k: int) -> Stage:
 @pytest.mark.skipif(not hasattr(signal, "SIGKILL"), reason="needs POSIX SIGKILL")
 def test_sigkill_mid_run_keeps_every_reported_stage_and_invents_none(tmp_path):
     path = tmp_path / "killed.jsonl"
-    child = subprocess.Popen([sys.executable, "-c", CHILD, str(path)],
-                             stdout=subprocess.PIPE, stderr=subprocess.PIPE)
+    child = subprocess.Popen(
+        [sys.executable, "-c", CHILD, str(path)], stdout=subprocess.PIPE, stderr=subprocess.PIPE
+    )
     reported = -1
     try:
         # Well past the first fsync (one second of wall time at 100 stages/s).

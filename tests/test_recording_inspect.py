@@ -30,11 +30,14 @@ def _run_cli(*argv):
 @pytest.fixture
 def demo(tmp_path):
     marks = [{"load"}, {"load"}, {"load", "corridor"}, set(), {"corridor"}]
-    ks = [0, 1, 2, 5, 6]                      # stages 3 and 4 were dropped
-    stages = [Stage(k, k * 0.1, (5, 5) if k < 5 else (0, 0), (0,) * 7 + (500,),
-                    marks=frozenset(m)) for k, m in zip(ks, marks)]
-    return _record(tmp_path / "demo.jsonl", stages, skill="load",
-                   robot={"bios": "5.02", "protocol": "5.01"})
+    ks = [0, 1, 2, 5, 6]  # stages 3 and 4 were dropped
+    stages = [
+        Stage(k, k * 0.1, (5, 5) if k < 5 else (0, 0), (0,) * 7 + (500,), marks=frozenset(m))
+        for k, m in zip(ks, marks)
+    ]
+    return _record(
+        tmp_path / "demo.jsonl", stages, skill="load", robot={"bios": "5.02", "protocol": "5.01"}
+    )
 
 
 def test_summary_counts_stages_marks_actions_and_dropped_stages(demo):
@@ -66,7 +69,8 @@ def test_inspect_says_when_a_file_was_cut_off(demo, capsys):
 def test_inspect_json_is_the_summary(demo, capsys):
     assert _run_cli("inspect", str(demo), "--json") == 0
     assert json.loads(capsys.readouterr().out) == json.loads(
-        json.dumps(summarize(open_recording(demo))))
+        json.dumps(summarize(open_recording(demo)))
+    )
 
 
 def test_inspect_of_a_corrupt_file_is_a_recording_error(tmp_path):

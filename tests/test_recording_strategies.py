@@ -22,17 +22,21 @@ def stage_lists(draw, max_size: int = 20, marks=skill_names):
     t = draw(st.floats(0, 1e6, allow_nan=False, allow_infinity=False))
     stages = []
     for _ in range(count):
-        stages.append(Stage(
-            k=k,
-            t=t,
-            action=draw(st.sampled_from(DEFAULT_ACTIONS.pairs)),
-            proximity=draw(sensor_values),
-            ambient=draw(st.none() | sensor_values),
-            position=draw(st.none() | st.tuples(st.integers(-2**31, 2**31 - 1),
-                                                  st.integers(-2**31, 2**31 - 1))),
-            speed=draw(st.none() | st.tuples(st.integers(-255, 255), st.integers(-255, 255))),
-            marks=frozenset(draw(st.lists(marks, max_size=3))),
-        ))
+        stages.append(
+            Stage(
+                k=k,
+                t=t,
+                action=draw(st.sampled_from(DEFAULT_ACTIONS.pairs)),
+                proximity=draw(sensor_values),
+                ambient=draw(st.none() | sensor_values),
+                position=draw(
+                    st.none()
+                    | st.tuples(st.integers(-(2**31), 2**31 - 1), st.integers(-(2**31), 2**31 - 1))
+                ),
+                speed=draw(st.none() | st.tuples(st.integers(-255, 255), st.integers(-255, 255))),
+                marks=frozenset(draw(st.lists(marks, max_size=3))),
+            )
+        )
         k += draw(st.integers(1, 3))
         t += draw(st.sampled_from([0.0, 0.1, 0.05, 1.0 / 3.0, 2.5]))
     return stages

@@ -16,8 +16,7 @@ from hypothesis import strategies as st
 
 from khepera import protocol as p
 from khepera import robot as robot_module
-from khepera.errors import (CommandRefused, ConfigError, KheperaTimeout, PortError,
-                            ProtocolError)
+from khepera.errors import CommandRefused, ConfigError, KheperaTimeout, PortError, ProtocolError
 from khepera.robot import Khepera, probe, stop_motors_on_signals
 from test_robot_fakeport import ScriptedPort, TinyRobot
 
@@ -82,8 +81,16 @@ def test_bad_arguments_never_reach_the_wire():
     assert port.written == b""
 
 
-@pytest.mark.parametrize("kwargs", [dict(timeout=0), dict(timeout=float("nan")),
-                                    dict(retries=-1), dict(retries=1.5), dict(baudrate=0)])
+@pytest.mark.parametrize(
+    "kwargs",
+    [
+        dict(timeout=0),
+        dict(timeout=float("nan")),
+        dict(retries=-1),
+        dict(retries=1.5),
+        dict(baudrate=0),
+    ],
+)
 def test_bad_driver_settings_are_config_errors(kwargs):
     with pytest.raises(ConfigError):
         Khepera("fake://", port=ScriptedPort(TinyRobot()), **kwargs)
@@ -91,13 +98,17 @@ def test_bad_driver_settings_are_config_errors(kwargs):
 
 # --- recovery ----------------------------------------------------------------
 
-@pytest.mark.parametrize("fault,counter", [
-    ("garbage", "discarded_lines"),
-    ("noise", "discarded_lines"),
-    ("drop", "timeouts"),
-    ("late", "timeouts"),
-    ("banner", "resets_seen"),
-])
+
+@pytest.mark.parametrize(
+    "fault,counter",
+    [
+        ("garbage", "discarded_lines"),
+        ("noise", "discarded_lines"),
+        ("drop", "timeouts"),
+        ("late", "timeouts"),
+        ("banner", "resets_seen"),
+    ],
+)
 def test_the_driver_recovers_by_retry_and_counts_it(fault, counter):
     robot, port = make(faults={0: fault})
     assert robot.read_proximity() == p.Proximity(TinyRobot.PROXIMITY)
@@ -126,9 +137,9 @@ def test_a_reply_trickling_in_byte_by_byte_is_framed():
 
 def test_a_late_reply_to_an_earlier_attempt_is_drained_before_the_next_command():
     robot, port = make(faults={0: "late"}, late_by=TIMEOUT * 1.5)
-    assert robot.read_adc(1) == p.AdcValue(100)   # attempt 1 timed out, 2 answered
-    port.clock.sleep(TIMEOUT)                      # the late i,100 has now arrived
-    assert robot.read_adc(3) == p.AdcValue(300)   # ... and is not taken for I,3
+    assert robot.read_adc(1) == p.AdcValue(100)  # attempt 1 timed out, 2 answered
+    port.clock.sleep(TIMEOUT)  # the late i,100 has now arrived
+    assert robot.read_adc(3) == p.AdcValue(300)  # ... and is not taken for I,3
     assert robot.stats.drained_bytes == len(b"i,100\r\n")
 
 
@@ -165,7 +176,7 @@ def test_a_timed_out_attempt_changes_the_port_timeout_only_near_its_deadline():
     waits = log.assigned
     assert waits[0] == robot.connection.poll and len(waits) <= 3
     assert all(0 < t <= robot.connection.poll for t in waits)
-    assert all(a != b for a, b in zip(waits, waits[1:]))   # only when it changes
+    assert all(a != b for a, b in zip(waits, waits[1:]))  # only when it changes
 
 
 @pytest.mark.parametrize("retries", [0, 1, 3])
@@ -194,8 +205,7 @@ def test_garbage_every_time_gives_up_with_a_protocol_error_quoting_it():
 
 
 def test_a_refusal_every_time_gives_up_with_command_refused():
-    robot, port = make(respond=lambda data: b"z,Protocol error\r\n" * data.count(b"\r"),
-                       retries=1)
+    robot, port = make(respond=lambda data: b"z,Protocol error\r\n" * data.count(b"\r"), retries=1)
     with pytest.raises(CommandRefused, match="refused D,1,1"):
         robot.set_speed(1, 1)
     assert robot.stats.refusals == 2
@@ -215,6 +225,7 @@ def test_loop_url_echoes_our_command_and_times_out_naming_what_it_saw():
 
 
 # --- stopping ------------------------------------------------------------------
+
 
 def test_leaving_a_with_block_by_an_exception_puts_a_stop_on_the_wire():
     port = ScriptedPort(TinyRobot())
@@ -258,13 +269,28 @@ def test_sigterm_stops_the_motors_and_unwinds_the_with_block():
 
 # --- pipelining ----------------------------------------------------------------
 
+
 def test_pipelined_reads_return_the_right_reply_to_each_command():
     robot, port = make()
-    commands = [p.build("N"), p.build("E"), p.build("I", 2), p.build("H"), p.build("I", 5),
-                p.build("D", 1, 1), p.build("R", 9)]
+    commands = [
+        p.build("N"),
+        p.build("E"),
+        p.build("I", 2),
+        p.build("H"),
+        p.build("I", 5),
+        p.build("D", 1, 1),
+        p.build("R", 9),
+    ]
     replies = robot.pipeline(commands)
-    assert replies == [p.Proximity(TinyRobot.PROXIMITY), p.Speed(3, -3), p.AdcValue(200),
-                       p.Position(100, -100), p.AdcValue(500), p.Ack("D"), p.BusByte(9)]
+    assert replies == [
+        p.Proximity(TinyRobot.PROXIMITY),
+        p.Speed(3, -3),
+        p.AdcValue(200),
+        p.Position(100, -100),
+        p.AdcValue(500),
+        p.Ack("D"),
+        p.BusByte(9),
+    ]
     assert len(port.writes) == 1  # back to back, one write
 
 
@@ -290,14 +316,19 @@ def test_setters_are_replayed_in_order_so_the_last_one_wins():
 
 
 _PIPELINE_COMMANDS = st.lists(
-    st.one_of(st.integers(0, 5).map(lambda c: p.build("I", c)),
-              st.integers(0, 63).map(lambda a: p.build("R", a)),
-              st.sampled_from([p.build("N"), p.build("E"), p.build("H"), p.build("D", 2, 2)])),
-    min_size=1, max_size=8)
-_FAULTS = st.dictionaries(st.integers(0, 12),
-                          st.sampled_from(["drop", "garbage", "noise", "banner", "stray",
-                                           "trickle"]),
-                          max_size=4)
+    st.one_of(
+        st.integers(0, 5).map(lambda c: p.build("I", c)),
+        st.integers(0, 63).map(lambda a: p.build("R", a)),
+        st.sampled_from([p.build("N"), p.build("E"), p.build("H"), p.build("D", 2, 2)]),
+    ),
+    min_size=1,
+    max_size=8,
+)
+_FAULTS = st.dictionaries(
+    st.integers(0, 12),
+    st.sampled_from(["drop", "garbage", "noise", "banner", "stray", "trickle"]),
+    max_size=4,
+)
 
 
 @settings(max_examples=150)
@@ -315,16 +346,20 @@ def test_under_faults_a_pipeline_never_returns_a_reply_to_another_command(comman
 
 # --- opening and probing -------------------------------------------------------
 
+
 def test_a_missing_port_is_a_port_error_listing_the_ports_that_exist():
     with pytest.raises(PortError, match=r"/dev/ttyNOPE: no such port \(ports here: .*sim://"):
         Khepera("/dev/ttyNOPE")
 
 
-@pytest.mark.parametrize("number,words", [(errno.EACCES, "dialout"), (errno.EBUSY, "busy"),
-                                          (errno.ENOENT, "no such port")])
+@pytest.mark.parametrize(
+    "number,words",
+    [(errno.EACCES, "dialout"), (errno.EBUSY, "busy"), (errno.ENOENT, "no such port")],
+)
 def test_opening_errors_say_what_to_do(monkeypatch, number, words):
     def refuse(url, **options):
         raise serial.SerialException(number, f"could not open port {url}: {os.strerror(number)}")
+
     monkeypatch.setattr(serial, "serial_for_url", refuse)
     with pytest.raises(PortError, match=words):
         Khepera("/dev/ttyUSB7")
@@ -336,10 +371,16 @@ def test_the_port_is_opened_8n2_at_the_given_rate(monkeypatch):
     def fake_open(url, **options):
         seen.update(options, url=url)
         return ScriptedPort(TinyRobot())
+
     monkeypatch.setattr(serial, "serial_for_url", fake_open)
     robot = Khepera("/dev/ttyUSB0", baudrate=9600, timeout=0.2)
-    assert (seen["url"], seen["baudrate"], seen["bytesize"], seen["parity"], seen["stopbits"]) \
-        == ("/dev/ttyUSB0", 9600, 8, "N", 2)
+    assert (seen["url"], seen["baudrate"], seen["bytesize"], seen["parity"], seen["stopbits"]) == (
+        "/dev/ttyUSB0",
+        9600,
+        8,
+        "N",
+        2,
+    )
     assert robot.url == "/dev/ttyUSB0" and isinstance(robot.port, ScriptedPort)
 
 
@@ -353,6 +394,7 @@ def _robot_at(right_rate):
         if baudrate == right_rate:
             return ScriptedPort(TinyRobot())
         return ScriptedPort(TinyRobot(), always="garbage")
+
     return open_port, opened
 
 

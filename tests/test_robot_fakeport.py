@@ -104,10 +104,10 @@ class ScriptedPort:
         out = bytearray()
         while self._arrivals and self._arrivals[0][0] <= self.clock.now() and len(out) < size:
             t, chunk = self._arrivals.pop(0)
-            take = chunk[:size - len(out)]
+            take = chunk[: size - len(out)]
             out += take
             if len(take) < len(chunk):
-                self._arrivals.insert(0, (t, chunk[len(take):]))
+                self._arrivals.insert(0, (t, chunk[len(take) :]))
         return bytes(out)
 
     def reset_input_buffer(self) -> None:
@@ -160,6 +160,7 @@ class TinyRobot:
 
     def __call__(self, data: bytes) -> bytes:
         from khepera import protocol as p
+
         self._buffer += data
         *lines, self._buffer = self._buffer.split(b"\r")
         out = b""
@@ -167,10 +168,12 @@ class TinyRobot:
             fields = line.split(b",")
             letter = fields[0].decode()
             replies = {
-                "B": p.Versions("5.02", "5.01"), "E": p.Speed(3, -3),
+                "B": p.Versions("5.02", "5.01"),
+                "E": p.Speed(3, -3),
                 "H": p.Position(100, -100),
                 "K": p.MotionStatus(True, 0, 0, True, 0, 0),
-                "N": p.Proximity(self.PROXIMITY), "O": p.Ambient((500,) * 8),
+                "N": p.Proximity(self.PROXIMITY),
+                "O": p.Ambient((500,) * 8),
             }
             if letter in replies:
                 out += format_reply(replies[letter])
@@ -179,8 +182,13 @@ class TinyRobot:
             elif letter == "R":
                 out += format_reply(p.BusByte(int(fields[1])))
             elif letter == "T":
-                out += format_reply(p.TurretReply(int(fields[1]), fields[2].decode().lower(),
-                                                  tuple(int(v) for v in fields[3:])))
+                out += format_reply(
+                    p.TurretReply(
+                        int(fields[1]),
+                        fields[2].decode().lower(),
+                        tuple(int(v) for v in fields[3:]),
+                    )
+                )
             elif letter in p.COMMANDS:
                 out += format_reply(Ack(letter))
             else:
@@ -188,10 +196,8 @@ class TinyRobot:
         return out
 
 
-
-
-
 # The fake port is a test instrument: check it behaves like a serial port.
+
 
 def test_the_fake_port_honours_the_read_timeout_in_virtual_time():
     port = ScriptedPort(lambda data: b"")

@@ -62,11 +62,23 @@ def test_a_refusal_shorter_than_any_reply_is_still_seen():
         robot.read_proximity()
 
 
-@pytest.mark.parametrize("pending, due", [
-    (b"", 2), (b"n", 1), (b"z", 1), (b"z,Prot", 2), (b"n,", 16), (b"n,1", 15),
-    (b"n,12,", 14), (b"n,1,2,3,4,5,6,7,", 2), (b"n,1,2,3,4,5,6,7,8", 1),
-    (b"n,1,2,3,4,5,6,7,8\r", 1), (b"d", 1), (b"x,1", 1),
-])
+@pytest.mark.parametrize(
+    "pending, due",
+    [
+        (b"", 2),
+        (b"n", 1),
+        (b"z", 1),
+        (b"z,Prot", 2),
+        (b"n,", 16),
+        (b"n,1", 15),
+        (b"n,12,", 14),
+        (b"n,1,2,3,4,5,6,7,", 2),
+        (b"n,1,2,3,4,5,6,7,8", 1),
+        (b"n,1,2,3,4,5,6,7,8\r", 1),
+        (b"d", 1),
+        (b"x,1", 1),
+    ],
+)
 def test_bytes_due_never_exceeds_what_a_valid_line_still_needs(pending, due):
     assert p.bytes_due(p.build("N"), pending) == due
 

@@ -26,13 +26,32 @@ def exchange(fw, command: p.Command) -> p.Reply:
 
 # --- codec against the firmware, no port ------------------------------------
 
+
 def test_every_command_of_the_table_round_trips_through_the_firmware():
     fw = firmware()
-    replies = {letter: exchange(fw, p.build(letter, *args)) for letter, args in [
-        ("A", (3800, 800, 100)), ("B", ()), ("C", (100, -100)), ("D", (5, -5)), ("E", ()),
-        ("F", (3000, 20, 4000)), ("G", (0, 0)), ("H", ()), ("I", (0,)),
-        ("J", (20, 64, 20, 64)), ("K", ()), ("L", (0, 1)), ("N", ()), ("O", ()),
-        ("P", (10, 10)), ("R", (3,)), ("T", (1, "S", 5)), ("W", (7, 3))]}
+    replies = {
+        letter: exchange(fw, p.build(letter, *args))
+        for letter, args in [
+            ("A", (3800, 800, 100)),
+            ("B", ()),
+            ("C", (100, -100)),
+            ("D", (5, -5)),
+            ("E", ()),
+            ("F", (3000, 20, 4000)),
+            ("G", (0, 0)),
+            ("H", ()),
+            ("I", (0,)),
+            ("J", (20, 64, 20, 64)),
+            ("K", ()),
+            ("L", (0, 1)),
+            ("N", ()),
+            ("O", ()),
+            ("P", (10, 10)),
+            ("R", (3,)),
+            ("T", (1, "S", 5)),
+            ("W", (7, 3)),
+        ]
+    }
     assert set(replies) == set(p.COMMANDS)
     for letter in "ACDFGJLPW":
         assert replies[letter] == p.Ack(letter)
@@ -49,9 +68,13 @@ def _raw(letter: str, args) -> bytes:
     return ",".join([letter] + [str(a) for a in args]).encode() + b"\r"
 
 
-_ANY_INT = st.one_of(st.integers(-300, 300), st.integers(-2**33, 2**33),
-                     st.sampled_from([0, 1, -1, 63, 64, 127, 128, 255, 256, 1023, 1024,
-                                      2**23 - 2, 2**23 - 1, 2**31 - 1, 2**31]))
+_ANY_INT = st.one_of(
+    st.integers(-300, 300),
+    st.integers(-(2**33), 2**33),
+    st.sampled_from(
+        [0, 1, -1, 63, 64, 127, 128, 255, 256, 1023, 1024, 2**23 - 2, 2**23 - 1, 2**31 - 1, 2**31]
+    ),
+)
 
 
 @settings(max_examples=300)
@@ -84,8 +107,11 @@ def test_random_arguments_are_answered_exactly_or_refused(letter, data):
 
 
 @settings(max_examples=100)
-@given(turret=st.integers(-2, 260), letter=st.sampled_from(["S", "B", "s", "?"]),
-       values=st.lists(st.integers(-2**31, 2**31 - 1), max_size=3))
+@given(
+    turret=st.integers(-2, 260),
+    letter=st.sampled_from(["S", "B", "s", "?"]),
+    values=st.lists(st.integers(-(2**31), 2**31 - 1), max_size=3),
+)
 def test_turret_pass_through_stores_and_returns_values_or_is_refused(turret, letter, values):
     fw = firmware()
     try:
@@ -101,11 +127,13 @@ def test_turret_pass_through_stores_and_returns_values_or_is_refused(turret, let
         assert turret != 1 or not values
         return
     if values:
-        assert exchange(fw, p.build_turret(turret, letter)) == \
-            p.TurretReply(turret, letter.lower(), tuple(values))
+        assert exchange(fw, p.build_turret(turret, letter)) == p.TurretReply(
+            turret, letter.lower(), tuple(values)
+        )
 
 
 # --- the driver over sim:// --------------------------------------------------
+
 
 def test_the_driver_drives_the_simulated_robot_through_the_whole_command_set():
     with Khepera(SIM) as robot:
@@ -180,10 +208,16 @@ def test_pipelined_reads_over_sim_return_the_right_reply_to_each_command():
     with Khepera(SIM) as robot:
         robot.write_bus(11, 1)
         robot.write_bus(22, 2)
-        replies = robot.pipeline([p.build("R", 2), p.build("N"), p.build("R", 1),
-                                  p.build("B"), p.build("R", 0)])
-    assert replies == [p.BusByte(22), p.Proximity(DEFAULT_PROXIMITY), p.BusByte(11),
-                       p.Versions("5.02", "5.01"), p.BusByte(0)]
+        replies = robot.pipeline(
+            [p.build("R", 2), p.build("N"), p.build("R", 1), p.build("B"), p.build("R", 0)]
+        )
+    assert replies == [
+        p.BusByte(22),
+        p.Proximity(DEFAULT_PROXIMITY),
+        p.BusByte(11),
+        p.Versions("5.02", "5.01"),
+        p.BusByte(0),
+    ]
 
 
 def test_probe_finds_the_rate_of_the_simulated_robot():

@@ -12,8 +12,14 @@ from hypothesis import strategies as st
 
 from fakes import sensors
 from fakes.arena import Pose, load_arena
-from fakes.sensors import (FLOOR_RANGE, SENSOR_POSES, ir_response,
-                           prepare_walls, ray_hits, sensor_floors)
+from fakes.sensors import (
+    FLOOR_RANGE,
+    SENSOR_POSES,
+    ir_response,
+    prepare_walls,
+    ray_hits,
+    sensor_floors,
+)
 from fakes.world import World
 
 R = World.robot_radius
@@ -33,9 +39,18 @@ def facing_left_wall(world: World, sensor: int, gap: float) -> tuple[int, ...]:
 
 # --- response curve --------------------------------------------------------
 
+
 def test_response_curve_passes_through_the_documented_points():
-    for distance, value in [(10, 1000), (20, 450), (30, 275), (40, 190), (50, 150),
-                            (60, 125), (80, 100), (100, 80)]:
+    for distance, value in [
+        (10, 1000),
+        (20, 450),
+        (30, 275),
+        (40, 190),
+        (50, 150),
+        (60, 125),
+        (80, 100),
+        (100, 80),
+    ]:
         assert ir_response(distance) == pytest.approx(value)
 
 
@@ -58,6 +73,7 @@ def test_interpolates_between_points():
 
 # --- ray casting -------------------------------------------------------------
 
+
 def test_ray_hits_a_wall_at_the_hand_computed_range():
     walls = prepare_walls(np.array([[100.0, -50.0, 100.0, 50.0]]))
     origins = np.array([[0.0, 0.0], [0.0, 0.0], [0.0, 0.0], [0.0, 60.0]])
@@ -65,8 +81,8 @@ def test_ray_hits_a_wall_at_the_hand_computed_range():
     hits = ray_hits(origins, directions, walls, np.zeros((0, 3)))
     assert hits[0] == pytest.approx(100.0)
     assert hits[1] == pytest.approx(100.0 / math.cos(0.3))
-    assert hits[2] == math.inf       # pointing away
-    assert hits[3] == math.inf       # passes beyond the wall's end
+    assert hits[2] == math.inf  # pointing away
+    assert hits[3] == math.inf  # passes beyond the wall's end
 
 
 def test_a_ray_parallel_to_a_wall_misses_it():
@@ -87,6 +103,7 @@ def test_ray_hits_the_near_side_of_a_circle_and_the_nearest_obstacle_wins():
 
 # --- readings in the world ----------------------------------------------------
 
+
 @pytest.mark.parametrize("sensor", range(8))
 def test_a_robot_20_mm_from_a_wall_reads_about_450_on_the_sensor_facing_it(sensor):
     clean = facing_left_wall(box(), sensor, 20.0)[sensor]
@@ -105,7 +122,9 @@ def test_front_sensors_facing_a_wall_and_the_back_ones_seeing_nothing():
 @pytest.mark.parametrize("sensor", [0, 2, 5, 6])
 def test_closer_walls_read_higher(sensor):
     world = box()
-    readings = [facing_left_wall(world, sensor, gap)[sensor] for gap in (0.5, 5, 10, 20, 40, 60, 90)]
+    readings = [
+        facing_left_wall(world, sensor, gap)[sensor] for gap in (0.5, 5, 10, 20, 40, 60, 90)
+    ]
     assert readings == sorted(readings, reverse=True)
     assert readings[0] > 1000
     assert readings[-1] < 120
@@ -138,6 +157,7 @@ def test_values_are_integers_in_range():
 
 
 # --- noise ---------------------------------------------------------------------
+
 
 def readings(seed: int, noise: float = 1.0, refreshes: int = 20) -> list[tuple[int, ...]]:
     world = World(load_arena("ltu"), seed=seed, noise=noise)
@@ -178,6 +198,7 @@ def test_ir_noise_has_the_documented_spread():
 
 # --- ambient ---------------------------------------------------------------------
 
+
 def test_ambient_is_about_500_in_the_dark_within_5_percent():
     world = World(load_arena("ltu"), seed=2)  # no lights in the ltu arena
     for _ in range(50):
@@ -191,9 +212,9 @@ def test_ambient_drops_near_a_light_on_the_sensors_facing_it():
     lamp = world.arena.lights[0]
     world.place_robot(Pose(lamp.x - 100, lamp.y - 100, math.atan2(100, 100)))
     values = world.ambient()
-    assert max(values[2], values[3]) < 300        # facing the lamp: bright
-    assert values[6] == values[7] == 500           # the back sees no light
+    assert max(values[2], values[3]) < 300  # facing the lamp: bright
+    assert values[6] == values[7] == 500  # the back sees no light
     far = box()
     far.place_robot(Pose(100, 100, math.atan2(lamp.y - 100, lamp.x - 100)))
-    assert far.ambient()[2] > values[2]           # farther: darker
+    assert far.ambient()[2] > values[2]  # farther: darker
     assert all(v >= sensors.AMBIENT_BRIGHT for v in values)

@@ -196,20 +196,26 @@ def test_banner_option_puts_the_power_on_banner_on_the_line():
     assert read_line(port).startswith(b"ROM of minirobot KHEPERA")
 
 
-@pytest.mark.parametrize("url, message", [
-    ("sim://?colour=red", "option 'colour' is unknown; the known options are arena, banner, baud"),
-    ("sim://?baud=1234", "baud='1234' is not a Khepera II rate; use one of 9600"),
-    ("sim://?seed=-1", "seed='-1' must be an integer >= 0"),
-    ("sim://?seed=x", "seed='x' must be an integer >= 0"),
-    ("sim://?realtime=yes", "realtime='yes' must be 0 or 1"),
-    ("sim://?noise=-2", "noise='-2' must be a number >= 0"),
-    ("sim://?latency=nan", "latency='nan' must be a number >= 0 (seconds)"),
-    ("sim://?faults=drop=2", "probability '2' must be between 0 and 1"),
-    ("sim://?faults=explode@3", "fault 'explode@3' is not understood"),
-    ("sim://?seed=1&seed=2", "option 'seed' is given twice"),
-    ("sim://robot", "takes no host or path"),
-    ("sim://?arena=atlantis", "arena 'atlantis' is neither a built-in arena"),
-])
+@pytest.mark.parametrize(
+    "url, message",
+    [
+        (
+            "sim://?colour=red",
+            "option 'colour' is unknown; the known options are arena, banner, baud",
+        ),
+        ("sim://?baud=1234", "baud='1234' is not a Khepera II rate; use one of 9600"),
+        ("sim://?seed=-1", "seed='-1' must be an integer >= 0"),
+        ("sim://?seed=x", "seed='x' must be an integer >= 0"),
+        ("sim://?realtime=yes", "realtime='yes' must be 0 or 1"),
+        ("sim://?noise=-2", "noise='-2' must be a number >= 0"),
+        ("sim://?latency=nan", "latency='nan' must be a number >= 0 (seconds)"),
+        ("sim://?faults=drop=2", "probability '2' must be between 0 and 1"),
+        ("sim://?faults=explode@3", "fault 'explode@3' is not understood"),
+        ("sim://?seed=1&seed=2", "option 'seed' is given twice"),
+        ("sim://robot", "takes no host or path"),
+        ("sim://?arena=atlantis", "arena 'atlantis' is neither a built-in arena"),
+    ],
+)
 def test_bad_urls_are_one_clear_sentence(url, message):
     with pytest.raises(ValueError) as caught:
         serial.serial_for_url(url)
@@ -220,6 +226,7 @@ def test_bad_urls_are_one_clear_sentence(url, message):
 
 
 # -- with the simulated world --------------------------------------------------
+
 
 def world_port(arena="box", seed=0):
     return open_port(f"sim://?arena={arena}&seed={seed}&realtime=0")
@@ -263,17 +270,26 @@ def test_same_seed_same_bytes():
             out.append(exchange(port, b"N"))
             port.clock.sleep(0.1)
         return b"".join(out), port.clock.now()
+
     assert session(3) == session(3)
     assert session(3)[0] != session(4)[0]
 
 
 @settings(max_examples=15)
-@given(st.lists(st.sampled_from([b"N", b"O", b"B", b"Q", b"I,0", b"R,5", b"W,1,5", b"L,0,2",
-                                 b"D,1", b"T,1,B"]), min_size=1, max_size=12),
-       st.integers(1, 64))
+@given(
+    st.lists(
+        st.sampled_from(
+            [b"N", b"O", b"B", b"Q", b"I,0", b"R,5", b"W,1,5", b"L,0,2", b"D,1", b"T,1,B"]
+        ),
+        min_size=1,
+        max_size=12,
+    ),
+    st.integers(1, 64),
+)
 def test_pipelined_commands_read_in_any_chunk_size_give_the_firmware_replies(commands, size):
     from fakes.bodies import ConstantBody
     from fakes.firmware import Firmware
+
     reference = Firmware(ConstantBody())
     expected = b"".join(reference.receive(c + b"\r") for c in commands)
     port = open_port(timeout=0.05)
@@ -299,6 +315,7 @@ def test_simulator_wraps_a_body_or_a_firmware_and_shares_a_given_clock():
     from fakes.bodies import ConstantBody
     from fakes.firmware import Firmware
     from fakes.simulator import Simulator
+
     clock = VirtualClock(10.0)
     firmware = Firmware(ConstantBody())
     simulator = Simulator(firmware, clock=clock, latency=0.0)
@@ -313,6 +330,7 @@ def test_simulator_wraps_a_body_or_a_firmware_and_shares_a_given_clock():
 
 def test_a_reader_thread_and_a_writer_thread_share_a_real_time_port():
     import threading
+
     port = open_port("sim://?arena=none&baud=115200", baudrate=115200, timeout=1.0)
     received = bytearray()
 
@@ -338,6 +356,7 @@ def test_bench_runs_and_its_virtual_burst_is_exactly_the_line_bound():
     from contextlib import redirect_stdout
 
     from khepera.app.bench import sim as bench_sim
+
     parser = argparse.ArgumentParser()
     bench_sim.register(parser.add_subparsers())
     args = parser.parse_args(["sim", "--json", "--seconds", "1", "--repeat", "1", "--no-realtime"])

@@ -9,15 +9,29 @@ from khepera.protocol import BITS_PER_BYTE
 from fakes.bodies import ConstantBody
 from fakes.simulator import Simulator
 
-COMMANDS = [b"B", b"N", b"O", b"H", b"E", b"K", b"X", b"D,5,-5", b"I,0", b"T,1,B", b"R,3",
-            b"C,100,-100", b"L,0,2"]
+COMMANDS = [
+    b"B",
+    b"N",
+    b"O",
+    b"H",
+    b"E",
+    b"K",
+    b"X",
+    b"D,5,-5",
+    b"I,0",
+    b"T,1,B",
+    b"R,3",
+    b"C,100,-100",
+    b"L,0,2",
+]
 
 
 @settings(max_examples=300, deadline=None)
-@given(command=st.sampled_from(COMMANDS),
-       baud=st.sampled_from([9600, 19200, 38400, 57600, 115200]),
-       reads=st.lists(st.tuples(st.integers(1, 40), st.floats(0.0, 0.02)), min_size=1,
-                      max_size=30))
+@given(
+    command=st.sampled_from(COMMANDS),
+    baud=st.sampled_from([9600, 19200, 38400, 57600, 115200]),
+    reads=st.lists(st.tuples(st.integers(1, 40), st.floats(0.0, 0.02)), min_size=1, max_size=30),
+)
 def test_the_rest_of_a_reply_always_has_a_next_byte_time(command, baud, reads):
     """After any split of reads, at any times, every byte not yet taken has
     a next byte time: its line time (in the past once it is readable), so a

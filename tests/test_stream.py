@@ -12,8 +12,16 @@ from khepera.events import DEFAULT_ACTIONS
 from khepera.recording import Recorder, open_recording
 from khepera.robot import Khepera
 from khepera.stage import Stage
-from khepera.stream import (ConstantController, LambdaAnnotator, ScriptedController,
-                            SensorMotorLoop, StageFanout, StageLog, StreamError, replay)
+from khepera.stream import (
+    ConstantController,
+    LambdaAnnotator,
+    ScriptedController,
+    SensorMotorLoop,
+    StageFanout,
+    StageLog,
+    StreamError,
+    replay,
+)
 
 VIRTUAL = "sim://?realtime=0&arena=ltu&seed=7"
 
@@ -76,8 +84,13 @@ def test_ten_thousand_stages_in_virtual_time_match_the_recording(tmp_path):
     with Khepera(OPEN_FLOOR) as robot:
         log = StageLog()
         recorder = Recorder(path, port=OPEN_FLOOR, rate_hz=10.0, metadata={"test": True})
-        loop = SensorMotorLoop(robot, CyclingController(), rate_hz=10.0,
-                               readings=("H", "E"), subscribers=[log, recorder])
+        loop = SensorMotorLoop(
+            robot,
+            CyclingController(),
+            rate_hz=10.0,
+            readings=("H", "E"),
+            subscribers=[log, recorder],
+        )
         stats = loop.run(10_000)
         simulated = robot.clock.now()
 
@@ -93,9 +106,11 @@ def test_ten_thousand_stages_in_virtual_time_match_the_recording(tmp_path):
     # Encoders integrate the commanded motion: between two stages that both
     # command (5, 5), 0.1 s apart, each wheel turns 5 pulses per 10 ms.
     # (The stage before a also commands it, so no speed change is in between.)
-    steps = [(b.position[0] - a.position[0], b.position[1] - a.position[1])
-             for before, a, b in zip(log.stages[:60], log.stages[1:60], log.stages[2:60])
-             if before.action == a.action == b.action == (5, 5)]
+    steps = [
+        (b.position[0] - a.position[0], b.position[1] - a.position[1])
+        for before, a, b in zip(log.stages[:60], log.stages[1:60], log.stages[2:60])
+        if before.action == a.action == b.action == (5, 5)
+    ]
     assert steps and all(abs(dl - 50) <= 2 and abs(dr - 50) <= 2 for dl, dr in steps)
 
     recording = open_recording(path)
@@ -108,8 +123,9 @@ def test_each_stage_is_one_pipelined_batch_on_the_wire():
     with Khepera(VIRTUAL) as robot:
         tap = Wiretap(robot.port)
         robot.port = tap
-        loop = SensorMotorLoop(robot, ScriptedController([(5, 5), (3, -3), (0, 0)]),
-                               readings=("O",))
+        loop = SensorMotorLoop(
+            robot, ScriptedController([(5, 5), (3, -3), (0, 0)]), readings=("O",)
+        )
         loop.run()
         commands = tap.commands()
     assert commands[:9] == [b"D,5,5", b"N", b"O", b"D,3,-3", b"N", b"O", b"D,0,0", b"N", b"O"]
@@ -128,8 +144,12 @@ def test_overruns_are_counted_and_ticks_skipped_not_burst():
     with Khepera(VIRTUAL) as robot:
         seen = []
         # 1000 Hz cannot be met at 38400 baud (a stage needs ~50 bytes = ~14 ms).
-        loop = SensorMotorLoop(robot, ConstantController((0, 0)), rate_hz=1000.0,
-                               on_overrun=lambda k, took: seen.append((k, took)))
+        loop = SensorMotorLoop(
+            robot,
+            ConstantController((0, 0)),
+            rate_hz=1000.0,
+            on_overrun=lambda k, took: seen.append((k, took)),
+        )
         stats = loop.run(20)
     assert stats.overruns == 20 == len(seen)
     assert stats.skipped_ticks > 0
@@ -207,6 +227,7 @@ def test_replaying_actions_on_the_same_seed_reproduces_the_observations(tmp_path
 
 # -- sinks: what fails where --------------------------------------------------------------
 
+
 class FailsFrom:
     """A display or telemetry sink that raises from stage ``at`` on."""
 
@@ -268,11 +289,13 @@ def test_a_display_that_raises_is_dropped_once_and_the_robot_goes_on(tmp_path, c
         with caplog.at_level(logging.WARNING, logger="khepera.stream"):
             stats = loop.run(40)
     assert stats.stages == 40 and [s.k for s in log.stages] == list(range(40))
-    assert open_recording(path).stages == tuple(log.stages)   # the recording is whole
+    assert open_recording(path).stages == tuple(log.stages)  # the recording is whole
     assert display.seen == [0, 1, 2, 3, 4, 5] and display.closed
-    assert stats.dropped == ["the test display failed at stage 5 and was dropped (the terminal "
-                             "went away); the robot goes on and the other sinks get every "
-                             "stage."]
+    assert stats.dropped == [
+        "the test display failed at stage 5 and was dropped (the terminal "
+        "went away); the robot goes on and the other sinks get every "
+        "stage."
+    ]
     assert caplog.text.count("was dropped") == 1
     # Driving went on after the failure: a D command for every stage.
     assert sum(c.startswith(b"D,") for c in tap.commands()) >= 40
@@ -280,6 +303,7 @@ def test_a_display_that_raises_is_dropped_once_and_the_robot_goes_on(tmp_path, c
 
 def test_a_critical_sink_that_fails_stops_the_robot_with_one_sentence(tmp_path, monkeypatch):
     import khepera.recording
+
     monkeypatch.setattr(khepera.recording, "open", FullDisk(lines=1 + 12), raising=False)
     path = tmp_path / "run.jsonl"
     with Khepera(VIRTUAL) as robot:
@@ -293,8 +317,10 @@ def test_a_critical_sink_that_fails_stops_the_robot_with_one_sentence(tmp_path, 
             loop.run(100)
         stopped_at = len(tap.commands())
     message = str(raised.value)
-    assert message == (f"the recording {path} failed at stage 12, so the loop stopped the "
-                       f"robot: could not write stage k=12 to {path}: No space left on device.")
+    assert message == (
+        f"the recording {path} failed at stage 12, so the loop stopped the "
+        f"robot: could not write stage k=12 to {path}: No space left on device."
+    )
     assert "\n" not in message
     assert tap.commands()[stopped_at - 1] == b"D,0,0"
     # Nothing lost silently: the twelve stages before are in the file, and stage 12
@@ -305,8 +331,9 @@ def test_a_critical_sink_that_fails_stops_the_robot_with_one_sentence(tmp_path, 
 
 def test_a_programming_error_in_a_critical_sink_keeps_its_traceback():
     with Khepera(VIRTUAL) as robot:
-        loop = SensorMotorLoop(robot, ConstantController((5, 5)),
-                               subscribers=[FailsFrom(2, ZeroDivisionError("bug"))])
+        loop = SensorMotorLoop(
+            robot, ConstantController((5, 5)), subscribers=[FailsFrom(2, ZeroDivisionError("bug"))]
+        )
         with pytest.raises(ZeroDivisionError):
             loop.run(10)
 
@@ -349,6 +376,7 @@ def test_replay_drops_a_failing_display_too():
 
 # -- the same through the teleop app -----------------------------------------------------
 
+
 def test_the_teleop_app_drives_on_when_its_display_raises(tmp_path):
     from teleop.app import TeleopApp
     from teleop.keys import ScriptedKeys
@@ -369,10 +397,12 @@ def test_the_teleop_app_drives_on_when_its_display_raises(tmp_path):
         app = TeleopApp(robot, keys, record_dir=tmp_path, display=BrokenScreen())
         result = app.run(max_stages=100)
     assert result.stages == 31 and result.stop_reason == "quit (ctrl-c)"
-    assert len(open_recording(result.recordings[0]).stages) == 28   # stages 2..29, whole
-    assert app.loop.stats.dropped == ["the display failed at stage 1 and was dropped ([Errno 5] "
-                                      "Input/output error); the robot goes on and the other "
-                                      "sinks get every stage."]
+    assert len(open_recording(result.recordings[0]).stages) == 28  # stages 2..29, whole
+    assert app.loop.stats.dropped == [
+        "the display failed at stage 1 and was dropped ([Errno 5] "
+        "Input/output error); the robot goes on and the other "
+        "sinks get every stage."
+    ]
     assert tap.commands().count(b"D,5,5") >= 29
 
 
@@ -380,6 +410,7 @@ def test_the_teleop_app_stops_the_robot_when_its_recording_fails(tmp_path, monke
     import khepera.recording
     from teleop.app import TeleopApp
     from teleop.keys import ScriptedKeys
+
     monkeypatch.setattr(khepera.recording, "open", FullDisk(lines=1 + 7), raising=False)
     with Khepera(VIRTUAL) as robot:
         tap = Wiretap(robot.port)
@@ -389,7 +420,9 @@ def test_the_teleop_app_stops_the_robot_when_its_recording_fails(tmp_path, monke
             app.run(max_stages=100)
         assert tap.commands()[-1] == b"D,0,0"
     (path,) = tmp_path.iterdir()
-    assert str(raised.value) == (f"the teleop app failed at stage 10, so the loop stopped the "
-                                 f"robot: could not write stage k=7 to {path}: No space left "
-                                 f"on device.")
+    assert str(raised.value) == (
+        f"the teleop app failed at stage 10, so the loop stopped the "
+        f"robot: could not write stage k=7 to {path}: No space left "
+        f"on device."
+    )
     assert [s.k for s in open_recording(path).stages] == list(range(7))

@@ -12,14 +12,21 @@ from hypothesis import given, settings, strategies as st
 from fakes.arena import Region, Segment, load_arena
 from khepera.app.dataset import run_demonstration
 from fakes.teacher import (
-    DEMONSTRATIONS, END_CLEARANCE_MM, SKILLS, STOP, Polyline, Teacher, ray_distance,
-    region_depth, wall_clearance,
+    DEMONSTRATIONS,
+    END_CLEARANCE_MM,
+    SKILLS,
+    STOP,
+    Polyline,
+    Teacher,
+    ray_distance,
+    region_depth,
+    wall_clearance,
 )
 from fakes.world import World
 from khepera.errors import ConfigError
 from khepera.events import DEFAULT_ACTIONS
 
-seeds = st.integers(min_value=0, max_value=2 ** 31 - 1)
+seeds = st.integers(min_value=0, max_value=2**31 - 1)
 # Each run costs 0.1-0.5 s of wall time: a few seeds per property.
 few = settings(max_examples=6, deadline=None)
 
@@ -73,9 +80,13 @@ def test_unload_demo_pushes_the_cylinder_about_10_cm_straight_ahead(seed):
 @given(seed=seeds, direction=st.sampled_from(["up", "down"]))
 def test_corridor_demo_takes_the_turn_without_touching_walls(seed, direction):
     clearances = []
-    result = run_demonstration("corridor", seed, keep_stages=True, direction=direction,
-                               observer=lambda world: clearances.append(
-                                   wall_clearance(world.walls, *world.pose[:2])))
+    result = run_demonstration(
+        "corridor",
+        seed,
+        keep_stages=True,
+        direction=direction,
+        observer=lambda world: clearances.append(wall_clearance(world.walls, *world.pose[:2])),
+    )
     _check_finished(result)
     assert min(clearances) > 0.0
     x, y, _ = result.world.pose
@@ -150,9 +161,12 @@ def test_hard_bound_stops_the_robot_and_ends():
     assert teacher.timeouts == ["demonstration"]
 
 
-@pytest.mark.parametrize("demonstration, message", [
-    ("dance", "unknown demonstration 'dance'"),
-])
+@pytest.mark.parametrize(
+    "demonstration, message",
+    [
+        ("dance", "unknown demonstration 'dance'"),
+    ],
+)
 def test_unknown_demonstration_is_refused_in_one_sentence(demonstration, message):
     world = World(load_arena("ltu"), seed=0)
     with pytest.raises(ConfigError, match=message):
@@ -173,12 +187,19 @@ def test_a_non_ltu_arena_is_refused_with_a_reason():
 
 # --- the geometry the teacher sees ------------------------------------------------
 
-BOX = [Segment(0, 0, 100, 0), Segment(100, 0, 100, 50), Segment(100, 50, 0, 50),
-       Segment(0, 50, 0, 0)]
+BOX = [
+    Segment(0, 0, 100, 0),
+    Segment(100, 0, 100, 50),
+    Segment(100, 50, 0, 50),
+    Segment(0, 50, 0, 0),
+]
 
 
-@given(x=st.floats(1, 99), y=st.floats(1, 49),
-       angle=st.sampled_from([0.0, math.pi / 2, math.pi, -math.pi / 2]))
+@given(
+    x=st.floats(1, 99),
+    y=st.floats(1, 49),
+    angle=st.sampled_from([0.0, math.pi / 2, math.pi, -math.pi / 2]),
+)
 def test_ray_distance_inside_a_box_reaches_the_wall_it_faces(x, y, angle):
     expected = {0.0: 100 - x, math.pi / 2: 50 - y, math.pi: x, -math.pi / 2: y}[angle]
     assert ray_distance(BOX, x, y, angle) == pytest.approx(expected, abs=1e-6)

@@ -34,14 +34,20 @@ def _lines_without_start(path: Path) -> list:
 
 def test_quick_set_has_the_layout_and_headers(quick_set):
     outdir, manifest, _ = quick_set
-    expected = {"train/load": QUICK.load_runs, "train/unload": QUICK.unload_runs,
-                "train/task": QUICK.task_runs, "validation": QUICK.validation_runs,
-                "test": QUICK.test_runs}
+    expected = {
+        "train/load": QUICK.load_runs,
+        "train/unload": QUICK.unload_runs,
+        "train/task": QUICK.task_runs,
+        "validation": QUICK.validation_runs,
+        "test": QUICK.test_runs,
+    }
     for folder, count in expected.items():
         files = sorted((outdir / folder).glob("*.jsonl"))
         assert [f.name for f in files] == [f"{i:02d}.jsonl" for i in range(count)]
         assert manifest["counts"][folder] == count
-    assert manifest["counts"]["train/corridor"] == len(list((outdir / "train/corridor").glob("*.jsonl")))
+    assert manifest["counts"]["train/corridor"] == len(
+        list((outdir / "train/corridor").glob("*.jsonl"))
+    )
     on_disk = json.loads((outdir / "manifest.json").read_text())
     assert on_disk == manifest and on_disk["seed"] == TEACHER_SET_SEED
     assert on_disk["recipe_version"] >= 1
@@ -89,7 +95,9 @@ def test_full_recipe_matches_the_papers_training_minutes(tmp_path):
         minutes = manifest["minutes"][f"train/{skill}"]
         assert abs(minutes - paper) <= 0.25 * paper, (skill, minutes, paper)
     assert manifest["timeouts"] == 0
-    directions = {run["direction"] for run in manifest["runs"] if run["demonstration"] == "corridor"}
+    directions = {
+        run["direction"] for run in manifest["runs"] if run["demonstration"] == "corridor"
+    }
     assert directions == {"up", "down"}
 
 
@@ -135,12 +143,21 @@ def test_record_teacher_force_replaces_a_previous_set_and_keeps_other_files(tmp_
 
 def test_noise_is_an_option_recorded_in_the_manifest_and_the_headers(tmp_path):
     from khepera.app.dataset import Recipe, run_demonstration
-    tiny = Recipe(load_runs=1, corridor_minutes=0.05, unload_runs=0, task_runs=0,
-                  validation_runs=0, test_runs=0, short=True)
+
+    tiny = Recipe(
+        load_runs=1,
+        corridor_minutes=0.05,
+        unload_runs=0,
+        task_runs=0,
+        validation_runs=0,
+        test_runs=0,
+        short=True,
+    )
     manifest = record_dataset(tmp_path / "quiet", seed=3, recipe=tiny, noise=0)
     assert manifest["noise"] == 0.0
-    header = json.loads((tmp_path / "quiet" / "train" / "load" / "00.jsonl")
-                        .read_text("ascii").splitlines()[0])
+    header = json.loads(
+        (tmp_path / "quiet" / "train" / "load" / "00.jsonl").read_text("ascii").splitlines()[0]
+    )
     assert header["metadata"]["noise"] == 0.0
     assert "noise=0.0" in header["port"]
     # The noise reaches the sensors: the same run, noiseless and noisy, reads

@@ -25,7 +25,7 @@ REVERSE_ARCS = {(-ARC_LEFT[0], -ARC_LEFT[1]), (-ARC_RIGHT[0], -ARC_RIGHT[1])}
 
 def _phase_actions(demo, name):
     record = next(p for p in demo.teacher.phases if p.name == name)
-    return [tuple(s.action) for s in demo.stages[record.first:record.last + 1]]
+    return [tuple(s.action) for s in demo.stages[record.first : record.last + 1]]
 
 
 @pytest.mark.parametrize("scenario", ["load", "unload", "task"])
@@ -44,8 +44,13 @@ def test_the_casual_teacher_turns_either_way_round():
         ways["exit"].add(_phase_actions(unload, "turn to go for another object")[0])
     assert ways["load"] == {SPIN_LEFT, SPIN_RIGHT}
     assert ways["exit"] == {SPIN_LEFT, SPIN_RIGHT}
-    steady = {_phase_actions(run_demonstration("unload", seed, keep_stages=True, short=True),
-                             "turn to go for another object")[0] for seed in range(8)}
+    steady = {
+        _phase_actions(
+            run_demonstration("unload", seed, keep_stages=True, short=True),
+            "turn to go for another object",
+        )[0]
+        for seed in range(8)
+    }
     assert steady == {SPIN_RIGHT}  # the steady person always turns right there
 
 
@@ -58,7 +63,8 @@ def test_the_casual_teacher_drives_at_two_speeds_and_corrects_itself():
         stop_shares.append(straight.count(STOP) / len(straight))
         corrected += any(a in REVERSE_ARCS for a in actions) or any(
             (a, b) in ((SPIN_LEFT, SPIN_RIGHT), (SPIN_RIGHT, SPIN_LEFT))
-            for a, b in itertools.pairwise(actions))
+            for a, b in itertools.pairwise(actions)
+        )
         steady = run_demonstration("corridor", seed, keep_stages=True)
         assert not any(a in REVERSE_ARCS for a in _phase_actions(steady, "corridor pass"))
     # cruising (forward held) in some runs, tapping it (a slower level) in others
@@ -84,7 +90,21 @@ def test_an_unknown_style_is_refused_in_one_sentence():
 
 def test_bench_control_refuses_an_unknown_style_in_one_sentence(capsys):
     from khepera.app.cli import main
-    assert main(["bench", "control", "--style", "sloppy", "--controllers", "teacher",
-                 "--seeds", "300-300"]) != 0
+
+    assert (
+        main(
+            [
+                "bench",
+                "control",
+                "--style",
+                "sloppy",
+                "--controllers",
+                "teacher",
+                "--seeds",
+                "300-300",
+            ]
+        )
+        != 0
+    )
     err = capsys.readouterr().err
     assert "unknown teacher style 'sloppy'" in err and "Traceback" not in err

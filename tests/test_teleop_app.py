@@ -55,8 +55,14 @@ def test_keys_latch_actions_onto_the_wire_stage_by_stage_and_quit_stops(wired):
     keys = ScriptedKeys.at_stages({2: "i", 5: "j", 7: "up", 9: "space", 11: ",", 13: "ctrl-c"})
     result = TeleopApp(robot, keys).run(max_stages=100)
     assert result.stages == 13 and result.stop_reason == "quit (ctrl-c)"
-    assert stage_actions(tap) == (["D,0,0"] * 2 + ["D,5,5"] * 3 + ["D,-3,3"] * 2
-                                  + ["D,5,5"] * 2 + ["D,0,0"] * 2 + ["D,-5,-5"] * 2)
+    assert stage_actions(tap) == (
+        ["D,0,0"] * 2
+        + ["D,5,5"] * 3
+        + ["D,-3,3"] * 2
+        + ["D,5,5"] * 2
+        + ["D,0,0"] * 2
+        + ["D,-5,-5"] * 2
+    )
     assert tap.commands()[-1] == "D,0,0"
 
 
@@ -88,20 +94,21 @@ def test_without_dead_man_a_key_latches_for_good(wired):
 
 def test_r_records_a_demonstration_with_the_marks_toggled_by_number_keys(wired, tmp_path):
     robot, tap = wired
-    keys = ScriptedKeys.at_stages({1: "i", 3: "r", 5: "1", 8: ["2", "1"], 10: "l",
-                                   12: "r", 14: "ctrl-c"})
-    app = TeleopApp(robot, keys, record_dir=tmp_path, skills=["load", "corridor"],
-                    metadata={"teacher": "test"})
+    keys = ScriptedKeys.at_stages(
+        {1: "i", 3: "r", 5: "1", 8: ["2", "1"], 10: "l", 12: "r", 14: "ctrl-c"}
+    )
+    app = TeleopApp(
+        robot, keys, record_dir=tmp_path, skills=["load", "corridor"], metadata={"teacher": "test"}
+    )
     result = app.run(max_stages=100)
     assert len(result.recordings) == 1
     recording = open_recording(result.recordings[0])
     assert not recording.truncated
     stages = recording.stages
-    assert [s.k for s in stages] == list(range(9))       # stages 3..11, renumbered
+    assert [s.k for s in stages] == list(range(9))  # stages 3..11, renumbered
     assert stages[0].t == 0.0 and stages[-1].t == pytest.approx(0.8, abs=0.02)
     assert [s.action for s in stages] == [(5, 5)] * 7 + [(3, -3)] * 2
-    assert [sorted(s.marks) for s in stages] == ([[]] * 2 + [["load"]] * 3
-                                                 + [["corridor"]] * 4)
+    assert [sorted(s.marks) for s in stages] == ([[]] * 2 + [["load"]] * 3 + [["corridor"]] * 4)
     header = recording.header
     assert header.skill is None and header.port == URL and header.rate_hz == 10.0
     assert header.robot is not None and set(header.robot) == {"bios", "protocol"}
@@ -191,8 +198,14 @@ def test_the_snapshot_shows_the_live_state(wired, tmp_path):
             shown.append(snapshot)
 
     keys = ScriptedKeys.at_stages({1: "i", 2: "r", 3: "1"})
-    app = TeleopApp(robot, keys, record_dir=tmp_path, skills=["load"], display=Display(),
-                    snapshot_type=HudSnapshot)
+    app = TeleopApp(
+        robot,
+        keys,
+        record_dir=tmp_path,
+        skills=["load"],
+        display=Display(),
+        snapshot_type=HudSnapshot,
+    )
     app.run(max_stages=6)
     last = shown[-1]
     assert isinstance(last, HudSnapshot)
@@ -242,6 +255,7 @@ def test_a_recognizer_is_fed_every_stage_and_its_lambdas_reach_the_hud(wired):
 
 # -- every other way out stops the motors ----------------------------------------
 
+
 class FailingKeys(ScriptedKeys):
     """Drives, then the keyboard fails (the terminal went away)."""
 
@@ -266,8 +280,9 @@ def test_the_watchdog_stops_the_motors_when_a_stage_stalls(wired):
             if snapshot.k == 4:
                 time.sleep(30)  # a hung consumer; the watchdog interrupts it
 
-    app = TeleopApp(robot, ScriptedKeys.at_stages({1: "i"}), display=StallingDisplay(),
-                    stall_limit=0.2)
+    app = TeleopApp(
+        robot, ScriptedKeys.at_stages({1: "i"}), display=StallingDisplay(), stall_limit=0.2
+    )
     with pytest.raises(LoopStalled, match="no stage completed within 0.2 s"):
         app.run(max_stages=100)
     assert app.watchdog.fired
@@ -291,7 +306,7 @@ def test_sigterm_stops_the_motors_at_once_and_unwinds(wired):
     assert exited.value.code == 128 + signal.SIGTERM
     assert signal.getsignal(signal.SIGTERM) is before
     commands = tap.commands()
-    assert commands[commands.index("D,5,5"):].count("D,5,5") == 3
+    assert commands[commands.index("D,5,5") :].count("D,5,5") == 3
     assert drive_commands(tap)[-1] == "D,0,0"
 
 
@@ -308,25 +323,41 @@ def test_a_second_signal_during_shutdown_is_ignored():
 
 
 def test_khepera_teleop_without_a_terminal_is_one_sentence_and_exit_1(tmp_path):
-    done = subprocess.run([sys.executable, "-m", "khepera", "teleop"], stdin=subprocess.DEVNULL,
-                          capture_output=True, text=True, timeout=60, cwd=tmp_path)
+    done = subprocess.run(
+        [sys.executable, "-m", "khepera", "teleop"],
+        stdin=subprocess.DEVNULL,
+        capture_output=True,
+        text=True,
+        timeout=60,
+        cwd=tmp_path,
+    )
     assert done.returncode == 1
     lines = done.stderr.strip().splitlines()
-    assert lines == ["khepera teleop: standard input is not a terminal; khepera teleop reads "
-                     "single key presses, so run it in a terminal (not from a pipe or a file)."]
+    assert lines == [
+        "khepera teleop: standard input is not a terminal; khepera teleop reads "
+        "single key presses, so run it in a terminal (not from a pipe or a file)."
+    ]
 
 
 def test_khepera_teleop_with_a_bad_key_map_names_the_file(tmp_path):
     keymap = tmp_path / "keys.json"
     keymap.write_text('{"levels": [{"i": [5, 900]}]}')
-    done = subprocess.run([sys.executable, "-m", "khepera", "teleop", "--keymap", str(keymap)],
-                          stdin=subprocess.DEVNULL, capture_output=True, text=True, timeout=60)
+    done = subprocess.run(
+        [sys.executable, "-m", "khepera", "teleop", "--keymap", str(keymap)],
+        stdin=subprocess.DEVNULL,
+        capture_output=True,
+        text=True,
+        timeout=60,
+    )
     assert done.returncode == 1
-    assert done.stderr.strip() == (f"khepera teleop: key map {keymap}: levels[0].i: speed 900 "
-                                   "is outside -127..127 pulses per 10 ms.")
+    assert done.stderr.strip() == (
+        f"khepera teleop: key map {keymap}: levels[0].i: speed 900 "
+        "is outside -127..127 pulses per 10 ms."
+    )
 
 
 # -- a real recognition model, trained on demonstrations recorded here -------------
+
 
 def record_demonstrations(tmp_path) -> list:
     """Two short demonstrations recorded with the app: "ahead" and "spin"."""
@@ -362,8 +393,7 @@ def test_a_key_map_with_actions_the_model_cannot_name_is_refused(tmp_path):
 
     ahead, spin = record_demonstrations(tmp_path)
     recognizer = train_model({"ahead": [ahead], "spin": [spin]}, methods=("psle",)).live()
-    faster = KeyMap.from_dict({"levels": [{"i": [5, 5], "k": [0, 0]},
-                                          {"i": [9, 9], "k": [0, 0]}]})
+    faster = KeyMap.from_dict({"levels": [{"i": [5, 5], "k": [0, 0]}, {"i": [9, 9], "k": [0, 0]}]})
     with Khepera(URL) as robot:
         with pytest.raises(ModelError, match=r"\[\[9, 9\]\] are not in its action set"):
             TeleopApp(robot, ScriptedKeys([]), faster, recognizer=recognizer)

@@ -21,8 +21,9 @@ SKILLS = ("load", "corridor", "unload")
 def test_teleop_publishes_every_stage_it_drives_on_the_bus():
     channel = f"teleop-{uuid.uuid4().hex[:8]}"
     receiver = can.Bus(interface="virtual", channel=channel, ignore_config=True)
-    args = argparse.Namespace(can=f"virtual:{channel}", can_base=0x180, can_fd=False,
-                              skills=list(SKILLS))
+    args = argparse.Namespace(
+        can=f"virtual:{channel}", can_base=0x180, can_fd=False, skills=list(SKILLS)
+    )
     publisher = _can_publisher(args, recognizer=None)
     try:
         with Khepera("sim://?realtime=0&arena=ltu&seed=2") as robot:
@@ -31,8 +32,11 @@ def test_teleop_publishes_every_stage_it_drives_on_the_bus():
             app.loop.subscribe(publisher)
             app.run()
             sent = list(range(app.last_stage.k + 1))
-        received = list(CanStageSource(receiver, FrameLayout(skills=SKILLS),
-                                       max_stages=len(sent), idle_timeout=0.5))
+        received = list(
+            CanStageSource(
+                receiver, FrameLayout(skills=SKILLS), max_stages=len(sent), idle_timeout=0.5
+            )
+        )
     finally:
         receiver.shutdown()
     stages = [r.stage if hasattr(r, "stage") else r for r in received]

@@ -11,12 +11,23 @@ MAP = "#######\n#  o  #\n#  ^  #\n#######"
 
 
 def snapshot(**changes) -> HudSnapshot:
-    values = dict(port="sim://?arena=ltu", k=42, t=4.2,
-                  proximity=(0, 150, 199, 200, 449, 450, 1023, 7),
-                  levels=(0, 0, 0, 1, 1, 2, 2, 0), action=(5, 3), action_symbol="u:5,3",
-                  drive_key="o", rate_hz=9.8, target_hz=10.0, retries=2, timeouts=1,
-                  skills=("load", "corridor", "unload"), marks=frozenset({"corridor"}),
-                  help_lines=tuple(KeyMap.default().help_lines()))
+    values = dict(
+        port="sim://?arena=ltu",
+        k=42,
+        t=4.2,
+        proximity=(0, 150, 199, 200, 449, 450, 1023, 7),
+        levels=(0, 0, 0, 1, 1, 2, 2, 0),
+        action=(5, 3),
+        action_symbol="u:5,3",
+        drive_key="o",
+        rate_hz=9.8,
+        target_hz=10.0,
+        retries=2,
+        timeouts=1,
+        skills=("load", "corridor", "unload"),
+        marks=frozenset({"corridor"}),
+        help_lines=tuple(KeyMap.default().help_lines()),
+    )
     values.update(changes)
     return HudSnapshot(**values)
 
@@ -28,12 +39,20 @@ def rows_of_sensors(text: str) -> list[str]:
 def test_each_sensor_shows_its_value_a_bar_and_its_level():
     rows = rows_of_sensors(render_text(snapshot(help_lines=())))
     assert len(rows) == 8
-    expected = [("0", "far"), ("150", "far"), ("199", "far"), ("200", "medium"),
-                ("449", "medium"), ("450", "close"), ("1023", "close"), ("7", "far")]
+    expected = [
+        ("0", "far"),
+        ("150", "far"),
+        ("199", "far"),
+        ("200", "medium"),
+        ("449", "medium"),
+        ("450", "close"),
+        ("1023", "close"),
+        ("7", "far"),
+    ]
     for row, (value, level) in zip(rows, expected):
         assert f" {value} " in row and row.rstrip().split()[-1] == level
-    assert "[" + "=" * 24 + "]" in rows[6]   # 1023: a full bar
-    assert "[" + " " * 24 + "]" in rows[0]   # 0: an empty one
+    assert "[" + "=" * 24 + "]" in rows[6]  # 1023: a full bar
+    assert "[" + " " * 24 + "]" in rows[0]  # 0: an empty one
 
 
 def test_bar_fills_in_proportion_and_clamps():
@@ -54,8 +73,11 @@ def test_marks_show_which_skills_are_on():
 
 
 def test_recording_state_shows_file_stages_and_duration():
-    text = render_text(snapshot(record_dir="demos", recording=RecordingState(
-        "demos/load-01.jsonl", 37, 3.6, "load")))
+    text = render_text(
+        snapshot(
+            record_dir="demos", recording=RecordingState("demos/load-01.jsonl", 37, 3.6, "load")
+        )
+    )
     assert "REC demos/load-01.jsonl  37 stages  3.6 s  skill load" in text
     idle = render_text(snapshot(record_dir="demos", recordings_done=2))
     assert "not recording (r: record to demos" in idle and "2 saved" in idle
@@ -85,27 +107,45 @@ def test_before_the_first_stage_nothing_is_invented():
 
 
 def test_the_hud_fits_a_120_by_40_terminal():
-    text = render_text(snapshot(world_map="\n".join(["#" * 40] * 18), record_dir="d",
-                                recording=RecordingState("rec/task-20261213-013725-01.jsonl",
-                                                         1, 0.1),
-                                lambdas={"load": 1.0, "corridor": 0.0, "unload": 0.0},
-                                message="saved"), width=120)
+    text = render_text(
+        snapshot(
+            world_map="\n".join(["#" * 40] * 18),
+            record_dir="d",
+            recording=RecordingState("rec/task-20261213-013725-01.jsonl", 1, 0.1),
+            lambdas={"load": 1.0, "corridor": 0.0, "unload": 0.0},
+            message="saved",
+        ),
+        width=120,
+    )
     lines = text.rstrip("\n").splitlines()
     assert len(lines) <= 40 and max(len(line) for line in lines) <= 120
     assert "…" not in text  # nothing squeezed into ellipses
-    idle = render_text(snapshot(record_dir="rec", help_lines=tuple(
-        KeyMap.default().help_lines()), world_map="\n".join(["#" * 40] * 18)), width=120)
+    idle = render_text(
+        snapshot(
+            record_dir="rec",
+            help_lines=tuple(KeyMap.default().help_lines()),
+            world_map="\n".join(["#" * 40] * 18),
+        ),
+        width=120,
+    )
     assert "…" not in idle and "not recording (r: record to rec" in idle
 
 
 def test_the_hud_says_when_strict_reading_is_off_and_only_then():
-    off = render_text(snapshot(strict_note="strict reading OFF: a strict stage would take up "
-                                           "to 120 ms, more than the 100 ms stage at 9600 "
-                                           "baud"))
+    off = render_text(
+        snapshot(
+            strict_note="strict reading OFF: a strict stage would take up "
+            "to 120 ms, more than the 100 ms stage at 9600 "
+            "baud"
+        )
+    )
     assert "strict reading OFF" in off
     assert "strict reading off" in render_text(snapshot(strict_note="strict reading off"))
-    on = render_text(snapshot(strict_note="strict reading on: a strict stage takes at most "
-                                          "40 ms of the 100 ms stage"))
+    on = render_text(
+        snapshot(
+            strict_note="strict reading on: a strict stage takes at most 40 ms of the 100 ms stage"
+        )
+    )
     assert "strict reading" not in on
 
 
@@ -113,9 +153,12 @@ def test_teleop_takes_the_port_options_of_every_command():
     """teleop takes --baud and --strict/--no-strict like every command that
     opens a port; neither flag means strict by the stage rate (None)."""
     from khepera.app import cli
+
     parser = cli.build_parser()
-    for argv, expected in ((["teleop"], (38400, None)),
-                           (["teleop", "--no-strict", "--baud", "9600"], (9600, False)),
-                           (["teleop", "--strict"], (38400, True))):
+    for argv, expected in (
+        (["teleop"], (38400, None)),
+        (["teleop", "--no-strict", "--baud", "9600"], (9600, False)),
+        (["teleop", "--strict"], (38400, True)),
+    ):
         args = parser.parse_args(argv)
         assert (args.baud, args.strict) == expected

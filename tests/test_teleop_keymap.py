@@ -14,8 +14,10 @@ from teleop.control import KeyboardControl
 from teleop.keymap import KeyMap
 
 TWO_LEVELS = {
-    "levels": [dict((k, list(v)) for k, v in TELEOP_KEYS.items()),
-               dict((k, [2 * v[0], 2 * v[1]]) for k, v in TELEOP_KEYS.items())],
+    "levels": [
+        dict((k, list(v)) for k, v in TELEOP_KEYS.items()),
+        dict((k, [2 * v[0], 2 * v[1]]) for k, v in TELEOP_KEYS.items()),
+    ],
 }
 
 
@@ -41,11 +43,13 @@ pairs = st.tuples(st.integers(-127, 127), st.integers(-127, 127))
 
 
 @settings(max_examples=50)
-@given(st.lists(st.fixed_dictionaries({"i": pairs, "u": pairs, "k": pairs}), min_size=1,
-                max_size=4))
+@given(
+    st.lists(st.fixed_dictionaries({"i": pairs, "u": pairs, "k": pairs}), min_size=1, max_size=4)
+)
 def test_every_level_s_pairs_and_the_stop_pair_are_in_the_action_set(levels):
-    keymap = KeyMap.from_dict({"levels": [{k: list(v) for k, v in level.items()}
-                                          for level in levels]})
+    keymap = KeyMap.from_dict(
+        {"levels": [{k: list(v) for k, v in level.items()} for level in levels]}
+    )
     actions = keymap.action_set()
     for level in range(len(levels)):
         for key in ("i", "u", "k"):
@@ -60,27 +64,31 @@ def write(tmp_path, content) -> str:
     return str(path)
 
 
-@pytest.mark.parametrize("content, place, problem", [
-    ('{"levels": [', "line 1, column 13", "not valid JSON"),
-    ([1, 2], "", "not a JSON object"),
-    ({"levls": []}, "", "unknown field 'levls'"),
-    ({"levels": []}, "levels", "non-empty list"),
-    ({"levels": [{"i": [5, 500]}]}, "levels[0].i", "speed 500 is outside -127..127"),
-    ({"levels": [{"i": [5]}]}, "levels[0].i", "not a [left, right] pair"),
-    ({"levels": [{"i": [5, 5.5]}]}, "levels[0].i", "not a [left, right] pair"),
-    ({"levels": [{"i": [5, 5]}, {"j": [1, 1]}]}, "levels[1]", "every level must bind the same"),
-    ({"levels": [{"Up": [5, 5]}]}, "levels[0], key 'Up'", "is not a key name"),
-    ({"levels": [{"3": [5, 5]}]}, "levels[0], key '3'", "reserved for toggling skill marks"),
-    ({"aliases": {"up": "w"}}, "aliases.up", "'w' is not a drive key"),
-    ({"commands": {"record": ["i"]}}, "commands.record", "i is already a drive key"),
-    ({"commands": {"record": ["up"]}}, "commands.record", "Up is already an alias"),
-    ({"commands": {"jump": ["x"]}}, "commands", "unknown command 'jump'"),
-    ({"commands": {"quit": []}}, "commands.quit", "no key quits"),
-    ({"start_level": 1}, "start_level", "not a level number 0..0"),
-    ({"version": 2}, "version", "not supported"),
-])
-def test_a_bad_key_map_file_names_the_file_the_place_and_the_problem(tmp_path, content, place,
-                                                                     problem):
+@pytest.mark.parametrize(
+    "content, place, problem",
+    [
+        ('{"levels": [', "line 1, column 13", "not valid JSON"),
+        ([1, 2], "", "not a JSON object"),
+        ({"levls": []}, "", "unknown field 'levls'"),
+        ({"levels": []}, "levels", "non-empty list"),
+        ({"levels": [{"i": [5, 500]}]}, "levels[0].i", "speed 500 is outside -127..127"),
+        ({"levels": [{"i": [5]}]}, "levels[0].i", "not a [left, right] pair"),
+        ({"levels": [{"i": [5, 5.5]}]}, "levels[0].i", "not a [left, right] pair"),
+        ({"levels": [{"i": [5, 5]}, {"j": [1, 1]}]}, "levels[1]", "every level must bind the same"),
+        ({"levels": [{"Up": [5, 5]}]}, "levels[0], key 'Up'", "is not a key name"),
+        ({"levels": [{"3": [5, 5]}]}, "levels[0], key '3'", "reserved for toggling skill marks"),
+        ({"aliases": {"up": "w"}}, "aliases.up", "'w' is not a drive key"),
+        ({"commands": {"record": ["i"]}}, "commands.record", "i is already a drive key"),
+        ({"commands": {"record": ["up"]}}, "commands.record", "Up is already an alias"),
+        ({"commands": {"jump": ["x"]}}, "commands", "unknown command 'jump'"),
+        ({"commands": {"quit": []}}, "commands.quit", "no key quits"),
+        ({"start_level": 1}, "start_level", "not a level number 0..0"),
+        ({"version": 2}, "version", "not supported"),
+    ],
+)
+def test_a_bad_key_map_file_names_the_file_the_place_and_the_problem(
+    tmp_path, content, place, problem
+):
     path = write(tmp_path, content)
     with pytest.raises(ConfigError) as caught:
         KeyMap.load(path)
@@ -96,8 +104,12 @@ def test_a_missing_key_map_file_is_a_config_error(tmp_path):
 
 
 def test_a_partial_file_keeps_the_defaults_for_what_it_does_not_say(tmp_path):
-    keymap = KeyMap.load(write(tmp_path, {"levels": [{"w": [4, 4], "s": [0, 0]}],
-                                          "commands": {"quit": ["ctrl-c", "x"]}}))
+    keymap = KeyMap.load(
+        write(
+            tmp_path,
+            {"levels": [{"w": [4, 4], "s": [0, 0]}], "commands": {"quit": ["ctrl-c", "x"]}},
+        )
+    )
     assert keymap.speed("w", 0) == (4, 4)
     assert keymap.aliases == {}  # the default aliases point at keys this map lacks
     assert keymap.command("x") == "quit" and keymap.command("r") == "record"
@@ -106,6 +118,7 @@ def test_a_partial_file_keeps_the_defaults_for_what_it_does_not_say(tmp_path):
 
 
 # -- the control: latching, levels, marks, dead-man ---------------------------
+
 
 def test_a_drive_key_latches_until_the_next_drive_or_stop_key():
     control = KeyboardControl(KeyMap.default())
@@ -162,11 +175,19 @@ def test_number_keys_toggle_the_marks_of_the_given_skills():
 
 def test_s_cycles_the_skill_of_the_next_file_through_none_and_the_skills():
     control = KeyboardControl(KeyMap.default(), skills=["load", "unload"], file_skill="load")
-    assert [control.press("s", 0.0) and control.file_skill for _ in range(3)] == \
-        ["unload", None, "load"]
+    assert [control.press("s", 0.0) and control.file_skill for _ in range(3)] == [
+        "unload",
+        None,
+        "load",
+    ]
 
 
 def test_request_keys_are_passed_to_the_app():
     control = KeyboardControl(KeyMap.default())
-    assert [control.press(k, 0.0).kind for k in ("r", "L", "U", "ctrl-c", "x")] == \
-        ["record", "load", "unload", "quit", "unbound"]
+    assert [control.press(k, 0.0).kind for k in ("r", "L", "U", "ctrl-c", "x")] == [
+        "record",
+        "load",
+        "unload",
+        "quit",
+        "unbound",
+    ]

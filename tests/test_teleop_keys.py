@@ -30,16 +30,19 @@ def test_any_chunking_of_typed_keys_decodes_to_the_same_keys(keys, cuts):
     assert decode_in_chunks(data, cuts) == keys
 
 
-@pytest.mark.parametrize("data, keys", [
-    (b"\x1b[A\x1b[B\x1b[C\x1b[D", ["up", "down", "right", "left"]),
-    (b"\x1bOA\x1bOD", ["up", "left"]),                  # application cursor mode
-    (b"\x1b[1;5A", ["up"]),                             # Ctrl+Up: the modifier is ignored
-    (b"\x1b[5~\x1b[6~\x1b[3~", ["pgup", "pgdn", "delete"]),
-    (b"\x03", ["ctrl-c"]),
-    (b" \r\t\x7f", ["space", "enter", "tab", "backspace"]),
-    (b"\x1b[99z", ["unknown"]),
-    (b"\x1bi", ["esc", "i"]),                           # Alt+i: Esc, then i
-])
+@pytest.mark.parametrize(
+    "data, keys",
+    [
+        (b"\x1b[A\x1b[B\x1b[C\x1b[D", ["up", "down", "right", "left"]),
+        (b"\x1bOA\x1bOD", ["up", "left"]),  # application cursor mode
+        (b"\x1b[1;5A", ["up"]),  # Ctrl+Up: the modifier is ignored
+        (b"\x1b[5~\x1b[6~\x1b[3~", ["pgup", "pgdn", "delete"]),
+        (b"\x03", ["ctrl-c"]),
+        (b" \r\t\x7f", ["space", "enter", "tab", "backspace"]),
+        (b"\x1b[99z", ["unknown"]),
+        (b"\x1bi", ["esc", "i"]),  # Alt+i: Esc, then i
+    ],
+)
 def test_terminal_sequences(data, keys):
     decoder = KeyDecoder()
     assert decoder.feed(data) + decoder.flush() == keys

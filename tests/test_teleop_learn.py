@@ -73,18 +73,39 @@ def recordings_of(app):
 def test_teach_hand_over_take_back_save_and_quit(wired, tmp_path):
     robot, tap = wired
     model_path = tmp_path / "live.json"
-    keys = ScriptedKeys.at_stages({1: "1", 2: "i", 12: "j", 16: "i", 26: "l", 30: "i",
-                                   40: "p", 60: "j", 64: "2", 66: "i", 70: "w", 75: "ctrl-c"})
+    keys = ScriptedKeys.at_stages(
+        {
+            1: "1",
+            2: "i",
+            12: "j",
+            16: "i",
+            26: "l",
+            30: "i",
+            40: "p",
+            60: "j",
+            64: "2",
+            66: "i",
+            70: "w",
+            75: "ctrl-c",
+        }
+    )
     display = Snapshots()
-    app = TeleopApp(robot, keys, record_dir=tmp_path, skills=["load", "corridor"],
-                    learner=learner_for(), model_path=model_path, display=display)
+    app = TeleopApp(
+        robot,
+        keys,
+        record_dir=tmp_path,
+        skills=["load", "corridor"],
+        learner=learner_for(),
+        model_path=model_path,
+        display=display,
+    )
     result = app.run(max_stages=200)
     assert result.stop_reason == "quit (ctrl-c)"
     assert tap.commands()[-1] == "D,0,0"
     actions = stage_actions(tap)
     # PSL drove stages 40..59 with what it learned: forward, as it was taught.
     assert actions[40:60].count("D,5,5") >= 10
-    assert actions[60:64] == ["D,-3,3"] * 4      # j took the wheels back at once
+    assert actions[60:64] == ["D,-3,3"] * 4  # j took the wheels back at once
     (recording,) = recordings_of(app)
     assert recording.autonomous == frozenset(range(40, 60))
     assert {s for s in recording.stages[40:60] for s in s.marks} == {"load"}
@@ -93,8 +114,11 @@ def test_teach_hand_over_take_back_save_and_quit(wired, tmp_path):
     assert actions[66:70] == ["D,5,5"] * 4 and set(actions[70:75]) == {"D,0,0"}
     saved = RecognitionModel.load(model_path)
     assert saved.training["taught_stages"] + saved.training["autonomous_stages"] == 71
-    first = replace(recording, stages=recording.stages[:71],
-                    autonomous=frozenset(i for i in recording.autonomous if i < 71))
+    first = replace(
+        recording,
+        stages=recording.stages[:71],
+        autonomous=frozenset(i for i in recording.autonomous if i < 71),
+    )
     assert saved.to_dict() == train_from_recordings([first]).to_dict()
     # And the whole session's model is train --marks of the whole recording.
     assert app.learner.to_dict() == train_from_recordings([recording]).to_dict()
@@ -108,15 +132,24 @@ def test_teach_hand_over_take_back_save_and_quit(wired, tmp_path):
     assert "p: hand over to PSL / take back" in texts[-1]
     assert any("saved the model" in s.message for s in display.shown)
     assert display.shown[-1].lambdas is not None and set(display.shown[-1].lambdas) == {
-        "load", "corridor"}
+        "load",
+        "corridor",
+    }
 
 
 def test_r_starts_the_next_file_and_a_new_demonstration(wired, tmp_path):
     robot, _ = wired
-    keys = ScriptedKeys.at_stages({0: ["1", "i"], 10: "r", 11: "l", 20: "r", 21: ["1", "2"],
-                                   30: "ctrl-c"})
-    app = TeleopApp(robot, keys, record_dir=tmp_path, skills=["load", "corridor"],
-                    learner=learner_for(), model_path=tmp_path / "m.json")
+    keys = ScriptedKeys.at_stages(
+        {0: ["1", "i"], 10: "r", 11: "l", 20: "r", 21: ["1", "2"], 30: "ctrl-c"}
+    )
+    app = TeleopApp(
+        robot,
+        keys,
+        record_dir=tmp_path,
+        skills=["load", "corridor"],
+        learner=learner_for(),
+        model_path=tmp_path / "m.json",
+    )
     app.run(max_stages=100)
     recordings = recordings_of(app)
     assert [len(r.stages) for r in recordings] == [10, 10, 10]
@@ -140,8 +173,9 @@ def test_dead_man_takes_the_wheels_from_psl(wired, tmp_path):
     robot, tap = wired
     keys = ScriptedKeys.at_stages({0: ["1", "i"], 8: "i", 9: "p", 60: "ctrl-c"})
     display = Snapshots()
-    app = TeleopApp(robot, keys, learner=learner_for(), display=display, deadman=1.0,
-                    skills=["load"])
+    app = TeleopApp(
+        robot, keys, learner=learner_for(), display=display, deadman=1.0, skills=["load"]
+    )
     app.run(max_stages=100)
     actions = stage_actions(tap)
     # Taught forward for stages 0..8; PSL drives on from stage 9 until no key
@@ -170,6 +204,7 @@ def test_without_a_learner_p_and_w_mean_nothing(wired):
 
 def test_teleop_learn_options_that_cannot_work_are_one_sentence(tmp_path, capsys):
     from khepera.app.cli import main
+
     assert main(["teleop", "--nu", "5"]) == 1
     assert "--nu is the window of a model learned live" in capsys.readouterr().err
     assert main(["teleop", "--learn", str(tmp_path)]) == 1
@@ -197,6 +232,7 @@ def test_the_stop_key_takes_the_wheels_back_and_stops(wired):
 
 def test_writing_a_slow_model_does_not_trip_the_stall_watchdog(wired, tmp_path, monkeypatch):
     import time
+
     robot, tap = wired
     learner = learner_for()
     slow = learner.save
@@ -207,9 +243,15 @@ def test_writing_a_slow_model_does_not_trip_the_stall_watchdog(wired, tmp_path, 
 
     monkeypatch.setattr(learner, "save", save)
     keys = ScriptedKeys.at_stages({0: ["1", "i"], 10: "w", 15: "ctrl-c"})
-    app = TeleopApp(robot, keys, learner=learner, skills=["load"], stall_limit=0.2,
-                    model_path=tmp_path / "m.json")
+    app = TeleopApp(
+        robot,
+        keys,
+        learner=learner,
+        skills=["load"],
+        stall_limit=0.2,
+        model_path=tmp_path / "m.json",
+    )
     result = app.run(max_stages=100)
     assert result.stop_reason == "quit (ctrl-c)" and app.model_saves == 1
-    assert stage_actions(tap)[10] == "D,0,0"     # stopped before writing
+    assert stage_actions(tap)[10] == "D,0,0"  # stopped before writing
     assert RecognitionModel.load(tmp_path / "m.json").training["taught_stages"] == 11

@@ -36,15 +36,21 @@ def wait_count(pane, pattern: str, at_least: int) -> int:
         if found and int(found.group(1)) >= at_least:
             return int(found.group(1))
         time.sleep(0.1)
-    raise AssertionError(f"{pattern!r} never reached {at_least}; the screen:\n{screen}\n"
-                         f"stderr:\n{pane.stderr()}")
+    raise AssertionError(
+        f"{pattern!r} never reached {at_least}; the screen:\n{screen}\nstderr:\n{pane.stderr()}"
+    )
 
 
 def test_teach_hand_over_take_back_and_quit_in_a_real_terminal(pane_factory, tmp_path):
-    pane = pane_factory("--port", URL, "--record", "rec", "--skills", "load,corridor",
-                        "--learn", "m.json")
-    pane.wait_for("driving teacher  (p: hand over to PSL)", "p: hand over to PSL / take back",
-                  "w: write (save) the model now", "1:load[ ]")
+    pane = pane_factory(
+        "--port", URL, "--record", "rec", "--skills", "load,corridor", "--learn", "m.json"
+    )
+    pane.wait_for(
+        "driving teacher  (p: hand over to PSL)",
+        "p: hand over to PSL / take back",
+        "w: write (save) the model now",
+        "1:load[ ]",
+    )
     pane.send("1")
     pane.wait_for("1:load[X]")
     pane.send("i")
@@ -69,15 +75,29 @@ def test_teach_hand_over_take_back_and_quit_in_a_real_terminal(pane_factory, tmp
     model = RecognitionModel.load(tmp_path / "m.json")
     assert model.to_dict() == train_from_recordings([recording]).to_dict()
     # The model loads where trained models load: recognize runs with it.
-    done = subprocess.run([sys.executable, "-m", "khepera", "recognize", str(tmp_path / "m.json"),
-                           "--no-hud", "--stages", "30"], capture_output=True, text=True,
-                          timeout=300, cwd=tmp_path)
+    done = subprocess.run(
+        [
+            sys.executable,
+            "-m",
+            "khepera",
+            "recognize",
+            str(tmp_path / "m.json"),
+            "--no-hud",
+            "--stages",
+            "30",
+        ],
+        capture_output=True,
+        text=True,
+        timeout=300,
+        cwd=tmp_path,
+    )
     assert done.returncode == 0, done.stderr
 
 
 def test_a_session_killed_with_sigkill_is_rebuilt_from_its_recordings(pane_factory, tmp_path):
-    pane = pane_factory("--port", URL, "--record", "rec", "--skills", "load,corridor",
-                        "--learn", "m.json")
+    pane = pane_factory(
+        "--port", URL, "--record", "rec", "--skills", "load,corridor", "--learn", "m.json"
+    )
     pane.wait_for("driving teacher")
     pane.send("2")
     pane.send("o")
@@ -97,17 +117,25 @@ def test_a_session_killed_with_sigkill_is_rebuilt_from_its_recordings(pane_facto
     # The model saved before the kill is the recording's first n stages trained.
     n = saved.training["taught_stages"] + saved.training["autonomous_stages"]
     assert len(recording.stages) >= n and recording.autonomous
-    head = replace(recording, stages=recording.stages[:n],
-                   autonomous=frozenset(i for i in recording.autonomous if i < n))
+    head = replace(
+        recording,
+        stages=recording.stages[:n],
+        autonomous=frozenset(i for i in recording.autonomous if i < n),
+    )
     assert train_from_recordings([head]).to_dict() == saved.to_dict()
     # And the whole killed session rebuilds with the same command a person runs.
-    done = subprocess.run([sys.executable, "-m", "khepera", "train", "--marks", "rec", "-o",
-                           "rebuilt.json"], capture_output=True, text=True, timeout=300,
-                          cwd=tmp_path)
+    done = subprocess.run(
+        [sys.executable, "-m", "khepera", "train", "--marks", "rec", "-o", "rebuilt.json"],
+        capture_output=True,
+        text=True,
+        timeout=300,
+        cwd=tmp_path,
+    )
     assert done.returncode == 0, done.stderr
     rebuilt = RecognitionModel.load(tmp_path / "rebuilt.json")
     assert rebuilt.training["taught_stages"] + rebuilt.training["autonomous_stages"] == len(
-        recording.stages)
+        recording.stages
+    )
     assert rebuilt.to_dict() == train_from_recordings([recording]).to_dict()
 
 

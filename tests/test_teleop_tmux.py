@@ -33,9 +33,12 @@ IN_CI = os.environ.get("CI", "").lower() == "true"
 def tmux_present():
     if TMUX is None:
         if IN_CI:
-            pytest.fail("tmux is not installed, and CI=true: CI must install it (.ci/run) so "
-                        "the terminal tests run.")
+            pytest.fail(
+                "tmux is not installed, and CI=true: CI must install it (.ci/run) so "
+                "the terminal tests run."
+            )
         pytest.skip("tmux is not installed (CI installs it)")
+
 
 WAIT_S = 45.0
 URL = "sim://?arena=ltu&seed=2&log=wire"
@@ -47,8 +50,9 @@ class Pane:
     def __init__(self, workdir: Path, teleop_args: list[str]):
         self.workdir = workdir
         self.server = f"khepera-teleop-test-{os.getpid()}-{workdir.name}"
-        command = " ".join(shlex.quote(a) for a in
-                           [sys.executable, "-m", "khepera", "teleop", *teleop_args])
+        command = " ".join(
+            shlex.quote(a) for a in [sys.executable, "-m", "khepera", "teleop", *teleop_args]
+        )
         script = workdir / "run.sh"
         script.write_text(
             "cd " + shlex.quote(str(workdir)) + "\n"
@@ -56,13 +60,24 @@ class Pane:
             f"{command} 2> stderr\n"
             "echo $? > rc\n"
             "stty -g > after\n"
-            "sleep 600\n")
-        self.tmux("new-session", "-d", "-x", "120", "-y", "40", "-s", "teleop",
-                  f"sh {shlex.quote(str(script))}")
+            "sleep 600\n"
+        )
+        self.tmux(
+            "new-session",
+            "-d",
+            "-x",
+            "120",
+            "-y",
+            "40",
+            "-s",
+            "teleop",
+            f"sh {shlex.quote(str(script))}",
+        )
 
     def tmux(self, *args: str) -> str:
-        done = subprocess.run([TMUX, "-L", self.server, *args], capture_output=True, text=True,
-                              timeout=30, check=True)
+        done = subprocess.run(
+            [TMUX, "-L", self.server, *args], capture_output=True, text=True, timeout=30, check=True
+        )
         return done.stdout
 
     def screen(self) -> str:
@@ -80,8 +95,10 @@ class Pane:
             if all(text in screen for text in texts):
                 return screen
             time.sleep(0.1)
-        raise AssertionError(f"{texts!r} never appeared on the screen within {WAIT_S:g} s; "
-                             f"the screen:\n{screen}\nstderr:\n{self.stderr()}")
+        raise AssertionError(
+            f"{texts!r} never appeared on the screen within {WAIT_S:g} s; "
+            f"the screen:\n{screen}\nstderr:\n{self.stderr()}"
+        )
 
     def wait_file(self, name: str) -> str:
         path = self.workdir / name
@@ -90,8 +107,10 @@ class Pane:
             if path.exists() and path.read_text().endswith("\n"):
                 return path.read_text().strip()
             time.sleep(0.1)
-        raise AssertionError(f"{name} was not written within {WAIT_S:g} s; the screen:\n"
-                             f"{self.screen()}\nstderr:\n{self.stderr()}")
+        raise AssertionError(
+            f"{name} was not written within {WAIT_S:g} s; the screen:\n"
+            f"{self.screen()}\nstderr:\n{self.stderr()}"
+        )
 
     def stderr(self) -> str:
         path = self.workdir / "stderr"
@@ -133,7 +152,7 @@ def test_drive_record_mark_and_quit_in_a_real_terminal(pane_factory, tmp_path):
     pane.wait_for("REC rec/")
     pane.send("1")
     pane.wait_for("1:load[X]")
-    pane.send("Left")                      # an escape sequence, decoded
+    pane.send("Left")  # an escape sequence, decoded
     pane.wait_for("wheels -3,+3 (key j)")
     pane.send("r")
     pane.wait_for("saved rec/")

@@ -18,8 +18,7 @@ def _stages(*marks):
 
 
 @settings(max_examples=50)
-@given(stage_lists(marks=st.sampled_from(SKILLS)),
-       st.sampled_from(["uniform", "carry", "exclude"]))
+@given(stage_lists(marks=st.sampled_from(SKILLS)), st.sampled_from(["uniform", "carry", "exclude"]))
 def test_every_marked_stage_sums_to_one_split_evenly(stages, unmarked):
     lam = template(stages, SKILLS, unmarked=unmarked)
     assert lam.shape == (len(stages), len(SKILLS))
@@ -27,15 +26,21 @@ def test_every_marked_stage_sums_to_one_split_evenly(stages, unmarked):
         if stage.marks:
             assert row.sum() == pytest.approx(1.0)
             for skill, value in zip(SKILLS, row):
-                assert value == pytest.approx(1 / len(stage.marks) if skill in stage.marks
-                                              else 0.0)
+                assert value == pytest.approx(1 / len(stage.marks) if skill in stage.marks else 0.0)
 
 
 def test_a_load_transport_unload_run_like_figure_3():
-    stages = _stages({"load"}, {"load"}, {"load", "corridor"}, {"corridor"},
-                     {"corridor", "unload"}, {"unload"})
+    stages = _stages(
+        {"load"}, {"load"}, {"load", "corridor"}, {"corridor"}, {"corridor", "unload"}, {"unload"}
+    )
     assert template(stages, SKILLS).tolist() == [
-        [1, 0, 0], [1, 0, 0], [0.5, 0.5, 0], [0, 1, 0], [0, 0.5, 0.5], [0, 0, 1]]
+        [1, 0, 0],
+        [1, 0, 0],
+        [0.5, 0.5, 0],
+        [0, 1, 0],
+        [0, 0.5, 0.5],
+        [0, 0, 1],
+    ]
 
 
 def test_three_overlapping_marks_get_a_third_each():
@@ -47,9 +52,9 @@ def test_unmarked_stages_follow_the_chosen_policy():
     stages = _stages(set(), {"load"}, set(), {"corridor", "unload"}, set())
     third = [1 / 3] * 3
     uniform = template(stages, SKILLS)
-    np.testing.assert_allclose(uniform, [third, [1, 0, 0], third, [0, .5, .5], third])
+    np.testing.assert_allclose(uniform, [third, [1, 0, 0], third, [0, 0.5, 0.5], third])
     carried = template(stages, SKILLS, unmarked="carry")
-    np.testing.assert_allclose(carried, [third, [1, 0, 0], [1, 0, 0], [0, .5, .5], [0, .5, .5]])
+    np.testing.assert_allclose(carried, [third, [1, 0, 0], [1, 0, 0], [0, 0.5, 0.5], [0, 0.5, 0.5]])
     excluded = template(stages, SKILLS, unmarked="exclude")
     assert np.isnan(excluded[[0, 2, 4]]).all() and not np.isnan(excluded[[1, 3]]).any()
 
@@ -78,9 +83,15 @@ def test_a_mark_that_is_not_a_skill_is_an_error_not_dropped():
         template(_stages({"load"}, {"laod"}), SKILLS)
 
 
-@pytest.mark.parametrize("skills, fragment", [
-    ([], "empty"), ("load", "not a list"), (["load", "load"], "twice"), (["load", ""], "''"),
-])
+@pytest.mark.parametrize(
+    "skills, fragment",
+    [
+        ([], "empty"),
+        ("load", "not a list"),
+        (["load", "load"], "twice"),
+        (["load", ""], "''"),
+    ],
+)
 def test_bad_skill_lists_are_config_errors(skills, fragment):
     with pytest.raises(ConfigError, match=fragment):
         template(_stages({"load"}), skills)

@@ -16,10 +16,29 @@ from fakes.bodies import ConstantBody
 from fakes.clock import VirtualClock
 from fakes.simulator import Simulator
 
-COMMANDS = [b"D,5,5\r", b"N\r", b"D,-4,4\rN\r", b"B\r", b"O\r", b"H\r", b"E\r", b"X\r",
-            b"D,5", b",5\r", b"\r", b"N\rN\rN\r"]
-FAULTS = ["", "drop=0.05,noise=0.05", "late=0.3:0.004", "stall=0.01@0.003,stall=0.002@0.02",
-          "reset@0.004,reset@0.03", "corrupt=0.1,burst=0.2:5", "disconnect@0.05"]
+COMMANDS = [
+    b"D,5,5\r",
+    b"N\r",
+    b"D,-4,4\rN\r",
+    b"B\r",
+    b"O\r",
+    b"H\r",
+    b"E\r",
+    b"X\r",
+    b"D,5",
+    b",5\r",
+    b"\r",
+    b"N\rN\rN\r",
+]
+FAULTS = [
+    "",
+    "drop=0.05,noise=0.05",
+    "late=0.3:0.004",
+    "stall=0.01@0.003,stall=0.002@0.02",
+    "reset@0.004,reset@0.03",
+    "corrupt=0.1,burst=0.2:5",
+    "disconnect@0.05",
+]
 # Late in the clock's range, so a sleep of (wake - now) lands on wake exactly
 # (both within a factor of 2: the difference and the sum are exact floats),
 # and the sleeping loop stops at the very times the advancing one does.
@@ -43,29 +62,36 @@ class SleepingClock:
 
 
 def _pair(faults: str, seed: int):
-    return [Simulator(ConstantBody(), clock=clock, faults=faults, seed=seed)
-            for clock in (VirtualClock(START), SleepingClock(START))]
+    return [
+        Simulator(ConstantBody(), clock=clock, faults=faults, seed=seed)
+        for clock in (VirtualClock(START), SleepingClock(START))
+    ]
 
 
 def _outcome(call):
     try:
         return ("value", call())
-    except Exception as error:  # noqa: BLE001: the same error, or the same value
+    except Exception as error:  # noqa: BLE001 (the same error, or the same value)
         return (type(error).__name__, str(error))
 
 
 operation = st.one_of(
     st.tuples(st.just("write"), st.sampled_from(COMMANDS)),
-    st.tuples(st.just("read"), st.integers(1, 40),
-              st.sampled_from([None, 0.0, 0.0005, 0.003, 0.02])),
+    st.tuples(
+        st.just("read"), st.integers(1, 40), st.sampled_from([None, 0.0, 0.0005, 0.003, 0.02])
+    ),
     st.tuples(st.just("in_waiting")),
     st.tuples(st.just("reset_input")),
-    st.tuples(st.just("pause"), st.floats(0.0, 0.01)))
+    st.tuples(st.just("pause"), st.floats(0.0, 0.01)),
+)
 
 
 @settings(max_examples=300, deadline=None)
-@given(faults=st.sampled_from(FAULTS), seed=st.integers(0, 3),
-       operations=st.lists(operation, max_size=25))
+@given(
+    faults=st.sampled_from(FAULTS),
+    seed=st.integers(0, 3),
+    operations=st.lists(operation, max_size=25),
+)
 def test_the_virtual_read_gives_what_the_sleeping_read_gives(faults, seed, operations):
     advancing, sleeping = _pair(faults, seed)
     for simulator in (advancing, sleeping):
@@ -112,8 +138,11 @@ def test_read_of_nothing_returns_nothing_and_leaves_the_clock():
 
 
 @settings(max_examples=200, deadline=None)
-@given(replies=st.lists(st.binary(min_size=1, max_size=90), min_size=1, max_size=6),
-       baud=st.sampled_from([9600, 38400, 115200]), start=st.floats(0.0, 100.0))
+@given(
+    replies=st.lists(st.binary(min_size=1, max_size=90), min_size=1, max_size=6),
+    baud=st.sampled_from([9600, 38400, 115200]),
+    start=st.floats(0.0, 100.0),
+)
 def test_clean_reply_byte_times_are_those_of_the_byte_by_byte_loop(replies, baud, start):
     """The clean wire's byte times (offsets kept, added in C) are the very
     floats of the loop a faulty wire runs, byte i at start + i * step."""

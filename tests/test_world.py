@@ -11,8 +11,7 @@ from hypothesis import given, settings
 from hypothesis import strategies as st
 
 from fakes.arena import ARENA_NAMES, Pose, load_arena, point_segment_distance
-from fakes.world import (MM_PER_PULSE, REACH, SENSOR_REFRESH, UNLOAD_GAP, WHEEL_BASE,
-                         World)
+from fakes.world import MM_PER_PULSE, REACH, SENSOR_REFRESH, UNLOAD_GAP, WHEEL_BASE, World
 from khepera.errors import ConfigError
 
 R = World.robot_radius
@@ -68,11 +67,14 @@ def open_box(seed: int = 0, noise: float = 0.0) -> World:
 
 # --- kinematics and encoders -------------------------------------------------
 
+
 def test_d_10_10_for_one_second_covers_80_mm_and_counts_1000_pulses():
     world = open_box()
     start = world.pose
     drive(world, 10, 10, 1.0)
-    assert math.hypot(world.pose.x - start.x, world.pose.y - start.y) == pytest.approx(80.0, abs=1e-6)
+    assert math.hypot(world.pose.x - start.x, world.pose.y - start.y) == pytest.approx(
+        80.0, abs=1e-6
+    )
     assert world.pose.theta == pytest.approx(start.theta)
     left, right = world.wheel_pulses()
     assert left == pytest.approx(1000.0, abs=1e-6)
@@ -117,8 +119,11 @@ def test_half_turn_faces_the_other_way():
     assert angle_diff(world.pose.theta, math.pi) < 1e-9
 
 
-@given(left=st.integers(-127, 127), right=st.integers(-127, 127),
-       ticks=st.lists(st.floats(0.001, 0.05), min_size=1, max_size=20))
+@given(
+    left=st.integers(-127, 127),
+    right=st.integers(-127, 127),
+    ticks=st.lists(st.floats(0.001, 0.05), min_size=1, max_size=20),
+)
 @settings(max_examples=40)
 def test_motion_in_free_space_does_not_depend_on_how_time_is_sliced(left, right, ticks):
     # Exact arcs: one long step and many short ones end in the same pose.
@@ -153,10 +158,11 @@ def test_circle_of_known_radius():
 
 # --- collisions -----------------------------------------------------------------
 
+
 def test_driving_into_a_wall_stops_at_contact_and_wheels_slip():
     world = open_box()
     world.place_robot(Pose(100, 400, math.pi))  # facing the wall x = 0
-    drive(world, 20, 20, 2.0)                    # 320 mm asked, 65 mm free
+    drive(world, 20, 20, 2.0)  # 320 mm asked, 65 mm free
     assert world.pose.x == pytest.approx(R, abs=1e-3)
     assert world.pose.y == pytest.approx(400)
     # Encoders count wheel rotation (the wheels slip against the wall).
@@ -208,11 +214,11 @@ def test_a_jammed_robot_backs_out_when_reversed():
     world = open_box()
     cyl = world.cylinders[0]
     world.place_robot(Pose(cyl.x, cyl.y - 100, math.pi / 2))
-    drive(world, 30, 30, 5.0)            # block jammed against the top wall
+    drive(world, 30, 30, 5.0)  # block jammed against the top wall
     jammed = world.pose
-    drive(world, 30, 30, 1.0)            # still pushing: nothing moves
+    drive(world, 30, 30, 1.0)  # still pushing: nothing moves
     assert world.pose == jammed
-    drive(world, -10, -10, 1.0)          # reverse: 80 mm back, the block stays
+    drive(world, -10, -10, 1.0)  # reverse: 80 mm back, the block stays
     assert world.pose.y == pytest.approx(jammed.y - 80, abs=1e-6)
     assert world.cylinders[0].y == pytest.approx(800 - cyl.radius, abs=1e-3)
 
@@ -233,7 +239,9 @@ def _random_drive(arena_name: str, variant: int | None, legs) -> World:
 
 legs_strategy = st.lists(
     st.tuples(st.integers(-127, 127), st.integers(-127, 127), st.floats(0.05, 3.0)),
-    min_size=1, max_size=8)
+    min_size=1,
+    max_size=8,
+)
 
 
 @pytest.mark.parametrize("arena_name", ARENA_NAMES)
@@ -271,6 +279,7 @@ def test_random_drive_while_carrying_stays_clear(legs):
 
 # --- teacher's hands -----------------------------------------------------------
 
+
 def ltu_at_load() -> World:
     world = World(load_arena("ltu"), noise=0)
     load = world.arena.region("load")
@@ -294,7 +303,7 @@ def test_the_carried_cylinder_rides_along_and_is_not_an_obstacle_nor_seen():
     assert world.load_cylinder()
     after = world.proximity()
     assert max(after[2:4]) < max(before[2:4])  # the block in front is gone
-    drive(world, 10, 10, 1.0)                   # drive where it stood
+    drive(world, 10, 10, 1.0)  # drive where it stood
     assert world.cylinders[0].position == world.pose[:2]
     assert world.pose.y > world.arena.cylinders[0].y - 30
 
@@ -400,17 +409,18 @@ def test_bad_arguments_are_refused():
 
 # --- sensor refresh timing -----------------------------------------------------
 
+
 def test_sensors_show_the_pose_of_the_latest_20ms_refresh():
     moving, reference = open_box(), open_box()
     for w in (moving, reference):
         w.place_robot((100, 400, math.pi))  # facing the wall x = 0
-    moving.set_wheel_speeds(20, 20)       # 160 mm/s towards the wall
+    moving.set_wheel_speeds(20, 20)  # 160 mm/s towards the wall
     reference.set_wheel_speeds(20, 20)
-    moving.advance(0.035)                 # latest refresh at 0.02 s
+    moving.advance(0.035)  # latest refresh at 0.02 s
     reference.advance(0.02)
     assert moving.pose.x < reference.pose.x
     assert moving.proximity() == reference.proximity()
-    moving.advance(0.005)                 # crosses the 0.04 s refresh
+    moving.advance(0.005)  # crosses the 0.04 s refresh
     assert moving.proximity() != reference.proximity()
 
 

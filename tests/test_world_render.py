@@ -33,8 +33,15 @@ def test_text_map_fits_the_panel_and_shows_walls_and_robot(name, cols, rows):
 
 
 def test_heading_glyphs_follow_the_heading():
-    assert [heading_glyph(math.radians(a)) for a in (0, 90, 180, 270, -90, 10, 100)] == \
-        [">", "^", "<", "v", "v", ">", "^"]
+    assert [heading_glyph(math.radians(a)) for a in (0, 90, 180, 270, -90, 10, 100)] == [
+        ">",
+        "^",
+        "<",
+        "v",
+        "v",
+        ">",
+        "^",
+    ]
     world = World(load_arena("box"), noise=0)
     world.place_robot(Pose(500, 400, math.pi / 2))
     assert "^" in world.text_map()

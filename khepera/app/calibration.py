@@ -119,23 +119,34 @@ class Calibration:
         return self.noise.margin(reading, self.moved_sigmas)
 
     def to_dict(self) -> dict:
-        return {"noise": asdict(self.noise), "hand_stop_stages": self.hand_stop_stages,
-                "settle_stages": self.settle_stages, "deadlock_stages": self.deadlock_stages,
-                "moved_sigmas": self.moved_sigmas, "how": self.how}
+        return {
+            "noise": asdict(self.noise),
+            "hand_stop_stages": self.hand_stop_stages,
+            "settle_stages": self.settle_stages,
+            "deadlock_stages": self.deadlock_stages,
+            "moved_sigmas": self.moved_sigmas,
+            "how": self.how,
+        }
 
     @classmethod
     def from_dict(cls, data: dict) -> Calibration:
         noise = data["noise"]
-        return cls(NoiseModel(float(noise["offset"]), float(noise["slope"])),
-                   int(data["hand_stop_stages"]), int(data["settle_stages"]),
-                   int(data["deadlock_stages"]), float(data.get("moved_sigmas", MOVED_SIGMAS)),
-                   dict(data.get("how") or {}))
+        return cls(
+            NoiseModel(float(noise["offset"]), float(noise["slope"])),
+            int(data["hand_stop_stages"]),
+            int(data["settle_stages"]),
+            int(data["deadlock_stages"]),
+            float(data.get("moved_sigmas", MOVED_SIGMAS)),
+            dict(data.get("how") or {}),
+        )
 
 
 # --- the noise ------------------------------------------------------------------------
 
-def still_differences(runs: Iterable[Sequence[tuple[tuple[int, int], Sequence[int]]]]
-                      ) -> list[tuple[float, float]]:
+
+def still_differences(
+    runs: Iterable[Sequence[tuple[tuple[int, int], Sequence[int]]]],
+) -> list[tuple[float, float]]:
     """(reading level, difference) of every sensor for every two consecutive
     stages at which the robot stood still: the action stop at both and at
     the stage before (so neither reading was taken while the wheels came to
@@ -165,8 +176,12 @@ def _theil_sen(points: Sequence[tuple[float, float]]) -> tuple[float, float]:
     """(offset, slope) of a line through ``points`` (x, y): the median of the
     pairwise slopes (>= 0: the noise does not fall as the reading grows),
     then the median offset."""
-    slopes = [(y2 - y1) / (x2 - x1) for i, (x1, y1) in enumerate(points)
-              for x2, y2 in points[i + 1:] if x2 != x1]
+    slopes = [
+        (y2 - y1) / (x2 - x1)
+        for i, (x1, y1) in enumerate(points)
+        for x2, y2 in points[i + 1 :]
+        if x2 != x1
+    ]
     slope = max(0.0, statistics.median(slopes)) if slopes else 0.0
     offset = statistics.median(y - slope * x for x, y in points)
     return offset, slope
@@ -194,21 +209,28 @@ def estimate_noise(differences: Sequence[tuple[float, float]]) -> tuple[NoiseMod
         if len(inside) >= MIN_PER_BIN:
             sd, kept = _robust_sd(inside)
             level = statistics.median(level for level, _ in differences if low <= level < high)
-            bins.append({"level": round(level, 1), "sd": round(sd, 3), "n": len(inside),
-                         "kept": kept})
-    how = {"method": "differences of consecutive readings while stopped; robust sd per "
-                     "reading bin; Theil-Sen line over the bins", "differences": len(differences),
-           "bins": bins}
+            bins.append(
+                {"level": round(level, 1), "sd": round(sd, 3), "n": len(inside), "kept": kept}
+            )
+    how = {
+        "method": "differences of consecutive readings while stopped; robust sd per "
+        "reading bin; Theil-Sen line over the bins",
+        "differences": len(differences),
+        "bins": bins,
+    }
     if not bins:
         return NoiseModel(FLOOR_SD, 0.0), dict(how, note="no still stages: the floor only")
     if len(bins) == 1:
-        return (one_level(bins[0]["sd"], bins[0]["level"]),
-                dict(how, note="one reading bin: half constant, half growing with the reading"))
+        return (
+            one_level(bins[0]["sd"], bins[0]["level"]),
+            dict(how, note="one reading bin: half constant, half growing with the reading"),
+        )
     offset, slope = _theil_sen([(b["level"], b["sd"]) for b in bins])
     return NoiseModel(max(FLOOR_SD, offset), slope), how
 
 
 # --- the stops ------------------------------------------------------------------------
+
 
 @dataclass
 class _Stop:
@@ -252,8 +274,12 @@ def _still_spells(stop: _Stop) -> list[int]:
     return [b - a for a, b in itertools.pairwise(marks) if b > a]
 
 
-def estimate_stops(runs, noise: NoiseModel, sigmas: float = MOVED_SIGMAS,
-                   defaults: tuple[int, int, int] = (17, 9, 30)) -> tuple[dict, dict]:
+def estimate_stops(
+    runs,
+    noise: NoiseModel,
+    sigmas: float = MOVED_SIGMAS,
+    defaults: tuple[int, int, int] = (17, 9, 30),
+) -> tuple[dict, dict]:
     """The stage counts of the stop rules from the demonstrations' stops
     (``runs`` as for :func:`still_differences`), with ``defaults``
     (hand stop, settle, deadlock) where the demonstrations show nothing:
@@ -280,9 +306,11 @@ def estimate_stops(runs, noise: NoiseModel, sigmas: float = MOVED_SIGMAS,
         gaps = [b - a for s in hands for a, b in zip(s.changes, s.changes[1:])]
         if gaps:
             values["settle_stages"] = max(gaps) + 1
-            how["settle_stages"] = {"method": "longest still stretch between two moves of "
-                                              "one stop, plus one", "gaps": len(gaps),
-                                    "longest_gap": max(gaps)}
+            how["settle_stages"] = {
+                "method": "longest still stretch between two moves of one stop, plus one",
+                "gaps": len(gaps),
+                "longest_gap": max(gaps),
+            }
         settle = values.get("settle_stages", settle_default)
         acts = [s.changes[-1] + 1 for s in hands]
         shortest = min(s.length for s in hands)
@@ -293,30 +321,45 @@ def estimate_stops(runs, noise: NoiseModel, sigmas: float = MOVED_SIGMAS,
         reach = min(acts) + settle - 1
         if longest_ordinary < shortest:
             value = min((longest_ordinary + shortest + 1) // 2, reach)
-            method = ("midway between the longest stop without a move and the shortest "
-                      "with one, at most the quickest act plus the settle wait")
+            method = (
+                "midway between the longest stop without a move and the shortest "
+                "with one, at most the quickest act plus the settle wait"
+            )
         else:
             value = min(acts)
-            method = ("the stops with and without a move overlap in length: the quickest "
-                      "act (stop to last move)")
+            method = (
+                "the stops with and without a move overlap in length: the quickest "
+                "act (stop to last move)"
+            )
         values["hand_stop_stages"] = max(1, value)
         how["hand_stop_stages"] = {
-            "method": method, "stops_with_a_move": len(hands),
+            "method": method,
+            "stops_with_a_move": len(hands),
             "shortest_stop_with_a_move": shortest,
             "median_stop_with_a_move": statistics.median(s.length for s in hands),
-            "quickest_act": min(acts), "stops_without_a_move": len(ordinary),
-            "longest_stop_without_a_move": longest_ordinary}
+            "quickest_act": min(acts),
+            "stops_without_a_move": len(ordinary),
+            "longest_stop_without_a_move": longest_ordinary,
+        }
     if stops:
         spells = [n for s in stops for n in _still_spells(s)]
         values["deadlock_stages"] = max(spells) + 1
-        how["deadlock_stages"] = {"method": "longest still stretch of any stop, plus one",
-                                  "stops": len(stops), "longest_still": max(spells)}
-    for name, default in (("hand_stop_stages", hand_default), ("settle_stages", settle_default),
-                          ("deadlock_stages", deadlock_default)):
+        how["deadlock_stages"] = {
+            "method": "longest still stretch of any stop, plus one",
+            "stops": len(stops),
+            "longest_still": max(spells),
+        }
+    for name, default in (
+        ("hand_stop_stages", hand_default),
+        ("settle_stages", settle_default),
+        ("deadlock_stages", deadlock_default),
+    ):
         if name not in values:
             values[name] = default
-            how[name] = {"method": "default: the demonstrations show no such stop",
-                         "value": default}
+            how[name] = {
+                "method": "default: the demonstrations show no such stop",
+                "value": default,
+            }
     return values, how
 
 
@@ -327,12 +370,22 @@ def calibrate(runs, defaults: tuple[int, int, int] = (17, 9, 30)) -> Calibration
     runs = [list(stages) for stages in runs]
     noise, noise_how = estimate_noise(still_differences(runs))
     values, how = estimate_stops(runs, noise, MOVED_SIGMAS, defaults)
-    how = {"noise": noise_how, **how,
-           "moved_sigmas": "a method choice: a change beyond what Gaussian noise gives "
-                           "once in 10^9 comparisons",
-           "stages": sum(len(r) for r in runs), "demonstrations": len(runs)}
-    return Calibration(noise, values["hand_stop_stages"], values["settle_stages"],
-                       values["deadlock_stages"], MOVED_SIGMAS, how)
+    how = {
+        "noise": noise_how,
+        **how,
+        "moved_sigmas": "a method choice: a change beyond what Gaussian noise gives "
+        "once in 10^9 comparisons",
+        "stages": sum(len(r) for r in runs),
+        "demonstrations": len(runs),
+    }
+    return Calibration(
+        noise,
+        values["hand_stop_stages"],
+        values["settle_stages"],
+        values["deadlock_stages"],
+        MOVED_SIGMAS,
+        how,
+    )
 
 
 def runs_of(recordings) -> list[list[tuple[tuple[int, int], tuple[int, ...]]]]:
@@ -341,6 +394,7 @@ def runs_of(recordings) -> list[list[tuple[tuple[int, int], tuple[int, ...]]]]:
 
 
 # --- the robot's own still readings ---------------------------------------------------
+
 
 class StillCalibration:
     """The noise estimated at drive time (for a model without a
@@ -372,11 +426,13 @@ class StillCalibration:
             self._pairs += [((p + q) / 2, float(q - p)) for p, q in zip(self._last, readings)]
             if len(self._pairs) >= self.needed * len(readings):
                 if self.reference is not None:
-                    scale, _ = _robust_sd([d / self.reference.difference_sd(level)
-                                           for level, d in self._pairs])
+                    scale, _ = _robust_sd(
+                        [d / self.reference.difference_sd(level) for level, d in self._pairs]
+                    )
                     scale = max(1.0, scale)
-                    self.noise = NoiseModel(self.reference.offset * scale,
-                                            self.reference.slope * scale)
+                    self.noise = NoiseModel(
+                        self.reference.offset * scale, self.reference.slope * scale
+                    )
                 else:
                     sd, _ = _robust_sd([d for _, d in self._pairs])
                     self.noise = one_level(sd, statistics.median(lv for lv, _ in self._pairs))

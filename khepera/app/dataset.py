@@ -87,23 +87,32 @@ class Recipe:
         per_load = PAPER_MINUTES["load"] / 7 * (0.4 if self.short else 1.0)
         per_unload = PAPER_MINUTES["unload"] / 9 * (0.6 if self.short else 1.0)
         full = self.task_runs + self.validation_runs + self.test_runs
-        corridor = (self.corridor_minutes if self.corridor_runs is None
-                    else self.corridor_runs * 0.45 * (0.3 if self.short else 1.0))
-        return (self.load_runs * per_load + self.unload_runs * per_unload
-                + corridor + full * 1.6)
+        corridor = (
+            self.corridor_minutes
+            if self.corridor_runs is None
+            else self.corridor_runs * 0.45 * (0.3 if self.short else 1.0)
+        )
+        return self.load_runs * per_load + self.unload_runs * per_unload + corridor + full * 1.6
 
 
 #: The paper's set.
 FULL = Recipe()
 #: A small set for tests and a first look: a few short runs, seconds of wall time.
-QUICK = Recipe(load_runs=2, corridor_minutes=0.4, unload_runs=2, task_runs=1,
-               validation_runs=1, test_runs=2, short=True)
+QUICK = Recipe(
+    load_runs=2,
+    corridor_minutes=0.4,
+    unload_runs=2,
+    task_runs=1,
+    validation_runs=1,
+    test_runs=2,
+    short=True,
+)
 
 
 def run_seed(seed: int, split: str, demonstration: str, index: int) -> int:
     """The seed of one run, derived from the dataset seed (0 <= S < 2**31)."""
     key = f"khepera-teacher-dataset:v{RECIPE_VERSION}:{seed}:{split}:{demonstration}:{index}"
-    return random.Random(key).randrange(2 ** 31)
+    return random.Random(key).randrange(2**31)
 
 
 #: The simulator's own sensor-noise scale (docs/simulator.md): 1 = the
@@ -113,8 +122,12 @@ DEFAULT_NOISE = 1.0
 
 def check_noise(noise: float) -> float:
     """A sensor-noise scale: a finite number >= 0 (ConfigError otherwise)."""
-    if (isinstance(noise, bool) or not isinstance(noise, (int, float))
-            or not math.isfinite(noise) or noise < 0):
+    if (
+        isinstance(noise, bool)
+        or not isinstance(noise, (int, float))
+        or not math.isfinite(noise)
+        or noise < 0
+    ):
         raise ConfigError(f"the sensor-noise scale must be a finite number >= 0, not {noise!r}.")
     return float(noise)
 
@@ -162,7 +175,9 @@ class Demonstration:
 
     def marked_seconds(self) -> dict[str, float]:
         """Seconds during which each skill is marked (overlaps count for both)."""
-        return {skill: round(count / RATE_HZ, 3) for skill, count in self.teacher_mark_counts.items()}
+        return {
+            skill: round(count / RATE_HZ, 3) for skill, count in self.teacher_mark_counts.items()
+        }
 
 
 class _MarkCounter:
@@ -192,13 +207,22 @@ class _Observer:
         pass
 
 
-def run_demonstration(demonstration: str, seed: int, *, path: str | os.PathLike | None = None,
-                      short: bool = False, direction: str | None = None,
-                      keep_stages: bool = False, start: datetime | str | None = None,
-                      overwrite: bool = False, extra_metadata: dict | None = None,
-                      observer: Callable[[object], None] | None = None,
-                      noise: float = DEFAULT_NOISE, arena: str = ARENA,
-                      style: str = DEFAULT_STYLE) -> Demonstration:
+def run_demonstration(
+    demonstration: str,
+    seed: int,
+    *,
+    path: str | os.PathLike | None = None,
+    short: bool = False,
+    direction: str | None = None,
+    keep_stages: bool = False,
+    start: datetime | str | None = None,
+    overwrite: bool = False,
+    extra_metadata: dict | None = None,
+    observer: Callable[[object], None] | None = None,
+    noise: float = DEFAULT_NOISE,
+    arena: str = ARENA,
+    style: str = DEFAULT_STYLE,
+) -> Demonstration:
     """Run one teacher demonstration on its own simulated robot.
 
     ``seed`` (>= 0) picks the arena variation, the sensor noise and the
@@ -217,9 +241,15 @@ def run_demonstration(demonstration: str, seed: int, *, path: str | os.PathLike 
     url = sim_url(seed, noise, arena)
     with Khepera(url) as robot:
         simulator = robot.port.simulator
-        teacher = Teacher(demonstration, lambda: simulator.world,
-                          random.Random(f"khepera-teacher:{seed}"), rate_hz=RATE_HZ,
-                          short=short, direction=direction, style=check_style(style))
+        teacher = Teacher(
+            demonstration,
+            lambda: simulator.world,
+            random.Random(f"khepera-teacher:{seed}"),
+            rate_hz=RATE_HZ,
+            short=short,
+            direction=direction,
+            style=check_style(style),
+        )
         counter = _MarkCounter()
         subscribers: list = [counter]
         log = StageLog() if keep_stages else None
@@ -229,20 +259,40 @@ def run_demonstration(demonstration: str, seed: int, *, path: str | os.PathLike 
             subscribers.append(_Observer(lambda: simulator.world, observer))
         if path is not None:
             versions = robot.version()
-            metadata = {"teacher": teacher.metadata(), "arena": str(arena), "seed": seed,
-                        "noise": float(noise), "style": style,
-                        "recipe_version": RECIPE_VERSION, **(extra_metadata or {})}
-            subscribers.append(Recorder(
-                path, port=url, rate_hz=RATE_HZ, baud=robot.baudrate,
-                robot={"bios": versions.bios, "protocol": versions.protocol},
-                skill=None if demonstration == "task" else demonstration,
-                metadata=metadata, start=start, overwrite=overwrite))
+            metadata = {
+                "teacher": teacher.metadata(),
+                "arena": str(arena),
+                "seed": seed,
+                "noise": float(noise),
+                "style": style,
+                "recipe_version": RECIPE_VERSION,
+                **(extra_metadata or {}),
+            }
+            subscribers.append(
+                Recorder(
+                    path,
+                    port=url,
+                    rate_hz=RATE_HZ,
+                    baud=robot.baudrate,
+                    robot={"bios": versions.bios, "protocol": versions.protocol},
+                    skill=None if demonstration == "task" else demonstration,
+                    metadata=metadata,
+                    start=start,
+                    overwrite=overwrite,
+                )
+            )
         stats = SensorMotorLoop(robot, teacher, rate_hz=RATE_HZ, subscribers=subscribers).run()
         world = simulator.world
-    return Demonstration(demonstration, seed, teacher, stats, world,
-                         stages=log.stages if log is not None else [],
-                         path=Path(path) if path is not None else None,
-                         teacher_mark_counts=counter.counts)
+    return Demonstration(
+        demonstration,
+        seed,
+        teacher,
+        stats,
+        world,
+        stages=log.stages if log is not None else [],
+        path=Path(path) if path is not None else None,
+        teacher_mark_counts=counter.counts,
+    )
 
 
 Progress = Callable[[float, float, str], None]
@@ -265,10 +315,17 @@ def clear_dataset(outdir: str | os.PathLike) -> int:
     return len(files)
 
 
-def record_dataset(outdir: str | os.PathLike, seed: int = 0, *, progress: Progress | None = None,
-                   recipe: Recipe = FULL, overwrite: bool = False,
-                   noise: float = DEFAULT_NOISE, arena: str = ARENA,
-                   style: str = DEFAULT_STYLE) -> dict:
+def record_dataset(
+    outdir: str | os.PathLike,
+    seed: int = 0,
+    *,
+    progress: Progress | None = None,
+    recipe: Recipe = FULL,
+    overwrite: bool = False,
+    noise: float = DEFAULT_NOISE,
+    arena: str = ARENA,
+    style: str = DEFAULT_STYLE,
+) -> dict:
     """Record the demonstration set into ``outdir`` and write its manifest.
 
     Args:
@@ -305,21 +362,36 @@ def record_dataset(outdir: str | os.PathLike, seed: int = 0, *, progress: Progre
         nonlocal done_minutes
         run = run_seed(seed, split, demonstration, index)
         while run in used_seeds:  # never the same world twice in one set
-            run = (run + 1) % 2 ** 31
+            run = (run + 1) % 2**31
         used_seeds.add(run)
         path = outdir / relative
         path.parent.mkdir(parents=True, exist_ok=True)
-        result = run_demonstration(demonstration, run, path=path, short=recipe.short,
-                                   start=start, overwrite=overwrite,
-                                   extra_metadata={"dataset_seed": seed, "split": split},
-                                   noise=noise, arena=arena, style=style, **options)
-        runs.append({"file": relative, "split": split, "demonstration": demonstration,
-                     "seed": run, "stages": result.stats.stages,
-                     "duration_s": round(result.duration_s, 3),
-                     "marked_s": result.marked_seconds(),
-                     "timeouts": list(result.teacher.timeouts),
-                     **({"direction": result.teacher.direction}
-                        if demonstration == "corridor" else {})})
+        result = run_demonstration(
+            demonstration,
+            run,
+            path=path,
+            short=recipe.short,
+            start=start,
+            overwrite=overwrite,
+            extra_metadata={"dataset_seed": seed, "split": split},
+            noise=noise,
+            arena=arena,
+            style=style,
+            **options,
+        )
+        runs.append(
+            {
+                "file": relative,
+                "split": split,
+                "demonstration": demonstration,
+                "seed": run,
+                "stages": result.stats.stages,
+                "duration_s": round(result.duration_s, 3),
+                "marked_s": result.marked_seconds(),
+                "timeouts": list(result.teacher.timeouts),
+                **({"direction": result.teacher.direction} if demonstration == "corridor" else {}),
+            }
+        )
         done_minutes += result.duration_s / 60
         if progress is not None:
             progress(min(done_minutes, expected), max(expected, done_minutes), relative)
@@ -328,11 +400,15 @@ def record_dataset(outdir: str | os.PathLike, seed: int = 0, *, progress: Progre
     for i in range(recipe.load_runs):
         one("train", "load", i, f"train/load/{i:02d}.jsonl")
     corridor_s, i = 0.0, 0
-    while (corridor_s < recipe.corridor_minutes * 60 if recipe.corridor_runs is None
-           else i < recipe.corridor_runs):
+    while (
+        corridor_s < recipe.corridor_minutes * 60
+        if recipe.corridor_runs is None
+        else i < recipe.corridor_runs
+    ):
         # Alternate directions, so both are shown about equally.
-        result = one("train", "corridor", i, f"train/corridor/{i:02d}.jsonl",
-                     direction=("down", "up")[i % 2])
+        result = one(
+            "train", "corridor", i, f"train/corridor/{i:02d}.jsonl", direction=("down", "up")[i % 2]
+        )
         corridor_s += result.duration_s
         i += 1
     for i in range(recipe.unload_runs):
@@ -355,33 +431,45 @@ def record_dataset(outdir: str | os.PathLike, seed: int = 0, *, progress: Progre
     return manifest
 
 
-def build_manifest(seed: int, recipe: Recipe, runs: Sequence[dict], *,
-                   noise: float = DEFAULT_NOISE, arena: str = ARENA,
-                   style: str = DEFAULT_STYLE) -> dict:
+def build_manifest(
+    seed: int,
+    recipe: Recipe,
+    runs: Sequence[dict],
+    *,
+    noise: float = DEFAULT_NOISE,
+    arena: str = ARENA,
+    style: str = DEFAULT_STYLE,
+) -> dict:
     """The manifest: what was recorded, how much of each, from which seed."""
+
     def minutes(select) -> float:
         return round(sum(r["duration_s"] for r in runs if select(r)) / 60, 3)
 
     counts, totals = {}, {}
     for key, select in (
-            ("train/load", lambda r: r["split"] == "train" and r["demonstration"] == "load"),
-            ("train/corridor", lambda r: r["split"] == "train" and r["demonstration"] == "corridor"),
-            ("train/unload", lambda r: r["split"] == "train" and r["demonstration"] == "unload"),
-            ("train/task", lambda r: r["split"] == "train" and r["demonstration"] == "task"),
-            ("validation", lambda r: r["split"] == "validation"),
-            ("test", lambda r: r["split"] == "test")):
+        ("train/load", lambda r: r["split"] == "train" and r["demonstration"] == "load"),
+        ("train/corridor", lambda r: r["split"] == "train" and r["demonstration"] == "corridor"),
+        ("train/unload", lambda r: r["split"] == "train" and r["demonstration"] == "unload"),
+        ("train/task", lambda r: r["split"] == "train" and r["demonstration"] == "task"),
+        ("validation", lambda r: r["split"] == "validation"),
+        ("test", lambda r: r["split"] == "test"),
+    ):
         counts[key] = sum(1 for r in runs if select(r))
         totals[key] = minutes(select)
     return {
         "format": MANIFEST_FORMAT,
         "recipe_version": RECIPE_VERSION,
         "seed": seed,
-        "recipe": {"load_runs": recipe.load_runs, "corridor_minutes": recipe.corridor_minutes,
-                   "unload_runs": recipe.unload_runs, "task_runs": recipe.task_runs,
-                   "validation_runs": recipe.validation_runs, "test_runs": recipe.test_runs,
-                   "short": recipe.short,
-                   **({"corridor_runs": recipe.corridor_runs}
-                      if recipe.corridor_runs is not None else {})},
+        "recipe": {
+            "load_runs": recipe.load_runs,
+            "corridor_minutes": recipe.corridor_minutes,
+            "unload_runs": recipe.unload_runs,
+            "task_runs": recipe.task_runs,
+            "validation_runs": recipe.validation_runs,
+            "test_runs": recipe.test_runs,
+            "short": recipe.short,
+            **({"corridor_runs": recipe.corridor_runs} if recipe.corridor_runs is not None else {}),
+        },
         "arena": str(arena),
         "noise": float(noise),
         "style": style,

@@ -39,8 +39,7 @@ LAMBDA_BAR_WIDTH = 30
 #: Columns of the left half (sensors, status); the map and key help go right.
 LEFT_WIDTH = 72
 #: The sensors of a Khepera II, by position on the body.
-SENSOR_PLACES = ("left", "left 45", "front L", "front R", "right 45", "right", "back R",
-                 "back L")
+SENSOR_PLACES = ("left", "left 45", "front L", "front R", "right 45", "right", "back R", "back L")
 
 
 class ShownRecording(Protocol):
@@ -119,8 +118,14 @@ def bar(fraction: float, width: int) -> str:
 
 
 def _sensors(snapshot: HudSnapshot) -> RenderableType:
-    table = Table(title="IR proximity", title_justify="left", box=None, pad_edge=False,
-                  show_header=True, header_style="bold")
+    table = Table(
+        title="IR proximity",
+        title_justify="left",
+        box=None,
+        pad_edge=False,
+        show_header=True,
+        header_style="bold",
+    )
     table.add_column("#", justify="right")
     table.add_column("where")
     table.add_column("value", justify="right")
@@ -133,8 +138,9 @@ def _sensors(snapshot: HudSnapshot) -> RenderableType:
             continue
         value = proximity[i]
         level = snapshot.levels[i] if snapshot.levels is not None else None
-        level_text = (Text(LEVEL_NAMES[level], style=LEVEL_STYLES[level])
-                      if level is not None else Text("-"))
+        level_text = (
+            Text(LEVEL_NAMES[level], style=LEVEL_STYLES[level]) if level is not None else Text("-")
+        )
         table.add_row(str(i), place, str(value), bar(value / SENSOR_MAX, BAR_WIDTH), level_text)
     return table
 
@@ -146,13 +152,20 @@ def _status(snapshot: HudSnapshot) -> RenderableType:
     lines.append("action ", style="bold")
     lines.append(f"{snapshot.action_symbol}  wheels {left:+d},{right:+d}{key}\n")
     lines.append(f"speed level {snapshot.speed_level + 1}/{snapshot.speed_levels}")
-    lines.append(f"   dead-man {snapshot.deadman:g} s\n" if snapshot.deadman else
-                 "   latching (no dead-man)\n")
+    lines.append(
+        f"   dead-man {snapshot.deadman:g} s\n"
+        if snapshot.deadman
+        else "   latching (no dead-man)\n"
+    )
     stage = "-" if snapshot.k is None else str(snapshot.k)
-    lines.append(f"stage {stage}  t {snapshot.t:.1f} s  rate {snapshot.rate_hz:.1f}/"
-                 f"{snapshot.target_hz:g} Hz\n")
-    lines.append(f"driver: retries {snapshot.retries}  timeouts {snapshot.timeouts}  "
-                 f"overruns {snapshot.overruns}\n")
+    lines.append(
+        f"stage {stage}  t {snapshot.t:.1f} s  rate {snapshot.rate_hz:.1f}/"
+        f"{snapshot.target_hz:g} Hz\n"
+    )
+    lines.append(
+        f"driver: retries {snapshot.retries}  timeouts {snapshot.timeouts}  "
+        f"overruns {snapshot.overruns}\n"
+    )
     if snapshot.strict_note and snapshot.strict_note.lower().startswith("strict reading off"):
         lines.append(f"{snapshot.strict_note}\n")
     lines.append(_recording_line(snapshot))
@@ -160,8 +173,10 @@ def _status(snapshot: HudSnapshot) -> RenderableType:
     if snapshot.driver is not None:
         lines.append("driving ", style="bold")
         if snapshot.driver == "PSL":
-            lines.append(f"PSL, doing {snapshot.driver_skill or '(no skill yet)'}",
-                         style="bold white on blue")
+            lines.append(
+                f"PSL, doing {snapshot.driver_skill or '(no skill yet)'}",
+                style="bold white on blue",
+            )
             lines.append("  (a movement key takes back)\n")
         else:
             lines.append(f"{snapshot.driver}  (p: hand over to PSL)\n")
@@ -172,8 +187,9 @@ def _status(snapshot: HudSnapshot) -> RenderableType:
     if snapshot.skills:
         for index, skill in enumerate(snapshot.skills):
             on = skill in snapshot.marks
-            lines.append(f"{index + 1}:{skill}[{'X' if on else ' '}] ",
-                         style="reverse" if on else "")
+            lines.append(
+                f"{index + 1}:{skill}[{'X' if on else ' '}] ", style="reverse" if on else ""
+            )
     else:
         lines.append("(no skills: give --skills)")
     extra = sorted(snapshot.marks - set(snapshot.skills))
@@ -189,12 +205,16 @@ def _recording_line(snapshot: HudSnapshot) -> Text:
     recording = snapshot.recording
     if recording is not None:
         text.append("REC ", style="bold white on red")
-        text.append(f"{recording.path}  {recording.stages} stages  {recording.duration:.1f} s"
-                    f"  skill {recording.skill or '(full task)'}")
+        text.append(
+            f"{recording.path}  {recording.stages} stages  {recording.duration:.1f} s"
+            f"  skill {recording.skill or '(full task)'}"
+        )
     elif snapshot.record_dir is not None:
         text.append("not recording", style="dim")
-        text.append(f" (r: record to {snapshot.record_dir}, skill "
-                    f"{snapshot.file_skill or '(full task)'}; {snapshot.recordings_done} saved)")
+        text.append(
+            f" (r: record to {snapshot.record_dir}, skill "
+            f"{snapshot.file_skill or '(full task)'}; {snapshot.recordings_done} saved)"
+        )
     else:
         text.append("not recording (no --record DIR)", style="dim")
     return text
@@ -203,8 +223,13 @@ def _recording_line(snapshot: HudSnapshot) -> Text:
 def _lambdas(snapshot: HudSnapshot) -> RenderableType | None:
     if snapshot.lambdas is None:
         return Text(snapshot.model_note) if snapshot.model_note else None
-    table = Table(title="lambda (recognizer)", title_justify="left", box=None, pad_edge=False,
-                  show_header=False)
+    table = Table(
+        title="lambda (recognizer)",
+        title_justify="left",
+        box=None,
+        pad_edge=False,
+        show_header=False,
+    )
     table.add_column("skill")
     table.add_column("bar", no_wrap=True)
     table.add_column("value", justify="right")
@@ -226,8 +251,14 @@ def render(snapshot: HudSnapshot) -> RenderableType:
         left_parts += [Text(""), lambdas]
     right_parts: list[RenderableType] = []
     if snapshot.world_map is not None:
-        right_parts.append(Panel(Text(snapshot.world_map, no_wrap=True), title="world (sim)",
-                                 box=box.ASCII, expand=False))
+        right_parts.append(
+            Panel(
+                Text(snapshot.world_map, no_wrap=True),
+                title="world (sim)",
+                box=box.ASCII,
+                expand=False,
+            )
+        )
     if snapshot.help_lines:
         right_parts.append(Text("\n".join(snapshot.help_lines), style="dim"))
     top.add_row(Group(*left_parts), Group(*right_parts))
@@ -239,8 +270,15 @@ def render(snapshot: HudSnapshot) -> RenderableType:
 def render_text(snapshot: HudSnapshot, width: int = 120) -> str:
     """:func:`render` as plain text, ``width`` columns (tests, logs)."""
     buffer = io.StringIO()
-    console = Console(file=buffer, width=width, color_system=None, force_terminal=False,
-                      legacy_windows=False, emoji=False, highlight=False)
+    console = Console(
+        file=buffer,
+        width=width,
+        color_system=None,
+        force_terminal=False,
+        legacy_windows=False,
+        emoji=False,
+        highlight=False,
+    )
     console.print(render(snapshot))
     return buffer.getvalue()
 
@@ -257,12 +295,19 @@ class LiveHud:
     ``force``. A context manager: the screen and cursor come back on exit.
     """
 
-    def __init__(self, console: Console | None = None, min_interval: float = 0.1,
-                 screen: bool = True):
+    def __init__(
+        self, console: Console | None = None, min_interval: float = 0.1, screen: bool = True
+    ):
         self.console = console if console is not None else Console(highlight=False, emoji=False)
         self.min_interval = min_interval
-        self._live = Live(console=self.console, auto_refresh=False, screen=screen,
-                          transient=not screen, redirect_stdout=False, redirect_stderr=False)
+        self._live = Live(
+            console=self.console,
+            auto_refresh=False,
+            screen=screen,
+            transient=not screen,
+            redirect_stdout=False,
+            redirect_stderr=False,
+        )
         self._last = -float("inf")
         self.redraws = 0
 
@@ -270,8 +315,12 @@ class LiveHud:
         self._live.__enter__()
         return self
 
-    def __exit__(self, exc_type: type[BaseException] | None, exc: BaseException | None,
-                 traceback: TracebackType | None) -> None:
+    def __exit__(
+        self,
+        exc_type: type[BaseException] | None,
+        exc: BaseException | None,
+        traceback: TracebackType | None,
+    ) -> None:
         self._live.__exit__(exc_type, exc, traceback)
 
     def _fit_terminal(self) -> None:

@@ -57,7 +57,7 @@ from psl import recognizers as rec
 from psl.learner import PSL
 from psl.recognizers import Ring, normalized
 
-from khepera.app.recognition import (DEFAULT_NU_STAGES, EVENTS_PER_STAGE, RecognitionModel)
+from khepera.app.recognition import DEFAULT_NU_STAGES, EVENTS_PER_STAGE, RecognitionModel
 
 #: The methods a live model holds (AANN is batch only: it is not learned live).
 LIVE_METHODS = ("psle", "pslh", "bayes")
@@ -86,49 +86,89 @@ class LiveSettings:
     epsilon: float = DEFAULT_EPSILON
 
     def __post_init__(self) -> None:
-        if isinstance(self.nu_stages, bool) or not isinstance(self.nu_stages, int) \
-                or self.nu_stages < 1:
-            raise ModelError(f"the window nu must be a whole number of stages >= 1, "
-                             f"not {self.nu_stages!r}.")
+        if (
+            isinstance(self.nu_stages, bool)
+            or not isinstance(self.nu_stages, int)
+            or self.nu_stages < 1
+        ):
+            raise ModelError(
+                f"the window nu must be a whole number of stages >= 1, not {self.nu_stages!r}."
+            )
 
     @property
     def nu_events(self) -> int:
         return self.nu_stages * EVENTS_PER_STAGE
 
 
-def _training(skills, counts: dict, taught: int, autonomous: int, runs: int,
-              discretizer: Discretizer, settings: LiveSettings) -> dict:
+def _training(
+    skills,
+    counts: dict,
+    taught: int,
+    autonomous: int,
+    runs: int,
+    discretizer: Discretizer,
+    settings: LiveSettings,
+) -> dict:
     """The model's ``training`` record, built alike live and from recordings."""
-    return {"mode": "marks",
-            "skills": {s: {"demonstrations": counts[s][0], "stages": counts[s][1]}
-                       for s in skills},
-            "taught_stages": taught, "autonomous_stages": autonomous, "runs": runs,
-            "thresholds": list(discretizer.thresholds),
-            "settings": {"nu_stages": settings.nu_stages,
-                         "switch_probability": settings.switch_probability,
-                         "tempering": settings.tempering, "epsilon": settings.epsilon}}
+    return {
+        "mode": "marks",
+        "skills": {s: {"demonstrations": counts[s][0], "stages": counts[s][1]} for s in skills},
+        "taught_stages": taught,
+        "autonomous_stages": autonomous,
+        "runs": runs,
+        "thresholds": list(discretizer.thresholds),
+        "settings": {
+            "nu_stages": settings.nu_stages,
+            "switch_probability": settings.switch_probability,
+            "tempering": settings.tempering,
+            "epsilon": settings.epsilon,
+        },
+    }
 
 
-def _model(skills, discretizer, libraries: Mapping, library: PSL, activations, positions,
-           settings: LiveSettings, training: dict) -> RecognitionModel:
+def _model(
+    skills,
+    discretizer,
+    libraries: Mapping,
+    library: PSL,
+    activations,
+    positions,
+    settings: LiveSettings,
+    training: dict,
+) -> RecognitionModel:
     """A recognition model in the format ``khepera train`` writes."""
     if not skills:
-        raise ModelError("nothing was taught yet: no stage was marked with a skill, so there "
-                         "is no model to write.")
+        raise ModelError(
+            "nothing was taught yet: no stage was marked with a skill, so there "
+            "is no model to write."
+        )
     nu = settings.nu_events
     chosen = {s: libraries[s] for s in skills}
     recognizers = {
         "psle": rec.PSLEComparison(chosen, nu=nu),
-        "pslh": rec.PSLHComparison(library, {s: activations[s] for s in skills},
-                                   {s: positions[s] for s in skills}, nu=nu),
-        "bayes": rec.BayesFilterComparison(chosen, switch_probability=settings.switch_probability,
-                                           epsilon=settings.epsilon, tempering=settings.tempering),
+        "pslh": rec.PSLHComparison(
+            library, {s: activations[s] for s in skills}, {s: positions[s] for s in skills}, nu=nu
+        ),
+        "bayes": rec.BayesFilterComparison(
+            chosen,
+            switch_probability=settings.switch_probability,
+            epsilon=settings.epsilon,
+            tempering=settings.tempering,
+        ),
     }
-    note = {"nu_stages": settings.nu_stages, "validation_error": None,
-            "note": "learned live: a fixed window (no validation runs)"}
-    return RecognitionModel(tuple(skills), discretizer, recognizers,
-                            {"psle": settings.nu_stages, "pslh": settings.nu_stages},
-                            {"psle": dict(note), "pslh": dict(note)}, training)
+    note = {
+        "nu_stages": settings.nu_stages,
+        "validation_error": None,
+        "note": "learned live: a fixed window (no validation runs)",
+    }
+    return RecognitionModel(
+        tuple(skills),
+        discretizer,
+        recognizers,
+        {"psle": settings.nu_stages, "pslh": settings.nu_stages},
+        {"psle": dict(note), "pslh": dict(note)},
+        training,
+    )
 
 
 class _PSLHWindow:
@@ -197,15 +237,23 @@ class LiveLearner:
     itself); :meth:`new_demonstration` starts a new run (a new recording).
     """
 
-    def __init__(self, discretizer: Discretizer, skills: Sequence[str] = (), *,
-                 settings: LiveSettings | None = None, base: RecognitionModel | None = None):
+    def __init__(
+        self,
+        discretizer: Discretizer,
+        skills: Sequence[str] = (),
+        *,
+        settings: LiveSettings | None = None,
+        base: RecognitionModel | None = None,
+    ):
         self.base = base
         if base is not None:
             for method in ("psle", "pslh"):
                 if method not in base.recognizers:
-                    raise ModelError(f"the model to extend has no {method} recognizer "
-                                     f"(it has {', '.join(base.methods)}); a live model "
-                                     f"needs psle and pslh.")
+                    raise ModelError(
+                        f"the model to extend has no {method} recognizer "
+                        f"(it has {', '.join(base.methods)}); a live model "
+                        f"needs psle and pslh."
+                    )
             discretizer = base.discretizer
             # (a model's recognizers are typed by their method's name)
             pslh = cast(rec.PSLHComparison, base.recognizers["pslh"])
@@ -214,21 +262,22 @@ class LiveLearner:
                 nu_stages=max(1, pslh.nu // EVENTS_PER_STAGE),
                 switch_probability=bayes.switch_probability if bayes else DEFAULT_SWITCH,
                 tempering=bayes.tempering if bayes else DEFAULT_TEMPERING,
-                epsilon=bayes.epsilon if bayes else DEFAULT_EPSILON)
+                epsilon=bayes.epsilon if bayes else DEFAULT_EPSILON,
+            )
         self.settings = settings or LiveSettings()
         self.discretizer = discretizer
         self.library = PSL()
-        self.skills: list[str] = []           # known skills, HUD order
-        self.taught_skills: list[str] = []    # skills with a demonstration, model order
+        self.skills: list[str] = []  # known skills, HUD order
+        self.taught_skills: list[str] = []  # skills with a demonstration, model order
         self.libraries: dict[str, PSL] = {}
         self._activations: dict[str, dict[int, int]] = {}
         self._positions: dict[str, int] = {}
-        self._counts: dict[str, list[int]] = {}    # skill -> [demonstrations, stages]
+        self._counts: dict[str, list[int]] = {}  # skill -> [demonstrations, stages]
         # Per skill: the events of its demonstrations (positions) and where
         # each position's demonstration starts; an open demonstration's tracker.
         self._events: dict[str, list] = {}
         self._starts: dict[str, array] = {}
-        self._open: dict[str, tuple] = {}   # skill -> (tracker over H, start position)
+        self._open: dict[str, tuple] = {}  # skill -> (tracker over H, start position)
         self._index: dict[str, int] = {}
         if base is not None:
             pslh = cast(rec.PSLHComparison, base.recognizers["pslh"])
@@ -279,13 +328,21 @@ class LiveLearner:
         settings = self.settings
         libraries = {s: self.libraries[s] for s in self.skills}
         # (psl.recognizers types a skill as any Hashable; here they are str)
-        self._psle = (rec.PSLEComparison(libraries, nu=settings.nu_events)  # type: ignore[arg-type]
-                      if libraries else None)
-        self._bayes = (rec.BayesFilterComparison(libraries,  # type: ignore[arg-type]
-                                                 switch_probability=settings.switch_probability,
-                                                 epsilon=settings.epsilon,
-                                                 tempering=settings.tempering)
-                       if libraries else None)
+        self._psle = (
+            rec.PSLEComparison(libraries, nu=settings.nu_events)  # type: ignore[arg-type]
+            if libraries
+            else None
+        )
+        self._bayes = (
+            rec.BayesFilterComparison(
+                libraries,  # type: ignore[arg-type]
+                switch_probability=settings.switch_probability,
+                epsilon=settings.epsilon,
+                tempering=settings.tempering,
+            )
+            if libraries
+            else None
+        )
         self._pslh = _PSLHWindow(self.library, settings.nu_events)
         self._skill_set = frozenset(self.skills)
 
@@ -370,7 +427,7 @@ class LiveLearner:
                 self._position(skill, event)
         if len(history) > 1 << 16:
             # Keys are read at most H's depth + 1 back.
-            del history[:-(2 * self._depth + 64)]
+            del history[: -(2 * self._depth + 64)]
 
     def _position(self, skill: str, event) -> None:
         """One more position of ``skill``'s open demonstration: its b(i) now."""
@@ -434,12 +491,16 @@ class LiveLearner:
         if not self.skills:
             return {}
         if method == "pslh":
-            return normalized(self._pslh.raw_lambdas(  # type: ignore[return-value]  # str skills
-                self.skills, self._activations, self._positions))
+            return normalized(
+                self._pslh.raw_lambdas(  # type: ignore[return-value]  # str skills
+                    self.skills, self._activations, self._positions
+                )
+            )
         recognizer = {"psle": self._psle, "bayes": self._bayes}.get(method)
         if recognizer is None:
-            raise ModelError(f"a live model has no {method!r} recognizer "
-                             f"(it has {', '.join(LIVE_METHODS)}).")
+            raise ModelError(
+                f"a live model has no {method!r} recognizer (it has {', '.join(LIVE_METHODS)})."
+            )
         return recognizer.lambdas()  # type: ignore[return-value]  # skills are str
 
     def all_lambdas(self) -> dict[str, dict[str, float]]:
@@ -448,8 +509,10 @@ class LiveLearner:
     def describe(self) -> str:
         """One line on what has been learned (the HUD's)."""
         taught = ", ".join(f"{s} {self._counts[s][1]}" for s in self.taught_skills)
-        return (f"H {len(self.library)} hyps; taught {self.taught_stages}, by PSL "
-                f"{self.autonomous_stages}; {taught or 'no skill marked yet (1-9)'}")
+        return (
+            f"H {len(self.library)} hyps; taught {self.taught_stages}, by PSL "
+            f"{self.autonomous_stages}; {taught or 'no skill marked yet (1-9)'}"
+        )
 
     @property
     def activations(self) -> dict[str, dict[int, int]]:
@@ -462,12 +525,27 @@ class LiveLearner:
     def model(self) -> RecognitionModel:
         """The model as it stands, in ``khepera train``'s format (its
         libraries are the live ones: save or copy it before learning more)."""
-        training = _training(self.taught_skills, self._counts, self.taught_stages,
-                             self.autonomous_stages, self.runs, self.discretizer, self.settings)
+        training = _training(
+            self.taught_skills,
+            self._counts,
+            self.taught_stages,
+            self.autonomous_stages,
+            self.runs,
+            self.discretizer,
+            self.settings,
+        )
         if self.base is not None:
             training["extends"] = self.base.training
-        return _model(self.taught_skills, self.discretizer, self.libraries, self.library,
-                      self._activations, self._positions, self.settings, training)
+        return _model(
+            self.taught_skills,
+            self.discretizer,
+            self.libraries,
+            self.library,
+            self._activations,
+            self._positions,
+            self.settings,
+            training,
+        )
 
     def to_dict(self) -> dict:
         return self.model().to_dict()
@@ -485,19 +563,26 @@ class LiveLearner:
 
 # -- the same model from recordings, in one batch ----------------------------------
 
+
 def _session_order(recordings: Sequence[Recording]) -> list[Recording]:
     """Recordings in the order they were made: a ``teleop --learn`` session's
     files carry (session, part) in their metadata; others by start time."""
+
     def key(recording: Recording):
         learn = recording.header.metadata.get("learn") or {}
-        return (str(learn.get("session") or recording.header.start or ""),
-                int(learn.get("part", 0)) if isinstance(learn.get("part", 0), int) else 0,
-                recording.header.start or "", recording.path or "")
+        return (
+            str(learn.get("session") or recording.header.start or ""),
+            int(learn.get("part", 0)) if isinstance(learn.get("part", 0), int) else 0,
+            recording.header.start or "",
+            recording.path or "",
+        )
+
     return sorted(recordings, key=key)
 
 
 def demonstrations_from_recordings(
-        recordings: Sequence[Recording], discretizer: Discretizer | None = None,
+    recordings: Sequence[Recording],
+    discretizer: Discretizer | None = None,
 ) -> tuple[list[list[str]], dict[str, list[list[str]]], dict[str, list[int]], int, int]:
     """The runs (H's sequences), each skill's demonstrations and the counts,
     cut from the recordings as :class:`LiveLearner` cuts them live."""
@@ -536,8 +621,10 @@ def demonstrations_from_recordings(
     return runs, demos, counts, taught, autonomous
 
 
-def train_from_recordings(recordings: Sequence[Recording], settings: LiveSettings | None = None,
-                          ) -> RecognitionModel:
+def train_from_recordings(
+    recordings: Sequence[Recording],
+    settings: LiveSettings | None = None,
+) -> RecognitionModel:
     """``khepera train --marks``: the live model built in one batch from a
     session's recordings (``PSL.fit`` per skill and for H, then PSLH's
     profile counted over the final H): what :class:`LiveLearner` must equal."""
@@ -548,19 +635,24 @@ def train_from_recordings(recordings: Sequence[Recording], settings: LiveSetting
     discretizer = recordings[0].discretizer
     for recording in recordings[1:]:
         discretizer.check_compatible(recording.discretizer, recording.path or "recording")
-    runs, demos, counts, taught, autonomous = demonstrations_from_recordings(recordings,
-                                                                             discretizer)
+    runs, demos, counts, taught, autonomous = demonstrations_from_recordings(
+        recordings, discretizer
+    )
     skills = list(demos)
     library = PSL().fit(runs)
     libraries = {s: PSL().fit(demos[s]) for s in skills}
     activations, positions = rec.activation_counts(library, {s: demos[s] for s in skills})
     training = _training(skills, counts, taught, autonomous, len(runs), discretizer, settings)
-    return _model(skills, discretizer, libraries, library, activations, positions, settings,
-                  training)
+    return _model(
+        skills, discretizer, libraries, library, activations, positions, settings, training
+    )
 
 
-def replay_recordings(recordings: Sequence[Recording], settings: LiveSettings | None = None,
-                      skills: Sequence[str] = ()) -> LiveLearner:
+def replay_recordings(
+    recordings: Sequence[Recording],
+    settings: LiveSettings | None = None,
+    skills: Sequence[str] = (),
+) -> LiveLearner:
     """A session's recordings fed to a :class:`LiveLearner` stage by stage
     (a killed session rebuilt; what ``train_from_recordings`` is checked
     against)."""
@@ -577,6 +669,7 @@ def replay_recordings(recordings: Sequence[Recording], settings: LiveSettings | 
 
 # -- driving --------------------------------------------------------------------
 
+
 def _controller(learner: LiveLearner):
     """The controller PSL drives with, the same as ``khepera drive``'s: the
     hierarchical one (the gate's lambdas choose which taught skill's
@@ -584,6 +677,7 @@ def _controller(learner: LiveLearner):
     session's library H."""
     from khepera.app.control import controller_for
     from khepera.errors import ModelError
+
     if learner.taught_skills:
         try:
             return controller_for(learner.model(), "gated")
@@ -641,8 +735,9 @@ class Autopilot:
         self.stopped_why = None
         if last is not None and self._nothing_to_predict():
             self.predicted = (0, 0)
-            self.stopped_why = ("PSL has nothing to predict here (no hypothesis matches the "
-                                "last events): stopped")
+            self.stopped_why = (
+                "PSL has nothing to predict here (no hypothesis matches the last events): stopped"
+            )
         return self.predicted
 
     def _nothing_to_predict(self) -> bool:
@@ -671,5 +766,12 @@ class Autopilot:
         return best if math.isfinite(lambdas[best]) else None
 
 
-__all__ = ["LiveLearner", "LiveSettings", "Autopilot", "LIVE_METHODS", "train_from_recordings",
-           "replay_recordings", "demonstrations_from_recordings"]
+__all__ = [
+    "LiveLearner",
+    "LiveSettings",
+    "Autopilot",
+    "LIVE_METHODS",
+    "train_from_recordings",
+    "replay_recordings",
+    "demonstrations_from_recordings",
+]

@@ -72,11 +72,18 @@ class LiveView:
 
     name = "the live view"
 
-    def __init__(self, robot: Origin, live: LiveRecognition, *, display: Display | None = None,
-                 log_path: str | os.PathLike[str] | None = None, speed: float = 0.0,
-                 world: WorldView | Callable[[], WorldView] | None = None,
-                 driver_name: str = "",
-                 app_name: str = "recognize"):
+    def __init__(
+        self,
+        robot: Origin,
+        live: LiveRecognition,
+        *,
+        display: Display | None = None,
+        log_path: str | os.PathLike[str] | None = None,
+        speed: float = 0.0,
+        world: WorldView | Callable[[], WorldView] | None = None,
+        driver_name: str = "",
+        app_name: str = "recognize",
+    ):
         self.robot = robot
         self.live = live
         self.display = display
@@ -115,13 +122,22 @@ class LiveView:
         if stage.marks:
             marked = [1.0 / len(stage.marks) if s in stage.marks else 0.0 for s in skills]
             primary = everything[self.live.primary]
-            self._errors.append(float(np.mean([abs(primary[s] - m)
-                                               for s, m in zip(skills, marked)])))
+            self._errors.append(
+                float(np.mean([abs(primary[s] - m) for s, m in zip(skills, marked)]))
+            )
         if self._log is not None:
-            self._log.write(json.dumps({"k": stage.k, "t": round(stage.t, 4),
-                                        "action": list(stage.action),
-                                        "marks": sorted(stage.marks),
-                                        "lambda": everything}) + "\n")
+            self._log.write(
+                json.dumps(
+                    {
+                        "k": stage.k,
+                        "t": round(stage.t, 4),
+                        "action": list(stage.action),
+                        "marks": sorted(stage.marks),
+                        "lambda": everything,
+                    }
+                )
+                + "\n"
+            )
         if self.speed > 0:
             if self._wall0 is None:
                 self._wall0 = time.monotonic() - stage.t / self.speed
@@ -148,21 +164,29 @@ class LiveView:
 
     def snapshot(self) -> HudSnapshot:
         from khepera.app.hud import HudSnapshot
+
         stage = self.last
         world = self.world() if callable(self.world) else self.world
         return HudSnapshot(
-            port=self.robot.url, app=self.app_name,
-            k=stage.k if stage else None, t=stage.t if stage else 0.0,
+            port=self.robot.url,
+            app=self.app_name,
+            k=stage.k if stage else None,
+            t=stage.t if stage else 0.0,
             proximity=stage.proximity if stage else None,
             levels=tuple(self.discretizer.level(v) for v in stage.proximity) if stage else None,
             action=stage.action if stage else (0, 0),
             action_symbol=self.discretizer.action(stage.action) if stage else "u:0,0",
             rate_hz=self.rate_hz(),
-            retries=self.robot.stats.retries, timeouts=self.robot.stats.timeouts,
+            retries=self.robot.stats.retries,
+            timeouts=self.robot.stats.timeouts,
             strict_note=getattr(self.robot, "strict_note", None),
-            skills=self.live.model.skills, marks=stage.marks if stage else frozenset(),
-            lambdas=(dict(stage.lambdas) if stage is not None and stage.lambdas is not None
-                     else self.live.lambdas()),
+            skills=self.live.model.skills,
+            marks=stage.marks if stage else frozenset(),
+            lambdas=(
+                dict(stage.lambdas)
+                if stage is not None and stage.lambdas is not None
+                else self.live.lambdas()
+            ),
             model_note=f"{self.live.primary} lambda; driven by {self.driver_name}",
             world_map=world.text_map(60, 16) if world is not None else None,
             carrying=world.carrying if world is not None else None,

@@ -40,7 +40,9 @@ def _figure_maker():
     return make
 
 
-def plot_figures(model: RecognitionModel, recording: Recording, traces: dict[str, np.ndarray], outdir: Path) -> list[Path]:
+def plot_figures(
+    model: RecognitionModel, recording: Recording, traces: dict[str, np.ndarray], outdir: Path
+) -> list[Path]:
     """Figure 3 (the template of ``recording``) and one figure per skill
     (Figures 4-6: the template and every method's lambda over time)."""
     make = _figure_maker()

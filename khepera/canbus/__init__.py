@@ -74,32 +74,104 @@ so a mismatch shows up as unexpected frames instead of wrong numbers.
 Not on the bus: ambient light, wheel positions and measured speeds (the
 rebuilt stages have None there); ``t`` is rounded to the millisecond.
 """
-from khepera.canbus.assembler import (RESTART_WINDOW, BusStats, ReceivedStage, StageAssembler,
-                                      received_stages)
-from khepera.canbus.bus import (CanBusError, CanPublisher, CanStageSource, available_interfaces,
-                                open_bus, parse_bus_spec)
-from khepera.canbus.codec import (CLASSIC_LENGTH, COUNTER_MODULUS, DEFAULT_BASE, FD_LENGTHS,
-                                  HEADER, LAMBDA_FIRST, LAMBDA_SCALE, MAX_SKILLS, PROXIMITY_HIGH,
-                                  PROXIMITY_LOW, STANDARD_ID_MAX, TIME_MODULUS_MS, Frame,
-                                  FrameError, FrameLayout, HeaderPart, LambdaPart, Part,
-                                  ProximityPart, _import_can, decode_frame, encode_lambdas,
-                                  encode_stage, winner_index)
-from khepera.canbus.logs import (LOG_SUFFIXES, LogStageSource, _check_log_path, is_log_path,
-                                 loggable, read_log, write_log)
+
+from khepera.canbus.assembler import (
+    RESTART_WINDOW,
+    BusStats,
+    ReceivedStage,
+    StageAssembler,
+    received_stages,
+)
+from khepera.canbus.bus import (
+    CanBusError,
+    CanPublisher,
+    CanStageSource,
+    available_interfaces,
+    open_bus,
+    parse_bus_spec,
+)
+from khepera.canbus.codec import (
+    CLASSIC_LENGTH,
+    COUNTER_MODULUS,
+    DEFAULT_BASE,
+    FD_LENGTHS,
+    HEADER,
+    LAMBDA_FIRST,
+    LAMBDA_SCALE,
+    MAX_SKILLS,
+    PROXIMITY_HIGH,
+    PROXIMITY_LOW,
+    STANDARD_ID_MAX,
+    TIME_MODULUS_MS,
+    Frame,
+    FrameError,
+    FrameLayout,
+    HeaderPart,
+    LambdaPart,
+    Part,
+    ProximityPart,
+    _import_can,
+    decode_frame,
+    encode_lambdas,
+    encode_stage,
+    winner_index,
+)
+from khepera.canbus.logs import (
+    LOG_SUFFIXES,
+    LogStageSource,
+    _check_log_path,
+    is_log_path,
+    loggable,
+    read_log,
+    write_log,
+)
 
 __all__ = [
     # the codec
-    "CLASSIC_LENGTH", "COUNTER_MODULUS", "DEFAULT_BASE", "FD_LENGTHS", "HEADER", "LAMBDA_FIRST",
-    "LAMBDA_SCALE", "MAX_SKILLS", "PROXIMITY_HIGH", "PROXIMITY_LOW", "STANDARD_ID_MAX",
-    "TIME_MODULUS_MS", "Frame", "FrameError", "FrameLayout", "HeaderPart", "LambdaPart", "Part",
-    "ProximityPart", "decode_frame", "encode_lambdas", "encode_stage", "winner_index",
+    "CLASSIC_LENGTH",
+    "COUNTER_MODULUS",
+    "DEFAULT_BASE",
+    "FD_LENGTHS",
+    "HEADER",
+    "LAMBDA_FIRST",
+    "LAMBDA_SCALE",
+    "MAX_SKILLS",
+    "PROXIMITY_HIGH",
+    "PROXIMITY_LOW",
+    "STANDARD_ID_MAX",
+    "TIME_MODULUS_MS",
+    "Frame",
+    "FrameError",
+    "FrameLayout",
+    "HeaderPart",
+    "LambdaPart",
+    "Part",
+    "ProximityPart",
+    "decode_frame",
+    "encode_lambdas",
+    "encode_stage",
+    "winner_index",
     # the assembler
-    "RESTART_WINDOW", "BusStats", "ReceivedStage", "StageAssembler", "received_stages",
+    "RESTART_WINDOW",
+    "BusStats",
+    "ReceivedStage",
+    "StageAssembler",
+    "received_stages",
     # the bus
-    "CanBusError", "CanPublisher", "CanStageSource", "available_interfaces", "open_bus",
+    "CanBusError",
+    "CanPublisher",
+    "CanStageSource",
+    "available_interfaces",
+    "open_bus",
     "parse_bus_spec",
     # the log files
-    "LOG_SUFFIXES", "LogStageSource", "is_log_path", "loggable", "read_log", "write_log",
+    "LOG_SUFFIXES",
+    "LogStageSource",
+    "is_log_path",
+    "loggable",
+    "read_log",
+    "write_log",
     # used by the application's commands (khepera can)
-    "_import_can", "_check_log_path",
+    "_import_can",
+    "_check_log_path",
 ]

@@ -15,9 +15,18 @@ from collections import Counter
 from collections.abc import Callable, Iterable, Iterator
 from dataclasses import dataclass, field
 
-from khepera.canbus.codec import (COUNTER_MODULUS, LAMBDA_SCALE, TIME_MODULUS_MS, Frame,
-                                  FrameError, FrameLayout, HeaderPart, LambdaPart,
-                                  ProximityPart, decode_frame)
+from khepera.canbus.codec import (
+    COUNTER_MODULUS,
+    LAMBDA_SCALE,
+    TIME_MODULUS_MS,
+    Frame,
+    FrameError,
+    FrameLayout,
+    HeaderPart,
+    LambdaPart,
+    ProximityPart,
+    decode_frame,
+)
 from khepera.errors import ConfigError
 from khepera.stage import Stage
 
@@ -75,10 +84,12 @@ class BusStats:
 
     def summary(self) -> str:
         """One sentence for a person."""
-        text = (f"{self.stages} stages rebuilt from {self.frames} frames; "
-                f"{self.gaps} gaps ({self.lost} stages lost, {self.incomplete} of them "
-                f"incomplete); skipped {self.malformed} malformed, {self.unexpected} "
-                f"unexpected, {self.late} late frames; {self.foreign} frames of other nodes")
+        text = (
+            f"{self.stages} stages rebuilt from {self.frames} frames; "
+            f"{self.gaps} gaps ({self.lost} stages lost, {self.incomplete} of them "
+            f"incomplete); skipped {self.malformed} malformed, {self.unexpected} "
+            f"unexpected, {self.late} late frames; {self.foreign} frames of other nodes"
+        )
         if self.restarts:
             text += f"; the publisher restarted {self.restarts} times"
         if self.lambdas_incomplete:
@@ -105,12 +116,22 @@ class StageAssembler:
     after it is logged as a warning.
     """
 
-    def __init__(self, layout: FrameLayout, *, stage_timeout: float = 0.5,
-                 on_gap: Callable[[int, int, int], None] | None = None):
-        if not (isinstance(stage_timeout, (int, float)) and math.isfinite(stage_timeout)
-                and stage_timeout > 0):
-            raise ConfigError(f"the CAN stage timeout must be a positive number of seconds, "
-                              f"not {stage_timeout!r}.")
+    def __init__(
+        self,
+        layout: FrameLayout,
+        *,
+        stage_timeout: float = 0.5,
+        on_gap: Callable[[int, int, int], None] | None = None,
+    ):
+        if not (
+            isinstance(stage_timeout, (int, float))
+            and math.isfinite(stage_timeout)
+            and stage_timeout > 0
+        ):
+            raise ConfigError(
+                f"the CAN stage timeout must be a positive number of seconds, "
+                f"not {stage_timeout!r}."
+            )
         self.layout = layout
         self.stage_timeout = float(stage_timeout)
         self.on_gap = on_gap
@@ -136,8 +157,12 @@ class StageAssembler:
 
     def _restart(self, counter: int) -> None:
         # Far behind the last stage: the publisher started a new stream.
-        log.warning("CAN: the stage counter went back from %d to %d: the publisher "
-                    "restarted; a new stream begins.", self._last_counter, counter)
+        log.warning(
+            "CAN: the stage counter went back from %d to %d: the publisher "
+            "restarted; a new stream begins.",
+            self._last_counter,
+            counter,
+        )
         self.stats.restarts += 1
         self._pending.clear()
         self._last_counter = None
@@ -177,8 +202,10 @@ class StageAssembler:
             duplicate = part.index in pending.lambdas
             pending.lambdas[part.index] = part
         if duplicate:
-            self._skip("unexpected", f"a repeated frame 0x{frame.arbitration_id:03X} of "
-                                     f"stage counter {part.counter}")
+            self._skip(
+                "unexpected",
+                f"a repeated frame 0x{frame.arbitration_id:03X} of stage counter {part.counter}",
+            )
         if pending.header is None or len(pending.proximity) < self._proximity_parts:
             return []
         return [self._complete(part.counter, self._pending.pop(part.counter))]
@@ -206,8 +233,13 @@ class StageAssembler:
                 lost = ahead - 1
                 self.stats.gaps += 1
                 self.stats.lost += lost
-                log.warning("CAN: the stage counter jumped from %d to %d: %d stage%s lost.",
-                            self._last_k, k, lost, "" if lost == 1 else "s")
+                log.warning(
+                    "CAN: the stage counter jumped from %d to %d: %d stage%s lost.",
+                    self._last_k,
+                    k,
+                    lost,
+                    "" if lost == 1 else "s",
+                )
                 if self.on_gap is not None:
                     self.on_gap(self._last_k, k, lost)
         self._last_counter, self._last_k = counter, k
@@ -217,10 +249,12 @@ class StageAssembler:
             self._t_wraps += 1
         self._last_t_ms = header.t_ms
         t_ms = self._t_wraps * TIME_MODULUS_MS + header.t_ms
-        proximity = tuple(v for first in sorted(pending.proximity)
-                          for v in pending.proximity[first])
-        stage = Stage(k=k, t=t_ms / 1000, action=header.action, proximity=proximity,
-                      marks=header.marks)
+        proximity = tuple(
+            v for first in sorted(pending.proximity) for v in pending.proximity[first]
+        )
+        stage = Stage(
+            k=k, t=t_ms / 1000, action=header.action, proximity=proximity, marks=header.marks
+        )
         self.stats.stages += 1
         lambdas, winner = self._lambdas(pending)
         return ReceivedStage(stage, lambdas, winner)
@@ -242,9 +276,13 @@ class StageAssembler:
         return ({s: v / LAMBDA_SCALE for s, v in zip(skills, raw)}, skills[parts[0].winner])
 
 
-def received_stages(frames: Iterable[tuple[Frame, float]], layout: FrameLayout, *,
-                    stage_timeout: float = 0.5, assembler: StageAssembler | None = None
-                    ) -> Iterator[ReceivedStage]:
+def received_stages(
+    frames: Iterable[tuple[Frame, float]],
+    layout: FrameLayout,
+    *,
+    stage_timeout: float = 0.5,
+    assembler: StageAssembler | None = None,
+) -> Iterator[ReceivedStage]:
     """Rebuild stages from (frame, arrival seconds) pairs, e.g. a log;
     incomplete stages left at the end are counted in the assembler's stats."""
     assembler = assembler or StageAssembler(layout, stage_timeout=stage_timeout)

@@ -33,12 +33,15 @@ def parse_bus_spec(spec: str, option: str = "the CAN bus") -> tuple[str, str]:
     interface, colon, channel = str(spec).partition(":")
     interface, channel = interface.strip(), channel.strip()
     if not colon or not interface or not channel:
-        raise ConfigError(f"{option} {spec!r}: expected INTERFACE:CHANNEL, e.g. virtual:demo or "
-                          f"socketcan:can0.")
+        raise ConfigError(
+            f"{option} {spec!r}: expected INTERFACE:CHANNEL, e.g. virtual:demo or socketcan:can0."
+        )
     offered = available_interfaces()
     if interface not in offered:
-        raise ConfigError(f"{option} {spec!r}: python-can has no interface {interface!r}; it "
-                          f"offers {', '.join(offered)}.")
+        raise ConfigError(
+            f"{option} {spec!r}: python-can has no interface {interface!r}; it "
+            f"offers {', '.join(offered)}."
+        )
     return interface, channel
 
 
@@ -53,15 +56,24 @@ def open_bus(spec: str, *, fd: bool = False, option: str = "the CAN bus") -> can
     if interface == "virtual" and fd:
         options = {"protocol": can_.CanProtocol.CAN_FD}
     try:
-        bus: can.BusABC = can_.Bus(interface=interface, channel=channel, ignore_config=True,
-                                   **options)
+        bus: can.BusABC = can_.Bus(
+            interface=interface, channel=channel, ignore_config=True, **options
+        )
         return bus
-    except (can_.CanError, NotImplementedError, OSError, ImportError, ValueError,
-            TypeError) as error:
+    except (
+        can_.CanError,
+        NotImplementedError,
+        OSError,
+        ImportError,
+        ValueError,
+        TypeError,
+    ) as error:
         reason = str(error).strip().rstrip(".") or type(error).__name__
-        raise CanBusError(f"{option} {spec!r}: python-can could not open channel {channel!r} "
-                          f"on interface {interface!r} ({reason}); it offers "
-                          f"{', '.join(available_interfaces())}.") from None
+        raise CanBusError(
+            f"{option} {spec!r}: python-can could not open channel {channel!r} "
+            f"on interface {interface!r} ({reason}); it offers "
+            f"{', '.join(available_interfaces())}."
+        ) from None
 
 
 class CanPublisher:
@@ -75,8 +87,14 @@ class CanPublisher:
     goes on. ``owns_bus``: shut the bus down on ``close`` (True when the
     publisher opened it)."""
 
-    def __init__(self, bus: can.BusABC | None, layout: FrameLayout, *, owns_bus: bool = False,
-                 name: str = "the CAN publisher"):
+    def __init__(
+        self,
+        bus: can.BusABC | None,
+        layout: FrameLayout,
+        *,
+        owns_bus: bool = False,
+        name: str = "the CAN publisher",
+    ):
         self.bus = bus
         self.layout = layout
         self.owns_bus = owns_bus
@@ -92,8 +110,10 @@ class CanPublisher:
             try:
                 self.bus.send(frame.to_message())
             except can_.CanError as error:
-                raise CanBusError(f"{self.name}: sending stage k={stage.k} failed after "
-                                  f"{self.stages_sent} stages: {error}.") from error
+                raise CanBusError(
+                    f"{self.name}: sending stage k={stage.k} failed after "
+                    f"{self.stages_sent} stages: {error}."
+                ) from error
             self.frames_sent += 1
         self.stages_sent += 1
 
@@ -113,11 +133,20 @@ class CanStageSource:
     called. ``clock``: seconds, for timeouts (the machine's monotonic
     clock). ``stats`` says what was seen, gaps included."""
 
-    def __init__(self, bus: can.BusABC | None, layout: FrameLayout, *, stage_timeout: float = 0.5,
-                 idle_timeout: float | None = None, max_stages: int | None = None,
-                 poll: float = 0.05, clock: Callable[[], float] = time.monotonic,
-                 owns_bus: bool = False, on_gap: Callable[[int, int, int], None] | None = None,
-                 name: str = "the CAN bus"):
+    def __init__(
+        self,
+        bus: can.BusABC | None,
+        layout: FrameLayout,
+        *,
+        stage_timeout: float = 0.5,
+        idle_timeout: float | None = None,
+        max_stages: int | None = None,
+        poll: float = 0.05,
+        clock: Callable[[], float] = time.monotonic,
+        owns_bus: bool = False,
+        on_gap: Callable[[int, int, int], None] | None = None,
+        name: str = "the CAN bus",
+    ):
         self.bus = bus
         self.layout = layout
         self.assembler = StageAssembler(layout, stage_timeout=stage_timeout, on_gap=on_gap)
@@ -148,8 +177,9 @@ class CanStageSource:
                     assert self.bus is not None, "a finished source has no bus"
                     message = self.bus.recv(timeout=self.poll)
                 except can_.CanError as error:
-                    raise CanBusError(f"{self.name}: receiving failed after "
-                                      f"{self.stats.stages} stages: {error}.") from error
+                    raise CanBusError(
+                        f"{self.name}: receiving failed after {self.stats.stages} stages: {error}."
+                    ) from error
                 now = self.clock()
                 if message is None:
                     self.assembler.expire(now)
@@ -167,4 +197,3 @@ class CanStageSource:
     def stages(self) -> Iterator[Stage]:
         for received in self:
             yield received.stage
-

@@ -23,8 +23,9 @@ LOG_SUFFIXES = (".blf", ".asc")
 def _check_log_path(path: str | os.PathLike[str]) -> str:
     text = os.fspath(path)
     if not text.lower().endswith(LOG_SUFFIXES):
-        raise ConfigError(f"{text}: a CAN log is a python-can .blf or .asc file (the name "
-                          f"says which).")
+        raise ConfigError(
+            f"{text}: a CAN log is a python-can .blf or .asc file (the name says which)."
+        )
     return text
 
 
@@ -60,9 +61,13 @@ def write_log(path: str | os.PathLike[str], messages: Iterable[can.Message]) -> 
     return count
 
 
-def read_log(path: str | os.PathLike[str], layout: FrameLayout, *, stage_timeout: float = 0.5,
-             assembler: StageAssembler | None = None
-             ) -> Generator[ReceivedStage, None, None]:
+def read_log(
+    path: str | os.PathLike[str],
+    layout: FrameLayout,
+    *,
+    stage_timeout: float = 0.5,
+    assembler: StageAssembler | None = None,
+) -> Generator[ReceivedStage, None, None]:
     """Stages rebuilt from a .blf or .asc log read with ``can.LogReader``
     (the log's timestamps drive the timeouts)."""
     can_ = _import_can()
@@ -72,8 +77,7 @@ def read_log(path: str | os.PathLike[str], layout: FrameLayout, *, stage_timeout
     reader = can_.LogReader(text)
     try:
         frames = ((Frame.from_message(m), float(m.timestamp)) for m in reader)
-        yield from received_stages(frames, layout, stage_timeout=stage_timeout,
-                                   assembler=assembler)
+        yield from received_stages(frames, layout, stage_timeout=stage_timeout, assembler=assembler)
     finally:
         stop = getattr(reader, "stop", None)
         if callable(stop):
@@ -86,8 +90,9 @@ def is_log_path(spec: str) -> bool:
     is not an interface of python-can's."""
     text = str(spec)
     interface, colon, _ = text.partition(":")
-    return (text.lower().endswith(LOG_SUFFIXES)
-            and not (colon and interface.strip() in available_interfaces()))
+    return text.lower().endswith(LOG_SUFFIXES) and not (
+        colon and interface.strip() in available_interfaces()
+    )
 
 
 class LogStageSource:
@@ -95,9 +100,15 @@ class LogStageSource:
     :class:`CanStageSource`: iterate for :class:`ReceivedStage` records, or
     :meth:`stages`; ``stats`` is filled as the log is read."""
 
-    def __init__(self, path: str | os.PathLike[str], layout: FrameLayout, *,
-                 stage_timeout: float = 0.5, max_stages: int | None = None,
-                 name: str | None = None):
+    def __init__(
+        self,
+        path: str | os.PathLike[str],
+        layout: FrameLayout,
+        *,
+        stage_timeout: float = 0.5,
+        max_stages: int | None = None,
+        name: str | None = None,
+    ):
         self.path = _check_log_path(path)
         self.layout = layout
         self.assembler = StageAssembler(layout, stage_timeout=stage_timeout)

@@ -31,8 +31,7 @@ class _Link(Protocol):
 
     def wire_time(self, nbytes: float) -> float: ...
 
-    def _exchange(self, commands: list[p.Command], retries: int | None,
-                  closing: bool) -> _Task: ...
+    def _exchange(self, commands: list[p.Command], retries: int | None, closing: bool) -> _Task: ...
 
     def _write_event(self, batch: list[p.Command]) -> tuple[Write, int]: ...
 
@@ -85,7 +84,7 @@ class _CleanExchange:
         # (now, answer, event given) of every next_event so far, for replay
         # (Connection.next_event keeps them).
         self.inputs: list[tuple[float, bytes | None, Event]] = []
-        self.head = 0               # the command whose reply comes next
+        self.head = 0  # the command whose reply comes next
         self.deadline = 0.0
         self.wire_bytes = 0
         #: The step that takes the next event's (now, answer): the event the
@@ -114,8 +113,9 @@ class _CleanExchange:
             except (StopIteration, KheperaError):
                 event = None
             if event != expected:
-                raise AssertionError(f"the clean path gave {expected!r} where the general "
-                                     f"path gives {event!r}")
+                raise AssertionError(
+                    f"the clean path gave {expected!r} where the general path gives {event!r}"
+                )
         return task
 
     # --- the steps, each given what the event before it brought ----------------------
@@ -160,8 +160,7 @@ class _CleanExchange:
         else:
             size = p.bytes_due(self.commands[self.head], pending)
         poll = link.poll
-        return link._read_event(size, poll if remaining >= poll else remaining,
-                                self.commands[0])
+        return link._read_event(size, poll if remaining >= poll else remaining, self.commands[0])
 
     def _received(self, now: float, answer: bytes | None) -> Event | None:
         if not answer:

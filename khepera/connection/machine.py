@@ -11,15 +11,33 @@ from collections.abc import Generator, Iterable, Sequence
 
 from khepera import protocol as p
 from khepera.connection.clean import _CleanExchange
-from khepera.connection.events import (_DRAIN, Drain, Event, Failed, Read, Replies, Write,
-                                       _Task)
-from khepera.connection.rules import (COUNTER_GAP_SLACK_S, COUNTER_PULSES_PER_S,
-                                      DEFAULT_TIMEOUT, LINES_PER_COMMAND, MAX_REPLY_BYTES,
-                                      READ_ONLY, SEEN_LIMIT, SETTLE_QUIET_S, STRICT_COPIES,
-                                      STRICT_EXTRA_ROUNDS, _LOST_LF, Statistics, _reachable,
-                                      is_reset_banner, retries_for, wire_time)
-from khepera.errors import (CommandRefused, ConfigError, KheperaError, KheperaTimeout,
-                            ProtocolError, UnexpectedLine)
+from khepera.connection.events import _DRAIN, Drain, Event, Failed, Read, Replies, Write, _Task
+from khepera.connection.rules import (
+    COUNTER_GAP_SLACK_S,
+    COUNTER_PULSES_PER_S,
+    DEFAULT_TIMEOUT,
+    LINES_PER_COMMAND,
+    MAX_REPLY_BYTES,
+    READ_ONLY,
+    SEEN_LIMIT,
+    SETTLE_QUIET_S,
+    STRICT_COPIES,
+    STRICT_EXTRA_ROUNDS,
+    _LOST_LF,
+    Statistics,
+    _reachable,
+    is_reset_banner,
+    retries_for,
+    wire_time,
+)
+from khepera.errors import (
+    CommandRefused,
+    ConfigError,
+    KheperaError,
+    KheperaTimeout,
+    ProtocolError,
+    UnexpectedLine,
+)
 
 log = logging.getLogger("khepera.robot")
 
@@ -40,24 +58,39 @@ class Connection:
     on the driver's clock (virtual time on a simulated port).
     """
 
-    def __init__(self, baudrate: int = p.DEFAULT_BAUD, timeout: float = DEFAULT_TIMEOUT,
-                 retries: int | None = None, *, strict: bool = False,
-                 strict_copies: int = STRICT_COPIES, name: str = "the robot"):
-        if not (isinstance(timeout, (int, float)) and not isinstance(timeout, bool)
-                and math.isfinite(timeout) and timeout > 0):
-            raise ConfigError(f"the reply timeout must be a positive number of seconds, "
-                              f"not {timeout!r}.")
-        if retries is not None and (isinstance(retries, bool) or not isinstance(retries, int)
-                                    or retries < 0):
+    def __init__(
+        self,
+        baudrate: int = p.DEFAULT_BAUD,
+        timeout: float = DEFAULT_TIMEOUT,
+        retries: int | None = None,
+        *,
+        strict: bool = False,
+        strict_copies: int = STRICT_COPIES,
+        name: str = "the robot",
+    ):
+        if not (
+            isinstance(timeout, (int, float))
+            and not isinstance(timeout, bool)
+            and math.isfinite(timeout)
+            and timeout > 0
+        ):
+            raise ConfigError(
+                f"the reply timeout must be a positive number of seconds, not {timeout!r}."
+            )
+        if retries is not None and (
+            isinstance(retries, bool) or not isinstance(retries, int) or retries < 0
+        ):
             raise ConfigError(f"retries must be a whole number >= 0, not {retries!r}.")
         if isinstance(baudrate, bool) or not isinstance(baudrate, int) or baudrate <= 0:
             raise ConfigError(f"the baud rate must be a positive whole number, not {baudrate!r}.")
         if not isinstance(strict, bool):
             raise ConfigError(f"strict must be True or False, not {strict!r}.")
-        if isinstance(strict_copies, bool) or not isinstance(strict_copies, int) \
-                or strict_copies < 2:
-            raise ConfigError(f"strict_copies must be a whole number >= 2, not "
-                              f"{strict_copies!r}.")
+        if (
+            isinstance(strict_copies, bool)
+            or not isinstance(strict_copies, int)
+            or strict_copies < 2
+        ):
+            raise ConfigError(f"strict_copies must be a whole number >= 2, not {strict_copies!r}.")
         self.baudrate = baudrate
         self.timeout = float(timeout)
         self.retries = retries
@@ -75,7 +108,7 @@ class Connection:
         # by what they set (a later command of the same kind replaces an
         # earlier one), in the order they were first set.
         self._settings: dict[object, p.Command] = {}
-        self._leds = [p.LED_OFF, p.LED_OFF]   # the power-on state
+        self._leds = [p.LED_OFF, p.LED_OFF]  # the power-on state
         self._reset_pending = False
         self._reapplying = False
         # Strict mode: (clock time, Position) of the counters last taken, for
@@ -114,20 +147,30 @@ class Connection:
         """An exchange is in progress."""
         return self._task is not None or self._clean is not None
 
-    def send(self, commands: Iterable[p.Command], now: float, *, retries: int | None = None,
-             closing: bool = False) -> None:
+    def send(
+        self,
+        commands: Iterable[p.Command],
+        now: float,
+        *,
+        retries: int | None = None,
+        closing: bool = False,
+    ) -> None:
         """Begin an exchange of ``commands`` (sent back to back, replies in
         order). ``retries`` overrides the connection's for this exchange;
         ``closing``: the last exchange (no strict copies, no re-application
         after a reset, nothing remembered)."""
         if self._task is not None or self._clean is not None:
-            raise RuntimeError("an exchange is in progress: finish it (next_event until "
-                               "Replies or Failed) or abandon() it first")
+            raise RuntimeError(
+                "an exchange is in progress: finish it (next_event until "
+                "Replies or Failed) or abandon() it first"
+            )
         commands = list(commands)
         for command in commands:
             if not isinstance(command, p.Command):
-                raise TypeError(f"the driver sends khepera.protocol.Command objects (made by "
-                                f"khepera.protocol.build), not {command!r}")
+                raise TypeError(
+                    f"the driver sends khepera.protocol.Command objects (made by "
+                    f"khepera.protocol.build), not {command!r}"
+                )
         self._now = now
         self._answer = None
         if self.clean_path_enabled and commands:
@@ -143,8 +186,7 @@ class Connection:
         if self._task is None and self._clean is None:
             raise RuntimeError("no exchange in progress: call send() first")
         if self._awaiting is not None:
-            raise RuntimeError(f"{type(self._awaiting).__name__} is waiting for "
-                               f"receive_data()")
+            raise RuntimeError(f"{type(self._awaiting).__name__} is waiting for receive_data()")
         self._now = now
         answer, self._answer = self._answer, None
         clean = self._clean
@@ -205,8 +247,7 @@ class Connection:
 
     # --- one exchange ------------------------------------------------------------
 
-    def _exchange(self, commands: list[p.Command], retries: int | None,
-                  closing: bool) -> _Task:
+    def _exchange(self, commands: list[p.Command], retries: int | None, closing: bool) -> _Task:
         # Strict: each read-only command is followed by its copies; ``first[i]``
         # is where command i of the caller's list went.
         strict = self.strict and not closing
@@ -245,8 +286,9 @@ class Connection:
                 # the reset robot. Re-apply the settings (unless this batch
                 # is that re-application), then send the whole batch again.
                 self._reset_pending = not self._reapplying
-                restarted = UnexpectedLine(f"{self.name} restarted (a reset banner) during "
-                                           f"the batch", port=self.name)
+                restarted = UnexpectedLine(
+                    f"{self.name} restarted (a reset banner) during the batch", port=self.name
+                )
                 replies = [None] * count
                 failures = [failure or restarted for failure in failures]
                 todo = list(range(count))
@@ -256,10 +298,12 @@ class Connection:
                 replies[index] = matcher.replies[k]
                 failures[index] = matcher.failures[k]
             if strict:
-                todo = self._agree(sent, first, todo, [todo[k] for k in resend], replies,
-                                   failures)
-                if (todo and self.stats.timeouts == timeouts_before
-                        and budget < retries + STRICT_EXTRA_ROUNDS):
+                todo = self._agree(sent, first, todo, [todo[k] for k in resend], replies, failures)
+                if (
+                    todo
+                    and self.stats.timeouts == timeouts_before
+                    and budget < retries + STRICT_EXTRA_ROUNDS
+                ):
                     # Every line came, some damaged or disagreeing: a noisy
                     # line, not a silent robot. Strict mode needs every copy
                     # intact, so it gets more rounds; each costs wire time
@@ -269,22 +313,36 @@ class Connection:
                 todo = [todo[k] for k in resend]
         if todo:
             index = todo[0]
-            raise self._failure(sent[index], failures[index], attempts, bytes(seen),
-                                others=len({sent[i] for i in todo}) - 1)
+            raise self._failure(
+                sent[index],
+                failures[index],
+                attempts,
+                bytes(seen),
+                others=len({sent[i] for i in todo}) - 1,
+            )
         if not closing and not self._reapplying:
             self._remember_settings(commands)
         taken: list[p.Reply] = []
         for index in first:
             reply = replies[index]
             if reply is None:  # every index left todo raised above
-                raise ProtocolError(f"no reply to {sent[index]} from {self.name}",
-                                    command=sent[index].encode(), port=self.name)
+                raise ProtocolError(
+                    f"no reply to {sent[index]} from {self.name}",
+                    command=sent[index].encode(),
+                    port=self.name,
+                )
             taken.append(reply)
         return taken
 
-    def _agree(self, sent: list[p.Command], first: list[int], sent_now: list[int],
-               resend: list[int], replies: list[p.Reply | None],
-               failures: list[ProtocolError | None]) -> list[int]:
+    def _agree(
+        self,
+        sent: list[p.Command],
+        first: list[int],
+        sent_now: list[int],
+        resend: list[int],
+        replies: list[p.Reply | None],
+        failures: list[ProtocolError | None],
+    ) -> list[int]:
         """Strict mode: the indices to send again after an attempt.
 
         A reading is taken when all its copies, sent back to back in this
@@ -297,8 +355,7 @@ class Connection:
         copies = self.strict_copies
         for index in first:
             group = range(index, index + copies)
-            if not (index + copies <= len(sent)
-                    and all(sent[i] is sent[index] for i in group)):
+            if not (index + copies <= len(sent) and all(sent[i] is sent[index] for i in group)):
                 continue  # not a copied reading
             if index not in sent_now_set:
                 continue  # taken in an earlier attempt
@@ -313,8 +370,10 @@ class Connection:
                 self.stats.disagreements += 1
                 error = ProtocolError(
                     f"the {copies} reads of {sent[index]} never all agreed (last: "
-                    f"{', '.join(map(str, values))})", command=sent[index].encode(),
-                    port=self.name)
+                    f"{', '.join(map(str, values))})",
+                    command=sent[index].encode(),
+                    port=self.name,
+                )
                 for i in group:
                     failures[i] = error
             for i in group:
@@ -338,8 +397,10 @@ class Connection:
         counters = [v for v in values if isinstance(v, p.Position)]
         if len(counters) != len(values):
             return None
-        gap = self.wire_time(len(command.encode()) + p.max_reply_length(command)) \
+        gap = (
+            self.wire_time(len(command.encode()) + p.max_reply_length(command))
             + COUNTER_GAP_SLACK_S
+        )
         spread = math.ceil(COUNTER_PULSES_PER_S * gap) * (len(counters) - 1)
         for wheel in ("left", "right"):
             counts = [getattr(v, wheel) for v in counters]
@@ -356,8 +417,9 @@ class Connection:
         # same digit lost in every copy (299918 read as 29918 three times:
         # a run of equal digits gives the same damage from each of them).
         now = self._now
-        if self._last_counters is not None \
-                and not _reachable(self._last_counters, (now, pair), spread):
+        if self._last_counters is not None and not _reachable(
+            self._last_counters, (now, pair), spread
+        ):
             # Two attempts in a row whose copies agree, and agree with each
             # other over the time between them, but not with the counters
             # taken before: those are stale (a reset whose banner was lost
@@ -367,9 +429,14 @@ class Connection:
             candidate, self._implausible = self._implausible, (now, pair)
             if candidate is None or not _reachable(candidate, (now, pair), spread):
                 return None
-            log.warning("%s: the position counters jumped from %s to %s (a reset whose "
-                        "banner was lost?); taking the new counters and re-applying the "
-                        "settings", self.name, self._last_counters[1], pair)
+            log.warning(
+                "%s: the position counters jumped from %s to %s (a reset whose "
+                "banner was lost?); taking the new counters and re-applying the "
+                "settings",
+                self.name,
+                self._last_counters[1],
+                pair,
+            )
             self.stats.counter_jumps += 1
             # Treated as the reset it most likely was: re-applying settings
             # the robot still has costs a batch; not re-applying ones it
@@ -403,18 +470,22 @@ class Connection:
                 self._leds[led] = state
                 self._settings[("L", led)] = p.build("L", led, state)
 
-    def _reapply_settings(self) -> Generator[Write | Read | Drain, bytes | None,
-                                             None]:
+    def _reapply_settings(self) -> Generator[Write | Read | Drain, bytes | None, None]:
         """After a reset: the power-on state is the robot's, the settings
         the driver has set are re-applied (then the caller's batch)."""
         self._reset_pending = False
-        self._last_counters = None   # the reset zeroed the counters
+        self._last_counters = None  # the reset zeroed the counters
         self._implausible = None
         commands = self.settings
-        log.warning("%s restarted (reset banner); re-applying %s", self.name,
-                    ", ".join(str(c) for c in commands) or "nothing (no settings were set)")
-        self._leds = [state if ("L", led) in self._settings else p.LED_OFF
-                      for led, state in enumerate(self._leds)]
+        log.warning(
+            "%s restarted (reset banner); re-applying %s",
+            self.name,
+            ", ".join(str(c) for c in commands) or "nothing (no settings were set)",
+        )
+        self._leds = [
+            state if ("L", led) in self._settings else p.LED_OFF
+            for led, state in enumerate(self._leds)
+        ]
         self.stats.state_reapplied += 1
         if not commands:
             return
@@ -426,9 +497,9 @@ class Connection:
 
     # --- one attempt -------------------------------------------------------------------
 
-    def _attempt(self, batch: list[p.Command], seen: bytearray, settle: bool = False
-                 ) -> Generator[Write | Read | Drain, bytes | None,
-                                tuple[p.ReplyMatcher, int]]:
+    def _attempt(
+        self, batch: list[p.Command], seen: bytearray, settle: bool = False
+    ) -> Generator[Write | Read | Drain, bytes | None, tuple[p.ReplyMatcher, int]]:
         """Drain (first letting owed replies arrive, if ``settle``), send
         ``batch`` back to back, match lines until every reply is in, nothing
         more is due, or the deadline passes. Returns the matcher and the
@@ -449,8 +520,7 @@ class Connection:
         # commands were matched or charged (not counting stray replies to
         # earlier commands), nothing more is due even if the matcher still
         # waits for a reply that came damaged.
-        while (not matcher.finished and line_budget > 0
-               and lines - matcher.stray_lines < len(batch)):
+        while not matcher.finished and line_budget > 0 and lines - matcher.stray_lines < len(batch):
             line = yield from self._read_line(deadline, seen, batch[0], batch, matcher)
             if line is None:
                 self.stats.timeouts += 1
@@ -468,16 +538,22 @@ class Connection:
             # resent, or the resend would be answered by them, one reply
             # behind, ever after.
             while passed < line_budget:
-                line = yield from self._read_line(deadline, seen, batch[0],
-                                                  quiet_by=self._now + self.poll)
+                line = yield from self._read_line(
+                    deadline, seen, batch[0], quiet_by=self._now + self.poll
+                )
                 if line is None:
                     break
                 passed += 1
                 resets += is_reset_banner(line)
         self._owed += max(0, len(batch) - lines - passed)
-        self.stats.discarded_lines += (matcher.garbage_lines + matcher.banner_lines
-                                       + matcher.stray_lines + passed
-                                       + self._framer.discarded_lines - discarded_before)
+        self.stats.discarded_lines += (
+            matcher.garbage_lines
+            + matcher.banner_lines
+            + matcher.stray_lines
+            + passed
+            + self._framer.discarded_lines
+            - discarded_before
+        )
         self.stats.resets_seen += resets
         self.stats.refusals += matcher.refusals
         return matcher, resets
@@ -505,11 +581,14 @@ class Connection:
             if len(self._writes) > 256:
                 self._writes.clear()
             known = self._writes[key] = (
-                Write(data, batch[0]), len(data) + sum(p.max_reply_length(c) for c in batch))
+                Write(data, batch[0]),
+                len(data) + sum(p.max_reply_length(c) for c in batch),
+            )
         return known
 
-    def _bytes_due(self, batch: list[p.Command], matcher: p.ReplyMatcher,
-                   pending: bytes | bytearray) -> int:
+    def _bytes_due(
+        self, batch: list[p.Command], matcher: p.ReplyMatcher, pending: bytes | bytearray
+    ) -> int:
         """Bytes certainly still to come before the next line is complete
         (:func:`khepera.protocol.bytes_due`), ``pending`` being the partial
         line received: waiting for them in one read costs one wake-up
@@ -520,8 +599,7 @@ class Connection:
                 return p.bytes_due(batch[index], pending)
         return 1
 
-    def _drain(self, settle: bool = False) -> Generator[Write | Read | Drain,
-                                                        bytes | None, int]:
+    def _drain(self, settle: bool = False) -> Generator[Write | Read | Drain, bytes | None, int]:
         """Drop stale input: late replies, a partial line, a banner. A
         banner among them still means the robot restarted (between two
         batches), so the stale lines are looked at before they go. When
@@ -533,8 +611,9 @@ class Connection:
         if not stale and not kept and not framer.pending_view:
             framer.clear()  # (an over-long line being skipped is forgotten too)
             return 0  # nothing stale (the common case): nothing to count or drop
-        self.stats.drained_bytes += (len(stale) + len(framer.pending_view)
-                                     + sum(len(line) + 2 for line in kept))
+        self.stats.drained_bytes += (
+            len(stale) + len(framer.pending_view) + sum(len(line) + 2 for line in kept)
+        )
         lines = kept + (framer.feed(stale) if stale else [])
         framer.clear()
         kept.clear()  # (cleared in place: _read_line holds it)
@@ -568,12 +647,15 @@ class Connection:
         deadline nearer than that."""
         return self.poll if remaining >= self.poll else remaining
 
-    def _read_line(self, deadline: float, seen: bytearray, command: p.Command,
-                   batch: list[p.Command] | None = None,
-                   matcher: p.ReplyMatcher | None = None,
-                   quiet_by: float | None = None
-                   ) -> Generator[Write | Read | Drain, bytes | None,
-                                  bytes | None]:
+    def _read_line(
+        self,
+        deadline: float,
+        seen: bytearray,
+        command: p.Command,
+        batch: list[p.Command] | None = None,
+        matcher: p.ReplyMatcher | None = None,
+        quiet_by: float | None = None,
+    ) -> Generator[Write | Read | Drain, bytes | None, bytes | None]:
         """The next complete line, or None at the deadline (or, with
         ``quiet_by``, when nothing came by then: a soft limit, checked
         between reads of :attr:`poll`, that never shortens a read). With a
@@ -608,7 +690,7 @@ class Connection:
                 data = b"\n"
             if data:
                 if len(seen) < SEEN_LIMIT:
-                    seen += data[:SEEN_LIMIT - len(seen)]
+                    seen += data[: SEEN_LIMIT - len(seen)]
                 for line in framer.feed(data):
                     if b"\r" in line:  # (the split's one-line result, without it)
                         lines += _LOST_LF.split(line)
@@ -628,30 +710,51 @@ class Connection:
             event = self._reads[key] = Read(size, wait, command)
         return event
 
-    def _failure(self, command: p.Command, failure: ProtocolError | None, attempts: int,
-                 seen: bytes, others: int = 0) -> KheperaError:
+    def _failure(
+        self,
+        command: p.Command,
+        failure: ProtocolError | None,
+        attempts: int,
+        seen: bytes,
+        others: int = 0,
+    ) -> KheperaError:
         tries = f"{attempts} attempt{'s' if attempts != 1 else ''}"
         if others:
             tries += f" (and {others} more command{'s' if others != 1 else ''} of the batch failed)"
         if isinstance(failure, CommandRefused):
             text = (failure.line or b"").strip().decode("ascii", "replace")
-            return CommandRefused(f"{self.name} refused {command} ({text!r}) after {tries}.",
-                                  command=command.encode(), line=failure.line, port=self.name)
+            return CommandRefused(
+                f"{self.name} refused {command} ({text!r}) after {tries}.",
+                command=command.encode(),
+                line=failure.line,
+                port=self.name,
+            )
         if failure is not None:
             # A strict-mode disagreement has no line of its own: the replies
             # were well formed, so the baud rate is not the suspect.
-            hint = " (wrong baud rate, or not a Khepera?)" if failure.line is not None \
+            hint = (
+                " (wrong baud rate, or not a Khepera?)"
+                if failure.line is not None
                 else " (a noisy line: check the cable and its length)"
+            )
             return ProtocolError(
                 f"no valid reply to {command} from {self.name} after {tries}: {failure}{hint}.",
-                command=command.encode(), line=failure.line, port=self.name)
+                command=command.encode(),
+                line=failure.line,
+                port=self.name,
+            )
         if not seen:
             what = "nothing came back (is the robot on, and the cable in?)"
         elif b"\n" not in seen:
-            what = (f"{len(seen)} bytes came back but no complete line, starting "
-                    f"{p._show(seen, 24)} (wrong baud rate, or not a Khepera?)")
+            what = (
+                f"{len(seen)} bytes came back but no complete line, starting "
+                f"{p._show(seen, 24)} (wrong baud rate, or not a Khepera?)"
+            )
         else:
             what = f"bytes seen: {p._show(seen, 48)}"
         return KheperaTimeout(
-            f"no reply to {command} from {self.name} within {self.timeout:g} s, {tries}; "
-            f"{what}.", command=command.encode(), seen=seen, port=self.name)
+            f"no reply to {command} from {self.name} within {self.timeout:g} s, {tries}; {what}.",
+            command=command.encode(),
+            seen=seen,
+            port=self.name,
+        )

@@ -78,12 +78,15 @@ def wire_time(nbytes: float, baudrate: int) -> float:
 def exchange_bytes(commands: Iterable[p.Command], copies: int = 1) -> int:
     """Bytes of one exchange of ``commands`` at most: each command and its
     longest reply, read-only commands ``copies`` times (strict mode)."""
-    return sum((copies if c.letter in READ_ONLY else 1)
-               * (len(c.encode()) + p.max_reply_length(c)) for c in commands)
+    return sum(
+        (copies if c.letter in READ_ONLY else 1) * (len(c.encode()) + p.max_reply_length(c))
+        for c in commands
+    )
 
 
-def strict_stage_seconds(commands: Iterable[p.Command], baudrate: int,
-                         copies: int = STRICT_COPIES) -> float:
+def strict_stage_seconds(
+    commands: Iterable[p.Command], baudrate: int, copies: int = STRICT_COPIES
+) -> float:
     """Seconds a strict exchange of ``commands`` takes on the wire at most,
     commands and replies counted one after the other: no credit for the
     full-duplex overlap, so it also bounds a BIOS that reads the next
@@ -91,8 +94,9 @@ def strict_stage_seconds(commands: Iterable[p.Command], baudrate: int,
     return wire_time(exchange_bytes(commands, copies), baudrate)
 
 
-def strict_fits(commands: Iterable[p.Command], baudrate: int, period_s: float,
-                copies: int = STRICT_COPIES) -> bool:
+def strict_fits(
+    commands: Iterable[p.Command], baudrate: int, period_s: float, copies: int = STRICT_COPIES
+) -> bool:
     """Whether strict reading leaves room in a stage period: a strict
     exchange of the stage's ``commands`` fits in ``period_s`` at
     ``baudrate`` (:func:`strict_stage_seconds`). The rule the driver's
@@ -106,8 +110,9 @@ def strict_fits(commands: Iterable[p.Command], baudrate: int, period_s: float,
     return strict_stage_seconds(commands, baudrate, copies) <= period_s
 
 
-def retries_for(commands: Sequence[p.Command], baudrate: int, timeout: float,
-                ride_out_s: float = RIDE_OUT_S) -> int:
+def retries_for(
+    commands: Sequence[p.Command], baudrate: int, timeout: float, ride_out_s: float = RIDE_OUT_S
+) -> int:
     """Resends that let an exchange of ``commands`` ride out a silence of
     ``ride_out_s`` seconds: an attempt lasts ``timeout`` plus its bytes'
     time on the wire, a silence spoils at most ``ceil(ride_out_s /
@@ -157,8 +162,9 @@ class Statistics:
     counter_jumps: int = 0
 
 
-def _reachable(before: tuple[float, p.Position], after: tuple[float, p.Position],
-               spread: int) -> bool:
+def _reachable(
+    before: tuple[float, p.Position], after: tuple[float, p.Position], spread: int
+) -> bool:
     """Whether counters ``after`` (time s, Position) can follow ``before``:
     no wheel faster than the top speed in between (32-bit wrap allowed),
     plus the ``spread`` of one reading's copies."""
@@ -169,4 +175,3 @@ def _reachable(before: tuple[float, p.Position], after: tuple[float, p.Position]
         if min(step, 2**32 - step) > bound:
             return False
     return True
-

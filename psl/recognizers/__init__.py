@@ -94,8 +94,8 @@ __all__ = [
 ]
 
 RECOGNIZERS: dict[str, type[Recognizer]] = {
-    cls.kind: cls for cls in (PSLEComparison, PSLHComparison, AANNComparison,
-                              BayesFilterComparison, PSLHFilter)
+    cls.kind: cls
+    for cls in (PSLEComparison, PSLHComparison, AANNComparison, BayesFilterComparison, PSLHFilter)
 }
 
 

@@ -53,9 +53,17 @@ class AANNComparison(_Windowed):
 
     kind = "aann"
 
-    def __init__(self, networks: Mapping[Skill, AutoEncoder], scales: Mapping[Skill, float],
-                 mean: npt.ArrayLike, std: npt.ArrayLike, *, nu: int, featurize: Callable[[Event, Event], Any],
-                 is_action: Callable[[Event], bool] | None = None):
+    def __init__(
+        self,
+        networks: Mapping[Skill, AutoEncoder],
+        scales: Mapping[Skill, float],
+        mean: npt.ArrayLike,
+        std: npt.ArrayLike,
+        *,
+        nu: int,
+        featurize: Callable[[Event, Event], Any],
+        is_action: Callable[[Event], bool] | None = None,
+    ):
         super().__init__(networks)
         self.nu = _check_nu(nu)
         if not callable(featurize):
@@ -65,20 +73,30 @@ class AANNComparison(_Windowed):
         for skill in self._skills:
             scale = scales[skill]
             if not (isinstance(scale, (int, float)) and math.isfinite(scale) and scale > 0):
-                raise RecognizerError(f"the error scale of skill {skill!r} must be a positive "
-                                      f"number, got {scale!r}")
+                raise RecognizerError(
+                    f"the error scale of skill {skill!r} must be a positive number, got {scale!r}"
+                )
             self._scales[skill] = float(scale)
         self._mean = np.asarray(mean, dtype=float)
         self._std = np.asarray(std, dtype=float)
         width = self._mean.shape
-        if (self._mean.ndim != 1 or self._std.shape != width or np.any(self._std <= 0)
-                or not np.all(np.isfinite(self._mean)) or not np.all(np.isfinite(self._std))):
-            raise RecognizerError("AANN standardization must be two equal-length vectors of "
-                                  "finite numbers, with positive deviations")
+        if (
+            self._mean.ndim != 1
+            or self._std.shape != width
+            or np.any(self._std <= 0)
+            or not np.all(np.isfinite(self._mean))
+            or not np.all(np.isfinite(self._std))
+        ):
+            raise RecognizerError(
+                "AANN standardization must be two equal-length vectors of "
+                "finite numbers, with positive deviations"
+            )
         for skill, network in self._networks.items():
             if network.inputs != width[0]:
-                raise RecognizerError(f"the network of skill {skill!r} takes {network.inputs} "
-                                      f"inputs, the stage vectors have {width[0]}")
+                raise RecognizerError(
+                    f"the network of skill {skill!r} takes {network.inputs} "
+                    f"inputs, the stage vectors have {width[0]}"
+                )
         self._featurize = featurize
         self._is_action = is_action
         self._scale_vector = np.array([self._scales[s] for s in self._skills])
@@ -87,18 +105,30 @@ class AANNComparison(_Windowed):
         nets = [self._networks[skill] for skill in self._skills]
         self._stacked: tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray] | None
         if len({net.hidden for net in nets}) == 1:
-            self._stacked = (np.stack([n.w1 for n in nets]), np.stack([n.b1 for n in nets]),
-                             np.stack([n.w2 for n in nets]), np.stack([n.b2 for n in nets]))
+            self._stacked = (
+                np.stack([n.w1 for n in nets]),
+                np.stack([n.b1 for n in nets]),
+                np.stack([n.w2 for n in nets]),
+                np.stack([n.b2 for n in nets]),
+            )
         else:
             self._stacked = None
         self.reset()
 
     @classmethod
-    def train(cls, demos: Mapping[Skill, Iterable[Sequence[Event]]], *, nu: int,
-              featurize: Callable[[Event, Event], Any],
-              is_action: Callable[[Event], bool] | None = None, hidden: int = 8,
-              epochs: int = 300, learning_rate: float = 0.01, seed: int = 0,
-              min_scale: float = 1e-3) -> AANNComparison:
+    def train(
+        cls,
+        demos: Mapping[Skill, Iterable[Sequence[Event]]],
+        *,
+        nu: int,
+        featurize: Callable[[Event, Event], Any],
+        is_action: Callable[[Event], bool] | None = None,
+        hidden: int = 8,
+        epochs: int = 300,
+        learning_rate: float = 0.01,
+        seed: int = 0,
+        min_scale: float = 1e-3,
+    ) -> AANNComparison:
         """Train one autoencoder per skill on the stage vectors of its
         demonstrations (``hidden`` tanh units, ``epochs`` full-batch Adam
         steps at ``learning_rate``, seeded by ``seed``)."""
@@ -108,15 +138,21 @@ class AANNComparison(_Windowed):
             raise RecognizerError("AANN-Comparison needs a featurize(action, observation) callable")
         if not (min_scale > 0 and math.isfinite(min_scale)):
             raise RecognizerError(f"min_scale must be a positive number, got {min_scale!r}")
-        vectors = {skill: stage_vectors(sequences, featurize, is_action)
-                   for skill, sequences in demos.items()}
+        vectors = {
+            skill: stage_vectors(sequences, featurize, is_action)
+            for skill, sequences in demos.items()
+        }
         for skill, x in vectors.items():
             if len(x) == 0:
-                raise RecognizerError(f"the demonstrations of skill {skill!r} hold no stage "
-                                      "(an action followed by an observation)")
+                raise RecognizerError(
+                    f"the demonstrations of skill {skill!r} hold no stage "
+                    "(an action followed by an observation)"
+                )
         widths = {x.shape[1] for x in vectors.values()}
         if len(widths) != 1:
-            raise RecognizerError(f"featurize returned vectors of different lengths {sorted(widths)}")
+            raise RecognizerError(
+                f"featurize returned vectors of different lengths {sorted(widths)}"
+            )
         everything = np.concatenate(list(vectors.values()))
         mean = everything.mean(axis=0)
         std = everything.std(axis=0)
@@ -125,17 +161,22 @@ class AANNComparison(_Windowed):
         for offset, (skill, x) in enumerate(vectors.items()):
             z = (x - mean) / std
             try:
-                network = AutoEncoder.fit(z, hidden=hidden, epochs=epochs,
-                                          learning_rate=learning_rate, seed=seed + offset)
+                network = AutoEncoder.fit(
+                    z, hidden=hidden, epochs=epochs, learning_rate=learning_rate, seed=seed + offset
+                )
             except ValueError as error:
-                raise RecognizerError(f"cannot train the network of skill {skill!r}: {error}") from error
+                raise RecognizerError(
+                    f"cannot train the network of skill {skill!r}: {error}"
+                ) from error
             networks[skill] = network
             scales[skill] = max(float(network.reconstruction_error(z).mean()), min_scale)
         return cls(networks, scales, mean, std, nu=nu, featurize=featurize, is_action=is_action)
 
     def _arguments(self) -> tuple[tuple[Any, ...], dict[str, Any]]:
-        return ((self._networks, self._scales, self._mean, self._std),
-                {"featurize": self._featurize, "is_action": self._is_action})
+        return (
+            (self._networks, self._scales, self._mean, self._std),
+            {"featurize": self._featurize, "is_action": self._is_action},
+        )
 
     def reset(self) -> None:
         self._last_action: Event | None = None
@@ -154,12 +195,15 @@ class AANNComparison(_Windowed):
         """exp(-err_beta / scale_beta) of one stage, in the order of skills."""
         x = np.asarray(self._featurize(action, observation), dtype=float)
         if x.shape != self._mean.shape:
-            raise RecognizerError(f"featurize returned a vector of shape {x.shape} for "
-                                  f"({action!r}, {observation!r}); the networks take "
-                                  f"{self._mean.shape}")
+            raise RecognizerError(
+                f"featurize returned a vector of shape {x.shape} for "
+                f"({action!r}, {observation!r}); the networks take "
+                f"{self._mean.shape}"
+            )
         if not np.all(np.isfinite(x)):
-            raise RecognizerError(f"featurize returned a non-finite number for "
-                                  f"({action!r}, {observation!r})")
+            raise RecognizerError(
+                f"featurize returned a non-finite number for ({action!r}, {observation!r})"
+            )
         z = (x - self._mean) / self._std
         if self._stacked is not None:
             w1, b1, w2, b2 = self._stacked
@@ -167,8 +211,9 @@ class AANNComparison(_Windowed):
             residual = np.einsum("kh,khd->kd", hidden, w2) + b2 - z
             errors = np.mean(residual * residual, axis=1)
         else:
-            errors = np.array([self._networks[skill].reconstruction_error(z)
-                               for skill in self._skills])
+            errors = np.array(
+                [self._networks[skill].reconstruction_error(z) for skill in self._skills]
+            )
         similarities: np.ndarray = np.exp(-errors / self._scale_vector)
         return similarities
 
@@ -195,8 +240,9 @@ class AANNComparison(_Windowed):
         self.reset()
         return closing
 
-    def trace_evidence(self, evidence: Sequence[np.ndarray | None],
-                       read: Sequence[bool] | None = None) -> np.ndarray:
+    def trace_evidence(
+        self, evidence: Sequence[np.ndarray | None], read: Sequence[bool] | None = None
+    ) -> np.ndarray:
         """:meth:`trace` from :meth:`evidence`, bit for bit: the same window
         steps, without the networks."""
         return self._replay(evidence, read, self._absorb)
@@ -224,13 +270,22 @@ class AANNComparison(_Windowed):
         return {skill: float(value) for skill, value in zip(self._skills, means)}
 
     def _state(self) -> dict[str, Any]:
-        return {"nu": self.nu, "mean": self._mean.tolist(), "std": self._std.tolist(),
-                "scales": [self._scales[skill] for skill in self._skills],
-                "networks": [self._networks[skill].to_dict() for skill in self._skills]}
+        return {
+            "nu": self.nu,
+            "mean": self._mean.tolist(),
+            "std": self._std.tolist(),
+            "scales": [self._scales[skill] for skill in self._skills],
+            "networks": [self._networks[skill].to_dict() for skill in self._skills],
+        }
 
     @classmethod
-    def from_dict(cls, state: Mapping[str, Any], *, featurize: Callable[[Event, Event], Any],
-                  is_action: Callable[[Event], bool] | None = None) -> AANNComparison:
+    def from_dict(
+        cls,
+        state: Mapping[str, Any],
+        *,
+        featurize: Callable[[Event, Event], Any],
+        is_action: Callable[[Event], bool] | None = None,
+    ) -> AANNComparison:
         skills = cls._check_header(state)
         nu = _field(state, "nu", int, "aann state")
         scales = _field(state, "scales", list, "aann state")
@@ -248,12 +303,22 @@ class AANNComparison(_Windowed):
             std = np.asarray(_field(state, "std", list, "aann state"), dtype=float)
         except (TypeError, ValueError) as error:
             raise RecognizerError(f"aann standardization is not numbers ({error})") from error
-        return cls(networks, dict(zip(skills, scales)), mean, std, nu=nu,
-                   featurize=featurize, is_action=is_action)
+        return cls(
+            networks,
+            dict(zip(skills, scales)),
+            mean,
+            std,
+            nu=nu,
+            featurize=featurize,
+            is_action=is_action,
+        )
 
 
-def stage_vectors(sequences: Iterable[Sequence[Event]], featurize: Callable[[Event, Event], Any],
-                  is_action: Callable[[Event], bool] | None = None) -> np.ndarray:
+def stage_vectors(
+    sequences: Iterable[Sequence[Event]],
+    featurize: Callable[[Event, Event], Any],
+    is_action: Callable[[Event], bool] | None = None,
+) -> np.ndarray:
     """The stage vectors featurize(u_k, y_k) of ``sequences``, by the same
     pairing rule as AANNComparison.update_one; an array (stages, d)."""
     rows = []
@@ -269,8 +334,9 @@ def stage_vectors(sequences: Iterable[Sequence[Event]], featurize: Callable[[Eve
         return np.zeros((0, 0))
     shapes = {row.shape for row in rows}
     if len(shapes) != 1 or len(next(iter(shapes))) != 1:
-        raise RecognizerError(f"featurize must return 1-D vectors of one length, got shapes "
-                              f"{sorted(shapes)}")
+        raise RecognizerError(
+            f"featurize must return 1-D vectors of one length, got shapes {sorted(shapes)}"
+        )
     x = np.stack(rows)
     if not np.all(np.isfinite(x)):
         raise RecognizerError("featurize returned a non-finite number for a training stage")

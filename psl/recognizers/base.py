@@ -46,8 +46,9 @@ def normalized(raw: Mapping[Skill, float]) -> dict[Skill, float]:
     values = list(raw.values())
     for skill, value in raw.items():
         if not (math.isfinite(value) and value >= 0):
-            raise RecognizerError(f"raw lambda of skill {skill!r} is {value!r}; "
-                                  "it must be a finite number >= 0")
+            raise RecognizerError(
+                f"raw lambda of skill {skill!r} is {value!r}; it must be a finite number >= 0"
+            )
     total = math.fsum(values)
     if total <= 0:
         return {skill: 1.0 / len(values) for skill in raw}
@@ -69,21 +70,27 @@ def _checked_reads(reads: Iterable[bool], events: int) -> list[bool]:
     """``reads`` as a list, refused unless it has one entry per event."""
     checked = list(reads)
     if len(checked) != events:
-        raise RecognizerError(f"read must say for each of the {events} events whether to read "
-                              f"lambda, got {len(checked)} entries")
+        raise RecognizerError(
+            f"read must say for each of the {events} events whether to read "
+            f"lambda, got {len(checked)} entries"
+        )
     return checked
 
 
 def _best_correct_ids(tracker: Tracker, sequence: Iterable[Event]) -> np.ndarray:
     """b(i) of PSLH at every event of ``sequence`` from a reset ``tracker``
     (pushing each event), -1 where no hypothesis is correct."""
-    return np.array([-1 if found is None else found for found in tracker.best_correct_ids(sequence)],
-                    dtype=np.int64)
+    return np.array(
+        [-1 if found is None else found for found in tracker.best_correct_ids(sequence)],
+        dtype=np.int64,
+    )
 
 
 def _check_nu(nu: Any) -> int:
     if isinstance(nu, bool) or not isinstance(nu, int) or nu < 1:
-        raise RecognizerError(f"the window nu must be a positive whole number of events, got {nu!r}")
+        raise RecognizerError(
+            f"the window nu must be a positive whole number of events, got {nu!r}"
+        )
     return nu
 
 
@@ -95,8 +102,10 @@ def _check_demos(demos: Any) -> dict[Skill, list[list[Event]]]:
     for skill, sequences in demos.items():
         _check_skill_name(skill)
         if isinstance(sequences, (str, bytes)) or not isinstance(sequences, Iterable):
-            raise RecognizerError(f"the demonstrations of skill {skill!r} must be a list of "
-                                  "sequences, got a single " + type(sequences).__name__)
+            raise RecognizerError(
+                f"the demonstrations of skill {skill!r} must be a list of "
+                "sequences, got a single " + type(sequences).__name__
+            )
         as_lists = [list(sequence) for sequence in sequences]
         if not as_lists or not any(as_lists):
             raise RecognizerError(f"skill {skill!r} has no demonstration events to learn from")
@@ -106,8 +115,9 @@ def _check_demos(demos: Any) -> dict[Skill, list[list[Event]]]:
 
 def _check_skill_name(skill: Any) -> None:
     if isinstance(skill, bool) or not isinstance(skill, (str, int)):
-        raise RecognizerError(f"skill names must be strings or integers (to be saved as JSON), "
-                              f"got {skill!r}")
+        raise RecognizerError(
+            f"skill names must be strings or integers (to be saved as JSON), got {skill!r}"
+        )
 
 
 def _field(state: Mapping[str, Any], key: str, kind: type | tuple[type, ...], where: str) -> Any:
@@ -117,13 +127,22 @@ def _field(state: Mapping[str, Any], key: str, kind: type | tuple[type, ...], wh
     if not isinstance(value, kind) or isinstance(value, bool):
         kinds = kind if isinstance(kind, tuple) else (kind,)
         expected = " or ".join(_JSON_NAMES.get(k, k.__name__) for k in kinds)
-        raise RecognizerError(f"{where} field {key!r} is {_JSON_NAMES.get(type(value), type(value).__name__)}, "
-                              f"expected {expected}")
+        raise RecognizerError(
+            f"{where} field {key!r} is {_JSON_NAMES.get(type(value), type(value).__name__)}, "
+            f"expected {expected}"
+        )
     return value
 
 
-_JSON_NAMES = {list: "a list", dict: "an object", int: "an integer", float: "a number",
-               str: "a string", bool: "a boolean", type(None): "null"}
+_JSON_NAMES = {
+    list: "a list",
+    dict: "an object",
+    int: "an integer",
+    float: "a number",
+    str: "a string",
+    bool: "a boolean",
+    type(None): "null",
+}
 
 
 def _new_library(counting: str, max_length: int | None) -> PSL:
@@ -133,12 +152,15 @@ def _new_library(counting: str, max_length: int | None) -> PSL:
         raise RecognizerError(f"bad PSL parameter: {error}") from error
 
 
-def _skill_libraries(demos: dict[Skill, list[list[Event]]], counting: str,
-                     max_length: int | None) -> dict[Skill, PSL]:
+def _skill_libraries(
+    demos: dict[Skill, list[list[Event]]], counting: str, max_length: int | None
+) -> dict[Skill, PSL]:
     """One PSL library per skill, trained on that skill's demonstrations only
     (the history is reset between demonstrations by ``fit``)."""
-    return {skill: _new_library(counting, max_length).fit(sequences)
-            for skill, sequences in demos.items()}
+    return {
+        skill: _new_library(counting, max_length).fit(sequences)
+        for skill, sequences in demos.items()
+    }
 
 
 def _libraries_to_dict(libraries: Mapping[Skill, PSL]) -> list[dict[str, Any]]:
@@ -148,8 +170,10 @@ def _libraries_to_dict(libraries: Mapping[Skill, PSL]) -> list[dict[str, Any]]:
 def _libraries_from_dict(skills: Sequence[Skill], states: Any, where: str) -> dict[Skill, PSL]:
     if not isinstance(states, list) or len(states) != len(skills):
         raise RecognizerError(f"{where} must hold one PSL library per skill ({len(skills)})")
-    return {skill: _library_from_dict(state, f"{where} library of skill {skill!r}")
-            for skill, state in zip(skills, states)}
+    return {
+        skill: _library_from_dict(state, f"{where} library of skill {skill!r}")
+        for skill, state in zip(skills, states)
+    }
 
 
 def _library_from_dict(state: Any, where: str) -> PSL:
@@ -212,29 +236,41 @@ class Recognizer(abc.ABC):
 
     def to_dict(self) -> dict[str, Any]:
         """Versioned JSON-able state: lists, dicts, strings and numbers only."""
-        return {"format": FORMAT, "version": FORMAT_VERSION, "kind": self.kind,
-                "skills": list(self._skills), **self._state()}
+        return {
+            "format": FORMAT,
+            "version": FORMAT_VERSION,
+            "kind": self.kind,
+            "skills": list(self._skills),
+            **self._state(),
+        }
 
     @classmethod
     def _check_header(cls, state: Any) -> list[Skill]:
         if not isinstance(state, Mapping):
-            raise RecognizerError(f"recognizer state must be a JSON object, got {type(state).__name__}")
+            raise RecognizerError(
+                f"recognizer state must be a JSON object, got {type(state).__name__}"
+            )
         if state.get("format") != FORMAT:
-            raise RecognizerError(f"recognizer state has format {state.get('format')!r}, "
-                                  f"expected {FORMAT!r}")
+            raise RecognizerError(
+                f"recognizer state has format {state.get('format')!r}, expected {FORMAT!r}"
+            )
         if state.get("version") != FORMAT_VERSION:
-            raise RecognizerError(f"recognizer state has version {state.get('version')!r}, "
-                                  f"this program reads version {FORMAT_VERSION}")
+            raise RecognizerError(
+                f"recognizer state has version {state.get('version')!r}, "
+                f"this program reads version {FORMAT_VERSION}"
+            )
         if state.get("kind") != cls.kind:
-            raise RecognizerError(f"recognizer state is of kind {state.get('kind')!r}, "
-                                  f"expected {cls.kind!r}")
+            raise RecognizerError(
+                f"recognizer state is of kind {state.get('kind')!r}, expected {cls.kind!r}"
+            )
         skills: list[Skill] = _field(state, "skills", list, f"{cls.kind} state")
         for skill in skills:
             _check_skill_name(skill)
         return skills
 
-    def trace(self, sequence: Iterable[Event],
-              read_after: Callable[[Event], bool] | None = None) -> np.ndarray:
+    def trace(
+        self, sequence: Iterable[Event], read_after: Callable[[Event], bool] | None = None
+    ) -> np.ndarray:
         """Reset, feed ``sequence`` and read lambdas() after every event for
         which ``read_after(event)`` is true (every event when None).
 
@@ -261,8 +297,9 @@ class Recognizer(abc.ABC):
         (every event when None). Here: the trace of the events."""
         return self._replay(evidence, read, self.update_one)
 
-    def _replay(self, steps: Iterable[Any], reads: Iterable[bool] | None,
-                step: Callable[[Any], None]) -> np.ndarray:
+    def _replay(
+        self, steps: Iterable[Any], reads: Iterable[bool] | None, step: Callable[[Any], None]
+    ) -> np.ndarray:
         """Reset, ``step`` each item of ``steps`` and read lambdas() after
         those whose ``reads`` entry is true (every one when None): the one
         loop behind :meth:`trace` and :meth:`trace_evidence`."""

@@ -50,12 +50,19 @@ class BayesFilterComparison(Recognizer):
 
     kind = "bayes"
 
-    def __init__(self, libraries: Mapping[Skill, PSL], *, switch_probability: float = 0.01,
-                 epsilon: float = 1e-3, tempering: float = 1.0):
+    def __init__(
+        self,
+        libraries: Mapping[Skill, PSL],
+        *,
+        switch_probability: float = 0.01,
+        epsilon: float = 1e-3,
+        tempering: float = 1.0,
+    ):
         super().__init__(libraries)
         if not (isinstance(switch_probability, (int, float)) and 0 <= switch_probability <= 1):
-            raise RecognizerError(f"switch_probability must be a probability in [0, 1], "
-                                  f"got {switch_probability!r}")
+            raise RecognizerError(
+                f"switch_probability must be a probability in [0, 1], got {switch_probability!r}"
+            )
         if not (isinstance(epsilon, (int, float)) and 0 < epsilon <= 1):
             raise RecognizerError(f"epsilon must be in (0, 1], got {epsilon!r}")
         if not (isinstance(tempering, (int, float)) and 0 < tempering <= 1):
@@ -68,12 +75,23 @@ class BayesFilterComparison(Recognizer):
         self.reset()
 
     @classmethod
-    def train(cls, demos: Mapping[Skill, Iterable[Sequence[Event]]], *,
-              switch_probability: float = 0.01, epsilon: float = 1e-3, tempering: float = 1.0,
-              counting: str = "paper", max_length: int | None = None) -> BayesFilterComparison:
+    def train(
+        cls,
+        demos: Mapping[Skill, Iterable[Sequence[Event]]],
+        *,
+        switch_probability: float = 0.01,
+        epsilon: float = 1e-3,
+        tempering: float = 1.0,
+        counting: str = "paper",
+        max_length: int | None = None,
+    ) -> BayesFilterComparison:
         """Train one library per skill; filter parameters as in the class."""
-        return cls(_skill_libraries(_check_demos(demos), counting, max_length),
-                   switch_probability=switch_probability, epsilon=epsilon, tempering=tempering)
+        return cls(
+            _skill_libraries(_check_demos(demos), counting, max_length),
+            switch_probability=switch_probability,
+            epsilon=epsilon,
+            tempering=tempering,
+        )
 
     @property
     def libraries(self) -> dict[Skill, PSL]:
@@ -83,12 +101,16 @@ class BayesFilterComparison(Recognizer):
     def with_parameters(self, **parameters: float) -> BayesFilterComparison:
         """The same libraries with some of ``switch_probability``, ``epsilon``,
         ``tempering`` changed (no retraining)."""
-        current = {"switch_probability": self.switch_probability, "epsilon": self.epsilon,
-                   "tempering": self.tempering}
+        current = {
+            "switch_probability": self.switch_probability,
+            "epsilon": self.epsilon,
+            "tempering": self.tempering,
+        }
         unknown = set(parameters) - set(current)
         if unknown:
-            raise RecognizerError(f"the Bayes filter has no parameter {min(unknown)!r}; "
-                                  f"it has {sorted(current)}")
+            raise RecognizerError(
+                f"the Bayes filter has no parameter {min(unknown)!r}; it has {sorted(current)}"
+            )
         return BayesFilterComparison(self._libraries, **(current | parameters))
 
     def reset(self) -> None:
@@ -129,8 +151,9 @@ class BayesFilterComparison(Recognizer):
         self.reset()
         return [list(row) for row in zip(*columns)]
 
-    def trace_evidence(self, evidence: Sequence[Sequence[float]],
-                       read: Sequence[bool] | None = None) -> np.ndarray:
+    def trace_evidence(
+        self, evidence: Sequence[Sequence[float]], read: Sequence[bool] | None = None
+    ) -> np.ndarray:
         """:meth:`trace` from :meth:`evidence`, bit for bit: the same filter
         steps, without asking the libraries again."""
         return self._replay(evidence, read, self._filter)
@@ -139,13 +162,19 @@ class BayesFilterComparison(Recognizer):
         return dict(zip(self._skills, self._posterior))
 
     def _state(self) -> dict[str, Any]:
-        return {"switch_probability": self.switch_probability, "epsilon": self.epsilon,
-                "tempering": self.tempering, "libraries": _libraries_to_dict(self._libraries)}
+        return {
+            "switch_probability": self.switch_probability,
+            "epsilon": self.epsilon,
+            "tempering": self.tempering,
+            "libraries": _libraries_to_dict(self._libraries),
+        }
 
     @classmethod
     def from_dict(cls, state: Mapping[str, Any]) -> BayesFilterComparison:
         skills = cls._check_header(state)
-        params = {key: _field(state, key, (int, float), "bayes state")
-                  for key in ("switch_probability", "epsilon", "tempering")}
+        params = {
+            key: _field(state, key, (int, float), "bayes state")
+            for key in ("switch_probability", "epsilon", "tempering")
+        }
         libraries = _libraries_from_dict(skills, state.get("libraries"), "bayes state")
         return cls(libraries, **params)

@@ -51,8 +51,13 @@ Loader = Callable[[Mapping[str, Any]], Recognizer]
 SUM_TOLERANCE = 1e-9
 
 
-def check_recognizer(make: Factory, events: Sequence[Event], *, load: Loader | None = None,
-                     read_after: Callable[[Event], bool] | None = None) -> None:
+def check_recognizer(
+    make: Factory,
+    events: Sequence[Event],
+    *,
+    load: Loader | None = None,
+    read_after: Callable[[Event], bool] | None = None,
+) -> None:
     """Run every check on recognizers from ``make()`` over ``events``.
 
     ``load`` turns a ``to_dict()`` state back into a recognizer (default:
@@ -85,8 +90,9 @@ def _rows_after_each(recognizer: Recognizer, events: Sequence[Event]) -> list[li
     return rows
 
 
-def _first_difference(got: Sequence[Sequence[float]], expected: Sequence[Sequence[float]]
-                      ) -> str | None:
+def _first_difference(
+    got: Sequence[Sequence[float]], expected: Sequence[Sequence[float]]
+) -> str | None:
     """Where two lists of lambda rows first differ (None: they are equal)."""
     if len(got) != len(expected):
         return f"{len(got)} readings, expected {len(expected)}"
@@ -96,8 +102,7 @@ def _first_difference(got: Sequence[Sequence[float]], expected: Sequence[Sequenc
     return None
 
 
-def check_lambdas_are_a_distribution(make: Factory, events: Sequence[Event],
-                                     **_: Any) -> None:
+def check_lambdas_are_a_distribution(make: Factory, events: Sequence[Event], **_: Any) -> None:
     """Before and after every event: one finite lambda in [0, 1] per skill,
     summing to 1."""
     prop = "lambdas are a distribution over the skills"
@@ -109,8 +114,11 @@ def check_lambdas_are_a_distribution(make: Factory, events: Sequence[Event],
         where = f"after {position} events"
         current = recognizer.lambdas()
         if tuple(current) != skills:
-            _fail(recognizer, prop, f"{where}, lambdas name {list(current)}, the skills are "
-                                    f"{list(skills)}")
+            _fail(
+                recognizer,
+                prop,
+                f"{where}, lambdas name {list(current)}, the skills are {list(skills)}",
+            )
         for skill, value in current.items():
             if not (isinstance(value, float) and math.isfinite(value) and 0.0 <= value <= 1.0):
                 _fail(recognizer, prop, f"{where}, lambda of {skill!r} is {value!r}")
@@ -133,8 +141,9 @@ def check_reset_equals_fresh(make: Factory, events: Sequence[Event], **_: Any) -
         _fail(used, prop, f"after {len(events)} events and reset, {difference} (a fresh one's)")
 
 
-def check_round_trip(make: Factory, events: Sequence[Event], *, load: Loader | None = None,
-                     **_: Any) -> None:
+def check_round_trip(
+    make: Factory, events: Sequence[Event], *, load: Loader | None = None, **_: Any
+) -> None:
     """to_dict() is JSON, does not depend on the events seen, and loads back
     to an equal recognizer."""
     prop = "to_dict()/from_dict() round-trips"
@@ -146,17 +155,25 @@ def check_round_trip(make: Factory, events: Sequence[Event], *, load: Loader | N
         _fail(recognizer, prop, f"to_dict() is not JSON ({error})")
     _rows_after_each(recognizer, events)
     if recognizer.to_dict() != state:
-        _fail(recognizer, prop, f"to_dict() changed after {len(events)} events; it must save "
-                                "the trained state only")
+        _fail(
+            recognizer,
+            prop,
+            f"to_dict() changed after {len(events)} events; it must save the trained state only",
+        )
     loader = load if load is not None else type(recognizer).from_dict
     loaded = loader(json.loads(text))
     if loaded.to_dict() != state:
         _fail(recognizer, prop, "the loaded recognizer's to_dict() differs from the saved one")
     if tuple(loaded.skills) != tuple(recognizer.skills):
-        _fail(recognizer, prop, f"the loaded recognizer has skills {list(loaded.skills)}, "
-                                f"the saved one {list(recognizer.skills)}")
-    difference = _first_difference(_rows_after_each(loaded, events),
-                                   _rows_after_each(make(), events))
+        _fail(
+            recognizer,
+            prop,
+            f"the loaded recognizer has skills {list(loaded.skills)}, "
+            f"the saved one {list(recognizer.skills)}",
+        )
+    difference = _first_difference(
+        _rows_after_each(loaded, events), _rows_after_each(make(), events)
+    )
     if difference:
         _fail(recognizer, prop, f"the loaded recognizer's lambdas differ {difference}")
 
@@ -166,9 +183,13 @@ def _default_reads(events: Sequence[Event]) -> Callable[[Event], bool]:
     return lambda event: event in chosen
 
 
-def check_trace_equals_updates(make: Factory, events: Sequence[Event], *,
-                               read_after: Callable[[Event], bool] | None = None,
-                               **_: Any) -> None:
+def check_trace_equals_updates(
+    make: Factory,
+    events: Sequence[Event],
+    *,
+    read_after: Callable[[Event], bool] | None = None,
+    **_: Any,
+) -> None:
     """trace(events) is the loop of update_one, read after every event (or
     where ``read_after`` says), from a reset whatever came before."""
     prop = "trace() equals a loop of update_one()"
@@ -178,8 +199,12 @@ def check_trace_equals_updates(make: Factory, events: Sequence[Event], *,
     full = recognizer.trace(events)
     skills = len(recognizer.skills)
     if not (isinstance(full, np.ndarray) and full.shape == (len(events), skills)):
-        _fail(recognizer, prop, f"trace() gave {getattr(full, 'shape', type(full).__name__)}, "
-                                f"expected an array of shape {(len(events), skills)}")
+        _fail(
+            recognizer,
+            prop,
+            f"trace() gave {getattr(full, 'shape', type(full).__name__)}, "
+            f"expected an array of shape {(len(events), skills)}",
+        )
     difference = _first_difference(full.tolist(), expected)
     if difference:
         _fail(recognizer, prop, f"reading after every event, {difference}")
@@ -191,9 +216,13 @@ def check_trace_equals_updates(make: Factory, events: Sequence[Event], *,
         _fail(recognizer, prop, f"reading after some events, {difference}")
 
 
-def check_trace_evidence_equals_trace(make: Factory, events: Sequence[Event], *,
-                                      read_after: Callable[[Event], bool] | None = None,
-                                      **_: Any) -> None:
+def check_trace_evidence_equals_trace(
+    make: Factory,
+    events: Sequence[Event],
+    *,
+    read_after: Callable[[Event], bool] | None = None,
+    **_: Any,
+) -> None:
     """trace_evidence(evidence(events), read) is trace(events, ...) bit for bit."""
     prop = "trace_evidence(evidence()) equals trace()"
     recognizer = make()
@@ -202,8 +231,9 @@ def check_trace_evidence_equals_trace(make: Factory, events: Sequence[Event], *,
         expected = make().trace(events, read_after=None if read is None else reads)
         _rows_after_each(recognizer, events)  # evidence must reset first
         got = recognizer.trace_evidence(recognizer.evidence(events), read)
-        difference = _first_difference(np.asarray(got).reshape(-1, len(recognizer.skills))
-                                       .tolist(), expected.tolist())
+        difference = _first_difference(
+            np.asarray(got).reshape(-1, len(recognizer.skills)).tolist(), expected.tolist()
+        )
         if difference:
             which = "every event" if read is None else "some events"
             _fail(recognizer, prop, f"reading after {which}, {difference}")
@@ -229,5 +259,11 @@ def check_copies(make: Factory, events: Sequence[Event], **_: Any) -> None:
 
 
 #: Every check, in the order :func:`check_recognizer` runs them.
-CHECKS = (check_lambdas_are_a_distribution, check_reset_equals_fresh, check_round_trip,
-          check_trace_equals_updates, check_trace_evidence_equals_trace, check_copies)
+CHECKS = (
+    check_lambdas_are_a_distribution,
+    check_reset_equals_fresh,
+    check_round_trip,
+    check_trace_equals_updates,
+    check_trace_evidence_equals_trace,
+    check_copies,
+)

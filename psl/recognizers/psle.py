@@ -59,8 +59,14 @@ class PSLEComparison(_Windowed):
         self.reset()
 
     @classmethod
-    def train(cls, demos: Mapping[Skill, Iterable[Sequence[Event]]], *, nu: int,
-              counting: str = "paper", max_length: int | None = None) -> PSLEComparison:
+    def train(
+        cls,
+        demos: Mapping[Skill, Iterable[Sequence[Event]]],
+        *,
+        nu: int,
+        counting: str = "paper",
+        max_length: int | None = None,
+    ) -> PSLEComparison:
         """Train one library per skill (PSL parameters ``counting``, ``max_length``)."""
         _check_nu(nu)
         return cls(_skill_libraries(_check_demos(demos), counting, max_length), nu=nu)
@@ -99,12 +105,17 @@ class PSLEComparison(_Windowed):
         self.reset()
         events = list(sequence)
         # Each library's column in one pass (the trackers are independent).
-        columns = [[1 if prediction is not None and prediction == event else 0
-                    for prediction, event in zip(tracker.predictions(events), events)]
-                   for tracker in self._trackers]
+        columns = [
+            [
+                1 if prediction is not None and prediction == event else 0
+                for prediction, event in zip(tracker.predictions(events), events)
+            ]
+            for tracker in self._trackers
+        ]
         self.reset()
-        right: np.ndarray = np.array(columns, dtype=np.int64).reshape(len(self._skills),
-                                                                     len(events)).T
+        right: np.ndarray = (
+            np.array(columns, dtype=np.int64).reshape(len(self._skills), len(events)).T
+        )
         return right
 
     @staticmethod
@@ -115,8 +126,9 @@ class PSLEComparison(_Windowed):
         float rounding."""
         nu = _check_nu(nu)
         right = np.asarray(right, dtype=np.int64)
-        cumulative = np.vstack([np.zeros((1, right.shape[1]), dtype=np.int64),
-                                np.cumsum(right, axis=0)])
+        cumulative = np.vstack(
+            [np.zeros((1, right.shape[1]), dtype=np.int64), np.cumsum(right, axis=0)]
+        )
         ends = np.arange(1, len(right) + 1)
         counts = cumulative[ends] - cumulative[np.maximum(ends - nu, 0)]
         if read is not None:
@@ -125,8 +137,7 @@ class PSLEComparison(_Windowed):
         total = raw.sum(axis=1, keepdims=True)
         uniform = np.full_like(raw, 1.0 / right.shape[1])
         with np.errstate(invalid="ignore", divide="ignore"):
-            trace: np.ndarray = np.where(total > 0, raw / np.where(total > 0, total, 1.0),
-                                         uniform)
+            trace: np.ndarray = np.where(total > 0, raw / np.where(total > 0, total, 1.0), uniform)
         return trace
 
     def _state(self) -> dict[str, Any]:

@@ -69,29 +69,44 @@ class PSLHComparison(_Windowed):
 
     kind = "pslh"
 
-    def __init__(self, library: PSL, activations: Mapping[Skill, Mapping[int, int]],
-                 positions: Mapping[Skill, int], *, nu: int):
+    def __init__(
+        self,
+        library: PSL,
+        activations: Mapping[Skill, Mapping[int, int]],
+        positions: Mapping[Skill, int],
+        *,
+        nu: int,
+    ):
         super().__init__(activations)
         self.nu = _check_nu(nu)
         if set(positions) != set(activations):
-            raise RecognizerError("PSLH needs the position count of exactly the skills it has "
-                                  "activations for")
+            raise RecognizerError(
+                "PSLH needs the position count of exactly the skills it has activations for"
+            )
         ids = range(len(library))  # a library's ids are 0..|H|-1 (creation order)
         for skill in self._skills:
             n = positions[skill]
             counts = activations[skill]
             if isinstance(n, bool) or not isinstance(n, int) or n < 1:
-                raise RecognizerError(f"skill {skill!r} must have a positive number of "
-                                      f"demonstration positions, got {n!r}")
+                raise RecognizerError(
+                    f"skill {skill!r} must have a positive number of "
+                    f"demonstration positions, got {n!r}"
+                )
             if any(isinstance(c, bool) or not isinstance(c, int) or c < 1 for c in counts.values()):
-                raise RecognizerError(f"activation counts of skill {skill!r} must be positive integers")
+                raise RecognizerError(
+                    f"activation counts of skill {skill!r} must be positive integers"
+                )
             if sum(counts.values()) > n:
-                raise RecognizerError(f"skill {skill!r} has more activations ({sum(counts.values())}) "
-                                      f"than demonstration positions ({n})")
+                raise RecognizerError(
+                    f"skill {skill!r} has more activations ({sum(counts.values())}) "
+                    f"than demonstration positions ({n})"
+                )
             unknown = {h for h in counts if h not in ids}
             if unknown:
-                raise RecognizerError(f"activations of skill {skill!r} name hypotheses "
-                                      f"{sorted(unknown)[:5]} that are not in the library")
+                raise RecognizerError(
+                    f"activations of skill {skill!r} name hypotheses "
+                    f"{sorted(unknown)[:5]} that are not in the library"
+                )
         self._library = library
         self._activations = {skill: dict(activations[skill]) for skill in self._skills}
         self._positions = {skill: positions[skill] for skill in self._skills}
@@ -106,9 +121,15 @@ class PSLHComparison(_Windowed):
         self.reset()
 
     @classmethod
-    def train(cls, demos: Mapping[Skill, Iterable[Sequence[Event]]], *, nu: int,
-              counting: str = "paper", max_length: int | None = None,
-              unlabeled: Iterable[Sequence[Event]] = ()) -> PSLHComparison:
+    def train(
+        cls,
+        demos: Mapping[Skill, Iterable[Sequence[Event]]],
+        *,
+        nu: int,
+        counting: str = "paper",
+        max_length: int | None = None,
+        unlabeled: Iterable[Sequence[Event]] = (),
+    ) -> PSLHComparison:
         """Train H on every skill's demonstrations (and on ``unlabeled``
         sequences, e.g. whole-task runs, which shape H but count for no skill),
         then count b(i) over each skill's demonstrations."""
@@ -170,8 +191,10 @@ class PSLHComparison(_Windowed):
     def raw_lambdas(self) -> dict[Skill, float]:
         if self._explained == 0:
             return {skill: 0.0 for skill in self._skills}
-        return {skill: total / (self._positions[skill] * self._explained)
-                for skill, total in zip(self._skills, self._sums)}
+        return {
+            skill: total / (self._positions[skill] * self._explained)
+            for skill, total in zip(self._skills, self._sums)
+        }
 
     def evidence(self, sequence: Iterable[Event]) -> np.ndarray:
         """b(i) at every event of ``sequence``: the id of the best correct
@@ -182,8 +205,9 @@ class PSLHComparison(_Windowed):
         self.reset()
         return ids
 
-    def trace_evidence(self, evidence: np.ndarray, read: Sequence[bool] | None = None
-                       ) -> np.ndarray:
+    def trace_evidence(
+        self, evidence: np.ndarray, read: Sequence[bool] | None = None
+    ) -> np.ndarray:
         """:meth:`trace` from b(i) (:meth:`evidence`), bit for bit, for every
         event at once instead of one ring update each.
 
@@ -203,8 +227,13 @@ class PSLHComparison(_Windowed):
         present, group = np.unique(ids[where], return_inverse=True)
         group = group.reshape(-1)
         # nu * n_beta(h) for every id of the sequence (0: beta never had h).
-        demo_terms = np.array([[nu * self._activations[skill].get(h, 0) for skill in self._skills]
-                               for h in present.tolist()], dtype=np.int64).reshape(-1, count)
+        demo_terms = np.array(
+            [
+                [nu * self._activations[skill].get(h, 0) for skill in self._skills]
+                for h in present.tolist()
+            ],
+            dtype=np.int64,
+        ).reshape(-1, count)
         totals = np.array([self._positions[skill] for skill in self._skills], dtype=np.int64)
         # Occurrences sorted by (id, position): one key per occurrence, the
         # ids spaced wider than any position +- nu so windows stay in a group.
@@ -217,8 +246,9 @@ class PSLHComparison(_Windowed):
         terms = demo_terms[group[order]]
 
         def step(after: np.ndarray, before: np.ndarray) -> np.ndarray:
-            change: np.ndarray = (np.minimum(terms, totals * after[:, None])
-                                  - np.minimum(terms, totals * before[:, None]))
+            change: np.ndarray = np.minimum(terms, totals * after[:, None]) - np.minimum(
+                terms, totals * before[:, None]
+            )
             return change
 
         # Row ``length`` collects the leavings after the end (discarded).
@@ -241,10 +271,15 @@ class PSLHComparison(_Windowed):
         return _normalized_rows(raw)
 
     def _state(self) -> dict[str, Any]:
-        return {"nu": self.nu, "library": self._library.to_dict(),
-                "positions": [self._positions[skill] for skill in self._skills],
-                "activations": [sorted([hid, count] for hid, count in self._activations[skill].items())
-                                for skill in self._skills]}
+        return {
+            "nu": self.nu,
+            "library": self._library.to_dict(),
+            "positions": [self._positions[skill] for skill in self._skills],
+            "activations": [
+                sorted([hid, count] for hid, count in self._activations[skill].items())
+                for skill in self._skills
+            ],
+        }
 
     @classmethod
     def from_dict(cls, state: Mapping[str, Any]) -> PSLHComparison:
@@ -258,16 +293,20 @@ class PSLHComparison(_Windowed):
         counts: dict[Skill, dict[int, int]] = {}
         for skill, pairs in zip(skills, activations):
             if not isinstance(pairs, list) or not all(
-                    isinstance(p, list) and len(p) == 2 and all(isinstance(v, int) for v in p)
-                    for p in pairs):
-                raise RecognizerError(f"pslh activations of skill {skill!r} must be a list of "
-                                      "[hypothesis id, count] pairs of integers")
+                isinstance(p, list) and len(p) == 2 and all(isinstance(v, int) for v in p)
+                for p in pairs
+            ):
+                raise RecognizerError(
+                    f"pslh activations of skill {skill!r} must be a list of "
+                    "[hypothesis id, count] pairs of integers"
+                )
             counts[skill] = {hid: count for hid, count in pairs}
         return cls(library, counts, dict(zip(skills, positions)), nu=nu)
 
 
-def activation_counts(library: PSL, demos: Mapping[Skill, Iterable[Sequence[Event]]]
-                      ) -> tuple[dict[Skill, dict[int, int]], dict[Skill, int]]:
+def activation_counts(
+    library: PSL, demos: Mapping[Skill, Iterable[Sequence[Event]]]
+) -> tuple[dict[Skill, dict[int, int]], dict[Skill, int]]:
     """n_beta(h) and N_beta of PSLH: how often each hypothesis is the best
     correct one b(i) over each skill's demonstrations (history reset between
     demonstrations), and how many positions those demonstrations have."""

@@ -23,15 +23,25 @@ from psl.recognizers.switching import switching_prior
 
 
 def _check_filter_parameters(switch_probability: Any, tempering: Any, pseudo_count: Any) -> None:
-    if (isinstance(switch_probability, bool) or not isinstance(switch_probability, (int, float))
-            or not 0 < switch_probability < 1):
-        raise RecognizerError(f"switch_probability must be a probability in (0, 1), "
-                              f"got {switch_probability!r}")
-    if (isinstance(tempering, bool) or not isinstance(tempering, (int, float))
-            or not (math.isfinite(tempering) and tempering > 0)):
+    if (
+        isinstance(switch_probability, bool)
+        or not isinstance(switch_probability, (int, float))
+        or not 0 < switch_probability < 1
+    ):
+        raise RecognizerError(
+            f"switch_probability must be a probability in (0, 1), got {switch_probability!r}"
+        )
+    if (
+        isinstance(tempering, bool)
+        or not isinstance(tempering, (int, float))
+        or not (math.isfinite(tempering) and tempering > 0)
+    ):
         raise RecognizerError(f"tempering must be a finite number > 0, got {tempering!r}")
-    if (isinstance(pseudo_count, bool) or not isinstance(pseudo_count, (int, float))
-            or not (math.isfinite(pseudo_count) and pseudo_count > 0)):
+    if (
+        isinstance(pseudo_count, bool)
+        or not isinstance(pseudo_count, (int, float))
+        or not (math.isfinite(pseudo_count) and pseudo_count > 0)
+    ):
         raise RecognizerError(f"pseudo_count must be a finite number > 0, got {pseudo_count!r}")
 
 
@@ -83,9 +93,16 @@ class PSLHFilter(Recognizer):
 
     kind = "pslh-filter"
 
-    def __init__(self, library: PSL, activations: Mapping[Skill, Mapping[int, int]],
-                 positions: Mapping[Skill, int], *, switch_probability: float = 0.001,
-                 tempering: float = 0.5, pseudo_count: float = 1.0):
+    def __init__(
+        self,
+        library: PSL,
+        activations: Mapping[Skill, Mapping[int, int]],
+        positions: Mapping[Skill, int],
+        *,
+        switch_probability: float = 0.001,
+        tempering: float = 0.5,
+        pseudo_count: float = 1.0,
+    ):
         super().__init__(activations)
         _check_filter_parameters(switch_probability, tempering, pseudo_count)
         # PSLH validates the counts against the library (and costs nothing more).
@@ -101,8 +118,10 @@ class PSLHFilter(Recognizer):
         none = [self._positions[s] - sum(self._activations[s].values()) for s in self._skills]
         self._none = self._log_emission(none)
         ids = {h for counts in self._activations.values() for h in counts}
-        self._by_id = {h: self._log_emission([self._activations[s].get(h, 0) for s in self._skills])
-                       for h in ids}
+        self._by_id = {
+            h: self._log_emission([self._activations[s].get(h, 0) for s in self._skills])
+            for h in ids
+        }
         self._unseen = self._log_emission([0] * len(self._skills))
         self._tracker = library.tracker()
         self.reset()
@@ -111,24 +130,40 @@ class PSLHFilter(Recognizer):
         """tau * log P(symbol | beta) per skill, shifted so the largest is 0
         (the posterior is normalized, so a common factor changes nothing)."""
         symbols = len(self._library) + 1
-        values = np.array([math.log((count + self.pseudo_count)
-                                    / (self._positions[s] + self.pseudo_count * symbols))
-                           for count, s in zip(counts, self._skills)])
+        values = np.array(
+            [
+                math.log(
+                    (count + self.pseudo_count) / (self._positions[s] + self.pseudo_count * symbols)
+                )
+                for count, s in zip(counts, self._skills)
+            ]
+        )
         values *= self.tempering
         weights: np.ndarray = np.exp(values - values.max())
         return weights
 
     @classmethod
-    def train(cls, demos: Mapping[Skill, Iterable[Sequence[Event]]], *,
-              switch_probability: float = 0.001, tempering: float = 0.5,
-              pseudo_count: float = 1.0, counting: str = "paper",
-              max_length: int | None = None,
-              unlabeled: Iterable[Sequence[Event]] = ()) -> PSLHFilter:
+    def train(
+        cls,
+        demos: Mapping[Skill, Iterable[Sequence[Event]]],
+        *,
+        switch_probability: float = 0.001,
+        tempering: float = 0.5,
+        pseudo_count: float = 1.0,
+        counting: str = "paper",
+        max_length: int | None = None,
+        unlabeled: Iterable[Sequence[Event]] = (),
+    ) -> PSLHFilter:
         """Train H and count activations exactly as :meth:`PSLHComparison.train`."""
-        pslh = PSLHComparison.train(demos, nu=1, counting=counting, max_length=max_length,
-                                    unlabeled=unlabeled)
-        return cls.from_pslh(pslh, switch_probability=switch_probability, tempering=tempering,
-                             pseudo_count=pseudo_count)
+        pslh = PSLHComparison.train(
+            demos, nu=1, counting=counting, max_length=max_length, unlabeled=unlabeled
+        )
+        return cls.from_pslh(
+            pslh,
+            switch_probability=switch_probability,
+            tempering=tempering,
+            pseudo_count=pseudo_count,
+        )
 
     @classmethod
     def from_pslh(cls, pslh: PSLHComparison, **parameters: float) -> PSLHFilter:
@@ -143,14 +178,19 @@ class PSLHFilter(Recognizer):
     def with_parameters(self, **parameters: float) -> PSLHFilter:
         """The same H and counts with some of ``switch_probability``,
         ``tempering``, ``pseudo_count`` changed (no retraining)."""
-        current = {"switch_probability": self.switch_probability, "tempering": self.tempering,
-                   "pseudo_count": self.pseudo_count}
+        current = {
+            "switch_probability": self.switch_probability,
+            "tempering": self.tempering,
+            "pseudo_count": self.pseudo_count,
+        }
         unknown = set(parameters) - set(current)
         if unknown:
-            raise RecognizerError(f"the PSLH filter has no parameter {min(unknown)!r}; "
-                                  f"it has {sorted(current)}")
-        return PSLHFilter(self._library, self._activations, self._positions,
-                          **(current | parameters))
+            raise RecognizerError(
+                f"the PSLH filter has no parameter {min(unknown)!r}; it has {sorted(current)}"
+            )
+        return PSLHFilter(
+            self._library, self._activations, self._positions, **(current | parameters)
+        )
 
     def reset(self) -> None:
         self._tracker.reset()
@@ -189,8 +229,9 @@ class PSLHFilter(Recognizer):
         self.reset()
         return ids
 
-    def trace_evidence(self, evidence: Sequence[int], read: Sequence[bool] | None = None
-                       ) -> np.ndarray:
+    def trace_evidence(
+        self, evidence: Sequence[int], read: Sequence[bool] | None = None
+    ) -> np.ndarray:
         """:meth:`trace` from :meth:`evidence`, bit for bit: the same filter
         steps, without walking the library again."""
         return self._replay(np.asarray(evidence, dtype=np.int64).tolist(), read, self._filter)
@@ -199,17 +240,26 @@ class PSLHFilter(Recognizer):
         return {skill: float(p) for skill, p in zip(self._skills, self._posterior)}
 
     def _state(self) -> dict[str, Any]:
-        return {"switch_probability": self.switch_probability, "tempering": self.tempering,
-                "pseudo_count": self.pseudo_count, "library": self._library.to_dict(),
-                "positions": [self._positions[skill] for skill in self._skills],
-                "activations": [sorted([hid, count] for hid, count in self._activations[skill].items())
-                                for skill in self._skills]}
+        return {
+            "switch_probability": self.switch_probability,
+            "tempering": self.tempering,
+            "pseudo_count": self.pseudo_count,
+            "library": self._library.to_dict(),
+            "positions": [self._positions[skill] for skill in self._skills],
+            "activations": [
+                sorted([hid, count] for hid, count in self._activations[skill].items())
+                for skill in self._skills
+            ],
+        }
 
     @classmethod
     def from_dict(cls, state: Mapping[str, Any]) -> PSLHFilter:
         skills = cls._check_header(state)
-        params = {key: _field(state, key, (int, float), "pslh-filter state")
-                  for key in ("switch_probability", "tempering", "pseudo_count")}
-        pslh = PSLHComparison.from_dict(dict(state, kind=PSLHComparison.kind, nu=1,
-                                             skills=list(skills)))
+        params = {
+            key: _field(state, key, (int, float), "pslh-filter state")
+            for key in ("switch_probability", "tempering", "pseudo_count")
+        }
+        pslh = PSLHComparison.from_dict(
+            dict(state, kind=PSLHComparison.kind, nu=1, skills=list(skills))
+        )
         return cls.from_pslh(pslh, **params)

@@ -9,8 +9,9 @@ import numpy as np
 import numpy.typing as npt
 
 
-def switching_prior(posterior: Sequence[float] | npt.NDArray[np.float64],
-                    switch_probability: float) -> list[float]:
+def switching_prior(
+    posterior: Sequence[float] | npt.NDArray[np.float64], switch_probability: float
+) -> list[float]:
     """The skill's probability one event later, before its evidence, in a
     sticky switching model: stay with probability 1 - s, else move to one
     of the K - 1 other skills, uniformly. P(beta_t) = (1 - s) p_beta +

@@ -17,9 +17,14 @@ def source_commit() -> str:
     """The commit of the checkout this package runs from (``git describe
     --always --dirty``), or ``"unknown"`` outside a git checkout."""
     try:
-        done = subprocess.run(["git", "describe", "--always", "--dirty"],
-                              cwd=Path(__file__).resolve().parent, capture_output=True,
-                              text=True, timeout=10, check=False)
+        done = subprocess.run(
+            ["git", "describe", "--always", "--dirty"],
+            cwd=Path(__file__).resolve().parent,
+            capture_output=True,
+            text=True,
+            timeout=10,
+            check=False,
+        )
     except (OSError, subprocess.SubprocessError):
         return "unknown"
     described = done.stdout.strip()
@@ -36,5 +41,9 @@ def run_metadata(command: str) -> dict:
         load: float | None = round(os.getloadavg()[0], 1)
     except (AttributeError, OSError):
         load = None
-    return {"command": command, "commit": source_commit(), "date": now.isoformat(),
-            "load_average": load}
+    return {
+        "command": command,
+        "commit": source_commit(),
+        "date": now.isoformat(),
+        "load_average": load,
+    }

@@ -49,8 +49,11 @@ RATE_HZ = 10.0
 #: Readings besides N, so that counters and speeds are checked too.
 READINGS = ("H", "E")
 #: The widest batch of one stage (what the driver's strict rule weighs).
-STAGE = [p.build("D", -p.SPEED_MAX, -p.SPEED_MAX), p.build("N"),
-         *(p.build(letter) for letter in READINGS)]
+STAGE = [
+    p.build("D", -p.SPEED_MAX, -p.SPEED_MAX),
+    p.build("N"),
+    *(p.build(letter) for letter in READINGS),
+]
 #: The driver's strict setting in each mode: "default" is what the driver
 #: does by itself (strict when a strict stage fits in the period at the baud
 #: rate, which N, H, E at 38400 baud and 10 Hz do: 81 ms of 100), "strict"
@@ -90,22 +93,36 @@ def scenarios(stages: int) -> list[tuple[str, str]]:
 
 def register(subparsers: Subparsers) -> None:
     parser = subparsers.add_parser(
-        "faults", help="the sensor-motor loop under every fault, default vs strict",
-        description=" ".join(__doc__.split("\n\n")[1].split()))
+        "faults",
+        help="the sensor-motor loop under every fault, default vs strict",
+        description=" ".join(__doc__.split("\n\n")[1].split()),
+    )
     parser.add_argument("--json", action="store_true", help="print JSON")
-    parser.add_argument("--stages", type=positive_int, default=10_000,
-                        help="stages per run (default 10000)")
-    parser.add_argument("--retries", type=non_negative_int, default=RETRIES,
-                        help="driver retries per exchange (default: the driver's, sized "
-                             "from the line's timing)")
-    parser.add_argument("--modes", default=",".join(MODES),
-                        help=f"comma-separated driver modes among "
-                             f"{', '.join(STRICT_BY_MODE)} (default {','.join(MODES)})")
+    parser.add_argument(
+        "--stages", type=positive_int, default=10_000, help="stages per run (default 10000)"
+    )
+    parser.add_argument(
+        "--retries",
+        type=non_negative_int,
+        default=RETRIES,
+        help="driver retries per exchange (default: the driver's, sized from the line's timing)",
+    )
+    parser.add_argument(
+        "--modes",
+        default=",".join(MODES),
+        help=f"comma-separated driver modes among "
+        f"{', '.join(STRICT_BY_MODE)} (default {','.join(MODES)})",
+    )
     parser.add_argument("--seed", type=non_negative_int, default=1, help="arena and fault seed")
-    parser.add_argument("--jobs", type=positive_int, default=os.cpu_count() or 1,
-                        help="runs in parallel (default: the CPU count)")
-    parser.add_argument("--only", default=None,
-                        help="run only the faults whose name contains this text")
+    parser.add_argument(
+        "--jobs",
+        type=positive_int,
+        default=os.cpu_count() or 1,
+        help="runs in parallel (default: the CPU count)",
+    )
+    parser.add_argument(
+        "--only", default=None, help="run only the faults whose name contains this text"
+    )
     parser.set_defaults(func=run)
 
 
@@ -171,7 +188,7 @@ class Truth:
     def answers(self, letter: str, begin: float, end: float) -> list[p.Reply | bytes]:
         times = self.times.get(letter, [])
         values = self.values.get(letter, [])
-        return values[bisect_left(times, begin):bisect_right(times, end)]
+        return values[bisect_left(times, begin) : bisect_right(times, end)]
 
 
 def _fault_times(spec) -> list[float]:
@@ -179,8 +196,9 @@ def _fault_times(spec) -> list[float]:
     return sorted(times)
 
 
-def measure(fault: str, spec_text: str, mode: str, stages: int, retries: int | None,
-            seed: int) -> dict:
+def measure(
+    fault: str, spec_text: str, mode: str, stages: int, retries: int | None, seed: int
+) -> dict:
     """One run: ``stages`` stages under ``spec_text`` in ``mode``."""
     url = f"sim://?arena=box&seed={seed}&realtime=0&faults={spec_text}"
     result = {"fault": fault, "spec": spec_text, "mode": mode, "stages_target": stages}
@@ -191,9 +209,10 @@ def measure(fault: str, spec_text: str, mode: str, stages: int, retries: int | N
         simulator.reply_log = []
         windows = _Windows(Wanderer(), simulator)
         recorder = Recorder(path, port=url, rate_hz=RATE_HZ)
-        loop = SensorMotorLoop(robot, windows, rate_hz=RATE_HZ, readings=READINGS,
-                               subscribers=[recorder, windows])
-        result["strict"] = robot.strict   # what the mode came to for this stage
+        loop = SensorMotorLoop(
+            robot, windows, rate_hz=RATE_HZ, readings=READINGS, subscribers=[recorder, windows]
+        )
+        result["strict"] = robot.strict  # what the mode came to for this stage
         error = None
         try:
             with robot:
@@ -215,15 +234,19 @@ def measure(fault: str, spec_text: str, mode: str, stages: int, retries: int | N
         # READINGS has H and E: every stage has its position and speed.
         position: tuple[int, int] = stage.position  # type: ignore[assignment]
         speed: tuple[int, int] = stage.speed  # type: ignore[assignment]
-        for letter, value in (("N", p.Proximity(stage.proximity)),
-                              ("H", p.Position(*position)),
-                              ("E", p.Speed(*speed))):
+        for letter, value in (
+            ("N", p.Proximity(stage.proximity)),
+            ("H", p.Position(*position)),
+            ("E", p.Speed(*speed)),
+        ):
             if value not in truth.answers(letter, begin, end):
                 wrong[letter] += 1
                 if len(examples) < 3:
                     answered = truth.answers(letter, begin, end)
-                    examples.append(f"stage {stage.k} {letter}: recorded {value}, firmware "
-                                    f"answered {answered[:2]}")
+                    examples.append(
+                        f"stage {stage.k} {letter}: recorded {value}, firmware "
+                        f"answered {answered[:2]}"
+                    )
     emitted = loop.stats.stages
     recovery = []
     for at in _fault_times(simulator.faults):
@@ -235,32 +258,36 @@ def measure(fault: str, spec_text: str, mode: str, stages: int, retries: int | N
         # The Wanderer never stops, so a D,0,0 the robot executed from the
         # failing stage on is the loop's (or the driver's close's) stop.
         since = windows.began[-1]
-        stop_commanded = any(value == b"D,0,0" for t, value in
-                             zip(truth.times.get("D", []), truth.values.get("D", []))
-                             if t >= since)
+        stop_commanded = any(
+            value == b"D,0,0"
+            for t, value in zip(truth.times.get("D", []), truth.values.get("D", []))
+            if t >= since
+        )
     durations = [e - b for b, e in zip(windows.began, windows.ended)]
     stats = robot.stats
-    result.update({
-        "stages_attempted": len(windows.began),
-        "stages_emitted": emitted,
-        "stages_recorded": len(recording.stages),
-        "lost_stages": emitted - len(recording.stages),
-        "gave_up": error,
-        "wrong_values": sum(wrong.values()),
-        "wrong_by_reading": wrong,
-        "wrong_examples": examples,
-        "retries": stats.retries,
-        "timeouts": stats.timeouts,
-        "disagreements": stats.disagreements,
-        "resets_seen": stats.resets_seen,
-        "state_reapplied": stats.state_reapplied,
-        "counter_jumps": stats.counter_jumps,
-        "recovery_s": round(max(recovery), 3) if recovery else None,
-        "worst_stage_s": round(max(durations), 3) if durations else None,
-        "stop_commanded": stop_commanded,
-        "loop_s": round(loop.stats.elapsed, 1),
-        "stages_per_s": round(emitted / loop.stats.elapsed, 2) if loop.stats.elapsed else None,
-    })
+    result.update(
+        {
+            "stages_attempted": len(windows.began),
+            "stages_emitted": emitted,
+            "stages_recorded": len(recording.stages),
+            "lost_stages": emitted - len(recording.stages),
+            "gave_up": error,
+            "wrong_values": sum(wrong.values()),
+            "wrong_by_reading": wrong,
+            "wrong_examples": examples,
+            "retries": stats.retries,
+            "timeouts": stats.timeouts,
+            "disagreements": stats.disagreements,
+            "resets_seen": stats.resets_seen,
+            "state_reapplied": stats.state_reapplied,
+            "counter_jumps": stats.counter_jumps,
+            "recovery_s": round(max(recovery), 3) if recovery else None,
+            "worst_stage_s": round(max(durations), 3) if durations else None,
+            "stop_commanded": stop_commanded,
+            "loop_s": round(loop.stats.elapsed, 1),
+            "stages_per_s": round(emitted / loop.stats.elapsed, 2) if loop.stats.elapsed else None,
+        }
+    )
     return result
 
 
@@ -268,13 +295,21 @@ def _measure(args: tuple) -> dict:
     return measure(*args)
 
 
-def run_suite(stages: int = 10_000, retries: int | None = RETRIES, seed: int = 1,
-              jobs: int = 1, only: str | None = None,
-              modes: tuple[str, ...] = MODES) -> list[dict]:
+def run_suite(
+    stages: int = 10_000,
+    retries: int | None = RETRIES,
+    seed: int = 1,
+    jobs: int = 1,
+    only: str | None = None,
+    modes: tuple[str, ...] = MODES,
+) -> list[dict]:
     """Every scenario in every mode; results in scenario then mode order."""
-    runs = [(name, spec, mode, stages, retries, seed)
-            for name, spec in scenarios(stages) if only is None or only in name
-            for mode in modes]
+    runs = [
+        (name, spec, mode, stages, retries, seed)
+        for name, spec in scenarios(stages)
+        if only is None or only in name
+        for mode in modes
+    ]
     if jobs > 1 and len(runs) > 1:
         with ProcessPoolExecutor(jobs) as pool:
             return list(pool.map(_measure, runs))
@@ -287,18 +322,22 @@ def _yes_no(value) -> str:
 
 def table(results: list[dict]) -> str:
     """The results as a Markdown table."""
-    head = ("| fault | mode | attempted | recorded | wrong values | lost | retries "
-            "| recovery s | worst stage s | stages/s | stop on give-up |")
+    head = (
+        "| fault | mode | attempted | recorded | wrong values | lost | retries "
+        "| recovery s | worst stage s | stages/s | stop on give-up |"
+    )
     lines = [head, "|" + "---|" * 11]
     for r in results:
         recorded = f"{r['stages_recorded']}" + (" (gave up)" if r["gave_up"] else "")
         recovery = "-" if r["recovery_s"] is None else f"{r['recovery_s']:.2f}"
         worst = "-" if r["worst_stage_s"] is None else f"{r['worst_stage_s']:.2f}"
         mode = r["mode"] + (" (strict)" if r["mode"] == "default" and r.get("strict") else "")
-        lines.append(f"| {r['fault']} | {mode} | {r['stages_attempted']} | {recorded} "
-                     f"| {r['wrong_values']} | {r['lost_stages']} | {r['retries']} "
-                     f"| {recovery} | {worst} | {r['stages_per_s']} "
-                     f"| {_yes_no(r['stop_commanded'])} |")
+        lines.append(
+            f"| {r['fault']} | {mode} | {r['stages_attempted']} | {recorded} "
+            f"| {r['wrong_values']} | {r['lost_stages']} | {r['retries']} "
+            f"| {recovery} | {worst} | {r['stages_per_s']} "
+            f"| {_yes_no(r['stop_commanded'])} |"
+        )
     return "\n".join(lines)
 
 
@@ -312,15 +351,26 @@ def run(args: argparse.Namespace) -> int:
         by_fault: dict[str, dict] = {}
         for r in results:
             by_fault.setdefault(r["fault"], {"spec": r["spec"]})[r["mode"]] = r
-        print(json.dumps({"benchmark": "faults", "stages": args.stages,
-                          "retries": args.retries, "seed": args.seed,
-                          "rate_hz": RATE_HZ, "readings": ["N", *READINGS],
-                          "strict_stage_ms": round(1000 * strict_stage_seconds(
-                              STAGE, p.DEFAULT_BAUD), 1),
-                          "results": by_fault}, indent=2))
+        print(
+            json.dumps(
+                {
+                    "benchmark": "faults",
+                    "stages": args.stages,
+                    "retries": args.retries,
+                    "seed": args.seed,
+                    "rate_hz": RATE_HZ,
+                    "readings": ["N", *READINGS],
+                    "strict_stage_ms": round(1000 * strict_stage_seconds(STAGE, p.DEFAULT_BAUD), 1),
+                    "results": by_fault,
+                },
+                indent=2,
+            )
+        )
     else:
         retries = "sized by the driver" if args.retries is None else args.retries
-        print(f"{args.stages} stages per run at {RATE_HZ:g} Hz (virtual time), readings "
-              f"N,{','.join(READINGS)}, retries {retries}, seed {args.seed}")
+        print(
+            f"{args.stages} stages per run at {RATE_HZ:g} Hz (virtual time), readings "
+            f"N,{','.join(READINGS)}, retries {retries}, seed {args.seed}"
+        )
         print(table(results))
     return 0

@@ -45,8 +45,9 @@ class Judge:
     "corridor_down" (the ``teacher``'s corridor path is the goal), "unload"
     or "task". ``budget``: stages, or None."""
 
-    def __init__(self, scenario: str, world, teacher=None, budget: int | None = None,
-                 rate_hz: float = 10.0):
+    def __init__(
+        self, scenario: str, world, teacher=None, budget: int | None = None, rate_hz: float = 10.0
+    ):
         self.rate_hz = float(rate_hz)
         self.scenario = scenario
         self.world = world
@@ -71,6 +72,7 @@ class Judge:
 
     def on_stage(self, stage) -> None:
         from fakes.teacher import wall_clearance
+
         w = self.world()
         self.stages += 1
         RATE_HZ = self.rate_hz
@@ -92,8 +94,10 @@ class Judge:
             self.push_mm = math.hypot(c.x - self.placed[0], c.y - self.placed[1])
         # Not moving: stuck episodes and giving up.
         anchor, since = self._anchor
-        if math.hypot(x - anchor.x, y - anchor.y) > 10 or abs(
-                math.remainder(th - anchor.theta, math.tau)) > 0.1:
+        if (
+            math.hypot(x - anchor.x, y - anchor.y) > 10
+            or abs(math.remainder(th - anchor.theta, math.tau)) > 0.1
+        ):
             self._anchor = (w.pose, self.stages)
             self._stuck_now = False
         else:
@@ -118,8 +122,12 @@ class Judge:
             px, py = self.path.point_at(along)
             done = along >= self.path.length - 5.0 and math.hypot(px - x, py - y) < 90.0
         elif s in ("unload", "task"):
-            if (s == "unload" or self.loaded) and self.unloaded_in_region and \
-                    self.push_mm is not None and self.push_mm >= PUSH_MIN_MM:
+            if (
+                (s == "unload" or self.loaded)
+                and self.unloaded_in_region
+                and self.push_mm is not None
+                and self.push_mm >= PUSH_MIN_MM
+            ):
                 if self.completed_at is None:
                     self.completed_at = self.stages
                 c = _free_cylinder(w)
@@ -135,10 +143,12 @@ class Judge:
         s = self.scenario
         if s in ("load",) or s.startswith("corridor"):
             return self.completed_at is not None
-        ok = (self.unloaded_in_region and self.push_mm is not None
-              and PUSH_MIN_MM <= self.push_mm <= PUSH_MAX_MM)
+        ok = (
+            self.unloaded_in_region
+            and self.push_mm is not None
+            and PUSH_MIN_MM <= self.push_mm <= PUSH_MAX_MM
+        )
         return ok and (s == "unload" or self.loaded)
 
     def close(self) -> None:
         pass
-

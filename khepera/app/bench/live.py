@@ -44,23 +44,31 @@ if TYPE_CHECKING:
 SIZES = (10_000, 100_000, 1_000_000)
 QUICK_SIZES = (2_000, 10_000)
 SKILLS = ("load", "corridor", "unload")
-STRETCH = 300       # stages per marked stretch
-RUN = 3000          # stages per run (a new recording file)
+STRETCH = 300  # stages per marked stretch
+RUN = 3000  # stages per run (a new recording file)
 PERIOD_US = 100_000
 
 
 def register(subparsers: Subparsers) -> None:
     parser = subparsers.add_parser(
-        "live", help="per-stage cost of learning live plus recognition",
-        description=__doc__.split("\n\n")[1].replace("\n", " "))
+        "live",
+        help="per-stage cost of learning live plus recognition",
+        description=__doc__.split("\n\n")[1].replace("\n", " "),
+    )
     parser.add_argument("--json", action="store_true", help="print JSON")
-    parser.add_argument("--quick", action="store_true",
-                        help=f"sizes {', '.join(map(str, QUICK_SIZES))} (a first look, tests)")
-    parser.add_argument("--sizes", default=None,
-                        help="comma-separated library sizes in events (default "
-                             f"{','.join(map(str, SIZES))})")
-    parser.add_argument("--stages", type=int, default=2000,
-                        help="stages timed per size and mode (default 2000)")
+    parser.add_argument(
+        "--quick",
+        action="store_true",
+        help=f"sizes {', '.join(map(str, QUICK_SIZES))} (a first look, tests)",
+    )
+    parser.add_argument(
+        "--sizes",
+        default=None,
+        help=f"comma-separated library sizes in events (default {','.join(map(str, SIZES))})",
+    )
+    parser.add_argument(
+        "--stages", type=int, default=2000, help="stages timed per size and mode (default 2000)"
+    )
     parser.add_argument("--seed", type=int, default=1, help="seed of the source (default 1)")
     parser.set_defaults(func=run)
 
@@ -150,29 +158,40 @@ def run(args: argparse.Namespace) -> int:
             sizes = ()
         if not sizes or min(sizes) < 100:
             from khepera.errors import ConfigError
-            raise ConfigError(f"--sizes {args.sizes!r}: give sizes of at least 100 events, "
-                              "comma-separated.")
+
+            raise ConfigError(
+                f"--sizes {args.sizes!r}: give sizes of at least 100 events, comma-separated."
+            )
     else:
         sizes = QUICK_SIZES if args.quick else SIZES
     if args.stages < 10:
         from khepera.errors import ConfigError
+
         raise ConfigError(f"--stages {args.stages}: time at least 10 stages.")
     rows = []
     for size in sizes:
         rows.append(measure(size, args.stages, args.seed))
         if not args.json:
             r = rows[-1]
-            print(f"{size:>9} events: recognize+learn p50 {r['p50_us']:8.1f} us  p99 "
-                  f"{r['p99_us']:8.1f} us  max {r['max_us']:9.1f} us  (learn p50 "
-                  f"{r['learn_p50_us']:.1f}, recognize p50 {r['recognize_p50_us']:.1f}); "
-                  f"overruns {r['overruns_10hz']}; H {r['hypotheses_h']} hyps; "
-                  f"to_dict {r['to_dict_s']} s", flush=True)
-    report = {"benchmark": "live", "stages_timed": args.stages, "seed": args.seed,
-              "python": platform.python_version(), "sizes": rows,
-              "max_rss_mb": round(resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024, 1),
-              "note": "p50_us, p99_us, max_us: CPU microseconds per stage (recognize + learn; "
-                      "learn_ and recognize_ alone); wall_: the wall clock, with the "
-                      "scheduler's share on a shared machine; the stage period is 100000 us"}
+            print(
+                f"{size:>9} events: recognize+learn p50 {r['p50_us']:8.1f} us  p99 "
+                f"{r['p99_us']:8.1f} us  max {r['max_us']:9.1f} us  (learn p50 "
+                f"{r['learn_p50_us']:.1f}, recognize p50 {r['recognize_p50_us']:.1f}); "
+                f"overruns {r['overruns_10hz']}; H {r['hypotheses_h']} hyps; "
+                f"to_dict {r['to_dict_s']} s",
+                flush=True,
+            )
+    report = {
+        "benchmark": "live",
+        "stages_timed": args.stages,
+        "seed": args.seed,
+        "python": platform.python_version(),
+        "sizes": rows,
+        "max_rss_mb": round(resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024, 1),
+        "note": "p50_us, p99_us, max_us: CPU microseconds per stage (recognize + learn; "
+        "learn_ and recognize_ alone); wall_: the wall clock, with the "
+        "scheduler's share on a shared machine; the stage period is 100000 us",
+    }
     if args.json:
         json.dump(report, sys.stdout, indent=2)
         print()

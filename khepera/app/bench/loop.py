@@ -27,13 +27,20 @@ BAUDS = (9600, 38400, 115200)
 
 def register(subparsers: Subparsers) -> None:
     parser = subparsers.add_parser(
-        "loop", help="stage rate of the sensor-motor loop against the line's bound",
-        description=__doc__.split("\n\n")[1].replace("\n", " "))
+        "loop",
+        help="stage rate of the sensor-motor loop against the line's bound",
+        description=__doc__.split("\n\n")[1].replace("\n", " "),
+    )
     parser.add_argument("--json", action="store_true", help="print JSON")
-    parser.add_argument("--seconds", type=float, default=3.0,
-                        help="wall seconds per baud rate (default 3)")
-    parser.add_argument("--latency", type=float, default=0.0,
-                        help="simulated firmware latency per command, s (default 0)")
+    parser.add_argument(
+        "--seconds", type=float, default=3.0, help="wall seconds per baud rate (default 3)"
+    )
+    parser.add_argument(
+        "--latency",
+        type=float,
+        default=0.0,
+        help="simulated firmware latency per command, s (default 0)",
+    )
     parser.set_defaults(func=run)
 
 
@@ -94,24 +101,42 @@ def measure(baud: int, seconds: float, latency: float) -> dict:
     critical = critical_path_bytes([d_command, n_command], [d_reply, n_reply])
     bound = baud / p.BITS_PER_BYTE / critical
     rate = stats.stages / wall
-    return {"baud": baud, "stages": stats.stages, "wall_s": round(wall, 3),
-            "bytes_per_stage": round(bytes_per_stage, 2),
-            "critical_bytes": round(critical, 2),
-            "bytes_per_stage_widest": widest_sent + widest_received,
-            "stages_per_s": round(rate, 1), "bound_stages_per_s": round(bound, 1),
-            "fraction_of_bound": round(rate / bound, 3), "retries": retries}
+    return {
+        "baud": baud,
+        "stages": stats.stages,
+        "wall_s": round(wall, 3),
+        "bytes_per_stage": round(bytes_per_stage, 2),
+        "critical_bytes": round(critical, 2),
+        "bytes_per_stage_widest": widest_sent + widest_received,
+        "stages_per_s": round(rate, 1),
+        "bound_stages_per_s": round(bound, 1),
+        "fraction_of_bound": round(rate / bound, 3),
+        "retries": retries,
+    }
 
 
 def run(args: argparse.Namespace) -> int:
     results = [measure(baud, args.seconds, args.latency) for baud in BAUDS]
     if args.json:
-        print(json.dumps({"benchmark": "loop", "latency_s": args.latency,
-                          "results": {str(r["baud"]): r for r in results}}, indent=2))
+        print(
+            json.dumps(
+                {
+                    "benchmark": "loop",
+                    "latency_s": args.latency,
+                    "results": {str(r["baud"]): r for r in results},
+                },
+                indent=2,
+            )
+        )
     else:
-        print(f"{'baud':>7} {'bytes/stage':>11} {'critical':>8} {'stages/s':>9} {'bound':>8} "
-              f"{'fraction':>8}")
+        print(
+            f"{'baud':>7} {'bytes/stage':>11} {'critical':>8} {'stages/s':>9} {'bound':>8} "
+            f"{'fraction':>8}"
+        )
         for r in results:
-            print(f"{r['baud']:>7} {r['bytes_per_stage']:>11} {r['critical_bytes']:>8} "
-                  f"{r['stages_per_s']:>9} "
-                  f"{r['bound_stages_per_s']:>8} {r['fraction_of_bound']:>8}")
+            print(
+                f"{r['baud']:>7} {r['bytes_per_stage']:>11} {r['critical_bytes']:>8} "
+                f"{r['stages_per_s']:>9} "
+                f"{r['bound_stages_per_s']:>8} {r['fraction_of_bound']:>8}"
+            )
     return 0

@@ -37,8 +37,18 @@ import psl
 from khepera.app.options import Subparsers
 from psl import oracle
 
-ACTIONS = ("u:5,5", "u:0,0", "u:-5,-5", "u:-5,5", "u:5,-5", "u:2,5", "u:5,2",
-           "u:-2,-5", "u:-5,-2", "u:3,3")
+ACTIONS = (
+    "u:5,5",
+    "u:0,0",
+    "u:-5,-5",
+    "u:-5,5",
+    "u:5,-5",
+    "u:2,5",
+    "u:5,2",
+    "u:-2,-5",
+    "u:-5,-2",
+    "u:3,3",
+)
 OBSERVATIONS = 300
 SIZES = (16_000, 128_000, 1_000_000)
 QUICK_SIZES = (4_000, 16_000)
@@ -78,8 +88,10 @@ class MarkovSource:
         if table is None:
             rng = self._rng
             index = self.observations.index(context[0])
-            near = [self.observations[(index + rng.randint(-25, 25)) % len(self.observations)]
-                    for _ in range(2)]
+            near = [
+                self.observations[(index + rng.randint(-25, 25)) % len(self.observations)]
+                for _ in range(2)
+            ]
             table = [context[0]] + near
             rng.shuffle(table)
             self._dynamics[context] = table
@@ -161,12 +173,22 @@ def _memory(stream, counting: str) -> dict:
         model.learn_one(event)
     current, peak = tracemalloc.get_traced_memory()
     tracemalloc.stop()
-    return {"peak_bytes": peak, "retained_bytes": current,
-            "bytes_per_hypothesis": round(current / max(1, len(model)), 1)}
+    return {
+        "peak_bytes": peak,
+        "retained_bytes": current,
+        "bytes_per_hypothesis": round(current / max(1, len(model)), 1),
+    }
 
 
-def measure(sizes: Sequence[int], seed: int, counting: str, oracle_size: int, repeats: int,
-            memory: bool, say: Callable[[str], None] = lambda text: None) -> dict[str, Any]:
+def measure(
+    sizes: Sequence[int],
+    seed: int,
+    counting: str,
+    oracle_size: int,
+    repeats: int,
+    memory: bool,
+    say: Callable[[str], None] = lambda text: None,
+) -> dict[str, Any]:
     results = []
     for size in sizes:
         source = MarkovSource(seed)
@@ -191,9 +213,11 @@ def measure(sizes: Sequence[int], seed: int, counting: str, oracle_size: int, re
             "predict_events_per_s": round(len(held_out) / predict_seconds),
             "held_out_hit_rate": round(hit_rate, 4),
         }
-        say(f"  {size:>9} events: {row['hypotheses']} hypotheses, learn "
+        say(
+            f"  {size:>9} events: {row['hypotheses']} hypotheses, learn "
             f"{row['learn_events_per_s']:,} ev/s ({row['learn_events_per_s_gc_off']:,} with the "
-            f"GC off), predict {row['predict_events_per_s']:,} ev/s")
+            f"GC off), predict {row['predict_events_per_s']:,} ev/s"
+        )
         if size == oracle_size:
             reference = oracle.PSL(counting=counting)
             oracle_seconds = _learn(reference, stream)
@@ -204,12 +228,16 @@ def measure(sizes: Sequence[int], seed: int, counting: str, oracle_size: int, re
             fast_predict, _ = _predict_fast(model, sample)
             row["oracle_predict_events_per_s"] = round(len(sample) / oracle_predict)
             row["predict_speedup_over_oracle"] = round(oracle_predict / fast_predict, 1)
-            say(f"  {size:>9} events: oracle learn {row['oracle_learn_events_per_s']:,} ev/s "
-                f"({row['learn_speedup_over_oracle']}x slower)")
+            say(
+                f"  {size:>9} events: oracle learn {row['oracle_learn_events_per_s']:,} ev/s "
+                f"({row['learn_speedup_over_oracle']}x slower)"
+            )
         if memory:
             row.update(_memory(stream, counting))
-            say(f"  {size:>9} events: peak {row['peak_bytes'] / 1e6:.1f} MB, "
-                f"{row['bytes_per_hypothesis']} bytes per hypothesis")
+            say(
+                f"  {size:>9} events: peak {row['peak_bytes'] / 1e6:.1f} MB, "
+                f"{row['bytes_per_hypothesis']} bytes per hypothesis"
+            )
         results.append(row)
     first, last = results[0], results[-1]
     return {
@@ -221,7 +249,8 @@ def measure(sizes: Sequence[int], seed: int, counting: str, oracle_size: int, re
         "source": {"actions": len(ACTIONS), "observations": OBSERVATIONS},
         "sizes": results,
         "cost_ratio_largest_to_smallest": round(
-            last["learn_us_per_event"] / first["learn_us_per_event"], 2),
+            last["learn_us_per_event"] / first["learn_us_per_event"], 2
+        ),
     }
 
 
@@ -229,30 +258,48 @@ def run(args: argparse.Namespace) -> int:
     sizes = QUICK_SIZES if args.quick else SIZES
     say = (lambda text: None) if args.json else (lambda text: print(text, flush=True))
     say(f"psl bench: counting={args.counting}, seed={args.seed}, sizes={list(sizes)}")
-    report = measure(sizes, args.seed, args.counting, oracle_size=sizes[0],
-                     repeats=1 if args.quick else 3, memory=not args.no_memory, say=say)
+    report = measure(
+        sizes,
+        args.seed,
+        args.counting,
+        oracle_size=sizes[0],
+        repeats=1 if args.quick else 3,
+        memory=not args.no_memory,
+        say=say,
+    )
     if args.json:
         json.dump(report, sys.stdout, indent=2)
         sys.stdout.write("\n")
     else:
-        say(f"per-event learning cost, {sizes[-1]} vs {sizes[0]} events: "
-            f"{report['cost_ratio_largest_to_smallest']}x")
+        say(
+            f"per-event learning cost, {sizes[-1]} vs {sizes[0]} events: "
+            f"{report['cost_ratio_largest_to_smallest']}x"
+        )
     return 0
 
 
 def register(subparsers: Subparsers) -> None:
     parser = subparsers.add_parser(
-        "psl", help="PSL learning/prediction throughput and memory",
-        description=("PSL learning and prediction in events/s on deterministic streams of "
-                     "16k, 128k and 1M events from a seeded variable-order Markov source, "
-                     "the trie learner against the literal oracle (at 16k), and memory."))
+        "psl",
+        help="PSL learning/prediction throughput and memory",
+        description=(
+            "PSL learning and prediction in events/s on deterministic streams of "
+            "16k, 128k and 1M events from a seeded variable-order Markov source, "
+            "the trie learner against the literal oracle (at 16k), and memory."
+        ),
+    )
     parser.add_argument("--json", action="store_true", help="print the figures as JSON")
     parser.add_argument("--quick", action="store_true", help="a short run (4k and 16k events)")
     parser.add_argument("--seed", type=int, default=1, help="seed of the source (default 1)")
-    parser.add_argument("--counting", choices=psl.COUNTING_POLICIES, default="paper",
-                        help="counting policy of the learner (default paper)")
-    parser.add_argument("--no-memory", action="store_true",
-                        help="skip the (slow, untimed) tracemalloc pass")
+    parser.add_argument(
+        "--counting",
+        choices=psl.COUNTING_POLICIES,
+        default="paper",
+        help="counting policy of the learner (default paper)",
+    )
+    parser.add_argument(
+        "--no-memory", action="store_true", help="skip the (slow, untimed) tracemalloc pass"
+    )
     parser.set_defaults(func=run)
 
 

@@ -24,35 +24,52 @@ if TYPE_CHECKING:
 
 def register(subparsers: Subparsers) -> None:
     parser = subparsers.add_parser(
-        "recognition", help="the paper's experiment for a seed, and recognizer costs",
-        description=__doc__.split("\n\n")[0].split(":", 1)[1].strip())
+        "recognition",
+        help="the paper's experiment for a seed, and recognizer costs",
+        description=__doc__.split("\n\n")[0].split(":", 1)[1].strip(),
+    )
     parser.add_argument("--seed", type=seed, default=0, help="dataset seed (default 0)")
     parser.add_argument("--json", action="store_true", help="print JSON")
     parser.add_argument("--quick", action="store_true", help="a small dataset (smoke test)")
-    parser.add_argument("--thresholds", type=thresholds, default="auto",
-                        help="'auto' (default: chosen on the validation runs among medium "
-                             "4-10 cm and close 2-5 cm), 'fixed' (the default discretizer's, "
-                             "about 39 and 20 mm) or MEDIUM,CLOSE raw values")
-    parser.add_argument("--noise", type=non_negative, default=1.0,
-                        help="the simulator's sensor-noise scale for every run (1 = its "
-                             "default, 0 = none, 3 = three times it)")
-    parser.add_argument("--arena", default="ltu",
-                        help="built-in arena or arena file (default ltu; the teacher expects "
-                             "the ltu layout, so a file should be a variation of it)")
-    parser.add_argument("--keep", metavar="DIR", default=None,
-                        help="keep the dataset and model in DIR (default: a temporary dir)")
+    parser.add_argument(
+        "--thresholds",
+        type=thresholds,
+        default="auto",
+        help="'auto' (default: chosen on the validation runs among medium "
+        "4-10 cm and close 2-5 cm), 'fixed' (the default discretizer's, "
+        "about 39 and 20 mm) or MEDIUM,CLOSE raw values",
+    )
+    parser.add_argument(
+        "--noise",
+        type=non_negative,
+        default=1.0,
+        help="the simulator's sensor-noise scale for every run (1 = its "
+        "default, 0 = none, 3 = three times it)",
+    )
+    parser.add_argument(
+        "--arena",
+        default="ltu",
+        help="built-in arena or arena file (default ltu; the teacher expects "
+        "the ltu layout, so a file should be a variation of it)",
+    )
+    parser.add_argument(
+        "--keep",
+        metavar="DIR",
+        default=None,
+        help="keep the dataset and model in DIR (default: a temporary dir)",
+    )
     parser.set_defaults(func=run)
 
 
-def result_dict(experiment: Experiment, noise: float = 1.0, arena: str = "ltu"
-                ) -> dict[str, Any]:
+def result_dict(experiment: Experiment, noise: float = 1.0, arena: str = "ltu") -> dict[str, Any]:
     """The benchmark's JSON: every method and baseline by name (each with
     ``mean_error``), the thresholds and how they were chosen, the tests."""
     table = experiment.table.to_dict()
     methods = {}
     for name, entry in table["methods"].items():
         methods[name] = {
-            "mean_error": entry["mean_error"], "variance": entry["variance"],
+            "mean_error": entry["mean_error"],
+            "variance": entry["variance"],
             "per_skill": entry["per_skill"],
             "per_demonstration": entry["per_demonstration"],
         }
@@ -61,20 +78,30 @@ def result_dict(experiment: Experiment, noise: float = 1.0, arena: str = "ltu"
             if "skill" in entry:
                 methods[name]["skill"] = entry["skill"]
             continue
-        methods[name].update(us_per_stage=experiment.us_per_stage[name],
-                             nu_stages=experiment.model.nu_stages.get(name),
-                             vs_majority=entry.get("vs_majority"))
+        methods[name].update(
+            us_per_stage=experiment.us_per_stage[name],
+            nu_stages=experiment.model.nu_stages.get(name),
+            vs_majority=entry.get("vs_majority"),
+        )
     model = experiment.model
-    return {"benchmark": "recognition", "seed": experiment.seed, "noise": noise, "arena": arena,
-            "thresholds": list(model.discretizer.thresholds),
-            "thresholds_mm": [round(d, 1) for d in model.discretizer.threshold_distances_mm()],
-            "thresholds_chosen": model.thresholds_chosen,
-            "test_runs": len(experiment.tests), **methods,
-            "tests": table["tests"], "baseline_tests": table.get("baseline_tests", []),
-            "variance_definition": table["variance_definition"],
-            "baseline_definition": BASELINE_DEFINITION,
-            "choices": model.choices, "seconds": experiment.seconds,
-            "paper": PAPER_TABLE_I}
+    return {
+        "benchmark": "recognition",
+        "seed": experiment.seed,
+        "noise": noise,
+        "arena": arena,
+        "thresholds": list(model.discretizer.thresholds),
+        "thresholds_mm": [round(d, 1) for d in model.discretizer.threshold_distances_mm()],
+        "thresholds_chosen": model.thresholds_chosen,
+        "test_runs": len(experiment.tests),
+        **methods,
+        "tests": table["tests"],
+        "baseline_tests": table.get("baseline_tests", []),
+        "variance_definition": table["variance_definition"],
+        "baseline_definition": BASELINE_DEFINITION,
+        "choices": model.choices,
+        "seconds": experiment.seconds,
+        "paper": PAPER_TABLE_I,
+    }
 
 
 def run(args: argparse.Namespace) -> int:
@@ -86,9 +113,15 @@ def run(args: argparse.Namespace) -> int:
 
     with tempfile.TemporaryDirectory() as scratch:
         workdir = Path(args.keep) if args.keep else Path(scratch)
-        experiment = run_experiment(args.seed, workdir, quick=args.quick,
-                                    thresholds=args.thresholds, noise=args.noise,
-                                    arena=args.arena, progress=say)
+        experiment = run_experiment(
+            args.seed,
+            workdir,
+            quick=args.quick,
+            thresholds=args.thresholds,
+            noise=args.noise,
+            arena=args.arena,
+            progress=say,
+        )
         result = result_dict(experiment, args.noise, args.arena)
     if args.json:
         print(json.dumps(result, indent=2))
@@ -96,10 +129,13 @@ def run(args: argparse.Namespace) -> int:
     medium, close = experiment.model.discretizer.thresholds
     far, near = experiment.model.discretizer.threshold_distances_mm()
     how = "chosen on the validation runs" if experiment.model.thresholds_chosen else "fixed"
-    print(f"seed {args.seed}, noise {args.noise:g}; thresholds medium {medium}, close {close} "
-          f"(about {far:.0f} and {near:.0f} mm, {how})")
+    print(
+        f"seed {args.seed}, noise {args.noise:g}; thresholds medium {medium}, close {close} "
+        f"(about {far:.0f} and {near:.0f} mm, {how})"
+    )
     print(experiment.table.to_text())
     from khepera.app.commands.evaluate import say_if_untested
+
     say_if_untested(experiment.table, len(experiment.tests))
     print()
     print(f"{'method':<8}{'us/stage':>10}{'nu (stages)':>13}")

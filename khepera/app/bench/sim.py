@@ -109,9 +109,15 @@ def stage_loop(url: str, seconds: float) -> dict:
     simulated = clock.now() - start_sim
     port.close()
     # CPU time is less disturbed by other processes on a shared machine.
-    return {"url": url, "stages": stages, "simulated_s": simulated, "wall_s": wall,
-            "cpu_s": cpu, "realtime_factor": simulated / wall,
-            "realtime_factor_cpu": simulated / cpu if cpu > 0 else None}
+    return {
+        "url": url,
+        "stages": stages,
+        "simulated_s": simulated,
+        "wall_s": wall,
+        "cpu_s": cpu,
+        "realtime_factor": simulated / wall,
+        "realtime_factor_cpu": simulated / cpu if cpu > 0 else None,
+    }
 
 
 class _Wander:
@@ -133,13 +139,20 @@ def workload(url: str, seconds: float) -> dict:
         start_sim = clock.now()
         start_wall, start_cpu = time.perf_counter(), time.process_time()
         stats = SensorMotorLoop(robot, _Wander(), rate_hz=1.0 / STAGE_PERIOD).run(
-            int(round(seconds / STAGE_PERIOD)))
+            int(round(seconds / STAGE_PERIOD))
+        )
         wall = time.perf_counter() - start_wall
         cpu = time.process_time() - start_cpu
         simulated = clock.now() - start_sim
-    return {"url": url, "stages": stats.stages, "simulated_s": simulated, "wall_s": wall,
-            "cpu_s": cpu, "realtime_factor": simulated / wall,
-            "realtime_factor_cpu": simulated / cpu if cpu > 0 else None}
+    return {
+        "url": url,
+        "stages": stats.stages,
+        "simulated_s": simulated,
+        "wall_s": wall,
+        "cpu_s": cpu,
+        "realtime_factor": simulated / wall,
+        "realtime_factor_cpu": simulated / cpu if cpu > 0 else None,
+    }
 
 
 class _InstantPort:
@@ -163,8 +176,13 @@ class _InstantPort:
         for line in bytes(data).split(b"\r"):
             if line:
                 letter = line[:1]
-                self._waiting += (b"d\r\n" if letter == b"D" else self.PROXIMITY
-                                  if letter == b"N" else letter.lower() + b"\r\n")
+                self._waiting += (
+                    b"d\r\n"
+                    if letter == b"D"
+                    else self.PROXIMITY
+                    if letter == b"N"
+                    else letter.lower() + b"\r\n"
+                )
         return len(data)
 
     @property
@@ -228,11 +246,14 @@ def layers(arena: str, seconds: float, wire_only_us: float) -> dict:
     driver = _driver_loop(seconds)
     firmware = _firmware_loop("none", seconds)
     firmware_world = _firmware_loop(arena, seconds)
-    return {"driver_us_per_stage": driver, "firmware_us_per_stage": firmware,
-            "world_us_per_stage": firmware_world - firmware,
-            "line_us_per_stage": wire_only_us - driver - firmware,
-            "how": "driver, firmware and firmware + world measured alone; world and line "
-                   "are differences (line = wire-only workload - driver - firmware)"}
+    return {
+        "driver_us_per_stage": driver,
+        "firmware_us_per_stage": firmware,
+        "world_us_per_stage": firmware_world - firmware,
+        "line_us_per_stage": wire_only_us - driver - firmware,
+        "how": "driver, firmware and firmware + world measured alone; world and line "
+        "are differences (line = wire-only workload - driver - firmware)",
+    }
 
 
 class _DigestController:
@@ -256,11 +277,17 @@ class _DigestController:
 
 #: (sim:// URL, extra readings) of the digest's runs.
 DIGEST_CASES = (
-    *((f"sim://?arena={arena}&seed={seed}&realtime=0", ("E", "H", "O") if seed else ())
-      for arena in ("ltu", "box", "corridor", "none") for seed in (0, 3)),
+    *(
+        (f"sim://?arena={arena}&seed={seed}&realtime=0", ("E", "H", "O") if seed else ())
+        for arena in ("ltu", "box", "corridor", "none")
+        for seed in (0, 3)
+    ),
     ("sim://?arena=ltu&seed=1&realtime=0&baud=9600", ("E",)),
-    ("sim://?arena=ltu&seed=2&realtime=0&faults=drop=0.002,corrupt=0.002,noise=0.002,"
-     "late=0.01:0.05", ("H",)),
+    (
+        "sim://?arena=ltu&seed=2&realtime=0&faults=drop=0.002,corrupt=0.002,noise=0.002,"
+        "late=0.01:0.05",
+        ("H",),
+    ),
     ("sim://?arena=box&seed=5&realtime=0&faults=stall=0.5@7,reset@13", ("E", "H")),
 )
 
@@ -287,28 +314,62 @@ def digest(stages: int = 400) -> dict:
 
             class _Hash:
                 def on_stage(self, stage):
-                    h.update(repr((stage.k, stage.t, stage.action, stage.proximity,
-                                   stage.ambient, stage.position, stage.speed)).encode())
+                    h.update(
+                        repr(
+                            (
+                                stage.k,
+                                stage.t,
+                                stage.action,
+                                stage.proximity,
+                                stage.ambient,
+                                stage.position,
+                                stage.speed,
+                            )
+                        ).encode()
+                    )
                     if world is not None:
-                        h.update(repr((tuple(world.pose), world.time, world.wheel_pulses(),
-                                       [tuple(c) for c in world.cylinders])).encode())
+                        h.update(
+                            repr(
+                                (
+                                    tuple(world.pose),
+                                    world.time,
+                                    world.wheel_pulses(),
+                                    [tuple(c) for c in world.cylinders],
+                                )
+                            ).encode()
+                        )
 
                 def close(self):
                     pass
 
             try:
-                SensorMotorLoop(robot, _DigestController(), rate_hz=1.0 / STAGE_PERIOD,
-                                readings=readings, subscribers=[_Hash()]).run(stages)
+                SensorMotorLoop(
+                    robot,
+                    _DigestController(),
+                    rate_hz=1.0 / STAGE_PERIOD,
+                    readings=readings,
+                    subscribers=[_Hash()],
+                ).run(stages)
             except Exception as error:  # an exchange that gave up is behaviour too
                 h.update(repr(error).encode())
             h.update(repr(simulator.reply_log).encode())
             h.update(repr(robot.stats).encode())
         replies += len(simulator.reply_log)
-        cases.append({"url": url, "readings": list(readings), "sha256": h.hexdigest(),
-                      "replies": len(simulator.reply_log)})
+        cases.append(
+            {
+                "url": url,
+                "readings": list(readings),
+                "sha256": h.hexdigest(),
+                "replies": len(simulator.reply_log),
+            }
+        )
         total.update(h.digest())
-    return {"digest": total.hexdigest(), "replies": replies, "stages_per_case": stages,
-            "cases": cases}
+    return {
+        "digest": total.hexdigest(),
+        "replies": replies,
+        "stages_per_case": stages,
+        "cases": cases,
+    }
 
 
 def burst(url: str, baud: int, count: int = 100) -> dict:
@@ -327,26 +388,49 @@ def burst(url: str, baud: int, count: int = 100) -> dict:
     elapsed = clock.now() - start_clock
     wall = time.perf_counter() - start_wall
     port.close()
-    return {"url": url, "baud": baud, "commands": count, "line_bound_s": bound,
-            "elapsed_s": elapsed, "wall_s": wall, "ratio": elapsed / bound}
+    return {
+        "url": url,
+        "baud": baud,
+        "commands": count,
+        "line_bound_s": bound,
+        "elapsed_s": elapsed,
+        "wall_s": wall,
+        "ratio": elapsed / bound,
+    }
 
 
 def register(subparsers: Subparsers) -> None:
     parser = subparsers.add_parser(
-        "sim", help="simulated robot: real-time factor in virtual time, line timing",
-        description=__doc__.split("\n\n")[0])
+        "sim",
+        help="simulated robot: real-time factor in virtual time, line timing",
+        description=__doc__.split("\n\n")[0],
+    )
     parser.add_argument("--json", action="store_true", help="print one JSON object")
-    parser.add_argument("--seconds", type=float, default=120.0,
-                        help="simulated seconds of the stage loop (default 120)")
+    parser.add_argument(
+        "--seconds",
+        type=float,
+        default=120.0,
+        help="simulated seconds of the stage loop (default 120)",
+    )
     parser.add_argument("--arena", default="ltu", help="arena of the stage loop (default ltu)")
     parser.add_argument("--seed", type=int, default=0)
-    parser.add_argument("--repeat", type=int, default=5,
-                        help="interleaved runs of each stage loop; the median is reported (default 5)")
-    parser.add_argument("--no-realtime", action="store_true",
-                        help="skip the real-time burst (it takes about 4 s of wall time)")
-    parser.add_argument("--digest", action="store_true",
-                        help="print the behaviour digest instead of timing (same digest "
-                             "before and after an optimization = same behaviour)")
+    parser.add_argument(
+        "--repeat",
+        type=int,
+        default=5,
+        help="interleaved runs of each stage loop; the median is reported (default 5)",
+    )
+    parser.add_argument(
+        "--no-realtime",
+        action="store_true",
+        help="skip the real-time burst (it takes about 4 s of wall time)",
+    )
+    parser.add_argument(
+        "--digest",
+        action="store_true",
+        help="print the behaviour digest instead of timing (same digest "
+        "before and after an optimization = same behaviour)",
+    )
     parser.set_defaults(func=run)
 
 
@@ -357,8 +441,10 @@ def run(args: argparse.Namespace) -> int:
             print(json.dumps(result, indent=2))
         else:
             for case in result["cases"]:
-                print(f"{case['sha256'][:16]}  {case['replies']:5d} replies  {case['url']} "
-                      f"{'+'.join(case['readings']) or '-'}")
+                print(
+                    f"{case['sha256'][:16]}  {case['replies']:5d} replies  {case['url']} "
+                    f"{'+'.join(case['readings']) or '-'}"
+                )
             print(f"digest {result['digest']} ({result['replies']} replies)")
         return 0
     # Interleaved repeats, median reported: the machine's load shifts under us.
@@ -391,8 +477,14 @@ def run(args: argparse.Namespace) -> int:
         "workload_wire_only_cpu_us_per_stage": 1e6 * bare_load["cpu_s"] / bare_load["stages"],
         "workload_wire_only": bare_load,
         # Medians per layer over the repeats (each layer's own median).
-        "workload_layers": {key: (statistics.median(split[key] for split in splits)
-                                  if key != "how" else splits[0][key]) for key in splits[0]},
+        "workload_layers": {
+            key: (
+                statistics.median(split[key] for split in splits)
+                if key != "how"
+                else splits[0][key]
+            )
+            for key in splits[0]
+        },
         "realtime_factor": world["realtime_factor"],
         "realtime_factor_wire_only": wire["realtime_factor"],
         "realtime_factor_cpu": world["realtime_factor_cpu"],
@@ -400,38 +492,52 @@ def run(args: argparse.Namespace) -> int:
         "realtime_factor_wire_only_runs": [r["realtime_factor"] for r in wires],
         "stage_loop": world,
         "stage_loop_wire_only": wire,
-        "burst_virtual": burst(f"sim://?arena={args.arena}&seed={args.seed}&realtime=0&baud=9600", 9600),
+        "burst_virtual": burst(
+            f"sim://?arena={args.arena}&seed={args.seed}&realtime=0&baud=9600", 9600
+        ),
         "python": sys.version.split()[0],
         "machine": platform.machine(),
         "note": "shared, noisy machine: compare figures from one run only",
     }
     if not args.no_realtime:
-        result["burst_realtime"] = burst(f"sim://?arena={args.arena}&seed={args.seed}&baud=9600", 9600)
+        result["burst_realtime"] = burst(
+            f"sim://?arena={args.arena}&seed={args.seed}&baud=9600", 9600
+        )
     if args.json:
         print(json.dumps(result, indent=2))
         return 0
-    print(f"stage loop, {args.arena}, 10 Hz D+N, {world['simulated_s']:.0f} s simulated: "
-          f"{world['realtime_factor']:.0f}x real time (goal 200x; median of {args.repeat}, runs "
-          f"{', '.join(f'{r:.0f}' for r in result['realtime_factor_runs'])}); "
-          f"per CPU second {world['realtime_factor_cpu']:.0f}x; "
-          f"wire only (no world): {wire['realtime_factor']:.0f}x")
-    print(f"driver's 10 Hz loop (the controller and recognition workload), {args.arena}: "
-          f"{load['realtime_factor_cpu']:.0f}x real time per CPU second (goal 1000x; median of "
-          f"{args.repeat}, runs {', '.join(f'{r:.0f}' for r in result['workload_realtime_factor_cpu_runs'])}); "
-          f"{load['realtime_factor']:.0f}x per wall second; "
-          f"{result['workload_cpu_us_per_stage']:.0f} us of CPU per stage, "
-          f"{result['workload_wire_only_cpu_us_per_stage']:.0f} us without the world")
+    print(
+        f"stage loop, {args.arena}, 10 Hz D+N, {world['simulated_s']:.0f} s simulated: "
+        f"{world['realtime_factor']:.0f}x real time (goal 200x; median of {args.repeat}, runs "
+        f"{', '.join(f'{r:.0f}' for r in result['realtime_factor_runs'])}); "
+        f"per CPU second {world['realtime_factor_cpu']:.0f}x; "
+        f"wire only (no world): {wire['realtime_factor']:.0f}x"
+    )
+    print(
+        f"driver's 10 Hz loop (the controller and recognition workload), {args.arena}: "
+        f"{load['realtime_factor_cpu']:.0f}x real time per CPU second (goal 1000x; median of "
+        f"{args.repeat}, runs {', '.join(f'{r:.0f}' for r in result['workload_realtime_factor_cpu_runs'])}); "
+        f"{load['realtime_factor']:.0f}x per wall second; "
+        f"{result['workload_cpu_us_per_stage']:.0f} us of CPU per stage, "
+        f"{result['workload_wire_only_cpu_us_per_stage']:.0f} us without the world"
+    )
     split = result["workload_layers"]
-    print(f"  per stage, layer by layer: driver {split['driver_us_per_stage']:.0f} us, line "
-          f"{split['line_us_per_stage']:.0f} us, firmware {split['firmware_us_per_stage']:.0f} us, "
-          f"world {split['world_us_per_stage']:.0f} us (goal for all: 100 us)")
+    print(
+        f"  per stage, layer by layer: driver {split['driver_us_per_stage']:.0f} us, line "
+        f"{split['line_us_per_stage']:.0f} us, firmware {split['firmware_us_per_stage']:.0f} us, "
+        f"world {split['world_us_per_stage']:.0f} us (goal for all: 100 us)"
+    )
     virtual = result["burst_virtual"]
-    print(f"100 N at 9600 baud, virtual time: {virtual['elapsed_s']:.3f} s simulated "
-          f"(line bound {virtual['line_bound_s']:.3f} s, ratio {virtual['ratio']:.4f}) "
-          f"in {virtual['wall_s'] * 1000:.1f} ms of wall time")
+    print(
+        f"100 N at 9600 baud, virtual time: {virtual['elapsed_s']:.3f} s simulated "
+        f"(line bound {virtual['line_bound_s']:.3f} s, ratio {virtual['ratio']:.4f}) "
+        f"in {virtual['wall_s'] * 1000:.1f} ms of wall time"
+    )
     if "burst_realtime" in result:
         real = result["burst_realtime"]
-        print(f"100 N at 9600 baud, real time: {real['elapsed_s']:.3f} s "
-              f"(line bound {real['line_bound_s']:.3f} s, ratio {real['ratio']:.3f}; "
-              f"within 10 %: {'yes' if real['ratio'] <= 1.10 else 'no'})")
+        print(
+            f"100 N at 9600 baud, real time: {real['elapsed_s']:.3f} s "
+            f"(line bound {real['line_bound_s']:.3f} s, ratio {real['ratio']:.3f}; "
+            f"within 10 %: {'yes' if real['ratio'] <= 1.10 else 'no'})"
+        )
     return 0

@@ -48,8 +48,10 @@ def thresholds(text: str) -> str | tuple[int, int]:
         return text
     parts = text.split(",")
     if len(parts) != 2 or not all(p.strip().isdigit() for p in parts):
-        raise argparse.ArgumentTypeError(f"{text!r} is not 'auto', 'fixed' or MEDIUM,CLOSE "
-                                         "(two raw proximity values, e.g. 125,275)")
+        raise argparse.ArgumentTypeError(
+            f"{text!r} is not 'auto', 'fixed' or MEDIUM,CLOSE "
+            "(two raw proximity values, e.g. 125,275)"
+        )
     return (int(parts[0]), int(parts[1]))
 
 

@@ -15,8 +15,13 @@ import numpy as np
 from khepera.app.dataset import ARENA, DEFAULT_NOISE, FULL, QUICK, record_dataset
 from fakes.teacher import SKILLS
 from khepera.events import is_observation
-from khepera.app.recognition import (RecognitionModel, find_test_recordings, rediscretized,
-                                 split_for_training, train_model)
+from khepera.app.recognition import (
+    RecognitionModel,
+    find_test_recordings,
+    rediscretized,
+    split_for_training,
+    train_model,
+)
 from khepera.recording import Recording, load_demonstrations, open_recording
 from psl.evaluation import Table
 
@@ -51,10 +56,17 @@ def us_per_stage(model: RecognitionModel, tests: Sequence[Recording]) -> dict[st
     return result
 
 
-def run_experiment(seed: int, workdir: Path, *, quick: bool = False,
-                   thresholds: str | tuple[int, int] = "auto", dataset: Path | None = None,
-                   noise: float = DEFAULT_NOISE, arena: str = ARENA,
-                   progress: Callable[[str], None] | None = None) -> Experiment:
+def run_experiment(
+    seed: int,
+    workdir: Path,
+    *,
+    quick: bool = False,
+    thresholds: str | tuple[int, int] = "auto",
+    dataset: Path | None = None,
+    noise: float = DEFAULT_NOISE,
+    arena: str = ARENA,
+    progress: Callable[[str], None] | None = None,
+) -> Experiment:
     """``thresholds``: as :func:`khepera.app.recognition.train_model`; the test
     runs are re-discretized with the model's thresholds when they differ.
     ``dataset``: an already recorded dataset of the same seed to reuse;
@@ -65,17 +77,25 @@ def run_experiment(seed: int, workdir: Path, *, quick: bool = False,
     if dataset is None:
         dataset = Path(workdir) / f"demonstrations-seed{seed}"
         say(f"recording the teacher's demonstrations (seed {seed})")
-        record_dataset(dataset, seed, recipe=QUICK if quick else FULL, overwrite=True,
-                       noise=noise, arena=arena,
-                       progress=lambda done, total, label: say(
-                           f"recording {label}: {done:.1f} of {total:.1f} min"))
+        record_dataset(
+            dataset,
+            seed,
+            recipe=QUICK if quick else FULL,
+            overwrite=True,
+            noise=noise,
+            arena=arena,
+            progress=lambda done, total, label: say(
+                f"recording {label}: {done:.1f} of {total:.1f} min"
+            ),
+        )
     seconds["record"] = time.perf_counter() - began
     train_files, validation_files = split_for_training([dataset])
     groups = load_demonstrations(train_files)
     validation = [open_recording(p) for p in validation_files]
     began = time.perf_counter()
-    model = train_model(groups, validation, seed=seed, thresholds=thresholds, skills=SKILLS,
-                        progress=say)
+    model = train_model(
+        groups, validation, seed=seed, thresholds=thresholds, skills=SKILLS, progress=say
+    )
     seconds["train"] = time.perf_counter() - began
     name = "model.json.gz" if thresholds == "auto" else "model-fixed-thresholds.json.gz"
     model.save(dataset / name)

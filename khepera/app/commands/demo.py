@@ -27,17 +27,30 @@ if TYPE_CHECKING:
 
 def register(subparsers: Subparsers) -> None:
     parser = subparsers.add_parser(
-        "demo", help="the main job on the simulated robot: record, train, recognize live, "
-                     "reproduce Table I",
-        description=__doc__.split("\n\n")[1].replace("\n", " "))
+        "demo",
+        help="the main job on the simulated robot: record, train, recognize live, "
+        "reproduce Table I",
+        description=__doc__.split("\n\n")[1].replace("\n", " "),
+    )
     parser.add_argument("--seed", type=seed, default=0, help="dataset seed (default 0)")
-    parser.add_argument("--out", metavar="DIR", default=None,
-                        help="keep the demonstrations, the model and the figures here "
-                             "(default: a temporary directory, removed at the end)")
-    parser.add_argument("--speed", type=non_negative, default=8.0,
-                        help="times real time of the live run (default 8; 0 skips pacing)")
-    parser.add_argument("--quick", action="store_true",
-                        help="a small dataset: seconds instead of a minute (a first look)")
+    parser.add_argument(
+        "--out",
+        metavar="DIR",
+        default=None,
+        help="keep the demonstrations, the model and the figures here "
+        "(default: a temporary directory, removed at the end)",
+    )
+    parser.add_argument(
+        "--speed",
+        type=non_negative,
+        default=8.0,
+        help="times real time of the live run (default 8; 0 skips pacing)",
+    )
+    parser.add_argument(
+        "--quick",
+        action="store_true",
+        help="a small dataset: seconds instead of a minute (a first look)",
+    )
     parser.add_argument("--no-live", action="store_true", help="skip the live run")
     parser.set_defaults(func=run)
 
@@ -60,12 +73,14 @@ def _live_run(model, seed: int, speed: float, console: Console) -> float | None:
             simulator = cast(SimSerial, robot.port).simulator  # a sim:// URL's port
             world = lambda: simulator.world  # noqa: E731 (the world, synced to now)
             teacher = Teacher("task", world, random.Random(f"demo-live:{seed}"))
-            view = LiveView(robot, live, speed=speed, world=world, driver_name="the teacher",
-                            app_name="demo")
+            view = LiveView(
+                robot, live, speed=speed, world=world, driver_name="the teacher", app_name="demo"
+            )
             loop = SensorMotorLoop(robot, teacher)
             view.attach(loop)
             if sys.stdout.isatty():
                 from khepera.app.hud import LiveHud
+
                 with LiveHud(screen=False) as hud:
                     view.display = hud
                     loop.run()
@@ -86,23 +101,39 @@ def run(args: argparse.Namespace) -> int:
         workdir = Path(args.out) if args.out else Path(scratch)
         workdir.mkdir(parents=True, exist_ok=True)
         with console.status("starting") as status:
-            experiment = run_experiment(args.seed, workdir, quick=args.quick, thresholds="auto",
-                                        progress=lambda message: status.update(message))
+            experiment = run_experiment(
+                args.seed,
+                workdir,
+                quick=args.quick,
+                thresholds="auto",
+                progress=lambda message: status.update(message),
+            )
             status.update("the same runs with the fixed thresholds")
-            fixed = run_experiment(args.seed, workdir, quick=args.quick, thresholds="fixed",
-                                   dataset=experiment.dataset,
-                                   progress=lambda message: status.update(message))
-        console.print(f"[bold]1.[/] recorded {sum(1 for _ in experiment.dataset.rglob('*.jsonl'))}"
-                      f" demonstrations in {experiment.seconds['record']:.0f} s "
-                      f"({experiment.dataset})")
+            fixed = run_experiment(
+                args.seed,
+                workdir,
+                quick=args.quick,
+                thresholds="fixed",
+                dataset=experiment.dataset,
+                progress=lambda message: status.update(message),
+            )
+        console.print(
+            f"[bold]1.[/] recorded {sum(1 for _ in experiment.dataset.rglob('*.jsonl'))}"
+            f" demonstrations in {experiment.seconds['record']:.0f} s "
+            f"({experiment.dataset})"
+        )
         nu = ", ".join(f"{m} {n}" for m, n in experiment.model.nu_stages.items())
-        console.print(f"[bold]2.[/] trained {', '.join(experiment.model.methods)} in "
-                      f"{experiment.seconds['train']:.0f} s; window nu in stages, chosen on "
-                      f"the validation runs: {nu}")
+        console.print(
+            f"[bold]2.[/] trained {', '.join(experiment.model.methods)} in "
+            f"{experiment.seconds['train']:.0f} s; window nu in stages, chosen on "
+            f"the validation runs: {nu}"
+        )
         if not args.no_live:
-            console.print("[bold]3.[/] live recognition of a full-task run on a new world "
-                          f"(teacher driving, {args.speed:g} x real time; the model of "
-                          f"table 4)")
+            console.print(
+                "[bold]3.[/] live recognition of a full-task run on a new world "
+                f"(teacher driving, {args.speed:g} x real time; the model of "
+                f"table 4)"
+            )
             error = _live_run(experiment.model, 10_000 + args.seed, args.speed, console)
             if error is not None:
                 console.print(f"   mean error of PSLH against the teacher's marks: {error:.3f}")
@@ -110,24 +141,33 @@ def run(args: argparse.Namespace) -> int:
         if args.out:
             try:
                 from khepera.app.plots import plot_figures
-                figures = plot_figures(experiment.model, experiment.tests[0],
-                                       experiment.traces[0], workdir / "figures")
+
+                figures = plot_figures(
+                    experiment.model, experiment.tests[0], experiment.traces[0], workdir / "figures"
+                )
             except Exception as error:  # plots are an extra; never fail the demo for them
                 console.print(f"   (no figures: {error})")
         medium, close = experiment.model.discretizer.thresholds
-        how = ("chosen on the validation runs" if experiment.model.thresholds_chosen
-               else "the recordings' own")
-        console.print(f"[bold]4.[/] the paper's Table I, reproduced on the simulated robot, "
-                      f"with the thresholds {how} (medium {medium}, close {close}: about "
-                      f"{distance_mm(medium):.0f} and {distance_mm(close):.0f} mm):")
+        how = (
+            "chosen on the validation runs"
+            if experiment.model.thresholds_chosen
+            else "the recordings' own"
+        )
+        console.print(
+            f"[bold]4.[/] the paper's Table I, reproduced on the simulated robot, "
+            f"with the thresholds {how} (medium {medium}, close {close}: about "
+            f"{distance_mm(medium):.0f} and {distance_mm(close):.0f} mm):"
+        )
         print(experiment.table.to_text())
         say_if_untested(experiment.table, len(experiment.tests))
         print(paper_comparison(experiment.table))
         medium, close = fixed.model.discretizer.thresholds
-        console.print(f"[bold]5.[/] the same runs with the fixed default thresholds (medium "
-                      f"{medium}, close {close}: about {distance_mm(medium):.0f} and "
-                      f"{distance_mm(close):.0f} mm), where the corridor reads far on almost "
-                      f"every sensor:")
+        console.print(
+            f"[bold]5.[/] the same runs with the fixed default thresholds (medium "
+            f"{medium}, close {close}: about {distance_mm(medium):.0f} and "
+            f"{distance_mm(close):.0f} mm), where the corridor reads far on almost "
+            f"every sensor:"
+        )
         print(fixed.table.to_text())
         print(paper_comparison(fixed.table))
         if figures:

@@ -40,41 +40,71 @@ RATE_HZ = 10.0
 
 def register(subparsers: Subparsers) -> None:
     parser = subparsers.add_parser(
-        "drive", help="PSL as the controller: the learned model drives the robot",
+        "drive",
+        help="PSL as the controller: the learned model drives the robot",
         description="Drive the robot with the learned model. --gated (default): the Bayes "
-                    "filter's lambdas choose which skill's PSL library drives (a hierarchy "
-                    "of skills); --flat: one library of everything (PSLH's H). Without "
-                    "--port, the simulated robot in the load-transport-unload arena, with "
-                    "the person who loads and unloads the cylinder. Ends when the task is "
-                    "done, the budget or --stages runs out, the robot is stuck, or on "
-                    "Ctrl-C; always stops the motors and prints a summary.")
+        "filter's lambdas choose which skill's PSL library drives (a hierarchy "
+        "of skills); --flat: one library of everything (PSLH's H). Without "
+        "--port, the simulated robot in the load-transport-unload arena, with "
+        "the person who loads and unloads the cylinder. Ends when the task is "
+        "done, the budget or --stages runs out, the robot is stuck, or on "
+        "Ctrl-C; always stops the motors and prints a summary.",
+    )
     parser.add_argument("model", metavar="MODEL", help="a model file from 'khepera train'")
     add_port_arguments(parser)
     kind = parser.add_mutually_exclusive_group()
-    kind.add_argument("--gated", dest="kind", action="store_const", const="gated",
-                      help="the recognizer's lambdas choose the skill library (default)")
-    kind.add_argument("--flat", dest="kind", action="store_const", const="flat",
-                      help="one library for everything")
+    kind.add_argument(
+        "--gated",
+        dest="kind",
+        action="store_const",
+        const="gated",
+        help="the recognizer's lambdas choose the skill library (default)",
+    )
+    kind.add_argument(
+        "--flat", dest="kind", action="store_const", const="flat", help="one library for everything"
+    )
     parser.set_defaults(kind="gated")
-    parser.add_argument("--seed", type=seed, default=None,
-                        help=f"seed of the simulated world without --port (default "
-                             f"{DEFAULT_SEED})")
-    parser.add_argument("--stages", type=positive_int, default=None,
-                        help="stop after this many stages")
-    parser.add_argument("--budget", type=non_negative, default=DEFAULT_BUDGET_S,
-                        help=f"stop after this many seconds of robot time (default "
-                             f"{DEFAULT_BUDGET_S:g}; 0: no budget)")
-    parser.add_argument("--speed", type=non_negative, default=None,
-                        help="on the simulated robot without --port: times real time (default "
-                             "1 with the live display, 0 = as fast as it goes without it)")
-    parser.add_argument("--no-hud", action="store_true",
-                        help="no live display; print the summary at the end")
-    parser.add_argument("--without", default=None, metavar="RULE[,RULE]",
-                        help="switch these controller rules off (docs/control.md names them)")
-    parser.add_argument("--log", metavar="FILE", default=None,
-                        help="write every stage's lambdas (every recognizer of the model) as "
-                             "JSON lines to FILE (must not exist)")
+    parser.add_argument(
+        "--seed",
+        type=seed,
+        default=None,
+        help=f"seed of the simulated world without --port (default {DEFAULT_SEED})",
+    )
+    parser.add_argument(
+        "--stages", type=positive_int, default=None, help="stop after this many stages"
+    )
+    parser.add_argument(
+        "--budget",
+        type=non_negative,
+        default=DEFAULT_BUDGET_S,
+        help=f"stop after this many seconds of robot time (default "
+        f"{DEFAULT_BUDGET_S:g}; 0: no budget)",
+    )
+    parser.add_argument(
+        "--speed",
+        type=non_negative,
+        default=None,
+        help="on the simulated robot without --port: times real time (default "
+        "1 with the live display, 0 = as fast as it goes without it)",
+    )
+    parser.add_argument(
+        "--no-hud", action="store_true", help="no live display; print the summary at the end"
+    )
+    parser.add_argument(
+        "--without",
+        default=None,
+        metavar="RULE[,RULE]",
+        help="switch these controller rules off (docs/control.md names them)",
+    )
+    parser.add_argument(
+        "--log",
+        metavar="FILE",
+        default=None,
+        help="write every stage's lambdas (every recognizer of the model) as "
+        "JSON lines to FILE (must not exist)",
+    )
     from khepera.app.options import add_can_arguments  # docs/canbus.md
+
     add_can_arguments(parser, publish=True)
     parser.set_defaults(func=run)
 
@@ -82,12 +112,16 @@ def register(subparsers: Subparsers) -> None:
 def check_options(args: argparse.Namespace) -> None:
     """Refuse options that do not apply, one sentence each."""
     if args.port is not None and args.seed is not None:
-        raise ConfigError("--seed picks the simulated world when no --port is given; with "
-                          "--port it does not apply (for a sim:// URL put seed=N in the URL).")
+        raise ConfigError(
+            "--seed picks the simulated world when no --port is given; with "
+            "--port it does not apply (for a sim:// URL put seed=N in the URL)."
+        )
     if args.port is not None and args.speed is not None:
-        raise ConfigError("--speed paces the simulated robot started without --port; a robot "
-                          "on --port (a device, or a sim:// URL given as is) keeps its own "
-                          "time.")
+        raise ConfigError(
+            "--speed paces the simulated robot started without --port; a robot "
+            "on --port (a device, or a sim:// URL given as is) keeps its own "
+            "time."
+        )
 
 
 class _Watch:
@@ -97,6 +131,7 @@ class _Watch:
 
     def __init__(self, controller, world, discretizer, *, budget_stages):
         from khepera.app.bench.judge import GIVE_UP_S, Judge
+
         self.controller = controller
         self.world = world
         self.discretizer = discretizer
@@ -117,8 +152,9 @@ class _Watch:
         if self.judge is not None:
             self.judge.on_stage(stage)
             if self.judge.finished:
-                self.ended = {"done": "task done", "stuck": "stuck",
-                              "budget": "budget spent"}[self.judge.ended]
+                self.ended = {"done": "task done", "stuck": "stuck", "budget": "budget spent"}[
+                    self.judge.ended
+                ]
         else:
             y = self.discretizer.observation(stage.proximity)
             stopped = tuple(stage.action) == (0, 0)
@@ -137,14 +173,17 @@ class _Watch:
         w = self.world() if self.world is not None else None
         person = getattr(w, "person", None) if w is not None else None
         stage = self.last
-        return {"status": status, "stage": stage.k if stage else None,
-                "t": stage.t if stage else 0.0,
-                "action": stage.action if stage else (0, 0),
-                "proximity": stage.proximity if stage else None,
-                "map": w.text_map(60, 16) if w is not None else None,
-                "carrying": w.carrying if w is not None else None,
-                "person": (person.action if person is not None and person.busy else None),
-                "loaded": self.judge.loaded if self.judge else None}
+        return {
+            "status": status,
+            "stage": stage.k if stage else None,
+            "t": stage.t if stage else 0.0,
+            "action": stage.action if stage else (0, 0),
+            "proximity": stage.proximity if stage else None,
+            "map": w.text_map(60, 16) if w is not None else None,
+            "carrying": w.carrying if w is not None else None,
+            "person": (person.action if person is not None and person.busy else None),
+            "loaded": self.judge.loaded if self.judge else None,
+        }
 
 
 class _Display:
@@ -169,6 +208,7 @@ def render(snapshot: dict[str, Any]) -> Group:
     from rich.console import Group
     from rich.table import Table
     from rich.text import Text
+
     status = snapshot["status"]
     text = Text()
     text.append("khepera drive", style="bold")
@@ -181,13 +221,19 @@ def render(snapshot: dict[str, Any]) -> Group:
         text.append(f"  (over: {', '.join(status['over'])})")
     order = status.get("order") or []
     if status.get("phase") is not None and status["phase"] < len(order):
-        text.append(f"\ntask phase {status['phase'] + 1} of {len(order)} "
-                    f"({' > '.join(order)}), {status['phase_moving']} moving stages in it")
-    text.append(f"\nstage {snapshot['stage'] if snapshot['stage'] is not None else '-'}  "
-                f"t {snapshot['t']:.1f} s  action {snapshot['action'][0]:+d},"
-                f"{snapshot['action'][1]:+d}\n")
-    text.append(f"fallbacks {status['fallbacks']}  deadlocks {status['deadlocks']}  "
-                f"switches {status['switches']}\n")
+        text.append(
+            f"\ntask phase {status['phase'] + 1} of {len(order)} "
+            f"({' > '.join(order)}), {status['phase_moving']} moving stages in it"
+        )
+    text.append(
+        f"\nstage {snapshot['stage'] if snapshot['stage'] is not None else '-'}  "
+        f"t {snapshot['t']:.1f} s  action {snapshot['action'][0]:+d},"
+        f"{snapshot['action'][1]:+d}\n"
+    )
+    text.append(
+        f"fallbacks {status['fallbacks']}  deadlocks {status['deadlocks']}  "
+        f"switches {status['switches']}\n"
+    )
     if snapshot["carrying"] is not None:
         text.append(f"cylinder {'on the robot' if snapshot['carrying'] else 'not carried'}")
         if snapshot["person"]:
@@ -202,8 +248,9 @@ def render(snapshot: dict[str, Any]) -> Group:
         for skill, value in status["lambdas"].items():
             filled = round(max(0.0, min(1.0, value)) * 30)
             mark = " <" if skill == status["driving"] else ""
-            table.add_row(skill, "[" + "=" * filled + " " * (30 - filled) + "]",
-                          f"{value:.2f}{mark}")
+            table.add_row(
+                skill, "[" + "=" * filled + " " * (30 - filled) + "]", f"{value:.2f}{mark}"
+            )
         parts.append(table)
     if snapshot["map"]:
         parts.append(Text(snapshot["map"], no_wrap=True))
@@ -220,27 +267,37 @@ def summary(watch: _Watch, controller: _Reports, ended: str) -> str:
     """The one summary every way out prints."""
     status = controller.status()
     stages = watch.stages
-    lines = [f"drive: {ended} after {stages} stages ({stages / RATE_HZ:.1f} s of robot time), "
-             f"{status['kind']} controller."]
+    lines = [
+        f"drive: {ended} after {stages} stages ({stages / RATE_HZ:.1f} s of robot time), "
+        f"{status['kind']} controller."
+    ]
     judge = watch.judge
     if judge is not None:
         delivered = judge.success() if judge.placed is not None else False
         push = f", pushed {judge.push_mm:.0f} mm" if judge.push_mm is not None else ""
-        lines.append(f"  loaded: {'yes' if judge.loaded else 'no'}; delivered: "
-                     f"{'yes' if delivered else 'no'}"
-                     f"{' (set down in the corner' + push + ')' if judge.placed else ''}; "
-                     f"wall contacts {judge.contacts}; stuck episodes {judge.stuck}.")
+        lines.append(
+            f"  loaded: {'yes' if judge.loaded else 'no'}; delivered: "
+            f"{'yes' if delivered else 'no'}"
+            f"{' (set down in the corner' + push + ')' if judge.placed else ''}; "
+            f"wall contacts {judge.contacts}; stuck episodes {judge.stuck}."
+        )
         if ended == "stuck":
             w = watch.world()
-            lines.append(f"  stuck at x {w.pose.x:.0f} mm, y {w.pose.y:.0f} mm (not moved for "
-                         f"20 s), driven by {status['driving']}.")
+            lines.append(
+                f"  stuck at x {w.pose.x:.0f} mm, y {w.pose.y:.0f} mm (not moved for "
+                f"20 s), driven by {status['driving']}."
+            )
     else:
-        lines.append("  loaded / delivered: unknown (a real robot, or a simulated world without "
-                     "the task's regions: no ground truth).")
+        lines.append(
+            "  loaded / delivered: unknown (a real robot, or a simulated world without "
+            "the task's regions: no ground truth)."
+        )
     rate = status["fallbacks"] / stages if stages else 0.0
-    lines.append(f"  fallbacks {status['fallbacks']} ({rate:.0%} of stages); deadlocks "
-                 f"{status['deadlocks']}; skill switches {status['switches']}; last driving "
-                 f"{status['driving']}.")
+    lines.append(
+        f"  fallbacks {status['fallbacks']} ({rate:.0%} of stages); deadlocks "
+        f"{status['deadlocks']}; skill switches {status['switches']}; last driving "
+        f"{status['driving']}."
+    )
     return "\n".join(lines)
 
 
@@ -261,9 +318,11 @@ def run(args: argparse.Namespace) -> int:
     if args.port is None:
         url = SIM_TEMPLATE.format(seed=DEFAULT_SEED if args.seed is None else args.seed)
         speed = args.speed if args.speed is not None else (1.0 if hud else 0.0)
-        print(f"khepera drive: no --port given, using the simulated robot ({url}, "
-              f"{f'{speed:g} x real time' if speed else 'as fast as it goes'}).",
-              file=sys.stderr)
+        print(
+            f"khepera drive: no --port given, using the simulated robot ({url}, "
+            f"{f'{speed:g} x real time' if speed else 'as fast as it goes'}).",
+            file=sys.stderr,
+        )
     else:
         url, speed = args.port, 0.0
     budget = int(round(args.budget * RATE_HZ)) if args.budget else None
@@ -278,8 +337,9 @@ def run(args: argparse.Namespace) -> int:
                 raise
             except SystemExit as exit_:
                 code = exit_.code if isinstance(exit_.code, int) else 0
-                run_state["ended"] = (f"terminated (signal {code - 128})" if code > 128
-                                      else "terminated")
+                run_state["ended"] = (
+                    f"terminated (signal {code - 128})" if code > 128 else "terminated"
+                )
                 raise
             finally:
                 restore()
@@ -290,6 +350,7 @@ def run(args: argparse.Namespace) -> int:
         stats = run_state.get("stats")
         if stats is not None:
             from khepera.app.liveview import print_dropped
+
             print_dropped("drive", stats.dropped)
     if args.log:
         print(f"wrote {args.log}")
@@ -300,17 +361,27 @@ def _drive(robot, args, model, controller, budget, speed, hud, run_state: dict) 
     """The loop; ``run_state`` gets the watch at once (for the summary on
     any way out) and how the run ended."""
     from khepera.stream import SensorMotorLoop
+
     simulator = getattr(robot.port, "simulator", None)
-    world = ((lambda: simulator.world)
-             if simulator is not None and simulator.world is not None else None)
+    world = (
+        (lambda: simulator.world) if simulator is not None and simulator.world is not None else None
+    )
     watch = _Watch(controller, world, model.discretizer, budget_stages=budget)
     run_state["watch"] = watch
     from khepera.app.liveview import LiveView
     from khepera.app.options import publisher_from_arguments
+
     # The model's recognizers on every stage (for --log and --can), beside the gate.
     # (It also paces the run to --speed, as in recognize.)
-    view = LiveView(robot, model.live(), log_path=args.log, speed=speed, world=world,
-                    driver_name="PSL", app_name="drive")
+    view = LiveView(
+        robot,
+        model.live(),
+        log_path=args.log,
+        speed=speed,
+        world=world,
+        driver_name="PSL",
+        app_name="drive",
+    )
     run_state["view"] = view
 
     class Until:
@@ -332,6 +403,7 @@ def _drive(robot, args, model, controller, budget, speed, hud, run_state: dict) 
     try:
         if hud:
             from rich.live import Live
+
             with Live(render(watch.snapshot()), auto_refresh=False, screen=True) as live:
                 loop.subscribe(_Display(watch, live), critical=False)
                 loop.run(args.stages)
@@ -339,5 +411,4 @@ def _drive(robot, args, model, controller, budget, speed, hud, run_state: dict) 
             loop.run(args.stages)
     finally:
         view.close()
-    run_state["ended"] = watch.ended or (f"--stages {args.stages} done" if args.stages
-                                         else "ended")
+    run_state["ended"] = watch.ended or (f"--stages {args.stages} done" if args.stages else "ended")

@@ -15,36 +15,53 @@ from psl.evaluation import LABELS, PAPER_TABLE_I, Table
 
 def register(subparsers: Subparsers) -> None:
     parser = subparsers.add_parser(
-        "evaluate", help="recognition error against the test runs' templates (Table I)",
+        "evaluate",
+        help="recognition error against the test runs' templates (Table I)",
         description="Run every recognizer of MODEL over each test recording and compare "
-                    "its lambda with the template given by the recording's skill marks: "
-                    "mean error, variance, per-skill errors and paired t-tests between "
-                    "methods, beside the paper's Table I. A record-teacher directory gives "
-                    "its test/ runs.")
+        "its lambda with the template given by the recording's skill marks: "
+        "mean error, variance, per-skill errors and paired t-tests between "
+        "methods, beside the paper's Table I. A record-teacher directory gives "
+        "its test/ runs.",
+    )
     parser.add_argument("model", metavar="MODEL", help="a model file from 'khepera train'")
-    parser.add_argument("tests", nargs="+", metavar="TESTS",
-                        help="test recordings, directories, or a record-teacher directory")
+    parser.add_argument(
+        "tests",
+        nargs="+",
+        metavar="TESTS",
+        help="test recordings, directories, or a record-teacher directory",
+    )
     parser.add_argument("--json", action="store_true", help="print JSON")
-    parser.add_argument("--rediscretize", action="store_true",
-                        help="apply the model's thresholds to recordings made with other ones "
-                             "(their raw proximity values are kept; the action sets must agree)")
-    parser.add_argument("--plot", metavar="DIR", default=None,
-                        help="write the paper's Figures 3-6 for the first test run as PNG "
-                             "(needs the plot extra)")
+    parser.add_argument(
+        "--rediscretize",
+        action="store_true",
+        help="apply the model's thresholds to recordings made with other ones "
+        "(their raw proximity values are kept; the action sets must agree)",
+    )
+    parser.add_argument(
+        "--plot",
+        metavar="DIR",
+        default=None,
+        help="write the paper's Figures 3-6 for the first test run as PNG (needs the plot extra)",
+    )
     parser.set_defaults(func=run)
 
 
 def say_if_untested(table: Table, runs: int) -> None:
     """One line on stderr when the t-tests could not run (no scipy)."""
     if not (table.tests or table.baseline_tests) and runs > 1:
-        print("(no paired t-tests: they need scipy, pip install 'khepera-psl[stats]')",
-              file=sys.stderr)
+        print(
+            "(no paired t-tests: they need scipy, pip install 'khepera-psl[stats]')",
+            file=sys.stderr,
+        )
 
 
 def paper_comparison(table: Table) -> str:
     """Our mean errors beside the paper's (real Khepera II, 10 test runs)."""
-    lines = ["", "Beside the paper's Table I (real Khepera II):",
-             f"{'method':<18}{'here':>8}{'paper':>8}"]
+    lines = [
+        "",
+        "Beside the paper's Table I (real Khepera II):",
+        f"{'method':<18}{'here':>8}{'paper':>8}",
+    ]
     names = [m.name for m in table.methods + table.baselines]
     for name in ("aann", "s", "psle", "pslh", "bayes", "pslh-filter", "majority", "uniform"):
         here = f"{table.method(name).mean_error:.3f}" if name in names else "-"
@@ -61,6 +78,7 @@ def run(args: argparse.Namespace) -> int:
     table, traces = model.evaluate(tests, rediscretize=args.rediscretize)
     if args.plot:
         from khepera.app.plots import plot_figures
+
         written = plot_figures(model, tests[0], traces[0], Path(args.plot))
     if args.json:
         result = table.to_dict()

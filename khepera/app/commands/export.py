@@ -33,6 +33,7 @@ def run(args: argparse.Namespace) -> int:
     for warning in recording.warnings:
         print(f"khepera export: warning: {warning}", file=sys.stderr)
     summary = export_mcap(recording, args.mcap, overwrite=args.force)
-    print(f"wrote {summary.stages} stages and {summary.mark_changes} mark changes to "
-          f"{summary.path}")
+    print(
+        f"wrote {summary.stages} stages and {summary.mark_changes} mark changes to {summary.path}"
+    )
     return 0

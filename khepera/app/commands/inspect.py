@@ -37,19 +37,28 @@ def _format(summary: dict) -> str:
     if header["robot"]:
         lines.append("  robot: " + ", ".join(f"{k} {v}" for k, v in header["robot"].items()))
     if summary["stages"]:
-        lines.append(f"  stages k={summary['first_k']}..{summary['last_k']}, "
-                     f"{summary['missing_stages']} missing")
+        lines.append(
+            f"  stages k={summary['first_k']}..{summary['last_k']}, "
+            f"{summary['missing_stages']} missing"
+        )
     marks = ", ".join(f"{name} {count}" for name, count in summary["marks"].items())
-    lines.append(f"  marks: {marks or 'none'}; unmarked {summary['unmarked_stages']}, "
-                 f"overlapping {summary['overlapping_stages']}")
-    lines.append("  actions: " + (", ".join(f"{symbol} {count}" for symbol, count
-                                            in summary["actions"].items()) or "none"))
-    lines.append(f"  observations: {summary['distinct_observations']} distinct "
-                 f"(medium < {medium_mm:g} mm, close < {close_mm:g} mm)")
+    lines.append(
+        f"  marks: {marks or 'none'}; unmarked {summary['unmarked_stages']}, "
+        f"overlapping {summary['overlapping_stages']}"
+    )
+    lines.append(
+        "  actions: "
+        + (", ".join(f"{symbol} {count}" for symbol, count in summary["actions"].items()) or "none")
+    )
+    lines.append(
+        f"  observations: {summary['distinct_observations']} distinct "
+        f"(medium < {medium_mm:g} mm, close < {close_mm:g} mm)"
+    )
     if header["metadata"]:
         lines.append(f"  metadata: {json.dumps(header['metadata'])}")
-    lines.append("  CUT OFF: " + " ".join(summary["warnings"]) if summary["truncated"]
-                 else "  complete")
+    lines.append(
+        "  CUT OFF: " + " ".join(summary["warnings"]) if summary["truncated"] else "  complete"
+    )
     return "\n".join(lines)
 
 

@@ -46,34 +46,69 @@ RATE_HZ = 10.0
 
 def register(subparsers) -> None:
     parser = subparsers.add_parser(
-        "learn", help="learn live from the scripted teacher, then let the robot drive",
+        "learn",
+        help="learn live from the scripted teacher, then let the robot drive",
         description="The live learning of 'teleop --learn' driven by the simulator's scripted "
-                    "teacher in virtual time: a lesson per skill (load, corridor, unload), "
-                    "each demonstrated and marked by the teacher and learned stage by stage, "
-                    "after each the robot takes over; then the robot tries the whole task "
-                    "alone. Reports what it achieved (loaded? delivered?) and writes the "
-                    "model, which recognize, evaluate and drive load.")
-    parser.add_argument("--teacher", action="store_true",
-                        help="the scripted teacher teaches (the only teacher there is; a "
-                             "person uses 'khepera teleop --learn')")
-    parser.add_argument("--seed", type=seed, default=0,
-                        help="seed of the arena variation and the teacher (default 0)")
-    parser.add_argument("-o", "--output", required=True, metavar="MODEL",
-                        help="the model file to write (.json, or .json.gz)")
-    parser.add_argument("--record", metavar="DIR", default=None,
-                        help="also record every lesson (autonomous stages marked), for "
-                             "'khepera train --marks'")
-    parser.add_argument("--takeover", metavar="S", type=positive, default=30.0,
-                        help="seconds the robot drives alone after each lesson (default 30)")
-    parser.add_argument("--task", metavar="S", type=positive, default=240.0,
-                        help="seconds the robot has for the whole task at the end (default 240)")
-    parser.add_argument("--lessons", metavar="N", type=int, default=None,
-                        help="teach N demonstrations of each skill and a whole-task run (the "
-                             "first runs of record-teacher --seed's set), train as bench "
-                             "control does, then try the whole task on --test-seeds")
-    parser.add_argument("--test-seeds", metavar="A-B", default="300-304",
-                        help="with --lessons: the worlds of the whole-task tries "
-                             "(default 300-304)")
+        "teacher in virtual time: a lesson per skill (load, corridor, unload), "
+        "each demonstrated and marked by the teacher and learned stage by stage, "
+        "after each the robot takes over; then the robot tries the whole task "
+        "alone. Reports what it achieved (loaded? delivered?) and writes the "
+        "model, which recognize, evaluate and drive load.",
+    )
+    parser.add_argument(
+        "--teacher",
+        action="store_true",
+        help="the scripted teacher teaches (the only teacher there is; a "
+        "person uses 'khepera teleop --learn')",
+    )
+    parser.add_argument(
+        "--seed",
+        type=seed,
+        default=0,
+        help="seed of the arena variation and the teacher (default 0)",
+    )
+    parser.add_argument(
+        "-o",
+        "--output",
+        required=True,
+        metavar="MODEL",
+        help="the model file to write (.json, or .json.gz)",
+    )
+    parser.add_argument(
+        "--record",
+        metavar="DIR",
+        default=None,
+        help="also record every lesson (autonomous stages marked), for 'khepera train --marks'",
+    )
+    parser.add_argument(
+        "--takeover",
+        metavar="S",
+        type=positive,
+        default=30.0,
+        help="seconds the robot drives alone after each lesson (default 30)",
+    )
+    parser.add_argument(
+        "--task",
+        metavar="S",
+        type=positive,
+        default=240.0,
+        help="seconds the robot has for the whole task at the end (default 240)",
+    )
+    parser.add_argument(
+        "--lessons",
+        metavar="N",
+        type=int,
+        default=None,
+        help="teach N demonstrations of each skill and a whole-task run (the "
+        "first runs of record-teacher --seed's set), train as bench "
+        "control does, then try the whole task on --test-seeds",
+    )
+    parser.add_argument(
+        "--test-seeds",
+        metavar="A-B",
+        default="300-304",
+        help="with --lessons: the worlds of the whole-task tries (default 300-304)",
+    )
     parser.add_argument("--json", action="store_true", help="print the report as JSON")
     parser.set_defaults(func=run)
 
@@ -95,8 +130,7 @@ class Outcome:
         return person.events if person is not None else []
 
     def _done(self, kind: str) -> bool:
-        return any(e.done and e.kind == kind
-                   for e in self._events()[self.hand_events_before:])
+        return any(e.done and e.kind == kind for e in self._events()[self.hand_events_before :])
 
     @property
     def loaded(self) -> bool:
@@ -119,7 +153,7 @@ class Lesson:
         self.autonomous = False
         self.taught = 0
         self.alone = 0
-        self.stopped = 0     # stages PSL had nothing to predict
+        self.stopped = 0  # stages PSL had nothing to predict
         self._teaching = teacher is not None
 
     def next_action(self, last):
@@ -142,8 +176,7 @@ class Lesson:
         return predicted
 
     def marks(self) -> frozenset[str]:
-        return self.teacher.marks() if self._teaching and self.teacher is not None \
-            else frozenset()
+        return self.teacher.marks() if self._teaching and self.teacher is not None else frozenset()
 
 
 class _Feed:
@@ -165,8 +198,14 @@ class _Feed:
             self.recorder.close()
 
 
-def run_lessons(seed: int, *, takeover_s: float = 30.0, task_s: float = 240.0,
-                record_dir: Path | None = None, lessons=LESSONS):
+def run_lessons(
+    seed: int,
+    *,
+    takeover_s: float = 30.0,
+    task_s: float = 240.0,
+    record_dir: Path | None = None,
+    lessons=LESSONS,
+):
     """Teach, let the robot drive, try the task: (learner, report dict)."""
     from fakes.teacher import SKILLS, Teacher
     from khepera.app.live import Autopilot, LiveLearner
@@ -187,8 +226,9 @@ def run_lessons(seed: int, *, takeover_s: float = 30.0, task_s: float = 240.0,
             world = lambda: simulator.world  # noqa: E731 (synced to now)
             outcome = Outcome(world)
             if skill is not None:
-                teacher = Teacher(skill, world, random.Random(f"khepera-learn:{seed}:{skill}"),
-                                  rate_hz=RATE_HZ)
+                teacher = Teacher(
+                    skill, world, random.Random(f"khepera-learn:{seed}:{skill}"), rate_hz=RATE_HZ
+                )
                 lesson = Lesson(teacher, pilot, round(takeover_s * RATE_HZ), outcome)
             else:
                 start = world().arena.start
@@ -198,30 +238,46 @@ def run_lessons(seed: int, *, takeover_s: float = 30.0, task_s: float = 240.0,
             if record_dir is not None:
                 name = f"{part:02d}-{skill or 'task-alone'}.jsonl"
                 versions = robot.version()
-                recorder = Recorder(record_dir / name, port=url, rate_hz=RATE_HZ,
-                                    discretizer=learner.discretizer, baud=robot.baudrate,
-                                    robot={"bios": versions.bios, "protocol": versions.protocol},
-                                    metadata={"program": "khepera learn --teacher",
-                                              "learn": {"session": session, "part": part},
-                                              "lesson": skill or "task alone", "seed": seed})
+                recorder = Recorder(
+                    record_dir / name,
+                    port=url,
+                    rate_hz=RATE_HZ,
+                    discretizer=learner.discretizer,
+                    baud=robot.baudrate,
+                    robot={"bios": versions.bios, "protocol": versions.protocol},
+                    metadata={
+                        "program": "khepera learn --teacher",
+                        "learn": {"session": session, "part": part},
+                        "lesson": skill or "task alone",
+                        "seed": seed,
+                    },
+                )
             learner.new_demonstration()
             taught_before = len(learner.library)
-            stats = SensorMotorLoop(robot, lesson, rate_hz=RATE_HZ,
-                                    subscribers=[_Feed(learner, lesson, recorder)]).run()
+            stats = SensorMotorLoop(
+                robot, lesson, rate_hz=RATE_HZ, subscribers=[_Feed(learner, lesson, recorder)]
+            ).run()
             w = world()
-            entry = {"taught_stages": lesson.taught, "alone_stages": lesson.alone,
-                     "nothing_to_predict_stages": lesson.stopped,
-                     "loaded": outcome.loaded, "delivered": outcome.delivered,
-                     "carrying_at_end": w.carrying, "stages": stats.stages,
-                     "new_hypotheses": len(learner.library) - taught_before}
+            entry = {
+                "taught_stages": lesson.taught,
+                "alone_stages": lesson.alone,
+                "nothing_to_predict_stages": lesson.stopped,
+                "loaded": outcome.loaded,
+                "delivered": outcome.delivered,
+                "carrying_at_end": w.carrying,
+                "stages": stats.stages,
+                "new_hypotheses": len(learner.library) - taught_before,
+            }
             if skill is not None:
                 entry = {"skill": skill, **entry}
                 report["lessons"].append(entry)
             else:
                 report["task"] = entry
     report["hypotheses"] = len(learner.library)
-    report["skills"] = {s: {"demonstrations": v["demonstrations"], "stages": v["stages"]}
-                        for s, v in learner.model().training["skills"].items()}
+    report["skills"] = {
+        s: {"demonstrations": v["demonstrations"], "stages": v["stages"]}
+        for s, v in learner.model().training["skills"].items()
+    }
     return learner, report
 
 
@@ -229,12 +285,20 @@ def lesson_recipe(lessons: int):
     """The demonstrations of ``--lessons N``: N of each skill, one
     whole-task run, three whole-task runs to choose on, no test runs."""
     from khepera.app.dataset import Recipe
-    return Recipe(load_runs=lessons, corridor_runs=lessons, unload_runs=lessons, task_runs=1,
-                  validation_runs=3, test_runs=0)
+
+    return Recipe(
+        load_runs=lessons,
+        corridor_runs=lessons,
+        unload_runs=lessons,
+        task_runs=1,
+        validation_runs=3,
+        test_runs=0,
+    )
 
 
-def run_lesson_set(seed: int, lessons: int, test_seeds, *, record_dir: Path | None = None,
-                   say=lambda message: None):
+def run_lesson_set(
+    seed: int, lessons: int, test_seeds, *, record_dir: Path | None = None, say=lambda message: None
+):
     """Teach ``lessons`` demonstrations per skill (:func:`lesson_recipe`),
     train, try the whole task on ``test_seeds``: (model, report dict)."""
     import tempfile
@@ -255,16 +319,24 @@ def run_lesson_set(seed: int, lessons: int, test_seeds, *, record_dir: Path | No
     trained = {r["seed"] for r in manifest["runs"]}
     result = benchmark(list(test_seeds), ("teacher", "gated"), ("task",), model, trained, say)
     gated = result["controllers"]["gated"]["task"]
-    report = {"seed": seed, "lessons": lessons, "counts": manifest["counts"],
-              "minutes": manifest["minutes"], "test_seeds": [test_seeds[0], test_seeds[-1]],
-              "task": gated, "teacher": result["controllers"]["teacher"]["task"]}
+    report = {
+        "seed": seed,
+        "lessons": lessons,
+        "counts": manifest["counts"],
+        "minutes": manifest["minutes"],
+        "test_seeds": [test_seeds[0], test_seeds[-1]],
+        "task": gated,
+        "teacher": result["controllers"]["teacher"]["task"],
+    }
     return model, report
 
 
 def run(args) -> int:
     if not args.teacher:
-        raise ConfigError("learn needs --teacher (the scripted teacher on the simulated robot); "
-                          "to teach it yourself use 'khepera teleop --learn MODEL'.")
+        raise ConfigError(
+            "learn needs --teacher (the scripted teacher on the simulated robot); "
+            "to teach it yourself use 'khepera teleop --learn MODEL'."
+        )
     output = Path(args.output)
     if output.is_dir():
         raise ConfigError(f"-o {args.output} is a directory, not a model file.")
@@ -278,22 +350,27 @@ def run(args) -> int:
         if record_dir.exists() and (not record_dir.is_dir() or any(record_dir.iterdir())):
             raise ConfigError(f"--record {args.record}: it must be a new or empty directory.")
         record_dir.mkdir(parents=True, exist_ok=True)
-    learner, report = run_lessons(args.seed, takeover_s=args.takeover, task_s=args.task,
-                                  record_dir=record_dir)
+    learner, report = run_lessons(
+        args.seed, takeover_s=args.takeover, task_s=args.task, record_dir=record_dir
+    )
     learner.save(output)
     report["model"] = str(output)
     if args.json:
         print(json.dumps(report, indent=2))
         return 0
     for lesson in report["lessons"]:
-        print(f"lesson {lesson['skill']}: {lesson['taught_stages']} stages taught, then the "
-              f"robot drove {lesson['alone_stages']} stages alone "
-              f"({lesson['nothing_to_predict_stages']} with nothing to predict); "
-              f"loaded {_yes(lesson['loaded'])}, delivered {_yes(lesson['delivered'])}.")
+        print(
+            f"lesson {lesson['skill']}: {lesson['taught_stages']} stages taught, then the "
+            f"robot drove {lesson['alone_stages']} stages alone "
+            f"({lesson['nothing_to_predict_stages']} with nothing to predict); "
+            f"loaded {_yes(lesson['loaded'])}, delivered {_yes(lesson['delivered'])}."
+        )
     task = report["task"]
-    print(f"the whole task alone: {task['alone_stages']} stages; loaded {_yes(task['loaded'])}, "
-          f"delivered {_yes(task['delivered'])} ({task['nothing_to_predict_stages']} stages "
-          f"with nothing to predict).")
+    print(
+        f"the whole task alone: {task['alone_stages']} stages; loaded {_yes(task['loaded'])}, "
+        f"delivered {_yes(task['delivered'])} ({task['nothing_to_predict_stages']} stages "
+        f"with nothing to predict)."
+    )
     print(f"wrote {output} ({report['hypotheses']} hypotheses in H).")
     return 0
 
@@ -303,6 +380,7 @@ def _run_lessons(args, output: Path) -> int:
     import sys
 
     from khepera.app.bench.control import seed_range
+
     if args.lessons < 1:
         raise ConfigError(f"--lessons {args.lessons}: teach at least one lesson of each skill.")
     try:
@@ -319,8 +397,7 @@ def _run_lessons(args, output: Path) -> int:
         if not args.json:
             print(f"learn: {message}", file=sys.stderr, flush=True)
 
-    model, report = run_lesson_set(args.seed, args.lessons, tests, record_dir=record_dir,
-                                   say=say)
+    model, report = run_lesson_set(args.seed, args.lessons, tests, record_dir=record_dir, say=say)
     model.save(output)
     report["model"] = str(output)
     if args.json:
@@ -328,12 +405,16 @@ def _run_lessons(args, output: Path) -> int:
         return 0
     counts = report["counts"]
     task = report["task"]
-    print(f"taught {counts['train/load']} load, {counts['train/corridor']} corridor, "
-          f"{counts['train/unload']} unload and {counts['train/task']} whole-task "
-          f"demonstration(s), {counts['validation']} more whole-task runs to choose on.")
-    print(f"the whole task alone (gated), seeds {report['test_seeds'][0]}-"
-          f"{report['test_seeds'][1]}: done {task['successes']} of {task['runs']} "
-          f"(loaded {task['loaded']}, set down {task['unloaded']}).")
+    print(
+        f"taught {counts['train/load']} load, {counts['train/corridor']} corridor, "
+        f"{counts['train/unload']} unload and {counts['train/task']} whole-task "
+        f"demonstration(s), {counts['validation']} more whole-task runs to choose on."
+    )
+    print(
+        f"the whole task alone (gated), seeds {report['test_seeds'][0]}-"
+        f"{report['test_seeds'][1]}: done {task['successes']} of {task['runs']} "
+        f"(loaded {task['loaded']}, set down {task['unloaded']})."
+    )
     print(f"wrote {output}.")
     return 0
 

@@ -11,9 +11,11 @@ from khepera.ports import available_ports
 
 def register(subparsers: Subparsers) -> None:
     parser = subparsers.add_parser(
-        "ports", help="list the serial ports on this machine",
+        "ports",
+        help="list the serial ports on this machine",
         description="List the serial ports on this machine, one a line, then the simulated "
-                    "robot. Any of them goes to --port.")
+        "robot. Any of them goes to --port.",
+    )
     parser.set_defaults(func=run)
 
 

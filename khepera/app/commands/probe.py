@@ -10,9 +10,11 @@ from khepera.robot import probe
 
 def register(subparsers: Subparsers) -> None:
     parser = subparsers.add_parser(
-        "probe", help="find the robot's baud rate (tries B at each rate, 38400 first)",
+        "probe",
+        help="find the robot's baud rate (tries B at each rate, 38400 first)",
         description="Ask for the software versions (B) at each baud rate the robot's mode "
-                    "switch can select, 38400 first, and report the first that answers.")
+        "switch can select, 38400 first, and report the first that answers.",
+    )
     add_port_arguments(parser, baud=False)
     parser.set_defaults(func=run)
 
@@ -20,6 +22,8 @@ def register(subparsers: Subparsers) -> None:
 def run(args: argparse.Namespace) -> int:
     url = port_from_arguments(args, "probe")
     baudrate, versions = probe(url)
-    print(f"Khepera II on {url} at {baudrate} baud: BIOS {versions.bios}, "
-          f"protocol {versions.protocol}")
+    print(
+        f"Khepera II on {url} at {baudrate} baud: BIOS {versions.bios}, "
+        f"protocol {versions.protocol}"
+    )
     return 0

@@ -32,35 +32,59 @@ def add_live_arguments(parser: argparse.ArgumentParser, *, drivers: bool) -> Non
     parser.add_argument("model", metavar="MODEL", help="a model file from 'khepera train'")
     add_port_arguments(parser)
     if drivers:
-        parser.add_argument("--driver", choices=DRIVERS, default="teacher",
-                            help="who drives: a person at the keyboard, the simulator's "
-                                 "scripted teacher (the whole task; sim:// only), or PSL "
-                                 "(default: teacher)")
-    parser.add_argument("--seed", type=seed, default=1000,
-                        help="seed of the simulated world and teacher (default 1000)")
-    parser.add_argument("--stages", type=positive_int, default=None,
-                        help="stop after this many stages (default: the teacher's run, or "
-                             "until Ctrl-C)")
-    parser.add_argument("--speed", type=non_negative, default=None,
-                        help="on the simulated robot without --port: times real time (default "
-                             "1 with the live display, 0 = as fast as it goes without it)")
-    parser.add_argument("--log", metavar="FILE", default=None,
-                        help="write every stage's lambdas (all methods) as JSON lines")
-    parser.add_argument("--no-hud", action="store_true",
-                        help="no live display; print a summary at the end")
-    parser.add_argument("--methods", default=None,
-                        help="comma-separated methods to run (default: all in the model)")
+        parser.add_argument(
+            "--driver",
+            choices=DRIVERS,
+            default="teacher",
+            help="who drives: a person at the keyboard, the simulator's "
+            "scripted teacher (the whole task; sim:// only), or PSL "
+            "(default: teacher)",
+        )
+    parser.add_argument(
+        "--seed",
+        type=seed,
+        default=1000,
+        help="seed of the simulated world and teacher (default 1000)",
+    )
+    parser.add_argument(
+        "--stages",
+        type=positive_int,
+        default=None,
+        help="stop after this many stages (default: the teacher's run, or until Ctrl-C)",
+    )
+    parser.add_argument(
+        "--speed",
+        type=non_negative,
+        default=None,
+        help="on the simulated robot without --port: times real time (default "
+        "1 with the live display, 0 = as fast as it goes without it)",
+    )
+    parser.add_argument(
+        "--log",
+        metavar="FILE",
+        default=None,
+        help="write every stage's lambdas (all methods) as JSON lines",
+    )
+    parser.add_argument(
+        "--no-hud", action="store_true", help="no live display; print a summary at the end"
+    )
+    parser.add_argument(
+        "--methods", default=None, help="comma-separated methods to run (default: all in the model)"
+    )
     from khepera.app.options import add_can_arguments  # docs/canbus.md
+
     add_can_arguments(parser, publish=True, receive=drivers)
 
 
 def register(subparsers: Subparsers) -> None:
     parser = subparsers.add_parser(
-        "recognize", help="live lambda of every skill while the robot is driven",
+        "recognize",
+        help="live lambda of every skill while the robot is driven",
         description="Run the model's recognizers on the live sensor-motor stream and show "
-                    "the responsibility lambda of every skill, while a person (keyboard), "
-                    "the simulator's teacher, or PSL itself drives. Without --port, the "
-                    "simulated robot in the load-transport-unload arena.")
+        "the responsibility lambda of every skill, while a person (keyboard), "
+        "the simulator's teacher, or PSL itself drives. Without --port, the "
+        "simulated robot in the load-transport-unload arena.",
+    )
     add_live_arguments(parser, drivers=True)
     parser.set_defaults(func=run_recognize)
 
@@ -71,8 +95,10 @@ def _methods(model: RecognitionModel, text: str | None):
     methods = [m.strip() for m in text.split(",") if m.strip()]
     for method in methods:
         if method not in model.recognizers:
-            raise ConfigError(f"--methods: the model has no {method!r} recognizer "
-                              f"(it has {', '.join(model.methods)}).")
+            raise ConfigError(
+                f"--methods: the model has no {method!r} recognizer "
+                f"(it has {', '.join(model.methods)})."
+            )
     return methods
 
 
@@ -85,6 +111,7 @@ def run_live(args: argparse.Namespace, driver: str) -> int:
     simulated = args.port is None or args.port.startswith("sim://")
     if getattr(args, "from_can", None):
         from khepera.app.commands.can import recognize_from_can
+
         return recognize_from_can(args, live)
     if driver == "keyboard":
         return _run_keyboard(args, live)
@@ -93,16 +120,20 @@ def run_live(args: argparse.Namespace, driver: str) -> int:
     if args.port is None:
         # Virtual time, paced by the view: the same run at any speed.
         url = SIM_TEMPLATE.format(seed=args.seed, realtime=0)
-        print(f"khepera {args.command}: no --port given, using the simulated robot ({url}, "
-              f"{f'{speed:g} x real time' if speed else 'as fast as it goes'}).",
-              file=sys.stderr)
+        print(
+            f"khepera {args.command}: no --port given, using the simulated robot ({url}, "
+            f"{f'{speed:g} x real time' if speed else 'as fast as it goes'}).",
+            file=sys.stderr,
+        )
     else:
         url = args.port
         speed = 0.0  # a real robot, or a sim:// URL given as is, keeps its own time
     if driver == "teacher" and not simulated:
-        raise ConfigError("--driver teacher needs the simulated robot (a sim:// port): the "
-                          "teacher's hands load and unload the cylinder in the simulated "
-                          "world.")
+        raise ConfigError(
+            "--driver teacher needs the simulated robot (a sim:// port): the "
+            "teacher's hands load and unload the cylinder in the simulated "
+            "world."
+        )
     with Khepera(url, baudrate=args.baud, strict=args.strict) as robot:
         restore = stop_motors_on_signals(robot)
         try:
@@ -110,15 +141,25 @@ def run_live(args: argparse.Namespace, driver: str) -> int:
             world = (lambda: simulator.world) if simulator is not None else None
             if driver == "teacher":
                 from fakes.teacher import Teacher
+
                 if simulator is None or simulator.world is None:
                     raise ConfigError("--driver teacher needs a simulated world (arena=ltu).")
                 controller = Teacher("task", world, random.Random(f"recognize:{args.seed}"))
             else:
                 from khepera.app.control import controller_for
+
                 controller = controller_for(model, "flat")
-            view = LiveView(robot, live, log_path=args.log, speed=speed, world=world,
-                            driver_name=driver, app_name=args.command)
+            view = LiveView(
+                robot,
+                live,
+                log_path=args.log,
+                speed=speed,
+                world=world,
+                driver_name=driver,
+                app_name=args.command,
+            )
             from khepera.app.options import publisher_from_arguments
+
             loop = SensorMotorLoop(robot, controller)
             view.attach(loop)  # the stages the sinks get carry the view's lambdas
             publisher = publisher_from_arguments(args, model.skills)
@@ -128,13 +169,17 @@ def run_live(args: argparse.Namespace, driver: str) -> int:
                 stats = loop.run(args.stages)
             else:
                 from khepera.app.hud import LiveHud
+
                 with LiveHud() as hud:
                     view.display = hud
                     stats = loop.run(args.stages)
         finally:
             restore()
-    print_final_lambdas(f"{stats.stages} stages ({stats.elapsed:.1f} s of robot time) driven "
-                        f"by {driver}", view, "the teacher's marks")
+    print_final_lambdas(
+        f"{stats.stages} stages ({stats.elapsed:.1f} s of robot time) driven by {driver}",
+        view,
+        "the teacher's marks",
+    )
     print_dropped(args.command, stats.dropped)
     if args.log:
         print(f"wrote {args.log}")
@@ -144,14 +189,24 @@ def run_live(args: argparse.Namespace, driver: str) -> int:
 def _run_keyboard(args, live) -> int:
     """A person drives: the teleop app with the model's lambdas in its HUD."""
     from khepera.app.commands import teleop
-    teleop_args = type(args)(port=args.port or SIM_TEMPLATE.format(seed=args.seed, realtime=1),
-                             record=None, skill=None, skills=list(live.model.skills),
-                             model=args.model, keymap=None, deadman=None, rate=10.0,
-                             can=args.can, can_base=args.can_base,
-                             can_fd=args.can_fd, baud=args.baud, strict=args.strict)
+
+    teleop_args = type(args)(
+        port=args.port or SIM_TEMPLATE.format(seed=args.seed, realtime=1),
+        record=None,
+        skill=None,
+        skills=list(live.model.skills),
+        model=args.model,
+        keymap=None,
+        deadman=None,
+        rate=10.0,
+        can=args.can,
+        can_base=args.can_base,
+        can_fd=args.can_fd,
+        baud=args.baud,
+        strict=args.strict,
+    )
     return teleop.run(teleop_args)
 
 
 def run_recognize(args: argparse.Namespace) -> int:
     return run_live(args, args.driver)
-

@@ -27,27 +27,50 @@ def register(subparsers) -> None:
             "robot (sim://, ltu arena, virtual time, 10 Hz): load 7 times (~2.6 min), "
             "corridor ~8.7 min, unload 9 times (~4.6 min), one full-task training run, "
             "3 validation and 10 test runs of the full task, each marked with the "
-            "teacher's skills. Every run's arena, start and timing derive from --seed."),
+            "teacher's skills. Every run's arena, start and timing derive from --seed."
+        ),
     )
-    parser.add_argument("outdir", metavar="OUTDIR", help="directory to write (must be empty or new)")
-    parser.add_argument("--seed", type=seed, default=0,
-                        help="dataset seed; every run's seed derives from it (default 0)")
-    parser.add_argument("--quick", action="store_true",
-                        help="a small set of short runs (for tests and a first look)")
-    parser.add_argument("--noise", type=non_negative, default=1.0,
-                        help="the simulator's sensor-noise scale (1 = its default, 0 = none, "
-                             "3 = three times it); recorded in the manifest")
-    parser.add_argument("--style", default="steady",
-                        help="the kind of person the teacher plays: steady (default) or "
-                             "casual (turns either way round, waits of any length, a slow "
-                             "speed level in some runs, occasional corrections); recorded in "
-                             "the manifest")
-    parser.add_argument("--arena", default="ltu",
-                        help="built-in arena or arena file (default ltu; the teacher expects "
-                             "the ltu layout); recorded in the manifest")
-    parser.add_argument("--force", action="store_true",
-                        help="record into a non-empty OUTDIR, replacing a previous dataset's "
-                             "recordings and manifest there (other files are left alone)")
+    parser.add_argument(
+        "outdir", metavar="OUTDIR", help="directory to write (must be empty or new)"
+    )
+    parser.add_argument(
+        "--seed",
+        type=seed,
+        default=0,
+        help="dataset seed; every run's seed derives from it (default 0)",
+    )
+    parser.add_argument(
+        "--quick",
+        action="store_true",
+        help="a small set of short runs (for tests and a first look)",
+    )
+    parser.add_argument(
+        "--noise",
+        type=non_negative,
+        default=1.0,
+        help="the simulator's sensor-noise scale (1 = its default, 0 = none, "
+        "3 = three times it); recorded in the manifest",
+    )
+    parser.add_argument(
+        "--style",
+        default="steady",
+        help="the kind of person the teacher plays: steady (default) or "
+        "casual (turns either way round, waits of any length, a slow "
+        "speed level in some runs, occasional corrections); recorded in "
+        "the manifest",
+    )
+    parser.add_argument(
+        "--arena",
+        default="ltu",
+        help="built-in arena or arena file (default ltu; the teacher expects "
+        "the ltu layout); recorded in the manifest",
+    )
+    parser.add_argument(
+        "--force",
+        action="store_true",
+        help="record into a non-empty OUTDIR, replacing a previous dataset's "
+        "recordings and manifest there (other files are left alone)",
+    )
     parser.set_defaults(func=run)
 
 
@@ -55,8 +78,10 @@ def _check_outdir(outdir: Path, force: bool) -> None:
     if outdir.exists() and not outdir.is_dir():
         raise ConfigError(f"output directory {outdir} is a file, not a directory.")
     if outdir.is_dir() and any(outdir.iterdir()) and not force:
-        raise ConfigError(f"output directory {outdir} is not empty; choose a new or empty "
-                          f"directory, or pass --force to replace a dataset recorded there.")
+        raise ConfigError(
+            f"output directory {outdir} is not empty; choose a new or empty "
+            f"directory, or pass --force to replace a dataset recorded there."
+        )
 
 
 def run(args) -> int:
@@ -64,8 +89,15 @@ def run(args) -> int:
     from rich.progress import BarColumn, Progress, TextColumn, TimeElapsedColumn
     from rich.table import Table
 
-    from khepera.app.dataset import FULL, PAPER_MINUTES, PAPER_TASK_MINUTES, QUICK, check_style, \
-        clear_dataset, record_dataset
+    from khepera.app.dataset import (
+        FULL,
+        PAPER_MINUTES,
+        PAPER_TASK_MINUTES,
+        QUICK,
+        check_style,
+        clear_dataset,
+        record_dataset,
+    )
 
     outdir = Path(args.outdir)
     check_style(args.style)
@@ -75,36 +107,61 @@ def run(args) -> int:
     recipe = QUICK if args.quick else FULL
     err = Console(stderr=True)
     began = time.perf_counter()
-    with Progress(TextColumn("[bold]recording[/bold] {task.description}"), BarColumn(),
-                  TextColumn("{task.completed:.1f}/{task.total:.1f} min"),
-                  TimeElapsedColumn(), console=err, transient=True) as bar:
+    with Progress(
+        TextColumn("[bold]recording[/bold] {task.description}"),
+        BarColumn(),
+        TextColumn("{task.completed:.1f}/{task.total:.1f} min"),
+        TimeElapsedColumn(),
+        console=err,
+        transient=True,
+    ) as bar:
         task = bar.add_task("", total=recipe.expected_minutes())
 
         def progress(done: float, total: float, label: str) -> None:
             bar.update(task, completed=done, total=total, description=label)
 
-        manifest = record_dataset(outdir, args.seed, progress=progress, recipe=recipe,
-                                  overwrite=args.force, noise=args.noise, arena=args.arena,
-                                  style=args.style)
+        manifest = record_dataset(
+            outdir,
+            args.seed,
+            progress=progress,
+            recipe=recipe,
+            overwrite=args.force,
+            noise=args.noise,
+            arena=args.arena,
+            style=args.style,
+        )
     wall = time.perf_counter() - began
 
-    paper = {"train/load": PAPER_MINUTES["load"], "train/corridor": PAPER_MINUTES["corridor"],
-             "train/unload": PAPER_MINUTES["unload"], "train/task": PAPER_TASK_MINUTES}
-    table = Table(title=f"Demonstrations in {outdir} (seed {args.seed}, noise {args.noise:g}"
-                        f"{', arena ' + args.arena if args.arena != 'ltu' else ''}"
-                        f"{', style ' + args.style if args.style != 'steady' else ''}"
-                        f"{', quick' if args.quick else ''})")
-    for name, justify in (("set", "left"), ("runs", "right"), ("minutes", "right"),
-                          ("paper minutes", "right")):
+    paper = {
+        "train/load": PAPER_MINUTES["load"],
+        "train/corridor": PAPER_MINUTES["corridor"],
+        "train/unload": PAPER_MINUTES["unload"],
+        "train/task": PAPER_TASK_MINUTES,
+    }
+    table = Table(
+        title=f"Demonstrations in {outdir} (seed {args.seed}, noise {args.noise:g}"
+        f"{', arena ' + args.arena if args.arena != 'ltu' else ''}"
+        f"{', style ' + args.style if args.style != 'steady' else ''}"
+        f"{', quick' if args.quick else ''})"
+    )
+    for name, justify in (
+        ("set", "left"),
+        ("runs", "right"),
+        ("minutes", "right"),
+        ("paper minutes", "right"),
+    ):
         table.add_column(name, justify=justify)
     for key, runs in manifest["counts"].items():
         minutes = manifest["minutes"][key]
-        table.add_row(key, str(runs), f"{minutes:.2f}",
-                      f"{paper[key]:.1f}" if key in paper else "-")
+        table.add_row(
+            key, str(runs), f"{minutes:.2f}", f"{paper[key]:.1f}" if key in paper else "-"
+        )
     out = Console(file=sys.stdout)
     out.print(table)
     total = sum(manifest["minutes"].values())
-    out.print(f"{sum(manifest['counts'].values())} recordings, {total:.1f} min of "
-              f"demonstration in {wall:.1f} s of wall time; manifest {outdir / 'manifest.json'}"
-              + (f"; {manifest['timeouts']} phase time-outs" if manifest["timeouts"] else ""))
+    out.print(
+        f"{sum(manifest['counts'].values())} recordings, {total:.1f} min of "
+        f"demonstration in {wall:.1f} s of wall time; manifest {outdir / 'manifest.json'}"
+        + (f"; {manifest['timeouts']} phase time-outs" if manifest["timeouts"] else "")
+    )
     return 0

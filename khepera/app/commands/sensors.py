@@ -17,16 +17,19 @@ if TYPE_CHECKING:
 #: Where each IR sensor looks (docs/protocol.md, sensor poses).
 SENSOR_PLACES = ("left", "f-left", "front", "front", "f-right", "right", "b-right", "b-left")
 #: One batch, sent back to back: versions, then every sensor.
-READINGS = ([p.build("B"), p.build("N"), p.build("O"), p.build("E"), p.build("H"), p.build("K")]
-            + [p.build("I", channel) for channel in range(p.ADC_CHANNELS)])
+READINGS = [p.build("B"), p.build("N"), p.build("O"), p.build("E"), p.build("H"), p.build("K")] + [
+    p.build("I", channel) for channel in range(p.ADC_CHANNELS)
+]
 
 
 def register(subparsers: Subparsers) -> None:
     parser = subparsers.add_parser(
-        "sensors", help="read the versions and every sensor once",
+        "sensors",
+        help="read the versions and every sensor once",
         description="Read the software versions and one value of every sensor: IR "
-                    "proximity, ambient light, wheel speeds and position counters, the "
-                    "motion controller status and the A/D channels.")
+        "proximity, ambient light, wheel speeds and position counters, the "
+        "motion controller status and the A/D channels.",
+    )
     add_port_arguments(parser)
     parser.add_argument("--json", action="store_true", help="print one JSON object instead")
     parser.set_defaults(func=run)
@@ -47,8 +50,9 @@ def read_all(robot: Khepera) -> dict[str, Any]:
         "speed": asdict(speed),
         "position": asdict(position),
         "motion": asdict(motion),
-        "adc": [{"channel": c, "counts": a.value, "volts": round(a.volts, 4)}
-                for c, a in enumerate(adc)],
+        "adc": [
+            {"channel": c, "counts": a.value, "volts": round(a.volts, 4)} for c, a in enumerate(adc)
+        ],
     }
 
 
@@ -68,18 +72,16 @@ def format_readings(r: dict[str, Any], stats: Statistics) -> str:
         "",
         " " * 11 + row(f"{i:>{cell}}" for i in range(p.SENSOR_COUNT)),
         " " * 11 + row(f"{place:>{cell}}" for place in SENSOR_PLACES),
-        "proximity  " + row(f"{v:>{cell}}" for v in r["proximity"])
-        + "   0..1023, higher = closer",
-        "ambient    " + row(f"{v:>{cell}}" for v in r["ambient"])
-        + "   0..1023, lower = brighter",
+        "proximity  " + row(f"{v:>{cell}}" for v in r["proximity"]) + "   0..1023, higher = closer",
+        "ambient    " + row(f"{v:>{cell}}" for v in r["ambient"]) + "   0..1023, lower = brighter",
         "",
         f"speed      left {r['speed']['left']}, right {r['speed']['right']} pulses/10 ms "
         f"(1 ~ 8 mm/s)",
         f"position   left {r['position']['left']}, right {r['position']['right']} pulses "
         f"(~12 per mm)",
         f"motion     {_wheel(r['motion'], 'left')}; {_wheel(r['motion'], 'right')}",
-        "adc        " + "  ".join(f"{a['channel']}: {a['counts']} ({a['volts']:.3f} V)"
-                                  for a in r["adc"]),
+        "adc        "
+        + "  ".join(f"{a['channel']}: {a['counts']} ({a['volts']:.3f} V)" for a in r["adc"]),
         "",
         f"link       {stats.commands} commands, {stats.retries} retries, "
         f"{stats.timeouts} timeouts, {stats.discarded_lines} lines discarded",

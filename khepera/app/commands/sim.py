@@ -34,38 +34,75 @@ def register(subparsers: Subparsers) -> None:
         description=(
             "Run the simulated Khepera II in real time on a pseudo-terminal, so any "
             "serial program can talk to it. The first line of output is the device "
-            "path. Runs until interrupted (Ctrl-C)."),
+            "path. Runs until interrupted (Ctrl-C)."
+        ),
     )
-    parser.add_argument("--pty", action="store_true", required=True,
-                        help="serve the robot on a new pseudo-terminal (the only mode)")
-    parser.add_argument("--arena", default="box",
-                        help="built-in arena (box, corridor, ltu), an arena file, or 'none' "
-                             "for a world-less robot with constant sensors (default: box)")
-    parser.add_argument("--seed", type=seed, default=0,
-                        help="seed of the arena variation, the sensors and the faults (default 0)")
-    parser.add_argument("--baud", type=int, choices=BAUD_RATES, default=DEFAULT_BAUD,
-                        help=f"the robot's baud rate (default {DEFAULT_BAUD}); the line is "
-                             "timed at this rate")
-    parser.add_argument("--faults", default="",
-                        help="fault spec, e.g. drop=0.01,late=0.01:0.3,reset@30 "
-                             "(see docs/simulator.md)")
-    parser.add_argument("--noise", type=non_negative, default=1.0,
-                        help="sensor noise scale (default 1.0)")
-    parser.add_argument("--latency", type=non_negative, default=0.0005,
-                        help="firmware reaction time per command, seconds (default 0.0005)")
-    parser.add_argument("--link", metavar="PATH", default=None,
-                        help="also make PATH a symbolic link to the device while it runs "
-                             "(removed on exit), for clients with a hard-coded device name")
-    parser.add_argument("--banner", action="store_true",
-                        help="print the ROM banner at start, as a robot does at power-on "
-                             "(it waits in the device for a client that does not flush on open)")
-    parser.add_argument("--no-hands", dest="hands", action="store_false",
-                        help="no person: nobody loads or unloads the cylinder (default: the "
-                             "person's hands act when the robot waits where a person would, "
-                             "and the IR sensors see them; docs/simulator.md)")
-    parser.add_argument("--lenient", action="store_true",
-                        help="accept any line settings from the client (default: a client at "
-                             "another baud rate than the robot's reads garbage, as on a real line)")
+    parser.add_argument(
+        "--pty",
+        action="store_true",
+        required=True,
+        help="serve the robot on a new pseudo-terminal (the only mode)",
+    )
+    parser.add_argument(
+        "--arena",
+        default="box",
+        help="built-in arena (box, corridor, ltu), an arena file, or 'none' "
+        "for a world-less robot with constant sensors (default: box)",
+    )
+    parser.add_argument(
+        "--seed",
+        type=seed,
+        default=0,
+        help="seed of the arena variation, the sensors and the faults (default 0)",
+    )
+    parser.add_argument(
+        "--baud",
+        type=int,
+        choices=BAUD_RATES,
+        default=DEFAULT_BAUD,
+        help=f"the robot's baud rate (default {DEFAULT_BAUD}); the line is timed at this rate",
+    )
+    parser.add_argument(
+        "--faults",
+        default="",
+        help="fault spec, e.g. drop=0.01,late=0.01:0.3,reset@30 (see docs/simulator.md)",
+    )
+    parser.add_argument(
+        "--noise", type=non_negative, default=1.0, help="sensor noise scale (default 1.0)"
+    )
+    parser.add_argument(
+        "--latency",
+        type=non_negative,
+        default=0.0005,
+        help="firmware reaction time per command, seconds (default 0.0005)",
+    )
+    parser.add_argument(
+        "--link",
+        metavar="PATH",
+        default=None,
+        help="also make PATH a symbolic link to the device while it runs "
+        "(removed on exit), for clients with a hard-coded device name",
+    )
+    parser.add_argument(
+        "--banner",
+        action="store_true",
+        help="print the ROM banner at start, as a robot does at power-on "
+        "(it waits in the device for a client that does not flush on open)",
+    )
+    parser.add_argument(
+        "--no-hands",
+        dest="hands",
+        action="store_false",
+        help="no person: nobody loads or unloads the cylinder (default: the "
+        "person's hands act when the robot waits where a person would, "
+        "and the IR sensors see them; docs/simulator.md)",
+    )
+    parser.add_argument(
+        "--lenient",
+        action="store_true",
+        help="accept any line settings from the client (default: a client at "
+        "another baud rate than the robot's reads garbage, as on a real line)",
+    )
     parser.set_defaults(func=run)
 
 
@@ -83,16 +120,24 @@ def make_link(path: str, device: str) -> None:
     sentence) if ``path`` exists and is not a stale link of ours."""
     if os.path.lexists(path):
         if not _is_our_stale_link(path):
-            what = (f"a link to {os.readlink(path)}" if os.path.islink(path)
-                    else "a directory" if os.path.isdir(path) else "a file")
-            raise ConfigError(f"--link {path}: it exists ({what}) and is not a stale link of "
-                              f"khepera sim; remove it or choose another path.")
+            what = (
+                f"a link to {os.readlink(path)}"
+                if os.path.islink(path)
+                else "a directory"
+                if os.path.isdir(path)
+                else "a file"
+            )
+            raise ConfigError(
+                f"--link {path}: it exists ({what}) and is not a stale link of "
+                f"khepera sim; remove it or choose another path."
+            )
         os.unlink(path)
     try:
         os.symlink(device, path)
     except OSError as error:
-        raise ConfigError(f"--link {path}: cannot make the link "
-                          f"({error.strerror or error}).") from None
+        raise ConfigError(
+            f"--link {path}: cannot make the link ({error.strerror or error})."
+        ) from None
 
 
 def remove_link(path: str, device: str) -> None:
@@ -109,6 +154,7 @@ def make_body_for(args: argparse.Namespace) -> Body:
     with the person standing by unless ``--no-hands`` (as ``sim://`` URLs
     have it by default, so a client on the pty sees the same robot)."""
     from fakes.protocol_sim import make_body
+
     return make_body(args.arena, seed=args.seed, noise=args.noise, hands=args.hands)
 
 
@@ -119,8 +165,15 @@ def run(args: argparse.Namespace) -> int:
 
     faults = parse_faults(args.faults)
     body = make_body_for(args)
-    simulator = Simulator(body, baud=args.baud, realtime=True, latency=args.latency,
-                          faults=faults, seed=args.seed, start_banner=args.banner)
+    simulator = Simulator(
+        body,
+        baud=args.baud,
+        realtime=True,
+        latency=args.latency,
+        faults=faults,
+        seed=args.seed,
+        start_banner=args.banner,
+    )
     terminal = PseudoTerminal()
     linked = False
 
@@ -129,30 +182,41 @@ def run(args: argparse.Namespace) -> int:
 
     def on_line_change(settings, matches) -> None:
         verdict = "clean" if matches else f"garbled (the robot is at {args.baud} 8N2)"
-        print(f"khepera sim: the pty is set to {settings}: bytes cross {verdict}.",
-              file=sys.stderr, flush=True)
+        print(
+            f"khepera sim: the pty is set to {settings}: bytes cross {verdict}.",
+            file=sys.stderr,
+            flush=True,
+        )
 
     link = os.path.abspath(os.path.expanduser(args.link)) if args.link is not None else None
     # Both stop signals get a handler of our own: "Ctrl-C to stop" must hold
     # even when the process was started with SIGINT ignored (a background
     # job of a script, or a parent that ignores it at the OS level: Python
     # then installs no KeyboardInterrupt handler and Ctrl-C did nothing).
-    previous = {signum: signal.signal(signum, on_stop_signal)
-                for signum in (signal.SIGTERM, signal.SIGINT)}
+    previous = {
+        signum: signal.signal(signum, on_stop_signal) for signum in (signal.SIGTERM, signal.SIGINT)
+    }
     try:
         if link is not None:
             make_link(link, terminal.path)
             linked = True
         print(terminal.path, flush=True)
-        print(f"khepera sim: simulated Khepera II on {terminal.path}"
-              f"{' (linked from ' + link + ')' if linked else ''} (arena {args.arena}, "  # type: ignore[operator]
-              f"seed {args.seed}, {args.baud} baud 8N2{'' if args.hands else ', no person'}{', faults ' + str(faults) if faults.any else ''}"
-              f"{', any line settings accepted' if args.lenient else ''}); "
-              f"Ctrl-C to stop.", file=sys.stderr, flush=True)
+        print(
+            f"khepera sim: simulated Khepera II on {terminal.path}"
+            f"{' (linked from ' + link + ')' if linked else ''} (arena {args.arena}, "  # type: ignore[operator]
+            f"seed {args.seed}, {args.baud} baud 8N2{'' if args.hands else ', no person'}{', faults ' + str(faults) if faults.any else ''}"
+            f"{', any line settings accepted' if args.lenient else ''}); "
+            f"Ctrl-C to stop.",
+            file=sys.stderr,
+            flush=True,
+        )
         outcome = serve(simulator, terminal, lenient=args.lenient, on_line_change=on_line_change)
         if outcome == "disconnected":
-            print(f"khepera sim: the simulated robot disconnected at "
-                  f"{faults.disconnect:g} s, as the fault spec asked.", file=sys.stderr)
+            print(
+                f"khepera sim: the simulated robot disconnected at "
+                f"{faults.disconnect:g} s, as the fault spec asked.",
+                file=sys.stderr,
+            )
     except (KeyboardInterrupt, _Stop):
         pass
     finally:

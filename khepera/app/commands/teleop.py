@@ -21,13 +21,15 @@ DEFAULT_LEARN_MODEL = "live-model.json.gz"
 def _skills(text: str) -> list[str]:
     names = [name.strip() for name in text.split(",")]
     if not all(names):
-        raise argparse.ArgumentTypeError(f"{text!r} is not a comma-separated list of skill "
-                                         "names (an empty name is in it)")
+        raise argparse.ArgumentTypeError(
+            f"{text!r} is not a comma-separated list of skill names (an empty name is in it)"
+        )
     if len(set(names)) != len(names):
         raise argparse.ArgumentTypeError(f"{text!r} names a skill twice")
     if len(names) > 9:
-        raise argparse.ArgumentTypeError(f"{text!r} has {len(names)} skills; keys 1-9 mark "
-                                         "at most 9")
+        raise argparse.ArgumentTypeError(
+            f"{text!r} has {len(names)} skills; keys 1-9 mark at most 9"
+        )
     return names
 
 
@@ -48,37 +50,73 @@ def register(subparsers: Subparsers) -> None:
             "--record DIR, r starts and stops a demonstration file and 1-9 toggle the skill "
             "marks of --skills. On the simulated robot, L and U are the teacher's hands "
             "(load and unload the cylinder). Without --port: the simulated robot in real "
-            "time."),
+            "time."
+        ),
     )
     from khepera.app.options import add_port_arguments
+
     add_port_arguments(parser)  # --port (try sim://?arena=ltu), --baud, --strict/--no-strict
-    parser.add_argument("--record", metavar="DIR", default=None,
-                        help="directory for the recordings (created if missing)")
-    parser.add_argument("--skill", type=_skill, default=None,
-                        help="the skill the recording files show (default: none, a full-task "
-                             "run); s changes it in the app")
-    parser.add_argument("--skills", type=_skills, default=[],
-                        help="skills whose marks keys 1-9 toggle, e.g. load,corridor,unload")
-    parser.add_argument("--model", metavar="FILE", default=None,
-                        help="a recognition model: show the live lambda of every skill")
-    parser.add_argument("--learn", metavar="MODEL", nargs="?", const=DEFAULT_LEARN_MODEL,
-                        default=None,
-                        help="learn live while you teach (docs/live.md): every stage you drive "
-                             "is learned at once, the HUD shows the lambda of what was taught "
-                             "so far, p hands the wheels to PSL and back (any movement key "
-                             "takes back), w writes the model; it is also written on every "
-                             f"way out. MODEL: a new file (default {DEFAULT_LEARN_MODEL}) or a "
-                             "model to extend")
-    parser.add_argument("--nu", metavar="STAGES", type=positive_int, default=None,
-                        help="with --learn, a new model's recognition window in stages "
-                             "(default 30, what 'khepera train' uses without validation runs)")
-    parser.add_argument("--keymap", metavar="FILE", default=None,
-                        help="a key-map file (JSON, see docs/teleop.md)")
-    parser.add_argument("--deadman", metavar="S", type=positive, default=None,
-                        help="stop when no key came for S seconds (default: latch)")
-    parser.add_argument("--rate", metavar="HZ", type=positive, default=10.0,
-                        help="stages per second (default 10)")
+    parser.add_argument(
+        "--record",
+        metavar="DIR",
+        default=None,
+        help="directory for the recordings (created if missing)",
+    )
+    parser.add_argument(
+        "--skill",
+        type=_skill,
+        default=None,
+        help="the skill the recording files show (default: none, a full-task "
+        "run); s changes it in the app",
+    )
+    parser.add_argument(
+        "--skills",
+        type=_skills,
+        default=[],
+        help="skills whose marks keys 1-9 toggle, e.g. load,corridor,unload",
+    )
+    parser.add_argument(
+        "--model",
+        metavar="FILE",
+        default=None,
+        help="a recognition model: show the live lambda of every skill",
+    )
+    parser.add_argument(
+        "--learn",
+        metavar="MODEL",
+        nargs="?",
+        const=DEFAULT_LEARN_MODEL,
+        default=None,
+        help="learn live while you teach (docs/live.md): every stage you drive "
+        "is learned at once, the HUD shows the lambda of what was taught "
+        "so far, p hands the wheels to PSL and back (any movement key "
+        "takes back), w writes the model; it is also written on every "
+        f"way out. MODEL: a new file (default {DEFAULT_LEARN_MODEL}) or a "
+        "model to extend",
+    )
+    parser.add_argument(
+        "--nu",
+        metavar="STAGES",
+        type=positive_int,
+        default=None,
+        help="with --learn, a new model's recognition window in stages "
+        "(default 30, what 'khepera train' uses without validation runs)",
+    )
+    parser.add_argument(
+        "--keymap", metavar="FILE", default=None, help="a key-map file (JSON, see docs/teleop.md)"
+    )
+    parser.add_argument(
+        "--deadman",
+        metavar="S",
+        type=positive,
+        default=None,
+        help="stop when no key came for S seconds (default: latch)",
+    )
+    parser.add_argument(
+        "--rate", metavar="HZ", type=positive, default=10.0, help="stages per second (default 10)"
+    )
     from khepera.app.options import add_can_arguments  # docs/canbus.md
+
     add_can_arguments(parser, publish=True)
     parser.set_defaults(func=run)
 
@@ -86,6 +124,7 @@ def register(subparsers: Subparsers) -> None:
 def load_recognizer(path: str) -> LiveRecognition:
     """The live recognizer of a model file (``khepera.app.recognition.load_model``)."""
     from khepera.app.recognition import load_model
+
     return load_model(path)
 
 
@@ -96,9 +135,15 @@ def _can_publisher(args, recognizer, learner=None):
     if not getattr(args, "can", None):
         return None
     from khepera.app.options import publisher_from_arguments
+
     model = getattr(recognizer, "model", None)
-    skills = (model.skills if model is not None else tuple(learner.skills)
-              if learner is not None else args.skills)
+    skills = (
+        model.skills
+        if model is not None
+        else tuple(learner.skills)
+        if learner is not None
+        else args.skills
+    )
     return publisher_from_arguments(args, skills=skills)
 
 
@@ -128,9 +173,12 @@ def run(args: argparse.Namespace) -> int:
     url = args.port or DEFAULT_PORT
     keys = TerminalKeys(sys.stdin)  # before anything else: not a terminal -> say so, exit 1
     if args.port is None:
-        print(f"khepera teleop: no --port given, driving the simulated Khepera II ({url}, "
-              f"real time; --port 'sim://?arena=ltu' has the load-transport-unload corridor).",
-              file=sys.stderr, flush=True)
+        print(
+            f"khepera teleop: no --port given, driving the simulated Khepera II ({url}, "
+            f"real time; --port 'sim://?arena=ltu' has the load-transport-unload corridor).",
+            file=sys.stderr,
+            flush=True,
+        )
     result = None
     app = None
     model_note = ""
@@ -138,17 +186,26 @@ def run(args: argparse.Namespace) -> int:
         baud = getattr(args, "baud", DEFAULT_BAUD)
         port = open_port(url, baudrate=baud, timeout=DEFAULT_TIMEOUT)
         # strict=None: strict reading whenever the stage rate leaves room for it.
-        with Khepera(url, baudrate=baud, port=port,
-                     strict=getattr(args, "strict", None)) as robot:
+        with Khepera(url, baudrate=baud, port=port, strict=getattr(args, "strict", None)) as robot:
             guard.on_signal.append(lambda: write_stop(robot.port, "signal"))
             with LiveHud() as hud:
                 try:
-                    app = TeleopApp(robot, keys, keymap, rate_hz=args.rate,
-                                    record_dir=record_dir, skill=args.skill, skills=args.skills,
-                                    recognizer=recognizer, deadman=args.deadman, display=hud,
-                                    learner=learner, autopilot_factory=Autopilot,
-                                    model_path=args.learn if learner is not None else None,
-                                    snapshot_type=HudSnapshot)
+                    app = TeleopApp(
+                        robot,
+                        keys,
+                        keymap,
+                        rate_hz=args.rate,
+                        record_dir=record_dir,
+                        skill=args.skill,
+                        skills=args.skills,
+                        recognizer=recognizer,
+                        deadman=args.deadman,
+                        display=hud,
+                        learner=learner,
+                        autopilot_factory=Autopilot,
+                        model_path=args.learn if learner is not None else None,
+                        snapshot_type=HudSnapshot,
+                    )
                     publisher = _can_publisher(args, recognizer, learner)
                     if publisher is not None:
                         app.loop.subscribe(publisher, critical=False)  # telemetry
@@ -162,8 +219,11 @@ def run(args: argparse.Namespace) -> int:
                     if learner is not None and app is not None:
                         model_note = _final_save(app)
     saved = "; ".join(str(path) for path in result.recordings) or "no recordings"
-    print(f"khepera teleop: {result.stop_reason} after {result.stages} stages, motors "
-          f"stopped; {saved}.", file=sys.stderr)
+    print(
+        f"khepera teleop: {result.stop_reason} after {result.stages} stages, motors "
+        f"stopped; {saved}.",
+        file=sys.stderr,
+    )
     for sentence in app.loop.stats.dropped:
         print(f"khepera teleop: {sentence}", file=sys.stderr)
     if learner is not None:
@@ -179,44 +239,61 @@ def _learner(args, keymap):
     from khepera.events import Discretizer
 
     if args.model:
-        raise ConfigError("--learn shows the lambdas of what it learns; --model is not needed "
-                          "with it (give the model to extend as --learn MODEL).")
+        raise ConfigError(
+            "--learn shows the lambdas of what it learns; --model is not needed "
+            "with it (give the model to extend as --learn MODEL)."
+        )
     path = Path(args.learn)
     if path.is_dir():
         raise ConfigError(f"--learn {args.learn}: it is a directory, not a model file.")
     if path.exists():
         base = RecognitionModel.load(path)
         if args.nu is not None:
-            raise ConfigError(f"--nu: {path} is a model to extend; its window "
-                              f"({base.nu_stages.get('pslh')} stages) is kept.")
-        unknown = [list(pair) for pair in keymap.action_set() if pair not in base.discretizer.actions]
+            raise ConfigError(
+                f"--nu: {path} is a model to extend; its window "
+                f"({base.nu_stages.get('pslh')} stages) is kept."
+            )
+        unknown = [
+            list(pair) for pair in keymap.action_set() if pair not in base.discretizer.actions
+        ]
         if unknown:
-            raise ConfigError(f"--learn {path}: the model was trained on other actions than this "
-                              f"key map commands ({unknown}); use the key map it was trained "
-                              f"with.")
+            raise ConfigError(
+                f"--learn {path}: the model was trained on other actions than this "
+                f"key map commands ({unknown}); use the key map it was trained "
+                f"with."
+            )
         skills = list(base.skills) + [s for s in args.skills if s not in base.skills]
         return LiveLearner(base.discretizer, skills, base=base)
     if not path.parent.is_dir():
         raise ConfigError(f"--learn {args.learn}: the directory {path.parent} does not exist.")
     settings = LiveSettings(nu_stages=args.nu) if args.nu is not None else LiveSettings()
-    skills = list(args.skills) + ([args.skill] if args.skill and args.skill not in args.skills
-                                  else [])
+    skills = list(args.skills) + (
+        [args.skill] if args.skill and args.skill not in args.skills else []
+    )
     return LiveLearner(Discretizer(actions=keymap.action_set()), skills, settings=settings)
 
 
 def _final_save(app) -> str:
     """Write the live model at the end; one sentence on what happened."""
     if not app.learner.taught_skills:
-        return (f"nothing was taught (no stage was marked with a skill), so no model was "
-                f"written to {app.model_path}.")
+        return (
+            f"nothing was taught (no stage was marked with a skill), so no model was "
+            f"written to {app.model_path}."
+        )
     path = app.save_model()
     if path is None:
         return app.message + "."
     base = app.learner.base
-    dropped = ([m for m in base.methods if m not in ("psle", "pslh", "bayes")]
-               if base is not None else [])
-    note = (f"; {', '.join(dropped)} of the extended model is not learned live and was left "
-            f"out" if dropped else "")
-    return (f"wrote the model {path} ({', '.join(app.learner.taught_skills)}; "
-            f"{app.learner.taught_stages} stages taught, {app.learner.autonomous_stages} "
-            f"driven by PSL{note}).")
+    dropped = (
+        [m for m in base.methods if m not in ("psle", "pslh", "bayes")] if base is not None else []
+    )
+    note = (
+        f"; {', '.join(dropped)} of the extended model is not learned live and was left out"
+        if dropped
+        else ""
+    )
+    return (
+        f"wrote the model {path} ({', '.join(app.learner.taught_skills)}; "
+        f"{app.learner.taught_stages} stages taught, {app.learner.autonomous_stages} "
+        f"driven by PSL{note})."
+    )

@@ -109,12 +109,20 @@ __all__ = [
 #: Names the ground-truth judge used to be imported by from here; they live
 #: in the benchmark now (:mod:`khepera.app.bench.judge`) and are forwarded on
 #: first use only, so that importing the controller never imports the world.
-_JUDGE_NAMES = ("Judge", "region_skill", "STUCK_S", "GIVE_UP_S", "CONTACT_MM", "PUSH_MIN_MM",
-                "PUSH_MAX_MM")
+_JUDGE_NAMES = (
+    "Judge",
+    "region_skill",
+    "STUCK_S",
+    "GIVE_UP_S",
+    "CONTACT_MM",
+    "PUSH_MIN_MM",
+    "PUSH_MAX_MM",
+)
 
 
 def __getattr__(name: str):
     if name in _JUDGE_NAMES:
         from khepera.app.bench import judge
+
         return getattr(judge, name)
     raise AttributeError(f"module {__name__!r} has no attribute {name!r}")

@@ -60,6 +60,8 @@ def nearest(observation: str, known: frozenset, cache: dict) -> str:
     found = cache.get(observation)
     if found is None:
         levels = observation[2:]
-        found = min(known, key=lambda k: (sum(abs(int(a) - int(b)) for a, b in zip(levels, k[2:])), k))
+        found = min(
+            known, key=lambda k: (sum(abs(int(a) - int(b)) for a, b in zip(levels, k[2:])), k)
+        )
         cache[observation] = found
     return found

@@ -27,14 +27,17 @@ def _skill_libraries(model) -> dict[str, object]:
         if recognizer is not None:
             libraries = recognizer.libraries
             return {skill: libraries[skill] for skill in model.skills}
-    raise ModelError("this model has no per-skill libraries (train it with the psle or bayes "
-                     "method) to drive skill by skill.")
+    raise ModelError(
+        "this model has no per-skill libraries (train it with the psle or bayes "
+        "method) to drive skill by skill."
+    )
 
 
 def _approach_libraries(model, control) -> dict:
     """The approach libraries stored with the plans (``training["control"]
     ["approach"]``), rebuilt once per model."""
     from psl import PSL
+
     stored = control.get("approach") or {}
     cache = model.__dict__.setdefault("_approach_cache", {})
     for skill, state in stored.items():
@@ -54,10 +57,13 @@ def _calibration(model, control) -> Calibration | None:
     stored = control.get("calibration")
     if stored is None:
         import sys
-        print("warning: this model has no calibration (trained before it existed): the IR "
-              "noise is estimated from the robot's first still stages, the stop rules keep "
-              "their defaults; retrain it for estimates from the demonstrations.",
-              file=sys.stderr)
+
+        print(
+            "warning: this model has no calibration (trained before it existed): the IR "
+            "noise is estimated from the robot's first still stages, the stop rules keep "
+            "their defaults; retrain it for estimates from the demonstrations.",
+            file=sys.stderr,
+        )
         return None
     try:
         return Calibration.from_dict(stored)
@@ -70,16 +76,23 @@ def _gate(model, libraries):
     actions and observations with its chosen parameters (its own copy: the
     live recognizers keep theirs)."""
     from psl.recognizers import BayesFilterComparison
+
     bayes = model.recognizers.get(CONTROL_METHOD) or model.recognizers.get("bayes")
     if bayes is None:
         bayes = BayesFilterComparison(libraries)
     return bayes.with_parameters()
 
 
-def controller_for(model, kind: str = "gated", *, skill: str | None = None,
-                   oracle: Callable[[], str] | None = None,
-                   deadlock_stages: int | None = None, start: int | None = None,
-                   without=frozenset()):
+def controller_for(
+    model,
+    kind: str = "gated",
+    *,
+    skill: str | None = None,
+    oracle: Callable[[], str] | None = None,
+    deadlock_stages: int | None = None,
+    start: int | None = None,
+    without=frozenset(),
+):
     """A controller for a :class:`khepera.app.recognition.RecognitionModel`.
 
     ``kind``: ``"flat"`` (PSLH's H drives), ``"skill"`` (``skill``'s own
@@ -99,8 +112,13 @@ def controller_for(model, kind: str = "gated", *, skill: str | None = None,
         raise ModelError(f"unknown controller kind {kind!r}; choose from {', '.join(KINDS)}.")
     rules = enabled(without)
     if kind == "flat":
-        return PSLController(model.controller_library(), model.discretizer, name="flat",
-                             deadlock_stages=deadlock_stages or DEADLOCK_STAGES, rules=rules)
+        return PSLController(
+            model.controller_library(),
+            model.discretizer,
+            name="flat",
+            deadlock_stages=deadlock_stages or DEADLOCK_STAGES,
+            rules=rules,
+        )
     libraries = _skill_libraries(model)
     collapse = CONTROL_METHOD in model.recognizers  # trained by add_control_libraries
     control = (model.training.get("control") or {}) if collapse else {}
@@ -109,25 +127,46 @@ def controller_for(model, kind: str = "gated", *, skill: str | None = None,
     approach = _approach_libraries(model, control) if "approach" in rules else {}
     calibration = _calibration(model, control) if collapse else None
     if deadlock_stages is None:
-        deadlock_stages = (calibration.deadlock_stages if calibration is not None
-                           else DEADLOCK_STAGES)
+        deadlock_stages = (
+            calibration.deadlock_stages if calibration is not None else DEADLOCK_STAGES
+        )
     noise = ReadingNoise(calibration, robot_noise="robot-noise" in rules)
-    common: dict[str, Any] = dict(deadlock_stages=deadlock_stages, collapse_waits=collapse,
-                                  keep_clear=collapse, rules=rules, noise=noise)
+    common: dict[str, Any] = dict(
+        deadlock_stages=deadlock_stages,
+        collapse_waits=collapse,
+        keep_clear=collapse,
+        rules=rules,
+        noise=noise,
+    )
     if kind == "skill":
         if skill not in libraries:
-            raise ModelError(f"the model has no skill {skill!r} (it has "
-                             f"{', '.join(model.skills)}).")
-        return PSLController(libraries[skill], model.discretizer, name=skill,
-                             plans={skill: plans[skill]} if skill in plans else None,
-                             approach={skill: approach[skill]} if skill in approach else None,
-                             **common)
+            raise ModelError(
+                f"the model has no skill {skill!r} (it has {', '.join(model.skills)})."
+            )
+        return PSLController(
+            libraries[skill],
+            model.discretizer,
+            name=skill,
+            plans={skill: plans[skill]} if skill in plans else None,
+            approach={skill: approach[skill]} if skill in approach else None,
+            **common,
+        )
     if kind == "gated_oracle":
         if oracle is None:
             raise ModelError("a gated_oracle controller needs the oracle (the true skill).")
-        return GatedController(libraries, model.discretizer, oracle=oracle, plans=plans,
-                               approach=approach, **common)
-    return GatedController(libraries, model.discretizer, gate=_gate(model, libraries),
-                           plans=plans, successors=task.successors, handovers=task.handovers,
-                           order=list(task.order), durations=list(task.durations), start=start,
-                           approach=approach, **common)
+        return GatedController(
+            libraries, model.discretizer, oracle=oracle, plans=plans, approach=approach, **common
+        )
+    return GatedController(
+        libraries,
+        model.discretizer,
+        gate=_gate(model, libraries),
+        plans=plans,
+        successors=task.successors,
+        handovers=task.handovers,
+        order=list(task.order),
+        durations=list(task.durations),
+        start=start,
+        approach=approach,
+        **common,
+    )

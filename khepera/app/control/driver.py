@@ -52,11 +52,19 @@ class LibraryDriver:
     stop's and the settle wait's (without one, :data:`HAND_STOP_STAGES` and
     :data:`SETTLE_STAGES`)."""
 
-    def __init__(self, libraries: Mapping[str, object], discretizer: Discretizer,
-                 deadlock_stages: int = DEADLOCK_STAGES, collapse_waits: bool = False,
-                 plans: Mapping | None = None, keep_clear: bool = False,
-                 approach: Mapping[str, object] | None = None, *,
-                 rules=RULE_NAMES, noise: ReadingNoise = UNCALIBRATED):
+    def __init__(
+        self,
+        libraries: Mapping[str, object],
+        discretizer: Discretizer,
+        deadlock_stages: int = DEADLOCK_STAGES,
+        collapse_waits: bool = False,
+        plans: Mapping | None = None,
+        keep_clear: bool = False,
+        approach: Mapping[str, object] | None = None,
+        *,
+        rules=RULE_NAMES,
+        noise: ReadingNoise = UNCALIBRATED,
+    ):
         if not libraries:
             raise ModelError("a controller needs at least one library.")
         self.rules = frozenset(rules)
@@ -66,11 +74,17 @@ class LibraryDriver:
         #: skill -> its approach library's name: drives the skill until the
         #: hands it waits for have acted. Its tracker takes every event too,
         #: but it is no evidence for the gate.
-        self.approach = {skill: _APPROACH + skill for skill in (approach or {})
-                         if skill in libraries}
+        self.approach = {
+            skill: _APPROACH + skill for skill in (approach or {}) if skill in libraries
+        }
         libraries = dict(libraries)
-        libraries.update({_APPROACH + skill: lib for skill, lib in (approach or {}).items()
-                          if skill in self.approach})
+        libraries.update(
+            {
+                _APPROACH + skill: lib
+                for skill, lib in (approach or {}).items()
+                if skill in self.approach
+            }
+        )
         self.libraries = dict(libraries)
         self.trackers = {name: lib.tracker() for name, lib in libraries.items()}
         self._frequent: dict = {}
@@ -82,27 +96,32 @@ class LibraryDriver:
         self.plans = plans_of(plans)
         self.keep_clear = bool(keep_clear)
         calibration = noise.calibration
-        self.hand_stop_stages = (calibration.hand_stop_stages if calibration is not None
-                                 else HAND_STOP_STAGES)
-        self.settle_stages = (calibration.settle_stages if calibration is not None
-                              else SETTLE_STAGES)
+        self.hand_stop_stages = (
+            calibration.hand_stop_stages if calibration is not None else HAND_STOP_STAGES
+        )
+        self.settle_stages = calibration.settle_stages if calibration is not None else SETTLE_STAGES
         if "robot-noise" not in self.rules and noise.robot_noise:
             noise = ReadingNoise(calibration, robot_noise=False)
         self.noise = noise
         #: Settle and deadlock see a change by the raw readings (rule
         #: ``raw-changes``), with the control libraries.
         self.raw_changes = "raw-changes" in self.rules and self.collapse_waits
-        self.walk = tuple(r.apply for r in ACTION_RULES if r.name in self.rules and
-                          (r.name != "keep-clear" or self.keep_clear))
+        self.walk = tuple(
+            r.apply
+            for r in ACTION_RULES
+            if r.name in self.rules and (r.name != "keep-clear" or self.keep_clear)
+        )
         self.state = DriverState()
         self.reset()
 
     def reset(self) -> None:
         for tracker in self.trackers.values():
             tracker.reset()
-        self.state = DriverState(events={name: [] for name in self.libraries},
-                                 wait_began={name: 0 for name in self.libraries},
-                                 still_noise=self.noise.still())
+        self.state = DriverState(
+            events={name: [] for name in self.libraries},
+            wait_began={name: 0 for name in self.libraries},
+            still_noise=self.noise.still(),
+        )
 
     def moved(self, a: tuple, b: tuple) -> bool:
         """Some raw reading of ``a`` differs from ``b``'s by more than the
@@ -112,8 +131,9 @@ class LibraryDriver:
         found = self.noise.moved(a, b, self.state.still_noise.noise)
         if found is not None:
             return found
-        steps = sum(abs(self.discretizer.level(p) - self.discretizer.level(q))
-                    for p, q in zip(a, b))
+        steps = sum(
+            abs(self.discretizer.level(p) - self.discretizer.level(q)) for p, q in zip(a, b)
+        )
         return steps > (FLICKER_STEPS if len(a) > 1 else 0)
 
     # -- what controllers and displays read
@@ -169,8 +189,13 @@ class LibraryDriver:
         for name, tracker in self.trackers.items():
             seen = self._seen_by(name, y)
             events = s.events[name]
-            if self.collapse_waits and u == STOP_SYMBOL and len(events) >= 2 and \
-                    events[-2] == STOP_SYMBOL and events[-1] == seen:
+            if (
+                self.collapse_waits
+                and u == STOP_SYMBOL
+                and len(events) >= 2
+                and events[-2] == STOP_SYMBOL
+                and events[-1] == seen
+            ):
                 continue  # the same wait goes on: nothing new for this library
             if idle:
                 # The idle start is no part of any skill: the history starts
@@ -227,15 +252,18 @@ class LibraryDriver:
         at_rest = stopped and s.stop_run == 2  # the stop's first reading at rest
         if at_rest and self.noise.calibration is not None:
             s.scene_from = s.still_readings = readings
-        elif stopped and s.was_stopped and s.observation is not None and \
-                self._changed(y, s.observation, readings, s.scene_from):
+        elif (
+            stopped
+            and s.was_stopped
+            and s.observation is not None
+            and self._changed(y, s.observation, readings, s.scene_from)
+        ):
             s.changed_at = s.stages  # the scene changed around the still robot
             s.scene_from = readings
         if stopped and not s.was_stopped:
             s.scene_from = readings
         s.was_stopped = stopped
-        if stopped and s.still and not self._changed(y, s.still_from, readings,
-                                                     s.still_readings):
+        if stopped and s.still and not self._changed(y, s.still_from, readings, s.still_readings):
             s.still += 1
         elif stopped:
             # A stop begins, or something really changed (a hand came, a
@@ -250,7 +278,7 @@ class LibraryDriver:
         returns the stage's (u, y) symbols."""
         s = self.state
         u, y = self.discretizer.stage_events(last)
-        s.repeated_wait = (u == STOP_SYMBOL and s.last_stage == (u, y))
+        s.repeated_wait = u == STOP_SYMBOL and s.last_stage == (u, y)
         s.last_stage = (u, y)
         self._feed_trackers(u, y)
         action, readings = tuple(last.action), tuple(last.proximity)
@@ -301,8 +329,13 @@ class LibraryDriver:
         s = self.state
         s.driving_now = name
         predicted, fallback = self._algorithm_2(name, u)
-        d = Decision(name, predicted, self.discretizer.actions.pair(predicted),
-                     self.discretizer.actions, fallback=fallback)
+        d = Decision(
+            name,
+            predicted,
+            self.discretizer.actions.pair(predicted),
+            self.discretizer.actions,
+            fallback=fallback,
+        )
         for apply in self.walk:
             apply(self, d)
         if d.fallback:
@@ -323,7 +356,7 @@ class LibraryDriver:
         tracker = self.libraries[name].tracker()
         events = self.state.events[name]
         began = min(self.state.wait_began.get(name, len(events)), len(events))
-        for event in events[max(0, began - _KEPT_EVENTS):began]:
+        for event in events[max(0, began - _KEPT_EVENTS) : began]:
             tracker.push(event)
         supported = []
         for symbol in self.discretizer.actions.symbols:
@@ -331,13 +364,17 @@ class LibraryDriver:
                 continue
             hypothesis = tracker.best_correct(symbol)
             if hypothesis is not None:
-                supported.append(((hypothesis.length, hypothesis.confidence, hypothesis.hits),
-                                  symbol))
+                supported.append(
+                    ((hypothesis.length, hypothesis.confidence, hypothesis.hits), symbol)
+                )
         return max(supported)[1] if supported else None
 
     def _best_moving(self, proba: dict) -> str | None:
-        moving = {e: p for e, p in proba.items()
-                  if is_action(e) and self.discretizer.actions.pair(e) != STOP}
+        moving = {
+            e: p
+            for e, p in proba.items()
+            if is_action(e) and self.discretizer.actions.pair(e) != STOP
+        }
         return max(moving, key=lambda e: (moving[e], e)) if moving else None
 
     def moving_choice(self, name: str) -> str | None:
@@ -350,9 +387,11 @@ class LibraryDriver:
         if found is not None:
             return found
         order = (name,) + tuple(n for n in self.names if n != name)
-        for ask in (lambda n: self._best_moving(self.trackers[n].predict_proba()),
-                    lambda n: self._best_moving(self._short_proba(n)),
-                    self._frequent_moving):
+        for ask in (
+            lambda n: self._best_moving(self.trackers[n].predict_proba()),
+            lambda n: self._best_moving(self._short_proba(n)),
+            self._frequent_moving,
+        ):
             for candidate in order:
                 found = ask(candidate)
                 if found is not None:

@@ -59,14 +59,31 @@ class PSLController(_DrivenByLibraries):
     """Drive with one PSL library (``psl.PSL``) and the discretizer it was
     trained with: ``kind`` "flat" (the library of everything) or "skill"."""
 
-    def __init__(self, library, discretizer: Discretizer, *, name: str = "flat",
-                 deadlock_stages: int = DEADLOCK_STAGES, collapse_waits: bool = False,
-                 plans: Mapping | None = None, keep_clear: bool = False,
-                 approach: Mapping[str, object] | None = None, rules=RULE_NAMES,
-                 noise: ReadingNoise = UNCALIBRATED):
-        self.driver = LibraryDriver({name: library}, discretizer, deadlock_stages,
-                                    collapse_waits, plans, keep_clear, approach, rules=rules,
-                                    noise=noise)
+    def __init__(
+        self,
+        library,
+        discretizer: Discretizer,
+        *,
+        name: str = "flat",
+        deadlock_stages: int = DEADLOCK_STAGES,
+        collapse_waits: bool = False,
+        plans: Mapping | None = None,
+        keep_clear: bool = False,
+        approach: Mapping[str, object] | None = None,
+        rules=RULE_NAMES,
+        noise: ReadingNoise = UNCALIBRATED,
+    ):
+        self.driver = LibraryDriver(
+            {name: library},
+            discretizer,
+            deadlock_stages,
+            collapse_waits,
+            plans,
+            keep_clear,
+            approach,
+            rules=rules,
+            noise=noise,
+        )
         self.kind = "flat" if name == "flat" else "skill"
         self.driving = name
         self.discretizer = discretizer
@@ -83,10 +100,16 @@ class PSLController(_DrivenByLibraries):
 
     def status(self) -> dict:
         """What a display shows: who drives and the counters."""
-        return {"kind": self.kind, "driving": self.driving, "lambdas": {},
-                "fallbacks": self.fallbacks, "deadlocks": self.deadlocks,
-                "in_deadlock": self.driver.state.in_deadlock, "stages": self.stages,
-                "switches": 0}
+        return {
+            "kind": self.kind,
+            "driving": self.driving,
+            "lambdas": {},
+            "fallbacks": self.fallbacks,
+            "deadlocks": self.deadlocks,
+            "in_deadlock": self.driver.state.in_deadlock,
+            "stages": self.stages,
+            "switches": 0,
+        }
 
 
 class GatedController(_DrivenByLibraries):
@@ -106,21 +129,42 @@ class GatedController(_DrivenByLibraries):
         rules: the rules in force (names).
     """
 
-    def __init__(self, libraries: Mapping[str, object], discretizer: Discretizer, *,
-                 gate=None, oracle: Callable[[], str] | None = None,
-                 switch_margin: float = SWITCH_MARGIN, deadlock_stages: int = DEADLOCK_STAGES,
-                 collapse_waits: bool = False, plans: Mapping | None = None,
-                 successors: Mapping[str, str] | None = None,
-                 handovers: Mapping[str, int] | None = None,
-                 order: list | None = None, durations: list | None = None,
-                 start: int | None = None, dwell: int | None = None,
-                 keep_clear: bool = False, approach: Mapping[str, object] | None = None,
-                 rules=RULE_NAMES, noise: ReadingNoise = UNCALIBRATED):
+    def __init__(
+        self,
+        libraries: Mapping[str, object],
+        discretizer: Discretizer,
+        *,
+        gate=None,
+        oracle: Callable[[], str] | None = None,
+        switch_margin: float = SWITCH_MARGIN,
+        deadlock_stages: int = DEADLOCK_STAGES,
+        collapse_waits: bool = False,
+        plans: Mapping | None = None,
+        successors: Mapping[str, str] | None = None,
+        handovers: Mapping[str, int] | None = None,
+        order: list | None = None,
+        durations: list | None = None,
+        start: int | None = None,
+        dwell: int | None = None,
+        keep_clear: bool = False,
+        approach: Mapping[str, object] | None = None,
+        rules=RULE_NAMES,
+        noise: ReadingNoise = UNCALIBRATED,
+    ):
         if gate is None and oracle is None:
             raise ModelError("a gated controller needs a recognizer or an oracle.")
         self.rules = frozenset(rules)
-        self.driver = LibraryDriver(libraries, discretizer, deadlock_stages, collapse_waits,
-                                    plans, keep_clear, approach, rules=self.rules, noise=noise)
+        self.driver = LibraryDriver(
+            libraries,
+            discretizer,
+            deadlock_stages,
+            collapse_waits,
+            plans,
+            keep_clear,
+            approach,
+            rules=self.rules,
+            noise=noise,
+        )
         #: skill -> the skill that follows it in the whole-task demonstrations.
         self.successors = dict(successors or {})
         #: skill -> moving stages after its hands at which the next begins.
@@ -139,11 +183,14 @@ class GatedController(_DrivenByLibraries):
         self._lambdas = {s: 1.0 / len(self.skills) for s in self.skills}
         #: The whole-task demonstrations' order of skills, one phase each, or
         #: [] (then the gate chooses among all).
-        self.order = ([s for s in (order or []) if s in self.skills]
-                      if "phases" in self.rules else [])
+        self.order = (
+            [s for s in (order or []) if s in self.skills] if "phases" in self.rules else []
+        )
         if self.order and start is not None and not 0 <= int(start) < len(self.order):
-            raise ModelError(f"the task has phases 0-{len(self.order) - 1} "
-                             f"({', '.join(self.order)}), not {start!r}.")
+            raise ModelError(
+                f"the task has phases 0-{len(self.order) - 1} "
+                f"({', '.join(self.order)}), not {start!r}."
+            )
         #: Moving stages each phase lasted in the whole-task demonstrations.
         self.durations = list(durations or [])
         self._start_phase = int(start or 0) if self.order else None
@@ -172,9 +219,12 @@ class GatedController(_DrivenByLibraries):
         None without a task order."""
         if self.phase is None:
             return None
-        return phase_state(self.driver.plans.get(self.order[self.phase]) is not None,
-                           self._following() is None, self.phase_moving,
-                           self._duration(self.phase))
+        return phase_state(
+            self.driver.plans.get(self.order[self.phase]) is not None,
+            self._following() is None,
+            self.phase_moving,
+            self._duration(self.phase),
+        )
 
     def _next_skill(self) -> str | None:
         """The skill of the next phase, if it may take over now (the window)."""
@@ -186,8 +236,9 @@ class GatedController(_DrivenByLibraries):
         if self.phase is None or self.phase >= len(self.order):
             return list(self.skills)
         nxt = self._next_skill()
-        return [self.order[self.phase]] + ([nxt] if nxt not in (None, self.order[self.phase])
-                                           else [])
+        return [self.order[self.phase]] + (
+            [nxt] if nxt not in (None, self.order[self.phase]) else []
+        )
 
     def _enter(self, skill: str, event: str) -> None:
         """``skill`` drives from now on, because of ``event``; the next phase
@@ -212,9 +263,15 @@ class GatedController(_DrivenByLibraries):
             return False
         d = self.driver
         plan, s = d.plans.get(skill), d.state
-        if "hand-over-at-turn" in self.rules and self._following() is not None and \
-                s.hand_owner == skill and plan is not None and not plan.forward and \
-                plan.turn and s.after_hand_turn >= plan.turn:
+        if (
+            "hand-over-at-turn" in self.rules
+            and self._following() is not None
+            and s.hand_owner == skill
+            and plan is not None
+            and not plan.forward
+            and plan.turn
+            and s.after_hand_turn >= plan.turn
+        ):
             # What the load's demonstrations do after the turn is drive off
             # down the corridor, the next phase's skill.
             return True
@@ -237,8 +294,13 @@ class GatedController(_DrivenByLibraries):
         self._enter(nxt, "over")
         mark = self.handovers.get(ended)
         after = self.driver.state.after_hand_moving
-        if phase is not None and self.phase == phase + 1 and owner == ended and \
-                mark is not None and after < mark:
+        if (
+            phase is not None
+            and self.phase == phase + 1
+            and owner == ended
+            and mark is not None
+            and after < mark
+        ):
             # Handed over before the point where the whole-task runs mark the
             # next phase: its demonstrated duration counts from their mark, so
             # its clock starts as far before zero.
@@ -250,9 +312,12 @@ class GatedController(_DrivenByLibraries):
         self._episodes_seen = self.driver.state.hand_episodes
         self.done = set()
         following = self._following()
-        if self.oracle is None and following is not None and \
-                self.driver.plans.get(self.driving) is None and \
-                self.driver.plans.get(following) is not None:
+        if (
+            self.oracle is None
+            and following is not None
+            and self.driver.plans.get(self.driving) is None
+            and self.driver.plans.get(following) is not None
+        ):
             self._enter(following, "hands")
             self.driver.state.hand_owner = self.driving
 
@@ -284,8 +349,11 @@ class GatedController(_DrivenByLibraries):
         the dwell; a phase past :data:`MAX_DWELL` ends anyway."""
         nxt = self._next_skill()
         demonstrated = self._duration(self.phase) if self.phase is not None else None
-        if nxt is not None and demonstrated is not None and \
-                self.phase_moving >= MAX_DWELL * demonstrated:
+        if (
+            nxt is not None
+            and demonstrated is not None
+            and self.phase_moving >= MAX_DWELL * demonstrated
+        ):
             self._enter(nxt, "max-dwell")
             return
         free = [s for s in self._allowed() if s not in self.done] or self._allowed()
@@ -294,8 +362,7 @@ class GatedController(_DrivenByLibraries):
         total = sum(self._lambdas.get(s, 0.0) for s in free) or 1.0
         share = {s: self._lambdas.get(s, 0.0) / total for s in free}
         best = max(free, key=lambda s: share[s])
-        if best != self.driving and share[best] - share.get(self.driving, 0.0) > \
-                self.switch_margin:
+        if best != self.driving and share[best] - share.get(self.driving, 0.0) > self.switch_margin:
             leader, count = self._lead
             self._lead = (best, count + 1 if leader == best else 1)
             if self._lead[1] >= self.dwell:
@@ -328,10 +395,19 @@ class GatedController(_DrivenByLibraries):
         return dict(self._lambdas)
 
     def status(self) -> dict:
-        return {"kind": self.kind, "driving": self.driving, "lambdas": self.lambdas(),
-                "over": sorted(self.done), "hand_episodes": self.driver.state.hand_episodes,
-                "phase": self.phase, "phase_moving": self.phase_moving,
-                "order": list(self.order), "phase_state": self.phase_state(),
-                "fallbacks": self.fallbacks, "deadlocks": self.deadlocks,
-                "in_deadlock": self.driver.state.in_deadlock, "stages": self.stages,
-                "switches": self.switches}
+        return {
+            "kind": self.kind,
+            "driving": self.driving,
+            "lambdas": self.lambdas(),
+            "over": sorted(self.done),
+            "hand_episodes": self.driver.state.hand_episodes,
+            "phase": self.phase,
+            "phase_moving": self.phase_moving,
+            "order": list(self.order),
+            "phase_state": self.phase_state(),
+            "fallbacks": self.fallbacks,
+            "deadlocks": self.deadlocks,
+            "in_deadlock": self.driver.state.in_deadlock,
+            "stages": self.stages,
+            "switches": self.switches,
+        }

@@ -39,7 +39,8 @@ class ReadingNoise:
         """A fresh estimate of the robot's own noise (one per driver reset),
         relative to the model's when it has one."""
         return StillCalibration(
-            reference=self.calibration.noise if self.calibration is not None else None)
+            reference=self.calibration.noise if self.calibration is not None else None
+        )
 
     def current(self, own: NoiseModel | None) -> tuple[NoiseModel, float] | None:
         """The noise line and the margin in sigmas that apply with the
@@ -47,15 +48,15 @@ class ReadingNoise:
         estimate at all (a model without calibration, before the robot has
         stood still long enough)."""
         if own is not None and (self.calibration is None or self.robot_noise):
-            sigmas = self.calibration.moved_sigmas if self.calibration is not None \
-                else MOVED_SIGMAS
+            sigmas = self.calibration.moved_sigmas if self.calibration is not None else MOVED_SIGMAS
             return own, sigmas
         if self.calibration is not None:
             return self.calibration.noise, self.calibration.moved_sigmas
         return None
 
-    def moved(self, a: Sequence[float], b: Sequence[float],
-              own: NoiseModel | None = None) -> bool | None:
+    def moved(
+        self, a: Sequence[float], b: Sequence[float], own: NoiseModel | None = None
+    ) -> bool | None:
         """Some raw reading of ``a`` differs from ``b``'s by more than the
         noise can (raw counts); None when there is no estimate yet (the
         caller then judges by the levels)."""

@@ -50,22 +50,30 @@ class SkillPlan:
         if isinstance(data, SkillPlan):
             return data
         try:
-            return cls(moving=int(data["moving"]), forward=int(data.get("forward") or 0),
-                       turn=int(data.get("turn") or 0), turn_way=_pair(data.get("turn_way")),
-                       after_forward=_pair(data.get("after_forward")),
-                       demonstrations=int(data.get("demonstrations") or 0),
-                       stop_reading=(None if data.get("stop_reading") is None
-                                     else int(data["stop_reading"])))
+            return cls(
+                moving=int(data["moving"]),
+                forward=int(data.get("forward") or 0),
+                turn=int(data.get("turn") or 0),
+                turn_way=_pair(data.get("turn_way")),
+                after_forward=_pair(data.get("after_forward")),
+                demonstrations=int(data.get("demonstrations") or 0),
+                stop_reading=(
+                    None if data.get("stop_reading") is None else int(data["stop_reading"])
+                ),
+            )
         except (KeyError, TypeError, ValueError, IndexError) as error:
             raise ModelError(f"the model's plan after the hands is damaged ({error}).") from None
 
     def to_dict(self) -> dict:
         """The stored form (JSON: lists for pairs; ``stop_reading`` only if known)."""
-        out = {"moving": self.moving, "forward": self.forward, "turn": self.turn,
-               "turn_way": list(self.turn_way) if self.turn_way is not None else None,
-               "after_forward": (list(self.after_forward) if self.after_forward is not None
-                                 else None),
-               "demonstrations": self.demonstrations}
+        out = {
+            "moving": self.moving,
+            "forward": self.forward,
+            "turn": self.turn,
+            "turn_way": list(self.turn_way) if self.turn_way is not None else None,
+            "after_forward": (list(self.after_forward) if self.after_forward is not None else None),
+            "demonstrations": self.demonstrations,
+        }
         if self.stop_reading is not None:
             out["stop_reading"] = self.stop_reading
         return out
@@ -73,8 +81,11 @@ class SkillPlan:
 
 def plans_of(plans: Mapping | None) -> dict[str, SkillPlan]:
     """``{skill: SkillPlan}`` from stored plans or plans already built."""
-    return {skill: SkillPlan.from_dict(plan) for skill, plan in (plans or {}).items()
-            if plan is not None}
+    return {
+        skill: SkillPlan.from_dict(plan)
+        for skill, plan in (plans or {}).items()
+        if plan is not None
+    }
 
 
 @dataclass(frozen=True)
@@ -102,17 +113,22 @@ class TaskPlan:
         it are read by the controller's builder, not here)."""
         data = data or {}
         try:
-            return cls(plans=plans_of(data.get("plans")),
-                       successors=dict(data.get("successors") or {}),
-                       order=tuple(data.get("order") or ()),
-                       durations=tuple(None if d is None else int(d)
-                                       for d in data.get("durations") or ()),
-                       handovers={s: int(n) for s, n in (data.get("handovers") or {}).items()})
+            return cls(
+                plans=plans_of(data.get("plans")),
+                successors=dict(data.get("successors") or {}),
+                order=tuple(data.get("order") or ()),
+                durations=tuple(None if d is None else int(d) for d in data.get("durations") or ()),
+                handovers={s: int(n) for s, n in (data.get("handovers") or {}).items()},
+            )
         except (TypeError, ValueError, AttributeError) as error:
             raise ModelError(f"the model's task plan is damaged ({error}).") from None
 
     def to_dict(self) -> dict:
         """The stored form (plain JSON)."""
-        return {"plans": {skill: plan.to_dict() for skill, plan in self.plans.items()},
-                "successors": dict(self.successors), "order": list(self.order),
-                "durations": list(self.durations), "handovers": dict(self.handovers)}
+        return {
+            "plans": {skill: plan.to_dict() for skill, plan in self.plans.items()},
+            "successors": dict(self.successors),
+            "order": list(self.order),
+            "durations": list(self.durations),
+            "handovers": dict(self.handovers),
+        }

@@ -66,6 +66,7 @@ class Decision:
 
 # --- the action rules, in the order the driver applies them ----------------------
 
+
 def settle(driver, d: Decision) -> None:
     """``settle``: a stopped robot whose view changed less than the driver's
     settle stages (the model's estimate, else :data:`~khepera.app.control.training.SETTLE_STAGES`) ago
@@ -120,8 +121,13 @@ def keep_clear(driver, d: Decision) -> None:
         levels = [driver.discretizer.level(v) for v in s.readings]
         left = max(levels[i] for i in LEFT_SIDE)
         right = max(levels[i] for i in RIGHT_SIDE)
-        away = (ARC_RIGHT_KEY if left >= CLOSE_LEVEL > right else
-                ARC_LEFT_KEY if right >= CLOSE_LEVEL > left else None)
+        away = (
+            ARC_RIGHT_KEY
+            if left >= CLOSE_LEVEL > right
+            else ARC_LEFT_KEY
+            if right >= CLOSE_LEVEL > left
+            else None
+        )
         if away is not None and away in d.actions:
             d.take_pair(away)
             d.fallback = True
@@ -150,8 +156,10 @@ def turn(driver, d: Decision) -> None:
         return
     pending = _hands_just_done(driver)
     turning = _turning_after_hands(driver, d.name)
-    if (d.pair != STOP or turning) and (pending or (
-            s.hand_owner == d.name and s.turning_after_hand and s.after_hand_turn < plan.turn)):
+    if (d.pair != STOP or turning) and (
+        pending
+        or (s.hand_owner == d.name and s.turning_after_hand and s.after_hand_turn < plan.turn)
+    ):
         # At the first move after these hands the previous episode's way is
         # no guide: the load turns one way round, the unload perhaps the other.
         way = (s.pending_way if pending else s.turn_way) or plan.turn_way
@@ -182,7 +190,8 @@ def close_ahead(driver) -> bool:
     """A front sensor reads the close level."""
     readings = driver.state.readings
     return bool(readings) and any(
-        driver.discretizer.level(readings[i]) >= CLOSE_LEVEL for i in FRONT_SENSORS)
+        driver.discretizer.level(readings[i]) >= CLOSE_LEVEL for i in FRONT_SENSORS
+    )
 
 
 def push(driver, d: Decision) -> None:
@@ -208,8 +217,14 @@ def back_off(driver, d: Decision) -> None:
     """``back-off``: driving forward after the hands lasts as long as the
     plan's push; then the action the demonstrations took next (back)."""
     s, plan = driver.state, driver.plans.get(d.name)
-    if plan is not None and s.hand_owner == d.name and is_forward(d.pair) and plan.forward \
-            and s.after_hand_forward >= plan.forward and plan.after_forward is not None:
+    if (
+        plan is not None
+        and s.hand_owner == d.name
+        and is_forward(d.pair)
+        and plan.forward
+        and s.after_hand_forward >= plan.forward
+        and plan.after_forward is not None
+    ):
         d.take_pair(plan.after_forward)
         d.fallback = True
         s.capped += 1
@@ -239,12 +254,23 @@ class Rule:
 #: Every rule, in the order the documentation and the ablation list them;
 #: the action rules among them in the order the driver applies them.
 RULES = (
-    Rule("idle-start", "until the robot has moved, no stop; histories start at the first move",
-         _ALL, idle_start),
-    Rule("nearest-observation", "an observation a library never saw is read as the nearest "
-         "it knows", _ALL),
-    Rule("raw-changes", "a change of the still robot's view is a raw reading moved by more "
-         "than the noise (else the levels)", _LIBRARIES),
+    Rule(
+        "idle-start",
+        "until the robot has moved, no stop; histories start at the first move",
+        _ALL,
+        idle_start,
+    ),
+    Rule(
+        "nearest-observation",
+        "an observation a library never saw is read as the nearest it knows",
+        _ALL,
+    ),
+    Rule(
+        "raw-changes",
+        "a change of the still robot's view is a raw reading moved by more "
+        "than the noise (else the levels)",
+        _LIBRARIES,
+    ),
     #: ``robot-noise``: a model's noise was estimated from its demonstrations;
     #: a robot noisier now than then (trained at the default noise, run at
     #: three times it) would see its own noise as a hand for ever. The
@@ -252,24 +278,34 @@ RULES = (
     #: (:class:`khepera.app.calibration.StillCalibration`, the model's noise
     #: scaled by at least 1) and judges by that once it has it
     #: (:class:`khepera.app.control.noise.ReadingNoise`).
-    Rule("robot-noise", "a calibrated model's noise widened to the robot's own, when that is "
-         "larger (measured from its first still stages)", _LIBRARIES),
+    Rule(
+        "robot-noise",
+        "a calibrated model's noise widened to the robot's own, when that is "
+        "larger (measured from its first still stages)",
+        _LIBRARIES,
+    ),
     Rule("settle", "a stopped robot whose view just changed stays stopped", _ALL, settle),
     Rule("deadlock", "a wait nothing ends is left by the best supported move", _ALL, deadlock),
-    Rule("keep-clear", "a forward key with a wall close on one side arcs away", _LIBRARIES,
-         keep_clear),
+    Rule(
+        "keep-clear",
+        "a forward key with a wall close on one side arcs away",
+        _LIBRARIES,
+        keep_clear,
+    ),
     Rule("turn", "after the hands, the plan's turn, held one way round", _LIBRARIES, turn),
-    Rule("push", "the push begins after the turn and is held as long as demonstrated",
-         _LIBRARIES, push),
-    Rule("back-off", "after the push, the demonstrations' next action (back)", _LIBRARIES,
-         back_off),
+    Rule(
+        "push",
+        "the push begins after the turn and is held as long as demonstrated",
+        _LIBRARIES,
+        push,
+    ),
+    Rule(
+        "back-off", "after the push, the demonstrations' next action (back)", _LIBRARIES, back_off
+    ),
     Rule("approach", "before the hands, the skill's approach library drives", _LIBRARIES),
-    Rule("hand-over", "a skill that did its part after the hands hands over to the next",
-         _GATED),
-    Rule("hand-over-at-turn", "a skill that pushes nothing is over when its turn is done",
-         _GATED),
-    Rule("phases", "the gated controller follows the whole-task runs' phases in order",
-         _GATED),
+    Rule("hand-over", "a skill that did its part after the hands hands over to the next", _GATED),
+    Rule("hand-over-at-turn", "a skill that pushes nothing is over when its turn is done", _GATED),
+    Rule("phases", "the gated controller follows the whole-task runs' phases in order", _GATED),
 )
 RULE_NAMES = tuple(rule.name for rule in RULES)
 _ORDER = ("settle", "deadlock", "idle-start", "keep-clear", "turn", "push", "back-off")
@@ -288,8 +324,10 @@ def parse_without(text: str | None) -> frozenset[str]:
     names = frozenset(n.strip() for n in (text or "").split(",") if n.strip())
     unknown = sorted(names - set(RULE_NAMES))
     if unknown:
-        raise ConfigError(f"--without: no rule is called {', '.join(map(repr, unknown))}; "
-                          f"the rules are {', '.join(RULE_NAMES)}.")
+        raise ConfigError(
+            f"--without: no rule is called {', '.join(map(repr, unknown))}; "
+            f"the rules are {', '.join(RULE_NAMES)}."
+        )
     return names
 
 
@@ -298,6 +336,8 @@ def enabled(without=frozenset()) -> frozenset[str]:
     without = frozenset(without)
     unknown = sorted(without - set(RULE_NAMES))
     if unknown:
-        raise ConfigError(f"no rule is called {', '.join(map(repr, unknown))}; the rules are "
-                          f"{', '.join(RULE_NAMES)}.")
+        raise ConfigError(
+            f"no rule is called {', '.join(map(repr, unknown))}; the rules are "
+            f"{', '.join(RULE_NAMES)}."
+        )
     return frozenset(RULE_NAMES) - without

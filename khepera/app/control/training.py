@@ -74,7 +74,7 @@ def trim_idle(events: list) -> list:
         return []
     last = max(i for i, (u, _) in enumerate(pairs) if u != STOP_SYMBOL)
     # Keep the observation after the last move: it is what the move led to.
-    kept = pairs[first:last + 1]
+    kept = pairs[first : last + 1]
     return [e for pair in kept for e in pair]
 
 
@@ -100,6 +100,7 @@ def train_until_settled(sequences, passes: int | None = None):
     or two events long; the passes grow them where the demonstrations need
     them (a turn's direction in the action history) and nowhere else."""
     from psl import PSL
+
     library = PSL()
     limit = MAX_PASSES if passes is None else int(passes)
     for _ in range(max(1, limit)):
@@ -150,11 +151,12 @@ def before_hands(events: list, stop_stages: int = HAND_STOP_STAGES) -> list:
     episodes = _hand_episodes(pairs, stop_stages)
     if not episodes:
         return []
-    return [e for pair in pairs[:episodes[0]] for e in pair]
+    return [e for pair in pairs[: episodes[0]] for e in pair]
 
 
-def approach_stop_readings(recordings, discretizer,
-                           stop_stages: int = HAND_STOP_STAGES) -> list[int]:
+def approach_stop_readings(
+    recordings, discretizer, stop_stages: int = HAND_STOP_STAGES
+) -> list[int]:
     """For each demonstration with a hand episode: the larger raw reading of
     the two front sensors at the first stage of the stop the hands came in
     (how close the robot was to what it stopped at, before any hand)."""
@@ -198,7 +200,7 @@ def skill_plan(sequences, stop_stages: int = HAND_STOP_STAGES) -> SkillPlan | No
         episodes = _hand_episodes(pairs, stop_stages)
         if not episodes:
             continue
-        after_hand = [(pair_of(u), y) for u, y in pairs[episodes[-1]:]]
+        after_hand = [(pair_of(u), y) for u, y in pairs[episodes[-1] :]]
         acts = [a for a, _ in after_hand if a != STOP]
         moving.append(len(acts))
         forward.append(sum(pushing(a, y) for a, y in after_hand))
@@ -214,12 +216,19 @@ def skill_plan(sequences, stop_stages: int = HAND_STOP_STAGES) -> SkillPlan | No
         return None
     # The turn's way round only if the demonstrations agree on it (more
     # than half one way); else the library's first spin chooses.
-    after_forward = (max(after, key=lambda a: (after[a], a))
-                     if after and sum(after.values()) * 2 > len(moving) else None)
-    return SkillPlan(moving=int(statistics.median(moving)),
-                     forward=int(statistics.median(forward)),
-                     turn=int(statistics.median(turn)), turn_way=_majority(way, len(turn)),
-                     after_forward=after_forward, demonstrations=len(moving))
+    after_forward = (
+        max(after, key=lambda a: (after[a], a))
+        if after and sum(after.values()) * 2 > len(moving)
+        else None
+    )
+    return SkillPlan(
+        moving=int(statistics.median(moving)),
+        forward=int(statistics.median(forward)),
+        turn=int(statistics.median(turn)),
+        turn_way=_majority(way, len(turn)),
+        after_forward=after_forward,
+        demonstrations=len(moving),
+    )
 
 
 def handovers(task_runs, skills, discretizer, stop_stages: int = HAND_STOP_STAGES) -> dict:
@@ -251,8 +260,11 @@ def _skill_order(run, skills) -> list:
     order: list = []
     for stage in run.stages:
         for mark in sorted(stage.marks):
-            if mark in skills and mark not in (order[-1:] or []) and \
-                    not (len(stage.marks) > 1 and order and order[-1] in stage.marks):
+            if (
+                mark in skills
+                and mark not in (order[-1:] or [])
+                and not (len(stage.marks) > 1 and order and order[-1] in stage.marks)
+            ):
                 order.append(mark)
     return order
 
@@ -327,8 +339,7 @@ def _skill_sequences(model, demonstrations, calibration: Calibration):
     plans, trimmed_of, demos = {}, {}, {}
     for skill in model.skills:
         runs = demonstrations.get(skill) or []
-        trimmed = trimmed_of[skill] = [trim_idle(model.discretizer.events(r.stages))
-                                       for r in runs]
+        trimmed = trimmed_of[skill] = [trim_idle(model.discretizer.events(r.stages)) for r in runs]
         # The plan counts real stages (a hand episode's length), as the
         # driver does at run time: before the waits are collapsed.
         plans[skill] = skill_plan([seq for seq in trimmed if seq], hand_stop)
@@ -339,11 +350,14 @@ def _skill_sequences(model, demonstrations, calibration: Calibration):
             # hands: the farthest of them, less the readings' noise.
             farthest = min(stops)
             plans[skill] = dataclasses.replace(
-                plan, stop_reading=int(farthest - calibration.margin(farthest)))
+                plan, stop_reading=int(farthest - calibration.margin(farthest))
+            )
         sequences = [seq for seq in (collapse_waits(seq) for seq in trimmed) if seq]
         if not sequences:
-            raise ModelError(f"no demonstration of {skill!r} moves the robot; nothing to "
-                             f"learn a controller from.")
+            raise ModelError(
+                f"no demonstration of {skill!r} moves the robot; nothing to "
+                f"learn a controller from."
+            )
         demos[skill] = sequences
     return plans, trimmed_of, demos
 
@@ -359,14 +373,22 @@ def add_control_libraries(model, demonstrations, passes: int | None = None) -> N
     ``{skill: [Recording]}`` as for training; recordings of no skill are
     ignored."""
     from psl.recognizers import BayesFilterComparison
-    calibration = calibrate(runs_of([r for runs in demonstrations.values() for r in runs or []]),
-                            (HAND_STOP_STAGES, SETTLE_STAGES, DEADLOCK_STAGES))
+
+    calibration = calibrate(
+        runs_of([r for runs in demonstrations.values() for r in runs or []]),
+        (HAND_STOP_STAGES, SETTLE_STAGES, DEADLOCK_STAGES),
+    )
     hand_stop = calibration.hand_stop_stages
     plans, trimmed_of, demos = _skill_sequences(model, demonstrations, calibration)
     bayes = model.recognizers.get("bayes")
-    parameters = ({"switch_probability": bayes.switch_probability, "tempering": bayes.tempering}
-                  if bayes is not None else {})
-    libraries = {skill: train_until_settled(sequences, passes) for skill, sequences in demos.items()}
+    parameters = (
+        {"switch_probability": bayes.switch_probability, "tempering": bayes.tempering}
+        if bayes is not None
+        else {}
+    )
+    libraries = {
+        skill: train_until_settled(sequences, passes) for skill, sequences in demos.items()
+    }
     model.recognizers[CONTROL_METHOD] = BayesFilterComparison(libraries, **parameters)
     # A skill that waits for the hands is two things, told apart by the
     # hands themselves: getting there, and what follows them. Its approach
@@ -377,16 +399,24 @@ def add_control_libraries(model, demonstrations, passes: int | None = None) -> N
     for skill in model.skills:
         if plans.get(skill) is None:
             continue
-        parts = [seq for seq in (collapse_waits(before_hands(s, hand_stop))
-                                 for s in trimmed_of[skill]) if seq]
+        parts = [
+            seq
+            for seq in (collapse_waits(before_hands(s, hand_stop)) for s in trimmed_of[skill])
+            if seq
+        ]
         if parts:
             approach[skill] = train_until_settled(parts, passes).to_dict()
     model.__dict__.pop("_approach_cache", None)  # rebuilt from these by controller_for
     task_runs = demonstrations.get(None) or []
-    task = TaskPlan(plans={skill: plan for skill, plan in plans.items() if plan is not None},
-                    successors=successors(task_runs, model.skills),
-                    order=tuple(task_order(task_runs, model.skills)),
-                    durations=tuple(phase_durations(task_runs, model.skills, model.discretizer)),
-                    handovers=handovers(task_runs, model.skills, model.discretizer, hand_stop))
-    model.training["control"] = {"approach": approach, **task.to_dict(),
-                                 "calibration": calibration.to_dict()}
+    task = TaskPlan(
+        plans={skill: plan for skill, plan in plans.items() if plan is not None},
+        successors=successors(task_runs, model.skills),
+        order=tuple(task_order(task_runs, model.skills)),
+        durations=tuple(phase_durations(task_runs, model.skills, model.discretizer)),
+        handovers=handovers(task_runs, model.skills, model.discretizer, hand_stop),
+    )
+    model.training["control"] = {
+        "approach": approach,
+        **task.to_dict(),
+        "calibration": calibration.to_dict(),
+    }

@@ -51,15 +51,36 @@ from khepera.app.recognition.training import (
     switch_rate,
     train_model,
 )
+
 # Re-exported: callers catch the model's errors from here.
 from khepera.errors import ModelError
 
 __all__ = [
-    "BAYES_SWITCH_CANDIDATES", "BAYES_TEMPERING_CANDIDATES", "DEFAULT_NU_STAGES",
-    "EVENTS_PER_STAGE", "FILTER_TEMPERING_START", "FILTER_TEMPERING_STEP", "FORMAT", "METHODS",
-    "NU_CANDIDATES_STAGES", "PRIMARY_METHOD", "PSLE_MAX_LENGTH_CANDIDATES",
-    "THRESHOLD_CANDIDATES", "THRESHOLD_DISTANCES_MM", "THRESHOLD_METHODS", "VERSION",
-    "LiveRecognition", "ModelError", "RecognitionModel", "featurize", "find_test_recordings",
-    "load_model", "psle_max_length", "recording_files", "rediscretized", "split_for_training",
-    "switch_rate", "train_model",
+    "BAYES_SWITCH_CANDIDATES",
+    "BAYES_TEMPERING_CANDIDATES",
+    "DEFAULT_NU_STAGES",
+    "EVENTS_PER_STAGE",
+    "FILTER_TEMPERING_START",
+    "FILTER_TEMPERING_STEP",
+    "FORMAT",
+    "METHODS",
+    "NU_CANDIDATES_STAGES",
+    "PRIMARY_METHOD",
+    "PSLE_MAX_LENGTH_CANDIDATES",
+    "THRESHOLD_CANDIDATES",
+    "THRESHOLD_DISTANCES_MM",
+    "THRESHOLD_METHODS",
+    "VERSION",
+    "LiveRecognition",
+    "ModelError",
+    "RecognitionModel",
+    "featurize",
+    "find_test_recordings",
+    "load_model",
+    "psle_max_length",
+    "recording_files",
+    "rediscretized",
+    "split_for_training",
+    "switch_rate",
+    "train_model",
 ]

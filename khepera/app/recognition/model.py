@@ -57,8 +57,11 @@ def featurize(action: str, observation: str) -> np.ndarray:
 
 
 def _recognizer_from_dict(state: Mapping) -> rec.Recognizer:
-    return rec.from_dict(state, featurize=featurize, is_action=is_action) \
-        if state.get("kind") == "aann" else rec.from_dict(state)
+    return (
+        rec.from_dict(state, featurize=featurize, is_action=is_action)
+        if state.get("kind") == "aann"
+        else rec.from_dict(state)
+    )
 
 
 @dataclass
@@ -81,16 +84,22 @@ class RecognitionModel:
     @property
     def methods(self) -> tuple[str, ...]:
         return tuple(m for m in METHODS if m in self.recognizers) + tuple(
-            m for m in self.recognizers if m not in METHODS)
+            m for m in self.recognizers if m not in METHODS
+        )
 
     # -- files ----------------------------------------------------------------
 
     def to_dict(self) -> dict:
-        return {"format": FORMAT, "version": VERSION, "skills": list(self.skills),
-                "discretizer": self.discretizer.settings(),
-                "nu_stages": self.nu_stages, "choices": self.choices,
-                "training": self.training,
-                "recognizers": {name: r.to_dict() for name, r in self.recognizers.items()}}
+        return {
+            "format": FORMAT,
+            "version": VERSION,
+            "skills": list(self.skills),
+            "discretizer": self.discretizer.settings(),
+            "nu_stages": self.nu_stages,
+            "choices": self.choices,
+            "training": self.training,
+            "recognizers": {name: r.to_dict() for name, r in self.recognizers.items()},
+        }
 
     def save(self, path: str | os.PathLike) -> None:
         """Write the model (atomically: a temporary file, then a rename)."""
@@ -107,8 +116,10 @@ class RecognitionModel:
         if not isinstance(data, dict) or data.get("format") != FORMAT:
             raise ModelError(f"{where} is not a khepera-psl recognition model.")
         if data.get("version") != VERSION:
-            raise ModelError(f"{where} is model format version {data.get('version')!r}; "
-                             f"this program reads version {VERSION}.")
+            raise ModelError(
+                f"{where} is model format version {data.get('version')!r}; "
+                f"this program reads version {VERSION}."
+            )
         try:
             skills = tuple(data["skills"])
             if not skills or not all(isinstance(s, str) and s for s in skills):
@@ -121,12 +132,20 @@ class RecognitionModel:
             for name, state in states.items():
                 recognizer = _recognizer_from_dict(state)
                 if tuple(recognizer.skills) != skills:
-                    raise ModelError(f"{where}: recognizer {name!r} knows skills "
-                                     f"{list(recognizer.skills)}, the model {list(skills)}.")
+                    raise ModelError(
+                        f"{where}: recognizer {name!r} knows skills "
+                        f"{list(recognizer.skills)}, the model {list(skills)}."
+                    )
                 recognizers[name] = recognizer
             nu_stages = {str(k): int(v) for k, v in dict(data["nu_stages"]).items()}
-            return cls(skills, discretizer, recognizers, nu_stages,
-                       dict(data.get("choices") or {}), dict(data.get("training") or {}))
+            return cls(
+                skills,
+                discretizer,
+                recognizers,
+                nu_stages,
+                dict(data.get("choices") or {}),
+                dict(data.get("training") or {}),
+            )
         except ModelError:
             raise
         except KeyError as error:
@@ -154,8 +173,10 @@ class RecognitionModel:
         try:
             data = json.loads(raw.decode("utf-8"))
         except (UnicodeDecodeError, ValueError, RecursionError) as error:
-            raise ModelError(f"{path} is not a readable model file (corrupt or truncated: "
-                             f"{str(error).rstrip('.')}).") from None
+            raise ModelError(
+                f"{path} is not a readable model file (corrupt or truncated: "
+                f"{str(error).rstrip('.')})."
+            ) from None
         return cls.from_dict(data, where=str(path))
 
     # -- use --------------------------------------------------------------------
@@ -165,11 +186,14 @@ class RecognitionModel:
         try:
             self.discretizer.check_compatible(recording.discretizer, recording.path or "recording")
         except ConfigError as error:
-            raise ModelError(f"{str(error).rstrip('.')}; the model was trained with other "
-                             f"settings, so its events would not mean the same.") from None
+            raise ModelError(
+                f"{str(error).rstrip('.')}; the model was trained with other "
+                f"settings, so its events would not mean the same."
+            ) from None
 
-    def traces(self, recording: Recording, methods: Sequence[str] | None = None,
-               rediscretize: bool = False) -> dict[str, np.ndarray]:
+    def traces(
+        self, recording: Recording, methods: Sequence[str] | None = None, rediscretize: bool = False
+    ) -> dict[str, np.ndarray]:
         """lambda per stage and skill for every method: arrays (stages, skills).
 
         A recording made with other discretizer settings is refused, unless
@@ -183,12 +207,19 @@ class RecognitionModel:
         events = recording.events()
         reads = [is_observation(e) for e in events]
         # trace_evidence(evidence(...)) is trace(...) bit for bit, and cheaper.
-        return {name: self.recognizers[name].trace_evidence(
-                    self.recognizers[name].evidence(events), reads)
-                for name in (methods or self.methods)}
+        return {
+            name: self.recognizers[name].trace_evidence(
+                self.recognizers[name].evidence(events), reads
+            )
+            for name in (methods or self.methods)
+        }
 
-    def evaluate(self, tests: Sequence[Recording], methods: Sequence[str] | None = None,
-                 rediscretize: bool = False) -> tuple[Table, list[dict[str, np.ndarray]]]:
+    def evaluate(
+        self,
+        tests: Sequence[Recording],
+        methods: Sequence[str] | None = None,
+        rediscretize: bool = False,
+    ) -> tuple[Table, list[dict[str, np.ndarray]]]:
         """Table I on the test recordings (their marks are the templates),
         and the traces behind it."""
         methods = tuple(methods or self.methods)
@@ -198,12 +229,19 @@ class RecognitionModel:
         nu = {m: self.nu_stages[m] for m in methods if m in self.nu_stages}
         try:
             import scipy.stats  # noqa: F401 (the t-tests' library, the "stats" extra)
+
             t_tests: bool | None = None
         except ImportError:
             t_tests = False
         try:
-            table = evaluate(signals, templates, self.skills, nu=nu, tests=t_tests,
-                             majority=self.majority_skill())
+            table = evaluate(
+                signals,
+                templates,
+                self.skills,
+                nu=nu,
+                tests=t_tests,
+                majority=self.majority_skill(),
+            )
         except EvaluationError as error:
             raise ModelError(f"cannot evaluate: {error}.") from None
         return table, traces
@@ -212,14 +250,19 @@ class RecognitionModel:
         """Whether ``recording`` has the discretizer the training recordings
         had (which training re-discretized with the model's thresholds)."""
         recorded = self.training.get("recorded_thresholds")
-        return (recorded is not None and tuple(recorded) == recording.discretizer.thresholds
-                and recording.discretizer.actions == self.discretizer.actions)
+        return (
+            recorded is not None
+            and tuple(recorded) == recording.discretizer.thresholds
+            and recording.discretizer.actions == self.discretizer.actions
+        )
 
     def majority_skill(self) -> str | None:
         """The skill with the most training stages (the majority baseline),
         None for a model that does not record its training stages."""
-        counts = {skill: (self.training.get("skills") or {}).get(skill, {}).get("stages")
-                  for skill in self.skills}
+        counts = {
+            skill: (self.training.get("skills") or {}).get(skill, {}).get("stages")
+            for skill in self.skills
+        }
         if any(not isinstance(count, int) for count in counts.values()):
             return None
         return majority_skill(counts)
@@ -227,8 +270,9 @@ class RecognitionModel:
     @property
     def thresholds_chosen(self) -> bool:
         """Whether the thresholds were chosen on validation runs."""
-        return "chosen" in self.choices.get("thresholds", {}) and \
-            "note" not in self.choices.get("thresholds", {})
+        return "chosen" in self.choices.get("thresholds", {}) and "note" not in self.choices.get(
+            "thresholds", {}
+        )
 
     def live(self, methods: Sequence[str] | None = None) -> LiveRecognition:
         return LiveRecognition(self, methods)
@@ -249,16 +293,23 @@ class LiveRecognition:
     stage and method when ``keep_history`` is set (for logs and plots).
     """
 
-    def __init__(self, model: RecognitionModel, methods: Sequence[str] | None = None,
-                 primary: str | None = None, keep_history: bool = False):
+    def __init__(
+        self,
+        model: RecognitionModel,
+        methods: Sequence[str] | None = None,
+        primary: str | None = None,
+        keep_history: bool = False,
+    ):
         self.model = model
         self.methods = tuple(methods or model.methods)
         unknown = [m for m in self.methods if m not in model.recognizers]
         if unknown:
-            raise ModelError(f"the model has no {unknown[0]!r} recognizer "
-                             f"(it has {', '.join(model.methods)}).")
-        self.primary = primary or (PRIMARY_METHOD if PRIMARY_METHOD in self.methods
-                                   else self.methods[0])
+            raise ModelError(
+                f"the model has no {unknown[0]!r} recognizer (it has {', '.join(model.methods)})."
+            )
+        self.primary = primary or (
+            PRIMARY_METHOD if PRIMARY_METHOD in self.methods else self.methods[0]
+        )
         self._recognizers = [model.recognizers[m] for m in self.methods]
         for recognizer in self._recognizers:
             recognizer.reset()
@@ -282,8 +333,9 @@ class LiveRecognition:
         return cast("dict[str, float]", self.model.recognizers[self.primary].lambdas())
 
     def all_lambdas(self) -> dict[str, dict[str, float]]:
-        return {m: cast("dict[str, float]", self.model.recognizers[m].lambdas())
-                for m in self.methods}
+        return {
+            m: cast("dict[str, float]", self.model.recognizers[m].lambdas()) for m in self.methods
+        }
 
     def close(self) -> None:
         pass
@@ -294,14 +346,17 @@ def rediscretized(recording: Recording, discretizer: Discretizer) -> Recording:
     are kept, so only the thresholds may differ; the action sets must agree
     (a recorded action cannot be renamed)."""
     if recording.discretizer.actions != discretizer.actions:
-        raise ModelError(f"{recording.path or 'the recording'} was recorded with another "
-                         f"action set than the model's; its actions cannot be re-discretized.")
+        raise ModelError(
+            f"{recording.path or 'the recording'} was recorded with another "
+            f"action set than the model's; its actions cannot be re-discretized."
+        )
     header = replace(recording.header, discretizer=discretizer.settings())
     return replace(recording, header=header)
 
 
-def recording_files(sources: Sequence[str | os.PathLike], dataset_part: str | None = None
-                    ) -> list[Path]:
+def recording_files(
+    sources: Sequence[str | os.PathLike], dataset_part: str | None = None
+) -> list[Path]:
     """The ``*.jsonl`` files named by ``sources``: files as they are,
     directories searched recursively. A directory made by ``khepera
     record-teacher`` gives only its ``dataset_part`` (``train``,

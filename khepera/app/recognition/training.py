@@ -14,12 +14,24 @@ from typing import Any, cast
 import numpy as np
 
 from khepera.errors import ConfigError, ModelError
-from khepera.events import (DEFAULT_CLOSE, DEFAULT_MEDIUM, ActionSet, Discretizer, is_action,
-                            is_observation, proximity_value)
+from khepera.events import (
+    DEFAULT_CLOSE,
+    DEFAULT_MEDIUM,
+    ActionSet,
+    Discretizer,
+    is_action,
+    is_observation,
+    proximity_value,
+)
 from khepera.recording import Recording
 from khepera.templates import template
-from khepera.app.recognition.model import (DEFAULT_NU_STAGES, EVENTS_PER_STAGE, METHODS,
-                                           RecognitionModel, featurize)
+from khepera.app.recognition.model import (
+    DEFAULT_NU_STAGES,
+    EVENTS_PER_STAGE,
+    METHODS,
+    RecognitionModel,
+    featurize,
+)
 from psl import recognizers as rec
 from psl.evaluation import Choice, choose, minimize_compass
 
@@ -61,17 +73,21 @@ THRESHOLD_METHODS = ("psle", "pslh")
 PSLE_MAX_LENGTH_CANDIDATES = (None, 4, 2, 1)
 
 
-def _evidence(recognizer: rec.Recognizer, runs: Sequence[tuple[list, np.ndarray]]
-              ) -> list[tuple[object, list[bool], np.ndarray]]:
+def _evidence(
+    recognizer: rec.Recognizer, runs: Sequence[tuple[list, np.ndarray]]
+) -> list[tuple[object, list[bool], np.ndarray]]:
     """(evidence, reads, template) of every validation run: what the
     recognizer's trained state draws from the run, computed once and shared
     by every window or parameter candidate (``rec.Recognizer.evidence``)."""
-    return [(recognizer.evidence(events), [is_observation(e) for e in events], lam_template)
-            for events, lam_template in runs]
+    return [
+        (recognizer.evidence(events), [is_observation(e) for e in events], lam_template)
+        for events, lam_template in runs
+    ]
 
 
-def _validation_error(recognizer: rec.Recognizer,
-                      passes: Sequence[tuple[object, list[bool], np.ndarray]]) -> float:
+def _validation_error(
+    recognizer: rec.Recognizer, passes: Sequence[tuple[object, list[bool], np.ndarray]]
+) -> float:
     """The mean over the validation runs of the mean |lambda - template|,
     the recognizer read after each observation (its trace from the runs'
     :func:`_evidence`, the same as its trace of the runs' events)."""
@@ -82,8 +98,9 @@ def _validation_error(recognizer: rec.Recognizer,
     return float(np.mean(errors))
 
 
-def _psle_validation_errors(psle: rec.PSLEComparison, nu_candidates: Sequence[int],
-                            runs: Sequence[tuple[list, np.ndarray]]) -> dict[int, list[float]]:
+def _psle_validation_errors(
+    psle: rec.PSLEComparison, nu_candidates: Sequence[int], runs: Sequence[tuple[list, np.ndarray]]
+) -> dict[int, list[float]]:
     """PSLE's error on each validation run (as :func:`_validation_error`
     averages them) at every window of ``nu_candidates`` (stages), from one
     pass of its predictions over each run (Delta does not depend on nu)."""
@@ -91,10 +108,20 @@ def _psle_validation_errors(psle: rec.PSLEComparison, nu_candidates: Sequence[in
     for events, lam_template in runs:
         read = np.fromiter((is_observation(e) for e in events), dtype=bool, count=len(events))
         passes.append((psle.right_predictions(events), read, lam_template))
-    return {nu: [float(np.nanmean(np.abs(
-        rec.PSLEComparison.windowed_trace(right, nu * EVENTS_PER_STAGE, read) - lam_template)))
-        for right, read, lam_template in passes]
-        for nu in nu_candidates}
+    return {
+        nu: [
+            float(
+                np.nanmean(
+                    np.abs(
+                        rec.PSLEComparison.windowed_trace(right, nu * EVENTS_PER_STAGE, read)
+                        - lam_template
+                    )
+                )
+            )
+            for right, read, lam_template in passes
+        ]
+        for nu in nu_candidates
+    }
 
 
 #: The (medium, close) distances searched on the validation runs by
@@ -102,14 +129,20 @@ def _psle_validation_errors(psle: rec.PSLEComparison, nu_candidates: Sequence[in
 #: curve (:data:`khepera.events.RESPONSE_CURVE_MM`, 10..100 mm): the
 #: paper's "distances of a few centimeters", medium 4 to 10 cm and close 2
 #: to 5 cm, close nearer than medium.
-THRESHOLD_DISTANCES_MM = tuple((medium, close) for medium in (40, 50, 60, 80, 100)
-                               for close in (20, 30, 40, 50) if close < medium)
+THRESHOLD_DISTANCES_MM = tuple(
+    (medium, close)
+    for medium in (40, 50, 60, 80, 100)
+    for close in (20, 30, 40, 50)
+    if close < medium
+)
 #: The same as raw proximity values (medium, close); 40 / 20 mm is the
 #: default discretizer's (about 39 and 20 mm).
 THRESHOLD_CANDIDATES = tuple(
-    (DEFAULT_MEDIUM, DEFAULT_CLOSE) if (medium, close) == (40, 20)
+    (DEFAULT_MEDIUM, DEFAULT_CLOSE)
+    if (medium, close) == (40, 20)
     else (proximity_value(medium), proximity_value(close))
-    for medium, close in THRESHOLD_DISTANCES_MM)
+    for medium, close in THRESHOLD_DISTANCES_MM
+)
 
 
 def switch_rate(runs: Sequence[tuple[list, np.ndarray]]) -> float | None:
@@ -140,8 +173,18 @@ def psle_max_length(psle: rec.PSLEComparison) -> int | None:
     return next(iter(psle.libraries.values())).max_length
 
 
-def _train_recognizers(demos, extra, runs, methods, nu_candidates, seed, say, shared=None,
-                        psle_max_lengths=PSLE_MAX_LENGTH_CANDIDATES, psle_run_score="worst_run"):
+def _train_recognizers(
+    demos,
+    extra,
+    runs,
+    methods,
+    nu_candidates,
+    seed,
+    say,
+    shared=None,
+    psle_max_lengths=PSLE_MAX_LENGTH_CANDIDATES,
+    psle_run_score="worst_run",
+):
     """Every method trained on ``demos`` (event sequences), its window (and
     the filters' parameters) chosen on the validation ``runs``. ``shared``:
     recognizers already trained on the same events, reused as they are.
@@ -160,19 +203,20 @@ def _train_recognizers(demos, extra, runs, methods, nu_candidates, seed, say, sh
     """
     reuse = dict(shared or {})
     trained, nu_stages, choices, psle_caps = _train_methods(
-        demos, extra, bool(runs), methods, seed, say, reuse, psle_max_lengths)
+        demos, extra, bool(runs), methods, seed, say, reuse, psle_max_lengths
+    )
     for method, recognizer in list(trained.items()):
         if method in reuse:
             continue
         trained[method], chosen_nu, choices[method] = _choose_settings(
-            method, recognizer, runs, nu_candidates, say, psle_caps, psle_run_score)
+            method, recognizer, runs, nu_candidates, say, psle_caps, psle_run_score
+        )
         if chosen_nu is not None:
             nu_stages[method] = chosen_nu
     return trained, nu_stages, choices
 
 
-def _train_methods(demos, extra, validating: bool, methods, seed, say, reuse,
-                   psle_max_lengths):
+def _train_methods(demos, extra, validating: bool, methods, seed, say, reuse, psle_max_lengths):
     """Step one of :func:`_train_recognizers`: every method of ``methods``
     taken from ``reuse`` (recognizer, nu_stages or None, choice) or trained
     with the default window; when ``validating``, PSLE is also trained with
@@ -193,15 +237,17 @@ def _train_methods(demos, extra, validating: bool, methods, seed, say, reuse,
             say(f"training {method}")
             trained[method] = _train_method(method, demos, extra, seed, trained)
             if method == "psle" and validating:
-                psle_caps = _psle_by_cap(cast(rec.PSLEComparison, trained[method]), demos,
-                                         psle_max_lengths)
+                psle_caps = _psle_by_cap(
+                    cast(rec.PSLEComparison, trained[method]), demos, psle_max_lengths
+                )
     except rec.RecognizerError as error:
         raise ModelError(f"training failed: {str(error).rstrip('.')}.") from None
     return trained, nu_stages, choices, psle_caps
 
 
-def _train_method(method: str, demos, extra, seed: int,
-                  trained: Mapping[str, rec.Recognizer]) -> rec.Recognizer:
+def _train_method(
+    method: str, demos, extra, seed: int, trained: Mapping[str, rec.Recognizer]
+) -> rec.Recognizer:
     """One recognizer of kind ``method`` trained on ``demos`` with the
     default window (``extra``: unlabeled sequences for PSLH's H). The Bayes
     filter shares PSLE's libraries and the PSLH filter PSLH's state when
@@ -214,8 +260,9 @@ def _train_method(method: str, demos, extra, seed: int,
         return rec.PSLHComparison.train(demos, nu=nu0, unlabeled=extra)
     if method == "aann":
         # The model's events are the discretizer's strings, what featurize reads.
-        return rec.AANNComparison.train(demos, nu=nu0, featurize=cast(_Featurize, featurize),
-                                        is_action=is_action, seed=seed)
+        return rec.AANNComparison.train(
+            demos, nu=nu0, featurize=cast(_Featurize, featurize), is_action=is_action, seed=seed
+        )
     if method == "bayes":
         psle = cast("rec.PSLEComparison | None", trained.get("psle"))
         if psle is not None and psle_max_length(psle) is None:
@@ -229,8 +276,9 @@ def _train_method(method: str, demos, extra, seed: int,
     raise ModelError(f"unknown method {method!r}: choose from {', '.join(METHODS)}.")
 
 
-def _psle_by_cap(uncapped: rec.PSLEComparison, demos, psle_max_lengths
-                 ) -> dict[int | None, rec.PSLEComparison]:
+def _psle_by_cap(
+    uncapped: rec.PSLEComparison, demos, psle_max_lengths
+) -> dict[int | None, rec.PSLEComparison]:
     """PSLE at every cap of ``psle_max_lengths`` (longest hypothesis body),
     ``uncapped`` under None, in that order (None first)."""
     nu0 = DEFAULT_NU_STAGES * EVENTS_PER_STAGE
@@ -241,8 +289,15 @@ def _psle_by_cap(uncapped: rec.PSLEComparison, demos, psle_max_lengths
     return by_cap
 
 
-def _choose_settings(method: str, recognizer: rec.Recognizer, runs, nu_candidates, say,
-                     psle_caps, psle_run_score: str) -> tuple[rec.Recognizer, int | None, dict]:
+def _choose_settings(
+    method: str,
+    recognizer: rec.Recognizer,
+    runs,
+    nu_candidates,
+    say,
+    psle_caps,
+    psle_run_score: str,
+) -> tuple[rec.Recognizer, int | None, dict]:
     """Step two of :func:`_train_recognizers` for one method: its window
     (stages) or the filter's parameters chosen on the validation ``runs``
     (the defaults without any). Returns (the recognizer with them, nu_stages
@@ -259,12 +314,16 @@ def _choose_settings(method: str, recognizer: rec.Recognizer, runs, nu_candidate
 
 def _no_runs_choice(recognizer: rec.Recognizer, *names: str) -> dict:
     """The record of a filter's default parameters ``names`` (no validation runs)."""
-    return {**{name: getattr(recognizer, name) for name in names}, "validation_error": None,
-            "note": "no validation runs: the default parameters"}
+    return {
+        **{name: getattr(recognizer, name) for name in names},
+        "validation_error": None,
+        "note": "no validation runs: the default parameters",
+    }
 
 
-def _choose_bayes(recognizer: rec.BayesFilterComparison, runs, say
-                  ) -> tuple[rec.Recognizer, None, dict]:
+def _choose_bayes(
+    recognizer: rec.BayesFilterComparison, runs, say
+) -> tuple[rec.Recognizer, None, dict]:
     """The Bayes filter's switch probability and tempering: the pair of the
     grid (BAYES_SWITCH_CANDIDATES x BAYES_TEMPERING_CANDIDATES) with the
     lowest validation error."""
@@ -273,53 +332,71 @@ def _choose_bayes(recognizer: rec.BayesFilterComparison, runs, say
     say("choosing the Bayes filter's parameters on the validation runs")
     grid = [(s, t) for s in BAYES_SWITCH_CANDIDATES for t in BAYES_TEMPERING_CANDIDATES]
     passes = _evidence(recognizer, runs)
-    choice = choose(grid, runs, lambda p, v: _validation_error(
-        recognizer.with_parameters(switch_probability=p[0], tempering=p[1]), passes))
+    choice = choose(
+        grid,
+        runs,
+        lambda p, v: _validation_error(
+            recognizer.with_parameters(switch_probability=p[0], tempering=p[1]), passes
+        ),
+    )
     s, t = choice.value
-    record = {"switch_probability": s, "tempering": t,
-              "best_validation_error": choice.scores[choice.value],
-              "at_grid_edge": {"switch_probability": s in (
-                  BAYES_SWITCH_CANDIDATES[0], BAYES_SWITCH_CANDIDATES[-1]),
-                  "tempering": t in (BAYES_TEMPERING_CANDIDATES[0],
-                                     BAYES_TEMPERING_CANDIDATES[-1])},
-              "validation_error": {f"{a},{b}": e for (a, b), e in choice.scores.items()}}
+    record = {
+        "switch_probability": s,
+        "tempering": t,
+        "best_validation_error": choice.scores[choice.value],
+        "at_grid_edge": {
+            "switch_probability": s in (BAYES_SWITCH_CANDIDATES[0], BAYES_SWITCH_CANDIDATES[-1]),
+            "tempering": t in (BAYES_TEMPERING_CANDIDATES[0], BAYES_TEMPERING_CANDIDATES[-1]),
+        },
+        "validation_error": {f"{a},{b}": e for (a, b), e in choice.scores.items()},
+    }
     return recognizer.with_parameters(switch_probability=s, tempering=t), None, record
 
 
-def _choose_pslh_filter(recognizer: rec.PSLHFilter, runs, say
-                        ) -> tuple[rec.Recognizer, None, dict]:
+def _choose_pslh_filter(recognizer: rec.PSLHFilter, runs, say) -> tuple[rec.Recognizer, None, dict]:
     """The PSLH filter's switch probability (the validation runs' rate of
     skill changes, :func:`switch_rate`) and tempering (compass search over
     log2 of it, from FILTER_TEMPERING_START)."""
     if not runs:
-        return recognizer, None, _no_runs_choice(recognizer, "switch_probability", "tempering",
-                                                 "pseudo_count")
+        return (
+            recognizer,
+            None,
+            _no_runs_choice(recognizer, "switch_probability", "tempering", "pseudo_count"),
+        )
     say("choosing the PSLH filter's tempering on the validation runs")
     rate = switch_rate(runs)
     if rate is None:
-        raise ModelError("the validation runs hold no stages to choose the PSLH filter's "
-                         "switch probability on.")
+        raise ModelError(
+            "the validation runs hold no stages to choose the PSLH filter's switch probability on."
+        )
     sticky = recognizer.with_parameters(switch_probability=rate)
     passes = _evidence(sticky, runs)
     search = minimize_compass(
         lambda x: _validation_error(sticky.with_parameters(tempering=2.0 ** x[0]), passes),
-        FILTER_TEMPERING_START, FILTER_TEMPERING_STEP)
+        FILTER_TEMPERING_START,
+        FILTER_TEMPERING_STEP,
+    )
     tempering = 2.0 ** search.point[0]
-    record = {"switch_probability": rate, "tempering": tempering,
-              "pseudo_count": recognizer.pseudo_count,
-              "best_validation_error": search.score,
-              "switch_probability_from": "the validation runs' marks (skill changes per event)",
-              "search": "tempering: compass search over log2 (unbounded)",
-              "evaluations": len(search.evaluations),
-              "final_step": search.step[0],
-              "local_minimum": search.local_minimum,
-              "validation_error": {f"{2.0 ** x[0]:.6g}": e for x, e
-                                   in sorted(search.evaluations.items())}}
+    record = {
+        "switch_probability": rate,
+        "tempering": tempering,
+        "pseudo_count": recognizer.pseudo_count,
+        "best_validation_error": search.score,
+        "switch_probability_from": "the validation runs' marks (skill changes per event)",
+        "search": "tempering: compass search over log2 (unbounded)",
+        "evaluations": len(search.evaluations),
+        "final_step": search.step[0],
+        "local_minimum": search.local_minimum,
+        "validation_error": {
+            f"{2.0 ** x[0]:.6g}": e for x, e in sorted(search.evaluations.items())
+        },
+    }
     return sticky.with_parameters(tempering=tempering), None, record
 
 
-def _choose_psle(psle_caps, runs, nu_candidates, say, psle_run_score: str
-                 ) -> tuple[rec.Recognizer, int, dict]:
+def _choose_psle(
+    psle_caps, runs, nu_candidates, say, psle_run_score: str
+) -> tuple[rec.Recognizer, int, dict]:
     """PSLE's cap (longest hypothesis) and window together: for each cap of
     ``psle_caps`` the window with the lowest run score (the worst run's
     error, or the mean over the runs), then the cap whose best is lowest
@@ -336,51 +413,72 @@ def _choose_psle(psle_caps, runs, nu_candidates, say, psle_run_score: str
 
         by_length[length] = (candidate, choose(list(nu_candidates), runs, run_score))
     order = list(psle_caps)
-    length = min(order, key=lambda L: (by_length[L][1].scores[by_length[L][1].value],
-                                       order.index(L)))
+    length = min(
+        order, key=lambda L: (by_length[L][1].scores[by_length[L][1].value], order.index(L))
+    )
     recognizer, choice = by_length[length]
     nu = int(choice.value)
-    record = {"nu_stages": nu, "max_length": length,
-              "run_score": ("the worst validation run's error"
-                            if psle_run_score == "worst_run"
-                            else "the mean over the validation runs"),
-              "best_validation_error": choice.scores[choice.value],
-              "validation_runs_error": per_run[length][choice.value],
-              "validation_error": {str(k): e for k, e in choice.scores.items()},
-              "by_max_length": {
-                  str(L): {"nu_stages": int(c.value), "best_validation_error": c.scores[c.value]}
-                  for L, (_, c) in by_length.items()}}
+    record = {
+        "nu_stages": nu,
+        "max_length": length,
+        "run_score": (
+            "the worst validation run's error"
+            if psle_run_score == "worst_run"
+            else "the mean over the validation runs"
+        ),
+        "best_validation_error": choice.scores[choice.value],
+        "validation_runs_error": per_run[length][choice.value],
+        "validation_error": {str(k): e for k, e in choice.scores.items()},
+        "by_max_length": {
+            str(L): {"nu_stages": int(c.value), "best_validation_error": c.scores[c.value]}
+            for L, (_, c) in by_length.items()
+        },
+    }
     return recognizer.with_nu(nu * EVENTS_PER_STAGE), nu, record
 
 
-def _choose_window(method: str, recognizer: _WindowedKind, runs, nu_candidates, say
-                   ) -> tuple[rec.Recognizer, int, dict]:
+def _choose_window(
+    method: str, recognizer: _WindowedKind, runs, nu_candidates, say
+) -> tuple[rec.Recognizer, int, dict]:
     """A windowed recognizer's nu (stages): the candidate with the lowest
     mean validation error, or DEFAULT_NU_STAGES without validation runs."""
     if not runs:
-        record: dict[str, object] = {"nu_stages": DEFAULT_NU_STAGES, "validation_error": None,
-                  "note": "no validation runs: the default window"}
+        record: dict[str, object] = {
+            "nu_stages": DEFAULT_NU_STAGES,
+            "validation_error": None,
+            "note": "no validation runs: the default window",
+        }
         return recognizer.with_nu(DEFAULT_NU_STAGES * EVENTS_PER_STAGE), DEFAULT_NU_STAGES, record
     say(f"choosing nu for {method} on {len(runs)} validation runs")
     passes = _evidence(recognizer, runs)
-    choice = choose(list(nu_candidates), runs, lambda nu, v: _validation_error(
-        recognizer.with_nu(nu * EVENTS_PER_STAGE), passes))
+    choice = choose(
+        list(nu_candidates),
+        runs,
+        lambda nu, v: _validation_error(recognizer.with_nu(nu * EVENTS_PER_STAGE), passes),
+    )
     nu = int(choice.value)
-    record = {"nu_stages": nu, "best_validation_error": choice.scores[choice.value],
-              "validation_error": {str(k): e for k, e in choice.scores.items()}}
+    record = {
+        "nu_stages": nu,
+        "best_validation_error": choice.scores[choice.value],
+        "validation_error": {str(k): e for k, e in choice.scores.items()},
+    }
     return recognizer.with_nu(nu * EVENTS_PER_STAGE), nu, record
 
 
-def train_model(demonstrations: Mapping[str | None, Sequence[Recording]],
-                validation: Sequence[Recording] = (),
-                *, nu_candidates: Sequence[int] = NU_CANDIDATES_STAGES,
-                methods: Sequence[str] = METHODS, seed: int = 0,
-                thresholds: str | tuple[int, int] = "auto",
-                threshold_candidates: Sequence[tuple[int, int]] = THRESHOLD_CANDIDATES,
-                skills: Sequence[str] | None = None,
-                threshold_criterion: str = "worst",
-                psle_max_lengths: Sequence[int | None] = PSLE_MAX_LENGTH_CANDIDATES,
-                progress: Callable[[str], None] | None = None) -> RecognitionModel:
+def train_model(
+    demonstrations: Mapping[str | None, Sequence[Recording]],
+    validation: Sequence[Recording] = (),
+    *,
+    nu_candidates: Sequence[int] = NU_CANDIDATES_STAGES,
+    methods: Sequence[str] = METHODS,
+    seed: int = 0,
+    thresholds: str | tuple[int, int] = "auto",
+    threshold_candidates: Sequence[tuple[int, int]] = THRESHOLD_CANDIDATES,
+    skills: Sequence[str] | None = None,
+    threshold_criterion: str = "worst",
+    psle_max_lengths: Sequence[int | None] = PSLE_MAX_LENGTH_CANDIDATES,
+    progress: Callable[[str], None] | None = None,
+) -> RecognitionModel:
     """Train every recognizer on labelled demonstrations.
 
     ``demonstrations``: ``{skill: [recordings]}`` as from
@@ -414,8 +512,9 @@ def train_model(demonstrations: Mapping[str | None, Sequence[Recording]],
     with (docs/control.md).
     """
     if threshold_criterion not in ("worst", "mean"):
-        raise ModelError(f"unknown threshold criterion {threshold_criterion!r}: "
-                         "choose worst or mean.")
+        raise ModelError(
+            f"unknown threshold criterion {threshold_criterion!r}: choose worst or mean."
+        )
     # The worst criterion judges PSLE by its worst validation run too; the
     # mean criterion (khepera bench control's recipe) keeps the mean.
     psle_run_score = "worst_run" if threshold_criterion == "worst" else "mean"
@@ -423,48 +522,62 @@ def train_model(demonstrations: Mapping[str | None, Sequence[Recording]],
     labelled, unlabeled = _labelled_demonstrations(demonstrations, skills)
     skills = tuple(labelled)
     recorded = _recorded_discretizer(
-        [r for runs in labelled.values() for r in runs] + unlabeled + list(validation))
-    candidates, threshold_note = _threshold_pairs(thresholds, threshold_candidates,
-                                                  recorded, bool(validation))
+        [r for runs in labelled.values() for r in runs] + unlabeled + list(validation)
+    )
+    candidates, threshold_note = _threshold_pairs(
+        thresholds, threshold_candidates, recorded, bool(validation)
+    )
     inputs = _TrainingInputs(labelled, unlabeled, list(validation), skills, recorded.actions)
     selecting = [m for m in methods if m in THRESHOLD_METHODS] or list(methods)
-    train = functools.partial(_train_recognizers, nu_candidates=nu_candidates, seed=seed,
-                              psle_max_lengths=psle_max_lengths, psle_run_score=psle_run_score)
-    outcomes, events_of = _try_threshold_pairs(candidates, inputs, selecting, train, say,
-                                               threshold_criterion)
+    train = functools.partial(
+        _train_recognizers,
+        nu_candidates=nu_candidates,
+        seed=seed,
+        psle_max_lengths=psle_max_lengths,
+        psle_run_score=psle_run_score,
+    )
+    outcomes, events_of = _try_threshold_pairs(
+        candidates, inputs, selecting, train, say, threshold_criterion
+    )
     if outcomes:
         score, pair, trained, nu_stages, choices = min(
-            outcomes, key=lambda outcome: (outcome[0], candidates.index(outcome[1])))
+            outcomes, key=lambda outcome: (outcome[0], candidates.index(outcome[1]))
+        )
         shared = {m: (trained[m], nu_stages.get(m), choices[m]) for m in selecting}
     else:
         pair, shared = candidates[0], {}
     discretizer, demos, extra, runs = events_of.get(pair) or inputs.prepared(pair)
     trained, nu_stages, choices = train(demos, extra, runs, methods, say=say, shared=shared)
     if outcomes:
-        choices["thresholds"] = _thresholds_choice(pair, discretizer, selecting, outcomes,
-                                                   candidates, threshold_criterion)
+        choices["thresholds"] = _thresholds_choice(
+            pair, discretizer, selecting, outcomes, candidates, threshold_criterion
+        )
     elif threshold_note:
         choices["thresholds"] = {"chosen": list(pair), "note": threshold_note}
     training = _training_record(labelled, unlabeled, validation, recorded, discretizer, seed)
     return RecognitionModel(skills, discretizer, trained, nu_stages, choices, training)
 
 
-def _labelled_demonstrations(demonstrations: Mapping[str | None, Sequence[Recording]],
-                             skills: Sequence[str] | None
-                             ) -> tuple[dict[str, list[Recording]], list[Recording]]:
+def _labelled_demonstrations(
+    demonstrations: Mapping[str | None, Sequence[Recording]], skills: Sequence[str] | None
+) -> tuple[dict[str, list[Recording]], list[Recording]]:
     """({skill: recordings} of ``skills`` (default every skill, in order of
     appearance), the unlabeled recordings); ModelError when a skill has no
     demonstration or none names a skill."""
     labelled = {skill: list(runs) for skill, runs in demonstrations.items() if skill is not None}
     unlabeled = list(demonstrations.get(None, ()))
     if not labelled:
-        raise ModelError("no demonstration names a skill: record demonstrations with a "
-                         "skill (the header's skill field) to train on.")
+        raise ModelError(
+            "no demonstration names a skill: record demonstrations with a "
+            "skill (the header's skill field) to train on."
+        )
     if skills is not None:
         missing = [s for s in skills if s not in labelled]
         if missing:
-            raise ModelError(f"no demonstration of skill {missing[0]!r} (the demonstrations "
-                             f"show {', '.join(map(str, labelled))}).")
+            raise ModelError(
+                f"no demonstration of skill {missing[0]!r} (the demonstrations "
+                f"show {', '.join(map(str, labelled))})."
+            )
         labelled = {skill: labelled[skill] for skill in skills}
     return labelled, unlabeled
 
@@ -481,8 +594,9 @@ def _recorded_discretizer(recordings: Sequence[Recording]) -> Discretizer:
     return recorded
 
 
-def _threshold_pairs(thresholds, threshold_candidates, recorded: Discretizer,
-                     validating: bool) -> tuple[list[tuple[int, int]], str | None]:
+def _threshold_pairs(
+    thresholds, threshold_candidates, recorded: Discretizer, validating: bool
+) -> tuple[list[tuple[int, int]], str | None]:
     """The (medium, close) pairs to try, as :func:`train_model`'s
     ``thresholds`` says, and the model's note when "auto" has no validation
     runs to choose on (None otherwise)."""
@@ -513,16 +627,18 @@ class _TrainingInputs:
             discretizer = Discretizer(thresholds=tuple(pair), actions=self.actions)
         except ConfigError as error:
             raise ModelError(f"thresholds {pair}: {str(error).rstrip('.')}.") from None
-        demos = {skill: [discretizer.events(r.stages) for r in runs]
-                 for skill, runs in self.labelled.items()}
+        demos = {
+            skill: [discretizer.events(r.stages) for r in runs]
+            for skill, runs in self.labelled.items()
+        }
         extra = [discretizer.events(r.stages) for r in self.unlabeled]
-        runs = [(discretizer.events(r.stages), template(r, self.skills))
-                for r in self.validation]
+        runs = [(discretizer.events(r.stages), template(r, self.skills)) for r in self.validation]
         return discretizer, demos, extra, runs
 
 
-def _try_threshold_pairs(candidates, inputs: _TrainingInputs, selecting, train, say,
-                         threshold_criterion: str) -> tuple[list[tuple], dict]:
+def _try_threshold_pairs(
+    candidates, inputs: _TrainingInputs, selecting, train, say, threshold_criterion: str
+) -> tuple[list[tuple], dict]:
     """With more than one candidate pair: the ``selecting`` methods trained
     at each and scored (the worst or the mean of their best validation
     errors). Returns ([(score, pair, recognizers, nu_stages, choices)], the
@@ -534,38 +650,52 @@ def _try_threshold_pairs(candidates, inputs: _TrainingInputs, selecting, train, 
     for pair in candidates:
         events_of[pair] = discretizer, demos, extra, runs = inputs.prepared(pair)
         trained, nu_stages, choices = train(
-            demos, extra, runs, selecting,
-            say=lambda m, p=pair: say(f"thresholds {p[0]}, {p[1]}: {m}"))
+            demos,
+            extra,
+            runs,
+            selecting,
+            say=lambda m, p=pair: say(f"thresholds {p[0]}, {p[1]}: {m}"),
+        )
         errors = [choices[m]["best_validation_error"] for m in selecting]
         score = float(max(errors) if threshold_criterion == "worst" else np.mean(errors))
         outcomes.append((score, pair, trained, nu_stages, choices))
     return outcomes, events_of
 
 
-def _thresholds_choice(pair, discretizer: Discretizer, selecting, outcomes, candidates,
-                       threshold_criterion: str) -> dict:
+def _thresholds_choice(
+    pair, discretizer: Discretizer, selecting, outcomes, candidates, threshold_criterion: str
+) -> dict:
     """The model's record of the threshold pair chosen among ``outcomes``."""
     return {
         "chosen": list(pair),
         "chosen_mm": [round(d, 1) for d in discretizer.threshold_distances_mm()],
         "by": list(selecting),
-        "criterion": ("the worst of the methods' best validation errors"
-                      if threshold_criterion == "worst"
-                      else "the mean of the methods' best validation errors"),
+        "criterion": (
+            "the worst of the methods' best validation errors"
+            if threshold_criterion == "worst"
+            else "the mean of the methods' best validation errors"
+        ),
         "validation_error": {f"{p[0]},{p[1]}": s for s, p, *_ in outcomes},
-        "by_method": {f"{p[0]},{p[1]}": {m: c[m]["best_validation_error"] for m in selecting}
-                      for _, p, _, _, c in outcomes},
+        "by_method": {
+            f"{p[0]},{p[1]}": {m: c[m]["best_validation_error"] for m in selecting}
+            for _, p, _, _, c in outcomes
+        },
         "candidates_mm": [list(c) for c in THRESHOLD_DISTANCES_MM]
-        if list(candidates) == list(dict.fromkeys(THRESHOLD_CANDIDATES)) else None}
+        if list(candidates) == list(dict.fromkeys(THRESHOLD_CANDIDATES))
+        else None,
+    }
 
 
-def _training_record(labelled, unlabeled, validation, recorded: Discretizer,
-                     discretizer: Discretizer, seed: int) -> dict:
+def _training_record(
+    labelled, unlabeled, validation, recorded: Discretizer, discretizer: Discretizer, seed: int
+) -> dict:
     """The model's ``training`` record: what it was trained on (files and
     stages per skill, unlabeled and validation), the thresholds, the seed."""
     return {
-        "skills": {skill: {"files": len(runs_), "stages": sum(len(r) for r in runs_)}
-                   for skill, runs_ in labelled.items()},
+        "skills": {
+            skill: {"files": len(runs_), "stages": sum(len(r) for r in runs_)}
+            for skill, runs_ in labelled.items()
+        },
         "unlabeled": {"files": len(unlabeled), "stages": sum(len(r) for r in unlabeled)},
         "validation": {"files": len(validation), "stages": sum(len(r) for r in validation)},
         "recorded_thresholds": list(recorded.thresholds),
