@@ -51,7 +51,7 @@ from __future__ import annotations
 import math
 import random
 from dataclasses import asdict, dataclass
-from typing import Callable, Iterable, Iterator, Sequence
+from collections.abc import Callable, Iterable, Iterator, Sequence
 
 from khepera.errors import ConfigError
 from khepera.events import DEFAULT_ACTIONS, TELEOP_KEYS
@@ -211,7 +211,7 @@ class Polyline:
         (ax, ay), (bx, by) = self.point_at(s - 1.0), self.point_at(s + 1.0)
         return math.atan2(by - ay, bx - ax)
 
-    def sub(self, s0: float, s1: float) -> "Polyline":
+    def sub(self, s0: float, s1: float) -> Polyline:
         """The part between arc lengths s0 < s1."""
         inner = [p for p, s in zip(self.points, self._starts) if s0 < s < s1]
         return Polyline([self.point_at(s0), *inner, self.point_at(s1)])
@@ -233,7 +233,7 @@ class Route:
     entrance: tuple[float, float]
 
     @classmethod
-    def from_walls(cls, walls: Sequence[Segment]) -> "Route":
+    def from_walls(cls, walls: Sequence[Segment]) -> Route:
         vertical = tuple(_centred(walls, x, y, 0.0) for x, y in _VERTICAL_SAMPLES)
         horizontal = tuple(_centred(walls, x, y, math.pi / 2) for x, y in _HORIZONTAL_SAMPLES)
         turn = _intersection(*vertical, *horizontal)
@@ -320,7 +320,7 @@ class Style:
     exit_either_way: bool = False
 
     @classmethod
-    def draw(cls, rng: random.Random, name: str = "steady") -> "Style":
+    def draw(cls, rng: random.Random, name: str = "steady") -> Style:
         """One run's habits of the person ``name`` (:data:`STYLES`). The
         ``steady`` person's draws are the first of the ``casual`` one's, so
         a seed gives both the same base habits."""

@@ -241,7 +241,10 @@ def test_a_reset_that_keeps_only_the_history_is_caught_on_the_events_after_it():
     # first prediction after it, made from the kept history (a0 after o1),
     # is right where a fresh one has no history to predict from.
     events = ["a0", "o0", "a1", "o1"] * 3
-    make = lambda: ForgetsHistory(trained("psle").libraries, nu=6)
+
+    def make() -> ForgetsHistory:
+        return ForgetsHistory(trained("psle").libraries, nu=6)
+
     assert make().lambdas() == {skill: 1 / 3 for skill in make().skills}
     with pytest.raises(
         AssertionError,

@@ -296,7 +296,7 @@ def test_arbitrary_bytes_are_a_recording_error(content):
             open_recording(path)
 
 
-@functools.lru_cache(maxsize=None)
+@functools.cache
 def _small_recording():
     stages = [_stage(k, marks=frozenset({"load"})) for k in range(4)]
     with tempfile.TemporaryDirectory() as directory:

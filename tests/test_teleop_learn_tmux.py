@@ -71,7 +71,7 @@ def test_teach_hand_over_take_back_and_quit_in_a_real_terminal(pane_factory, tmp
     autonomous = sorted(recording.autonomous)
     assert len(autonomous) >= 10
     assert autonomous == list(range(autonomous[0], autonomous[-1] + 1))  # one hand-over
-    assert all(not i in recording.autonomous for i in range(autonomous[0]))
+    assert all(i not in recording.autonomous for i in range(autonomous[0]))
     model = RecognitionModel.load(tmp_path / "m.json")
     assert model.to_dict() == train_from_recordings([recording]).to_dict()
     # The model loads where trained models load: recognize runs with it.

@@ -45,7 +45,7 @@ import random
 from dataclasses import dataclass, field
 from datetime import datetime, timezone
 from pathlib import Path
-from typing import Callable, Sequence
+from collections.abc import Callable, Sequence
 
 from khepera.errors import ConfigError
 from khepera.recording import Recorder
