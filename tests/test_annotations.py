@@ -28,8 +28,6 @@ NOT_YET = {
     "khepera/app/dataset.py",
     "khepera/app/bench/control.py",
     "khepera/app/commands/learn.py",
-    "khepera/app/commands/record_teacher.py",
-    "khepera/app/commands/bench.py",
 }
 
 

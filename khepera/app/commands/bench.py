@@ -14,21 +14,24 @@ import json
 import shlex
 import sys
 from collections.abc import Callable
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 from khepera.app.bench import run_metadata
 from khepera.app.cli import _discover
+
+if TYPE_CHECKING:
+    from khepera.app.options import Subparsers
 
 
 class _RecordingSubParsers(argparse._SubParsersAction):
     """The subparsers action that also keeps the words after ``bench`` as typed."""
 
-    def __call__(self, parser, namespace, values, option_string=None):  # type: ignore[override]
+    def __call__(self, parser, namespace, values, option_string=None):
         namespace.bench_argv = list(values)
         super().__call__(parser, namespace, values, option_string)
 
 
-def register(subparsers) -> None:
+def register(subparsers: Subparsers) -> None:
     parser = subparsers.add_parser(
         "bench",
         help="run a benchmark (never timed in CI)",
@@ -40,7 +43,12 @@ def register(subparsers) -> None:
         func = sub.get_default("func")
         if func is not None and any(a.dest == "json" for a in sub._actions):
             sub.set_defaults(func=with_meta(func))
-    parser.set_defaults(func=lambda args: (parser.print_help(), 2)[1])
+
+    def usage(args: argparse.Namespace) -> int:
+        parser.print_help()
+        return 2
+
+    parser.set_defaults(func=usage)
 
 
 def with_meta(func: Callable[[argparse.Namespace], Any]) -> Callable[[argparse.Namespace], Any]:

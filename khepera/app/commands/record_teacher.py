@@ -10,15 +10,20 @@ and minutes of each were recorded beside the paper's minutes.
 
 from __future__ import annotations
 
+import argparse
 import sys
 import time
 from pathlib import Path
+from typing import TYPE_CHECKING, Literal
 
 from khepera.app.commands._args import non_negative, seed
 from khepera.errors import ConfigError
 
+if TYPE_CHECKING:
+    from khepera.app.options import Subparsers
 
-def register(subparsers) -> None:
+
+def register(subparsers: Subparsers) -> None:
     parser = subparsers.add_parser(
         "record-teacher",
         help="record the paper's demonstration set from the scripted teachers",
@@ -84,7 +89,7 @@ def _check_outdir(outdir: Path, force: bool) -> None:
         )
 
 
-def run(args) -> int:
+def run(args: argparse.Namespace) -> int:
     from rich.console import Console
     from rich.progress import BarColumn, Progress, TextColumn, TimeElapsedColumn
     from rich.table import Table
@@ -144,12 +149,13 @@ def run(args) -> int:
         f"{', style ' + args.style if args.style != 'steady' else ''}"
         f"{', quick' if args.quick else ''})"
     )
-    for name, justify in (
+    columns: tuple[tuple[str, Literal["left", "right"]], ...] = (
         ("set", "left"),
         ("runs", "right"),
         ("minutes", "right"),
         ("paper minutes", "right"),
-    ):
+    )
+    for name, justify in columns:
         table.add_column(name, justify=justify)
     for key, runs in manifest["counts"].items():
         minutes = manifest["minutes"][key]
