@@ -27,7 +27,6 @@ NOT_YET = {
     "khepera/app/bench/report.py",
     "khepera/app/dataset.py",
     "khepera/app/bench/control.py",
-    "khepera/app/commands/learn.py",
 }
 
 

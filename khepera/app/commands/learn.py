@@ -30,13 +30,26 @@ N`` trains on the same demonstrations, so the results do too.
 
 from __future__ import annotations
 
+import argparse
 import json
 import random
+from collections.abc import Callable, Sequence
 from datetime import datetime, timezone
 from pathlib import Path
+from typing import TYPE_CHECKING, Any
 
 from khepera.app.commands._args import positive, seed
 from khepera.errors import ConfigError
+
+if TYPE_CHECKING:
+    from fakes.simulator import Simulator
+    from fakes.teacher import Teacher
+    from fakes.world import World
+    from khepera.app.dataset import Recipe
+    from khepera.app.live import Autopilot, LiveLearner
+    from khepera.app.options import Subparsers
+    from khepera.app.recognition import RecognitionModel
+    from khepera.stage import Stage
 
 LESSONS = ("load", "corridor", "unload")
 #: The simulated robot of every lesson: the load-transport-unload arena, virtual time.
@@ -44,7 +57,7 @@ SIM_TEMPLATE = "sim://?arena=ltu&seed={seed}&realtime=0"
 RATE_HZ = 10.0
 
 
-def register(subparsers) -> None:
+def register(subparsers: Subparsers) -> None:
     parser = subparsers.add_parser(
         "learn",
         help="learn live from the scripted teacher, then let the robot drive",
@@ -118,7 +131,7 @@ class Outcome:
     a load or unload finished after the take-over (``hand_events_before``:
     the person's events up to then)."""
 
-    def __init__(self, world):
+    def __init__(self, world: Callable[[], World]):
         self._world = world
         self.hand_events_before = 0
 
@@ -145,7 +158,7 @@ class Lesson:
     """A sensor-motor loop controller: the teacher's demonstration, then the
     robot alone for ``takeover`` stages (``teacher=None``: the robot alone)."""
 
-    def __init__(self, teacher, pilot, takeover: int, outcome: Outcome):
+    def __init__(self, teacher: Teacher | None, pilot: Autopilot, takeover: int, outcome: Outcome):
         self.teacher = teacher
         self.pilot = pilot
         self.takeover = takeover
@@ -156,9 +169,10 @@ class Lesson:
         self.stopped = 0  # stages PSL had nothing to predict
         self._teaching = teacher is not None
 
-    def next_action(self, last):
+    def next_action(self, last: Stage | None) -> tuple[int, int] | None:
         predicted = self.pilot.step(last)
         if self._teaching:
+            assert self.teacher is not None  # teaching: a lesson has its teacher
             action = self.teacher.next_action(last)
             if action is not None:
                 self.autonomous = False
@@ -204,8 +218,8 @@ def run_lessons(
     takeover_s: float = 30.0,
     task_s: float = 240.0,
     record_dir: Path | None = None,
-    lessons=LESSONS,
-):
+    lessons: Sequence[str] = LESSONS,
+) -> tuple[LiveLearner, dict[str, Any]]:
     """Teach, let the robot drive, try the task: (learner, report dict)."""
     from fakes.teacher import SKILLS, Teacher
     from khepera.app.live import Autopilot, LiveLearner
@@ -218,11 +232,11 @@ def run_lessons(
     pilot = Autopilot(learner)
     url = SIM_TEMPLATE.format(seed=seed)
     session = datetime.now(timezone.utc).isoformat(timespec="milliseconds")
-    report = {"seed": seed, "lessons": [], "task": None}
+    report: dict[str, Any] = {"seed": seed, "lessons": [], "task": None}
     parts = list(lessons) + [None]
     for part, skill in enumerate(parts, start=1):
         with Khepera(url) as robot:
-            simulator = robot.port.simulator
+            simulator: Simulator = robot.port.simulator  # type: ignore[attr-defined]  # sim://
             world = lambda: simulator.world  # noqa: E731 (synced to now)
             outcome = Outcome(world)
             if skill is not None:
@@ -281,7 +295,7 @@ def run_lessons(
     return learner, report
 
 
-def lesson_recipe(lessons: int):
+def lesson_recipe(lessons: int) -> Recipe:
     """The demonstrations of ``--lessons N``: N of each skill, one
     whole-task run, three whole-task runs to choose on, no test runs."""
     from khepera.app.dataset import Recipe
@@ -297,8 +311,13 @@ def lesson_recipe(lessons: int):
 
 
 def run_lesson_set(
-    seed: int, lessons: int, test_seeds, *, record_dir: Path | None = None, say=lambda message: None
-):
+    seed: int,
+    lessons: int,
+    test_seeds: Sequence[int],
+    *,
+    record_dir: Path | None = None,
+    say: Callable[[str], None] = lambda message: None,
+) -> tuple[RecognitionModel, dict[str, Any]]:
     """Teach ``lessons`` demonstrations per skill (:func:`lesson_recipe`),
     train, try the whole task on ``test_seeds``: (model, report dict)."""
     import tempfile
@@ -331,7 +350,7 @@ def run_lesson_set(
     return model, report
 
 
-def run(args) -> int:
+def run(args: argparse.Namespace) -> int:
     if not args.teacher:
         raise ConfigError(
             "learn needs --teacher (the scripted teacher on the simulated robot); "
