@@ -23,9 +23,7 @@ NOT_YET = {
     "khepera/app/control.py",
     "khepera/app/control",
     "khepera/app/calibration.py",
-    "khepera/app/bench/judge.py",
     "khepera/app/bench/report.py",
-    "khepera/app/dataset.py",
     "khepera/app/bench/control.py",
 }
 

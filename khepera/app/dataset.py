@@ -46,6 +46,7 @@ from dataclasses import dataclass, field
 from datetime import datetime, timezone
 from pathlib import Path
 from collections.abc import Callable, Sequence
+from typing import TYPE_CHECKING
 
 from khepera.errors import ConfigError
 from khepera.recording import Recorder
@@ -53,6 +54,9 @@ from khepera.robot import Khepera
 from khepera.stream import SensorMotorLoop, StageLog, StreamStats
 
 from fakes.teacher import SKILLS, STYLES, Teacher
+
+if TYPE_CHECKING:
+    from fakes.simulator import Simulator
 
 #: Version of the recipe below: bump it when a change alters the recordings.
 RECIPE_VERSION = 1
@@ -240,7 +244,7 @@ def run_demonstration(
         raise ConfigError(f"a demonstration seed must be an integer >= 0, not {seed!r}.")
     url = sim_url(seed, noise, arena)
     with Khepera(url) as robot:
-        simulator = robot.port.simulator
+        simulator: Simulator = robot.port.simulator  # type: ignore[attr-defined]  # sim://
         teacher = Teacher(
             demonstration,
             lambda: simulator.world,

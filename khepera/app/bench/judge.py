@@ -6,6 +6,13 @@ the benchmark's: the controllers never import it."""
 from __future__ import annotations
 
 import math
+from collections.abc import Callable
+from typing import TYPE_CHECKING
+
+if TYPE_CHECKING:
+    from fakes.teacher import Polyline, Teacher
+    from fakes.world import World
+    from khepera.stage import Stage
 
 #: Seconds without moving (10 mm, 0.1 rad) that count as one stuck episode.
 STUCK_S = 5.0
@@ -24,7 +31,7 @@ def _free_cylinder(w):
     return min(free, key=lambda c: math.hypot(c.x - x, c.y - y))
 
 
-def region_skill(world) -> str:
+def region_skill(world: Callable[[], World]) -> str:
     """The skill of the region the robot is in (the oracle's gate): ``world``
     is a zero-argument callable returning the simulated world."""
     w = world()
@@ -46,13 +53,18 @@ class Judge:
     or "task". ``budget``: stages, or None."""
 
     def __init__(
-        self, scenario: str, world, teacher=None, budget: int | None = None, rate_hz: float = 10.0
+        self,
+        scenario: str,
+        world: Callable[[], World],
+        teacher: Teacher | None = None,
+        budget: int | None = None,
+        rate_hz: float = 10.0,
     ):
         self.rate_hz = float(rate_hz)
         self.scenario = scenario
         self.world = world
         self.budget = budget
-        self.path = getattr(teacher, "_corridor_path", None)
+        self.path: Polyline | None = getattr(teacher, "_corridor_path", None)
         w = world()
         self.unload_region = w.arena.region("unload")
         self.start_carrying = w.carrying
@@ -70,7 +82,7 @@ class Judge:
         self.finished = False
         self.ended = "budget"
 
-    def on_stage(self, stage) -> None:
+    def on_stage(self, stage: Stage) -> None:
         from fakes.teacher import wall_clearance
 
         w = self.world()
@@ -117,6 +129,7 @@ class Judge:
         if s == "load":
             done = self.loaded
         elif s.startswith("corridor"):
+            assert self.path is not None, "a corridor run is judged against its teacher's path"
             x, y, _ = w.pose
             along = self.path.project(x, y)
             px, py = self.path.point_at(along)
