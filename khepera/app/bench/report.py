@@ -18,9 +18,14 @@ import sys
 import tempfile
 from collections.abc import Iterable
 from pathlib import Path
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 from khepera.errors import ConfigError
+
+if TYPE_CHECKING:
+    import argparse
+
+    from khepera.app.options import Subparsers
 
 BENCHMARKS = ("recognition", "control", "control-ablation", "psl", "sim", "loop", "faults", "live")
 DEFAULT_OUTPUT = "docs/results.md"
@@ -89,7 +94,7 @@ typed, the commit (`git describe`) and the date.
 """
 
 
-def register(subparsers) -> None:
+def register(subparsers: Subparsers) -> None:
     parser = subparsers.add_parser(
         "report",
         help="write docs/results.md from the benchmarks' JSON files",
@@ -238,8 +243,8 @@ def _provenance(files: Iterable[tuple[str, dict]], seeds: str | None = None) -> 
         lines.append("Commands: " + ", ".join(f"`{c}`" for c in commands) + ".")
     if seeds:
         lines.append(f"Seeds: {seeds}.")
-    loads = [(data.get("meta") or {}).get("load_average") for _, data in files]
-    loads = [load for load in loads if isinstance(load, (int, float))]
+    reported = [(data.get("meta") or {}).get("load_average") for _, data in files]
+    loads = [load for load in reported if isinstance(load, (int, float))]
     lines.append(
         "Commit: "
         + ", ".join(f"`{c}`" for c in commits)
@@ -632,13 +637,13 @@ def _control_group(seeds: tuple, setting: str, members: list[tuple[str, dict]]) 
     detail = []
     for kind in kinds:
         for scenario in scenarios:
-            cells = [data["controllers"].get(kind, {}).get(scenario) for _, data in members]
-            if not any(cells):
+            results = [data["controllers"].get(kind, {}).get(scenario) for _, data in members]
+            if not any(results):
                 continue
             detail.append(
                 [_CONTROL_LABELS.get(kind, kind), scenario]
                 + [
-                    " / ".join("-" if c is None else _f(c.get(key), 2) for c in cells)
+                    " / ".join("-" if c is None else _f(c.get(key), 2) for c in results)
                     for key in (
                         "median_time_s",
                         "wall_contacts_per_run",
@@ -1066,7 +1071,7 @@ def _live(files: list[tuple[str, dict]]) -> str:
 # --- commands ---------------------------------------------------------------------
 
 
-def run_report(args) -> int:
+def run_report(args: argparse.Namespace) -> int:
     page = render(load(args.dir))
     output = Path(args.output)
     if args.check:
@@ -1089,7 +1094,7 @@ def run_report(args) -> int:
     return 0
 
 
-def run_all(args) -> int:
+def run_all(args: argparse.Namespace) -> int:
     runs = QUICK_RUNS if args.quick else RUNS
     if args.only:
         wanted = {name.strip() for name in args.only.split(",") if name.strip()}
