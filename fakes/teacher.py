@@ -52,12 +52,16 @@ import math
 import random
 from dataclasses import asdict, dataclass
 from collections.abc import Callable, Iterable, Iterator, Sequence
+from typing import TYPE_CHECKING, Any, cast
 
 from khepera.errors import ConfigError
 from khepera.events import DEFAULT_ACTIONS, TELEOP_KEYS
 from khepera.stage import Stage
 
 from fakes.arena import ROBOT_RADIUS, Pose, Region, Segment, point_segment_distance
+
+if TYPE_CHECKING:
+    from fakes.world import World
 
 __all__ = [
     "SKILLS",
@@ -234,8 +238,12 @@ class Route:
 
     @classmethod
     def from_walls(cls, walls: Sequence[Segment]) -> Route:
-        vertical = tuple(_centred(walls, x, y, 0.0) for x, y in _VERTICAL_SAMPLES)
-        horizontal = tuple(_centred(walls, x, y, math.pi / 2) for x, y in _HORIZONTAL_SAMPLES)
+        # Two points per arm, as there are two samples of each.
+        Line = tuple[tuple[float, float], tuple[float, float]]
+        vertical = cast(Line, tuple(_centred(walls, x, y, 0.0) for x, y in _VERTICAL_SAMPLES))
+        horizontal = cast(
+            Line, tuple(_centred(walls, x, y, math.pi / 2) for x, y in _HORIZONTAL_SAMPLES)
+        )
         turn = _intersection(*vertical, *horizontal)
         return cls(vertical, horizontal, turn, cls._on(horizontal, x=_ROOM_ENTRANCE_X))
 
@@ -244,6 +252,7 @@ class Route:
         (x1, y1), (x2, y2) = line
         if y is not None:
             return (x1 + (y - y1) * (x2 - x1) / (y2 - y1), y)
+        assert x is not None, "a point on the line is asked for by its x or its y"
         return (x, y1 + (x - x1) * (y2 - y1) / (x2 - x1))
 
     def vertical_at(self, y: float) -> tuple[float, float]:
@@ -326,7 +335,7 @@ class Style:
         a seed gives both the same base habits."""
         if name not in STYLES:
             raise ConfigError(f"teacher: unknown style {name!r}; known: {', '.join(STYLES)}.")
-        base = dict(
+        base: dict[str, Any] = dict(
             lookahead_mm=rng.uniform(70.0, 110.0),
             arc_threshold_deg=rng.uniform(4.0, 8.0),
             spin_threshold_deg=rng.uniform(30.0, 45.0),
@@ -402,7 +411,7 @@ class Teacher:
     def __init__(
         self,
         demonstration: str,
-        world,
+        world: Callable[[], World] | World,
         rng: random.Random,
         *,
         rate_hz: float = 10.0,
@@ -426,7 +435,7 @@ class Teacher:
                 f"teacher: corridor direction must be 'up' or 'down', not {direction!r}."
             )
         self.demonstration = demonstration
-        self._world = world if callable(world) else (lambda: world)
+        self._world: Callable[[], World] = world if callable(world) else (lambda: world)
         self.rng = rng
         self.rate_hz = float(rate_hz)
         self.short = bool(short)
@@ -595,10 +604,10 @@ class Teacher:
         self,
         name: str,
         path: Polyline,
-        done: Callable[[object], bool],
+        done: Callable[[World], bool],
         marks: MarkRule,
         bound_s: float,
-        aim: Callable[[object], tuple] | None = None,
+        aim: Callable[[World], tuple] | None = None,
     ) -> Iterator[tuple[tuple[int, int], frozenset]]:
         """Follow ``path`` until ``done(world)``; ``aim(world)`` (a point)
         replaces the look-ahead point once it returns one."""
@@ -622,8 +631,8 @@ class Teacher:
     def _creep(
         self,
         name: str,
-        done: Callable[[object], bool],
-        aim: Callable[[object], tuple],
+        done: Callable[[World], bool],
+        aim: Callable[[World], tuple],
         marks: MarkRule,
         bound_s: float,
     ):
@@ -666,7 +675,7 @@ class Teacher:
     def _turn_to(
         self,
         name: str,
-        heading: Callable[[object], float] | float,
+        heading: Callable[[World], float] | float,
         marks: MarkRule,
         direction: int = 0,
         bound_s: float = 20.0,

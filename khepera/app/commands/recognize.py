@@ -144,6 +144,7 @@ def run_live(args: argparse.Namespace, driver: str) -> int:
 
                 if simulator is None or simulator.world is None:
                     raise ConfigError("--driver teacher needs a simulated world (arena=ltu).")
+                assert world is not None  # made above, as there is a simulator
                 controller = Teacher("task", world, random.Random(f"recognize:{args.seed}"))
             else:
                 from khepera.app.control import controller_for
