@@ -23,7 +23,6 @@ NOT_YET = {
     "khepera/app/control.py",
     "khepera/app/control",
     "khepera/app/calibration.py",
-    "khepera/app/bench/control.py",
 }
 
 

@@ -57,7 +57,9 @@ import random
 import statistics
 import sys
 import tempfile
+from collections.abc import Callable, Collection, Sequence
 from dataclasses import dataclass, field
+from typing import TYPE_CHECKING
 
 from khepera.app.bench.judge import (  # noqa: F401
     CONTACT_MM,
@@ -69,6 +71,14 @@ from khepera.app.bench.judge import (  # noqa: F401
     region_skill,
 )
 from khepera.errors import ConfigError
+
+if TYPE_CHECKING:
+    import argparse
+
+    from fakes.simulator import Simulator
+    from khepera.app.dataset import Recipe
+    from khepera.app.options import Subparsers
+    from khepera.app.recognition import RecognitionModel
 
 SCENARIOS = ("load", "corridor_up", "corridor_down", "unload", "task")
 CONTROLLERS = ("teacher", "flat", "per_skill", "gated", "gated_oracle")
@@ -84,7 +94,7 @@ _SKILL_OF = {
 }
 
 
-def register(subparsers) -> None:
+def register(subparsers: Subparsers) -> None:
     parser = subparsers.add_parser(
         "control",
         help="task success of PSL controllers on the simulated robot",
@@ -239,14 +249,14 @@ def first_demonstrations(demos: dict, per_skill: int | None) -> dict:
 
 def train(
     seed: int,
-    say=lambda m: None,
-    thresholds="auto",
-    recipe=None,
+    say: Callable[[str], None] = lambda m: None,
+    thresholds: str | tuple[int, int] = "auto",
+    recipe: Recipe | None = None,
     *,
     noise: float = 1.0,
     style: str = "steady",
-    per_skill=(None,),
-):
+    per_skill: Sequence[int | None] = (None,),
+) -> tuple[RecognitionModel | list[RecognitionModel], set[int]]:
     """Record the demonstration set of dataset seed ``seed`` (the paper's
     recipe without test runs, or ``recipe``; the simulator's sensor noise
     scaled by ``noise``, the teacher playing the person ``style``) and train
@@ -278,7 +288,13 @@ def train(
     return models, seeds
 
 
-def train_on(demos: dict, validation: list, seed: int, say=lambda m: None, thresholds="auto"):
+def train_on(
+    demos: dict,
+    validation: list,
+    seed: int,
+    say: Callable[[str], None] = lambda m: None,
+    thresholds: str | tuple[int, int] = "auto",
+) -> RecognitionModel:
     """The benchmark's model from demonstrations ``{skill: [Recording]}``
     (None: the whole-task runs) and validation runs: PSLH, PSLE and the
     Bayes filter, thresholds chosen on the validation runs, and the control
@@ -346,10 +362,10 @@ def run_one(
     scenario: str,
     seed: int,
     kind: str,
-    model=None,
+    model: RecognitionModel | None = None,
     budget: int | None = None,
     hands: bool = True,
-    without=frozenset(),
+    without: Collection[str] = frozenset(),
     noise: float = 1.0,
     style: str = "steady",
 ) -> Outcome:
@@ -366,7 +382,7 @@ def run_one(
     direction = scenario.split("_")[1] if scenario.startswith("corridor") else None
     url = sim_url(seed, noise) + ("" if hands else "&hands=0")
     with Khepera(url) as robot:
-        simulator = robot.port.simulator
+        simulator: Simulator = robot.port.simulator  # type: ignore[attr-defined]  # sim://
         world = lambda: simulator.world  # noqa: E731
         teacher = Teacher(
             demonstration,
@@ -387,6 +403,7 @@ def run_one(
                 model, "gated_oracle", oracle=lambda: region_skill(world), without=without
             )
         else:
+            assert model is not None, "a PSL controller runs a trained model"
             controller = controller_for(
                 model, "gated", start=start_phase(model, scenario), without=without
             )
@@ -410,7 +427,7 @@ def run_one(
     )
 
 
-def start_phase(model, scenario: str) -> int | None:
+def start_phase(model: RecognitionModel, scenario: str) -> int | None:
     """The phase of the whole task (the model's task order, e.g. corridor,
     load, corridor, unload) in which ``scenario`` starts: the task at its
     beginning, a skill at its phase (``corridor_down``: the corridor after
@@ -558,14 +575,14 @@ def _summaries(per) -> dict:
 
 
 def benchmark(
-    seeds,
-    controllers=CONTROLLERS,
-    scenarios=SCENARIOS,
-    model=None,
-    training_seeds=frozenset(),
-    say=lambda m: None,
+    seeds: Sequence[int],
+    controllers: Sequence[str] = CONTROLLERS,
+    scenarios: Sequence[str] = SCENARIOS,
+    model: RecognitionModel | None = None,
+    training_seeds: Collection[int] = frozenset(),
+    say: Callable[[str], None] = lambda m: None,
     hands: bool = True,
-    without=frozenset(),
+    without: Collection[str] = frozenset(),
     jobs: int = 1,
     noise: float = 1.0,
     style: str = "steady",
@@ -607,15 +624,15 @@ def benchmark(
 
 
 def ablation(
-    seeds,
-    controllers=CONTROLLERS,
-    scenarios=SCENARIOS,
-    model=None,
-    training_seeds=frozenset(),
-    say=lambda m: None,
+    seeds: Sequence[int],
+    controllers: Sequence[str] = CONTROLLERS,
+    scenarios: Sequence[str] = SCENARIOS,
+    model: RecognitionModel | None = None,
+    training_seeds: Collection[int] = frozenset(),
+    say: Callable[[str], None] = lambda m: None,
     hands: bool = True,
     jobs: int = 1,
-    rules=None,
+    rules: Sequence[str] | None = None,
     noise: float = 1.0,
     style: str = "steady",
 ) -> dict:
@@ -713,7 +730,7 @@ def _buy_nothing(all_on, without, kinds) -> list[str]:
     return found
 
 
-def print_ablation(result, scenarios) -> None:
+def print_ablation(result: dict, scenarios: Sequence[str]) -> None:
     """The ablation as plain text: per controller, successes with all rules
     on and with each rule off ("=": the rule does not act there)."""
     width = 14
@@ -752,6 +769,7 @@ def _model_for(args, controllers, say, style: str = "steady"):
     if args.model:
         return RecognitionModel.load(args.model), set()
     model, training_seeds = train(args.train_seed, say, noise=args.noise, style=style)
+    assert isinstance(model, RecognitionModel)  # one amount (all): the model itself
     if args.save_model:
         model.save(args.save_model)
     return model, training_seeds
@@ -777,6 +795,8 @@ def _run_curve(args, controllers, scenarios, without, style, test_noise, say) ->
     models, training_seeds = train(
         args.train_seed, say, noise=args.noise, style=style, per_skill=tuple(curve)
     )
+    if not isinstance(models, list):  # --curve all: train gives the one model itself
+        models = [models]
     rows = []
     for amount, model in zip(curve, models):
         say(f"{amount or 'all'} demonstrations per skill")
@@ -825,7 +845,7 @@ def _run_curve(args, controllers, scenarios, without, style, test_noise, say) ->
     return 0
 
 
-def run(args) -> int:
+def run(args: argparse.Namespace) -> int:
     from khepera.app.control import parse_without
 
     controllers = _subset(args.controllers, CONTROLLERS, "controllers")
