@@ -26,7 +26,7 @@ Examples
 from __future__ import annotations
 
 import re
-from typing import Any
+from typing import Any, TypeGuard
 from collections.abc import Iterable, Iterator, Mapping, Sequence
 
 from khepera.errors import ConfigError, KheperaError
@@ -456,7 +456,7 @@ class Discretizer:
             )
 
 
-def is_action(symbol: object) -> bool:
+def is_action(symbol: object) -> TypeGuard[str]:
     """Whether ``symbol`` has the form of an action symbol ``"u:L,R"``."""
     return isinstance(symbol, str) and bool(_ACTION_RE.match(symbol))
 

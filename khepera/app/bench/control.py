@@ -59,7 +59,7 @@ import sys
 import tempfile
 from collections.abc import Callable, Collection, Sequence
 from dataclasses import dataclass, field
-from typing import TYPE_CHECKING
+from typing import TYPE_CHECKING, cast
 
 from khepera.app.bench.judge import (  # noqa: F401
     CONTACT_MM,
@@ -79,6 +79,7 @@ if TYPE_CHECKING:
     from khepera.app.dataset import Recipe
     from khepera.app.options import Subparsers
     from khepera.app.recognition import RecognitionModel
+    from khepera.stream import Controller
 
 SCENARIOS = ("load", "corridor_up", "corridor_down", "unload", "task")
 CONTROLLERS = ("teacher", "flat", "per_skill", "gated", "gated_oracle")
@@ -392,20 +393,24 @@ def run_one(
             direction=direction,
             style=style,
         )
+        # Only the teacher drives without a model.
+        assert kind == "teacher" or model is not None, "a PSL controller runs a trained model"
+        trained = cast("RecognitionModel", model)
         if kind == "teacher":
-            controller = teacher
+            controller: Controller = teacher
         elif kind == "flat":
-            controller = controller_for(model, "flat", without=without)
+            controller = controller_for(trained, "flat", without=without)
         elif kind == "per_skill":
-            controller = controller_for(model, "skill", skill=_SKILL_OF[scenario], without=without)
+            controller = controller_for(
+                trained, "skill", skill=_SKILL_OF[scenario], without=without
+            )
         elif kind == "gated_oracle":
             controller = controller_for(
-                model, "gated_oracle", oracle=lambda: region_skill(world), without=without
+                trained, "gated_oracle", oracle=lambda: region_skill(world), without=without
             )
         else:
-            assert model is not None, "a PSL controller runs a trained model"
             controller = controller_for(
-                model, "gated", start=start_phase(model, scenario), without=without
+                trained, "gated", start=start_phase(trained, scenario), without=without
             )
         judge = Judge(scenario, world, teacher, None if kind == "teacher" else budget)
         SensorMotorLoop(

@@ -104,7 +104,7 @@ def _methods(model: RecognitionModel, text: str | None):
 
 def run_live(args: argparse.Namespace, driver: str) -> int:
     from khepera.robot import Khepera, stop_motors_on_signals
-    from khepera.stream import SensorMotorLoop
+    from khepera.stream import Controller, SensorMotorLoop
 
     model = RecognitionModel.load(args.model)
     live = model.live(_methods(model, args.methods))
@@ -145,7 +145,9 @@ def run_live(args: argparse.Namespace, driver: str) -> int:
                 if simulator is None or simulator.world is None:
                     raise ConfigError("--driver teacher needs a simulated world (arena=ltu).")
                 assert world is not None  # made above, as there is a simulator
-                controller = Teacher("task", world, random.Random(f"recognize:{args.seed}"))
+                controller: Controller = Teacher(
+                    "task", world, random.Random(f"recognize:{args.seed}")
+                )
             else:
                 from khepera.app.control import controller_for
 

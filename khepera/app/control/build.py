@@ -2,24 +2,28 @@
 
 from __future__ import annotations
 
-from collections.abc import Callable
-from typing import Any
+from collections.abc import Callable, Collection
+from typing import TYPE_CHECKING, Any, cast
 
 from khepera.app.calibration import Calibration
 from khepera.errors import ModelError
 
-from .driver import DEADLOCK_STAGES
+from .driver import DEADLOCK_STAGES, ControlLibrary
 from .gated import GatedController, PSLController
 from .noise import ReadingNoise
 from .plans import TaskPlan
 from .rules import enabled
 from .training import CONTROL_METHOD
 
+if TYPE_CHECKING:
+    from khepera.app.live import LiveLearner
+    from khepera.app.recognition import RecognitionModel
+
 #: Controller kinds of :func:`controller_for`.
 KINDS = ("flat", "skill", "gated", "gated_oracle")
 
 
-def _skill_libraries(model) -> dict[str, object]:
+def _skill_libraries(model) -> dict[str, ControlLibrary]:
     """Each skill's own library: the control libraries if the model has them
     (idle-trimmed), else the Bayes filter's (or PSLE's, the same training)."""
     for method in (CONTROL_METHOD, "bayes", "psle"):
@@ -84,15 +88,15 @@ def _gate(model, libraries):
 
 
 def controller_for(
-    model,
+    model: RecognitionModel | LiveLearner,
     kind: str = "gated",
     *,
     skill: str | None = None,
     oracle: Callable[[], str] | None = None,
     deadlock_stages: int | None = None,
     start: int | None = None,
-    without=frozenset(),
-):
+    without: Collection[str] = frozenset(),
+) -> PSLController | GatedController:
     """A controller for a :class:`khepera.app.recognition.RecognitionModel`.
 
     ``kind``: ``"flat"`` (PSLH's H drives), ``"skill"`` (``skill``'s own
@@ -119,6 +123,8 @@ def controller_for(
             deadlock_stages=deadlock_stages or DEADLOCK_STAGES,
             rules=rules,
         )
+    # Every kind but flat reads a trained model's recognizers and training.
+    model = cast("RecognitionModel", model)
     libraries = _skill_libraries(model)
     collapse = CONTROL_METHOD in model.recognizers  # trained by add_control_libraries
     control = (model.training.get("control") or {}) if collapse else {}

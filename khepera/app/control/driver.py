@@ -12,7 +12,8 @@ in their listed order. All mutable state is one
 
 from __future__ import annotations
 
-from collections.abc import Mapping
+from collections.abc import Iterator, Mapping
+from typing import TYPE_CHECKING, Protocol
 
 from khepera.errors import ModelError
 from khepera.events import Discretizer, is_action
@@ -33,10 +34,21 @@ from .rules import ACTION_RULES, RULE_NAMES, Decision
 from .state import DriverState
 from .training import DEADLOCK_STAGES, HAND_STOP_STAGES, SETTLE_STAGES, known_observations
 
+if TYPE_CHECKING:
+    from psl import Hypothesis, Tracker
+
 #: The name prefix of a skill's approach library inside the driver.
 _APPROACH = "approach:"
 #: Events of history kept per library for the deadlock's look back.
 _KEPT_EVENTS = 400
+
+
+class ControlLibrary(Protocol):
+    """What the controllers read of a frozen library (a :class:`psl.PSL`):
+    trackers of their own, and its hypotheses."""
+
+    def tracker(self) -> Tracker: ...
+    def __iter__(self) -> Iterator[Hypothesis]: ...
 
 
 class LibraryDriver:
@@ -54,13 +66,13 @@ class LibraryDriver:
 
     def __init__(
         self,
-        libraries: Mapping[str, object],
+        libraries: Mapping[str, ControlLibrary],
         discretizer: Discretizer,
         deadlock_stages: int = DEADLOCK_STAGES,
         collapse_waits: bool = False,
         plans: Mapping | None = None,
         keep_clear: bool = False,
-        approach: Mapping[str, object] | None = None,
+        approach: Mapping[str, ControlLibrary] | None = None,
         *,
         rules=RULE_NAMES,
         noise: ReadingNoise = UNCALIBRATED,
@@ -109,7 +121,10 @@ class LibraryDriver:
         self.walk = tuple(
             r.apply
             for r in ACTION_RULES
-            if r.name in self.rules and (r.name != "keep-clear" or self.keep_clear)
+            # (every action rule has its function)
+            if r.apply is not None
+            and r.name in self.rules
+            and (r.name != "keep-clear" or self.keep_clear)
         )
         self.state = DriverState()
         self.reset()

@@ -12,7 +12,7 @@ from khepera.events import Discretizer
 from khepera.stage import Stage
 
 from ._events import STOP
-from .driver import DEADLOCK_STAGES, LibraryDriver
+from .driver import DEADLOCK_STAGES, ControlLibrary, LibraryDriver
 from .noise import UNCALIBRATED, ReadingNoise
 from .phases import MAX_DWELL, NEXT, WINDOW, phase_state, step
 from .rules import RULE_NAMES
@@ -69,7 +69,7 @@ class PSLController(_DrivenByLibraries):
         collapse_waits: bool = False,
         plans: Mapping | None = None,
         keep_clear: bool = False,
-        approach: Mapping[str, object] | None = None,
+        approach: Mapping[str, ControlLibrary] | None = None,
         rules=RULE_NAMES,
         noise: ReadingNoise = UNCALIBRATED,
     ):
@@ -131,7 +131,7 @@ class GatedController(_DrivenByLibraries):
 
     def __init__(
         self,
-        libraries: Mapping[str, object],
+        libraries: Mapping[str, ControlLibrary],
         discretizer: Discretizer,
         *,
         gate=None,
@@ -147,7 +147,7 @@ class GatedController(_DrivenByLibraries):
         start: int | None = None,
         dwell: int | None = None,
         keep_clear: bool = False,
-        approach: Mapping[str, object] | None = None,
+        approach: Mapping[str, ControlLibrary] | None = None,
         rules=RULE_NAMES,
         noise: ReadingNoise = UNCALIBRATED,
     ):
@@ -199,7 +199,7 @@ class GatedController(_DrivenByLibraries):
         #: Moving stages since the phase began.
         self.phase_moving = 0
         self.dwell = max(1, int(SWITCH_DWELL if dwell is None else dwell))
-        self._lead = (None, 0)
+        self._lead: tuple[str | None, int] = (None, 0)
 
     # -- the phases
     def _duration(self, phase: int) -> int | None:
@@ -333,6 +333,7 @@ class GatedController(_DrivenByLibraries):
         self._episodes_seen = 0
         self.phase, self.phase_moving = self._start_phase, 0
         if self.order and self.oracle is None:
+            assert self.phase is not None  # a task order starts in one of its phases
             self.driving = self.order[self.phase]
         self._lead = (None, 0)
 

@@ -15,6 +15,7 @@ from __future__ import annotations
 
 import dataclasses
 import statistics
+from typing import cast
 
 from khepera.app.calibration import Calibration, calibrate, runs_of
 from khepera.errors import ModelError
@@ -130,7 +131,7 @@ def _hand_episodes(pairs, stop_stages: int = HAND_STOP_STAGES) -> list[int]:
     run, changed, ref = 0, False, None
     for i, (u, y) in enumerate(pairs):
         if u == STOP_SYMBOL:
-            if run and level_steps(y, ref) > FLICKER_STEPS:
+            if run and level_steps(y, cast(str, ref)) > FLICKER_STEPS:  # ref: the stop's first
                 changed, ref = True, y
             if not run:
                 ref = y
