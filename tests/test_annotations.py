@@ -20,8 +20,6 @@ APP = ROOT / "khepera" / "app"
 # rewriting when this test was written (the new ones by their names on those
 # branches); they are annotated, and leave this list, once merged.
 NOT_YET = {
-    "khepera/app/control.py",
-    "khepera/app/control",
     "khepera/app/calibration.py",
 }
 

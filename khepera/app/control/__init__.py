@@ -34,6 +34,8 @@ is :mod:`khepera.app.bench.judge`.
 
 from __future__ import annotations
 
+from typing import Any
+
 from .build import KINDS, controller_for
 from .driver import DEADLOCK_STAGES, LibraryDriver
 from .gated import (
@@ -120,7 +122,7 @@ _JUDGE_NAMES = (
 )
 
 
-def __getattr__(name: str):
+def __getattr__(name: str) -> Any:
     if name in _JUDGE_NAMES:
         from khepera.app.bench import judge
 

@@ -4,6 +4,8 @@ observation symbols. No state, no I/O."""
 
 from __future__ import annotations
 
+from collections.abc import Sequence
+
 from khepera.events import TELEOP_KEYS
 
 STOP = (0, 0)
@@ -26,17 +28,17 @@ def is_spin(pair: tuple[int, int]) -> bool:
     return pair[0] == -pair[1] and pair[0] != 0
 
 
-def is_forward(pair) -> bool:
+def is_forward(pair: tuple[int, ...]) -> bool:
     """Both wheels forward."""
     return pair[0] > 0 and pair[1] > 0
 
 
-def pushing(pair, y: str) -> bool:
+def pushing(pair: tuple[int, ...], y: str) -> bool:
     """Driving forward with something close ahead (observation symbol ``y``): a push."""
     return is_forward(pair) and any(int(y[2 + i]) >= CLOSE_LEVEL for i in FRONT_SENSORS)
 
 
-def pairs_of(events: list) -> list:
+def pairs_of(events: Sequence[str]) -> list[tuple[str, str]]:
     """Events (u_0, y_0, u_1, y_1, ...) as their stages' (u, y) pairs."""
     return [(events[i], events[i + 1]) for i in range(0, len(events) - 1, 2)]
 

@@ -12,7 +12,7 @@ in their listed order. All mutable state is one
 
 from __future__ import annotations
 
-from collections.abc import Iterator, Mapping
+from collections.abc import Iterable, Iterator, Mapping
 from typing import TYPE_CHECKING, Protocol
 
 from khepera.errors import ModelError
@@ -35,6 +35,7 @@ from .state import DriverState
 from .training import DEADLOCK_STAGES, HAND_STOP_STAGES, SETTLE_STAGES, known_observations
 
 if TYPE_CHECKING:
+    from khepera.app.calibration import Calibration
     from psl import Hypothesis, Tracker
 
 #: The name prefix of a skill's approach library inside the driver.
@@ -74,7 +75,7 @@ class LibraryDriver:
         keep_clear: bool = False,
         approach: Mapping[str, ControlLibrary] | None = None,
         *,
-        rules=RULE_NAMES,
+        rules: Iterable[str] = RULE_NAMES,
         noise: ReadingNoise = UNCALIBRATED,
     ):
         if not libraries:
@@ -153,7 +154,7 @@ class LibraryDriver:
 
     # -- what controllers and displays read
     @property
-    def calibration(self):
+    def calibration(self) -> Calibration | None:
         """The model's estimates (:class:`khepera.app.calibration.Calibration`),
         or None for a model without them."""
         return self.noise.calibration

@@ -5,7 +5,8 @@ which skill's library drives, through the task's phases
 
 from __future__ import annotations
 
-from collections.abc import Callable, Mapping
+from collections.abc import Callable, Iterable, Mapping
+from typing import TYPE_CHECKING, cast
 
 from khepera.errors import ModelError
 from khepera.events import Discretizer
@@ -16,6 +17,9 @@ from .driver import DEADLOCK_STAGES, ControlLibrary, LibraryDriver
 from .noise import UNCALIBRATED, ReadingNoise
 from .phases import MAX_DWELL, NEXT, WINDOW, phase_state, step
 from .rules import RULE_NAMES
+
+if TYPE_CHECKING:
+    from psl.recognizers import BayesFilterComparison
 
 #: A gated switch needs the new skill's lambda ahead of the driving one's by
 #: this much (lambdas sum to 1).
@@ -61,7 +65,7 @@ class PSLController(_DrivenByLibraries):
 
     def __init__(
         self,
-        library,
+        library: ControlLibrary,
         discretizer: Discretizer,
         *,
         name: str = "flat",
@@ -70,7 +74,7 @@ class PSLController(_DrivenByLibraries):
         plans: Mapping | None = None,
         keep_clear: bool = False,
         approach: Mapping[str, ControlLibrary] | None = None,
-        rules=RULE_NAMES,
+        rules: Iterable[str] = RULE_NAMES,
         noise: ReadingNoise = UNCALIBRATED,
     ):
         self.driver = LibraryDriver(
@@ -134,7 +138,7 @@ class GatedController(_DrivenByLibraries):
         libraries: Mapping[str, ControlLibrary],
         discretizer: Discretizer,
         *,
-        gate=None,
+        gate: BayesFilterComparison | None = None,
         oracle: Callable[[], str] | None = None,
         switch_margin: float = SWITCH_MARGIN,
         deadlock_stages: int = DEADLOCK_STAGES,
@@ -148,7 +152,7 @@ class GatedController(_DrivenByLibraries):
         dwell: int | None = None,
         keep_clear: bool = False,
         approach: Mapping[str, ControlLibrary] | None = None,
-        rules=RULE_NAMES,
+        rules: Iterable[str] = RULE_NAMES,
         noise: ReadingNoise = UNCALIBRATED,
     ):
         if gate is None and oracle is None:
@@ -342,7 +346,7 @@ class GatedController(_DrivenByLibraries):
             return
         self.gate.update_one(u)
         self.gate.update_one(y)
-        self._lambdas = dict(self.gate.lambdas())
+        self._lambdas = dict(cast("dict[str, float]", self.gate.lambdas()))  # skill -> lambda
 
     def _choose(self) -> None:
         """The gate's choice among the skills that may drive: the largest

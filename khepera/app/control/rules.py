@@ -20,11 +20,14 @@ rule has).
 
 from __future__ import annotations
 
-from collections.abc import Callable
+from collections.abc import Callable, Iterable
 from dataclasses import dataclass
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 from khepera.errors import ConfigError
+
+if TYPE_CHECKING:
+    from .driver import LibraryDriver
 
 from ._events import (
     ARC_LEFT_KEY,
@@ -67,7 +70,7 @@ class Decision:
 # --- the action rules, in the order the driver applies them ----------------------
 
 
-def settle(driver, d: Decision) -> None:
+def settle(driver: LibraryDriver, d: Decision) -> None:
     """``settle``: a stopped robot whose view changed less than the driver's
     settle stages (the model's estimate, else :data:`~khepera.app.control.training.SETTLE_STAGES`) ago
     stays stopped: something moves next to it (a hand at work), and a robot
@@ -79,7 +82,7 @@ def settle(driver, d: Decision) -> None:
         s.holds += 1
 
 
-def deadlock(driver, d: Decision) -> None:
+def deadlock(driver: LibraryDriver, d: Decision) -> None:
     """``deadlock``: a predicted stop while the robot has stood
     ``deadlock_stages`` stages with an unchanged view is a wait nothing will
     end: counted, and the moving action the demonstrations' longest match
@@ -99,7 +102,7 @@ def deadlock(driver, d: Decision) -> None:
             d.fallback = True
 
 
-def idle_start(driver, d: Decision) -> None:
+def idle_start(driver: LibraryDriver, d: Decision) -> None:
     """``idle-start``: until the robot has moved once a predicted stop is
     replaced by the most supported moving action (the libraries were trained
     without the demonstrations' idle start; with the rule on, their trackers
@@ -111,7 +114,7 @@ def idle_start(driver, d: Decision) -> None:
             d.fallback = True
 
 
-def keep_clear(driver, d: Decision) -> None:
+def keep_clear(driver: LibraryDriver, d: Decision) -> None:
     """``keep-clear``: a forward key with one side's sensors close and the
     other's not becomes the forward arc away from the close side. The
     teacher steers by where it is, so the demonstrations rarely show a wall
@@ -146,7 +149,7 @@ def _turning_after_hands(driver, name: str) -> bool:
     return s.hand_owner == name and s.turning_after_hand and s.after_hand_turn > 0
 
 
-def turn(driver, d: Decision) -> None:
+def turn(driver: LibraryDriver, d: Decision) -> None:
     """``turn``: the first move after the hands is a turn on the spot held
     one way round (the plan's way, else the library's) for the plan's spin
     stages, through predicted stops. The robot cannot see its heading; a
@@ -175,7 +178,7 @@ def turn(driver, d: Decision) -> None:
         d.turned_now = True
 
 
-def push_key(driver) -> tuple[int, int]:
+def push_key(driver: LibraryDriver) -> tuple[int, int]:
     """Forward, or the arc towards the front sensor that reads the cylinder
     closer (by more than the readings' noise)."""
     (left, right), actions = FRONT_SENSORS, driver.discretizer.actions
@@ -186,7 +189,7 @@ def push_key(driver) -> tuple[int, int]:
     return key if key in actions else FORWARD_KEY
 
 
-def close_ahead(driver) -> bool:
+def close_ahead(driver: LibraryDriver) -> bool:
     """A front sensor reads the close level."""
     readings = driver.state.readings
     return bool(readings) and any(
@@ -194,7 +197,7 @@ def close_ahead(driver) -> bool:
     )
 
 
-def push(driver, d: Decision) -> None:
+def push(driver: LibraryDriver, d: Decision) -> None:
     """``push``: after the turn, with something close ahead, the push begins
     whatever the library predicts, and once begun is held for the plan's
     pushing stages, steered to keep the cylinder in front. The IR cannot
@@ -213,7 +216,7 @@ def push(driver, d: Decision) -> None:
         d.take_pair(key)
 
 
-def back_off(driver, d: Decision) -> None:
+def back_off(driver: LibraryDriver, d: Decision) -> None:
     """``back-off``: driving forward after the hands lasts as long as the
     plan's push; then the action the demonstrations took next (back)."""
     s, plan = driver.state, driver.plans.get(d.name)
@@ -331,7 +334,7 @@ def parse_without(text: str | None) -> frozenset[str]:
     return names
 
 
-def enabled(without=frozenset()) -> frozenset[str]:
+def enabled(without: Iterable[str] = frozenset()) -> frozenset[str]:
     """The rules in force when those named in ``without`` are off."""
     without = frozenset(without)
     unknown = sorted(without - set(RULE_NAMES))

@@ -15,7 +15,8 @@ from __future__ import annotations
 
 import dataclasses
 import statistics
-from typing import cast
+from collections.abc import Mapping, Sequence
+from typing import TYPE_CHECKING, cast
 
 from khepera.app.calibration import Calibration, calibrate, runs_of
 from khepera.errors import ModelError
@@ -33,6 +34,14 @@ from ._events import (
     pushing,
 )
 from .plans import SkillPlan, TaskPlan
+
+if TYPE_CHECKING:
+    from khepera.app.recognition import RecognitionModel
+    from khepera.events import Discretizer
+    from khepera.recording import Recording
+    from psl import PSL
+
+    from .driver import ControlLibrary
 
 #: The model's recognizer holding the control libraries (a Bayes filter over
 #: the skills' idle-trimmed libraries, :func:`add_control_libraries`); it is
@@ -93,7 +102,7 @@ def collapse_waits(events: list) -> list:
     return out
 
 
-def train_until_settled(sequences, passes: int | None = None):
+def train_until_settled(sequences: Sequence[Sequence[str]], passes: int | None = None) -> PSL:
     """A PSL library learned from ``sequences`` in repeated passes, until a
     pass adds no hypothesis (at most :data:`MAX_PASSES`; ``passes`` fixes
     the number instead). PSL grows a hypothesis by one event only where it
@@ -112,7 +121,7 @@ def train_until_settled(sequences, passes: int | None = None):
     return library
 
 
-def known_observations(library) -> frozenset:
+def known_observations(library: ControlLibrary) -> frozenset:
     """Every observation symbol a library has seen (as a head, or as the body
     of a one-event hypothesis)."""
     seen = set()
@@ -156,7 +165,7 @@ def before_hands(events: list, stop_stages: int = HAND_STOP_STAGES) -> list:
 
 
 def approach_stop_readings(
-    recordings, discretizer, stop_stages: int = HAND_STOP_STAGES
+    recordings: Sequence[Recording], discretizer: Discretizer, stop_stages: int = HAND_STOP_STAGES
 ) -> list[int]:
     """For each demonstration with a hand episode: the larger raw reading of
     the two front sensors at the first stage of the stop the hands came in
@@ -185,7 +194,9 @@ def _majority(counts: dict, total: int):
     return best if counts[best] * 2 > total else None
 
 
-def skill_plan(sequences, stop_stages: int = HAND_STOP_STAGES) -> SkillPlan | None:
+def skill_plan(
+    sequences: Sequence[Sequence[str]], stop_stages: int = HAND_STOP_STAGES
+) -> SkillPlan | None:
     """What a skill's demonstrations do after the person's hands have come
     and gone (the last hand episode of each demonstration, trimmed and
     collapsed as the libraries see them), as medians over the
@@ -232,7 +243,12 @@ def skill_plan(sequences, stop_stages: int = HAND_STOP_STAGES) -> SkillPlan | No
     )
 
 
-def handovers(task_runs, skills, discretizer, stop_stages: int = HAND_STOP_STAGES) -> dict:
+def handovers(
+    task_runs: Sequence[Recording],
+    skills: Sequence[str],
+    discretizer: Discretizer,
+    stop_stages: int = HAND_STOP_STAGES,
+) -> dict:
     """Where, in the whole-task demonstrations, the next skill begins after
     a skill's hand episode: ``{skill: moving stages}`` after the hands until
     a mark of another skill appears (the median over the hand episodes of
@@ -270,7 +286,7 @@ def _skill_order(run, skills) -> list:
     return order
 
 
-def successors(task_runs, skills) -> dict:
+def successors(task_runs: Sequence[Recording], skills: Sequence[str]) -> dict:
     """Which skill follows which in the whole-task demonstrations (their
     stages' marks): ``{skill: next skill}``, the most frequent successor.
     A skill that ends (its plan's ``moving`` is done) hands over to it."""
@@ -283,7 +299,7 @@ def successors(task_runs, skills) -> dict:
     return {a: max(nxt, key=lambda b: (nxt[b], b)) for a, nxt in counts.items()}
 
 
-def task_order(task_runs, skills) -> list:
+def task_order(task_runs: Sequence[Recording], skills: Sequence[str]) -> list:
     """The order in which the whole-task demonstrations show the skills
     (their stages' marks, as :func:`successors` reads them): e.g.
     ``["corridor", "load", "corridor", "unload"]``, the longest run's
@@ -310,7 +326,9 @@ def _phase_starts(run, order) -> list[int]:
     return starts
 
 
-def phase_durations(task_runs, skills, discretizer) -> list:
+def phase_durations(
+    task_runs: Sequence[Recording], skills: Sequence[str], discretizer: Discretizer
+) -> list:
     """How long each phase of :func:`task_order` lasted in the whole-task
     demonstrations: moving stages from the first stage marked with the
     phase's skill (the first after the previous phase's) to the first
@@ -363,7 +381,9 @@ def _skill_sequences(model, demonstrations, calibration: Calibration):
     return plans, trimmed_of, demos
 
 
-def add_control_libraries(model, demonstrations, passes: int | None = None) -> None:
+def add_control_libraries(
+    model: RecognitionModel, demonstrations: Mapping, passes: int | None = None
+) -> None:
     """Train the control libraries and put them in ``model`` (in place) as
     the recognizer :data:`CONTROL_METHOD`: one PSL library per skill on that
     skill's idle-trimmed demonstrations, inside a Bayes filter with the
@@ -381,7 +401,8 @@ def add_control_libraries(model, demonstrations, passes: int | None = None) -> N
     )
     hand_stop = calibration.hand_stop_stages
     plans, trimmed_of, demos = _skill_sequences(model, demonstrations, calibration)
-    bayes = model.recognizers.get("bayes")
+    # The "bayes" method's recognizer is the Bayes filter.
+    bayes = cast("BayesFilterComparison | None", model.recognizers.get("bayes"))
     parameters = (
         {"switch_probability": bayes.switch_probability, "tempering": bayes.tempering}
         if bayes is not None
