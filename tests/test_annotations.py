@@ -16,13 +16,6 @@ from pathlib import Path
 ROOT = Path(__file__).resolve().parents[1]
 APP = ROOT / "khepera" / "app"
 
-# TODO(types): after the merge. Modules other branches were writing or
-# rewriting when this test was written (the new ones by their names on those
-# branches); they are annotated, and leave this list, once merged.
-NOT_YET = {
-    "khepera/app/calibration.py",
-}
-
 
 def _public(name: str) -> bool:
     return not name.startswith("_") or (name.startswith("__") and name.endswith("__"))
@@ -58,16 +51,11 @@ def unannotated(source: str, where: str) -> list[str]:
     return found
 
 
-def _in_todo(relative: str) -> bool:
-    return relative in NOT_YET or any(relative.startswith(entry + "/") for entry in NOT_YET)
-
-
 def test_every_public_function_of_the_application_is_annotated():
     missing = []
     for path in sorted(APP.rglob("*.py")):
         relative = path.relative_to(ROOT).as_posix()
-        if not _in_todo(relative):
-            missing += unannotated(path.read_text(encoding="utf-8"), relative)
+        missing += unannotated(path.read_text(encoding="utf-8"), relative)
     assert missing == []
 
 

@@ -35,6 +35,10 @@ import math
 import statistics
 from collections.abc import Iterable, Sequence
 from dataclasses import asdict, dataclass, field
+from typing import TYPE_CHECKING
+
+if TYPE_CHECKING:
+    from khepera.recording import Recording
 
 __all__ = [
     "FLOOR_SD",
@@ -145,7 +149,7 @@ class Calibration:
 
 
 def still_differences(
-    runs: Iterable[Sequence[tuple[tuple[int, int], Sequence[int]]]],
+    runs: Iterable[Sequence[tuple[Sequence[int], Sequence[int]]]],
 ) -> list[tuple[float, float]]:
     """(reading level, difference) of every sensor for every two consecutive
     stages at which the robot stood still: the action stop at both and at
@@ -275,7 +279,7 @@ def _still_spells(stop: _Stop) -> list[int]:
 
 
 def estimate_stops(
-    runs,
+    runs: Sequence[Sequence[tuple[Sequence[int], Sequence[int]]]],
     noise: NoiseModel,
     sigmas: float = MOVED_SIGMAS,
     defaults: tuple[int, int, int] = (17, 9, 30),
@@ -363,7 +367,10 @@ def estimate_stops(
     return values, how
 
 
-def calibrate(runs, defaults: tuple[int, int, int] = (17, 9, 30)) -> Calibration:
+def calibrate(
+    runs: Iterable[Iterable[tuple[Sequence[int], Sequence[int]]]],
+    defaults: tuple[int, int, int] = (17, 9, 30),
+) -> Calibration:
     """Every estimate from the demonstrations: ``runs``, per demonstration,
     its stages' (action, readings) (e.g. ``[(tuple(s.action),
     tuple(s.proximity)) for s in recording.stages]``)."""
@@ -388,7 +395,7 @@ def calibrate(runs, defaults: tuple[int, int, int] = (17, 9, 30)) -> Calibration
     )
 
 
-def runs_of(recordings) -> list[list[tuple[tuple[int, int], tuple[int, ...]]]]:
+def runs_of(recordings: Iterable[Recording]) -> list[list[tuple[tuple[int, ...], tuple[int, ...]]]]:
     """Each recording's stages as (action, readings) pairs."""
     return [[(tuple(s.action), tuple(s.proximity)) for s in r.stages] for r in recordings]
 
@@ -418,7 +425,7 @@ class StillCalibration:
         self._last: tuple | None = None
         self._stopped = 0
 
-    def push(self, action, readings) -> None:
+    def push(self, action: Sequence[int], readings: Sequence[int]) -> None:
         if self.noise is not None:
             return
         stopped = tuple(action) == STOP
