@@ -5,17 +5,21 @@ which skill's library drives, through the task's phases
 
 from __future__ import annotations
 
-from collections.abc import Callable, Mapping
+from collections.abc import Callable, Iterable, Mapping
+from typing import TYPE_CHECKING, cast
 
 from khepera.errors import ModelError
 from khepera.events import Discretizer
 from khepera.stage import Stage
 
 from ._events import STOP
-from .driver import DEADLOCK_STAGES, LibraryDriver
+from .driver import DEADLOCK_STAGES, ControlLibrary, LibraryDriver
 from .noise import UNCALIBRATED, ReadingNoise
 from .phases import MAX_DWELL, NEXT, WINDOW, phase_state, step
 from .rules import RULE_NAMES
+
+if TYPE_CHECKING:
+    from psl.recognizers import BayesFilterComparison
 
 #: A gated switch needs the new skill's lambda ahead of the driving one's by
 #: this much (lambdas sum to 1).
@@ -61,7 +65,7 @@ class PSLController(_DrivenByLibraries):
 
     def __init__(
         self,
-        library,
+        library: ControlLibrary,
         discretizer: Discretizer,
         *,
         name: str = "flat",
@@ -69,8 +73,8 @@ class PSLController(_DrivenByLibraries):
         collapse_waits: bool = False,
         plans: Mapping | None = None,
         keep_clear: bool = False,
-        approach: Mapping[str, object] | None = None,
-        rules=RULE_NAMES,
+        approach: Mapping[str, ControlLibrary] | None = None,
+        rules: Iterable[str] = RULE_NAMES,
         noise: ReadingNoise = UNCALIBRATED,
     ):
         self.driver = LibraryDriver(
@@ -131,10 +135,10 @@ class GatedController(_DrivenByLibraries):
 
     def __init__(
         self,
-        libraries: Mapping[str, object],
+        libraries: Mapping[str, ControlLibrary],
         discretizer: Discretizer,
         *,
-        gate=None,
+        gate: BayesFilterComparison | None = None,
         oracle: Callable[[], str] | None = None,
         switch_margin: float = SWITCH_MARGIN,
         deadlock_stages: int = DEADLOCK_STAGES,
@@ -147,8 +151,8 @@ class GatedController(_DrivenByLibraries):
         start: int | None = None,
         dwell: int | None = None,
         keep_clear: bool = False,
-        approach: Mapping[str, object] | None = None,
-        rules=RULE_NAMES,
+        approach: Mapping[str, ControlLibrary] | None = None,
+        rules: Iterable[str] = RULE_NAMES,
         noise: ReadingNoise = UNCALIBRATED,
     ):
         if gate is None and oracle is None:
@@ -199,7 +203,7 @@ class GatedController(_DrivenByLibraries):
         #: Moving stages since the phase began.
         self.phase_moving = 0
         self.dwell = max(1, int(SWITCH_DWELL if dwell is None else dwell))
-        self._lead = (None, 0)
+        self._lead: tuple[str | None, int] = (None, 0)
 
     # -- the phases
     def _duration(self, phase: int) -> int | None:
@@ -333,6 +337,7 @@ class GatedController(_DrivenByLibraries):
         self._episodes_seen = 0
         self.phase, self.phase_moving = self._start_phase, 0
         if self.order and self.oracle is None:
+            assert self.phase is not None  # a task order starts in one of its phases
             self.driving = self.order[self.phase]
         self._lead = (None, 0)
 
@@ -341,7 +346,7 @@ class GatedController(_DrivenByLibraries):
             return
         self.gate.update_one(u)
         self.gate.update_one(y)
-        self._lambdas = dict(self.gate.lambdas())
+        self._lambdas = dict(cast("dict[str, float]", self.gate.lambdas()))  # skill -> lambda
 
     def _choose(self) -> None:
         """The gate's choice among the skills that may drive: the largest
