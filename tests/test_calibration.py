@@ -46,8 +46,13 @@ def test_the_noise_line_is_recovered_from_still_differences_with_hands_among_the
     for level in (25, 45, 100, 150, 330, 700):
         sd = offset + slope * level
         pairs += [(level, rng.gauss(0.0, sd)) for _ in range(400)]
-        # a hand coming and going: a few differences of hundreds of counts
-        pairs += [(level, rng.choice((-1, 1)) * rng.uniform(200, 600)) for _ in range(20)]
+        # a hand coming and going: a few differences of hundreds of counts,
+        # and always more than 8 sd of the noise (the estimator's premise: a
+        # hand moves a reading by more than the noise does; where the two
+        # overlap, the hands count as noise and the margin only grows)
+        pairs += [
+            (level, rng.choice((-1, 1)) * max(8 * sd, rng.uniform(200, 600))) for _ in range(20)
+        ]
     model, how = estimate_noise(pairs)
     for level in (40, 300, 700):
         truth = offset + slope * level
