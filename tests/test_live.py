@@ -1,4 +1,4 @@
-"""Learning live (khepera/app/live.py): the live model equals the batch one.
+"""Learning live (khepera/app/live/): the live model equals the batch one.
 
 The property: a session of random stages (random actions and sensor
 levels, marks toggled on and off, hand-overs to PSL, new recording files)
