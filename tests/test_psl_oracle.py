@@ -170,9 +170,12 @@ def test_the_candidate_heap_of_wide_nodes_agrees_with_the_oracle(
     # Wide nodes (many heads) keep a heap of candidates; force it on small
     # alphabets, and force its fall-back to exact rescans with tiny counts.
     import psl.learner
+    import psl.trie
 
-    monkeypatch.setattr(psl.learner, "_HEAP_FROM", heap_from)
-    monkeypatch.setattr(psl.learner, "_EXACT_BELOW", exact_below)
+    # The learner reads _HEAP_FROM too; the trie's functions read both.
+    for module in (psl.learner, psl.trie):
+        monkeypatch.setattr(module, "_HEAP_FROM", heap_from)
+        monkeypatch.setattr(module, "_EXACT_BELOW", exact_below)
 
     @settings(max_examples=60)
     @given(training(), policies, caps)
