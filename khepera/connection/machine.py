@@ -13,23 +13,18 @@ from khepera import protocol as p
 from khepera.connection.clean import _CleanExchange
 from khepera.connection.events import _DRAIN, Drain, Event, Failed, Read, Replies, Write, _Task
 from khepera.connection.rules import (
-    COUNTER_GAP_SLACK_S,
-    COUNTER_PULSES_PER_S,
     DEFAULT_TIMEOUT,
     LINES_PER_COMMAND,
     MAX_REPLY_BYTES,
     READ_ONLY,
-    SEEN_LIMIT,
     SETTLE_QUIET_S,
     STRICT_COPIES,
     STRICT_EXTRA_ROUNDS,
-    _LOST_LF,
     Statistics,
-    _reachable,
     is_reset_banner,
     retries_for,
-    wire_time,
 )
+from khepera.connection.strict import _StrictAgreement
 from khepera.errors import (
     CommandRefused,
     ConfigError,
@@ -42,7 +37,7 @@ from khepera.errors import (
 log = logging.getLogger("khepera.robot")
 
 
-class Connection:
+class Connection(_StrictAgreement):
     """The protocol state of one link to a Khepera II.
 
     ``baudrate``: the line's rate (for wire times); ``timeout``: seconds
@@ -137,10 +132,6 @@ class Connection:
         self._retries: dict[tuple[tuple[p.Command, ...], int, float], int] = {}
 
     # --- the interface ---------------------------------------------------------
-
-    def wire_time(self, nbytes: float) -> float:
-        """Seconds ``nbytes`` take on the wire at this baud rate (8N2)."""
-        return wire_time(nbytes, self.baudrate)
 
     @property
     def busy(self) -> bool:
@@ -248,16 +239,8 @@ class Connection:
     # --- one exchange ------------------------------------------------------------
 
     def _exchange(self, commands: list[p.Command], retries: int | None, closing: bool) -> _Task:
-        # Strict: each read-only command is followed by its copies; ``first[i]``
-        # is where command i of the caller's list went.
         strict = self.strict and not closing
-        sent: list[p.Command] = []
-        first: list[int] = []
-        for command in commands:
-            first.append(len(sent))
-            sent.append(command)
-            if strict and command.letter in READ_ONLY:
-                sent += [command] * (self.strict_copies - 1)
+        sent, first = self._with_copies(commands, strict)
         if retries is None:
             retries = self.retries
         if retries is None:
@@ -322,6 +305,27 @@ class Connection:
             )
         if not closing and not self._reapplying:
             self._remember_settings(commands)
+        return self._taken(sent, first, replies)
+
+    def _with_copies(
+        self, commands: list[p.Command], strict: bool
+    ) -> tuple[list[p.Command], list[int]]:
+        """The commands to send and, ``first[i]``, where command i of the
+        caller's list went: under ``strict``, each read-only command is
+        followed by its copies."""
+        sent: list[p.Command] = []
+        first: list[int] = []
+        for command in commands:
+            first.append(len(sent))
+            sent.append(command)
+            if strict and command.letter in READ_ONLY:
+                sent += [command] * (self.strict_copies - 1)
+        return sent, first
+
+    def _taken(
+        self, sent: list[p.Command], first: list[int], replies: list[p.Reply | None]
+    ) -> list[p.Reply]:
+        """The reply to each command of the caller's list (its first copy's)."""
         taken: list[p.Reply] = []
         for index in first:
             reply = replies[index]
@@ -333,118 +337,6 @@ class Connection:
                 )
             taken.append(reply)
         return taken
-
-    def _agree(
-        self,
-        sent: list[p.Command],
-        first: list[int],
-        sent_now: list[int],
-        resend: list[int],
-        replies: list[p.Reply | None],
-        failures: list[ProtocolError | None],
-    ) -> list[int]:
-        """Strict mode: the indices to send again after an attempt.
-
-        A reading is taken when all its copies, sent back to back in this
-        attempt, arrived intact and are identical; otherwise all its copies
-        are sent again, together. Copies read back to back usually hold one
-        sensor sample (sensors refresh every 20 ms); copies from different
-        attempts often hold two, so they are never mixed."""
-        sent_now_set = set(sent_now)
-        again = set(resend)
-        copies = self.strict_copies
-        for index in first:
-            group = range(index, index + copies)
-            if not (index + copies <= len(sent) and all(sent[i] is sent[index] for i in group)):
-                continue  # not a copied reading
-            if index not in sent_now_set:
-                continue  # taken in an earlier attempt
-            values = [reply for i in group if (reply := replies[i]) is not None]
-            agreed = self._agreed(sent[index], values) if len(values) == copies else None
-            if agreed is not None:
-                for i in group:
-                    replies[i] = agreed
-                    again.discard(i)
-                continue
-            if len(set(map(repr, values))) > 1:
-                self.stats.disagreements += 1
-                error = ProtocolError(
-                    f"the {copies} reads of {sent[index]} never all agreed (last: "
-                    f"{', '.join(map(str, values))})",
-                    command=sent[index].encode(),
-                    port=self.name,
-                )
-                for i in group:
-                    failures[i] = error
-            for i in group:
-                replies[i] = None
-                again.add(i)
-        return sorted(again)
-
-    def _agreed(self, command: p.Command, values: list[p.Reply]) -> p.Reply | None:
-        """The value all intact copies of ``command`` agree on, or None.
-
-        Readings are held between refreshes, so their copies must be
-        identical. The position counters (``H``) count encoder pulses as
-        the wheels turn, so copies read back to back may differ by the
-        motion in between: they must be monotonic per wheel, spread by no
-        more than the top speed allows over the copies' time on the wire,
-        and two neighbouring copies must be identical (their value is
-        taken). A lost digit (a factor of ten) or a changed one in a single
-        copy fails this; only the same damage in two copies would pass."""
-        if command.letter != "H":
-            return values[0] if all(v == values[0] for v in values) else None
-        counters = [v for v in values if isinstance(v, p.Position)]
-        if len(counters) != len(values):
-            return None
-        gap = (
-            self.wire_time(len(command.encode()) + p.max_reply_length(command))
-            + COUNTER_GAP_SLACK_S
-        )
-        spread = math.ceil(COUNTER_PULSES_PER_S * gap) * (len(counters) - 1)
-        for wheel in ("left", "right"):
-            counts = [getattr(v, wheel) for v in counters]
-            steps = [b - a for a, b in zip(counts, counts[1:])]
-            if not (all(s >= 0 for s in steps) or all(s <= 0 for s in steps)):
-                return None
-            if abs(counts[-1] - counts[0]) > spread:
-                return None
-        pair = next((a for a, b in zip(counters, counters[1:]) if a == b), None)
-        if pair is None:
-            return None
-        # Plausibility against the last counters strict mode took: a wheel
-        # cannot count faster than the top speed. This is what catches the
-        # same digit lost in every copy (299918 read as 29918 three times:
-        # a run of equal digits gives the same damage from each of them).
-        now = self._now
-        if self._last_counters is not None and not _reachable(
-            self._last_counters, (now, pair), spread
-        ):
-            # Two attempts in a row whose copies agree, and agree with each
-            # other over the time between them, but not with the counters
-            # taken before: those are stale (a reset whose banner was lost
-            # on the wire zeroed the counters), not the new copies damaged,
-            # which would need the same damage in six copies. Without this,
-            # strict mode would refuse the robot's counters for ever.
-            candidate, self._implausible = self._implausible, (now, pair)
-            if candidate is None or not _reachable(candidate, (now, pair), spread):
-                return None
-            log.warning(
-                "%s: the position counters jumped from %s to %s (a reset whose "
-                "banner was lost?); taking the new counters and re-applying the "
-                "settings",
-                self.name,
-                self._last_counters[1],
-                pair,
-            )
-            self.stats.counter_jumps += 1
-            # Treated as the reset it most likely was: re-applying settings
-            # the robot still has costs a batch; not re-applying ones it
-            # lost leaves it running with its power-on gains.
-            self._reset_pending = not self._reapplying
-        self._implausible = None
-        self._last_counters = (now, pair)
-        return pair
 
     # --- settings kept across robot resets ------------------------------------------
 
@@ -568,147 +460,6 @@ class Connection:
                 self._retries.clear()
             retries = self._retries[key] = retries_for(sent, self.baudrate, self.timeout)
         return retries
-
-    def _write_event(self, batch: list[p.Command]) -> tuple[Write, int]:
-        """The Write of ``batch`` and the bytes of the attempt on the wire at
-        most (the commands and their longest replies); remembered for the
-        last batches sent, as a loop sends the same few batches again and
-        again (events are immutable)."""
-        key = tuple(batch)
-        known = self._writes.get(key)
-        if known is None:
-            data = b"".join(command.encode() for command in batch)
-            if len(self._writes) > 256:
-                self._writes.clear()
-            known = self._writes[key] = (
-                Write(data, batch[0]),
-                len(data) + sum(p.max_reply_length(c) for c in batch),
-            )
-        return known
-
-    def _bytes_due(
-        self, batch: list[p.Command], matcher: p.ReplyMatcher, pending: bytes | bytearray
-    ) -> int:
-        """Bytes certainly still to come before the next line is complete
-        (:func:`khepera.protocol.bytes_due`), ``pending`` being the partial
-        line received: waiting for them in one read costs one wake-up
-        instead of one per byte, which is what lets the loop approach the
-        line rate at 115200 baud."""
-        for index, reply in enumerate(matcher.replies):  # the first unanswered
-            if reply is None:
-                return p.bytes_due(batch[index], pending)
-        return 1
-
-    def _drain(self, settle: bool = False) -> Generator[Write | Read | Drain, bytes | None, int]:
-        """Drop stale input: late replies, a partial line, a banner. A
-        banner among them still means the robot restarted (between two
-        batches), so the stale lines are looked at before they go. When
-        replies went missing before, first wait for the line to go quiet
-        (:meth:`_settle`). Returns the number of reset banners dropped."""
-        stale = (yield from self._settle()) if settle and self._owed else b""
-        stale += (yield _DRAIN) or b""
-        framer, kept = self._framer, self._lines
-        if not stale and not kept and not framer.pending_view:
-            framer.clear()  # (an over-long line being skipped is forgotten too)
-            return 0  # nothing stale (the common case): nothing to count or drop
-        self.stats.drained_bytes += (
-            len(stale) + len(framer.pending_view) + sum(len(line) + 2 for line in kept)
-        )
-        lines = kept + (framer.feed(stale) if stale else [])
-        framer.clear()
-        kept.clear()  # (cleared in place: _read_line holds it)
-        self.stats.discarded_lines += len(lines)
-        return sum(1 for line in lines if is_reset_banner(line))
-
-    def _settle(self) -> Generator[Write | Read | Drain, bytes | None, bytes]:
-        """Read until the line has been quiet for :attr:`poll` (one longest
-        reply's time plus :data:`SETTLE_QUIET_S`), at most for the owed
-        replies' time on the wire plus the timeout; return what came (to be
-        dropped).
-
-        A robot that stalled holds every copy of a resent command and
-        answers them all when it wakes: their replies are identical in
-        shape to the next batch's, so only their timing tells them apart.
-        A live robot sends queued replies back to back, so a quiet line
-        means they are all in (or lost)."""
-        self.stats.settles += 1
-        limit = self._now + self.timeout + self.wire_time(self._owed * MAX_REPLY_BYTES)
-        received = bytearray()
-        while (remaining := limit - self._now) > 0:
-            data = yield Read(1, self._wait(remaining))
-            if not data:
-                break
-            received += data
-        self._owed = 0
-        return bytes(received)
-
-    def _wait(self, remaining: float) -> float:
-        """The wait of one read: :attr:`poll`, or what is left of a
-        deadline nearer than that."""
-        return self.poll if remaining >= self.poll else remaining
-
-    def _read_line(
-        self,
-        deadline: float,
-        seen: bytearray,
-        command: p.Command,
-        batch: list[p.Command] | None = None,
-        matcher: p.ReplyMatcher | None = None,
-        quiet_by: float | None = None,
-    ) -> Generator[Write | Read | Drain, bytes | None, bytes | None]:
-        """The next complete line, or None at the deadline (or, with
-        ``quiet_by``, when nothing came by then: a soft limit, checked
-        between reads of :attr:`poll`, that never shortens a read). With a
-        ``batch`` and its ``matcher``, asks for the bytes certainly still to
-        come in one read (:meth:`_bytes_due` of the partial line received so
-        far); otherwise for one byte at a time.
-
-        A reply (a line starting with a lower-case letter) that has its CR
-        but whose LF does not follow within a poll is complete: the LF was
-        lost on the wire, and waiting for the deadline would only cost a
-        resend. (An LF that comes later is an empty line, which the framer
-        skips; a CR inside a line is followed by more bytes at once, and
-        the line is refused as not text.)"""
-        lines, framer, poll = self._lines, self._framer, self.poll
-        # The framer's partial line, read in place (no copy per read: this
-        # loop runs once per read of every exchange).
-        pending = framer.pending_view
-        while not lines:
-            remaining = deadline - self._now
-            if remaining <= 0 or (quiet_by is not None and self._now >= quiet_by):
-                return None
-            lf_due = pending.endswith(b"\r") and pending[:1].islower()
-            if lf_due or matcher is None:
-                size = 1
-            else:
-                # A matcher is only ever given with its batch (the exchange's).
-                size = self._bytes_due(batch, matcher, pending)  # type: ignore[arg-type]
-            wait = poll if remaining >= poll else remaining
-            data = (yield self._read_event(size, wait, command)) or b""
-            if not data and lf_due:
-                self.stats.lost_line_feeds += 1
-                data = b"\n"
-            if data:
-                if len(seen) < SEEN_LIMIT:
-                    seen += data[: SEEN_LIMIT - len(seen)]
-                for line in framer.feed(data):
-                    if b"\r" in line:  # (the split's one-line result, without it)
-                        lines += _LOST_LF.split(line)
-                    else:
-                        lines.append(line)
-        return lines.pop(0)
-
-    def _read_event(self, size: int, wait: float, command: p.Command) -> Read:
-        """``Read(size, wait, command)``, one object per (size, wait, command)
-        as a loop asks for the same few reads again and again (events are
-        immutable)."""
-        key = (size, wait, id(command))
-        event = self._reads.get(key)
-        if event is None or event.command is not command:
-            if len(self._reads) > 256:
-                self._reads.clear()
-            event = self._reads[key] = Read(size, wait, command)
-        return event
 
     def _failure(
         self,
