@@ -341,16 +341,7 @@ class TeleopApp:
         self.model_note = model_note
         self.display = display
         self.metadata = dict(metadata or {})
-        self.loop = SensorMotorLoop(
-            robot, controller=self, rate_hz=rate_hz, readings=readings, subscribers=[self]
-        )
-        if recognizer is not None:
-            # The stages the app and every other sink get carry its lambdas.
-            self.loop.annotate(LambdaAnnotator(recognizer))
-        if learner is not None:
-            # Learned (and recognized) before any sink sees the stage, so the
-            # stage the HUD and the CAN publisher get carries its lambdas.
-            self.loop.annotate(_LearnAnnotator(self))
+        self.loop = self._sensor_motor_loop(robot, rate_hz, readings, recognizer, learner)
         # The HUD is a display: if it fails it is dropped and the robot goes on.
         self.hud_sink = _HudSink(self)
         self.loop.subscribe(self.hud_sink, critical=False)
@@ -367,6 +358,28 @@ class TeleopApp:
         self.versions: dict | None = None
         self._times: deque[float] = deque(maxlen=RATE_WINDOW)
         self._quit = False
+
+    def _sensor_motor_loop(
+        self,
+        robot: Khepera,
+        rate_hz: float,
+        readings: Sequence[str],
+        recognizer: Recognizer | None,
+        learner: LiveLearner | None,
+    ) -> SensorMotorLoop:
+        """The loop the app is the controller and first sink of, its stages
+        annotated by the recognizer and the live learner."""
+        loop = SensorMotorLoop(
+            robot, controller=self, rate_hz=rate_hz, readings=readings, subscribers=[self]
+        )
+        if recognizer is not None:
+            # The stages the app and every other sink get carry its lambdas.
+            loop.annotate(LambdaAnnotator(recognizer))
+        if learner is not None:
+            # Learned (and recognized) before any sink sees the stage, so the
+            # stage the HUD and the CAN publisher get carries its lambdas.
+            loop.annotate(_LearnAnnotator(self))
+        return loop
 
     # -- the loop's controller ------------------------------------------------
 

@@ -511,13 +511,7 @@ def train_model(
     ``"mean"`` and ``(None,)``, the recipe its controllers were measured
     with (docs/control.md).
     """
-    if threshold_criterion not in ("worst", "mean"):
-        raise ModelError(
-            f"unknown threshold criterion {threshold_criterion!r}: choose worst or mean."
-        )
-    # The worst criterion judges PSLE by its worst validation run too; the
-    # mean criterion (khepera bench control's recipe) keeps the mean.
-    psle_run_score = "worst_run" if threshold_criterion == "worst" else "mean"
+    psle_run_score = _psle_run_score(threshold_criterion)
     say = progress or (lambda message: None)
     labelled, unlabeled = _labelled_demonstrations(demonstrations, skills)
     skills = tuple(labelled)
@@ -539,13 +533,7 @@ def train_model(
     outcomes, events_of = _try_threshold_pairs(
         candidates, inputs, selecting, train, say, threshold_criterion
     )
-    if outcomes:
-        score, pair, trained, nu_stages, choices = min(
-            outcomes, key=lambda outcome: (outcome[0], candidates.index(outcome[1]))
-        )
-        shared = {m: (trained[m], nu_stages.get(m), choices[m]) for m in selecting}
-    else:
-        pair, shared = candidates[0], {}
+    pair, shared = _chosen_pair(outcomes, candidates, selecting)
     discretizer, demos, extra, runs = events_of.get(pair) or inputs.prepared(pair)
     trained, nu_stages, choices = train(demos, extra, runs, methods, say=say, shared=shared)
     if outcomes:
@@ -556,6 +544,31 @@ def train_model(
         choices["thresholds"] = {"chosen": list(pair), "note": threshold_note}
     training = _training_record(labelled, unlabeled, validation, recorded, discretizer, seed)
     return RecognitionModel(skills, discretizer, trained, nu_stages, choices, training)
+
+
+def _psle_run_score(threshold_criterion: str) -> str:
+    """How PSLE's validation runs are scored under ``threshold_criterion``."""
+    if threshold_criterion not in ("worst", "mean"):
+        raise ModelError(
+            f"unknown threshold criterion {threshold_criterion!r}: choose worst or mean."
+        )
+    # The worst criterion judges PSLE by its worst validation run too; the
+    # mean criterion (khepera bench control's recipe) keeps the mean.
+    return "worst_run" if threshold_criterion == "worst" else "mean"
+
+
+def _chosen_pair(outcomes: list[tuple], candidates, selecting) -> tuple[tuple, dict]:
+    """The threshold pair of the lowest score among ``outcomes`` (ties: the
+    earlier candidate) and its ``selecting`` recognizers, to be reused as
+    they are; the only candidate and nothing to reuse without outcomes."""
+    if outcomes:
+        score, pair, trained, nu_stages, choices = min(
+            outcomes, key=lambda outcome: (outcome[0], candidates.index(outcome[1]))
+        )
+        shared = {m: (trained[m], nu_stages.get(m), choices[m]) for m in selecting}
+    else:
+        pair, shared = candidates[0], {}
+    return pair, shared
 
 
 def _labelled_demonstrations(
