@@ -47,8 +47,7 @@ from dataclasses import dataclass, field, replace
 from datetime import datetime
 from pathlib import Path
 from types import SimpleNamespace
-from collections.abc import Sized
-from typing import TYPE_CHECKING, Any, Literal, Protocol
+from typing import TYPE_CHECKING, Any, Literal
 
 from khepera.errors import KheperaError, ModelError, RecordingError
 from khepera.events import Discretizer
@@ -59,6 +58,12 @@ from khepera.stream import LambdaAnnotator, SensorMotorLoop, StreamError
 if TYPE_CHECKING:
     from khepera.robot import Khepera
 
+from teleop.interfaces import (
+    Autopilot as Autopilot,
+    Display as Display,
+    LiveLearner as LiveLearner,
+    Recognizer as Recognizer,
+)
 from teleop.control import LEARN_KEYS, Effect, KeyboardControl
 from teleop.keymap import KeyMap
 from teleop.keys import KeySource
@@ -70,62 +75,6 @@ STALL_PERIODS = 5
 RATE_WINDOW = 20
 #: Text map size on the HUD, characters.
 MAP_COLS, MAP_ROWS = 40, 18
-
-
-class Recognizer(Protocol):
-    """What the HUD needs from a live recognizer: fed every stage, asked for
-    the responsibility lambda of every skill (0..1, summing to 1)."""
-
-    def on_stage(self, stage: Stage) -> None: ...
-
-    def close(self) -> None: ...
-
-    def lambdas(self) -> dict[str, float]: ...
-
-
-class LiveLearner(Protocol):
-    """What the app uses of a live learner (``khepera.app.live.LiveLearner``:
-    the application's, which teleop does not import)."""
-
-    @property
-    def skills(self) -> Sequence[str]: ...
-    @property
-    def discretizer(self) -> Discretizer: ...
-    @property
-    def settings(self) -> Any: ...
-    @property
-    def library(self) -> Sized: ...
-
-    def new_demonstration(self) -> None: ...
-
-    def stage(self, stage: Stage, autonomous: bool = False) -> None: ...
-
-    def lambdas(self) -> dict[str, float]: ...
-
-    def describe(self) -> str: ...
-
-    def save(self, path: str | Path) -> Any: ...
-
-
-class Display(Protocol):
-    """Where snapshots go (the application's HUD,
-    :class:`khepera.app.hud.LiveHud`, or a test's list)."""
-
-    def show(self, snapshot: Any, force: bool = False) -> None: ...
-
-
-class Autopilot(Protocol):
-    """What ``p`` hands the wheels to (:class:`khepera.app.live.Autopilot`,
-    made over the live learner): it follows the stream every stage, whoever
-    drives, and predicts the next action (pulses per 10 ms)."""
-
-    stopped_why: str | None
-
-    def step(self, last: Stage | None) -> tuple[int, int]: ...
-
-    def take_over(self) -> tuple[int, int]: ...
-
-    def skill(self) -> str | None: ...
 
 
 @dataclass(frozen=True)
