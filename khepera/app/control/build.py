@@ -3,7 +3,7 @@
 from __future__ import annotations
 
 from collections.abc import Callable, Collection
-from typing import TYPE_CHECKING, Any, cast
+from typing import TYPE_CHECKING, Any, Protocol, cast
 
 from khepera.app.calibration import Calibration
 from khepera.errors import ModelError
@@ -16,8 +16,19 @@ from .rules import enabled
 from .training import CONTROL_METHOD
 
 if TYPE_CHECKING:
-    from khepera.app.live import LiveLearner
     from khepera.app.recognition import RecognitionModel
+    from khepera.events import Discretizer
+
+
+class FlatSource(Protocol):
+    """What flat PSL needs of a model: one library and the discretizer (a
+    trained :class:`~khepera.app.recognition.RecognitionModel`, or the live
+    learner's model while it learns)."""
+
+    discretizer: Discretizer
+
+    def controller_library(self) -> ControlLibrary: ...
+
 
 #: Controller kinds of :func:`controller_for`.
 KINDS = ("flat", "skill", "gated", "gated_oracle")
@@ -88,7 +99,7 @@ def _gate(model, libraries):
 
 
 def controller_for(
-    model: RecognitionModel | LiveLearner,
+    model: RecognitionModel | FlatSource,
     kind: str = "gated",
     *,
     skill: str | None = None,

@@ -12,8 +12,8 @@ in their listed order. All mutable state is one
 
 from __future__ import annotations
 
-from collections.abc import Iterable, Iterator, Mapping
-from typing import TYPE_CHECKING, Protocol
+from collections.abc import Iterable, Mapping
+from typing import TYPE_CHECKING
 
 from khepera.errors import ModelError
 from khepera.events import Discretizer, is_action
@@ -28,6 +28,7 @@ from ._events import (
     nearest,
     pushing,
 )
+from .library import ControlLibrary
 from .noise import UNCALIBRATED, ReadingNoise
 from .plans import plans_of
 from .rules import ACTION_RULES, RULE_NAMES, Decision
@@ -36,20 +37,11 @@ from .training import DEADLOCK_STAGES, HAND_STOP_STAGES, SETTLE_STAGES, known_ob
 
 if TYPE_CHECKING:
     from khepera.app.calibration import Calibration
-    from psl import Hypothesis, Tracker
 
 #: The name prefix of a skill's approach library inside the driver.
 _APPROACH = "approach:"
 #: Events of history kept per library for the deadlock's look back.
 _KEPT_EVENTS = 400
-
-
-class ControlLibrary(Protocol):
-    """What the controllers read of a frozen library (a :class:`psl.PSL`):
-    trackers of their own, and its hypotheses."""
-
-    def tracker(self) -> Tracker: ...
-    def __iter__(self) -> Iterator[Hypothesis]: ...
 
 
 class LibraryDriver:

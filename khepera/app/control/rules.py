@@ -22,12 +22,15 @@ from __future__ import annotations
 
 from collections.abc import Callable, Iterable
 from dataclasses import dataclass
-from typing import TYPE_CHECKING, Any
+from typing import TYPE_CHECKING, Any, Protocol
 
 from khepera.errors import ConfigError
 
 if TYPE_CHECKING:
-    from .driver import LibraryDriver
+    from khepera.events import Discretizer
+
+    from .plans import SkillPlan
+    from .state import DriverState
 
 from ._events import (
     ARC_LEFT_KEY,
@@ -42,6 +45,24 @@ from ._events import (
     is_forward,
     is_spin,
 )
+
+
+class LibraryDriver(Protocol):
+    """What the rules read and change of the driver
+    (:class:`khepera.app.control.driver.LibraryDriver`, which walks them; it
+    imports this module, so the rules name it by what they use)."""
+
+    state: DriverState
+    plans: dict[str, SkillPlan]
+    discretizer: Discretizer
+    settle_stages: int
+    hand_stop_stages: int
+    deadlock_stages: int
+
+    def moved(self, a: tuple, b: tuple) -> bool: ...
+    def library_for(self, name: str) -> str: ...
+    def moving_choice(self, name: str) -> str | None: ...
+    def frequent_spin(self, name: str) -> tuple[int, int]: ...
 
 
 @dataclass

@@ -41,7 +41,7 @@ if TYPE_CHECKING:
     from khepera.recording import Recording
     from psl import PSL
 
-    from .driver import ControlLibrary
+    from .library import ControlLibrary
 
 #: The model's recognizer holding the control libraries (a Bayes filter over
 #: the skills' idle-trimmed libraries, :func:`add_control_libraries`); it is
