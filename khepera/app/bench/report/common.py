@@ -1,0 +1,248 @@
+"""The report's shared parts: the benchmark names and runs, the loading and
+checking of the JSON files, and the cell formats every table uses.
+"""
+
+from __future__ import annotations
+
+import json
+from collections.abc import Iterable
+from pathlib import Path
+from typing import TYPE_CHECKING, Any
+
+from khepera.errors import ConfigError
+
+if TYPE_CHECKING:
+    pass
+
+
+BENCHMARKS = ("recognition", "control", "control-ablation", "psl", "sim", "loop", "faults", "live")
+
+
+DEFAULT_OUTPUT = "docs/results.md"
+
+
+#: Significance level of the "below majority" and "below PSLH" counts.
+ALPHA = 0.01
+
+
+#: The paper's names of the methods, and ours.
+LABELS = {
+    "aann": "AANN-Comparison",
+    "s": "S-Comparison",
+    "psle": "PSLE-Comparison",
+    "pslh": "PSLH-Comparison",
+    "bayes": "Bayes filter (ours)",
+    "pslh-filter": "**PSLH filter (ours)**",
+    "majority": "majority skill (baseline)",
+    "uniform": "uniform (baseline)",
+}
+
+
+BASELINES = ("majority", "uniform")
+
+
+#: The benchmarks ``run-all`` runs: (file name, arguments after ``khepera bench``).
+#: The seeds are the ones the tables of docs/results.md use.
+RUNS = (
+    [(f"recognition-{seed}", ["recognition", "--seed", str(seed)]) for seed in range(2100, 2108)]
+    + [
+        (f"recognition-fixed-{seed}", ["recognition", "--seed", str(seed), "--thresholds", "fixed"])
+        for seed in range(2100, 2108)
+    ]
+    + [
+        (
+            f"recognition-noise{noise}-{seed}",
+            ["recognition", "--seed", str(seed), "--noise", str(noise)],
+        )
+        for noise in (0, 3)
+        for seed in range(2100, 2108)
+    ]
+    + [("psl", ["psl"]), ("sim", ["sim"]), ("faults", ["faults"]), ("live", ["live"])]
+    + [
+        (f"control-train-{train}", ["control", "--seeds", "9000-9019", "--train-seed", str(train)])
+        for train in (0, 3, 4)
+    ]
+)
+
+
+#: The same, small: a check that every benchmark and the report run.
+QUICK_RUNS = [
+    ("recognition-quick-2100", ["recognition", "--seed", "2100", "--quick"]),
+    ("psl-quick", ["psl", "--quick", "--no-memory"]),
+    ("sim-quick", ["sim", "--seconds", "5", "--repeat", "1", "--no-realtime"]),
+    ("control-quick", ["control", "--seeds", "100-100", "--scenarios", "load"]),
+]
+
+
+REGENERATE = """\
+## How to regenerate this page
+
+The JSON files are in `bench/results/`, one per benchmark run; this page is
+made from them alone:
+
+```sh
+khepera bench run-all bench/results      # runs every benchmark below (hours on a busy machine)
+khepera bench report bench/results       # writes docs/results.md
+khepera bench report bench/results --check   # exit 1 if docs/results.md is stale
+```
+
+`khepera bench run-all bench/results --only control` runs only the control
+benchmarks (`--only` takes benchmark names, comma-separated); any single
+`khepera bench NAME ... --json > bench/results/FILE.json` adds or replaces
+one table. Every benchmark's JSON carries a `meta` block with the command as
+typed, the commit (`git describe`) and the date.
+"""
+
+
+# --- reading ------------------------------------------------------------------------
+
+
+def load(folder: str | Path) -> list[tuple[str, dict]]:
+    """Every ``*.json`` file in ``folder`` by name, each checked to be one
+    benchmark's output; refuses a folder without any in one sentence."""
+    path = Path(folder)
+    if not path.is_dir():
+        raise ConfigError(f"{folder}: not a folder of benchmark JSON files.")
+    files = sorted(path.glob("*.json"))
+    if not files:
+        raise ConfigError(f"{folder}: no benchmark JSON files (*.json) in it.")
+    loaded = []
+    for file in files:
+        try:
+            data = json.loads(file.read_text(encoding="utf-8"))
+        except (ValueError, UnicodeDecodeError) as error:
+            raise ConfigError(f"{file}: not valid JSON ({error}).") from None
+        if not isinstance(data, dict) or data.get("benchmark") not in BENCHMARKS:
+            raise ConfigError(
+                f'{file}: not the JSON of a benchmark (no "benchmark" key '
+                f"naming one of {', '.join(BENCHMARKS)})."
+            )
+        loaded.append((file.name, data))
+    return loaded
+
+
+class _Malformed(Exception):
+    pass
+
+
+def _get(data: dict, *keys: str, name: str) -> Any:
+    value: Any = data
+    for key in keys:
+        if not isinstance(value, dict) or key not in value:
+            raise _Malformed(
+                f"{name}: the {data.get('benchmark', 'benchmark')} JSON has no {'.'.join(keys)!r}."
+            )
+        value = value[key]
+    return value
+
+
+def _number(data: dict, *keys: str, name: str) -> float:
+    value = _get(data, *keys, name=name)
+    if isinstance(value, bool) or not isinstance(value, (int, float)):
+        raise _Malformed(f"{name}: {'.'.join(keys)!r} is {value!r}, not a number.")
+    return value
+
+
+def _provenance(files: Iterable[tuple[str, dict]], seeds: str | None = None) -> str:
+    """Which commands, seeds and commits made a table."""
+    files = list(files)
+    commands = [
+        (data.get("meta") or {}).get("command") or f"(not recorded; file {name})"
+        for name, data in files
+    ]
+    commits = sorted({str((data.get("meta") or {}).get("commit", "unknown")) for _, data in files})
+    dates = sorted({str((data.get("meta") or {}).get("date", ""))[:10] for _, data in files} - {""})
+    lines = []
+    if len(commands) == 1:
+        lines.append(f"Command: `{commands[0]}`.")
+    else:
+        lines.append("Commands: " + ", ".join(f"`{c}`" for c in commands) + ".")
+    if seeds:
+        lines.append(f"Seeds: {seeds}.")
+    reported = [(data.get("meta") or {}).get("load_average") for _, data in files]
+    loads = [load for load in reported if isinstance(load, (int, float))]
+    lines.append(
+        "Commit: "
+        + ", ".join(f"`{c}`" for c in commits)
+        + (f"; run {', '.join(dates)}" if dates else "")
+        + (
+            f", load average {min(loads):g}"
+            + (f"-{max(loads):g}" if max(loads) > min(loads) else "")
+            + " at the end"
+            if loads
+            else ""
+        )
+        + "."
+    )
+    lines.append("Files: " + ", ".join(f"`{name}`" for name, _ in files) + ".")
+    return " ".join(lines) + "\n"
+
+
+def _markdown(head: list[str], rows: list[list[Any]]) -> str:
+    lines = ["| " + " | ".join(head) + " |", "|" + "---|" * len(head)]
+    lines += ["| " + " | ".join(str(cell) for cell in row) + " |" for row in rows]
+    return "\n".join(lines) + "\n"
+
+
+def seed_list(seeds: Iterable[int]) -> str:
+    """``2100-2103, 2105``: sorted seeds with runs of consecutive ones joined."""
+    ordered = sorted(set(seeds))
+    spans: list[list[int]] = []
+    for seed in ordered:
+        if spans and seed == spans[-1][1] + 1:
+            spans[-1][1] = seed
+        else:
+            spans.append([seed, seed])
+    return ", ".join(f"{a}" if a == b else f"{a}-{b}" for a, b in spans)
+
+
+def _p(value: float | None) -> str:
+    if value is None:
+        return "undefined"
+    return f"{value:.3g}" if value >= 1e-3 else f"{value:.1e}"
+
+
+def _f(value: Any, digits: int = 3) -> str:
+    if value is None:
+        return "-"
+    if isinstance(value, float):
+        return f"{value:.{digits}f}"
+    return str(value)
+
+
+def _span(seeds: Any) -> str:
+    return f"{seeds[0]}-{seeds[-1]}" if isinstance(seeds, (list, tuple)) and seeds else "none"
+
+
+def _generic(value: Any) -> str:
+    """A table of any JSON value: a dict or list of flat objects as rows, the
+    rest as key paths and values."""
+    rows_source: list[tuple[str, dict]] | None = None
+    if isinstance(value, dict) and value and all(isinstance(v, dict) for v in value.values()):
+        rows_source = [(str(k), v) for k, v in value.items()]
+    elif isinstance(value, list) and value and all(isinstance(v, dict) for v in value):
+        rows_source = [(str(i), v) for i, v in enumerate(value)]
+    if rows_source and all(
+        not isinstance(x, (dict, list)) for _, v in rows_source for x in v.values()
+    ):
+        columns: list[str] = []
+        for _, v in rows_source:
+            columns += [c for c in v if c not in columns]
+        return _markdown(
+            [""] + columns, [[k] + [_f(v.get(c)) for c in columns] for k, v in rows_source]
+        )
+    flat: list[list[str]] = []
+
+    def walk(prefix: str, item: Any) -> None:
+        if isinstance(item, dict):
+            for k, v in item.items():
+                walk(f"{prefix}.{k}" if prefix else str(k), v)
+        elif isinstance(item, list) and any(isinstance(v, (dict, list)) for v in item):
+            for i, v in enumerate(item):
+                walk(f"{prefix}[{i}]", v)
+        else:
+            text = ", ".join(_f(v) for v in item) if isinstance(item, list) else _f(item)
+            flat.append([prefix or "value", text])
+
+    walk("", value)
+    return _markdown(["key", "value"], flat)
