@@ -100,87 +100,91 @@ def _sim(files: list[tuple[str, dict]]) -> str:
                 f"Behaviour digest `{data['digest']}` ({data.get('replies', '-')} replies).\n"
             )
             continue
-        rows = [
-            [
-                "stage loop, real-time factor (wall)",
-                f"{_number(data, 'realtime_factor', name=name):.0f}x",
-                ", ".join(f"{r:.0f}" for r in data.get("realtime_factor_runs", [])),
-            ],
-            [
-                "stage loop, real-time factor per CPU second",
-                f"{_number(data, 'realtime_factor_cpu', name=name):.0f}x",
-                "",
-            ],
-            [
-                "stage loop without the world (wall)",
-                f"{_number(data, 'realtime_factor_wire_only', name=name):.0f}x",
-                ", ".join(f"{r:.0f}" for r in data.get("realtime_factor_wire_only_runs", [])),
-            ],
-        ]
-        if "workload_realtime_factor_cpu" in data:
-            rows.append(
-                [
-                    "driver's loop with controller and recognition, per CPU second",
-                    (
-                        f"{data['workload_realtime_factor_cpu']:.0f}x (goal "
-                        f"{data.get('workload_goal', '-')}x)"
-                    ),
-                    ", ".join(
-                        f"{r:.0f}" for r in data.get("workload_realtime_factor_cpu_runs", [])
-                    ),
-                ]
-            )
-            rows.append(
-                [
-                    "CPU per stage, with the world / without it",
-                    (
-                        f"{data.get('workload_cpu_us_per_stage', math.nan):.0f} / "
-                        f"{data.get('workload_wire_only_cpu_us_per_stage', math.nan):.0f} us"
-                    ),
-                    "",
-                ]
-            )
-        layers = data.get("workload_layers") or {}
-        if layers:
-            rows.append(
-                [
-                    "per stage: driver / line / firmware / world",
-                    " / ".join(
-                        f"{layers.get(k, math.nan):.0f}"
-                        for k in (
-                            "driver_us_per_stage",
-                            "line_us_per_stage",
-                            "firmware_us_per_stage",
-                            "world_us_per_stage",
-                        )
-                    )
-                    + " us",
-                    "",
-                ]
-            )
-        for key, label in (
-            ("burst_virtual", "100 N at 9600 baud, virtual time"),
-            ("burst_realtime", "100 N at 9600 baud, real time"),
-        ):
-            burst = data.get(key)
-            if isinstance(burst, dict):
-                rows.append(
-                    [
-                        label,
-                        (
-                            f"{burst.get('elapsed_s', math.nan):.3f} s (line bound "
-                            f"{burst.get('line_bound_s', math.nan):.3f} s, ratio "
-                            f"{burst.get('ratio', math.nan):.4f})"
-                        ),
-                        "",
-                    ]
-                )
+        rows = _sim_rows(name, data)
         parts.append(
             _provenance([(name, data)]) + f"Python {data.get('python', '-')}, "
             f"{data.get('machine', '-')}; medians of the runs listed.\n"
         )
         parts.append(_markdown(["measure", "median", "runs"], rows))
     return "\n".join(parts)
+
+
+def _sim_rows(name: str, data: dict) -> list[list[str]]:
+    """The rows of one ``bench sim`` file's table: measure, median, runs."""
+    rows = [
+        [
+            "stage loop, real-time factor (wall)",
+            f"{_number(data, 'realtime_factor', name=name):.0f}x",
+            ", ".join(f"{r:.0f}" for r in data.get("realtime_factor_runs", [])),
+        ],
+        [
+            "stage loop, real-time factor per CPU second",
+            f"{_number(data, 'realtime_factor_cpu', name=name):.0f}x",
+            "",
+        ],
+        [
+            "stage loop without the world (wall)",
+            f"{_number(data, 'realtime_factor_wire_only', name=name):.0f}x",
+            ", ".join(f"{r:.0f}" for r in data.get("realtime_factor_wire_only_runs", [])),
+        ],
+    ]
+    if "workload_realtime_factor_cpu" in data:
+        rows.append(
+            [
+                "driver's loop with controller and recognition, per CPU second",
+                (
+                    f"{data['workload_realtime_factor_cpu']:.0f}x (goal "
+                    f"{data.get('workload_goal', '-')}x)"
+                ),
+                ", ".join(f"{r:.0f}" for r in data.get("workload_realtime_factor_cpu_runs", [])),
+            ]
+        )
+        rows.append(
+            [
+                "CPU per stage, with the world / without it",
+                (
+                    f"{data.get('workload_cpu_us_per_stage', math.nan):.0f} / "
+                    f"{data.get('workload_wire_only_cpu_us_per_stage', math.nan):.0f} us"
+                ),
+                "",
+            ]
+        )
+    layers = data.get("workload_layers") or {}
+    if layers:
+        rows.append(
+            [
+                "per stage: driver / line / firmware / world",
+                " / ".join(
+                    f"{layers.get(k, math.nan):.0f}"
+                    for k in (
+                        "driver_us_per_stage",
+                        "line_us_per_stage",
+                        "firmware_us_per_stage",
+                        "world_us_per_stage",
+                    )
+                )
+                + " us",
+                "",
+            ]
+        )
+    for key, label in (
+        ("burst_virtual", "100 N at 9600 baud, virtual time"),
+        ("burst_realtime", "100 N at 9600 baud, real time"),
+    ):
+        burst = data.get(key)
+        if isinstance(burst, dict):
+            rows.append(
+                [
+                    label,
+                    (
+                        f"{burst.get('elapsed_s', math.nan):.3f} s (line bound "
+                        f"{burst.get('line_bound_s', math.nan):.3f} s, ratio "
+                        f"{burst.get('ratio', math.nan):.4f})"
+                    ),
+                    "",
+                ]
+            )
+    return rows
 
 
 def _loop(files: list[tuple[str, dict]]) -> str:

@@ -111,6 +111,25 @@ def _recognition(files: list[tuple[str, dict]]) -> str:
 
 def _recognition_aggregate(members: list[tuple[str, dict]]) -> str:
     methods = _methods(members[0][1])
+    rows = _recognition_aggregate_rows(members, methods)
+    table = _markdown(
+        [
+            "method",
+            "paper",
+            "mean",
+            "min-max",
+            "per seed",
+            f"below majority, p < {ALPHA:g}",
+            f"below PSLH, p < {ALPHA:g}",
+        ],
+        rows,
+    )
+    notes = _recognition_aggregate_notes(members, methods)
+    return table + ("\n" + "\n".join(notes) + "\n" if notes else "")
+
+
+def _recognition_aggregate_rows(members: list[tuple[str, dict]], methods: list[str]) -> list:
+    """One row per method over the seeds: paper, mean, range, per seed, tests won."""
     paper = members[0][1].get("paper", {})
     rows = []
     for method in methods:
@@ -138,18 +157,11 @@ def _recognition_aggregate(members: list[tuple[str, dict]]) -> str:
                 "-" if baseline or method == "pslh" else f"{below_pslh} of {of}",
             ]
         )
-    table = _markdown(
-        [
-            "method",
-            "paper",
-            "mean",
-            "min-max",
-            "per seed",
-            f"below majority, p < {ALPHA:g}",
-            f"below PSLH, p < {ALPHA:g}",
-        ],
-        rows,
-    )
+    return rows
+
+
+def _recognition_aggregate_notes(members: list[tuple[str, dict]], methods: list[str]) -> list[str]:
+    """The notes under the table: thresholds, PSLE's choices, per-stage cost."""
     notes = []
     if all(data.get("thresholds_chosen") for _, data in members):
         notes.append(
@@ -190,7 +202,7 @@ def _recognition_aggregate(members: list[tuple[str, dict]]) -> str:
             )
             + "."
         )
-    return table + ("\n" + "\n".join(notes) + "\n" if notes else "")
+    return notes
 
 
 def _recognition_table(data: dict) -> str:
