@@ -1,0 +1,339 @@
+"""The runs of ``bench control``: the training (the teacher's demonstration set,
+the recognition model, the control libraries), one run of one controller in
+one scenario and seed, and the units of runs over the seeds, in this process
+or in parallel worker processes.
+"""
+
+from __future__ import annotations
+
+import math
+import random
+import tempfile
+from collections.abc import Callable, Collection, Sequence
+from dataclasses import dataclass, field
+from typing import TYPE_CHECKING, cast
+
+from khepera.app.bench.judge import Judge, region_skill
+
+if TYPE_CHECKING:
+    from fakes.simulator import Simulator
+    from khepera.app.dataset import Recipe
+    from khepera.app.recognition import RecognitionModel
+    from khepera.stream import Controller
+
+
+SCENARIOS = ("load", "corridor_up", "corridor_down", "unload", "task")
+
+
+CONTROLLERS = ("teacher", "flat", "per_skill", "gated", "gated_oracle")
+
+
+RATE_HZ = 10.0
+
+
+BUDGET_FACTOR = 3.0
+
+
+_SKILL_OF = {
+    "load": "load",
+    "corridor_up": "corridor",
+    "corridor_down": "corridor",
+    "unload": "unload",
+    "task": None,
+}
+
+
+def first_demonstrations(demos: dict, per_skill: int | None) -> dict:
+    """The first ``per_skill`` recordings of each skill and of the
+    whole-task runs (None: all), in the recorded order."""
+    if per_skill is None:
+        return {key: list(runs) for key, runs in demos.items()}
+    return {key: list(runs)[:per_skill] for key, runs in demos.items()}
+
+
+def train(
+    seed: int,
+    say: Callable[[str], None] = lambda m: None,
+    thresholds: str | tuple[int, int] = "auto",
+    recipe: Recipe | None = None,
+    *,
+    noise: float = 1.0,
+    style: str = "steady",
+    per_skill: Sequence[int | None] = (None,),
+) -> tuple[RecognitionModel | list[RecognitionModel], set[int]]:
+    """Record the demonstration set of dataset seed ``seed`` (the paper's
+    recipe without test runs, or ``recipe``; the simulator's sensor noise
+    scaled by ``noise``, the teacher playing the person ``style``) and train
+    a model on it, with the control libraries; returns (model, set of every
+    run's seed). ``thresholds``: as for
+    :func:`khepera.app.recognition.train_model`. ``per_skill``: a tuple of
+    amounts (:func:`first_demonstrations`; None: all) gives a list of
+    models, one per amount, all from the one recorded set."""
+    models = []
+    from khepera.app.dataset import Recipe, record_dataset
+    from khepera.app.recognition import split_for_training
+    from khepera.recording import load_demonstrations
+
+    recipe = recipe or Recipe(test_runs=0)
+    with tempfile.TemporaryDirectory(prefix="khepera-bench-control-") as tmp:
+        say(f"recording the demonstration set of seed {seed}")
+        manifest = record_dataset(tmp, seed, recipe=recipe, noise=noise, style=style)
+        train_files, validation_files = split_for_training([tmp])
+        from khepera.recording import open_recording
+
+        recorded = load_demonstrations(train_files)
+        validation = [open_recording(p) for p in validation_files]
+        for amount in per_skill:
+            demos = first_demonstrations(recorded, amount)
+            models.append(train_on(demos, validation, seed, say, thresholds))
+    seeds = {r["seed"] for r in manifest["runs"]}
+    if tuple(per_skill) == (None,):
+        return models[0], seeds
+    return models, seeds
+
+
+def train_on(
+    demos: dict,
+    validation: list,
+    seed: int,
+    say: Callable[[str], None] = lambda m: None,
+    thresholds: str | tuple[int, int] = "auto",
+) -> RecognitionModel:
+    """The benchmark's model from demonstrations ``{skill: [Recording]}``
+    (None: the whole-task runs) and validation runs: PSLH, PSLE and the
+    Bayes filter, thresholds chosen on the validation runs, and the control
+    libraries."""
+    from khepera.app.recognition import train_model
+
+    say("training the model (pslh, psle, bayes)")
+    # The recipe the controllers were developed and measured with: the
+    # thresholds chosen by the mean validation error of PSLH and an
+    # uncapped PSLE. The recognition rule (the worse method, PSLE's cap
+    # chosen) moved seed 0's thresholds and, on development seeds
+    # 100-119, the gated task from 20 to 12 of 20 (docs/control.md).
+    model = train_model(
+        demos,
+        validation,
+        methods=("pslh", "psle", "bayes"),
+        seed=seed,
+        thresholds=thresholds,
+        threshold_criterion="mean",
+        psle_max_lengths=(None,),
+        progress=say,
+    )
+    from khepera.app.control import add_control_libraries
+
+    add_control_libraries(model, demos)
+    return model
+
+
+# --- one run -------------------------------------------------------------------------
+
+
+@dataclass
+class Outcome:
+    """One run: success, stages, completion stage, counters."""
+
+    success: bool
+    stages: int
+    completed_at: int | None = None
+    contacts: int = 0
+    stuck: int = 0
+    fallbacks: int = 0
+    loaded: bool = False
+    unloaded: bool = False
+    push_mm: float | None = None
+    ended: str = "budget"
+    notes: dict = field(default_factory=dict)
+
+
+class _Episode:
+    """Ends the loop when the judge says so."""
+
+    def __init__(self, controller, judge: Judge):
+        self.controller, self.judge = controller, judge
+
+    def next_action(self, last):
+        if self.judge.finished:
+            return None
+        return self.controller.next_action(last)
+
+    def marks(self):
+        return frozenset()
+
+
+def run_one(
+    scenario: str,
+    seed: int,
+    kind: str,
+    model: RecognitionModel | None = None,
+    budget: int | None = None,
+    hands: bool = True,
+    without: Collection[str] = frozenset(),
+    noise: float = 1.0,
+    style: str = "steady",
+) -> Outcome:
+    """One run of controller ``kind`` on ``scenario`` in the world of ``seed``,
+    with the rules named in ``without`` switched off (sensor noise scaled by
+    ``noise``; the teacher playing ``style``)."""
+    from fakes.teacher import Teacher
+    from khepera.app.control import controller_for
+    from khepera.app.dataset import sim_url
+    from khepera.robot import Khepera
+    from khepera.stream import SensorMotorLoop
+
+    demonstration = "corridor" if scenario.startswith("corridor") else scenario
+    direction = scenario.split("_")[1] if scenario.startswith("corridor") else None
+    url = sim_url(seed, noise) + ("" if hands else "&hands=0")
+    with Khepera(url) as robot:
+        simulator: Simulator = robot.port.simulator  # type: ignore[attr-defined]  # sim://
+        world = lambda: simulator.world  # noqa: E731
+        teacher = Teacher(
+            demonstration,
+            world,
+            random.Random(f"khepera-teacher:{seed}"),
+            rate_hz=RATE_HZ,
+            direction=direction,
+            style=style,
+        )
+        # Only the teacher drives without a model.
+        assert kind == "teacher" or model is not None, "a PSL controller runs a trained model"
+        trained = cast("RecognitionModel", model)
+        if kind == "teacher":
+            controller: Controller = teacher
+        elif kind == "flat":
+            controller = controller_for(trained, "flat", without=without)
+        elif kind == "per_skill":
+            controller = controller_for(
+                trained, "skill", skill=_SKILL_OF[scenario], without=without
+            )
+        elif kind == "gated_oracle":
+            controller = controller_for(
+                trained, "gated_oracle", oracle=lambda: region_skill(world), without=without
+            )
+        else:
+            controller = controller_for(
+                trained, "gated", start=start_phase(trained, scenario), without=without
+            )
+        judge = Judge(scenario, world, teacher, None if kind == "teacher" else budget)
+        SensorMotorLoop(
+            robot, _Episode(controller, judge), rate_hz=RATE_HZ, subscribers=[judge]
+        ).run()
+        if judge.ended == "budget" and kind == "teacher":
+            judge.ended = "teacher done"
+    return Outcome(
+        success=judge.success(),
+        stages=judge.stages,
+        completed_at=judge.completed_at,
+        contacts=judge.contacts,
+        stuck=judge.stuck,
+        fallbacks=getattr(controller, "fallbacks", 0),
+        loaded=judge.loaded,
+        unloaded=judge.placed is not None,
+        push_mm=judge.push_mm,
+        ended=judge.ended,
+    )
+
+
+def start_phase(model: RecognitionModel, scenario: str) -> int | None:
+    """The phase of the whole task (the model's task order, e.g. corridor,
+    load, corridor, unload) in which ``scenario`` starts: the task at its
+    beginning, a skill at its phase (``corridor_down``: the corridor after
+    loading, from the loading end to the room). None without a task order."""
+    order = ((model.training.get("control") or {}).get("order")) or []
+    skill = _SKILL_OF[scenario]
+    if not order or skill is None:
+        return 0 if order else None
+    phases = [i for i, s in enumerate(order) if s == skill]
+    if not phases:
+        return 0
+    if scenario == "corridor_down":
+        after_load = [i for i in phases if "load" in order[:i]]
+        return (after_load or phases)[0]
+    return phases[0]
+
+
+#: The model the units of :func:`_unit` drive with (set before they run; a
+#: forked worker process inherits it instead of unpickling it per unit).
+_MODEL: list = [None]
+
+
+def _unit(
+    scenario: str,
+    seed: int,
+    controllers,
+    without=frozenset(),
+    budget: int | None = None,
+    hands: bool = True,
+    noise: float = 1.0,
+    style: str = "steady",
+):
+    """One scenario in the world of one seed (sensor noise scaled by
+    ``noise``, the teacher playing ``style``): the teacher first (its
+    duration sets the budget) unless ``budget`` is given, then each of
+    ``controllers``. Returns (scenario, seed, budget, {kind: Outcome})."""
+    out: dict[str, Outcome] = {}
+    if budget is None:
+        out["teacher"] = run_one(scenario, seed, "teacher", hands=hands, noise=noise, style=style)
+        budget = int(math.ceil(BUDGET_FACTOR * out["teacher"].stages))
+    for kind in controllers:
+        if kind == "teacher" or (kind == "per_skill" and _SKILL_OF[scenario] is None):
+            continue
+        out[kind] = run_one(
+            scenario,
+            seed,
+            kind,
+            _MODEL[0],
+            budget,
+            hands=hands,
+            without=without,
+            noise=noise,
+            style=style,
+        )
+    return scenario, seed, budget, out
+
+
+def _unit_line(result) -> str:
+    scenario, seed, _, out = result
+    line = [f"{scenario} seed {seed}:"]
+    line += [
+        f"{kind} {'ok' if o.success else ('FAIL' if kind == 'teacher' else o.ended)}"
+        for kind, o in out.items()
+    ]
+    return line[0] + " " + ", ".join(line[1:])
+
+
+class _Runner:
+    """Runs units of :func:`_unit` in this process (``jobs`` 1) or in
+    ``jobs`` worker processes; results come back in the units' order, so the
+    summaries do not depend on ``jobs``."""
+
+    def __init__(self, model, jobs: int = 1, say=lambda m: None):
+        self.jobs, self.say = max(1, int(jobs)), say
+        _MODEL[0] = model
+        self.pool = None
+        if self.jobs > 1:
+            import multiprocessing
+            from concurrent.futures import ProcessPoolExecutor
+
+            self.pool = ProcessPoolExecutor(
+                max_workers=self.jobs, mp_context=multiprocessing.get_context("fork")
+            )
+
+    def run(self, units: list[dict]) -> list:
+        if self.pool is None:
+            results = []
+            for unit in units:
+                results.append(_unit(**unit))
+                self.say(_unit_line(results[-1]))
+            return results
+        from concurrent.futures import as_completed
+
+        futures = [self.pool.submit(_unit, **unit) for unit in units]
+        for future in as_completed(futures):
+            self.say(_unit_line(future.result()))
+        return [future.result() for future in futures]
+
+    def close(self) -> None:
+        if self.pool is not None:
+            self.pool.shutdown()
