@@ -62,6 +62,25 @@ RUNS = (
         (f"control-train-{train}", ["control", "--seeds", "9000-9019", "--train-seed", str(train)])
         for train in (0, 3, 4)
     ]
+    # Control held out: training sets 20-24 on test seeds 500-519, all scenarios at the
+    # default noise, the whole task at noise 0 and 3, trained at 1 and tested at 3, and
+    # the casual teacher (docs/control.md, "Measured").
+    + [
+        (
+            f"control-heldout{name}-t{train}",
+            ["control", "--seeds", "500-519", "--train-seed", str(train)]
+            + ["--controllers", "teacher,flat,gated"]
+            + ([] if not extra else ["--scenarios", "task", *extra]),
+        )
+        for name, extra in (
+            ("", []),
+            ("-noise0", ["--noise", "0"]),
+            ("-noise3", ["--noise", "3"]),
+            ("-testnoise3", ["--test-noise", "3"]),
+            ("-casual", ["--style", "casual"]),
+        )
+        for train in range(20, 25)
+    ]
 )
 
 
