@@ -72,3 +72,15 @@ def positive_int(text: str) -> int:
     if value < 1:
         raise argparse.ArgumentTypeError(f"{text!r} must be >= 1")
     return value
+
+
+def add_without(parser: argparse.ArgumentParser) -> None:
+    """``--without RULE[,RULE]``: controller rules switched off by name (read
+    with :func:`khepera.app.control.parse_without`), as ``drive`` and
+    ``bench control`` take it."""
+    parser.add_argument(
+        "--without",
+        default=None,
+        metavar="RULE[,RULE]",
+        help="switch these controller rules off (docs/control.md names them)",
+    )

@@ -22,7 +22,7 @@ import argparse
 import sys
 from typing import TYPE_CHECKING, Any, Protocol
 
-from khepera.app.commands._args import non_negative, positive_int, seed
+from khepera.app.commands._args import add_without, non_negative, positive_int, seed
 from khepera.app.options import Subparsers, add_port_arguments
 from khepera.errors import ConfigError
 
@@ -90,12 +90,7 @@ def register(subparsers: Subparsers) -> None:
     parser.add_argument(
         "--no-hud", action="store_true", help="no live display; print the summary at the end"
     )
-    parser.add_argument(
-        "--without",
-        default=None,
-        metavar="RULE[,RULE]",
-        help="switch these controller rules off (docs/control.md names them)",
-    )
+    add_without(parser)
     parser.add_argument(
         "--log",
         metavar="FILE",

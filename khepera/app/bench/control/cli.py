@@ -34,6 +34,7 @@ def register(subparsers: Subparsers) -> None:
         "recognizer-gated controller and the oracle-gated one, judged from the "
         "simulator's ground truth in virtual time.",
     )
+    from khepera.app.commands._args import add_without
     from khepera.app.commands._args import seed as seed_type
 
     parser.add_argument(
@@ -67,12 +68,7 @@ def register(subparsers: Subparsers) -> None:
         default=",".join(SCENARIOS),
         help=f"comma-separated subset of {','.join(SCENARIOS)}",
     )
-    parser.add_argument(
-        "--without",
-        default=None,
-        metavar="RULE[,RULE]",
-        help="switch these controller rules off (docs/control.md names them)",
-    )
+    add_without(parser)
     parser.add_argument(
         "--ablation",
         action="store_true",
