@@ -243,6 +243,11 @@ def test_control_learning_curves_and_ablations_get_tables_of_their_own(tmp_path)
     }
     write(tmp_path, "control-curve.json", curve)
     write(tmp_path, "control-ablation.json", ablation)
+    write(
+        tmp_path,
+        "control-ablation-noisy.json",
+        {**ablation, "test_noise": 3.0, "seeds": [300, 319]},
+    )
     assert report(tmp_path, tmp_path / "out.md") == 0
     page = (tmp_path / "out.md").read_text()
     assert "`khepera bench control --curve 1,all --json`" in page and "test noise 3.0" in page
@@ -252,6 +257,11 @@ def test_control_learning_curves_and_ablations_get_tables_of_their_own(tmp_path)
     assert "| approach | 7/20 |" in page  # gated without the approach libraries
     assert "| approach | = |" in page  # the rule does not act in flat
     assert "scripted teacher (the baseline" in page and "| none | 20/20 |" in page
+    # Each ablation's title says its setting, so two of them are told apart (the rules
+    # it switched off are its table, not its setting).
+    assert "### Ablation, test seeds 200-219, training set 1\n" in page
+    assert "### Ablation, test seeds 300-319, training set 1, test noise 3.0\n" in page
+    (tmp_path / "control-ablation-noisy.json").unlink()
     del ablation["all_on"]["gated"]["task"]["runs"]
     write(tmp_path, "control-ablation.json", ablation)
     assert report(tmp_path, tmp_path / "out.md") == 1

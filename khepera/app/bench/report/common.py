@@ -119,6 +119,14 @@ RUNS = (
             ["control", "--train-seed", "65", "--seeds", "820-839", "--ablation"]
             + ["--controllers", "teacher,flat,gated", "--scenarios", "task", "--jobs", "2"],
         ),
+        # The same, run at three times the noise it was trained at: the rules about a
+        # robot noisier than its demonstrations (robot-noise, rejudge-stop, settle) act here.
+        (
+            "control-ablation-testnoise3-t65",
+            ["control", "--train-seed", "65", "--seeds", "820-839", "--test-noise", "3"]
+            + ["--ablation", "--controllers", "teacher,flat,gated", "--scenarios", "task"]
+            + ["--jobs", "2"],
+        ),
     ]
 )
 

@@ -232,8 +232,12 @@ def _control_ablation(name: str, data: dict) -> str:
     rule does not act in that controller, so its cells are the all-on ones)."""
     all_on, without = data["all_on"], data["without"]
     span = _span(data.get("seeds"))
+    # An ablation's "without" is its table, not a setting; the noise and style are.
+    setting = _control_setting({k: v for k, v in data.items() if k != "without"})
     parts = [
-        f"### Ablation, test seeds {span}, training set {data.get('train_seed')}\n",
+        f"### Ablation, test seeds {span}, training set {data.get('train_seed')}"
+        + (f", {setting}" if setting else "")
+        + "\n",
         _provenance([(name, data)], f"test {span}; training {data.get('train_seed')}"),
         (
             'Successes / runs with every rule on and with each rule off in turn; "=": the '
