@@ -26,8 +26,10 @@ def laps_model(tmp_path_factory):
     assert manifest["task"] == "laps" and manifest["skills"] == SKILLS
     assert manifest["arena"] == "corridor" and manifest["timeouts"] == 0
     # The recognizers bench control trains (the gate's and the thresholds'
-    # choosers): the others are not looked at here.
-    methods = ["--methods", "pslh,psle,bayes"]
+    # choosers): the others are not looked at here. At the recordings' own
+    # thresholds: choosing them (every candidate pair trained) is
+    # test_recognition_cli.py's, and no test here looks at them.
+    methods = ["--methods", "pslh,psle,bayes", "--thresholds", "fixed"]
     assert main(["train", str(where / "set"), "-o", str(where / "m.json"), *methods]) == 0
     return where / "m.json"
 
