@@ -123,6 +123,26 @@ def shared_artifact(tmp_path_factory) -> Callable[[str, Callable[[Path], None]],
     return get
 
 
+@pytest.fixture
+def smallest_quick_set(monkeypatch):
+    """``--quick`` of the ltu task records, for this test, the smallest set
+    that still trains every recognizer and chooses the thresholds: its quick
+    recipe with one run of each kind and a 12 s corridor. For end-to-end
+    tests of a command's path (demo, bench recognition), not of the set."""
+    import dataclasses
+    from types import MappingProxyType
+
+    from khepera.app.tasks import registry
+
+    ltu = registry.TASKS["ltu"]
+    smallest = dataclasses.replace(
+        ltu.quick, load_runs=1, corridor_minutes=0.2, unload_runs=1, test_runs=1
+    )
+    tasks = {**registry.TASKS, "ltu": dataclasses.replace(ltu, quick=smallest)}
+    monkeypatch.setattr(registry, "TASKS", MappingProxyType(tasks))
+    return smallest
+
+
 class TeacherSet(NamedTuple):
     """A recorded demonstration set: its folder, the manifest that
     ``record_dataset`` returned, and the progress calls it made."""

@@ -14,7 +14,9 @@ from khepera.app import plots
 from khepera.app.cli import main
 
 
-def test_demo_runs_the_main_job_end_to_end(tmp_path, capsys, monkeypatch):
+def test_demo_runs_the_main_job_end_to_end(tmp_path, capsys, monkeypatch, smallest_quick_set):
+    # The whole path on the smallest set (tests/conftest.py); the quick set
+    # itself is recorded and trained by test_recognition_cli.py's fixtures.
     # The figures are an extra the demo never fails for, and are drawn and
     # checked by evaluate --plot (test_recognition_cli.py): here only that
     # the demo asks for them, of its model's first test run, in --out.

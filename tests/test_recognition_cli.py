@@ -242,7 +242,7 @@ def test_recognize_with_a_teacher_on_a_real_port_is_refused(model_path, capsys):
     assert "sim://" in capsys.readouterr().err
 
 
-def test_bench_recognition_json_has_every_method_and_the_baselines(capsys):
+def test_bench_recognition_json_has_every_method_and_the_baselines(capsys, smallest_quick_set):
     assert main(["bench", "recognition", "--quick", "--json", "--seed", "3", "--noise", "0"]) == 0
     result = json.loads(capsys.readouterr().out)
     for method in METHODS:
