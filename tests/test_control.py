@@ -12,6 +12,7 @@ import functools
 import json
 import math
 import os
+import pickle
 import signal
 import subprocess
 import sys
@@ -133,16 +134,40 @@ def model_path(control_model):
 TEST_SEEDS = (100, 101, 102)
 
 
-@functools.cache
-def _teacher_stages(scenario: str, seed: int) -> int:
-    """Stages the scripted teacher takes for ``scenario`` on ``seed`` (the
-    budgets' unit), run once per module: several tests budget the same run."""
+@pytest.fixture(scope="session")
+def shared_run(shared_artifact, control_model):
+    """``shared_run(scenario, seed, kind, budget=None)``: bench control's
+    ``run_one`` of ``kind`` (the teacher, or a controller of the tests'
+    model) with every rule on, made once per test run whichever worker asks
+    first (tests/conftest.py, :func:`shared_artifact`): a run is
+    deterministic, and several tests budget by the same teacher's run or
+    judge the same controller's (any worker runs them, SPREAD_OVER_WORKERS)."""
     from khepera.app.bench.control import run_one
+    from khepera.app.recognition import RecognitionModel
 
-    return run_one(scenario, seed, "teacher").stages
+    @functools.cache
+    def run(scenario: str, seed: int, kind: str, budget: int | None = None):
+        def build(folder: Path) -> None:
+            model = None if kind == "teacher" else RecognitionModel.load(control_model.path)
+            outcome = run_one(scenario, seed, kind, model, budget)
+            (folder / "outcome.pickle").write_bytes(pickle.dumps(outcome))
+
+        folder = shared_artifact(f"control-run-{scenario}-{seed}-{kind}-{budget}", build)
+        return pickle.loads((folder / "outcome.pickle").read_bytes())
+
+    return run
 
 
-def test_each_skill_library_reproduces_loading_and_the_corridor_on_fixed_seeds(model_path):
+@pytest.fixture(scope="session")
+def teacher_stages(shared_run):
+    """``teacher_stages(scenario, seed)``: the stages the scripted teacher
+    takes for ``scenario`` on ``seed`` (the budgets' unit)."""
+    return lambda scenario, seed: shared_run(scenario, seed, "teacher").stages
+
+
+def test_each_skill_library_reproduces_loading_and_the_corridor_on_fixed_seeds(
+    model_path, shared_run
+):
     """A floor far below the benchmark's figure (docs/control.md): at least
     one of three runs loads the cylinder, and one passes the corridor."""
     from khepera.app.bench.control import run_one
@@ -152,19 +177,17 @@ def test_each_skill_library_reproduces_loading_and_the_corridor_on_fixed_seeds(m
     for scenario in ("load", "corridor_down"):
         outcomes = []
         for seed in TEST_SEEDS:
-            teacher = run_one(scenario, seed, "teacher")
+            teacher = shared_run(scenario, seed, "teacher")
             assert teacher.success
             outcomes.append(run_one(scenario, seed, "per_skill", model, 3 * teacher.stages))
         assert sum(o.success for o in outcomes) >= 1, (scenario, [o.ended for o in outcomes])
 
 
-def test_a_controller_that_only_waits_never_succeeds(model_path):
+def test_a_controller_that_only_waits_never_succeeds(teacher_stages):
     """The judge is not fooled: without moving, nothing is loaded."""
-    from khepera.app.bench.control import run_one
     from khepera.stream import ConstantController
 
-    teacher = run_one("load", 100, "teacher")
-    assert not _run_with("load", 100, ConstantController((0, 0)), 3 * teacher.stages)
+    assert not _run_with("load", 100, ConstantController((0, 0)), 3 * teacher_stages("load", 100))
 
 
 def _run_with(scenario, seed, controller, budget) -> bool:
@@ -375,7 +398,9 @@ def test_bench_control_json_is_the_same_with_jobs(model_path, capsys):
 
 
 @pytest.mark.parametrize("rule", ["phases", "hand-over"])
-def test_without_a_rule_that_matters_the_gated_task_is_judged_differently(model_path, rule):
+def test_without_a_rule_that_matters_the_gated_task_is_judged_differently(
+    model_path, rule, shared_run, teacher_stages
+):
     """Measured with the tests' training set on seed 100: done with every
     rule on; stuck, loaded but never set down, without the task's phases or
     without the hand-over."""
@@ -383,13 +408,15 @@ def test_without_a_rule_that_matters_the_gated_task_is_judged_differently(model_
     from khepera.app.recognition import RecognitionModel
 
     model = RecognitionModel.load(model_path)
-    budget = 3 * _teacher_stages("task", 100)
-    on = run_one("task", 100, "gated", model, budget)
+    budget = 3 * teacher_stages("task", 100)
+    on = shared_run("task", 100, "gated", budget)  # the same run for every rule
     off = run_one("task", 100, "gated", model, budget, without={rule})
     assert on.success and not off.success, (on.ended, off.ended)
 
 
-def test_trained_at_the_default_noise_and_run_at_three_times_it_the_task_is_done(model_path):
+def test_trained_at_the_default_noise_and_run_at_three_times_it_the_task_is_done(
+    model_path, teacher_stages
+):
     """Rule ``rejudge-stop``: the tests' model, trained at the default noise,
     on a robot three times as noisy (seeds 100-102). A floor far below the
     benchmark's figure (docs/control.md): at least one of the three runs
@@ -399,7 +426,7 @@ def test_trained_at_the_default_noise_and_run_at_three_times_it_the_task_is_done
 
     model = RecognitionModel.load(model_path)
     outcomes = [
-        run_one("task", seed, "gated", model, 3 * _teacher_stages("task", seed), noise=3.0)
+        run_one("task", seed, "gated", model, 3 * teacher_stages("task", seed), noise=3.0)
         for seed in TEST_SEEDS
     ]
     assert sum(o.success for o in outcomes) >= 1, [o.ended for o in outcomes]
@@ -520,7 +547,9 @@ def test_the_trained_model_has_the_plans_and_the_task_order(model_path):
     assert control["successors"]["load"] == "corridor"
 
 
-def test_the_unload_skill_pushes_the_cylinder_as_far_as_demonstrated_on_fixed_seeds(model_path):
+def test_the_unload_skill_pushes_the_cylinder_as_far_as_demonstrated_on_fixed_seeds(
+    model_path, teacher_stages
+):
     """A floor below the benchmark's figure (docs/control.md; 5 of these
     six with the tests' smaller training set, 3 with the previous round's
     rules): in at least three of six runs the unload library
@@ -532,13 +561,13 @@ def test_the_unload_skill_pushes_the_cylinder_as_far_as_demonstrated_on_fixed_se
     model = RecognitionModel.load(model_path)
     outcomes = []
     for seed in range(100, 106):
-        teacher = run_one("unload", seed, "teacher")
-        outcomes.append(run_one("unload", seed, "per_skill", model, 3 * teacher.stages))
+        budget = 3 * teacher_stages("unload", seed)
+        outcomes.append(run_one("unload", seed, "per_skill", model, budget))
     assert sum(o.success for o in outcomes) >= 3, [(o.ended, o.push_mm) for o in outcomes]
     assert all(o.push_mm is None or o.push_mm < 200 for o in outcomes)  # never pushed on and on
 
 
-def test_the_gated_controller_does_the_whole_task_on_fixed_seeds(model_path):
+def test_the_gated_controller_does_the_whole_task_on_fixed_seeds(model_path, teacher_stages):
     """The floor (docs/control.md; measured with the tests' smaller
     training set on these eight seeds: 5 done, 7 loaded, 5 set down in the
     room; the gate without the task's order and phase durations: 1 done
@@ -549,7 +578,7 @@ def test_the_gated_controller_does_the_whole_task_on_fixed_seeds(model_path):
     model = RecognitionModel.load(model_path)
     outcomes = []
     for seed in range(100, 108):
-        outcomes.append(run_one("task", seed, "gated", model, 3 * _teacher_stages("task", seed)))
+        outcomes.append(run_one("task", seed, "gated", model, 3 * teacher_stages("task", seed)))
     report = [(o.ended, o.loaded, o.unloaded, o.push_mm) for o in outcomes]
     assert sum(o.loaded for o in outcomes) >= 5, report
     assert sum(o.unloaded for o in outcomes) >= 3, report  # carried back to the room
@@ -573,7 +602,9 @@ def test_the_benchmark_starts_the_gated_controller_in_the_scenario_s_phase():
 @pytest.mark.parametrize(
     "kind, scenario", [("flat", "load"), ("per_skill", "unload"), ("gated_oracle", "unload")]
 )
-def test_rules_off_change_nothing_in_a_controller_they_do_not_act_in(model_path, kind, scenario):
+def test_rules_off_change_nothing_in_a_controller_they_do_not_act_in(
+    model_path, kind, scenario, teacher_stages
+):
     """The ablation runs a rule only with the controllers it can act in
     (Rule.controllers) and copies the others' cells: switching off every
     rule that does not act in a controller leaves its run the same."""
@@ -584,7 +615,7 @@ def test_rules_off_change_nothing_in_a_controller_they_do_not_act_in(model_path,
     model = RecognitionModel.load(model_path)
     idle = {r.name for r in RULES if kind not in r.controllers}
     assert idle  # there is something to switch off
-    budget = 2 * _teacher_stages(scenario, 101)
+    budget = 2 * teacher_stages(scenario, 101)
     assert run_one(scenario, 101, kind, model, budget) == run_one(
         scenario, 101, kind, model, budget, without=idle
     )
