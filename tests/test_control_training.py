@@ -9,7 +9,7 @@ from types import SimpleNamespace
 from hypothesis import given
 from hypothesis import strategies as st
 
-from khepera.app.control import collapse_waits, trim_idle
+from khepera.app.control import PSLController, collapse_waits, trim_idle
 from khepera.events import Discretizer
 from khepera.stage import Stage
 from psl import PSL
@@ -28,7 +28,11 @@ def test_trimming_and_collapsing_keep_the_moves_and_drop_only_idle_and_repeated_
     if not moves:
         assert trimmed == []
         return
-    assert stages[0][0] != STOP and stages[-1][0] != STOP
+    first = next(i for i, u in enumerate(actions) if u != STOP)
+    # The idle start's last stage stays (the view at rest before the first
+    # move), the rest of it and the idle end go.
+    assert stages[0] == (actions[max(0, first - 1)], ys[max(0, first - 1)])
+    assert stages[1 if first else 0][0] != STOP and stages[-1][0] != STOP
     assert [s for s in stages if s[0] != STOP] == moves  # every move, in order
     collapsed = collapse_waits(trimmed)
     pairs = list(zip(collapsed[::2], collapsed[1::2]))
@@ -286,3 +290,28 @@ def test_a_move_undone_at_once_is_dropped_and_nothing_else():
     ):
         assert drop_undone(kept) == kept
     assert drop_undone([]) == []
+
+
+def test_the_first_move_is_learned_from_what_the_robot_sees_at_rest():
+    """The person sets off by what the robot sees at rest (something on its
+    left: turn left), while later, driving, the same view means drive on.
+    The demonstrations keep their idle start's last stage (``trim_idle``)
+    and rule ``idle-start`` gives the robot at rest the same history, so
+    the library's first move is the turn, not the drive on."""
+    from khepera.app.control import train_until_settled
+
+    side, spin_left = "y:10000000", "u:-3,3"
+    demo = (
+        [STOP, side] * 4
+        + [spin_left, side]
+        + [spin_left, BLIND] * 2
+        + [FORWARD, BLIND] * 2
+        + [FORWARD, side] * 5
+        + [FORWARD, BLIND] * 2
+    )
+    assert trim_idle(demo)[:4] == [STOP, side, spin_left, side]
+    library = train_until_settled([collapse_waits(trim_idle(demo))] * 3)
+    controller = PSLController(library, Discretizer(), name="x")
+    controller.next_action(None)
+    at_rest = Stage(k=0, t=0.0, action=(0, 0), proximity=(300,) + (0,) * 7)
+    assert controller.next_action(at_rest) == (-3, 3)

@@ -212,13 +212,13 @@ class LibraryDriver:
             ):
                 continue  # the same wait goes on: nothing new for this library
             if idle:
-                # The idle start is no part of any skill: the history starts
-                # at the first move, from what the robot sees now.
+                # The idle start is no part of any skill: the history is its
+                # last stage only (stopped, what the robot sees now), as the
+                # libraries' demonstrations begin (:func:`trim_idle`).
                 tracker.reset()
                 events.clear()
-            else:
-                tracker.push(u)
-                events.append(u)
+            tracker.push(u)
+            events.append(u)
             tracker.push(seen)
             events.append(seen)
             if len(events) > 2 * _KEPT_EVENTS:

@@ -77,14 +77,18 @@ def trim_idle(events: list) -> list:
     """A demonstration's events (u_0, y_0, u_1, y_1, ...) without its idle
     start and end: the leading and trailing stages whose action is stop (the
     person getting ready, and the end of the recording), which are no part
-    of the skill. A demonstration that never moves is dropped ([])."""
+    of the skill, except the idle start's last stage: the view at rest
+    before the first move, from which the person chose which way to set
+    off (a turn towards what the robot sees; rule ``idle-start`` gives the
+    library the same history until the robot moves). A demonstration that
+    never moves is dropped ([])."""
     pairs = pairs_of(events)
     first = next((i for i, (u, _) in enumerate(pairs) if u != STOP_SYMBOL), None)
     if first is None:
         return []
     last = max(i for i, (u, _) in enumerate(pairs) if u != STOP_SYMBOL)
     # Keep the observation after the last move: it is what the move led to.
-    kept = pairs[first : last + 1]
+    kept = pairs[max(0, first - 1) : last + 1]
     return [e for pair in kept for e in pair]
 
 
