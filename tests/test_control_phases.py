@@ -117,3 +117,42 @@ def test_the_window_is_the_stretch_both_skills_drove_when_the_next_one_has_a_lea
     assert window(100) == (MIN_DWELL * 100, MAX_DWELL * 100)
     assert phase_state(False, False, 79, 100, lead=20) == DWELL
     assert phase_state(False, False, 80, 100, lead=20) == WINDOW
+
+
+def test_a_phase_without_hands_lasts_at_least_its_skill_s_longest_own_demonstration():
+    """own-span: the whole-task runs' first phase lasted 10 moving stages,
+    its skill's own demonstrations drove up to 30 (put down farther from
+    its goal): with the rule the clock does not end the phase before 30
+    moving stages; without it, or before a skill with hands, at the
+    window's end (11)."""
+    from khepera.app.control import RULE_NAMES, GatedController
+    from khepera.events import Discretizer
+    from khepera.stage import Stage
+    from psl import PSL
+    from psl.recognizers import BayesFilterComparison
+
+    libraries = {name: PSL().fit([["u:5,5", "y:00000000"] * 5]) for name in ("a", "b")}
+
+    def phase_after(moving: int, rules, plans=None) -> int | None:
+        controller = GatedController(
+            libraries,
+            Discretizer(),
+            gate=BayesFilterComparison(libraries),
+            order=["a", "b"],
+            durations=[10, 10],
+            spans={"a": 30},
+            rules=rules,
+            plans=plans,
+        )
+        controller.next_action(None)
+        for k in range(moving):
+            controller.next_action(Stage(k=k, t=k / 10, action=(5, 5), proximity=(0,) * 8))
+        return controller.phase
+
+    assert phase_after(25, RULE_NAMES) == 0
+    assert phase_after(31, RULE_NAMES) == 1
+    assert phase_after(25, frozenset(RULE_NAMES) - {"own-span"}) == 1
+    assert MAX_DWELL * 10 < 25
+    # A next skill that waits for hands has its approach library: the clock
+    # hands over to it as before.
+    assert phase_after(25, RULE_NAMES, plans={"b": {"moving": 5}}) == 1

@@ -796,3 +796,62 @@ def test_before_its_hands_a_skill_drives_no_closer_than_its_demonstrations_did()
     assert forward_with(500) == (0, 0)
     assert forward_with(500, without("no-closer")) == (5, 5)
     assert forward_with(500, owner="x") != (0, 0)  # after its hands: its push is its own
+
+
+#: A pushed object slipping to the right: both front sensors close, the
+#: right 45 deg sensor reading it too; and the same slipped to the left.
+SLIPPED_RIGHT = (40, 40, 1000, 1000, 600, 40, 0, 0)
+SLIPPED_LEFT = (40, 600, 1000, 1000, 40, 40, 0, 0)
+
+
+def test_a_push_steers_after_an_object_slipped_further_than_demonstrated():
+    """keep-ahead: the library arcs left while the object it pushes has
+    slipped to the right further than the skill's demonstrations ever let
+    it (its slip limit); with the rule the robot arcs right, after it;
+    without the rule, below the limit, or for a skill whose demonstrations
+    never pushed (no limit), the library's arc stays."""
+    discretizer = Discretizer()
+    seen = discretizer.observation(SLIPPED_RIGHT)
+    library = _library(["u:3,5", seen] * 10)
+
+    def push(rules, limits=None):
+        limits = {"x": 150} if limits is None else limits
+        driver = LibraryDriver(
+            {"x": library}, discretizer, rules=rules, noise=SIM_SENSORS, slip_limits=limits
+        )
+        driver.reset()
+        driver.state.moved = True
+        driver.push(Stage(k=0, t=0.0, action=(3, 5), proximity=SLIPPED_RIGHT))
+        return driver.predict("x", "u:3,5"), driver.state.kept_ahead
+
+    assert push(RULE_NAMES) == ((5, 3), 1)
+    assert push(without("keep-ahead")) == ((3, 5), 0)
+    assert push(RULE_NAMES, {"x": 700}) == ((3, 5), 0)
+    assert push(RULE_NAMES, {}) == ((3, 5), 0)
+
+
+def test_the_slip_limit_is_the_widest_slip_the_demonstrations_pushed_with():
+    """slip_limit: the largest 45 deg reading at a push (forward, a front
+    sensor close), plus the noise's margin; stages with nothing close ahead
+    or not driving forward do not count; no push, no limit. Stored with the
+    plans."""
+    from types import SimpleNamespace
+
+    from khepera.app.control import TaskPlan
+    from khepera.app.control.training import slip_limit
+
+    def run(*stages):
+        return SimpleNamespace(
+            stages=[Stage(k=k, t=k / 10, action=a, proximity=p) for k, (a, p) in enumerate(stages)]
+        )
+
+    calibration, discretizer = SIM_SENSORS.calibration, Discretizer()
+    pushes = run(((5, 5), (40, 90, 1000, 1000, 40, 40, 0, 0)), ((5, 3), SLIPPED_LEFT))
+    other = run(((0, 0), SLIPPED_RIGHT), ((5, 5), (0, 900, 100, 100, 0, 0, 0, 0)))
+    assert slip_limit([pushes, other], discretizer, calibration) == int(
+        600 + calibration.margin(600)
+    )
+    assert slip_limit([other], discretizer, calibration) is None
+    task = TaskPlan(slip_limits={"push": 200})
+    assert TaskPlan.from_dict(task.to_dict()) == task
+    assert TaskPlan.from_dict({}).slip_limits == {}

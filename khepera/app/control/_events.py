@@ -17,6 +17,10 @@ FORWARD_KEY, ARC_LEFT_KEY, ARC_RIGHT_KEY = TELEOP_KEYS["i"], TELEOP_KEYS["u"], T
 FRONT_SENSORS, CLOSE_LEVEL = (2, 3), 2
 #: The sensors on either side, at 90 and 45 degrees (Khepera II: 0, 1 left; 4, 5 right).
 LEFT_SIDE, RIGHT_SIDE = (0, 1), (4, 5)
+#: The sensors at 45 degrees, left and right (Khepera II 1 and 4): they see
+#: an object pushed ahead once it slips off to one side (the front pair,
+#: 2 and 3, reads it close, often saturated, while it is anywhere in front).
+SLIP_SENSORS = (1, 4)
 #: Level steps (summed over the sensors) by which the observation may differ
 #: from the one a stop began with and still be "unchanged": one sensor
 #: flickering across a threshold with the noise is no change.

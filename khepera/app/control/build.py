@@ -123,14 +123,16 @@ class _Parts:
             deadlock_stages = (
                 calibration.deadlock_stages if calibration is not None else DEADLOCK_STAGES
             )
+        task = TaskPlan.from_dict(control)
         common: dict[str, Any] = dict(
             deadlock_stages=deadlock_stages,
             collapse_waits=collapse,
             keep_clear=collapse,
             rules=rules,
             noise=ReadingNoise(calibration, robot_noise="robot-noise" in rules),
+            slip_limits=task.slip_limits,
         )
-        return cls(TaskPlan.from_dict(control), approach, common)
+        return cls(task, approach, common)
 
 
 def controller_for(
@@ -155,8 +157,7 @@ def controller_for(
     needs; ConfigError for a rule name no rule has. ``deadlock_stages``:
     None for the model's estimate (:mod:`khepera.app.calibration`; without
     one :data:`DEADLOCK_STAGES`). The readings' noise is the model's
-    calibration (flat PSL and models trained before it: the robot's own,
-    from its first still stages).
+    calibration (flat PSL, older models: the robot's own, from its first still stages).
     """
     if kind not in KINDS:
         raise ModelError(f"unknown controller kind {kind!r}; choose from {', '.join(KINDS)}.")
@@ -209,6 +210,7 @@ def controller_for(
         order=list(task.order),
         durations=list(task.durations),
         leads=list(task.leads),
+        spans=task.spans,
         start=start,
         approach=parts.approach,
         **parts.common,

@@ -76,6 +76,7 @@ class PSLController(_DrivenByLibraries):
         approach: Mapping[str, ControlLibrary] | None = None,
         rules: Iterable[str] = RULE_NAMES,
         noise: ReadingNoise = UNCALIBRATED,
+        slip_limits: Mapping[str, int] | None = None,
     ):
         self.driver = LibraryDriver(
             {name: library},
@@ -87,6 +88,7 @@ class PSLController(_DrivenByLibraries):
             approach,
             rules=rules,
             noise=noise,
+            slip_limits=slip_limits,
         )
         self.kind = "flat" if name == "flat" else "skill"
         self.driving = name
@@ -131,8 +133,12 @@ class GatedController(_DrivenByLibraries):
         order, durations: the task's phases and their demonstrated moving
             stages (rule ``phases``); ``leads``: per phase, how far before
             its mark its skill's own demonstrations drove (rule
-            ``overlap``); ``start``: the phase to start in.
+            ``overlap``); ``spans``: per skill, the most moving stages its
+            own demonstrations drove (rule ``own-span``); ``start``: the
+            phase to start in.
         rules: the rules in force (names).
+        slip_limits: skill -> how far its demonstrations let a pushed
+            object slip (rule ``keep-ahead``).
     """
 
     def __init__(
@@ -151,12 +157,14 @@ class GatedController(_DrivenByLibraries):
         order: list | None = None,
         durations: list | None = None,
         leads: list | None = None,
+        spans: Mapping[str, int] | None = None,
         start: int | None = None,
         dwell: int | None = None,
         keep_clear: bool = False,
         approach: Mapping[str, ControlLibrary] | None = None,
         rules: Iterable[str] = RULE_NAMES,
         noise: ReadingNoise = UNCALIBRATED,
+        slip_limits: Mapping[str, int] | None = None,
     ):
         if gate is None and oracle is None:
             raise ModelError("a gated controller needs a recognizer or an oracle.")
@@ -171,6 +179,7 @@ class GatedController(_DrivenByLibraries):
             approach,
             rules=self.rules,
             noise=noise,
+            slip_limits=slip_limits,
         )
         #: skill -> the skill that follows it in the whole-task demonstrations.
         self.successors = dict(successors or {})
@@ -202,6 +211,8 @@ class GatedController(_DrivenByLibraries):
         self.durations = list(durations or [])
         #: Per phase, moving stages its skill drove before its mark (rule ``overlap``).
         self.leads = list(leads or []) if "overlap" in self.rules else []
+        #: skill -> its own demonstrations' longest drive (rule ``own-span``).
+        self.spans = dict(spans or {}) if "own-span" in self.rules else {}
         self._start_phase = int(start or 0) if self.order else None
         #: The phase under way (an index into :attr:`order`), or None.
         self.phase: int | None = self._start_phase
@@ -266,6 +277,21 @@ class GatedController(_DrivenByLibraries):
             self.switches += 1
             self.driving = skill
         self._lead = (None, 0)
+
+    def _window_end(self, phase: int, demonstrated: int) -> float:
+        """When phase ``phase`` (``demonstrated`` moving stages in the
+        whole-task runs) ends by the clock: the window's end (:func:`window`),
+        and (rule ``own-span``), when the next phase's skill waits for no
+        hands, not before its skill has driven as long as its longest own
+        demonstration: a skill put down farther from its goal than the
+        whole-task runs were takes longer, and a next skill without hands
+        has no approach library to drive the rest of the way (one with
+        hands has, trained from where its own demonstrations began)."""
+        end = window(demonstrated, self._lead_of(phase + 1))[1]
+        following = self.order[phase + 1] if phase + 1 < len(self.order) else None
+        if following is None or self.driver.plans.get(following) is not None:
+            return end
+        return max(end, self.spans.get(self.order[phase], 0))
 
     # -- the hand-over
     def _over(self, skill: str) -> bool:
@@ -369,7 +395,7 @@ class GatedController(_DrivenByLibraries):
             nxt is not None
             and self.phase is not None
             and demonstrated is not None
-            and self.phase_moving >= window(demonstrated, self._lead_of(self.phase + 1))[1]
+            and self.phase_moving >= self._window_end(self.phase, demonstrated)
         ):
             self._enter(nxt, "max-dwell")
             return

@@ -112,6 +112,14 @@ class TaskPlan:
         whole-task runs its skill's own demonstrations were already
         driving (:func:`~khepera.app.control.training.phase_leads`; 0:
         unknown, and for models stored before it).
+    spans: skill -> the most moving stages any of its own demonstrations
+        drove (:func:`~khepera.app.control.training.longest_span`; rule
+        ``own-span``; none for models stored before it).
+    slip_limits: skill -> how far its demonstrations let an object they
+        pushed slip off to one side (raw counts of the 45 deg sensors,
+        :func:`~khepera.app.control.training.slip_limit`; rule
+        ``keep-ahead``); skills that never push, and models stored before
+        it, have none.
     """
 
     plans: Mapping[str, SkillPlan] = field(default_factory=dict)
@@ -120,6 +128,8 @@ class TaskPlan:
     durations: tuple[int | None, ...] = ()
     handovers: Mapping[str, int] = field(default_factory=dict)
     leads: tuple[int, ...] = ()
+    spans: Mapping[str, int] = field(default_factory=dict)
+    slip_limits: Mapping[str, int] = field(default_factory=dict)
 
     @classmethod
     def from_dict(cls, data: Mapping | None) -> TaskPlan:
@@ -134,6 +144,8 @@ class TaskPlan:
                 durations=tuple(None if d is None else int(d) for d in data.get("durations") or ()),
                 handovers={s: int(n) for s, n in (data.get("handovers") or {}).items()},
                 leads=tuple(max(0, int(n)) for n in data.get("leads") or ()),
+                spans={s: int(n) for s, n in (data.get("spans") or {}).items()},
+                slip_limits={s: int(n) for s, n in (data.get("slip_limits") or {}).items()},
             )
         except (TypeError, ValueError, AttributeError) as error:
             raise ModelError(f"the model's task plan is damaged ({error}).") from None
@@ -147,4 +159,6 @@ class TaskPlan:
             "durations": list(self.durations),
             "handovers": dict(self.handovers),
             "leads": list(self.leads),
+            "spans": dict(self.spans),
+            "slip_limits": dict(self.slip_limits),
         }

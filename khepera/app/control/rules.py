@@ -42,6 +42,7 @@ from ._events import (
     RIGHT_SIDE,
     STOP,
     STOP_SYMBOL,
+    SLIP_SENSORS,
     is_forward,
     is_spin,
 )
@@ -58,6 +59,7 @@ class LibraryDriver(Protocol):
     settle_stages: int
     hand_stop_stages: int
     deadlock_stages: int
+    slip_limits: dict[str, int]
 
     def moved(self, a: tuple, b: tuple) -> bool: ...
     def library_for(self, name: str) -> str: ...
@@ -158,6 +160,30 @@ def keep_clear(driver: LibraryDriver, d: Decision) -> None:
             d.take_pair(away)
             d.fallback = True
             s.steered += 1
+
+
+def keep_ahead(driver: LibraryDriver, d: Decision) -> None:
+    """``keep-ahead``: a forward key or arc with something close ahead (a
+    push) while a 45 deg sensor reads more than the skill's slip limit (the
+    widest slip its demonstrations pushed with, plus the noise's margin)
+    and more than the other one by the noise becomes the forward arc
+    towards it. A round object slides off the robot's front; the person
+    corrected the slip by sight while it was small, so the demonstrations
+    never show it grown, and the library, with nothing to go on there,
+    steered either way and lost the object. A skill whose demonstrations
+    never push has no limit: the rule does not act for it."""
+    s = driver.state
+    limit = driver.slip_limits.get(d.name)
+    if limit is None or not is_forward(d.pair) or not close_ahead(driver):
+        return
+    left, right = (s.readings[i] for i in SLIP_SENSORS)
+    if max(left, right) <= limit or not driver.moved((left,), (right,)):
+        return
+    key = ARC_LEFT_KEY if left > right else ARC_RIGHT_KEY
+    if key != d.pair and key in d.actions:
+        d.take_pair(key)
+        d.fallback = True
+        s.kept_ahead += 1
 
 
 def no_closer(driver: LibraryDriver, d: Decision) -> None:
@@ -352,6 +378,15 @@ RULES = (
         _LIBRARIES,
         keep_clear,
     ),
+    #: ``keep-ahead``: justified by training set 70, test seed 1700: the
+    #: pushed cylinder slid to the right (its 45 deg sensor rising from 45
+    #: to 900 counts) while the push library arced left, and lost it.
+    Rule(
+        "keep-ahead",
+        "a push whose object slipped further than demonstrated steers after it",
+        _LIBRARIES,
+        keep_ahead,
+    ),
     #: ``no-closer``: justified by training set 21, test seed 519: in the
     #: right place, creeping up, the approach library drove into the wall
     #: and pushed it for good (front readings 1023; its demonstrations never
@@ -376,6 +411,16 @@ RULES = (
     Rule("hand-over", "a skill that did its part after the hands hands over to the next", _GATED),
     Rule("hand-over-at-turn", "a skill that pushes nothing is over when its turn is done", _GATED),
     Rule("phases", "the gated controller follows the whole-task runs' phases in order", _GATED),
+    #: ``own-span``: justified by training set 70, test seed 1702: the find
+    #: put down 330 mm from the cylinder was ended by the clock of the
+    #: whole-task runs' find (67 moving stages, from their nearer start)
+    #: 100 mm short of it, and the push library drove off.
+    Rule(
+        "own-span",
+        "a phase without hands is not ended by the clock before its skill has "
+        "driven as long as its longest own demonstration",
+        _GATED,
+    ),
     #: ``overlap``: a phase without hands hands over within the stretch the
     #: next skill's own demonstrations drove before the whole-task runs mark
     #: it, at the latest in its middle (:func:`khepera.app.control.phases.window`).
@@ -395,6 +440,7 @@ _ORDER = (
     "deadlock",
     "idle-start",
     "keep-clear",
+    "keep-ahead",
     "turn",
     "no-closer",
     "push",

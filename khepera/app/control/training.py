@@ -22,8 +22,10 @@ from khepera.app.calibration import Calibration, calibrate, runs_of
 from khepera.errors import ModelError
 
 from ._events import (
+    CLOSE_LEVEL,
     FLICKER_STEPS,
     FRONT_SENSORS,
+    SLIP_SENSORS,
     STOP,
     STOP_SYMBOL,
     is_forward,
@@ -238,6 +240,37 @@ def approach_forward_readings(
         if ahead:
             found.append(max(ahead))
     return found
+
+
+def slip_limit(
+    recordings: Sequence[Recording], discretizer: Discretizer, calibration: Calibration
+) -> int | None:
+    """How far a skill's demonstrations let an object they pushed slip off
+    to one side: the largest reading of the 45 deg sensors
+    (:data:`~khepera.app.control._events.SLIP_SENSORS`) at a stage driving
+    forward (both wheels ahead) with a front sensor close, plus the noise's
+    margin (raw counts; rule ``keep-ahead``); None for a skill whose
+    demonstrations never push."""
+    slipped = [
+        max(stage.proximity[i] for i in SLIP_SENSORS)
+        for run in recordings
+        for stage in run.stages
+        if stage.action[0] > 0
+        and stage.action[1] > 0
+        and max(discretizer.level(stage.proximity[i]) for i in FRONT_SENSORS) >= CLOSE_LEVEL
+    ]
+    if not slipped:
+        return None
+    widest = max(slipped)
+    return int(widest + calibration.margin(widest))
+
+
+def longest_span(sequences: Sequence[Sequence[str]]) -> int | None:
+    """The most moving stages any of a skill's demonstrations (events,
+    idle-trimmed) drove: how long the skill can take when put down where
+    its demonstrations began (rule ``own-span``); None without any."""
+    spans = [sum(u != STOP_SYMBOL for u, _ in pairs_of(seq)) for seq in sequences]
+    return max(spans) if spans else None
 
 
 def _majority(counts: dict, total: int):
@@ -501,6 +534,20 @@ def _skill_sequences(model, demonstrations, calibration: Calibration):
     return plans, trimmed_of, demos
 
 
+def _spans_and_slips(model, demonstrations, trimmed_of, calibration: Calibration) -> dict:
+    """The task plan's ``spans`` (:func:`longest_span`) and ``slip_limits``
+    (:func:`slip_limit`), for the skills that have them."""
+    spans, slips = {}, {}
+    for skill in model.skills:
+        span = longest_span([seq for seq in trimmed_of[skill] if seq])
+        if span is not None:
+            spans[skill] = span
+        limit = slip_limit(demonstrations.get(skill) or [], model.discretizer, calibration)
+        if limit is not None:
+            slips[skill] = limit
+    return {"spans": spans, "slip_limits": slips}
+
+
 def add_control_libraries(
     model: RecognitionModel, demonstrations: Mapping, passes: int | None = None
 ) -> None:
@@ -552,6 +599,7 @@ def add_control_libraries(
     task_runs = demonstrations.get(None) or []
     task = TaskPlan(
         plans={skill: plan for skill, plan in plans.items() if plan is not None},
+        **_spans_and_slips(model, demonstrations, trimmed_of, calibration),
         successors=successors(task_runs, model.skills),
         order=tuple(task_order(task_runs, model.skills)),
         durations=tuple(phase_durations(task_runs, model.skills, model.discretizer)),
