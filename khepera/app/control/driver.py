@@ -56,7 +56,8 @@ class LibraryDriver:
     readings' noise (what counts as "moved"; the model's calibration, with
     the rule ``robot-noise``); its calibration's stage counts are the hand
     stop's and the settle wait's (without one, :data:`HAND_STOP_STAGES` and
-    :data:`SETTLE_STAGES`)."""
+    :data:`SETTLE_STAGES`). ``slip_limits``: skill -> how far its
+    demonstrations let a pushed object slip (rule ``keep-ahead``)."""
 
     def __init__(
         self,
@@ -70,6 +71,7 @@ class LibraryDriver:
         *,
         rules: Iterable[str] = RULE_NAMES,
         noise: ReadingNoise = UNCALIBRATED,
+        slip_limits: Mapping[str, int] | None = None,
     ):
         if not libraries:
             raise ModelError("a controller needs at least one library.")
@@ -101,6 +103,9 @@ class LibraryDriver:
         self.collapse_waits = bool(collapse_waits)
         self.plans = plans_of(plans)
         self.keep_clear = bool(keep_clear)
+        #: skill -> the widest slip of a pushed object its demonstrations
+        #: show (rule ``keep-ahead``, :attr:`TaskPlan.slip_limits`).
+        self.slip_limits = dict(slip_limits or {})
         calibration = noise.calibration
         self.hand_stop_stages = (
             calibration.hand_stop_stages if calibration is not None else HAND_STOP_STAGES
@@ -212,13 +217,13 @@ class LibraryDriver:
             ):
                 continue  # the same wait goes on: nothing new for this library
             if idle:
-                # The idle start is no part of any skill: the history starts
-                # at the first move, from what the robot sees now.
+                # The idle start is no part of any skill: the history is its
+                # last stage only (stopped, what the robot sees now), as the
+                # libraries' demonstrations begin (:func:`trim_idle`).
                 tracker.reset()
                 events.clear()
-            else:
-                tracker.push(u)
-                events.append(u)
+            tracker.push(u)
+            events.append(u)
             tracker.push(seen)
             events.append(seen)
             if len(events) > 2 * _KEPT_EVENTS:
