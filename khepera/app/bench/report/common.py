@@ -82,16 +82,16 @@ RUNS = (
         )
         for train in range(90, 95)
     ]
-    # The other tasks, held out: training sets 70-74 on test seeds 1700-1719 and the
+    # The other tasks, held out: training sets 75-79 on test seeds 1800-1819 and the
     # recognition dataset seeds 2200-2207, named before any run (docs/tasks.md).
     + [
         (
             f"{task}-control-heldout-t{train}",
-            ["control", "--task", task, "--train-seed", str(train), "--seeds", "1700-1719"]
+            ["control", "--task", task, "--train-seed", str(train), "--seeds", "1800-1819"]
             + ["--controllers", "teacher,flat,per_skill,gated", "--jobs", "2"],
         )
         for task in ("laps", "lamp")
-        for train in range(70, 75)
+        for train in range(75, 80)
     ]
     + [
         (
