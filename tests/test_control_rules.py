@@ -796,3 +796,32 @@ def test_before_its_hands_a_skill_drives_no_closer_than_its_demonstrations_did()
     assert forward_with(500) == (0, 0)
     assert forward_with(500, without("no-closer")) == (5, 5)
     assert forward_with(500, owner="x") != (0, 0)  # after its hands: its push is its own
+
+
+def test_a_skill_without_hands_turns_away_where_its_demonstrations_never_drove_up():
+    """The library drives forward whatever it sees; its demonstrations never
+    drove forward with a front reading above 400 (its forward limit). With
+    rule ``turn-away`` the robot facing something closer turns on the spot
+    away from the side that reads closer (the left here: it turns right),
+    without it drives on; below the limit the rule leaves it alone, and a
+    skill without a limit (one with hands) too."""
+
+    def forward_with(front: int, left: int = 300, right: int = 0, rules=RULE_NAMES, limits=None):
+        driver = LibraryDriver(
+            {"x": _library([FORWARD, BLIND] * 20)},
+            Discretizer(),
+            rules=rules,
+            noise=SIM_SENSORS,
+            forward_limits={"x": 400} if limits is None else limits,
+        )
+        driver.reset()
+        driver.state.moved = True
+        proximity = (left, left, front, front, right, right, 0, 0)
+        driver.push(Stage(k=0, t=0.0, action=(5, 5), proximity=proximity))
+        return driver.predict("x", FORWARD)
+
+    assert forward_with(300) == (5, 5)
+    assert forward_with(500) == (3, -3)  # away from the wall on the left
+    assert forward_with(500, left=0, right=300) == (-3, 3)
+    assert forward_with(500, rules=without("turn-away")) == (5, 5)
+    assert forward_with(500, limits={}) == (5, 5)

@@ -286,3 +286,28 @@ def test_a_move_undone_at_once_is_dropped_and_nothing_else():
     ):
         assert drop_undone(kept) == kept
     assert drop_undone([]) == []
+
+
+def test_the_forward_limit_is_the_closest_forward_drive_of_a_skill_without_hands():
+    """A skill that never waits for the hands gets the largest front reading
+    at which any of its demonstrations drove forward, plus the noise's
+    margin; spins and stops do not count, and a skill with a plan (hands)
+    gets none (rule no-closer is its own)."""
+    from khepera.app.calibration import Calibration, NoiseModel
+    from khepera.app.control.training import forward_limits, forward_readings
+
+    def run(actions, fronts):
+        stages = [
+            Stage(k=k, t=k / 10, action=a, proximity=(0, 0, f, f, 0, 0, 0, 0))
+            for k, (a, f) in enumerate(zip(actions, fronts))
+        ]
+        return SimpleNamespace(stages=stages)
+
+    runs = [run([(5, 5), (3, -3), (0, 0)], [100, 900, 950]), run([(5, 3), (5, 5)], [250, 180])]
+    assert forward_readings(runs) == [100, 250]
+    assert forward_readings([run([(3, -3)], [500])]) == []
+    calibration = Calibration(NoiseModel(2.0, 0.0), 17, 9, 30)
+    demos = {"corridor": runs, "load": runs}
+    limits = forward_limits(demos, ["corridor", "load"], {"load": object()}, calibration)
+    assert limits == {"corridor": int(250 + calibration.margin(250))}
+    assert limits["corridor"] > 250

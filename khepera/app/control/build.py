@@ -123,14 +123,16 @@ class _Parts:
             deadlock_stages = (
                 calibration.deadlock_stages if calibration is not None else DEADLOCK_STAGES
             )
+        task = TaskPlan.from_dict(control)
         common: dict[str, Any] = dict(
             deadlock_stages=deadlock_stages,
             collapse_waits=collapse,
             keep_clear=collapse,
             rules=rules,
             noise=ReadingNoise(calibration, robot_noise="robot-noise" in rules),
+            forward_limits=task.forward_limits,
         )
-        return cls(TaskPlan.from_dict(control), approach, common)
+        return cls(task, approach, common)
 
 
 def controller_for(

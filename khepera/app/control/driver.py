@@ -56,7 +56,8 @@ class LibraryDriver:
     readings' noise (what counts as "moved"; the model's calibration, with
     the rule ``robot-noise``); its calibration's stage counts are the hand
     stop's and the settle wait's (without one, :data:`HAND_STOP_STAGES` and
-    :data:`SETTLE_STAGES`)."""
+    :data:`SETTLE_STAGES`). ``forward_limits``: skill -> the largest front
+    reading its demonstrations drove forward at (rule ``turn-away``)."""
 
     def __init__(
         self,
@@ -70,6 +71,7 @@ class LibraryDriver:
         *,
         rules: Iterable[str] = RULE_NAMES,
         noise: ReadingNoise = UNCALIBRATED,
+        forward_limits: Mapping[str, int] | None = None,
     ):
         if not libraries:
             raise ModelError("a controller needs at least one library.")
@@ -101,6 +103,8 @@ class LibraryDriver:
         self.collapse_waits = bool(collapse_waits)
         self.plans = plans_of(plans)
         self.keep_clear = bool(keep_clear)
+        #: skill -> the closest its demonstrations drove up ahead (rule ``turn-away``).
+        self.forward_limits = {k: int(v) for k, v in (forward_limits or {}).items()}
         calibration = noise.calibration
         self.hand_stop_stages = (
             calibration.hand_stop_stages if calibration is not None else HAND_STOP_STAGES

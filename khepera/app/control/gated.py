@@ -76,6 +76,7 @@ class PSLController(_DrivenByLibraries):
         approach: Mapping[str, ControlLibrary] | None = None,
         rules: Iterable[str] = RULE_NAMES,
         noise: ReadingNoise = UNCALIBRATED,
+        forward_limits: Mapping[str, int] | None = None,
     ):
         self.driver = LibraryDriver(
             {name: library},
@@ -87,6 +88,7 @@ class PSLController(_DrivenByLibraries):
             approach,
             rules=rules,
             noise=noise,
+            forward_limits=forward_limits,
         )
         self.kind = "flat" if name == "flat" else "skill"
         self.driving = name
@@ -157,6 +159,7 @@ class GatedController(_DrivenByLibraries):
         approach: Mapping[str, ControlLibrary] | None = None,
         rules: Iterable[str] = RULE_NAMES,
         noise: ReadingNoise = UNCALIBRATED,
+        forward_limits: Mapping[str, int] | None = None,
     ):
         if gate is None and oracle is None:
             raise ModelError("a gated controller needs a recognizer or an oracle.")
@@ -171,6 +174,7 @@ class GatedController(_DrivenByLibraries):
             approach,
             rules=self.rules,
             noise=noise,
+            forward_limits=forward_limits,
         )
         #: skill -> the skill that follows it in the whole-task demonstrations.
         self.successors = dict(successors or {})

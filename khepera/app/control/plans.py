@@ -112,6 +112,11 @@ class TaskPlan:
         whole-task runs its skill's own demonstrations were already
         driving (:func:`~khepera.app.control.training.phase_leads`; 0:
         unknown, and for models stored before it).
+    forward_limits: skill -> the largest raw front reading (counts) at
+        which any of its demonstrations drove forward, plus the noise's
+        margin, for the skills that never wait for the hands
+        (:func:`~khepera.app.control.training.forward_limits`, rule
+        ``turn-away``; empty for models stored before it).
     """
 
     plans: Mapping[str, SkillPlan] = field(default_factory=dict)
@@ -120,6 +125,7 @@ class TaskPlan:
     durations: tuple[int | None, ...] = ()
     handovers: Mapping[str, int] = field(default_factory=dict)
     leads: tuple[int, ...] = ()
+    forward_limits: Mapping[str, int] = field(default_factory=dict)
 
     @classmethod
     def from_dict(cls, data: Mapping | None) -> TaskPlan:
@@ -134,6 +140,7 @@ class TaskPlan:
                 durations=tuple(None if d is None else int(d) for d in data.get("durations") or ()),
                 handovers={s: int(n) for s, n in (data.get("handovers") or {}).items()},
                 leads=tuple(max(0, int(n)) for n in data.get("leads") or ()),
+                forward_limits={s: int(n) for s, n in (data.get("forward_limits") or {}).items()},
             )
         except (TypeError, ValueError, AttributeError) as error:
             raise ModelError(f"the model's task plan is damaged ({error}).") from None
@@ -147,4 +154,5 @@ class TaskPlan:
             "durations": list(self.durations),
             "handovers": dict(self.handovers),
             "leads": list(self.leads),
+            "forward_limits": dict(self.forward_limits),
         }

@@ -58,6 +58,7 @@ class LibraryDriver(Protocol):
     settle_stages: int
     hand_stop_stages: int
     deadlock_stages: int
+    forward_limits: dict[str, int]
 
     def moved(self, a: tuple, b: tuple) -> bool: ...
     def library_for(self, name: str) -> str: ...
@@ -158,6 +159,38 @@ def keep_clear(driver: LibraryDriver, d: Decision) -> None:
             d.take_pair(away)
             d.fallback = True
             s.steered += 1
+
+
+def turn_away(driver: LibraryDriver, d: Decision) -> None:
+    """``turn-away``: a skill that never waits for the hands never drives
+    forward with a front reading above its forward limit (the closest any
+    of its demonstrations drove up to something ahead, plus the noise's
+    margin): it turns on the spot away from the side that reads closer (by
+    more than the noise; else the way its library spins most). Such a
+    skill's demonstrations show nothing that close ahead, so its library,
+    told the nearest observation it knows, chose a move from somewhere
+    else (the corridor library turned into the closed corner at the
+    corridor's lower turn, training set 90)."""
+    s = driver.state
+    limit = driver.forward_limits.get(d.name)
+    if limit is None or not s.readings or not (d.pair[0] > 0 and d.pair[1] > 0):
+        return
+    if max(s.readings[i] for i in FRONT_SENSORS) <= limit:
+        return
+    left = max(s.readings[i] for i in LEFT_SIDE)
+    right = max(s.readings[i] for i in RIGHT_SIDE)
+    spins = [p for p in d.actions.pairs if is_spin(p)]
+    if driver.moved((left,), (right,)):
+        # Away from the closer side: the left wheel ahead turns right.
+        spins = [p for p in spins if (p[0] > 0) == (left > right)]
+        way = max(spins, key=lambda p: abs(p[0])) if spins else None
+    else:
+        way = driver.frequent_spin(d.name)
+    if way is None or way not in d.actions:
+        return
+    d.take_pair(way)
+    d.fallback = True
+    s.turned_away += 1
 
 
 def no_closer(driver: LibraryDriver, d: Decision) -> None:
@@ -362,6 +395,13 @@ RULES = (
         _LIBRARIES,
         no_closer,
     ),
+    Rule(
+        "turn-away",
+        "a skill without hands never drives closer ahead than its demonstrations "
+        "did: it turns away on the spot",
+        _LIBRARIES,
+        turn_away,
+    ),
     Rule("turn", "after the hands, the plan's turn, held one way round", _LIBRARIES, turn),
     Rule(
         "push",
@@ -395,6 +435,7 @@ _ORDER = (
     "deadlock",
     "idle-start",
     "keep-clear",
+    "turn-away",
     "turn",
     "no-closer",
     "push",

@@ -36,6 +36,8 @@ class DriverState:
     capped: int = 0
     #: Forward keys turned into an arc away from a wall (rule ``keep-clear``).
     steered: int = 0
+    #: Forward moves turned on the spot away from something ahead (rule ``turn-away``).
+    turned_away: int = 0
     #: Hand episodes seen.
     hand_episodes: int = 0
 

@@ -236,6 +236,41 @@ def approach_forward_readings(
     return found
 
 
+def forward_readings(recordings: Sequence[Recording]) -> list[int]:
+    """For each demonstration: the largest raw reading of the two front
+    sensors at a stage driving forward (both wheels ahead): how close the
+    person ever drove up to something ahead ([] for none that drove forward)."""
+    found = []
+    for run in recordings:
+        ahead = [
+            max(stage.proximity[i] for i in FRONT_SENSORS)
+            for stage in run.stages
+            if stage.action[0] > 0 and stage.action[1] > 0
+        ]
+        if ahead:
+            found.append(max(ahead))
+    return found
+
+
+def forward_limits(
+    demonstrations: Mapping, skills: Sequence[str], plans: Mapping, calibration: Calibration
+) -> dict[str, int]:
+    """Per skill that never waits for the hands (no plan in ``plans``): the
+    largest raw front reading (counts) at which any of its demonstrations
+    drove forward, plus the noise's margin (rule ``turn-away``). A skill
+    with hands approaches what it stops at (rule ``no-closer``), and one
+    without demonstrations driving forward gets none."""
+    limits = {}
+    for skill in skills:
+        if plans.get(skill) is not None:
+            continue
+        found = forward_readings(demonstrations.get(skill) or [])
+        if found:
+            closest = max(found)
+            limits[skill] = int(closest + calibration.margin(closest))
+    return limits
+
+
 def _majority(counts: dict, total: int):
     """The most frequent key if it holds more than half of ``total``, else None."""
     if not counts:
@@ -555,6 +590,7 @@ def add_control_libraries(
         leads=tuple(
             phase_leads(task_runs, demonstrations, model.skills, model.discretizer, hand_stop)
         ),
+        forward_limits=forward_limits(demonstrations, model.skills, plans, calibration),
     )
     model.training["control"] = {
         "approach": approach,
