@@ -804,7 +804,8 @@ def test_a_skill_without_hands_turns_away_where_its_demonstrations_never_drove_u
     rule ``turn-away`` the robot facing something closer turns on the spot
     away from the side that reads closer (the left here: it turns right),
     without it drives on; below the limit the rule leaves it alone, and a
-    skill without a limit (one with hands) too."""
+    skill without a limit (one with hands) too, and so it does when both
+    sides read alike (the library's move may be the demonstrated turn)."""
 
     def forward_with(front: int, left: int = 300, right: int = 0, rules=RULE_NAMES, limits=None):
         driver = LibraryDriver(
@@ -823,5 +824,6 @@ def test_a_skill_without_hands_turns_away_where_its_demonstrations_never_drove_u
     assert forward_with(300) == (5, 5)
     assert forward_with(500) == (3, -3)  # away from the wall on the left
     assert forward_with(500, left=0, right=300) == (-3, 3)
+    assert forward_with(500, left=110, right=100) == (5, 5)
     assert forward_with(500, rules=without("turn-away")) == (5, 5)
     assert forward_with(500, limits={}) == (5, 5)

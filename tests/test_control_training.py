@@ -311,3 +311,11 @@ def test_the_forward_limit_is_the_closest_forward_drive_of_a_skill_without_hands
     limits = forward_limits(demos, ["corridor", "load"], {"load": object()}, calibration)
     assert limits == {"corridor": int(250 + calibration.margin(250))}
     assert limits["corridor"] > 250
+
+
+def test_forward_limits_are_stored_with_the_plans_and_old_files_have_none():
+    from khepera.app.control import TaskPlan
+
+    task = TaskPlan(order=("corridor", "load"), forward_limits={"corridor": 132})
+    assert TaskPlan.from_dict(task.to_dict()) == task
+    assert TaskPlan.from_dict({"order": ["corridor", "load"]}).forward_limits == {}

@@ -166,7 +166,8 @@ def turn_away(driver: LibraryDriver, d: Decision) -> None:
     forward with a front reading above its forward limit (the closest any
     of its demonstrations drove up to something ahead, plus the noise's
     margin): it turns on the spot away from the side that reads closer (by
-    more than the noise; else the way its library spins most). Such a
+    more than the noise; sides alike, the library's move stands: it may be
+    the turn the demonstrations made there). Such a
     skill's demonstrations show nothing that close ahead, so its library,
     told the nearest observation it knows, chose a move from somewhere
     else (the corridor library turned into the closed corner at the
@@ -179,15 +180,13 @@ def turn_away(driver: LibraryDriver, d: Decision) -> None:
         return
     left = max(s.readings[i] for i in LEFT_SIDE)
     right = max(s.readings[i] for i in RIGHT_SIDE)
-    spins = [p for p in d.actions.pairs if is_spin(p)]
-    if driver.moved((left,), (right,)):
-        # Away from the closer side: the left wheel ahead turns right.
-        spins = [p for p in spins if (p[0] > 0) == (left > right)]
-        way = max(spins, key=lambda p: abs(p[0])) if spins else None
-    else:
-        way = driver.frequent_spin(d.name)
-    if way is None or way not in d.actions:
+    if not driver.moved((left,), (right,)):
         return
+    # Away from the closer side: the left wheel ahead turns right.
+    spins = [p for p in d.actions.pairs if is_spin(p) and (p[0] > 0) == (left > right)]
+    if not spins:
+        return
+    way = max(spins, key=lambda p: abs(p[0]))
     d.take_pair(way)
     d.fallback = True
     s.turned_away += 1
