@@ -62,10 +62,11 @@ RUNS = (
         (f"control-train-{train}", ["control", "--seeds", "9000-9019", "--train-seed", str(train)])
         for train in (0, 3, 4)
     ]
-    # Control held out: training sets 90-94 on test seeds 2400-2419 (named before any run
-    # of them and never used to develop the controller), all scenarios at the default
-    # noise, the whole task at noise 0 and 3, trained at 1 and tested at 3, and the
-    # casual teacher (docs/control.md, "Measured").
+    # Control held out for the controller of commit e1e6158: training sets 90-94 on test
+    # seeds 2400-2419 (named before any run of them), all scenarios at the default noise,
+    # the whole task at noise 0 and 3, trained at 1 and tested at 3, and the casual
+    # teacher (docs/control.md, "Measured"). Development seeds since: rule turn-away was
+    # built on them; the next held-out check is training sets 95-99 x test seeds 2500-2519.
     + [
         (
             f"control-heldout{name}-t{train}",
