@@ -167,11 +167,11 @@ def turn_away(driver: LibraryDriver, d: Decision) -> None:
     of its demonstrations drove up to something ahead, plus the noise's
     margin): it turns on the spot away from the side that reads closer (by
     more than the noise; sides alike, the library's move stands: it may be
-    the turn the demonstrations made there). Such a
-    skill's demonstrations show nothing that close ahead, so its library,
-    told the nearest observation it knows, chose a move from somewhere
-    else (the corridor library turned into the closed corner at the
-    corridor's lower turn, training set 90)."""
+    the turn the demonstrations made there). Such a skill's demonstrations
+    show nothing that close ahead, so its library, told the nearest
+    observation it knows, chose a move from somewhere else (training set
+    90: past the turn every demonstration had made, a library turned into
+    the dead end; docs/control.md, rule ``turn-away``)."""
     s = driver.state
     limit = driver.forward_limits.get(d.name)
     if limit is None or not s.readings or not (d.pair[0] > 0 and d.pair[1] > 0):
