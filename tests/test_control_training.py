@@ -315,3 +315,36 @@ def test_the_first_move_is_learned_from_what_the_robot_sees_at_rest():
     controller.next_action(None)
     at_rest = Stage(k=0, t=0.0, action=(0, 0), proximity=(300,) + (0,) * 7)
     assert controller.next_action(at_rest) == (-3, 3)
+
+
+def test_the_forward_limit_is_the_closest_forward_drive_of_a_skill_without_hands():
+    """A skill that never waits for the hands gets the largest front reading
+    at which any of its demonstrations drove forward, plus the noise's
+    margin; spins and stops do not count, and a skill with a plan (hands)
+    gets none (rule no-closer is its own)."""
+    from khepera.app.calibration import Calibration, NoiseModel
+    from khepera.app.control.training import forward_limits, forward_readings
+
+    def run(actions, fronts):
+        stages = [
+            Stage(k=k, t=k / 10, action=a, proximity=(0, 0, f, f, 0, 0, 0, 0))
+            for k, (a, f) in enumerate(zip(actions, fronts))
+        ]
+        return SimpleNamespace(stages=stages)
+
+    runs = [run([(5, 5), (3, -3), (0, 0)], [100, 900, 950]), run([(5, 3), (5, 5)], [250, 180])]
+    assert forward_readings(runs) == [100, 250]
+    assert forward_readings([run([(3, -3)], [500])]) == []
+    calibration = Calibration(NoiseModel(2.0, 0.0), 17, 9, 30)
+    demos = {"corridor": runs, "load": runs}
+    limits = forward_limits(demos, ["corridor", "load"], {"load": object()}, calibration)
+    assert limits == {"corridor": int(250 + calibration.margin(250))}
+    assert limits["corridor"] > 250
+
+
+def test_forward_limits_are_stored_with_the_plans_and_old_files_have_none():
+    from khepera.app.control import TaskPlan
+
+    task = TaskPlan(order=("corridor", "load"), forward_limits={"corridor": 132})
+    assert TaskPlan.from_dict(task.to_dict()) == task
+    assert TaskPlan.from_dict({"order": ["corridor", "load"]}).forward_limits == {}

@@ -131,6 +131,7 @@ class _Parts:
             rules=rules,
             noise=ReadingNoise(calibration, robot_noise="robot-noise" in rules),
             slip_limits=task.slip_limits,
+            forward_limits=task.forward_limits,
         )
         return cls(task, approach, common)
 

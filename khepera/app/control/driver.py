@@ -57,7 +57,9 @@ class LibraryDriver:
     the rule ``robot-noise``); its calibration's stage counts are the hand
     stop's and the settle wait's (without one, :data:`HAND_STOP_STAGES` and
     :data:`SETTLE_STAGES`). ``slip_limits``: skill -> how far its
-    demonstrations let a pushed object slip (rule ``keep-ahead``)."""
+    demonstrations let a pushed object slip (rule ``keep-ahead``).
+    ``forward_limits``: skill -> the largest front reading its
+    demonstrations drove forward at (rule ``turn-away``)."""
 
     def __init__(
         self,
@@ -72,6 +74,7 @@ class LibraryDriver:
         rules: Iterable[str] = RULE_NAMES,
         noise: ReadingNoise = UNCALIBRATED,
         slip_limits: Mapping[str, int] | None = None,
+        forward_limits: Mapping[str, int] | None = None,
     ):
         if not libraries:
             raise ModelError("a controller needs at least one library.")
@@ -106,6 +109,8 @@ class LibraryDriver:
         #: skill -> the widest slip of a pushed object its demonstrations
         #: show (rule ``keep-ahead``, :attr:`TaskPlan.slip_limits`).
         self.slip_limits = dict(slip_limits or {})
+        #: skill -> the closest its demonstrations drove up ahead (rule ``turn-away``).
+        self.forward_limits = {k: int(v) for k, v in (forward_limits or {}).items()}
         calibration = noise.calibration
         self.hand_stop_stages = (
             calibration.hand_stop_stages if calibration is not None else HAND_STOP_STAGES

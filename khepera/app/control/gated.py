@@ -77,6 +77,7 @@ class PSLController(_DrivenByLibraries):
         rules: Iterable[str] = RULE_NAMES,
         noise: ReadingNoise = UNCALIBRATED,
         slip_limits: Mapping[str, int] | None = None,
+        forward_limits: Mapping[str, int] | None = None,
     ):
         self.driver = LibraryDriver(
             {name: library},
@@ -89,6 +90,7 @@ class PSLController(_DrivenByLibraries):
             rules=rules,
             noise=noise,
             slip_limits=slip_limits,
+            forward_limits=forward_limits,
         )
         self.kind = "flat" if name == "flat" else "skill"
         self.driving = name
@@ -165,6 +167,7 @@ class GatedController(_DrivenByLibraries):
         rules: Iterable[str] = RULE_NAMES,
         noise: ReadingNoise = UNCALIBRATED,
         slip_limits: Mapping[str, int] | None = None,
+        forward_limits: Mapping[str, int] | None = None,
     ):
         if gate is None and oracle is None:
             raise ModelError("a gated controller needs a recognizer or an oracle.")
@@ -180,6 +183,7 @@ class GatedController(_DrivenByLibraries):
             rules=self.rules,
             noise=noise,
             slip_limits=slip_limits,
+            forward_limits=forward_limits,
         )
         #: skill -> the skill that follows it in the whole-task demonstrations.
         self.successors = dict(successors or {})
@@ -197,6 +201,11 @@ class GatedController(_DrivenByLibraries):
         self.driving = self.skills[0]
         self.switches = 0
         self._lambdas = {s: 1.0 / len(self.skills) for s in self.skills}
+        self._set_phases(order, start, durations, leads, spans, dwell)
+
+    def _set_phases(self, order, start, durations, leads, spans, dwell) -> None:
+        """The task's phases (rule ``phases``) and what the demonstrations
+        show of each (see the class's arguments)."""
         #: The whole-task demonstrations' order of skills, one phase each, or
         #: [] (then the gate chooses among all).
         self.order = (

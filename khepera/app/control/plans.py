@@ -120,6 +120,11 @@ class TaskPlan:
         :func:`~khepera.app.control.training.slip_limit`; rule
         ``keep-ahead``); skills that never push, and models stored before
         it, have none.
+    forward_limits: skill -> the largest raw front reading (counts) at
+        which any of its demonstrations drove forward, plus the noise's
+        margin, for the skills that never wait for the hands
+        (:func:`~khepera.app.control.training.forward_limits`, rule
+        ``turn-away``; empty for models stored before it).
     """
 
     plans: Mapping[str, SkillPlan] = field(default_factory=dict)
@@ -130,6 +135,7 @@ class TaskPlan:
     leads: tuple[int, ...] = ()
     spans: Mapping[str, int] = field(default_factory=dict)
     slip_limits: Mapping[str, int] = field(default_factory=dict)
+    forward_limits: Mapping[str, int] = field(default_factory=dict)
 
     @classmethod
     def from_dict(cls, data: Mapping | None) -> TaskPlan:
@@ -146,6 +152,7 @@ class TaskPlan:
                 leads=tuple(max(0, int(n)) for n in data.get("leads") or ()),
                 spans={s: int(n) for s, n in (data.get("spans") or {}).items()},
                 slip_limits={s: int(n) for s, n in (data.get("slip_limits") or {}).items()},
+                forward_limits={s: int(n) for s, n in (data.get("forward_limits") or {}).items()},
             )
         except (TypeError, ValueError, AttributeError) as error:
             raise ModelError(f"the model's task plan is damaged ({error}).") from None
@@ -161,4 +168,5 @@ class TaskPlan:
             "leads": list(self.leads),
             "spans": dict(self.spans),
             "slip_limits": dict(self.slip_limits),
+            "forward_limits": dict(self.forward_limits),
         }

@@ -60,6 +60,7 @@ class LibraryDriver(Protocol):
     hand_stop_stages: int
     deadlock_stages: int
     slip_limits: dict[str, int]
+    forward_limits: dict[str, int]
 
     def moved(self, a: tuple, b: tuple) -> bool: ...
     def library_for(self, name: str) -> str: ...
@@ -184,6 +185,37 @@ def keep_ahead(driver: LibraryDriver, d: Decision) -> None:
         d.take_pair(key)
         d.fallback = True
         s.kept_ahead += 1
+
+
+def turn_away(driver: LibraryDriver, d: Decision) -> None:
+    """``turn-away``: a skill that never waits for the hands never drives
+    forward with a front reading above its forward limit (the closest any
+    of its demonstrations drove up to something ahead, plus the noise's
+    margin): it turns on the spot away from the side that reads closer (by
+    more than the noise; sides alike, the library's move stands: it may be
+    the turn the demonstrations made there). Such a skill's demonstrations
+    show nothing that close ahead, so its library, told the nearest
+    observation it knows, chose a move from somewhere else (training set
+    90: past the turn every demonstration had made, a library turned into
+    the dead end; docs/control.md, rule ``turn-away``)."""
+    s = driver.state
+    limit = driver.forward_limits.get(d.name)
+    if limit is None or not s.readings or not (d.pair[0] > 0 and d.pair[1] > 0):
+        return
+    if max(s.readings[i] for i in FRONT_SENSORS) <= limit:
+        return
+    left = max(s.readings[i] for i in LEFT_SIDE)
+    right = max(s.readings[i] for i in RIGHT_SIDE)
+    if not driver.moved((left,), (right,)):
+        return
+    # Away from the closer side: the left wheel ahead turns right.
+    spins = [p for p in d.actions.pairs if is_spin(p) and (p[0] > 0) == (left > right)]
+    if not spins:
+        return
+    way = max(spins, key=lambda p: abs(p[0]))
+    d.take_pair(way)
+    d.fallback = True
+    s.turned_away += 1
 
 
 def no_closer(driver: LibraryDriver, d: Decision) -> None:
@@ -397,6 +429,13 @@ RULES = (
         _LIBRARIES,
         no_closer,
     ),
+    Rule(
+        "turn-away",
+        "a skill without hands never drives closer ahead than its demonstrations "
+        "did: it turns away on the spot",
+        _LIBRARIES,
+        turn_away,
+    ),
     Rule("turn", "after the hands, the plan's turn, held one way round", _LIBRARIES, turn),
     Rule(
         "push",
@@ -441,6 +480,7 @@ _ORDER = (
     "idle-start",
     "keep-clear",
     "keep-ahead",
+    "turn-away",
     "turn",
     "no-closer",
     "push",

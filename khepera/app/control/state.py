@@ -38,6 +38,8 @@ class DriverState:
     steered: int = 0
     #: Pushing keys turned towards the object's closer side (rule ``keep-ahead``).
     kept_ahead: int = 0
+    #: Forward moves turned on the spot away from something ahead (rule ``turn-away``).
+    turned_away: int = 0
     #: Hand episodes seen.
     hand_episodes: int = 0
 
