@@ -83,6 +83,25 @@ RUNS = (
         )
         for train in range(90, 95)
     ]
+    # Control held out for the controller of commit a0b6260 (rules turn-away, keep-ahead
+    # and own-span among them): training sets 95-99 on test seeds 2500-2519, named before
+    # any run of them; the whole task, the skills, the whole task at noise 3, trained at 1
+    # and tested at 3, and the casual teacher (docs/control.md, "Measured").
+    + [
+        (
+            f"control-heldout-2500{name}-t{train}",
+            ["control", "--seeds", "2500-2519", "--train-seed", str(train)]
+            + ["--controllers", "teacher,flat,gated", "--scenarios", *extra],
+        )
+        for name, extra in (
+            ("", ["task"]),
+            ("-skills", ["load,corridor_up,corridor_down,unload"]),
+            ("-noise3", ["task", "--noise", "3"]),
+            ("-testnoise3", ["task", "--test-noise", "3"]),
+            ("-casual", ["task", "--style", "casual"]),
+        )
+        for train in range(95, 100)
+    ]
     # The other tasks, held out: training sets 75-79 on test seeds 1800-1819 and the
     # recognition dataset seeds 2200-2207, named before any run (docs/tasks.md).
     + [
