@@ -110,7 +110,7 @@ class LibraryDriver:
         #: show (rule ``keep-ahead``, :attr:`TaskPlan.slip_limits`).
         self.slip_limits = dict(slip_limits or {})
         #: skill -> the closest its demonstrations drove up ahead (rule ``turn-away``).
-        self.forward_limits = {k: int(v) for k, v in (forward_limits or {}).items()}
+        self.forward_limits = dict(forward_limits or {})
         calibration = noise.calibration
         self.hand_stop_stages = (
             calibration.hand_stop_stages if calibration is not None else HAND_STOP_STAGES

@@ -200,7 +200,7 @@ def turn_away(driver: LibraryDriver, d: Decision) -> None:
     the dead end; docs/control.md, rule ``turn-away``)."""
     s = driver.state
     limit = driver.forward_limits.get(d.name)
-    if limit is None or not s.readings or not (d.pair[0] > 0 and d.pair[1] > 0):
+    if limit is None or not s.readings or not is_forward(d.pair):
         return
     if max(s.readings[i] for i in FRONT_SENSORS) <= limit:
         return

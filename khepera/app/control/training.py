@@ -232,14 +232,23 @@ def approach_forward_readings(
         episodes = [e for e in episodes if first is not None and e > first]
         if not episodes:
             continue
-        ahead = [
-            max(stage.proximity[i] for i in FRONT_SENSORS)
-            for stage in run.stages[: episodes[0]]
-            if stage.action[0] > 0 and stage.action[1] > 0
-        ]
-        if ahead:
-            found.append(max(ahead))
+        closest = _closest_forward(run.stages[: episodes[0]])
+        if closest is not None:
+            found.append(closest)
     return found
+
+
+def _closest_forward(stages: Sequence) -> int | None:
+    """The largest raw reading (counts) of the two front sensors at a stage
+    driving forward (both wheels ahead), None if none drove forward."""
+    return max(
+        (
+            max(stage.proximity[i] for i in FRONT_SENSORS)
+            for stage in stages
+            if is_forward(stage.action)
+        ),
+        default=None,
+    )
 
 
 def slip_limit(
@@ -255,8 +264,7 @@ def slip_limit(
         max(stage.proximity[i] for i in SLIP_SENSORS)
         for run in recordings
         for stage in run.stages
-        if stage.action[0] > 0
-        and stage.action[1] > 0
+        if is_forward(stage.action)
         and max(discretizer.level(stage.proximity[i]) for i in FRONT_SENSORS) >= CLOSE_LEVEL
     ]
     if not slipped:
@@ -277,16 +285,8 @@ def forward_readings(recordings: Sequence[Recording]) -> list[int]:
     """For each demonstration: the largest raw reading of the two front
     sensors at a stage driving forward (both wheels ahead): how close the
     person ever drove up to something ahead ([] for none that drove forward)."""
-    found = []
-    for run in recordings:
-        ahead = [
-            max(stage.proximity[i] for i in FRONT_SENSORS)
-            for stage in run.stages
-            if stage.action[0] > 0 and stage.action[1] > 0
-        ]
-        if ahead:
-            found.append(max(ahead))
-    return found
+    closest = (_closest_forward(run.stages) for run in recordings)
+    return [c for c in closest if c is not None]
 
 
 def forward_limits(
