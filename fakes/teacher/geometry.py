@@ -12,7 +12,7 @@ from typing import TYPE_CHECKING, cast
 
 from khepera.errors import ConfigError
 
-from fakes.arena import ROBOT_RADIUS, Region, Segment, point_segment_distance
+from fakes.arena import ROBOT_RADIUS, Region, Segment
 
 if TYPE_CHECKING:
     pass
@@ -50,7 +50,40 @@ def _wrap(angle: float) -> float:
 
 def wall_clearance(walls: Iterable[Segment], x: float, y: float) -> float:
     """Gap between the robot's rim at (x, y) and the nearest wall, mm."""
-    return min(point_segment_distance(x, y, s) for s in walls) - ROBOT_RADIUS
+    best = None
+    # point_segment_distance of each wall (and min's choice, the first of
+    # the least), its per-wall terms kept for the last walls seen: the
+    # teacher and the judge ask several times per stage of one arena.
+    for x1, y1, ex, ey, ee in _wall_terms(walls):
+        if ee == 0:
+            t = 0.0
+        else:
+            t = max(0.0, min(1.0, ((x - x1) * ex + (y - y1) * ey) / ee))
+        d = math.hypot(x - (x1 + t * ex), y - (y1 + t * ey))
+        if best is None or d < best:
+            best = d
+    if best is None:
+        raise ValueError("wall_clearance() of no walls")
+    return best - ROBOT_RADIUS
+
+
+_terms_of: tuple[object, list[tuple[float, float, float, float, float]]] = (None, [])
+
+
+def _wall_terms(walls: Iterable[Segment]) -> list[tuple[float, float, float, float, float]]:
+    """(x1, y1, ex, ey, ee) of each wall, as point_segment_distance computes
+    them, for the last tuple of walls asked about (by identity: an arena's
+    walls are a tuple that never changes); other iterables every time."""
+    global _terms_of
+    if _terms_of[0] is walls:
+        return _terms_of[1]
+    terms = []
+    for s in walls:
+        ex, ey = s.x2 - s.x1, s.y2 - s.y1
+        terms.append((s.x1, s.y1, ex, ey, ex * ex + ey * ey))
+    if isinstance(walls, tuple):
+        _terms_of = (walls, terms)
+    return terms
 
 
 def ray_distance(walls: Iterable[Segment], x: float, y: float, angle: float) -> float:
