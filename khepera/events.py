@@ -380,7 +380,27 @@ class Discretizer:
             raise DiscretizationError(
                 f"proximity {short_repr(proximity)} does not have {SENSOR_COUNT} values."
             )
+        # The digit of each plain int 0..SENSOR_MAX from a table of level()'s
+        # answers (the same string, several times faster per stage); any
+        # other value goes through level(), which refuses what it refuses.
+        table = self._digit_table
+        if table[0] != self.medium or table[1] != self.close:
+            table = self._digit_table = self._digits()
+        digit = table[2].get
+        digits = [digit(v) if type(v) is int else None for v in proximity]
+        if None not in digits:
+            return OBSERVATION_PREFIX + "".join(digits)  # type: ignore[arg-type]  # no None
         return OBSERVATION_PREFIX + "".join(str(self.level(v)) for v in proximity)
+
+    _digit_table: tuple[int, int, dict[int, str]] = (-1, -1, {})
+
+    def _digits(self) -> tuple[int, int, dict[int, str]]:
+        """(medium, close, {value: level's digit} for every value 0..SENSOR_MAX)."""
+        return (
+            self.medium,
+            self.close,
+            {v: str(self.level(v)) for v in range(SENSOR_MAX + 1)},
+        )
 
     def action(self, pair: tuple[int, int]) -> str:
         """``"u:L,R"``; an action not in the set is a :class:`DiscretizationError`."""
@@ -533,7 +553,18 @@ def is_action(symbol: object) -> TypeGuard[str]:
 
 def is_observation(symbol: object) -> bool:
     """Whether ``symbol`` has the form of an observation symbol ``"y:dddddddd"``."""
+    if type(symbol) is str:  # the regex's answer, kept per string: runs repeat a few symbols
+        known = _OBSERVATION_ANSWERS.get(symbol)
+        if known is None:
+            if len(_OBSERVATION_ANSWERS) >= _OBSERVATION_ANSWERS_KEPT:
+                _OBSERVATION_ANSWERS.clear()
+            known = _OBSERVATION_ANSWERS[symbol] = bool(_OBSERVATION_RE.match(symbol))
+        return known
     return isinstance(symbol, str) and bool(_OBSERVATION_RE.match(symbol))
+
+
+_OBSERVATION_ANSWERS: dict[str, bool] = {}
+_OBSERVATION_ANSWERS_KEPT = 1 << 16
 
 
 def observation_levels(symbol: str) -> tuple[int, ...]:

@@ -60,6 +60,11 @@ def _is_number(value: Any) -> bool:
 def _int_list(value: Any, name: str, count: int, lo: int, hi: int, unit: str) -> tuple[int, ...]:
     if not isinstance(value, (list, tuple)) or len(value) != count:
         raise _Invalid(f"{name} is {short_repr(value)}, not a list of {count} integers")
+    for item in value:  # the common case first: plain ints in range, kept as they are
+        if type(item) is not int or not lo <= item <= hi:
+            break
+    else:
+        return tuple(value)
     for item in value:
         if not is_int(item):
             raise _Invalid(f"{name} holds {short_repr(item)}, which is not an integer")

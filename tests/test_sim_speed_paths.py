@@ -1,12 +1,16 @@
-"""The simulator's speed-ups of issue 24 (item 5) give, bit for bit, what the
-code they replace gave: each is pinned here against that code, kept as the
-reference, on inputs drawn by Hypothesis. The behaviour digest (``khepera
-bench sim --digest``) checks the whole loop."""
+"""The speed-ups of issue 24 (item 5) in what every simulated stage runs (the
+teacher's wall clearance, the discretizer's observation symbol, the symbol
+check, a recording's integer lists) give, bit for bit, what the code they
+replace gave: each is pinned here against that code, kept as the reference,
+on inputs drawn by Hypothesis. The behaviour digest (``khepera bench sim
+--digest``) checks the whole simulated loop."""
 
 from __future__ import annotations
 
 import math
+import re
 
+import numpy as np
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
@@ -14,6 +18,8 @@ from conftest import examples
 
 from fakes.arena import ARENA_NAMES, ROBOT_RADIUS, Segment, load_arena, point_segment_distance
 from fakes.teacher import wall_clearance
+from khepera import events, recording_format
+from khepera.events import Discretizer, is_observation
 
 #: Any worker may run any of these tests (tests/conftest.py).
 SPREAD_OVER_WORKERS = True
@@ -42,3 +48,110 @@ def test_the_teachers_wall_clearance_is_the_minimum_over_the_walls_bit_for_bit(p
         listed = [*walls, Segment(x, y, x, y)]
         assert wall_clearance(listed, x + 1, y) == _reference_wall_clearance(listed, x + 1, y)
         assert math.copysign(1.0, wall_clearance(listed, x, y)) == -1.0  # on the point wall
+
+
+def _outcome(function, *args):
+    try:
+        return ("value", function(*args))
+    except Exception as error:
+        return (type(error).__name__, str(error))
+
+
+def _reference_observation(discretizer: Discretizer, proximity) -> str:
+    """Discretizer.observation as it was: level() of each value."""
+    if isinstance(proximity, (str, bytes)) or len(proximity) != 8:
+        raise events.DiscretizationError(
+            f"proximity {events.short_repr(proximity)} does not have 8 values."
+        )
+    return "y:" + "".join(str(discretizer.level(v)) for v in proximity)
+
+
+_reading = st.one_of(
+    st.integers(0, 1023),
+    st.integers(0, 1023),
+    st.integers(-3, 1030),
+    st.booleans(),
+    st.floats(0, 1023),
+    st.integers(0, 1023).map(np.int64),
+)
+
+
+@settings(max_examples=examples(400), deadline=None)
+@given(
+    medium=st.integers(1, 1022),
+    gap=st.integers(1, 1022),
+    readings=st.lists(st.lists(_reading, min_size=7, max_size=9), min_size=1, max_size=4),
+)
+def test_the_observation_symbol_is_the_levels_of_the_readings(medium, gap, readings):
+    discretizer = Discretizer((medium, min(medium + gap, 1023)))
+    for proximity in readings:
+        assert _outcome(discretizer.observation, proximity) == _outcome(
+            _reference_observation, discretizer, proximity
+        )
+        assert _outcome(discretizer.observation, tuple(proximity)) == _outcome(
+            _reference_observation, discretizer, tuple(proximity)
+        )
+
+
+def test_the_observation_symbol_follows_thresholds_changed_after_use():
+    discretizer = Discretizer((200, 450))
+    assert discretizer.observation((199, 200, 449, 450, 0, 1023, 5, 300)) == "y:01120201"
+    discretizer.medium, discretizer.close = 100, 300
+    assert discretizer.observation((199, 200, 449, 450, 0, 1023, 5, 300)) == "y:11220202"
+
+
+_OBSERVATION = re.compile(r"y:[012]{8}(?:[0-3]{1,8})?\Z")
+
+
+@settings(max_examples=examples(200), deadline=None)
+@given(
+    symbols=st.lists(
+        st.one_of(
+            st.from_regex(_OBSERVATION, fullmatch=True),
+            st.text("y:u0123,-", max_size=14),
+            st.integers(),
+            st.none(),
+        ),
+        max_size=20,
+    )
+)
+def test_the_observation_check_is_the_regex_whatever_it_saw_before(symbols):
+    for symbol in symbols + symbols:  # the second time from what it kept
+        expected = isinstance(symbol, str) and bool(_OBSERVATION.match(symbol))
+        assert is_observation(symbol) is expected
+
+
+def test_the_observation_check_keeps_a_bounded_number_of_answers():
+    for k in range(events._OBSERVATION_ANSWERS_KEPT + 10):
+        assert not is_observation(f"y:{k}")
+    assert len(events._OBSERVATION_ANSWERS) <= events._OBSERVATION_ANSWERS_KEPT
+    assert is_observation("y:01201201") and not is_observation("y:0120120")
+
+
+def _reference_int_list(value, name, count, lo, hi, unit):
+    """recording_format._int_list as it was."""
+    if not isinstance(value, (list, tuple)) or len(value) != count:
+        raise recording_format._Invalid(
+            f"{name} is {events.short_repr(value)}, not a list of {count} integers"
+        )
+    for item in value:
+        if not events.is_int(item):
+            raise recording_format._Invalid(
+                f"{name} holds {events.short_repr(item)}, which is not an integer"
+            )
+        if not lo <= item <= hi:
+            raise recording_format._Invalid(
+                f"{name} value {item} is outside {lo}..{hi} {unit}".rstrip()
+            )
+    return tuple(int(item) for item in value)
+
+
+@settings(max_examples=examples(300), deadline=None)
+@given(value=st.one_of(st.lists(_reading, max_size=9), st.integers(), st.text(max_size=3)))
+def test_a_recordings_integer_list_is_checked_as_before(value):
+    for unit in ("", "pulses/10 ms"):
+        args = (value, "proximity", 8, 0, 1023, unit)
+        new = _outcome(recording_format._int_list, *args)
+        assert new == _outcome(_reference_int_list, *args)
+        if new[0] == "value":
+            assert all(type(v) is int for v in new[1])
