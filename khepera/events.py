@@ -134,6 +134,11 @@ class ActionSet:
         self._pairs = tuple(checked)
         self._set = frozenset(checked)
         self._symbols = frozenset(f"{ACTION_PREFIX}{left},{right}" for left, right in checked)
+        # symbol()'s answer for each pair of the set given as a tuple of two
+        # plain ints (what every stage's action is)
+        self._symbol_of = {
+            (left, right): f"{ACTION_PREFIX}{left},{right}" for left, right in checked
+        }
 
     @property
     def pairs(self) -> tuple[tuple[int, int], ...]:
@@ -170,6 +175,12 @@ class ActionSet:
 
     def symbol(self, pair: tuple[int, int]) -> str:
         """``"u:L,R"`` for a pair of this set; :class:`DiscretizationError` otherwise."""
+        if type(pair) is tuple and len(pair) == 2:
+            left, right = pair
+            if type(left) is int and type(right) is int:  # no bool, no float: equal keys
+                known = self._symbol_of.get(pair)
+                if known is not None:
+                    return known
         checked = _speed_pair(pair, "action", error=DiscretizationError)
         if checked not in self._set:
             raise DiscretizationError(

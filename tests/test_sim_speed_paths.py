@@ -155,3 +155,29 @@ def test_a_recordings_integer_list_is_checked_as_before(value):
         assert new == _outcome(_reference_int_list, *args)
         if new[0] == "value":
             assert all(type(v) is int for v in new[1])
+
+
+def _reference_symbol(actions: events.ActionSet, pair) -> str:
+    """ActionSet.symbol as it was: the pair checked, then looked up."""
+    checked = events._speed_pair(pair, "action", error=events.DiscretizationError)
+    if checked not in actions._set:
+        raise events.DiscretizationError(
+            f"action {list(checked)} is not in the action set "
+            f"{[list(p) for p in actions._pairs]}; use nearest() to map it on purpose."
+        )
+    return f"u:{checked[0]},{checked[1]}"
+
+
+_speed = st.one_of(st.integers(-6, 6), st.integers(-130, 130), st.booleans(), st.floats(-6, 6))
+
+
+@settings(max_examples=examples(300), deadline=None)
+@given(
+    pairs=st.lists(st.tuples(st.integers(-6, 6), st.integers(-6, 6)), min_size=1, unique=True),
+    asked=st.lists(st.lists(_speed, min_size=1, max_size=3), max_size=10),
+)
+def test_an_actions_symbol_is_the_checked_pair_of_the_set(pairs, asked):
+    actions = events.ActionSet(pairs)
+    for pair in [*pairs, *asked]:
+        for form in (tuple(pair), list(pair)):
+            assert _outcome(actions.symbol, form) == _outcome(_reference_symbol, actions, form)
