@@ -158,6 +158,10 @@ class ActionSet:
         """A (left, right) pair or a ``"u:L,R"`` symbol of this set."""
         if isinstance(item, str):
             return item in self._symbols
+        if type(item) is tuple and len(item) == 2:  # a stage's action: two plain ints
+            left, right = item
+            if type(left) is int and type(right) is int:
+                return item in self._set
         if isinstance(item, (tuple, list)) and len(item) == 2 and all(is_int(v) for v in item):
             return (item[0], item[1]) in self._set
         return False

@@ -303,6 +303,9 @@ def _reject_constant(name: str) -> NoReturn:
     raise ValueError(f"{name} is not a number in this format")
 
 
+_DECODER = json.JSONDecoder(parse_constant=_reject_constant)
+
+
 def _decode(raw: bytes) -> Any:
     """bytes of one line -> JSON value; raises _Invalid."""
     try:
@@ -310,7 +313,11 @@ def _decode(raw: bytes) -> Any:
     except UnicodeDecodeError as error:
         raise _Invalid(f"byte {error.start} is not UTF-8 text") from None
     try:
-        return json.loads(text, parse_constant=_reject_constant)
+        # json.loads(text, parse_constant=_reject_constant), without making
+        # a decoder per line: its BOM check, then one decoder's decode.
+        if text.startswith("\ufeff"):
+            raise json.JSONDecodeError("Unexpected UTF-8 BOM (decode using utf-8-sig)", text, 0)
+        return _DECODER.decode(text)
     except RecursionError:
         raise _Invalid("the JSON is nested too deeply") from None
     except ValueError as error:  # json.JSONDecodeError, over-long integers, NaN

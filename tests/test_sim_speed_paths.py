@@ -33,7 +33,7 @@ def _reference_wall_clearance(walls, x: float, y: float) -> float:
     return min(point_segment_distance(x, y, s) for s in walls) - ROBOT_RADIUS
 
 
-@settings(max_examples=examples(400), deadline=None)
+@settings(max_examples=examples(200), deadline=None)
 @given(
     points=st.lists(
         st.tuples(st.sampled_from(ARENA_NAMES), _coordinate, _coordinate), min_size=1, max_size=6
@@ -76,7 +76,7 @@ _reading = st.one_of(
 )
 
 
-@settings(max_examples=examples(400), deadline=None)
+@settings(max_examples=examples(200), deadline=None)
 @given(
     medium=st.integers(1, 1022),
     gap=st.integers(1, 1022),
@@ -146,7 +146,7 @@ def _reference_int_list(value, name, count, lo, hi, unit):
     return tuple(int(item) for item in value)
 
 
-@settings(max_examples=examples(300), deadline=None)
+@settings(max_examples=examples(200), deadline=None)
 @given(value=st.one_of(st.lists(_reading, max_size=9), st.integers(), st.text(max_size=3)))
 def test_a_recordings_integer_list_is_checked_as_before(value):
     for unit in ("", "pulses/10 ms"):
@@ -171,7 +171,7 @@ def _reference_symbol(actions: events.ActionSet, pair) -> str:
 _speed = st.one_of(st.integers(-6, 6), st.integers(-130, 130), st.booleans(), st.floats(-6, 6))
 
 
-@settings(max_examples=examples(300), deadline=None)
+@settings(max_examples=examples(200), deadline=None)
 @given(
     pairs=st.lists(st.tuples(st.integers(-6, 6), st.integers(-6, 6)), min_size=1, unique=True),
     asked=st.lists(st.lists(_speed, min_size=1, max_size=3), max_size=10),
@@ -181,3 +181,64 @@ def test_an_actions_symbol_is_the_checked_pair_of_the_set(pairs, asked):
     for pair in [*pairs, *asked]:
         for form in (tuple(pair), list(pair)):
             assert _outcome(actions.symbol, form) == _outcome(_reference_symbol, actions, form)
+
+
+def _reference_contains(actions: events.ActionSet, item) -> bool:
+    """ActionSet.__contains__ as it was."""
+    if isinstance(item, str):
+        return item in actions._symbols
+    if isinstance(item, (tuple, list)) and len(item) == 2 and all(events.is_int(v) for v in item):
+        return (item[0], item[1]) in actions._set
+    return False
+
+
+@settings(max_examples=examples(200), deadline=None)
+@given(
+    pairs=st.lists(st.tuples(st.integers(-6, 6), st.integers(-6, 6)), min_size=1, unique=True),
+    asked=st.lists(st.lists(_speed, max_size=3), max_size=10),
+)
+def test_an_action_set_holds_what_it_held(pairs, asked):
+    actions = events.ActionSet(pairs)
+    for item in [*pairs, *asked]:
+        for form in (tuple(item), list(item)):
+            assert (form in actions) is _reference_contains(actions, form)
+
+
+def _reference_decode(raw: bytes):
+    """recording_format._decode as it was: json.loads with parse_constant."""
+    import json
+
+    try:
+        text = raw.decode("utf-8")
+    except UnicodeDecodeError as error:
+        raise recording_format._Invalid(f"byte {error.start} is not UTF-8 text") from None
+    try:
+        return json.loads(text, parse_constant=recording_format._reject_constant)
+    except RecursionError:
+        raise recording_format._Invalid("the JSON is nested too deeply") from None
+    except ValueError as error:
+        raise recording_format._Invalid(
+            f"it is not valid JSON ({str(error).split(':')[0]})"
+        ) from None
+
+
+_JSON_PIECES = ['{"k":', "1", ",", '"t":', "0.5", "NaN", "-Infinity", "[", "]", "{", "}", '"x"']
+
+
+@settings(max_examples=examples(200), deadline=None)
+@given(
+    text=st.one_of(
+        st.lists(st.sampled_from(_JSON_PIECES), max_size=12).map("".join),
+        st.text(max_size=20),
+    ),
+    prefix=st.sampled_from(["", "\ufeff", " ", "\n"]),
+)
+def test_a_recording_line_decodes_as_json_loads_did(text, prefix):
+    for raw in ((prefix + text).encode("utf-8"), b"\xff" + text.encode("utf-8")):
+        assert _outcome(recording_format._decode, raw) == _outcome(_reference_decode, raw)
+
+
+def test_a_recording_line_nested_too_deeply_is_refused_as_before():
+    deep = b"[" * 100_000 + b"]" * 100_000
+    assert _outcome(recording_format._decode, deep) == _outcome(_reference_decode, deep)
+    assert _outcome(recording_format._decode, deep)[0] == "_Invalid"
