@@ -242,3 +242,20 @@ def test_a_recording_line_nested_too_deeply_is_refused_as_before():
     deep = b"[" * 100_000 + b"]" * 100_000
     assert _outcome(recording_format._decode, deep) == _outcome(_reference_decode, deep)
     assert _outcome(recording_format._decode, deep)[0] == "_Invalid"
+
+
+#: ``digest(60)`` of khepera.app.bench.sim (every case, 60 stages each), as
+#: the code before these speed-ups gave it (a0a42fe). A change of the
+#: simulated robot's behaviour changes it: then it is a change to make on
+#: purpose, with its physical reason in docs/simulator.md, and this value
+#: is updated with it. (The IR cast's last bits depend on the machine's
+#: BLAS kernel, docs/simulator.md; the readings hashed are rounded integers,
+#: which a last bit practically never moves.)
+DIGEST_60 = "ac1701ede047f83de825a8ecc75ca3f73fc4bfaefcd4d2403ab3145488dcef81"
+
+
+def test_the_simulated_loop_behaves_as_before_the_speed_ups():
+    from khepera.app.bench.sim import digest
+
+    result = digest(60)
+    assert (result["digest"], result["replies"]) == (DIGEST_60, 2299)
