@@ -134,6 +134,11 @@ class ActionSet:
         self._pairs = tuple(checked)
         self._set = frozenset(checked)
         self._symbols = frozenset(f"{ACTION_PREFIX}{left},{right}" for left, right in checked)
+        # symbol()'s answer for each pair of the set given as a tuple of two
+        # plain ints (what every stage's action is)
+        self._symbol_of = {
+            (left, right): f"{ACTION_PREFIX}{left},{right}" for left, right in checked
+        }
 
     @property
     def pairs(self) -> tuple[tuple[int, int], ...]:
@@ -153,6 +158,10 @@ class ActionSet:
         """A (left, right) pair or a ``"u:L,R"`` symbol of this set."""
         if isinstance(item, str):
             return item in self._symbols
+        if type(item) is tuple and len(item) == 2:  # a stage's action: two plain ints
+            left, right = item
+            if type(left) is int and type(right) is int:
+                return item in self._set
         if isinstance(item, (tuple, list)) and len(item) == 2 and all(is_int(v) for v in item):
             return (item[0], item[1]) in self._set
         return False
@@ -170,6 +179,12 @@ class ActionSet:
 
     def symbol(self, pair: tuple[int, int]) -> str:
         """``"u:L,R"`` for a pair of this set; :class:`DiscretizationError` otherwise."""
+        if type(pair) is tuple and len(pair) == 2:
+            left, right = pair
+            if type(left) is int and type(right) is int:  # no bool, no float: equal keys
+                known = self._symbol_of.get(pair)
+                if known is not None:
+                    return known
         checked = _speed_pair(pair, "action", error=DiscretizationError)
         if checked not in self._set:
             raise DiscretizationError(
@@ -380,7 +395,27 @@ class Discretizer:
             raise DiscretizationError(
                 f"proximity {short_repr(proximity)} does not have {SENSOR_COUNT} values."
             )
+        # The digit of each plain int 0..SENSOR_MAX from a table of level()'s
+        # answers (the same string, several times faster per stage); any
+        # other value goes through level(), which refuses what it refuses.
+        table = self._digit_table
+        if table[0] != self.medium or table[1] != self.close:
+            table = self._digit_table = self._digits()
+        digit = table[2].get
+        digits = [digit(v) if type(v) is int else None for v in proximity]
+        if None not in digits:
+            return OBSERVATION_PREFIX + "".join(digits)  # type: ignore[arg-type]  # no None
         return OBSERVATION_PREFIX + "".join(str(self.level(v)) for v in proximity)
+
+    _digit_table: tuple[int, int, dict[int, str]] = (-1, -1, {})
+
+    def _digits(self) -> tuple[int, int, dict[int, str]]:
+        """(medium, close, {value: level's digit} for every value 0..SENSOR_MAX)."""
+        return (
+            self.medium,
+            self.close,
+            {v: str(self.level(v)) for v in range(SENSOR_MAX + 1)},
+        )
 
     def action(self, pair: tuple[int, int]) -> str:
         """``"u:L,R"``; an action not in the set is a :class:`DiscretizationError`."""
@@ -533,7 +568,18 @@ def is_action(symbol: object) -> TypeGuard[str]:
 
 def is_observation(symbol: object) -> bool:
     """Whether ``symbol`` has the form of an observation symbol ``"y:dddddddd"``."""
+    if type(symbol) is str:  # the regex's answer, kept per string: runs repeat a few symbols
+        known = _OBSERVATION_ANSWERS.get(symbol)
+        if known is None:
+            if len(_OBSERVATION_ANSWERS) >= _OBSERVATION_ANSWERS_KEPT:
+                _OBSERVATION_ANSWERS.clear()
+            known = _OBSERVATION_ANSWERS[symbol] = bool(_OBSERVATION_RE.match(symbol))
+        return known
     return isinstance(symbol, str) and bool(_OBSERVATION_RE.match(symbol))
+
+
+_OBSERVATION_ANSWERS: dict[str, bool] = {}
+_OBSERVATION_ANSWERS_KEPT = 1 << 16
 
 
 def observation_levels(symbol: str) -> tuple[int, ...]:

@@ -60,6 +60,11 @@ def _is_number(value: Any) -> bool:
 def _int_list(value: Any, name: str, count: int, lo: int, hi: int, unit: str) -> tuple[int, ...]:
     if not isinstance(value, (list, tuple)) or len(value) != count:
         raise _Invalid(f"{name} is {short_repr(value)}, not a list of {count} integers")
+    for item in value:  # the common case first: plain ints in range, kept as they are
+        if type(item) is not int or not lo <= item <= hi:
+            break
+    else:
+        return tuple(value)
     for item in value:
         if not is_int(item):
             raise _Invalid(f"{name} holds {short_repr(item)}, which is not an integer")
@@ -298,6 +303,9 @@ def _reject_constant(name: str) -> NoReturn:
     raise ValueError(f"{name} is not a number in this format")
 
 
+_DECODER = json.JSONDecoder(parse_constant=_reject_constant)
+
+
 def _decode(raw: bytes) -> Any:
     """bytes of one line -> JSON value; raises _Invalid."""
     try:
@@ -305,7 +313,11 @@ def _decode(raw: bytes) -> Any:
     except UnicodeDecodeError as error:
         raise _Invalid(f"byte {error.start} is not UTF-8 text") from None
     try:
-        return json.loads(text, parse_constant=_reject_constant)
+        # json.loads(text, parse_constant=_reject_constant), without making
+        # a decoder per line: its BOM check, then one decoder's decode.
+        if text.startswith("\ufeff"):
+            raise json.JSONDecodeError("Unexpected UTF-8 BOM (decode using utf-8-sig)", text, 0)
+        return _DECODER.decode(text)
     except RecursionError:
         raise _Invalid("the JSON is nested too deeply") from None
     except ValueError as error:  # json.JSONDecodeError, over-long integers, NaN
