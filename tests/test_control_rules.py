@@ -804,30 +804,73 @@ SLIPPED_RIGHT = (40, 40, 1000, 1000, 600, 40, 0, 0)
 SLIPPED_LEFT = (40, 600, 1000, 1000, 40, 40, 0, 0)
 
 
-def test_a_push_steers_after_an_object_slipped_further_than_demonstrated():
+#: Both 45 deg sensors beyond the slip limit: something wide ahead (the
+#: object against a wall), no slip to one side.
+WIDE_AHEAD = (40, 600, 1000, 1000, 600, 40, 0, 0)
+
+
+def test_a_push_turns_after_an_object_slipped_further_than_demonstrated():
     """keep-ahead: the library arcs left while the object it pushes has
     slipped to the right further than the skill's demonstrations ever let
-    it (its slip limit); with the rule the robot arcs right, after it;
-    without the rule, below the limit, or for a skill whose demonstrations
-    never pushed (no limit), the library's arc stays."""
+    it (its slip limit); with the rule the robot turns right on the spot,
+    after it (and left after one slipped to the left); without the rule,
+    below the limit, with both 45 deg sensors beyond it, or for a skill
+    whose demonstrations never pushed (no limit), the library's arc stays."""
     discretizer = Discretizer()
-    seen = discretizer.observation(SLIPPED_RIGHT)
-    library = _library(["u:3,5", seen] * 10)
 
-    def push(rules, limits=None):
+    def push(rules, limits=None, proximity=SLIPPED_RIGHT):
+        seen = discretizer.observation(proximity)
         limits = {"x": 150} if limits is None else limits
         driver = LibraryDriver(
-            {"x": library}, discretizer, rules=rules, noise=SIM_SENSORS, slip_limits=limits
+            {"x": _library(["u:3,5", seen] * 10)},
+            discretizer,
+            rules=rules,
+            noise=SIM_SENSORS,
+            slip_limits=limits,
         )
         driver.reset()
         driver.state.moved = True
-        driver.push(Stage(k=0, t=0.0, action=(3, 5), proximity=SLIPPED_RIGHT))
+        driver.push(Stage(k=0, t=0.0, action=(3, 5), proximity=proximity))
         return driver.predict("x", "u:3,5"), driver.state.kept_ahead
 
-    assert push(RULE_NAMES) == ((5, 3), 1)
+    assert push(RULE_NAMES) == ((3, -3), 1)
+    assert push(RULE_NAMES, proximity=SLIPPED_LEFT) == ((-3, 3), 1)
     assert push(without("keep-ahead")) == ((3, 5), 0)
     assert push(RULE_NAMES, {"x": 700}) == ((3, 5), 0)
+    assert push(RULE_NAMES, proximity=WIDE_AHEAD) == ((3, 5), 0)
     assert push(RULE_NAMES, {}) == ((3, 5), 0)
+
+
+#: The pushed object in front, slipped to neither side.
+CENTRED = (40, 40, 1000, 1000, 40, 40, 0, 0)
+
+
+def test_the_libraries_are_not_shown_the_stages_keep_ahead_steered():
+    """slip-unseen: keep-ahead's turn is no move of the skill's; with the
+    rule the stage it turned is kept from the libraries (their history has
+    no turn) and the library drives ahead from the history before the slip;
+    without it the turn is part of the library's history."""
+    discretizer = Discretizer()
+    centred = discretizer.observation(CENTRED)
+    library = _library(["u:3,-3", centred] * 10 + ["u:5,5", centred] * 10)
+
+    def after_the_turn(rules):
+        driver = LibraryDriver(
+            {"x": library}, discretizer, rules=rules, noise=SIM_SENSORS, slip_limits={"x": 150}
+        )
+        driver.reset()
+        driver.state.moved = True
+        driver.push(Stage(k=0, t=0.0, action=(5, 5), proximity=CENTRED))
+        driver.push(Stage(k=1, t=0.1, action=(5, 5), proximity=SLIPPED_RIGHT))
+        turn = driver.predict("x", "u:5,5")
+        driver.push(Stage(k=2, t=0.2, action=turn, proximity=CENTRED))
+        told = "u:3,-3" in driver.state.events["x"]
+        return turn, driver.predict("x", "u:3,-3"), told, driver.state.unseen
+
+    assert after_the_turn(RULE_NAMES) == ((3, -3), (5, 5), False, 1)
+    assert after_the_turn(without("slip-unseen"))[2:] == (True, 0)
+    # keep-ahead off: nothing steered, nothing kept from the libraries.
+    assert after_the_turn(without("keep-ahead"))[3] == 0
 
 
 def test_the_slip_limit_is_the_widest_slip_the_demonstrations_pushed_with():

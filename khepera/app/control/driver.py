@@ -315,7 +315,15 @@ class LibraryDriver:
         u, y = self.discretizer.stage_events(last)
         s.repeated_wait = u == STOP_SYMBOL and s.last_stage == (u, y)
         s.last_stage = (u, y)
-        self._feed_trackers(u, y)
+        if s.unseen_next:
+            # A correction of keep-ahead's is no part of the skill (rule
+            # ``slip-unseen``): as training drops a slip and its correction
+            # (:func:`~khepera.app.control.training.drop_undone`), the
+            # libraries go on from the history before it.
+            s.unseen_next = False
+            s.unseen += 1
+        else:
+            self._feed_trackers(u, y)
         action, readings = tuple(last.action), tuple(last.proximity)
         s.still_noise.push(action, readings)
         self._follow_hands(action, y, readings)
@@ -375,6 +383,7 @@ class LibraryDriver:
             apply(self, d)
         if d.fallback:
             s.fallbacks += 1
+        s.unseen_next = d.kept_ahead and "slip-unseen" in self.rules
         if d.pair != STOP:
             s.moved = True
         s.stages += 1

@@ -85,6 +85,8 @@ class Decision:
     turned_now: bool = False
     #: ``deadlock`` chose this move: the way out of a wait nothing ends.
     way_out: bool = False
+    #: ``keep-ahead`` chose this move: no part of the skill (rule ``slip-unseen``).
+    kept_ahead: bool = False
 
     def take_symbol(self, symbol: str) -> None:
         self.predicted, self.pair = symbol, self.actions.pair(symbol)
@@ -165,25 +167,36 @@ def keep_clear(driver: LibraryDriver, d: Decision) -> None:
 
 def keep_ahead(driver: LibraryDriver, d: Decision) -> None:
     """``keep-ahead``: a forward key or arc with something close ahead (a
-    push) while a 45 deg sensor reads more than the skill's slip limit (the
-    widest slip its demonstrations pushed with, plus the noise's margin)
-    and more than the other one by the noise becomes the forward arc
-    towards it. A round object slides off the robot's front; the person
-    corrected the slip by sight while it was small, so the demonstrations
-    never show it grown, and the library, with nothing to go on there,
-    steered either way and lost the object. A skill whose demonstrations
-    never push has no limit: the rule does not act for it."""
+    push) while one 45 deg sensor reads more than the skill's slip limit (the
+    widest slip its demonstrations pushed with, plus the noise's margin),
+    the other one no more than it, becomes the turn on the spot towards the
+    one. A round object slides off the robot's front; the person corrected
+    the slip by sight while it was small, so the demonstrations never show
+    it grown, and the library, with nothing to go on there, steered either
+    way and lost the object. The turn is on the spot: a round robot turning
+    so does not push (its rim moves along itself), where an arc drives the
+    object on along the slipped contact, and the arc's turn follows it round
+    (docs/control.md). Both 45 deg sensors beyond the limit is no slip to
+    one side (something wide ahead: the object against a wall), and the
+    rule leaves it. A skill whose demonstrations never push has no limit:
+    the rule does not act for it."""
     s = driver.state
     limit = driver.slip_limits.get(d.name)
     if limit is None or not is_forward(d.pair) or not close_ahead(driver):
         return
     left, right = (s.readings[i] for i in SLIP_SENSORS)
-    if max(left, right) <= limit or not driver.moved((left,), (right,)):
+    if max(left, right) <= limit or min(left, right) > limit:
         return
-    key = ARC_LEFT_KEY if left > right else ARC_RIGHT_KEY
-    if key != d.pair and key in d.actions:
+    if not driver.moved((left,), (right,)):
+        return
+    # Towards the slipped side: the right wheel ahead turns left.
+    spins = [p for p in d.actions.pairs if is_spin(p) and (p[1] > 0) == (left > right)]
+    if not spins:
+        return
+    key = min(spins, key=lambda p: abs(p[0]))
+    if key != d.pair:
         d.take_pair(key)
-        d.fallback = True
+        d.fallback = d.kept_ahead = True
         s.kept_ahead += 1
 
 
@@ -415,7 +428,7 @@ RULES = (
     #: to 900 counts) while the push library arced left, and lost it.
     Rule(
         "keep-ahead",
-        "a push whose object slipped further than demonstrated steers after it",
+        "a push whose object slipped further than demonstrated turns after it on the spot",
         _LIBRARIES,
         keep_ahead,
     ),
@@ -423,6 +436,15 @@ RULES = (
     #: right place, creeping up, the approach library drove into the wall
     #: and pushed it for good (front readings 1023; its demonstrations never
     #: drove forward above 335 before the hands).
+    #: ``slip-unseen``: justified by training sets 75-77, test seeds
+    #: 1800-1819 (development): the push library took ``keep-ahead``'s arc
+    #: as its own history and went on arcing, so the push curved away from
+    #: its goal after the slipping object (set 75: 14 of 20 pushes done).
+    Rule(
+        "slip-unseen",
+        "the stages keep-ahead steered are not shown to the libraries",
+        _LIBRARIES,
+    ),
     Rule(
         "no-closer",
         "before the hands, no forward move closer than the demonstrations drove",

@@ -38,6 +38,10 @@ class DriverState:
     steered: int = 0
     #: Pushing keys turned towards the object's closer side (rule ``keep-ahead``).
     kept_ahead: int = 0
+    #: The next stage carries a move of ``keep-ahead``'s, which the libraries
+    #: are not shown (rule ``slip-unseen``); how many stages were so kept from them.
+    unseen_next: bool = False
+    unseen: int = 0
     #: Forward moves turned on the spot away from something ahead (rule ``turn-away``).
     turned_away: int = 0
     #: Hand episodes seen.
