@@ -156,7 +156,10 @@ def test_the_nearest_observation_keeps_the_light_on_its_side():
 
     discretizer = Discretizer(ambient=AmbientLevels(code="side"))
     far = "00000000"
-    library = _library(["u:3,5", f"y:{far}11"] * 3 + ["u:5,3", f"y:{far}22"] * 3)
+    wall = "y:1000000000"
+    library = _library(
+        ["u:5,5", f"y:{far}11", "u:3,5", wall, "u:5,5", f"y:{far}22", "u:5,3", wall] * 3
+    )
     driver = LibraryDriver({"x": library}, discretizer)
     driver.reset()
     driver.state.moved = True
