@@ -76,9 +76,6 @@ CODES = ("brightest", "side")
 SIDE_MARGIN = 0.03
 #: The side digits.
 AHEAD, LEFT, RIGHT, BEHIND = 0, 1, 2, 3
-#: The sides in their order round the robot: neighbours a quarter turn
-#: apart, left and right (as ahead and behind) half a turn.
-_AROUND = {AHEAD: 0, LEFT: 1, BEHIND: 2, RIGHT: 3}
 
 
 def _quantile(values: Sequence[float], q: float) -> float:
@@ -156,16 +153,6 @@ class AmbientLevels:
         if self.code == "side":
             return f"{level}{self._side(ambient) if level != DARK else AHEAD}"
         return "".join(str(level) if i == best else str(DARK) for i in range(len(self.groups)))
-
-    def steps(self, a: str, b: str) -> int:
-        """Steps between two ambient parts of this code (their digits): the
-        level steps; with the side code the side digits count the quarter
-        turns between the two sides, so left and right are two steps apart
-        (as ahead and behind are), not one (the digits' difference)."""
-        if self.code != "side":
-            return sum(abs(int(p) - int(q)) for p, q in zip(a, b))
-        turns = abs(_AROUND[int(a[1])] - _AROUND[int(b[1])])
-        return abs(int(a[0]) - int(b[0])) + min(turns, 4 - turns)
 
     def _side(self, ambient: Sequence[int]) -> int:
         """Which way the light is: :data:`LEFT`, :data:`RIGHT`, :data:`AHEAD`

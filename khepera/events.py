@@ -382,20 +382,6 @@ class Discretizer:
             )
         return OBSERVATION_PREFIX + "".join(str(self.level(v)) for v in proximity)
 
-    def steps(self, a: str, b: str) -> int:
-        """Steps between two observation symbols of this discretizer: the
-        level steps summed over the eight proximity digits, plus the ambient
-        part's (:meth:`AmbientLevels.steps`: the side code counts its side
-        round the robot)."""
-        n = len(OBSERVATION_PREFIX) + SENSOR_COUNT
-        proximity = sum(
-            abs(int(p) - int(q))
-            for p, q in zip(a[len(OBSERVATION_PREFIX) : n], b[len(OBSERVATION_PREFIX) : n])
-        )
-        if self.ambient is None or len(a) <= n or len(b) <= n:
-            return proximity + sum(abs(int(p) - int(q)) for p, q in zip(a[n:], b[n:]))
-        return proximity + self.ambient.steps(a[n:], b[n:])
-
     def action(self, pair: tuple[int, int]) -> str:
         """``"u:L,R"``; an action not in the set is a :class:`DiscretizationError`."""
         return self.actions.symbol(pair)

@@ -146,34 +146,6 @@ def test_an_observation_a_library_never_saw_is_read_as_the_nearest_it_knows():
     assert plain.best_match() is None or plain.best_match().length < 2
 
 
-def test_the_nearest_observation_keeps_the_light_on_its_side():
-    """nearest-observation with the ambient side code: "lit, to the right"
-    (``12``), never seen, is one step from "bright, to the right" (``22``)
-    and two from "lit, to the left" (``11``: left and right are half a turn
-    apart round the robot, not the one step of their digits), so the
-    library is told the light is still on the right and turns that way."""
-    from khepera.ambient import AmbientLevels
-
-    discretizer = Discretizer(ambient=AmbientLevels(code="side"))
-    far = "00000000"
-    wall = "y:1000000000"
-    library = _library(
-        ["u:5,5", f"y:{far}11", "u:3,5", wall, "u:5,5", f"y:{far}22", "u:5,3", wall] * 3
-    )
-    driver = LibraryDriver({"x": library}, discretizer)
-    driver.reset()
-    driver.state.moved = True
-    lit_right = (470, 470, 460, 460, 400, 400, 480, 480)
-    stage = Stage(k=0, t=0.0, action=(5, 5), proximity=(0,) * 8, ambient=lit_right)
-    assert discretizer.stage_events(stage)[1] == f"y:{far}12"
-    driver.push(stage)
-    assert driver.state.substitutions == 1
-    assert driver.predict("x", "u:5,5") == (5, 3)
-    assert discretizer.steps(f"y:{far}12", f"y:{far}11") == 2
-    assert discretizer.steps(f"y:{far}12", f"y:{far}22") == 1
-    assert discretizer.steps(f"y:{far}10", f"y:{far}13") == 2
-
-
 BACK, SPIN = "u:-5,-5", "u:3,-3"
 
 

@@ -4,7 +4,7 @@ observation symbols. No state, no I/O."""
 
 from __future__ import annotations
 
-from collections.abc import Callable, Sequence
+from collections.abc import Sequence
 
 from khepera.events import TELEOP_KEYS
 
@@ -60,24 +60,14 @@ def level_steps(a: str, b: str) -> int:
     return sum(abs(int(p) - int(q)) for p, q in zip(a[2:], b[2:]))
 
 
-def nearest(
-    observation: str,
-    known: frozenset,
-    cache: dict,
-    steps: Callable[[str, str], int] | None = None,
-) -> str:
-    """The known observation nearest to ``observation``: the fewest
-    ``steps`` (the discretizer's :meth:`~khepera.events.Discretizer.steps`;
-    without it, the level steps summed over the digits) (ties: the smallest
-    symbol)."""
+def nearest(observation: str, known: frozenset, cache: dict) -> str:
+    """The known observation nearest to ``observation``: the fewest level
+    steps summed over the eight sensors (ties: the smallest symbol)."""
     found = cache.get(observation)
     if found is None:
-        if steps is None:
-            levels = observation[2:]
-            found = min(
-                known, key=lambda k: (sum(abs(int(a) - int(b)) for a, b in zip(levels, k[2:])), k)
-            )
-        else:
-            found = min(known, key=lambda k: (steps(observation, k), k))
+        levels = observation[2:]
+        found = min(
+            known, key=lambda k: (sum(abs(int(a) - int(b)) for a, b in zip(levels, k[2:])), k)
+        )
         cache[observation] = found
     return found

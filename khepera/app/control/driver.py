@@ -202,7 +202,7 @@ class LibraryDriver:
         known = self.known[name]
         if "nearest-observation" in self.rules and known and y not in known:
             self.state.substitutions += 1
-            return nearest(y, known, self._nearest_cache[name], self.discretizer.steps)
+            return nearest(y, known, self._nearest_cache[name])
         return y
 
     def _feed_trackers(self, u: str, y: str) -> None:
@@ -450,7 +450,7 @@ class LibraryDriver:
         known = self.known[name]
         y = self.state.observation
         if "nearest-observation" in self.rules and known and y not in known:
-            y = nearest(y, known, self._nearest_cache[name], self.discretizer.steps)
+            y = nearest(y, known, self._nearest_cache[name])
         tracker.push(y)
         return tracker.predict_proba()
 
