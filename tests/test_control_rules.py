@@ -390,6 +390,31 @@ def test_driving_on_with_a_wall_close_on_one_side_arcs_away_from_it():
     assert action(left_wall, True, without("keep-clear")) == (5, 5)
 
 
+def test_keep_clear_leaves_a_forward_key_alone_as_close_as_the_demonstrations_drove_straight_on():
+    """A skill whose demonstrations drove the forward key with a wall 250
+    counts beside the robot (its side limit, the close level being lower,
+    as a model with low thresholds has it): keep-clear leaves the forward
+    key alone up to the limit, where the person drove straight on (the
+    casual teacher, set 96: its arc there was undone by the library's
+    backward arc, for good), and arcs away beyond it; a skill without a
+    limit arcs at the close level, as before."""
+    discretizer = Discretizer((80, 150))
+    library = _library([FORWARD, BLIND] * 20)
+
+    def action(side: int, limits):
+        driver = LibraryDriver({"x": library}, discretizer, keep_clear=True, side_limits=limits)
+        driver.reset()
+        driver.state.moved = True
+        driver.push(Stage(k=0, t=0.0, action=(5, 5), proximity=(0, 0, 0, 0, 100, side, 0, 0)))
+        return driver.predict("x", FORWARD)
+
+    assert discretizer.level(170) >= 2  # the close level
+    assert action(170, {"x": 250}) == (5, 5)
+    assert action(300, {"x": 250}) == (3, 5)  # away from the wall on the right
+    assert action(170, {}) == (3, 5)
+    assert action(170, {"other": 250}) == (3, 5)
+
+
 def test_after_the_hands_the_robot_turns_and_pushes_the_cylinder_steered_to_it():
     """The unload plan: turn one way as long as demonstrated; then, with the
     cylinder close ahead, push, steered towards the front sensor that reads

@@ -132,6 +132,7 @@ class _Parts:
             noise=ReadingNoise(calibration, robot_noise="robot-noise" in rules),
             slip_limits=task.slip_limits,
             forward_limits=task.forward_limits,
+            side_limits=task.side_limits,
         )
         return cls(task, approach, common)
 

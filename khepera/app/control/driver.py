@@ -59,7 +59,9 @@ class LibraryDriver:
     :data:`SETTLE_STAGES`). ``slip_limits``: skill -> how far its
     demonstrations let a pushed object slip (rule ``keep-ahead``).
     ``forward_limits``: skill -> the largest front reading its
-    demonstrations drove forward at (rule ``turn-away``)."""
+    demonstrations drove forward at (rule ``turn-away``). ``side_limits``:
+    skill -> the largest side reading its demonstrations drove the forward
+    key at (rule ``keep-clear``)."""
 
     def __init__(
         self,
@@ -75,6 +77,7 @@ class LibraryDriver:
         noise: ReadingNoise = UNCALIBRATED,
         slip_limits: Mapping[str, int] | None = None,
         forward_limits: Mapping[str, int] | None = None,
+        side_limits: Mapping[str, int] | None = None,
     ):
         if not libraries:
             raise ModelError("a controller needs at least one library.")
@@ -111,6 +114,9 @@ class LibraryDriver:
         self.slip_limits = dict(slip_limits or {})
         #: skill -> the closest its demonstrations drove up ahead (rule ``turn-away``).
         self.forward_limits = dict(forward_limits or {})
+        #: skill -> how close to a wall beside it its demonstrations drove
+        #: straight on (rule ``keep-clear``).
+        self.side_limits = dict(side_limits or {})
         calibration = noise.calibration
         self.hand_stop_stages = (
             calibration.hand_stop_stages if calibration is not None else HAND_STOP_STAGES

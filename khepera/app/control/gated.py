@@ -78,6 +78,7 @@ class PSLController(_DrivenByLibraries):
         noise: ReadingNoise = UNCALIBRATED,
         slip_limits: Mapping[str, int] | None = None,
         forward_limits: Mapping[str, int] | None = None,
+        side_limits: Mapping[str, int] | None = None,
     ):
         self.driver = LibraryDriver(
             {name: library},
@@ -91,6 +92,7 @@ class PSLController(_DrivenByLibraries):
             noise=noise,
             slip_limits=slip_limits,
             forward_limits=forward_limits,
+            side_limits=side_limits,
         )
         self.kind = "flat" if name == "flat" else "skill"
         self.driving = name
@@ -168,6 +170,7 @@ class GatedController(_DrivenByLibraries):
         noise: ReadingNoise = UNCALIBRATED,
         slip_limits: Mapping[str, int] | None = None,
         forward_limits: Mapping[str, int] | None = None,
+        side_limits: Mapping[str, int] | None = None,
     ):
         if gate is None and oracle is None:
             raise ModelError("a gated controller needs a recognizer or an oracle.")
@@ -184,6 +187,7 @@ class GatedController(_DrivenByLibraries):
             noise=noise,
             slip_limits=slip_limits,
             forward_limits=forward_limits,
+            side_limits=side_limits,
         )
         #: skill -> the skill that follows it in the whole-task demonstrations.
         self.successors = dict(successors or {})

@@ -125,6 +125,10 @@ class TaskPlan:
         margin, for the skills that never wait for the hands
         (:func:`~khepera.app.control.training.forward_limits`, rule
         ``turn-away``; empty for models stored before it).
+    side_limits: skill -> the largest raw side reading (counts) at which any
+        of its demonstrations drove the forward key, plus the noise's
+        margin (:func:`~khepera.app.control.training.side_limits`, rule
+        ``keep-clear``; empty for models stored before it).
     """
 
     plans: Mapping[str, SkillPlan] = field(default_factory=dict)
@@ -136,6 +140,7 @@ class TaskPlan:
     spans: Mapping[str, int] = field(default_factory=dict)
     slip_limits: Mapping[str, int] = field(default_factory=dict)
     forward_limits: Mapping[str, int] = field(default_factory=dict)
+    side_limits: Mapping[str, int] = field(default_factory=dict)
 
     @classmethod
     def from_dict(cls, data: Mapping | None) -> TaskPlan:
@@ -153,6 +158,7 @@ class TaskPlan:
                 spans={s: int(n) for s, n in (data.get("spans") or {}).items()},
                 slip_limits={s: int(n) for s, n in (data.get("slip_limits") or {}).items()},
                 forward_limits={s: int(n) for s, n in (data.get("forward_limits") or {}).items()},
+                side_limits={s: int(n) for s, n in (data.get("side_limits") or {}).items()},
             )
         except (TypeError, ValueError, AttributeError) as error:
             raise ModelError(f"the model's task plan is damaged ({error}).") from None
@@ -169,4 +175,5 @@ class TaskPlan:
             "spans": dict(self.spans),
             "slip_limits": dict(self.slip_limits),
             "forward_limits": dict(self.forward_limits),
+            "side_limits": dict(self.side_limits),
         }

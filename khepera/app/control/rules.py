@@ -61,6 +61,7 @@ class LibraryDriver(Protocol):
     deadlock_stages: int
     slip_limits: dict[str, int]
     forward_limits: dict[str, int]
+    side_limits: dict[str, int]
 
     def moved(self, a: tuple, b: tuple) -> bool: ...
     def library_for(self, name: str) -> str: ...
@@ -141,22 +142,35 @@ def idle_start(driver: LibraryDriver, d: Decision) -> None:
 
 
 def keep_clear(driver: LibraryDriver, d: Decision) -> None:
-    """``keep-clear``: a forward key with one side's sensors close and the
-    other's not becomes the forward arc away from the close side. The
-    teacher steers by where it is, so the demonstrations rarely show a wall
-    that close, and the libraries drove on into it."""
+    """``keep-clear``: a forward key with one side's sensors at the close
+    level and the other's not becomes the forward arc away from the close
+    side, if that side reads more than the skill's side limit: the largest
+    side reading at which its demonstrations still drove the forward key,
+    plus the noise's margin (a model without side limits: at the close
+    level). *Assumes* the libraries have nothing to say that close to a
+    wall, so they drove on into it (the steady teacher's starts a few
+    degrees off the line). The close level is the discretizer's, chosen for
+    recognition; where the demonstrations drove straight on at it, they
+    contradict that: casual teacher, training set 96 (close level 150
+    counts): the corridor's demonstrations drove the forward key at side
+    readings of 145 (median) up to 221, and after the loading (test seed
+    2500) the rule's arc at 150-175 counts was undone by the library's
+    backward arc (the casual person's correction of a slip), the two
+    alternating for 400 stages."""
     s = driver.state
     if d.pair == FORWARD_KEY and s.readings:
-        levels = [driver.discretizer.level(v) for v in s.readings]
-        left = max(levels[i] for i in LEFT_SIDE)
-        right = max(levels[i] for i in RIGHT_SIDE)
+        left, right = (max(s.readings[i] for i in side) for side in (LEFT_SIDE, RIGHT_SIDE))
+        level = driver.discretizer.level
         away = (
             ARC_RIGHT_KEY
-            if left >= CLOSE_LEVEL > right
+            if level(left) >= CLOSE_LEVEL > level(right)
             else ARC_LEFT_KEY
-            if right >= CLOSE_LEVEL > left
+            if level(right) >= CLOSE_LEVEL > level(left)
             else None
         )
+        limit = driver.side_limits.get(d.name)
+        if limit is not None and max(left, right) <= limit:
+            return  # the demonstrations drove straight on this close
         if away is not None and away in d.actions:
             d.take_pair(away)
             d.fallback = True

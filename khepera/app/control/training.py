@@ -24,7 +24,10 @@ from khepera.errors import ModelError
 from ._events import (
     CLOSE_LEVEL,
     FLICKER_STEPS,
+    FORWARD_KEY,
     FRONT_SENSORS,
+    LEFT_SIDE,
+    RIGHT_SIDE,
     SLIP_SENSORS,
     STOP,
     STOP_SYMBOL,
@@ -304,6 +307,32 @@ def forward_limits(
         found = forward_readings(demonstrations.get(skill) or [])
         if found:
             closest = max(found)
+            limits[skill] = int(closest + calibration.margin(closest))
+    return limits
+
+
+def side_limits(
+    demonstrations: Mapping, skills: Sequence[str], calibration: Calibration
+) -> dict[str, int]:
+    """Per skill: the largest raw side reading (counts; sensors 0, 1 left and
+    4, 5 right, :data:`~khepera.app.control._events.LEFT_SIDE` and
+    ``RIGHT_SIDE``) at which any of its demonstrations drove the forward key
+    (both wheels ahead at one speed), plus the noise's margin: how close to a
+    wall beside it the person still drove straight on (rule ``keep-clear``
+    acts only beyond it). A skill whose demonstrations never drive the
+    forward key gets none."""
+    limits = {}
+    for skill in skills:
+        closest = max(
+            (
+                max(stage.proximity[i] for i in LEFT_SIDE + RIGHT_SIDE)
+                for run in demonstrations.get(skill) or []
+                for stage in run.stages
+                if tuple(stage.action) == FORWARD_KEY
+            ),
+            default=None,
+        )
+        if closest is not None:
             limits[skill] = int(closest + calibration.margin(closest))
     return limits
 
@@ -643,6 +672,7 @@ def add_control_libraries(
             phase_leads(task_runs, demonstrations, model.skills, model.discretizer, hand_stop)
         ),
         forward_limits=forward_limits(demonstrations, model.skills, plans, calibration),
+        side_limits=side_limits(demonstrations, model.skills, calibration),
     )
     model.training["control"] = {
         "approach": approach,
