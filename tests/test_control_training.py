@@ -352,8 +352,9 @@ def test_forward_limits_are_stored_with_the_plans_and_old_files_have_none():
 
 def test_the_side_limit_is_the_closest_a_skills_demonstrations_drove_straight_on_beside_a_wall():
     """Per skill: the largest reading of the side sensors (0, 1, 4, 5) at a
-    stage driving the forward key, plus the noise's margin (rule
-    keep-clear); arcs, spins, stops and the front and back sensors do not
+    stage driving the forward key with nothing close ahead, plus the
+    noise's margin (rule keep-clear); arcs, spins, stops, pushes (the side
+    sensors see the pushed object) and the front and back sensors do not
     count, and a skill that never drives the forward key gets none."""
     from khepera.app.calibration import Calibration, NoiseModel
     from khepera.app.control.training import side_limits
@@ -367,19 +368,20 @@ def test_the_side_limit_is_the_closest_a_skills_demonstrations_drove_straight_on
 
     corridor = [
         run(
-            [(5, 5), (5, 3), (5, 5), (3, -3)],
+            [(5, 5), (5, 5), (5, 3), (5, 5), (3, -3)],
             [
-                (0, 120, 900, 900, 0, 0, 900, 900),
+                (0, 120, 50, 50, 0, 0, 900, 900),
+                (0, 800, 900, 900, 0, 0, 0, 0),
                 (0, 0, 0, 0, 0, 700, 0, 0),
                 (0, 0, 0, 0, 180, 90, 0, 0),
                 (800, 0, 0, 0, 0, 0, 0, 0),
             ],
         )
     ]
-    spins = [run([(3, -3), (0, 0)], [(500,) * 8, (500,) * 8])]
+    spins = [run([(3, -3), (0, 0), (5, 5)], [(500,) * 8, (500,) * 8, (500,) * 8])]
     calibration = Calibration(NoiseModel(2.0, 0.0), 17, 9, 30)
     demos = {"corridor": corridor, "turn": spins}
-    limits = side_limits(demos, ["corridor", "turn", "none"], calibration)
+    limits = side_limits(demos, ["corridor", "turn", "none"], Discretizer(), calibration)
     assert limits == {"corridor": int(180 + calibration.margin(180))}
     assert limits["corridor"] > 180
 

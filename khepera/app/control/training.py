@@ -312,15 +312,21 @@ def forward_limits(
 
 
 def side_limits(
-    demonstrations: Mapping, skills: Sequence[str], calibration: Calibration
+    demonstrations: Mapping,
+    skills: Sequence[str],
+    discretizer: Discretizer,
+    calibration: Calibration,
 ) -> dict[str, int]:
     """Per skill: the largest raw side reading (counts; sensors 0, 1 left and
     4, 5 right, :data:`~khepera.app.control._events.LEFT_SIDE` and
     ``RIGHT_SIDE``) at which any of its demonstrations drove the forward key
-    (both wheels ahead at one speed), plus the noise's margin: how close to a
-    wall beside it the person still drove straight on (rule ``keep-clear``
-    acts only beyond it). A skill whose demonstrations never drive the
-    forward key gets none."""
+    (both wheels ahead at one speed) with nothing close ahead, plus the
+    noise's margin: how close to a wall beside it the person still drove
+    straight on (rule ``keep-clear`` acts only beyond it). A push is left
+    out: the side sensors see the pushed object there, no wall (the
+    casual teacher's set 96: its unload demonstrations drove the forward
+    key at side readings up to 741 counts, 200 with nothing close ahead). A skill
+    whose demonstrations never drive the forward key so gets none."""
     limits = {}
     for skill in skills:
         closest = max(
@@ -329,6 +335,7 @@ def side_limits(
                 for run in demonstrations.get(skill) or []
                 for stage in run.stages
                 if tuple(stage.action) == FORWARD_KEY
+                and max(discretizer.level(stage.proximity[i]) for i in FRONT_SENSORS) < CLOSE_LEVEL
             ),
             default=None,
         )
@@ -672,7 +679,7 @@ def add_control_libraries(
             phase_leads(task_runs, demonstrations, model.skills, model.discretizer, hand_stop)
         ),
         forward_limits=forward_limits(demonstrations, model.skills, plans, calibration),
-        side_limits=side_limits(demonstrations, model.skills, calibration),
+        side_limits=side_limits(demonstrations, model.skills, model.discretizer, calibration),
     )
     model.training["control"] = {
         "approach": approach,
