@@ -145,8 +145,8 @@ def keep_clear(driver: LibraryDriver, d: Decision) -> None:
     """``keep-clear``: a forward key with one side's sensors at the close
     level and the other's not becomes the forward arc away from the close
     side, if that side reads more than the skill's side limit: the largest
-    side reading at which its demonstrations still drove the forward key,
-    plus the noise's margin (a model without side limits: at the close
+    side reading at which its demonstrations still drove the forward key
+    with nothing close ahead, plus the noise's margin (a model without side limits: at the close
     level). *Assumes* the libraries have nothing to say that close to a
     wall, so they drove on into it (the steady teacher's starts a few
     degrees off the line). The close level is the discretizer's, chosen for
