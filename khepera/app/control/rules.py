@@ -146,17 +146,17 @@ def keep_clear(driver: LibraryDriver, d: Decision) -> None:
     level and the other's not becomes the forward arc away from the close
     side, if that side reads more than the skill's side limit: the largest
     side reading at which its demonstrations still drove the forward key
-    with nothing close ahead, plus the noise's margin (a model without side limits: at the close
-    level). *Assumes* the libraries have nothing to say that close to a
-    wall, so they drove on into it (the steady teacher's starts a few
-    degrees off the line). The close level is the discretizer's, chosen for
-    recognition; where the demonstrations drove straight on at it, they
-    contradict that: casual teacher, training set 96 (close level 150
-    counts): the corridor's demonstrations drove the forward key at side
-    readings of 145 (median) up to 221, and after the loading (test seed
-    2500) the rule's arc at 150-175 counts was undone by the library's
-    backward arc (the casual person's correction of a slip), the two
-    alternating for 400 stages."""
+    with nothing close ahead, plus the noise's margin (a model without side
+    limits: at the close level). *Assumes* the libraries have nothing to
+    say that close to a wall, so they drove on into it (the steady
+    teacher's starts a few degrees off the line). The close level is the
+    discretizer's, chosen for recognition; where the demonstrations drove
+    straight on at it, they contradict that: casual teacher, training set
+    96 (close level 150 counts): a skill's demonstrations drove the forward
+    key at side readings of 145 (median) up to 221, and at test seed 2500
+    the rule's arc at 150-175 counts was undone by the library's backward
+    arc (the casual person's correction of a slip), the two alternating
+    for 400 stages."""
     s = driver.state
     if d.pair == FORWARD_KEY and s.readings:
         left, right = (max(s.readings[i] for i in side) for side in (LEFT_SIDE, RIGHT_SIDE))

@@ -324,9 +324,9 @@ def side_limits(
     noise's margin: how close to a wall beside it the person still drove
     straight on (rule ``keep-clear`` acts only beyond it). A push is left
     out: the side sensors see the pushed object there, no wall (the
-    casual teacher's set 96: its unload demonstrations drove the forward
-    key at side readings up to 741 counts, 200 with nothing close ahead). A skill
-    whose demonstrations never drive the forward key so gets none."""
+    casual teacher's set 96: one skill's demonstrations drove the forward
+    key at side readings up to 741 counts, 200 with nothing close ahead).
+    A skill whose demonstrations never drive the forward key so gets none."""
     limits = {}
     for skill in skills:
         closest = max(
