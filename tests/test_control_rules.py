@@ -17,6 +17,7 @@ from khepera.app.control import (
     LibraryDriver,
     PSLController,
     ReadingNoise,
+    SkillLimits,
     collapse_waits,
 )
 from khepera.events import Discretizer
@@ -402,7 +403,9 @@ def test_keep_clear_leaves_a_forward_key_alone_as_close_as_the_demonstrations_dr
     library = _library([FORWARD, BLIND] * 20)
 
     def action(side: int, limits):
-        driver = LibraryDriver({"x": library}, discretizer, keep_clear=True, side_limits=limits)
+        driver = LibraryDriver(
+            {"x": library}, discretizer, keep_clear=True, limits=SkillLimits(side=limits)
+        )
         driver.reset()
         driver.state.moved = True
         driver.push(Stage(k=0, t=0.0, action=(5, 5), proximity=(0, 0, 0, 0, 100, side, 0, 0)))
@@ -851,7 +854,7 @@ def test_a_push_turns_after_an_object_slipped_further_than_demonstrated():
             discretizer,
             rules=rules,
             noise=SIM_SENSORS,
-            slip_limits=limits,
+            limits=SkillLimits(slip=limits),
         )
         driver.reset()
         driver.state.moved = True
@@ -881,7 +884,11 @@ def test_the_libraries_are_not_shown_the_stages_keep_ahead_steered():
 
     def after_the_turn(rules):
         driver = LibraryDriver(
-            {"x": library}, discretizer, rules=rules, noise=SIM_SENSORS, slip_limits={"x": 150}
+            {"x": library},
+            discretizer,
+            rules=rules,
+            noise=SIM_SENSORS,
+            limits=SkillLimits(slip={"x": 150}),
         )
         driver.reset()
         driver.state.moved = True
@@ -923,6 +930,7 @@ def test_the_slip_limit_is_the_widest_slip_the_demonstrations_pushed_with():
     task = TaskPlan(slip_limits={"push": 200})
     assert TaskPlan.from_dict(task.to_dict()) == task
     assert TaskPlan.from_dict({}).slip_limits == {}
+    assert task.limits == SkillLimits(slip={"push": 200})
 
 
 def test_a_skill_without_hands_turns_away_where_its_demonstrations_never_drove_up():
@@ -940,7 +948,7 @@ def test_a_skill_without_hands_turns_away_where_its_demonstrations_never_drove_u
             Discretizer(),
             rules=rules,
             noise=SIM_SENSORS,
-            forward_limits={"x": 400} if limits is None else limits,
+            limits=SkillLimits(forward={"x": 400} if limits is None else limits),
         )
         driver.reset()
         driver.state.moved = True

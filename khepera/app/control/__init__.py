@@ -47,7 +47,7 @@ from .gated import (
 )
 from .noise import UNCALIBRATED, ReadingNoise
 from .phases import MAX_DWELL, MIN_DWELL, TRANSITIONS, PhaseError
-from .plans import SkillPlan, TaskPlan
+from .plans import NO_LIMITS, SkillLimits, SkillPlan, TaskPlan
 from .rules import ACTION_RULES, RULE_NAMES, RULES, parse_without
 from .state import DriverState
 from .training import (
@@ -81,6 +81,7 @@ __all__ = [
     "MAX_DWELL",
     "MAX_PASSES",
     "MIN_DWELL",
+    "NO_LIMITS",
     "RULES",
     "RULE_NAMES",
     "SETTLE_STAGES",
@@ -94,6 +95,7 @@ __all__ = [
     "PSLController",
     "PhaseError",
     "ReadingNoise",
+    "SkillLimits",
     "SkillPlan",
     "TaskPlan",
     "add_control_libraries",

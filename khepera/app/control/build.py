@@ -130,9 +130,7 @@ class _Parts:
             keep_clear=collapse,
             rules=rules,
             noise=ReadingNoise(calibration, robot_noise="robot-noise" in rules),
-            slip_limits=task.slip_limits,
-            forward_limits=task.forward_limits,
-            side_limits=task.side_limits,
+            limits=task.limits,
         )
         return cls(task, approach, common)
 

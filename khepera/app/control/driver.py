@@ -30,7 +30,7 @@ from ._events import (
 )
 from .library import ControlLibrary
 from .noise import UNCALIBRATED, ReadingNoise
-from .plans import plans_of
+from .plans import NO_LIMITS, SkillLimits, plans_of
 from .rejudge import NAME as REJUDGE_STOP
 from .rules import ACTION_RULES, RULE_NAMES, Decision
 from .state import DriverState
@@ -56,12 +56,9 @@ class LibraryDriver:
     readings' noise (what counts as "moved"; the model's calibration, with
     the rule ``robot-noise``); its calibration's stage counts are the hand
     stop's and the settle wait's (without one, :data:`HAND_STOP_STAGES` and
-    :data:`SETTLE_STAGES`). ``slip_limits``: skill -> how far its
-    demonstrations let a pushed object slip (rule ``keep-ahead``).
-    ``forward_limits``: skill -> the largest front reading its
-    demonstrations drove forward at (rule ``turn-away``). ``side_limits``:
-    skill -> the largest side reading its demonstrations drove the forward
-    key at (rule ``keep-clear``)."""
+    :data:`SETTLE_STAGES`). ``limits``: per skill, how far its
+    demonstrations went (:class:`~khepera.app.control.plans.SkillLimits`:
+    rules ``keep-ahead``, ``turn-away``, ``keep-clear``)."""
 
     def __init__(
         self,
@@ -75,9 +72,7 @@ class LibraryDriver:
         *,
         rules: Iterable[str] = RULE_NAMES,
         noise: ReadingNoise = UNCALIBRATED,
-        slip_limits: Mapping[str, int] | None = None,
-        forward_limits: Mapping[str, int] | None = None,
-        side_limits: Mapping[str, int] | None = None,
+        limits: SkillLimits = NO_LIMITS,
     ):
         if not libraries:
             raise ModelError("a controller needs at least one library.")
@@ -109,14 +104,8 @@ class LibraryDriver:
         self.collapse_waits = bool(collapse_waits)
         self.plans = plans_of(plans)
         self.keep_clear = bool(keep_clear)
-        #: skill -> the widest slip of a pushed object its demonstrations
-        #: show (rule ``keep-ahead``, :attr:`TaskPlan.slip_limits`).
-        self.slip_limits = dict(slip_limits or {})
-        #: skill -> the closest its demonstrations drove up ahead (rule ``turn-away``).
-        self.forward_limits = dict(forward_limits or {})
-        #: skill -> how close to a wall beside it its demonstrations drove
-        #: straight on (rule ``keep-clear``).
-        self.side_limits = dict(side_limits or {})
+        #: Per skill, how far its demonstrations went (the limit rules').
+        self.limits = limits
         calibration = noise.calibration
         self.hand_stop_stages = (
             calibration.hand_stop_stages if calibration is not None else HAND_STOP_STAGES

@@ -16,6 +16,7 @@ from ._events import STOP
 from .driver import DEADLOCK_STAGES, ControlLibrary, LibraryDriver
 from .noise import UNCALIBRATED, ReadingNoise
 from .phases import NEXT, WINDOW, phase_state, step, window
+from .plans import NO_LIMITS, SkillLimits
 from .rules import RULE_NAMES
 
 if TYPE_CHECKING:
@@ -76,9 +77,7 @@ class PSLController(_DrivenByLibraries):
         approach: Mapping[str, ControlLibrary] | None = None,
         rules: Iterable[str] = RULE_NAMES,
         noise: ReadingNoise = UNCALIBRATED,
-        slip_limits: Mapping[str, int] | None = None,
-        forward_limits: Mapping[str, int] | None = None,
-        side_limits: Mapping[str, int] | None = None,
+        limits: SkillLimits = NO_LIMITS,
     ):
         self.driver = LibraryDriver(
             {name: library},
@@ -90,9 +89,7 @@ class PSLController(_DrivenByLibraries):
             approach,
             rules=rules,
             noise=noise,
-            slip_limits=slip_limits,
-            forward_limits=forward_limits,
-            side_limits=side_limits,
+            limits=limits,
         )
         self.kind = "flat" if name == "flat" else "skill"
         self.driving = name
@@ -141,8 +138,8 @@ class GatedController(_DrivenByLibraries):
             own demonstrations drove (rule ``own-span``); ``start``: the
             phase to start in.
         rules: the rules in force (names).
-        slip_limits: skill -> how far its demonstrations let a pushed
-            object slip (rule ``keep-ahead``).
+        limits: per skill, how far its demonstrations went
+            (:class:`~khepera.app.control.plans.SkillLimits`).
     """
 
     def __init__(
@@ -168,9 +165,7 @@ class GatedController(_DrivenByLibraries):
         approach: Mapping[str, ControlLibrary] | None = None,
         rules: Iterable[str] = RULE_NAMES,
         noise: ReadingNoise = UNCALIBRATED,
-        slip_limits: Mapping[str, int] | None = None,
-        forward_limits: Mapping[str, int] | None = None,
-        side_limits: Mapping[str, int] | None = None,
+        limits: SkillLimits = NO_LIMITS,
     ):
         if gate is None and oracle is None:
             raise ModelError("a gated controller needs a recognizer or an oracle.")
@@ -185,9 +180,7 @@ class GatedController(_DrivenByLibraries):
             approach,
             rules=self.rules,
             noise=noise,
-            slip_limits=slip_limits,
-            forward_limits=forward_limits,
-            side_limits=side_limits,
+            limits=limits,
         )
         #: skill -> the skill that follows it in the whole-task demonstrations.
         self.successors = dict(successors or {})

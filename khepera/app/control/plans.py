@@ -98,6 +98,29 @@ def plans_of(plans: Mapping | None) -> dict[str, SkillPlan]:
 
 
 @dataclass(frozen=True)
+class SkillLimits:
+    """Per skill, how far its own demonstrations went, as the rules that keep
+    the robot within them read it (raw sensor counts; a skill without an
+    entry has no limit, and the rule leaves it alone).
+
+    slip: how far an object it pushed slipped off to one side (45 deg
+        sensors; rule ``keep-ahead``).
+    forward: the largest front reading at which it drove forward, plus the
+        noise's margin (rule ``turn-away``).
+    side: the largest side reading at which it drove the forward key, plus
+        the noise's margin (rule ``keep-clear``).
+    """
+
+    slip: Mapping[str, int] = field(default_factory=dict)
+    forward: Mapping[str, int] = field(default_factory=dict)
+    side: Mapping[str, int] = field(default_factory=dict)
+
+
+#: No limits: every limit rule leaves every skill alone.
+NO_LIMITS = SkillLimits()
+
+
+@dataclass(frozen=True)
 class TaskPlan:
     """What the whole-task demonstrations and the skills' plans say, as the
     controllers use it.
@@ -141,6 +164,15 @@ class TaskPlan:
     slip_limits: Mapping[str, int] = field(default_factory=dict)
     forward_limits: Mapping[str, int] = field(default_factory=dict)
     side_limits: Mapping[str, int] = field(default_factory=dict)
+
+    @property
+    def limits(self) -> SkillLimits:
+        """The per-skill limits, as the driver takes them."""
+        return SkillLimits(
+            slip=dict(self.slip_limits),
+            forward=dict(self.forward_limits),
+            side=dict(self.side_limits),
+        )
 
     @classmethod
     def from_dict(cls, data: Mapping | None) -> TaskPlan:

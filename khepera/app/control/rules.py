@@ -29,7 +29,7 @@ from khepera.errors import ConfigError
 if TYPE_CHECKING:
     from khepera.events import Discretizer
 
-    from .plans import SkillPlan
+    from .plans import SkillLimits, SkillPlan
     from .state import DriverState
 
 from ._events import (
@@ -59,9 +59,7 @@ class LibraryDriver(Protocol):
     settle_stages: int
     hand_stop_stages: int
     deadlock_stages: int
-    slip_limits: dict[str, int]
-    forward_limits: dict[str, int]
-    side_limits: dict[str, int]
+    limits: SkillLimits
 
     def moved(self, a: tuple, b: tuple) -> bool: ...
     def library_for(self, name: str) -> str: ...
@@ -170,7 +168,7 @@ def keep_clear(driver: LibraryDriver, d: Decision) -> None:
             if level(right) >= CLOSE_LEVEL > level(left)
             else None
         )
-        limit = driver.side_limits.get(d.name)
+        limit = driver.limits.side.get(d.name)
         if limit is not None and max(left, right) <= limit:
             return  # the demonstrations drove straight on this close
         if away is not None and away in d.actions:
@@ -195,7 +193,7 @@ def keep_ahead(driver: LibraryDriver, d: Decision) -> None:
     rule leaves it. A skill whose demonstrations never push has no limit:
     the rule does not act for it."""
     s = driver.state
-    limit = driver.slip_limits.get(d.name)
+    limit = driver.limits.slip.get(d.name)
     if limit is None or not is_forward(d.pair) or not close_ahead(driver):
         return
     left, right = (s.readings[i] for i in SLIP_SENSORS)
@@ -226,7 +224,7 @@ def turn_away(driver: LibraryDriver, d: Decision) -> None:
     90: past the turn every demonstration had made, a library turned into
     the dead end; docs/control.md, rule ``turn-away``)."""
     s = driver.state
-    limit = driver.forward_limits.get(d.name)
+    limit = driver.limits.forward.get(d.name)
     if limit is None or not s.readings or not is_forward(d.pair):
         return
     if max(s.readings[i] for i in FRONT_SENSORS) <= limit:
