@@ -102,6 +102,34 @@ RUNS = (
         )
         for train in range(95, 100)
     ]
+    # Control held out for the controller of commit 2e5a96a (keep-clear within each skill's
+    # side limit, keep-ahead's turn on the spot, slip-unseen): training sets 100-104 on test
+    # seeds 2600-2619, named before any run of them; every scenario, the whole task at noise
+    # 3, trained at 1 and tested at 3, and the casual teacher (docs/control.md, "Measured").
+    + [
+        (
+            f"control-heldout-2600{name}-t{train}",
+            ["control", "--seeds", "2600-2619", "--train-seed", str(train)]
+            + ["--controllers", "teacher,flat,gated", "--jobs", "2"]
+            + extra,
+        )
+        for name, extra in (
+            ("", []),
+            ("-noise3", ["--scenarios", "task", "--noise", "3"]),
+            ("-testnoise3", ["--scenarios", "task", "--test-noise", "3"]),
+            ("-casual", ["--scenarios", "task", "--style", "casual"]),
+        )
+        for train in range(100, 105)
+    ]
+    # lamp held out for the same controller: training sets 80-84 on test seeds 1900-1919.
+    + [
+        (
+            f"lamp-control-heldout-1900-t{train}",
+            ["control", "--task", "lamp", "--train-seed", str(train), "--seeds", "1900-1919"]
+            + ["--controllers", "teacher,flat,per_skill,gated"],
+        )
+        for train in range(80, 85)
+    ]
     # The other tasks, held out: training sets 75-79 on test seeds 1800-1819 and the
     # recognition dataset seeds 2200-2207, named before any run (docs/tasks.md).
     + [
