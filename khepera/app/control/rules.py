@@ -177,6 +177,12 @@ def keep_clear(driver: LibraryDriver, d: Decision) -> None:
             s.steered += 1
 
 
+def _spins(d: Decision, *, left: bool) -> list[tuple[int, int]]:
+    """The decision's turns on the spot to the left (the right wheel ahead)
+    or, ``left`` False, to the right."""
+    return [p for p in d.actions.pairs if is_spin(p) and (p[1] > 0) == left]
+
+
 def keep_ahead(driver: LibraryDriver, d: Decision) -> None:
     """``keep-ahead``: a forward key or arc with something close ahead (a
     push) while one 45 deg sensor reads more than the skill's slip limit (the
@@ -201,8 +207,7 @@ def keep_ahead(driver: LibraryDriver, d: Decision) -> None:
         return
     if not driver.moved((left,), (right,)):
         return
-    # Towards the slipped side: the right wheel ahead turns left.
-    spins = [p for p in d.actions.pairs if is_spin(p) and (p[1] > 0) == (left > right)]
+    spins = _spins(d, left=left > right)  # towards the slipped side
     if not spins:
         return
     key = min(spins, key=lambda p: abs(p[0]))
@@ -233,8 +238,7 @@ def turn_away(driver: LibraryDriver, d: Decision) -> None:
     right = max(s.readings[i] for i in RIGHT_SIDE)
     if not driver.moved((left,), (right,)):
         return
-    # Away from the closer side: the left wheel ahead turns right.
-    spins = [p for p in d.actions.pairs if is_spin(p) and (p[0] > 0) == (left > right)]
+    spins = _spins(d, left=left <= right)  # away from the closer side
     if not spins:
         return
     way = max(spins, key=lambda p: abs(p[0]))
