@@ -122,6 +122,8 @@ class LibraryDriver:
         #: Settle and deadlock see a change by the raw readings (rule
         #: ``raw-changes``), with the control libraries.
         self.raw_changes = "raw-changes" in self.rules and self.collapse_waits
+        #: ``keep-ahead``'s moves are kept from the libraries (rule ``slip-unseen``).
+        self.slip_unseen = "slip-unseen" in self.rules
         self.walk = tuple(
             r.apply
             for r in ACTION_RULES
@@ -378,7 +380,7 @@ class LibraryDriver:
             apply(self, d)
         if d.fallback:
             s.fallbacks += 1
-        s.unseen_next = d.kept_ahead and "slip-unseen" in self.rules
+        s.unseen_next = d.kept_ahead and self.slip_unseen
         if d.pair != STOP:
             s.moved = True
         s.stages += 1
