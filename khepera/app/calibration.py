@@ -122,6 +122,11 @@ class Calibration:
     def margin(self, reading: float) -> float:
         return self.noise.margin(reading, self.moved_sigmas)
 
+    def beyond(self, reading: float) -> int:
+        """A limit mined from a demonstrated ``reading`` (counts): the reading
+        plus the noise's margin, so the same reading again stays within it."""
+        return int(reading + self.margin(reading))
+
     def to_dict(self) -> dict:
         return {
             "noise": asdict(self.noise),

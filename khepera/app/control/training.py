@@ -273,7 +273,7 @@ def slip_limit(
     if not slipped:
         return None
     widest = max(slipped)
-    return int(widest + calibration.margin(widest))
+    return calibration.beyond(widest)
 
 
 def longest_span(sequences: Sequence[Sequence[str]]) -> int | None:
@@ -307,7 +307,7 @@ def forward_limits(
         found = forward_readings(demonstrations.get(skill) or [])
         if found:
             closest = max(found)
-            limits[skill] = int(closest + calibration.margin(closest))
+            limits[skill] = calibration.beyond(closest)
     return limits
 
 
@@ -340,7 +340,7 @@ def side_limits(
             default=None,
         )
         if closest is not None:
-            limits[skill] = int(closest + calibration.margin(closest))
+            limits[skill] = calibration.beyond(closest)
     return limits
 
 
@@ -592,9 +592,7 @@ def _skill_sequences(model, demonstrations, calibration: Calibration):
             # The closest any demonstration drove up before the hands, plus
             # the readings' noise (rule no-closer).
             closest = max(ahead)
-            plans[skill] = dataclasses.replace(
-                planned, approach_limit=int(closest + calibration.margin(closest))
-            )
+            plans[skill] = dataclasses.replace(planned, approach_limit=calibration.beyond(closest))
         sequences = [seq for seq in (collapse_waits(seq) for seq in trimmed) if seq]
         if not sequences:
             raise ModelError(
