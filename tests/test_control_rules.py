@@ -869,6 +869,44 @@ def test_a_push_turns_after_an_object_slipped_further_than_demonstrated():
     assert push(RULE_NAMES, {}) == ((3, 5), 0)
 
 
+#: Something seen ahead, not yet close (the default levels: medium 200,
+#: close 450), nearer the right front sensor; and the same nearer the left.
+SEEN_RIGHT = (40, 40, 220, 420, 40, 40, 0, 0)
+SEEN_LEFT = (40, 40, 420, 220, 40, 40, 0, 0)
+
+
+def test_driving_up_to_something_a_pushing_skill_arcs_to_face_its_middle():
+    """face-ahead: the library drives straight on at something seen ahead,
+    nearer its right front sensor; for a skill whose demonstrations push (a
+    slip limit) the rule arcs right, towards it (left for one nearer the
+    left); without the rule, for a skill that never pushed, with the front
+    pair alike, with nothing seen ahead or with it already close ahead, the
+    library's forward key stays."""
+    discretizer = Discretizer()
+
+    def drive(rules, proximity=SEEN_RIGHT, limits=None):
+        seen = discretizer.observation(proximity)
+        driver = LibraryDriver(
+            {"x": _library(["u:5,5", seen] * 10)},
+            discretizer,
+            rules=rules,
+            noise=SIM_SENSORS,
+            limits=SkillLimits(slip={"x": 150} if limits is None else limits),
+        )
+        driver.reset()
+        driver.state.moved = True
+        driver.push(Stage(k=0, t=0.0, action=(5, 5), proximity=proximity))
+        return driver.predict("x", "u:5,5"), driver.state.faced
+
+    assert drive(RULE_NAMES) == ((5, 3), 1)
+    assert drive(RULE_NAMES, SEEN_LEFT) == ((3, 5), 1)
+    assert drive(without("face-ahead")) == ((5, 5), 0)
+    assert drive(RULE_NAMES, limits={}) == ((5, 5), 0)
+    assert drive(RULE_NAMES, (40, 40, 300, 300, 40, 40, 0, 0)) == ((5, 5), 0)
+    assert drive(RULE_NAMES, (40, 40, 120, 180, 40, 40, 0, 0)) == ((5, 5), 0)
+    assert drive(RULE_NAMES, (40, 40, 500, 900, 40, 40, 0, 0)) == ((5, 5), 0)
+
+
 #: The pushed object in front, slipped to neither side.
 CENTRED = (40, 40, 1000, 1000, 40, 40, 0, 0)
 

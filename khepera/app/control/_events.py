@@ -15,6 +15,8 @@ FORWARD_KEY, ARC_LEFT_KEY, ARC_RIGHT_KEY = TELEOP_KEYS["i"], TELEOP_KEYS["u"], T
 #: Sensors facing ahead (the Khepera II's 2 and 3, docs/khepera-protocol.md)
 #: and the level that is "close" (the discretizer's third level).
 FRONT_SENSORS, CLOSE_LEVEL = (2, 3), 2
+#: The discretizer's second level ("medium": something seen, not yet close).
+MEDIUM_LEVEL = 1
 #: The sensors on either side, at 90 and 45 degrees (Khepera II: 0, 1 left; 4, 5 right).
 LEFT_SIDE, RIGHT_SIDE = (0, 1), (4, 5)
 #: The sensors at 45 degrees, left and right (Khepera II 1 and 4): they see

@@ -37,6 +37,7 @@ from ._events import (
     ARC_RIGHT_KEY,
     CLOSE_LEVEL,
     FORWARD_KEY,
+    MEDIUM_LEVEL,
     FRONT_SENSORS,
     LEFT_SIDE,
     RIGHT_SIDE,
@@ -181,6 +182,36 @@ def _spins(d: Decision, *, left: bool) -> list[tuple[int, int]]:
     """The decision's turns on the spot to the left (the right wheel ahead)
     or, ``left`` False, to the right."""
     return [p for p in d.actions.pairs if is_spin(p) and (p[1] > 0) == left]
+
+
+def face_ahead(driver: LibraryDriver, d: Decision) -> None:
+    """``face-ahead``: in a skill whose demonstrations push (it has a slip
+    limit), the forward key while something is seen ahead (a front sensor
+    at the medium level or more) but not yet close (neither at the close
+    level) becomes the forward arc towards the front sensor that reads it
+    closer, when the two differ by more than the noise. *Assumes* what such
+    a skill drives up to is what it will push, and the person drives at its
+    middle. *Justified* by training set 80 (docs/control.md): the
+    demonstrations of the skill that drives up to the object, at those
+    readings with the front pair unequal, arced towards the closer sensor
+    10 times and never away (79 forward keys); the learned skill, 6-16 deg
+    off the object on its last 100 mm, touched it off its middle, and the
+    push that began so (the object 10-16 deg off the robot's axis, wider
+    than any push demonstration began) curved into a wall (training set 81,
+    test seeds 1901, 1903, 1906, 1912, 1917)."""
+    if d.pair != FORWARD_KEY or driver.limits.slip.get(d.name) is None:
+        return
+    readings = driver.state.readings
+    if not readings:
+        return
+    levels = [driver.discretizer.level(readings[i]) for i in FRONT_SENSORS]
+    if max(levels) < MEDIUM_LEVEL or max(levels) >= CLOSE_LEVEL:
+        return
+    key = push_key(driver)
+    if key != d.pair:
+        d.take_pair(key)
+        d.fallback = True
+        driver.state.faced += 1
 
 
 def keep_ahead(driver: LibraryDriver, d: Decision) -> None:
@@ -439,6 +470,15 @@ RULES = (
         _LIBRARIES,
         keep_clear,
     ),
+    #: ``face-ahead``: justified by training sets 80 and 81 (test seeds
+    #: 1900-1919, development): the skill driving up to the object touched
+    #: it off its middle, and the push that began so curved into a wall.
+    Rule(
+        "face-ahead",
+        "driving up to something seen ahead, a skill that pushes arcs to face its middle",
+        _LIBRARIES,
+        face_ahead,
+    ),
     #: ``keep-ahead``: justified by training set 70, test seed 1700: the
     #: pushed cylinder slid to the right (its 45 deg sensor rising from 45
     #: to 900 counts) while the push library arced left, and lost it.
@@ -517,6 +557,7 @@ _ORDER = (
     "deadlock",
     "idle-start",
     "keep-clear",
+    "face-ahead",
     "keep-ahead",
     "turn-away",
     "turn",

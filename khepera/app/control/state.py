@@ -36,6 +36,8 @@ class DriverState:
     capped: int = 0
     #: Forward keys turned into an arc away from a wall (rule ``keep-clear``).
     steered: int = 0
+    #: Forward keys arced towards the closer front sensor (rule ``face-ahead``).
+    faced: int = 0
     #: Pushing keys turned towards the object's closer side (rule ``keep-ahead``).
     kept_ahead: int = 0
     #: The next stage carries a move of ``keep-ahead``'s, which the libraries
