@@ -24,6 +24,19 @@ from psl.hypothesis import (
 _T = TypeVar("_T")
 
 
+def _step(root: _Node, end: _Node | None, history: list[Hashable], event: Hashable) -> _Node | None:
+    """``_reach(root, end, history)``, ``event`` the history's last: its
+    common case first, as :meth:`psl.learner.PSL.learn_one` takes it (the
+    end's own memo is for ``event`` and the path goes no deeper than the
+    memo's node: ``_reach`` returns that node and changes nothing)."""
+    memo = end.goto if end is not None else None
+    if memo is not None and memo.top == event:
+        i = len(history) - memo.depth - 1
+        if i < 0 or memo.get(history[i]) is None:
+            return memo
+    return _reach(root, end, history)
+
+
 class Tracker:
     """A read-only view of a library, with its own history.
 
@@ -51,7 +64,7 @@ class Tracker:
         history = self._history
         history.append(event)
         model = self._model
-        self._end = _reach(model._root, self._end, history)
+        self._end = _step(model._root, self._end, history, event)
         self._size = len(model._head)
         if len(history) > self._trim_at:
             self._trim()
@@ -77,7 +90,7 @@ class Tracker:
         for event in sequence:
             answers.append(ask(end, event))
             history.append(event)
-            end = _reach(root, end, history)
+            end = _step(root, end, history, event)
             if len(history) > self._trim_at:
                 self._trim()
         self._end = end
@@ -86,13 +99,62 @@ class Tracker:
 
     def predictions(self, sequence: Iterable[Hashable]) -> list[Hashable]:
         """:meth:`predict` before each event of ``sequence``, then the event
-        pushed, for every event (see :meth:`_follow`)."""
-        return self._follow(sequence, self._prediction_at)
+        pushed, for every event: :meth:`_follow` with
+        :meth:`_prediction_at`, written out (PSLE's validation asks this of
+        every run at every setting tried: two calls per event were a third
+        of its cost), the same answers and the same end."""
+        model = self._model
+        root, heads = model._root, model._head
+        history = self._history
+        end = self._path_end()
+        answers: list[Hashable] = []
+        append = answers.append
+        for event in sequence:
+            # _prediction_at(end): the head of h_max, whose node is the end
+            # (only a loaded library has an end without a hypothesis).
+            if end is None:
+                append(None)
+            else:
+                best = end.best
+                if best is None:
+                    node = _deepest(root, history)
+                    best = None if node is None else node.best
+                append(None if best is None else heads[best])
+            history.append(event)
+            end = _step(root, end, history, event)
+            if len(history) > self._trim_at:
+                self._trim()
+        self._end = end
+        self._size = len(heads)
+        return answers
 
     def best_correct_ids(self, sequence: Iterable[Hashable]) -> list[int | None]:
         """:meth:`best_correct_id` of each event of ``sequence`` before it is
-        pushed, for every event (see :meth:`_follow`)."""
-        return self._follow(sequence, _best_correct_at)
+        pushed, for every event: :meth:`_follow` with
+        :func:`~psl.trie._best_correct_at`, written out as
+        :meth:`predictions` is."""
+        root = self._model._root
+        history = self._history
+        end = self._path_end()
+        answers: list[int | None] = []
+        append = answers.append
+        for event in sequence:
+            # _best_correct_at(end, event)
+            found = None
+            node = end
+            while node is not None and node.depth:
+                found = node.heads.get(event)
+                if found is not None:
+                    break
+                node = node.parent
+            append(found)
+            history.append(event)
+            end = _step(root, end, history, event)
+            if len(history) > self._trim_at:
+                self._trim()
+        self._end = end
+        self._size = len(self._model._head)
+        return answers
 
     def probabilities(self, sequence: Iterable[Hashable]) -> list[float]:
         """What :meth:`predict_proba` gave each event of ``sequence`` before

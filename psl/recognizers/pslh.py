@@ -107,9 +107,20 @@ class PSLHComparison(_Windowed):
                     f"activations of skill {skill!r} name hypotheses "
                     f"{sorted(unknown)[:5]} that are not in the library"
                 )
+        self._setup(
+            library,
+            {skill: dict(activations[skill]) for skill in self._skills},
+            {skill: positions[skill] for skill in self._skills},
+        )
+
+    def _setup(
+        self, library: PSL, activations: dict[Skill, dict[int, int]], positions: dict[Skill, int]
+    ) -> None:
+        """The state of a recognizer of window ``self.nu`` from checked
+        arguments (the constructor's own copies)."""
         self._library = library
-        self._activations = {skill: dict(activations[skill]) for skill in self._skills}
-        self._positions = {skill: positions[skill] for skill in self._skills}
+        self._activations = activations
+        self._positions = positions
         # Per hypothesis id: the (skill index, nu * n_beta(h), N_beta) of every
         # skill that activated it, so an update touches only those skills.
         self._targets: dict[int, list[tuple[int, int, int]]] = {}
@@ -140,6 +151,22 @@ class PSLHComparison(_Windowed):
         library.fit([s for sequences in demos.values() for s in sequences] + extra)
         activations, positions = activation_counts(library, demos)
         return cls(library, activations, positions, nu=nu)
+
+    def with_nu(self, nu: int) -> PSLHComparison:
+        """The same trained state with window ``nu`` (events): what the
+        constructor makes of :meth:`_arguments` and ``nu``, without checking
+        again the counts it checked here (choosing nu makes a copy per
+        candidate and validation run setting: the checks walk every count)."""
+        _check_nu(nu)
+        copy = object.__new__(type(self))
+        copy._skills = self._skills
+        copy.nu = nu
+        copy._setup(
+            self._library,
+            {skill: dict(counts) for skill, counts in self._activations.items()},
+            dict(self._positions),
+        )
+        return copy
 
     @property
     def library(self) -> PSL:
