@@ -17,6 +17,7 @@ import io
 import os
 import pickle
 import shutil
+import sys
 from collections.abc import Callable
 from contextlib import contextmanager
 from pathlib import Path
@@ -24,6 +25,15 @@ from typing import NamedTuple
 
 import pytest
 from hypothesis import HealthCheck, settings
+
+# Bytecode is cached for the test run even where PYTHONDONTWRITEBYTECODE is
+# set (a sandbox setting; __pycache__ is in .gitignore): every worker
+# collects every test module, and without a cache each one rewrites the
+# test modules' asserts and compiles them and the packages again, about
+# 6 s of CPU per worker on every run (`pytest --collect-only -n 0`: 10.3 s
+# uncached, 3.8 s cached). What a subprocess test starts reads the cache
+# too. Set here, before any test module is collected.
+sys.dont_write_bytecode = False
 
 #: Hypothesis profiles, chosen with ``HYPOTHESIS_PROFILE`` (default: "dev",
 #: what the README's test command runs). A property test names its example
