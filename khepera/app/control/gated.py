@@ -292,10 +292,17 @@ class GatedController(_DrivenByLibraries):
         demonstration: a skill put down farther from its goal than the
         whole-task runs were takes longer, and a next skill without hands
         has no approach library to drive the rest of the way (one with
-        hands has, trained from where its own demonstrations began)."""
+        hands has, trained from where its own demonstrations began). Only
+        the phase the run started in, where the robot was put down: a
+        later phase begins where the one before it handed over, as in the
+        whole-task runs, whose phase lengths then hold."""
         end = window(demonstrated, self._lead_of(phase + 1))[1]
         following = self.order[phase + 1] if phase + 1 < len(self.order) else None
-        if following is None or self.driver.plans.get(following) is not None:
+        if (
+            following is None
+            or self.driver.plans.get(following) is not None
+            or phase != self._start_phase
+        ):
             return end
         return max(end, self.spans.get(self.order[phase], 0))
 
