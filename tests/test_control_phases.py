@@ -158,17 +158,15 @@ def test_a_phase_without_hands_lasts_at_least_its_skill_s_longest_own_demonstrat
     assert phase_after(25, RULE_NAMES, plans={"b": {"moving": 5}}) == 1
 
 
-def test_own_span_holds_only_the_phase_the_robot_was_put_down_in():
-    """own-span assumes a put-down start: a later phase begins where the one
-    before it handed over, as in the whole-task runs, and ends by their
-    clock. Phases a, b, a, b of 10 moving stages each, a's own demonstrations
-    30: started in phase 0, the third phase (a again, reached from b) ends at
-    its window's end (11 moving stages), not at 30; a run started in that
-    phase (put down there) is held to 30 (laps training set 75, test seed
-    1804: the straight before the turn-around held to the straight's
-    longest own demonstration, 259 moving stages against the whole-task
-    runs' 168, and the robot turned round 400 mm beyond their place)."""
+def test_own_span_holds_no_phase_before_a_skill_that_turns_on_the_spot():
+    """spot-turn: the whole-task runs' first phase lasted 10 moving stages,
+    its skill's own demonstrations drove up to 30. Before a next skill that
+    drove forward in its demonstrations (it has a forward limit) own-span
+    holds the phase to 30; before one that never did (it turns on the spot,
+    as laps' turn-around: no forward limit) the phase ends at the window's
+    end (11), and without spot-turn it is held to 30."""
     from khepera.app.control import RULE_NAMES, GatedController
+    from khepera.app.control.plans import SkillLimits
     from khepera.events import Discretizer
     from khepera.stage import Stage
     from psl import PSL
@@ -176,27 +174,24 @@ def test_own_span_holds_only_the_phase_the_robot_was_put_down_in():
 
     libraries = {name: PSL().fit([["u:5,5", "y:00000000"] * 5]) for name in ("a", "b")}
 
-    def stages_in_phase(phase: int, start: int) -> int:
-        """Moving stages phase ``phase`` lasted, in a run started in ``start``."""
+    def phase_after(moving: int, rules, forward: dict) -> int | None:
         controller = GatedController(
             libraries,
             Discretizer(),
             gate=BayesFilterComparison(libraries),
-            order=["a", "b", "a", "b"],
-            durations=[10, 10, 10, 10],
+            order=["a", "b"],
+            durations=[10, 10],
             spans={"a": 30},
-            rules=RULE_NAMES,
-            start=start,
+            rules=rules,
+            limits=SkillLimits(forward=forward),
         )
         controller.next_action(None)
-        lasted = 0
-        for k in range(200):
-            lasted += controller.phase == phase
+        for k in range(moving):
             controller.next_action(Stage(k=k, t=k / 10, action=(5, 5), proximity=(0,) * 8))
-            if controller.phase is not None and controller.phase > phase:
-                return lasted
-        raise AssertionError("the phase never ended")
+        return controller.phase
 
-    assert stages_in_phase(0, start=0) == 30
-    assert stages_in_phase(2, start=0) == 11
-    assert stages_in_phase(2, start=2) == 30
+    drives_on, turns_on_the_spot = {"a": 100, "b": 100}, {"a": 100}
+    assert phase_after(25, RULE_NAMES, drives_on) == 0
+    assert phase_after(31, RULE_NAMES, drives_on) == 1
+    assert phase_after(12, RULE_NAMES, turns_on_the_spot) == 1
+    assert phase_after(25, frozenset(RULE_NAMES) - {"spot-turn"}, turns_on_the_spot) == 0
