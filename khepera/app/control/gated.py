@@ -295,19 +295,20 @@ class GatedController(_DrivenByLibraries):
         whole-task runs were takes longer, and a next skill without hands
         has no approach library to drive the rest of the way (one with
         hands has, trained from where its own demonstrations began). Rule
-        ``spot-turn``: not before a next skill that never drove forward in
-        its own demonstrations (no forward limit, it turns on the spot):
-        the hold lets the phase's skill drive on until the gate sees the
-        next skill's ground, and such a skill has none on the way (the
-        driving library never does what it does), so the hold only drives
+        ``spot-turn``: before a next skill that never drove forward in its
+        own demonstrations (no forward limit, it turns on the spot) the
+        phase ends where the window opens, its demonstrated duration: the
+        window and the hold let the gate choose the moment where it sees
+        the next skill's ground, and such a skill has none on the way (the
+        driving library never does what it does), so waiting only drives
         the robot past the place the whole-task runs left it at."""
-        end = window(demonstrated, self._lead_of(phase + 1))[1]
+        opens, end = window(demonstrated, self._lead_of(phase + 1))
         following = self.order[phase + 1] if phase + 1 < len(self.order) else None
         if following is None or self.driver.plans.get(following) is not None:
             return end
         forward = self.driver.limits.forward
         if self.spot_turn and forward and following not in forward:
-            return end
+            return opens
         return max(end, self.spans.get(self.order[phase], 0))
 
     # -- the hand-over
