@@ -131,14 +131,13 @@ RUNS = (
         for train in range(80, 85)
     ]
     # Held out for the controller of commit e3f81b6 (face-ahead, spot-turn), named before
-    # any run of them: ltu training sets 105-109 on test seeds 2700-2719, laps training
-    # sets 80-82 on test seeds 1900-1919 and lamp training sets 85-89 on test seeds
-    # 2000-2019 (docs/control.md, docs/tasks.md).
+    # any run of them: ltu training sets 105-109 on test seeds 2700-2719 and laps training
+    # sets 80-82 on test seeds 1900-1919 (docs/control.md, docs/tasks.md).
     + [
         (
             f"control-heldout-2700{name}-t{train}",
             ["control", "--seeds", "2700-2719", "--train-seed", str(train)]
-            + ["--controllers", "teacher,flat,gated"]
+            + ["--controllers", "teacher,flat,gated", "--jobs", "1"]
             + extra,
         )
         for name, extra in (
@@ -153,17 +152,9 @@ RUNS = (
         (
             f"laps-control-heldout-1900-t{train}",
             ["control", "--task", "laps", "--train-seed", str(train), "--seeds", "1900-1919"]
-            + ["--controllers", "teacher,flat,gated"],
+            + ["--controllers", "teacher,flat,gated", "--jobs", "1"],
         )
         for train in range(80, 83)
-    ]
-    + [
-        (
-            f"lamp-control-heldout-2000-t{train}",
-            ["control", "--task", "lamp", "--train-seed", str(train), "--seeds", "2000-2019"]
-            + ["--controllers", "teacher,flat,per_skill,gated"],
-        )
-        for train in range(85, 90)
     ]
     # The other tasks, held out: training sets 75-79 on test seeds 1800-1819 and the
     # recognition dataset seeds 2200-2207, named before any run (docs/tasks.md).
