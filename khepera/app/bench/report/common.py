@@ -41,6 +41,28 @@ LABELS = {
 BASELINES = ("majority", "uniform")
 
 
+def _heldout_conditions(seeds: str, trains: range, *, jobs: int) -> list[tuple[str, list[str]]]:
+    """ltu's held-out control runs on test seeds ``seeds`` ("A-B") for each
+    training set in ``trains``: every scenario at the default noise, and the
+    whole task at noise 3, trained at 1 and tested at 3, and with the casual
+    teacher."""
+    return [
+        (
+            f"control-heldout-{seeds.split('-')[0]}{name}-t{train}",
+            ["control", "--seeds", seeds, "--train-seed", str(train)]
+            + ["--controllers", "teacher,flat,gated", "--jobs", str(jobs)]
+            + extra,
+        )
+        for name, extra in (
+            ("", []),
+            ("-noise3", ["--scenarios", "task", "--noise", "3"]),
+            ("-testnoise3", ["--scenarios", "task", "--test-noise", "3"]),
+            ("-casual", ["--scenarios", "task", "--style", "casual"]),
+        )
+        for train in trains
+    ]
+
+
 #: The benchmarks ``run-all`` runs: (file name, arguments after ``khepera bench``).
 #: The seeds are the ones the tables of docs/results.md use.
 RUNS = (
@@ -106,21 +128,7 @@ RUNS = (
     # side limit, keep-ahead's turn on the spot, slip-unseen): training sets 100-104 on test
     # seeds 2600-2619, named before any run of them; every scenario, the whole task at noise
     # 3, trained at 1 and tested at 3, and the casual teacher (docs/control.md, "Measured").
-    + [
-        (
-            f"control-heldout-2600{name}-t{train}",
-            ["control", "--seeds", "2600-2619", "--train-seed", str(train)]
-            + ["--controllers", "teacher,flat,gated", "--jobs", "2"]
-            + extra,
-        )
-        for name, extra in (
-            ("", []),
-            ("-noise3", ["--scenarios", "task", "--noise", "3"]),
-            ("-testnoise3", ["--scenarios", "task", "--test-noise", "3"]),
-            ("-casual", ["--scenarios", "task", "--style", "casual"]),
-        )
-        for train in range(100, 105)
-    ]
+    + _heldout_conditions("2600-2619", range(100, 105), jobs=2)
     # lamp held out for the same controller: training sets 80-84 on test seeds 1900-1919.
     + [
         (
@@ -133,21 +141,7 @@ RUNS = (
     # Held out for the controller of commit e3f81b6 (face-ahead, spot-turn), named before
     # any run of them: ltu training sets 105-109 on test seeds 2700-2719 and laps training
     # sets 80-82 on test seeds 1900-1919 (docs/control.md, docs/tasks.md).
-    + [
-        (
-            f"control-heldout-2700{name}-t{train}",
-            ["control", "--seeds", "2700-2719", "--train-seed", str(train)]
-            + ["--controllers", "teacher,flat,gated", "--jobs", "1"]
-            + extra,
-        )
-        for name, extra in (
-            ("", []),
-            ("-noise3", ["--scenarios", "task", "--noise", "3"]),
-            ("-testnoise3", ["--scenarios", "task", "--test-noise", "3"]),
-            ("-casual", ["--scenarios", "task", "--style", "casual"]),
-        )
-        for train in range(105, 110)
-    ]
+    + _heldout_conditions("2700-2719", range(105, 110), jobs=1)
     + [
         (
             f"laps-control-heldout-1900-t{train}",
