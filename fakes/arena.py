@@ -21,15 +21,16 @@ from importlib import resources
 from pathlib import Path
 from typing import Any, NamedTuple
 
+from khepera.body import BODY_DIAMETER_MM
 from khepera.errors import ConfigError
 
 #: Version of the arena file format this code reads.
 ARENA_FORMAT_VERSION = 1
 #: Built-in arenas, shipped as ``fakes/arenas/<name>.json``.
 ARENA_NAMES = ("box", "corridor", "lamp", "ltu")
-#: The Khepera II body is a 70 mm disc (RoadNarrows); arenas are validated
-#: against it so the start pose is never inside or touching a wall.
-ROBOT_RADIUS = 35.0
+#: The Khepera II body is a 70 mm disc (:mod:`khepera.body`); arenas are
+#: validated against it so the start pose is never inside or touching a wall.
+ROBOT_RADIUS = BODY_DIAMETER_MM / 2
 #: How many draws :meth:`Arena.varied` makes before giving up on a variation
 #: that keeps the arena valid.
 _VARIATION_ATTEMPTS = 200

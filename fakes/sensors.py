@@ -44,20 +44,13 @@ from collections.abc import Sequence
 
 import numpy as np
 
+from khepera.body import IR_SENSOR_POSES
+
 from .arena import Light, ROBOT_RADIUS, Segment, point_segment_distance
 
 #: IR sensor poses in the robot frame: (x mm forward, y mm left, direction
-#: deg), sensors 0..7 (Pyro simulator robot.c, Player).
-SENSOR_POSES = (
-    (9.5, 23.0, 90.0),
-    (18.0, 17.5, 45.0),
-    (24.5, 5.5, 0.0),
-    (24.5, -5.5, 0.0),
-    (18.0, -17.5, -45.0),
-    (9.5, -23.0, -90.0),
-    (-23.0, -9.5, 180.0),
-    (-23.0, 9.5, 180.0),
-)
+#: deg), sensors 0..7: the robot's published ones (:mod:`khepera.body`).
+SENSOR_POSES = IR_SENSOR_POSES
 SENSOR_COUNT = len(SENSOR_POSES)
 RAYS_PER_SENSOR = 5
 CONE_HALF_ANGLE_DEG = 15.0

@@ -42,6 +42,7 @@ from collections.abc import Iterable
 
 import numpy as np
 
+from khepera import body
 from khepera.errors import ConfigError
 
 from . import sensors
@@ -60,10 +61,10 @@ __all__ = [
     "UNLOAD_GAP",
 ]
 
-#: Distance the robot's wheel travels per encoder pulse, mm.
-MM_PER_PULSE = 0.08
-#: Distance between the wheels, mm.
-WHEEL_BASE = 53.0
+#: Distance the robot's wheel travels per encoder pulse, mm (:mod:`khepera.body`).
+MM_PER_PULSE = body.MM_PER_PULSE
+#: Distance between the wheels, mm (:mod:`khepera.body`).
+WHEEL_BASE = body.WHEEL_BASE_MM
 #: A speed of 1 is 1 pulse per this many seconds (10 ms).
 SPEED_UNIT_PERIOD = 0.01
 #: IR and ambient values refresh every 20 ms of simulated time.

@@ -36,6 +36,7 @@ import math
 from collections.abc import Callable, Iterable, Mapping
 from typing import Any, Protocol
 
+from khepera.body import BODY_DIAMETER_MM, BODY_HEIGHT_MM, IR_SENSOR_POSES
 from khepera.recording_format import stage_to_dict
 from khepera.stage import Stage
 from khepera.viz.json_schemas import LAMBDAS_SCHEMA, MARKS_SCHEMA, STAGE_SCHEMA
@@ -60,23 +61,12 @@ from foxglove import channels as fc
 from foxglove import messages as fm
 
 #: IR sensor poses on the Khepera II: x forward, y left (mm), direction
-#: (degrees): /work/shared/khepera-protocol.md, from the Pyro simulator's
-#: robot.c and Player.
-IR_SENSORS = (
-    (9.5, 23.0, 90.0),
-    (18.0, 17.5, 45.0),
-    (24.5, 5.5, 0.0),
-    (24.5, -5.5, 0.0),
-    (18.0, -17.5, -45.0),
-    (9.5, -23.0, -90.0),
-    (-23.0, -9.5, 180.0),
-    (-23.0, 9.5, 180.0),
-)
+#: (degrees), the robot's published ones (:mod:`khepera.body`).
+IR_SENSORS = IR_SENSOR_POSES
 #: The IR response on white paper, (reading, distance mm), the manual's
 #: section 3.1.8 as RoadNarrows' default calibration has it: for drawing only.
 IR_RESPONSE = ((1000, 10.0), (450, 20.0), (275, 30.0), (190, 40.0), (150, 50.0), (125, 60.0),
                (100, 80.0), (80, 100.0))  # fmt: skip
-BODY_DIAMETER_MM, BODY_HEIGHT_MM = 70.0, 30.0  # the protocol doc's body
 _MM = 0.001  # metres per mm
 
 

@@ -6,11 +6,9 @@ and y left of the robot's start (the odometry frame), heading
 counter-clockwise from +x.
 
 The Khepera II's geometry is a robot constant, measured and published by the
-drivers that ran on it (/work/shared/khepera-protocol.md, "Body and
-sensors"), never the simulator's: 0.08 mm of travel per pulse (RoadNarrows,
-Pyro; Player and kMatlab say 1/12 mm, KiKS 0.082) and wheels 53 mm apart
-(KiKS, pykhepera; RoadNarrows says 52). A robot measured otherwise passes its
-own :class:`WheelGeometry`.
+drivers that ran on it (:mod:`khepera.body`, with the sources that disagree):
+0.08 mm of travel per pulse and wheels 53 mm apart. A robot measured
+otherwise passes its own :class:`WheelGeometry`.
 """
 
 from __future__ import annotations
@@ -18,6 +16,7 @@ from __future__ import annotations
 import math
 from dataclasses import dataclass
 
+from khepera.body import MM_PER_PULSE, WHEEL_BASE_MM
 from khepera.protocol import SPEED_MAX
 
 #: The counters are 32-bit two's complement (``G`` sets them to any such value).
@@ -29,8 +28,8 @@ class WheelGeometry:
     """``mm_per_pulse``: travel of a wheel per encoder pulse, mm;
     ``wheel_base_mm``: distance between the wheels' contact points, mm."""
 
-    mm_per_pulse: float = 0.08
-    wheel_base_mm: float = 53.0
+    mm_per_pulse: float = MM_PER_PULSE
+    wheel_base_mm: float = WHEEL_BASE_MM
 
 
 KHEPERA_II = WheelGeometry()
