@@ -256,7 +256,11 @@ def control_model(shared_artifact) -> ControlModel:
 class ControlBench(NamedTuple):
     """bench control's model of a small demonstration set and its benchmark:
     the dataset seed, the recipe, the model, the seeds of every training
-    run, the test seeds and ``benchmark``'s result there."""
+    run, the test seeds and ``benchmark``'s result there; and what the
+    training made on the way (:func:`reuse_control_training`): the
+    recorded set's folder and manifest, and ``train_on``'s models (pickled)
+    by what it was told (:func:`_training_key`), of the first
+    demonstration of each skill and of all."""
 
     seed: int
     recipe: object
@@ -264,10 +268,33 @@ class ControlBench(NamedTuple):
     training_seeds: set
     test_seeds: list
     result: dict
+    recorded: Path
+    manifest: dict
+    trained: dict
 
 
 #: Dataset seed and test seed of :func:`small_control_bench`.
 CONTROL_SET_SEED, CONTROL_TEST_SEED = 23, 300
+
+
+def _training_key(train_on, args, kwargs) -> tuple:
+    """What a call of bench control's ``train_on`` is told: its
+    demonstrations and validation runs by file name (per skill, in order),
+    the seed, the thresholds and the methods (not ``say``)."""
+    import inspect
+
+    bound = inspect.signature(train_on).bind(*args, **kwargs)
+    bound.apply_defaults()
+    call = bound.arguments
+    return (
+        tuple(
+            (skill, tuple(Path(r.path).name for r in runs)) for skill, runs in call["demos"].items()
+        ),
+        tuple(Path(r.path).name for r in call["validation"]),
+        call["seed"],
+        call["thresholds"],
+        tuple(call["methods"]),
+    )
 
 
 @pytest.fixture(scope="session")
@@ -277,20 +304,73 @@ def small_control_bench(shared_artifact) -> ControlBench:
     :data:`CONTROL_SET_SEED`, and ``benchmark`` of teacher, flat and gated
     on the whole task on test seed :data:`CONTROL_TEST_SEED`: made once per
     run, for the tests that compare ``learn --lessons`` and ``bench control
-    --curve`` with it."""
+    --curve`` with it. The set is recorded once and the models of its
+    first demonstration of each skill and of all of it are trained
+    (``train_curve``, as ``--curve 1,all``), both kept for the curve tests
+    (:func:`reuse_control_training`)."""
     import dataclasses
 
     from khepera.app import dataset
-    from khepera.app.bench.control import benchmark, train
+    from khepera.app.bench.control import benchmark, runs, train_curve
 
     recipe = dataclasses.replace(dataset.QUICK, test_runs=0)
     tests = [CONTROL_TEST_SEED]
 
     def build(folder: Path) -> None:
-        model, seeds = train(CONTROL_SET_SEED, recipe=recipe)
+        record, train_on = dataset.record_dataset, runs.train_on
+        made: dict = {}
+        trained: dict = {}
+
+        def recording(outdir, *args, **kwargs):
+            made["manifest"] = manifest = record(outdir, *args, **kwargs)
+            shutil.copytree(outdir, folder / "set")
+            return manifest
+
+        def training(*args, **kwargs):
+            model = train_on(*args, **kwargs)
+            trained[_training_key(train_on, args, kwargs)] = pickle.dumps(model)
+            return model
+
+        dataset.record_dataset, runs.train_on = recording, training
+        try:
+            (_, model), seeds = train_curve(CONTROL_SET_SEED, (1, None), recipe=recipe)
+        finally:
+            dataset.record_dataset, runs.train_on = record, train_on
         result = benchmark(tests, ("teacher", "flat", "gated"), ("task",), model, seeds)
-        (folder / "made.pickle").write_bytes(pickle.dumps((model, seeds, result)))
+        made_now = (model, seeds, result, made["manifest"], trained)
+        (folder / "made.pickle").write_bytes(pickle.dumps(made_now))
 
     folder = shared_artifact("small-control-bench", build)
-    model, seeds, result = pickle.loads((folder / "made.pickle").read_bytes())
-    return ControlBench(CONTROL_SET_SEED, recipe, model, seeds, tests, result)
+    model, seeds, result, manifest, trained = pickle.loads((folder / "made.pickle").read_bytes())
+    return ControlBench(
+        CONTROL_SET_SEED, recipe, model, seeds, tests, result, folder / "set", manifest, trained
+    )
+
+
+@pytest.fixture
+def reuse_control_training(monkeypatch, small_control_bench) -> ControlBench:
+    """For this test, bench control's training of :func:`small_control_bench`'s
+    set reuses what that fixture made: recording the set (same seed, recipe,
+    noise, style and task) copies its recordings, and ``train_on`` of the
+    same demonstrations and validation runs (by file name) and options
+    returns a copy of its model. Any other call runs as it is."""
+    from khepera.app import dataset
+    from khepera.app.bench.control import runs
+
+    small = small_control_bench
+    record, train_on = dataset.record_dataset, runs.train_on
+    same_set = dict(recipe=small.recipe, noise=1.0, style="steady", task=runs.get_task("ltu"))
+
+    def recording(outdir, seed=0, **kwargs):
+        if seed == small.seed and kwargs == same_set:
+            shutil.copytree(small.recorded, outdir, dirs_exist_ok=True)
+            return pickle.loads(pickle.dumps(small.manifest))
+        return record(outdir, seed, **kwargs)
+
+    def training(*args, **kwargs):
+        model = small.trained.get(_training_key(train_on, args, kwargs))
+        return train_on(*args, **kwargs) if model is None else pickle.loads(model)
+
+    monkeypatch.setattr(dataset, "record_dataset", recording)
+    monkeypatch.setattr(runs, "train_on", training)
+    return small

@@ -2,8 +2,9 @@
 demonstrations from one recorded set, each benchmarked, the teacher's runs
 and budgets shared by the rows; bad curves refused. On the smallest recipe
 that trains a whole controller and one test seed; the model and benchmark
-the last row must equal are made once per run (tests/conftest.py,
-``small_control_bench``)."""
+the last row must equal, and the recorded set and models the curve
+trains, are made once per run (tests/conftest.py, ``small_control_bench``,
+``reuse_control_training``)."""
 
 from __future__ import annotations
 
@@ -25,11 +26,14 @@ def test_a_bad_curve_is_refused_in_one_sentence(capsys):
 
 @pytest.mark.parametrize("curve", ["all", "1,all"])
 def test_a_curve_with_all_runs_and_the_report_renders_it(
-    monkeypatch, tmp_path, capsys, curve, small_control_bench
+    monkeypatch, tmp_path, capsys, curve, reuse_control_training
 ):
     """``--curve all`` once raised TypeError (the one model of 'all' was
-    zipped over as if a list); on the smallest recipe and one test seed."""
-    small = small_control_bench
+    zipped over as if a list); on the smallest recipe and one test seed.
+    The set's recording and the models of its amounts are
+    ``small_control_bench``'s (made by the same calls, once per run): what
+    is run here is the curve itself, its benchmarks and the report."""
+    small = reuse_control_training
     assert small.test_seeds == [300]
     monkeypatch.setattr(dataset, "training_recipe", lambda task: small.recipe)
     argv = ["bench", "control", "--train-seed", str(small.seed), "--seeds", "300-300"]
