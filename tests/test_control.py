@@ -567,18 +567,16 @@ def test_the_unload_skill_pushes_the_cylinder_as_far_as_demonstrated_on_fixed_se
     assert all(o.push_mm is None or o.push_mm < 200 for o in outcomes)  # never pushed on and on
 
 
-def test_the_gated_controller_does_the_whole_task_on_fixed_seeds(model_path, teacher_stages):
+def test_the_gated_controller_does_the_whole_task_on_fixed_seeds(shared_run, teacher_stages):
     """The floor (docs/control.md; measured with the tests' smaller
     training set on these eight seeds: 5 done, 7 loaded, 5 set down in the
     room; the gate without the task's order and phase durations: 1 done
-    and 1 set down on 100-111): loaded, carried back, unloaded and pushed."""
-    from khepera.app.bench.control import run_one
-    from khepera.app.recognition import RecognitionModel
-
-    model = RecognitionModel.load(model_path)
+    and 1 set down on 100-111): loaded, carried back, unloaded and pushed.
+    Each run is bench control's ``run_one`` with every rule on, made once
+    per test run (seed 100's is the one the rules' tests compare with)."""
     outcomes = []
     for seed in range(100, 108):
-        outcomes.append(run_one("task", seed, "gated", model, 3 * teacher_stages("task", seed)))
+        outcomes.append(shared_run("task", seed, "gated", 3 * teacher_stages("task", seed)))
     report = [(o.ended, o.loaded, o.unloaded, o.push_mm) for o in outcomes]
     assert sum(o.loaded for o in outcomes) >= 5, report
     assert sum(o.unloaded for o in outcomes) >= 3, report  # carried back to the room
