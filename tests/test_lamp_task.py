@@ -92,34 +92,6 @@ def test_whole_task_finds_then_pushes_with_marks_in_that_order(seed, style):
     assert _judged("task", result)
 
 
-@pytest.mark.parametrize("seed", SEEDS)
-def test_find_past_turns_beyond_the_cylinder_and_back_then_finds_it(seed):
-    """Variant "past" (docs/tasks.md, lamp): before it first drives forward
-    the robot has spun one way, then the other (it turned past the
-    cylinder and back), and it still ends close to and facing it; the
-    plain find from the same seed (the same start) changes its way of
-    turning fewer times (once more for the person's own overshoot)."""
-    spin_left, spin_right = (-3, 3), (3, -3)
-
-    def spins_before_driving(result):
-        first_forward = next(i for i, s in enumerate(result.stages) if s.action == (5, 5))
-        spins = [
-            s.action for s in result.stages[:first_forward] if s.action in (spin_left, spin_right)
-        ]
-        return [a for i, a in enumerate(spins) if i == 0 or spins[i - 1] != a]
-
-    past = run_demonstration(
-        "find_cylinder", seed, keep_stages=True, task=get_task("lamp"), direction="past"
-    )
-    _check_finished(past, {"find_cylinder"})
-    assert _judged("find_cylinder", past)
-    assert len(spins_before_driving(past)) >= 2, spins_before_driving(past)
-    assert past.teacher.metadata()["direction"] == "past"
-    plain = _run("find_cylinder", seed)
-    assert past.teacher.start_pose == plain.teacher.start_pose
-    assert len(spins_before_driving(plain)) < len(spins_before_driving(past))
-
-
 def _judged(scenario, result):
     """Replay a finished demonstration's world through a judge: a judge
     that sees only the final world must agree on the end state (found /
@@ -164,10 +136,8 @@ def test_refusals_are_one_sentence():
         LampTeacher("load", world, random.Random(0))
     with pytest.raises(ConfigError, match="random.Random"):
         LampTeacher("find_cylinder", world, 3)  # type: ignore[arg-type]
-    with pytest.raises(ConfigError, match="find_cylinder has no variant 'up'"):
+    with pytest.raises(ConfigError, match="no variants"):
         LampTeacher("find_cylinder", world, random.Random(0), direction="up")
-    with pytest.raises(ConfigError, match="push_to_lamp has no variant 'past'"):
-        LampTeacher("push_to_lamp", world, random.Random(0), direction="past")
     with pytest.raises(ConfigError, match="has no lamp"):
         LampTeacher("find_cylinder", World(load_arena("ltu"), seed=0), random.Random(0))
 

@@ -39,7 +39,7 @@ from khepera.events import DEFAULT_ACTIONS
 from khepera.stage import Stage
 
 from fakes.arena import ROBOT_RADIUS, Pose
-from fakes.teacher.actions import BACK, SPIN_LEFT, STOP
+from fakes.teacher.actions import BACK, STOP
 from fakes.teacher.geometry import Polyline, _wrap
 from fakes.teacher.marks import MarkRule, PhaseRecord, _fixed
 from fakes.teacher.motions import TeacherMotions
@@ -60,19 +60,12 @@ _LIMITS_S = {"find_cylinder": 60.0, "push_to_lamp": 90.0, "task": 150.0}
 #: so steering past it brings the normal round), within _PUSH_LEAD_MAX.
 _PUSH_GAIN = 1.0
 _PUSH_LEAD_MAX = math.radians(25.0)
-#: The find's variant ``"past"``: the person turns on past the cylinder by
-#: this much (deg, drawn per run), stops, and turns back to it, showing
-#: what to do when a turn ends beyond the goal (docs/tasks.md, lamp).
-_PAST_DEG = (8.0, 20.0)
-#: The variants a demonstration may have (None: the plain one).
-LAMP_DIRECTIONS = {"find_cylinder": (None, "past")}
 
 
 class LampTeacher(TeacherMotions):
     """A scripted demonstrator of ``"find_cylinder"``, ``"push_to_lamp"`` or the whole
     ``"task"`` (arguments as :class:`fakes.teacher.Teacher`'s;
-    ``direction`` None, or ``"past"`` for ``"find_cylinder"``: the turn
-    goes on past the cylinder, stops and turns back)."""
+    ``direction`` must be None: this task has no variants)."""
 
     def __init__(
         self,
@@ -96,17 +89,14 @@ class LampTeacher(TeacherMotions):
             raise ConfigError(
                 f"teacher: the stage rate must be a positive number of Hz, not {rate_hz!r}."
             )
-        if direction not in LAMP_DIRECTIONS.get(demonstration, (None,)):
-            raise ConfigError(
-                f"lamp teacher: {demonstration} has no variant {direction!r} "
-                "(find_cylinder has 'past', the others none)."
-            )
+        if direction is not None:
+            raise ConfigError(f"lamp teacher: there are no variants, got direction {direction!r}.")
         self.demonstration = demonstration
         self._world = world if callable(world) else (lambda: world)
         self.rng = rng
         self.rate_hz = float(rate_hz)
         self.short = bool(short)
-        self.direction: str | None = direction
+        self.direction: str | None = None  # no variants
         self.style = Style.draw(rng, style)
         w = self._world()
         if not w.arena.lights:
@@ -161,7 +151,7 @@ class LampTeacher(TeacherMotions):
         """JSON-able description of the run's variation, for a recording header."""
         return {
             "demonstration": self.demonstration,
-            "direction": self.direction,
+            "direction": None,
             "short": self.short,
             "style": asdict(self.style),
             "start_pose": list(self.start_pose),
@@ -219,24 +209,12 @@ class LampTeacher(TeacherMotions):
             return lambda w: self._gap_to(w, self._cylinder(w)) <= limit
 
         yield from self._turn_to("turn to the cylinder", self._cylinder_bearing, marks)
-        if self.direction == "past":
-            yield from self._turn_past(marks)
         yield from self._pause(marks)
         x, y, _ = self._world().pose
         path = Polyline([(x, y), aim(self._world())])
         yield from self._drive("up to the cylinder", path, near(creep_gap), marks, 40.0, aim=aim)
         yield from self._creep("creep to the cylinder", near(stop_gap), aim, marks, 15.0)
         yield STOP, marks(self._world())
-
-    def _turn_past(self, marks: MarkRule) -> Iterator:
-        """Variant ``"past"``: go on turning the way the turn went until the
-        cylinder is 8..20 deg behind it, stop a moment, turn back to it."""
-        w = self._world()
-        way = 1.0 if self._previous == SPIN_LEFT else -1.0
-        goal = self._cylinder_bearing(w) + way * math.radians(self.rng.uniform(*_PAST_DEG))
-        yield from self._turn_to("turn past the cylinder", goal, marks, direction=int(way))
-        yield from self._pause(marks)
-        yield from self._turn_to("turn back to the cylinder", self._cylinder_bearing, marks)
 
     def _push(self, marks: MarkRule) -> Iterator:
         """Push the cylinder towards the lamp until it is ``stop_mm`` from it;

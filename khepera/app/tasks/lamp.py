@@ -27,14 +27,6 @@ ARENA = "lamp"
 #: The skills, as mark strings (those of :data:`fakes.teacher.lamp.LAMP_SKILLS`).
 SKILLS = ("find_cylinder", "push_to_lamp")
 
-#: The find's demonstrations alternate the plain turn to the cylinder with
-#: the person's turn past it and back (variant ``"past"`` of
-#: :class:`fakes.teacher.lamp.LampTeacher`): the learned turn ends a stage or
-#: two late, beyond the cylinder, and the plain runs show what to do there
-#: only when the person happened to overshoot (3 pauses of 23 on training
-#: set 82; docs/tasks.md, lamp).
-FIND_WAYS: tuple[str | None, ...] = (None, "past")
-
 #: The demonstration set: 20 runs of finding (about 3.5 minutes) and 30 of
 #: pushing (about 7), two whole-task training runs, three for validation,
 #: ten tests: about as many minutes as the paper's ltu set. (A dozen of
@@ -42,7 +34,7 @@ FIND_WAYS: tuple[str | None, ...] = (None, "past")
 #: the per-skill push backed away mid-push on test seeds 100-104.)
 FULL = TaskRecipe(
     skills=(
-        SkillRuns("find_cylinder", runs=20, directions=FIND_WAYS, minutes_per_run=0.2),
+        SkillRuns("find_cylinder", runs=20, minutes_per_run=0.2),
         SkillRuns("push_to_lamp", runs=30, minutes_per_run=0.3),
     ),
     task_runs=2,
