@@ -124,13 +124,15 @@ class LibraryDriver:
         self.raw_changes = "raw-changes" in self.rules and self.collapse_waits
         #: ``keep-ahead``'s moves are kept from the libraries (rule ``slip-unseen``).
         self.slip_unseen = "slip-unseen" in self.rules
+        #: ``keep-clear``'s and ``clear-arc``'s moves too (rule ``clear-unseen``).
+        self.clear_unseen = "clear-unseen" in self.rules
         self.walk = tuple(
             r.apply
             for r in ACTION_RULES
             # (every action rule has its function)
             if r.apply is not None
             and r.name in self.rules
-            and (r.name != "keep-clear" or self.keep_clear)
+            and (r.name not in ("keep-clear", "clear-arc") or self.keep_clear)
         )
         self.state = DriverState()
         self.reset()
@@ -380,7 +382,7 @@ class LibraryDriver:
             apply(self, d)
         if d.fallback:
             s.fallbacks += 1
-        s.unseen_next = d.kept_ahead and self.slip_unseen
+        s.unseen_next = (d.kept_ahead and self.slip_unseen) or (d.kept_clear and self.clear_unseen)
         if d.pair != STOP:
             s.moved = True
         s.stages += 1
