@@ -418,36 +418,6 @@ def test_keep_clear_leaves_a_forward_key_alone_as_close_as_the_demonstrations_dr
     assert action(170, {"other": 250}) == (3, 5)
 
 
-def test_clear_arc_turns_an_arc_into_a_close_wall_into_the_arc_away():
-    """clear-arc: a library arcing right with the right side beyond the
-    skill's side limit (the casual unload library round the corridor's wall
-    end, set 107) arcs left instead; within the limit, away from the close
-    side, with no wall close, or with the rule off, its arc stands."""
-    discretizer = Discretizer((80, 150))
-    library = _library(["u:5,3", BLIND] * 20)
-
-    def action(proximity, rules=RULE_NAMES, limits=None):
-        driver = LibraryDriver(
-            {"x": library},
-            discretizer,
-            keep_clear=True,
-            rules=rules,
-            limits=SkillLimits(side=limits or {"x": 250}),
-        )
-        driver.reset()
-        driver.state.moved = True
-        driver.push(Stage(k=0, t=0.0, action=(5, 3), proximity=proximity))
-        return driver.predict("x", "u:5,3")
-
-    right_wall = (0, 0, 0, 0, 100, 400, 0, 0)
-    left_wall = (400, 100, 0, 0, 0, 0, 0, 0)
-    assert action(right_wall) == (3, 5)
-    assert action(right_wall, without("clear-arc")) == (5, 3)
-    assert action(right_wall, limits={"x": 500}) == (5, 3)  # the demonstrations arced so close
-    assert action(left_wall) == (5, 3)  # already away from the wall
-    assert action((0,) * 8) == (5, 3)
-
-
 def test_the_libraries_are_not_shown_the_stages_keep_clear_steered():
     """clear-unseen: keep-clear's arc away from a wall is no move of the
     skill's. The library below drives on where it sees nothing and has

@@ -124,7 +124,7 @@ class LibraryDriver:
         self.raw_changes = "raw-changes" in self.rules and self.collapse_waits
         #: ``keep-ahead``'s moves are kept from the libraries (rule ``slip-unseen``).
         self.slip_unseen = "slip-unseen" in self.rules
-        #: ``keep-clear``'s and ``clear-arc``'s moves too (rule ``clear-unseen``).
+        #: ``keep-clear``'s moves too (rule ``clear-unseen``).
         self.clear_unseen = "clear-unseen" in self.rules
         self.walk = tuple(
             r.apply
@@ -132,7 +132,7 @@ class LibraryDriver:
             # (every action rule has its function)
             if r.apply is not None
             and r.name in self.rules
-            and (r.name not in ("keep-clear", "clear-arc") or self.keep_clear)
+            and (r.name != "keep-clear" or self.keep_clear)
         )
         self.state = DriverState()
         self.reset()

@@ -87,8 +87,7 @@ class Decision:
     way_out: bool = False
     #: ``keep-ahead`` chose this move: no part of the skill (rule ``slip-unseen``).
     kept_ahead: bool = False
-    #: ``keep-clear`` or ``clear-arc`` chose this move: no part of the skill
-    #: (rule ``clear-unseen``).
+    #: ``keep-clear`` chose this move: no part of the skill (rule ``clear-unseen``).
     kept_clear: bool = False
 
     def take_symbol(self, symbol: str) -> None:
@@ -145,28 +144,6 @@ def idle_start(driver: LibraryDriver, d: Decision) -> None:
             d.fallback = True
 
 
-def _away_from_close_side(driver: LibraryDriver, d: Decision) -> tuple[int, int] | None:
-    """The forward arc away from the side whose sensors read the close level
-    (the other side's not) when that side reads more than the skill's side
-    limit (a model without side limits: at the close level), else None."""
-    s = driver.state
-    if not s.readings:
-        return None
-    left, right = (max(s.readings[i] for i in side) for side in (LEFT_SIDE, RIGHT_SIDE))
-    level = driver.discretizer.level
-    away = (
-        ARC_RIGHT_KEY
-        if level(left) >= CLOSE_LEVEL > level(right)
-        else ARC_LEFT_KEY
-        if level(right) >= CLOSE_LEVEL > level(left)
-        else None
-    )
-    limit = driver.limits.side.get(d.name)
-    if limit is not None and max(left, right) <= limit:
-        return None  # the demonstrations drove on this close
-    return away if away is not None and away in d.actions else None
-
-
 def keep_clear(driver: LibraryDriver, d: Decision) -> None:
     """``keep-clear``: a forward key with one side's sensors at the close
     level and the other's not becomes the forward arc away from the close
@@ -183,35 +160,24 @@ def keep_clear(driver: LibraryDriver, d: Decision) -> None:
     the rule's arc at 150-175 counts was undone by the library's backward
     arc (the casual person's correction of a slip), the two alternating
     for 400 stages."""
-    if d.pair != FORWARD_KEY:
-        return
-    away = _away_from_close_side(driver, d)
-    if away is not None:
-        d.take_pair(away)
-        d.fallback = d.kept_clear = True
-        driver.state.steered += 1
-
-
-def clear_arc(driver: LibraryDriver, d: Decision) -> None:
-    """``clear-arc``: a forward arc towards the side whose sensors read the
-    close level, beyond the skill's side limit, becomes the forward arc
-    away from it, as ``keep-clear`` does for the forward key. *Assumes* the
-    person never steered towards a wall closer than they drove on beside:
-    the demonstrations of training set 107, second teacher style, arced
-    towards a side at 153 counts at most (31 such arcs of the skill that
-    failed) and drove the forward key up to 191 (its side limit 240), so
-    the side limit bounds both. *Justified* by that set's test seeds 2701,
-    2702 and 2704 (development): the robot off the demonstrations' line,
-    near a wall on its right, the library arced right along and round the
-    wall's end at right readings of 240-912 counts into a part of the room
-    no demonstration went, and pushed its far wall until the budget."""
-    if d.pair not in (ARC_LEFT_KEY, ARC_RIGHT_KEY):
-        return
-    away = _away_from_close_side(driver, d)
-    if away is not None and away != d.pair:  # (an arc away from it stands)
-        d.take_pair(away)
-        d.fallback = d.kept_clear = True
-        driver.state.steered += 1
+    s = driver.state
+    if d.pair == FORWARD_KEY and s.readings:
+        left, right = (max(s.readings[i] for i in side) for side in (LEFT_SIDE, RIGHT_SIDE))
+        level = driver.discretizer.level
+        away = (
+            ARC_RIGHT_KEY
+            if level(left) >= CLOSE_LEVEL > level(right)
+            else ARC_LEFT_KEY
+            if level(right) >= CLOSE_LEVEL > level(left)
+            else None
+        )
+        limit = driver.limits.side.get(d.name)
+        if limit is not None and max(left, right) <= limit:
+            return  # the demonstrations drove straight on this close
+        if away is not None and away in d.actions:
+            d.take_pair(away)
+            d.fallback = d.kept_clear = True
+            s.steered += 1
 
 
 def _spins(d: Decision, *, left: bool) -> list[tuple[int, int]]:
@@ -506,12 +472,6 @@ RULES = (
         _LIBRARIES,
         keep_clear,
     ),
-    Rule(
-        "clear-arc",
-        "a forward arc towards a wall close on one side arcs away",
-        _LIBRARIES,
-        clear_arc,
-    ),
     #: ``face-ahead``: justified by training sets 80 and 81 (test seeds
     #: 1900-1919, development): the skill driving up to the object touched
     #: it off its middle, and the push that began so curved into a wall.
@@ -550,7 +510,7 @@ RULES = (
     #: arc), back into the wall and round its end into the room.
     Rule(
         "clear-unseen",
-        "the stages keep-clear and clear-arc steered are not shown to the libraries",
+        "the stages keep-clear steered are not shown to the libraries",
         _LIBRARIES,
     ),
     Rule(
@@ -624,7 +584,6 @@ _ORDER = (
     "deadlock",
     "idle-start",
     "keep-clear",
-    "clear-arc",
     "face-ahead",
     "keep-ahead",
     "turn-away",
