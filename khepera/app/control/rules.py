@@ -87,6 +87,8 @@ class Decision:
     way_out: bool = False
     #: ``keep-ahead`` chose this move: no part of the skill (rule ``slip-unseen``).
     kept_ahead: bool = False
+    #: ``keep-clear`` chose this move: no part of the skill (rule ``clear-unseen``).
+    kept_clear: bool = False
 
     def take_symbol(self, symbol: str) -> None:
         self.predicted, self.pair = symbol, self.actions.pair(symbol)
@@ -174,7 +176,7 @@ def keep_clear(driver: LibraryDriver, d: Decision) -> None:
             return  # the demonstrations drove straight on this close
         if away is not None and away in d.actions:
             d.take_pair(away)
-            d.fallback = True
+            d.fallback = d.kept_clear = True
             s.steered += 1
 
 
@@ -499,6 +501,16 @@ RULES = (
     Rule(
         "slip-unseen",
         "the stages keep-ahead steered are not shown to the libraries",
+        _LIBRARIES,
+    ),
+    #: ``clear-unseen``: justified by training set 107, second teacher style
+    #: (test seeds 2701, 2702, 2704, development): shown keep-clear's arc
+    #: away from a wall on the right, the library answered it at once with
+    #: the reverse arc (its demonstrations' correction of a slip follows an
+    #: arc), back into the wall and round its end into the room.
+    Rule(
+        "clear-unseen",
+        "the stages keep-clear steered are not shown to the libraries",
         _LIBRARIES,
     ),
     Rule(
