@@ -322,6 +322,7 @@ class LibraryDriver:
         else:
             self._feed_trackers(u, y)
         action, readings = tuple(last.action), tuple(last.proximity)
+        self._follow_spins(action)
         s.still_noise.push(action, readings)
         self._follow_hands(action, y, readings)
         s.pushed_last = pushing(action, y)
@@ -331,6 +332,17 @@ class LibraryDriver:
             s.in_deadlock = False  # the way out changed what the robot sees
         s.observation = y
         return u, y
+
+    def _follow_spins(self, action: tuple) -> None:
+        """The run of one spin the robot is turning (rules ``spin-cap``, ``spin-hold``)."""
+        s = self.state
+        if not is_spin(action):
+            s.spin_pair, s.spin_run = None, 0
+        elif action == s.spin_pair:
+            s.spin_run += 1
+        else:
+            s.spin_pair, s.spin_run = (int(action[0]), int(action[1])), 1
+            s.spins_begun += 1
 
     def _changed(self, y: str, y_before: str, readings: tuple, before: tuple) -> bool:
         """What the still robot sees changed since (``y_before``, ``before``):
@@ -368,6 +380,8 @@ class LibraryDriver:
         the last stage's action symbol): Algorithm 2, then the action rules."""
         s = self.state
         s.driving_now = name
+        if name != s.spin_skill:
+            s.spin_skill, s.spins_begun = name, 0  # spins count from the take-over
         predicted, fallback = self._algorithm_2(name, u)
         d = Decision(
             name,

@@ -109,11 +109,17 @@ class SkillLimits:
         noise's margin (rule ``turn-away``).
     side: the largest side reading at which it drove the forward key, plus
         the noise's margin (rule ``keep-clear``).
+    spin: the longest run of one spin (stages) its demonstrations made
+        (rule ``spin-cap``).
+    hold: the shortest first spin (stages) of a skill that is a turn on the
+        spot (rule ``spin-hold``).
     """
 
     slip: Mapping[str, int] = field(default_factory=dict)
     forward: Mapping[str, int] = field(default_factory=dict)
     side: Mapping[str, int] = field(default_factory=dict)
+    spin: Mapping[str, int] = field(default_factory=dict)
+    hold: Mapping[str, int] = field(default_factory=dict)
 
 
 #: No limits: every limit rule leaves every skill alone.
@@ -152,6 +158,13 @@ class TaskPlan:
         of its demonstrations drove the forward key, plus the noise's
         margin (:func:`~khepera.app.control.training.side_limits`, rule
         ``keep-clear``; empty for models stored before it).
+    spin_limits: skill -> the longest run of one spin (stages) in its
+        demonstrations, for the skills without hands that drive forward
+        (:func:`~khepera.app.control.spins.spin_limits`, rule ``spin-cap``);
+        spin_holds: skill -> the shortest first spin of the skills without
+        hands that only turn on the spot
+        (:func:`~khepera.app.control.spins.spin_holds`, rule ``spin-hold``);
+        both empty for models stored before them.
     """
 
     plans: Mapping[str, SkillPlan] = field(default_factory=dict)
@@ -164,6 +177,8 @@ class TaskPlan:
     slip_limits: Mapping[str, int] = field(default_factory=dict)
     forward_limits: Mapping[str, int] = field(default_factory=dict)
     side_limits: Mapping[str, int] = field(default_factory=dict)
+    spin_limits: Mapping[str, int] = field(default_factory=dict)
+    spin_holds: Mapping[str, int] = field(default_factory=dict)
 
     @property
     def limits(self) -> SkillLimits:
@@ -172,6 +187,8 @@ class TaskPlan:
             slip=dict(self.slip_limits),
             forward=dict(self.forward_limits),
             side=dict(self.side_limits),
+            spin=dict(self.spin_limits),
+            hold=dict(self.spin_holds),
         )
 
     @classmethod
@@ -191,6 +208,8 @@ class TaskPlan:
                 slip_limits={s: int(n) for s, n in (data.get("slip_limits") or {}).items()},
                 forward_limits={s: int(n) for s, n in (data.get("forward_limits") or {}).items()},
                 side_limits={s: int(n) for s, n in (data.get("side_limits") or {}).items()},
+                spin_limits={s: int(n) for s, n in (data.get("spin_limits") or {}).items()},
+                spin_holds={s: int(n) for s, n in (data.get("spin_holds") or {}).items()},
             )
         except (TypeError, ValueError, AttributeError) as error:
             raise ModelError(f"the model's task plan is damaged ({error}).") from None
@@ -208,4 +227,6 @@ class TaskPlan:
             "slip_limits": dict(self.slip_limits),
             "forward_limits": dict(self.forward_limits),
             "side_limits": dict(self.side_limits),
+            "spin_limits": dict(self.spin_limits),
+            "spin_holds": dict(self.spin_holds),
         }

@@ -47,6 +47,7 @@ from ._events import (
     is_forward,
     is_spin,
 )
+from .spins import spin_cap, spin_hold
 
 
 class LibraryDriver(Protocol):
@@ -501,6 +502,25 @@ RULES = (
         "the stages keep-ahead steered are not shown to the libraries",
         _LIBRARIES,
     ),
+    #: ``spin-cap`` and ``spin-hold`` (:mod:`khepera.app.control.spins`):
+    #: justified by laps training sets 80-82, test seeds 1900-1919
+    #: (development): the corner libraries spun 12-22 stages in a row where
+    #: their demonstrations never spun more than 3; set 82's turn-around
+    #: library took the demonstrations' closing correction after 4-6 stages
+    #: and turned back and forth on the spot.
+    Rule(
+        "spin-cap",
+        "a skill that drives forward spins one way no longer than its demonstrations did",
+        _LIBRARIES,
+        spin_cap,
+    ),
+    Rule(
+        "spin-hold",
+        "a skill that is a turn on the spot holds its first spin as long as its "
+        "demonstrations' shortest",
+        _LIBRARIES,
+        spin_hold,
+    ),
     Rule(
         "no-closer",
         "before the hands, no forward move closer than the demonstrations drove",
@@ -573,6 +593,8 @@ _ORDER = (
     "idle-start",
     "keep-clear",
     "face-ahead",
+    "spin-cap",
+    "spin-hold",
     "keep-ahead",
     "turn-away",
     "turn",

@@ -46,6 +46,9 @@ class DriverState:
     unseen: int = 0
     #: Forward moves turned on the spot away from something ahead (rule ``turn-away``).
     turned_away: int = 0
+    #: Spins turned into arcs (rule ``spin-cap``) and held (rule ``spin-hold``).
+    spins_capped: int = 0
+    spins_held: int = 0
     #: Hand episodes seen.
     hand_episodes: int = 0
 
@@ -71,6 +74,13 @@ class DriverState:
     was_stopped: bool = False
     #: The last stage was a push.
     pushed_last: bool = False
+    #: The spin the last stages turned (None: the last was no spin), how
+    #: many stages in a row, and how many spins began since the skill
+    #: asked last (``spin_skill``) took over (rules ``spin-cap``, ``spin-hold``).
+    spin_pair: tuple[int, int] | None = None
+    spin_run: int = 0
+    spins_begun: int = 0
+    spin_skill: str | None = None
 
     # -- settle and deadlock
     #: Stages stopped with an unchanged observation, since which observation

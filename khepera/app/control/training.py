@@ -39,6 +39,7 @@ from ._events import (
     pushing,
 )
 from .plans import SkillPlan, TaskPlan
+from .spins import spin_holds, spin_limits
 
 if TYPE_CHECKING:
     from khepera.app.recognition import RecognitionModel
@@ -666,6 +667,7 @@ def add_control_libraries(
             approach[skill] = train_until_settled(parts, passes).to_dict()
     model.__dict__.pop("_approach_cache", None)  # rebuilt from these by controller_for
     task_runs = demonstrations.get(None) or []
+    forward = forward_limits(demonstrations, model.skills, plans, calibration)
     task = TaskPlan(
         plans={skill: plan for skill, plan in plans.items() if plan is not None},
         **_spans_and_slips(model, demonstrations, trimmed_of, calibration),
@@ -676,8 +678,10 @@ def add_control_libraries(
         leads=tuple(
             phase_leads(task_runs, demonstrations, model.skills, model.discretizer, hand_stop)
         ),
-        forward_limits=forward_limits(demonstrations, model.skills, plans, calibration),
+        forward_limits=forward,
         side_limits=side_limits(demonstrations, model.skills, model.discretizer, calibration),
+        spin_limits=spin_limits(demonstrations, model.skills, plans, forward),
+        spin_holds=spin_holds(demonstrations, model.skills, plans, forward),
     )
     model.training["control"] = {
         "approach": approach,
