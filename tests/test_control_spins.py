@@ -74,17 +74,16 @@ def _drive(driver, name, stages, first=(5, 5)):
 def test_a_skill_that_drives_spins_no_longer_than_its_demonstrations_did():
     """A library that, blind, spins on and on: with ``spin-cap`` (the
     demonstrations' longest spin 3 stages) the fourth becomes the forward
-    arc the same way round; without the rule, or without a limit, or with
-    something ahead closer than the skill ever drove forward, it spins on."""
+    arc the same way round; without the rule, or without a limit, it spins on."""
     library = PSL().fit([[FORWARD, BLIND] + ["u:3,-3", BLIND] * 30])
 
-    def driver(rules=RULE_NAMES, spin=None, forward=None):
+    def driver(rules=RULE_NAMES, spin=None):
         return LibraryDriver(
             {"corner": library},
             Discretizer(),
             rules=rules,
             noise=SIM_SENSORS,
-            limits=SkillLimits(spin={"corner": 3} if spin is None else spin, forward=forward or {}),
+            limits=SkillLimits(spin={"corner": 3} if spin is None else spin),
         )
 
     capped = _drive(driver(), "corner", 12)
@@ -93,10 +92,6 @@ def test_a_skill_that_drives_spins_no_longer_than_its_demonstrations_did():
     assert max(runs) <= 3 and (5, 3) in capped
     assert max(spin_runs(_drive(driver(rules=without("spin-cap")), "corner", 12))) > 3
     assert max(spin_runs(_drive(driver(spin={}), "corner", 12))) > 3
-    # Where the front reads more than the forward limit (here, blind, 0 > -1)
-    # no demonstration drove forward: the spin stands.
-    assert max(spin_runs(_drive(driver(forward={"corner": -1}), "corner", 12))) > 3
-    assert max(spin_runs(_drive(driver(forward={"corner": 100}), "corner", 12))) <= 3
 
 
 def test_a_turn_on_the_spot_holds_its_first_spin_as_long_as_its_shortest_demonstration():

@@ -23,7 +23,7 @@ from __future__ import annotations
 from collections.abc import Iterable, Mapping, Sequence
 from typing import TYPE_CHECKING
 
-from ._events import ARC_LEFT_KEY, ARC_RIGHT_KEY, FRONT_SENSORS, STOP, is_spin
+from ._events import ARC_LEFT_KEY, ARC_RIGHT_KEY, STOP, is_spin
 
 if TYPE_CHECKING:
     from .rules import Decision, LibraryDriver
@@ -105,10 +105,7 @@ def spin_cap(driver: LibraryDriver, d: Decision) -> None:
     """``spin-cap``: a skill that drives forward and waits for no hands
     spins one way no longer than its demonstrations ever did
     (:func:`spin_limits`); the spin that would go on becomes the forward
-    arc the same way round (it keeps turning, and drives on), unless a
-    front sensor reads more than the skill's forward limit: no
-    demonstration drove forward that close (rule ``turn-away`` would turn
-    the arc on the spot again, perhaps the other way). *Assumes*
+    arc the same way round (it keeps turning, and drives on). *Assumes*
     a long spin is no part of such a skill: its demonstrations spin only to
     correct the heading. *Justified* by laps training sets 80-82 (test
     seeds 1900-1919, development): the corners' demonstrations never spun
@@ -121,9 +118,6 @@ def spin_cap(driver: LibraryDriver, d: Decision) -> None:
     s = driver.state
     if limit is None or not is_spin(d.pair) or d.pair != s.spin_pair or s.spin_run < limit:
         return
-    ahead = driver.limits.forward.get(d.name)
-    if ahead is not None and s.readings and max(s.readings[i] for i in FRONT_SENSORS) > ahead:
-        return  # no demonstration drove forward this close: no arc here (rule turn-away's ground)
     arc = ARC_LEFT_KEY if d.pair[1] > 0 else ARC_RIGHT_KEY
     if arc in d.actions.pairs:
         d.take_pair(arc)
