@@ -112,7 +112,7 @@ def spin_cap(driver: LibraryDriver, d: Decision) -> None:
     more than 3 stages in a row, while in the first lap's right corners of
     the dent the learned corner library spun 12-22 stages in a row (60-110
     deg), turned 150-190 deg instead of 90 and drove back the way it came
-    (5 of the 6 failed whole tasks traced: set 82 seeds 1900, 1901, 1903,
+    (5 of the 7 failed whole tasks traced: set 82 seeds 1900, 1901, 1903,
     set 81 seeds 1902, 1904)."""
     limit = driver.limits.spin.get(d.name)
     s = driver.state
