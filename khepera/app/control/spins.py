@@ -21,12 +21,10 @@ their spins lasted; the rules count the robot's own.
 from __future__ import annotations
 
 from collections.abc import Iterable, Mapping, Sequence
-from typing import TYPE_CHECKING
+from typing import Any
 
 from ._events import ARC_LEFT_KEY, ARC_RIGHT_KEY, STOP, is_spin
 
-if TYPE_CHECKING:
-    from .rules import Decision, LibraryDriver
 
 
 def spin_runs(actions: Iterable[tuple[int, int]]) -> list[int]:
@@ -98,10 +96,12 @@ def spin_holds(
     return holds
 
 
-# --- the rules (the driver walks them, :data:`~khepera.app.control.rules.ACTION_RULES`)
+# --- the rules (the driver walks them, :data:`~khepera.app.control.rules.ACTION_RULES`;
+# ``driver`` and ``d`` are the rules' LibraryDriver and Decision, which
+# :mod:`.rules`, importing this module, defines)
 
 
-def spin_cap(driver: LibraryDriver, d: Decision) -> None:
+def spin_cap(driver: Any, d: Any) -> None:
     """``spin-cap``: a skill that drives forward and waits for no hands
     spins one way no longer than its demonstrations ever did
     (:func:`spin_limits`); the spin that would go on becomes the forward
@@ -125,7 +125,7 @@ def spin_cap(driver: LibraryDriver, d: Decision) -> None:
         s.spins_capped += 1
 
 
-def spin_hold(driver: LibraryDriver, d: Decision) -> None:
+def spin_hold(driver: Any, d: Any) -> None:
     """``spin-hold``: a skill that is a turn on the spot (:func:`spin_holds`)
     holds the first spin it begins, one way round, for the shortest first
     spin of its demonstrations, through predicted stops and spins the other
