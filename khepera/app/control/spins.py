@@ -26,7 +26,6 @@ from typing import Any
 from ._events import ARC_LEFT_KEY, ARC_RIGHT_KEY, STOP, is_spin
 
 
-
 def spin_runs(actions: Iterable[tuple[int, int]]) -> list[int]:
     """The lengths of the runs of one spin (the same wheel pair turning on
     the spot, stage after stage) in a sequence of actions; a stop or any
