@@ -21,9 +21,14 @@ their spins lasted; the rules count the robot's own.
 from __future__ import annotations
 
 from collections.abc import Iterable, Mapping, Sequence
-from typing import Any
+from typing import TYPE_CHECKING
 
 from ._events import ARC_LEFT_KEY, ARC_RIGHT_KEY, STOP, is_spin
+
+if TYPE_CHECKING:  # rules imports this module for the two rules below
+    from khepera.recording import Recording
+
+    from .rules import Decision, LibraryDriver
 
 
 def spin_runs(actions: Iterable[tuple[int, int]]) -> list[int]:
@@ -45,8 +50,8 @@ def spin_runs(actions: Iterable[tuple[int, int]]) -> list[int]:
     return runs
 
 
-def _actions(run) -> list[tuple[int, int]]:
-    return [tuple(stage.action) for stage in run.stages]
+def _actions(run: Recording) -> list[tuple[int, int]]:
+    return [(int(stage.action[0]), int(stage.action[1])) for stage in run.stages]
 
 
 def _drives_alone(skill: str, plans: Mapping) -> bool:
@@ -95,12 +100,10 @@ def spin_holds(
     return holds
 
 
-# --- the rules (the driver walks them, :data:`~khepera.app.control.rules.ACTION_RULES`;
-# ``driver`` and ``d`` are the rules' LibraryDriver and Decision, which
-# :mod:`.rules`, importing this module, defines)
+# --- the rules (the driver walks them, :data:`~khepera.app.control.rules.ACTION_RULES`)
 
 
-def spin_cap(driver: Any, d: Any) -> None:
+def spin_cap(driver: LibraryDriver, d: Decision) -> None:
     """``spin-cap``: a skill that drives forward and waits for no hands
     spins one way no longer than its demonstrations ever did
     (:func:`spin_limits`); the spin that would go on becomes the forward
@@ -124,7 +127,7 @@ def spin_cap(driver: Any, d: Any) -> None:
         s.spins_capped += 1
 
 
-def spin_hold(driver: Any, d: Any) -> None:
+def spin_hold(driver: LibraryDriver, d: Decision) -> None:
     """``spin-hold``: a skill that is a turn on the spot (:func:`spin_holds`)
     holds the first spin it begins, one way round, for the shortest first
     spin of its demonstrations, through predicted stops and spins the other
