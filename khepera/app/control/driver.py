@@ -32,7 +32,8 @@ from .library import ControlLibrary
 from .noise import UNCALIBRATED, ReadingNoise
 from .plans import NO_LIMITS, SkillLimits, plans_of
 from .rejudge import NAME as REJUDGE_STOP
-from .rules import ACTION_RULES, RULE_NAMES, Decision
+from .decision import Decision
+from .rules import ACTION_RULES, RULE_NAMES
 from .state import DriverState
 from .training import DEADLOCK_STAGES, HAND_STOP_STAGES, SETTLE_STAGES, known_observations
 

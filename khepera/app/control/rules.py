@@ -22,15 +22,7 @@ from __future__ import annotations
 
 from collections.abc import Callable, Iterable
 from dataclasses import dataclass
-from typing import TYPE_CHECKING, Any, Protocol
-
 from khepera.errors import ConfigError
-
-if TYPE_CHECKING:
-    from khepera.events import Discretizer
-
-    from .plans import SkillLimits, SkillPlan
-    from .state import DriverState
 
 from ._events import (
     ARC_LEFT_KEY,
@@ -47,55 +39,8 @@ from ._events import (
     is_forward,
     is_spin,
 )
+from .decision import Decision, LibraryDriver
 from .spins import spin_cap, spin_hold
-
-
-class LibraryDriver(Protocol):
-    """What the rules read and change of the driver
-    (:class:`khepera.app.control.driver.LibraryDriver`, which walks them; it
-    imports this module, so the rules name it by what they use)."""
-
-    state: DriverState
-    plans: dict[str, SkillPlan]
-    discretizer: Discretizer
-    settle_stages: int
-    hand_stop_stages: int
-    deadlock_stages: int
-    limits: SkillLimits
-
-    def moved(self, a: tuple, b: tuple) -> bool: ...
-    def library_for(self, name: str) -> str: ...
-    def moving_choice(self, name: str) -> str | None: ...
-    def frequent_spin(self, name: str) -> tuple[int, int]: ...
-
-
-@dataclass
-class Decision:
-    """The action under way for skill ``name`` at one stage, as the rules
-    make it: ``predicted`` (its symbol) and ``pair`` (its wheel speeds)."""
-
-    name: str
-    predicted: str
-    pair: tuple[int, int]
-    actions: Any
-    #: The action is not the plain Algorithm 2 prediction.
-    fallback: bool = False
-    #: ``settle`` made this stop: no later rule makes it a move.
-    held: bool = False
-    #: ``turn`` chose this turn.
-    turned_now: bool = False
-    #: ``deadlock`` chose this move: the way out of a wait nothing ends.
-    way_out: bool = False
-    #: ``keep-ahead`` chose this move: no part of the skill (rule ``slip-unseen``).
-    kept_ahead: bool = False
-    #: ``keep-clear`` chose this move: no part of the skill (rule ``clear-unseen``).
-    kept_clear: bool = False
-
-    def take_symbol(self, symbol: str) -> None:
-        self.predicted, self.pair = symbol, self.actions.pair(symbol)
-
-    def take_pair(self, pair: tuple[int, int]) -> None:
-        self.pair, self.predicted = pair, self.actions.symbol(pair)
 
 
 # --- the action rules, in the order the driver applies them ----------------------

@@ -25,10 +25,10 @@ from typing import TYPE_CHECKING
 
 from ._events import ARC_LEFT_KEY, ARC_RIGHT_KEY, STOP, is_spin
 
-if TYPE_CHECKING:  # rules imports this module for the two rules below
+if TYPE_CHECKING:
     from khepera.recording import Recording
 
-    from .rules import Decision, LibraryDriver
+    from .decision import Decision, LibraryDriver
 
 
 def spin_runs(actions: Iterable[tuple[int, int]]) -> list[int]:
