@@ -150,6 +150,31 @@ RUNS = (
         )
         for train in range(80, 83)
     ]
+    # Held out for the controller of commit 5b634da (clear-unseen, spin-cap, spin-hold),
+    # named before any run of them: ltu training sets 110-114 on test seeds 2800-2819
+    # (every scenario, and the whole task with the casual teacher), laps and lamp training
+    # sets 85-89 on test seeds 2000-2019 (docs/control.md, docs/tasks.md).
+    + [
+        (
+            f"control-heldout-2800{name}-t{train}",
+            ["control", "--seeds", "2800-2819", "--train-seed", str(train)]
+            + ["--controllers", "teacher,flat,gated", "--jobs", "1", *extra],
+        )
+        for name, extra in (("", []), ("-casual", ["--scenarios", "task", "--style", "casual"]))
+        for train in range(110, 115)
+    ]
+    + [
+        (
+            f"{task}-control-heldout-2000-t{train}",
+            ["control", "--task", task, "--train-seed", str(train), "--seeds", "2000-2019"]
+            + ["--controllers", controllers, "--jobs", "1"],
+        )
+        for task, controllers in (
+            ("laps", "teacher,flat,gated"),
+            ("lamp", "teacher,flat,per_skill,gated"),
+        )
+        for train in range(85, 90)
+    ]
     # The other tasks, held out: training sets 75-79 on test seeds 1800-1819 and the
     # recognition dataset seeds 2200-2207, named before any run (docs/tasks.md).
     + [
