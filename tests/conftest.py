@@ -331,11 +331,10 @@ def small_control_bench(shared_artifact) -> ControlBench:
             trained[_training_key(train_on, args, kwargs)] = pickle.dumps(model)
             return model
 
-        dataset.record_dataset, runs.train_on = recording, training
-        try:
+        with pytest.MonkeyPatch.context() as patch:
+            patch.setattr(dataset, "record_dataset", recording)
+            patch.setattr(runs, "train_on", training)
             (_, model), seeds = train_curve(CONTROL_SET_SEED, (1, None), recipe=recipe)
-        finally:
-            dataset.record_dataset, runs.train_on = record, train_on
         result = benchmark(tests, ("teacher", "flat", "gated"), ("task",), model, seeds)
         made_now = (model, seeds, result, made["manifest"], trained)
         (folder / "made.pickle").write_bytes(pickle.dumps(made_now))
