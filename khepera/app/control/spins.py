@@ -51,7 +51,7 @@ def spin_runs(actions: Iterable[tuple[int, int]]) -> list[int]:
 
 
 def _actions(run: Recording) -> list[tuple[int, int]]:
-    return [(int(stage.action[0]), int(stage.action[1])) for stage in run.stages]
+    return [stage.action for stage in run.stages]
 
 
 def _drives_alone(skill: str, plans: Mapping) -> bool:
