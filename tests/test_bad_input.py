@@ -196,6 +196,7 @@ def test_a_key_map_nested_too_deeply_is_one_sentence(bad, capsys):
         (["sim", "--pty", "--seed", "-3"], "--seed: '-3' is not an integer >= 0"),
         (["bench", "faults", "--stages", "0"], "--stages: '0' must be >= 1"),
         (["bench", "faults", "--retries", "-1"], "--retries: '-1' must be >= 0"),
+        (["record-teacher", "out", "--test-runs", "-1"], "--test-runs: '-1' must be >= 0"),
         (["train", "-o"], "-o/--output: expected one argument"),
     ],
 )

@@ -115,16 +115,24 @@ def test_record_teacher_refuses_a_non_empty_directory(tmp_path, capsys):
 
 
 def test_record_teacher_quick_is_the_same_set_for_the_same_seed(tmp_path, capsys, quick_set):
+    """The command records what ``record_dataset`` does for the seed; with
+    ``--test-runs 1`` (of the quick recipe's two) the same runs, the first
+    test run included, and only the last test run left out."""
     reference, _, _ = quick_set
+    assert QUICK.test_runs == 2
     outdir = tmp_path / "cli"
-    assert main(["record-teacher", str(outdir), "--quick", "--seed", str(TEACHER_SET_SEED)]) == 0
+    argv = ["record-teacher", str(outdir), "--quick", "--seed", str(TEACHER_SET_SEED)]
+    assert main([*argv, "--test-runs", "1"]) == 0
     out = capsys.readouterr().out
     for row in ("train/load", "train/corridor", "train/unload", "test"):
         assert row in out
     files = sorted(p.relative_to(outdir) for p in outdir.rglob("*.jsonl"))
-    assert files == sorted(p.relative_to(reference) for p in reference.rglob("*.jsonl"))
+    expected = sorted(p.relative_to(reference) for p in reference.rglob("*.jsonl"))
+    assert files == [f for f in expected if f != Path("test/01.jsonl")]
     for relative in files:
         assert _lines_without_start(outdir / relative) == _lines_without_start(reference / relative)
+    manifest = json.loads((outdir / "manifest.json").read_text())
+    assert manifest["recipe"]["test_runs"] == manifest["counts"]["test"] == 1
 
 
 def test_record_teacher_force_replaces_a_previous_set_and_keeps_other_files(

@@ -11,12 +11,13 @@ and minutes of each were recorded beside the paper's minutes.
 from __future__ import annotations
 
 import argparse
+import dataclasses
 import sys
 import time
 from pathlib import Path
 from typing import TYPE_CHECKING, Literal
 
-from khepera.app.commands._args import non_negative, seed
+from khepera.app.commands._args import non_negative, non_negative_int, seed
 from khepera.app.commands._task import add_task_argument, chosen_task
 from khepera.errors import ConfigError
 
@@ -51,6 +52,15 @@ def register(subparsers: Subparsers) -> None:
         "--quick",
         action="store_true",
         help="a small set of short runs (for tests and a first look)",
+    )
+    parser.add_argument(
+        "--test-runs",
+        type=non_negative_int,
+        default=None,
+        metavar="N",
+        help="record N whole-task test runs instead of the recipe's (the full "
+        "set's 10, --quick's fewer; 0: a set to train on only, like the one "
+        "bench control records); recorded in the manifest's recipe",
     )
     parser.add_argument(
         "--noise",
@@ -117,6 +127,8 @@ def _record(args: argparse.Namespace, task: Task, outdir: Path) -> dict:
     from khepera.app.dataset import record_dataset
 
     recipe = task.quick if args.quick else task.recipe
+    if args.test_runs is not None:
+        recipe = dataclasses.replace(recipe, test_runs=args.test_runs)  # type: ignore[type-var]
     with Progress(
         TextColumn("[bold]recording[/bold] {task.description}"),
         BarColumn(),
