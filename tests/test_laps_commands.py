@@ -16,15 +16,18 @@ SKILLS = ["straight", "turn_left", "turn_right", "turn_around"]
 
 @pytest.fixture(scope="module")
 def laps_model(tmp_path_factory):
-    """A model trained on the laps task's quick set (record-teacher, train)."""
+    """A model trained on the laps task's quick set (record-teacher, train),
+    without its test run: no test here reads one, and a laps whole-task
+    run (twice round the block, ~4 min) is a third of the set's stages."""
     where = tmp_path_factory.mktemp("laps")
-    assert (
-        main(["record-teacher", "--task", "laps", "--quick", "--seed", "2", str(where / "set")])
-        == 0
-    )
+    argv = ["record-teacher", "--task", "laps", "--quick", "--seed", "2", str(where / "set")]
+    assert main([*argv, "--test-runs", "0"]) == 0
     manifest = json.loads((where / "set" / "manifest.json").read_text())
     assert manifest["task"] == "laps" and manifest["skills"] == SKILLS
     assert manifest["arena"] == "corridor" and manifest["timeouts"] == 0
+    # --test-runs 0: the quick recipe's other runs, none of its test run.
+    assert manifest["recipe"]["test_runs"] == 0 and manifest["counts"]["test"] == 0
+    assert manifest["counts"]["train/task"] == manifest["counts"]["validation"] == 1
     # The recognizers bench control trains (the gate's and the thresholds'
     # choosers): the others are not looked at here. At the recordings' own
     # thresholds: choosing them (every candidate pair trained) is
