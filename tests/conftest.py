@@ -276,6 +276,25 @@ class ControlBench(NamedTuple):
 #: Dataset seed and test seed of :func:`small_control_bench`.
 CONTROL_SET_SEED, CONTROL_TEST_SEED = 23, 300
 
+#: bench control's budget factor (``BUDGET_FACTOR``, 3: a run may take three
+#: times the teacher's stages) in :func:`small_control_bench` and the tests
+#: that compare with it (:func:`reuse_control_training`): they assert that
+#: two paths give the same runs, not how well the model drives, and a run
+#: that fails takes its whole budget (seed 300's whole task: 806 teacher
+#: stages, so 2418 at 3 and 806 here).
+SHORT_BUDGET_FACTOR = 1.0
+
+
+def _short_budgets(patch: pytest.MonkeyPatch) -> None:
+    """bench control's budgets at :data:`SHORT_BUDGET_FACTOR` while ``patch`` is active."""
+    import importlib
+
+    # runs computes the budgets; summary and ablation write the factor into
+    # their results. (The package's ``ablation`` is also a function's name.)
+    for name in ("runs", "summary", "ablation"):
+        module = importlib.import_module(f"khepera.app.bench.control.{name}")
+        patch.setattr(module, "BUDGET_FACTOR", SHORT_BUDGET_FACTOR)
+
 
 def _training_key(train_on, args, kwargs) -> tuple:
     """What a call of bench control's ``train_on`` is told: its
@@ -302,7 +321,8 @@ def small_control_bench(shared_artifact) -> ControlBench:
     """``train`` (bench control's) on the smallest set that trains a whole
     controller -- the quick recipe without test runs -- of dataset seed
     :data:`CONTROL_SET_SEED`, and ``benchmark`` of teacher, flat and gated
-    on the whole task on test seed :data:`CONTROL_TEST_SEED`: made once per
+    on the whole task on test seed :data:`CONTROL_TEST_SEED` (budgets at
+    :data:`SHORT_BUDGET_FACTOR`): made once per
     run, for the tests that compare ``learn --lessons`` and ``bench control
     --curve`` with it. The set is recorded once and the models of its
     first demonstration of each skill and of all of it are trained
@@ -335,7 +355,9 @@ def small_control_bench(shared_artifact) -> ControlBench:
             patch.setattr(dataset, "record_dataset", recording)
             patch.setattr(runs, "train_on", training)
             (_, model), seeds = train_curve(CONTROL_SET_SEED, (1, None), recipe=recipe)
-        result = benchmark(tests, ("teacher", "flat", "gated"), ("task",), model, seeds)
+        with pytest.MonkeyPatch.context() as patch:
+            _short_budgets(patch)
+            result = benchmark(tests, ("teacher", "flat", "gated"), ("task",), model, seeds)
         made_now = (model, seeds, result, made["manifest"], trained)
         (folder / "made.pickle").write_bytes(pickle.dumps(made_now))
 
@@ -350,21 +372,30 @@ def small_control_bench(shared_artifact) -> ControlBench:
 def reuse_control_training(monkeypatch, small_control_bench) -> ControlBench:
     """For this test, bench control's training of :func:`small_control_bench`'s
     set reuses what that fixture made: recording the set (same seed, recipe,
-    noise, style and task) copies its recordings, and ``train_on`` of the
+    noise, style, arena and task, however passed) copies its recordings, and ``train_on`` of the
     same demonstrations and validation runs (by file name) and options
-    returns a copy of its model. Any other call runs as it is."""
+    returns a copy of its model. Any other call runs as it is. bench
+    control's budgets are that fixture's (:data:`SHORT_BUDGET_FACTOR`)."""
     from khepera.app import dataset
     from khepera.app.bench.control import runs
 
+    import inspect
+
     small = small_control_bench
     record, train_on = dataset.record_dataset, runs.train_on
-    same_set = dict(recipe=small.recipe, noise=1.0, style="steady", task=runs.get_task("ltu"))
+    same_set = dict(seed=small.seed, recipe=small.recipe, noise=1.0, style="steady", arena=None)
 
-    def recording(outdir, seed=0, **kwargs):
-        if seed == small.seed and kwargs == same_set:
-            shutil.copytree(small.recorded, outdir, dirs_exist_ok=True)
+    def recording(*args, **kwargs):
+        # The task by name or as the Task; progress and overwrite change no recording.
+        bound = inspect.signature(record).bind(*args, **kwargs)
+        bound.apply_defaults()
+        call = bound.arguments
+        task = call["task"]
+        task = runs.get_task(task) if isinstance(task, str) else task
+        if {k: call[k] for k in same_set} == same_set and task == runs.get_task("ltu"):
+            shutil.copytree(small.recorded, call["outdir"], dirs_exist_ok=True)
             return pickle.loads(pickle.dumps(small.manifest))
-        return record(outdir, seed, **kwargs)
+        return record(*args, **kwargs)
 
     def training(*args, **kwargs):
         model = small.trained.get(_training_key(train_on, args, kwargs))
@@ -372,4 +403,5 @@ def reuse_control_training(monkeypatch, small_control_bench) -> ControlBench:
 
     monkeypatch.setattr(dataset, "record_dataset", recording)
     monkeypatch.setattr(runs, "train_on", training)
+    _short_budgets(monkeypatch)
     return small

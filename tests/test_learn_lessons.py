@@ -18,11 +18,15 @@ from khepera.app.commands.learn import lesson_recipe, run_lesson_set
 from khepera.app.tasks import get_task
 
 
-def test_lessons_of_a_recipe_give_the_benchmarks_model_and_successes(small_control_bench):
+def test_lessons_of_a_recipe_give_the_benchmarks_model_and_successes(reuse_control_training):
     """What learn teaches from a recipe and what bench control trains on the
     same recipe are one model, so the robot does the same on the same world
-    (bench control's side is made once per run, tests/conftest.py)."""
-    bench = small_control_bench
+    (bench control's side is made once per run, tests/conftest.py). Learn's
+    recording and training reuse that fixture's when it records the same set
+    (seed, recipe, noise, style, task) and trains on the same runs with the
+    same options (``reuse_control_training``); any other call records or
+    trains anew, and then the model differs. The robot's runs are made here."""
+    bench = reuse_control_training
     taught, report = run_lesson_set(bench.seed, bench.recipe, bench.test_seeds)
     assert taught.to_dict() == bench.model.to_dict()
     controllers = bench.result["controllers"]
