@@ -81,12 +81,14 @@ def test_live_recognition_equals_the_offline_trace(model_path, dataset):
         np.testing.assert_allclose(np.array(live.history[method]), offline[method])
 
 
-def test_evaluate_prints_table_one_and_json(model_path, dataset, capsys):
+def test_evaluate_prints_table_one_and_json(model_path, dataset, capsys, evaluated_with_figures):
     assert main(["evaluate", str(model_path), str(dataset)]) == 0
     text = capsys.readouterr().out
     assert "PSLH-Comparison" in text and "0.147" in text  # ours beside the paper's
-    assert main(["evaluate", str(model_path), str(dataset), "--json"]) == 0
-    result = json.loads(capsys.readouterr().out)
+    # The JSON of the same evaluation (--json; the fixture's --plot only adds figures).
+    code, out, _, _ = evaluated_with_figures
+    assert code == 0
+    result = json.loads(out)
     assert result["demonstrations"] == QUICK.test_runs
     for method in METHODS:
         entry = result["methods"][method]
