@@ -4,7 +4,9 @@ and budgets shared by the rows; bad curves refused. On the smallest recipe
 that trains a whole controller and one test seed; the model and benchmark
 the last row must equal, and the recorded set and models the curve
 trains, are made once per run (tests/conftest.py, ``small_control_bench``,
-``reuse_control_training``)."""
+``reuse_control_training``). Budgets are one teacher's run, not three
+(``SHORT_BUDGET_FACTOR``): a row's cells must equal the benchmark's, and a
+failed run takes its whole budget."""
 
 from __future__ import annotations
 
