@@ -39,7 +39,7 @@ from khepera.events import DEFAULT_ACTIONS
 from khepera.stage import Stage
 
 from fakes.arena import ROBOT_RADIUS, Pose
-from fakes.teacher.actions import BACK, SPIN_LEFT, SPIN_RIGHT, SPIN_TOLERANCE, STOP
+from fakes.teacher.actions import BACK, STOP
 from fakes.teacher.geometry import Polyline, _wrap
 from fakes.teacher.marks import MarkRule, PhaseRecord, _fixed
 from fakes.teacher.motions import TeacherMotions
@@ -60,12 +60,6 @@ _LIMITS_S = {"find_cylinder": 60.0, "push_to_lamp": 90.0, "task": 150.0}
 #: so steering past it brings the normal round), within _PUSH_LEAD_MAX.
 _PUSH_GAIN = 1.0
 _PUSH_LEAD_MAX = math.radians(25.0)
-#: How the find turns to the cylinder: "spot", on the spot to within a
-#: key's reach, then straight; "arc", on the spot only while it is far off,
-#: the rest in arcs while driving.
-_FIND_TURN = "spot"
-#: Within this of the cylinder the "taps" find taps the spin key, deg.
-_TAP_DEG = 15.0
 
 
 class LampTeacher(TeacherMotions):
@@ -214,51 +208,13 @@ class LampTeacher(TeacherMotions):
         def near(limit: float) -> Callable[[World], bool]:
             return lambda w: self._gap_to(w, self._cylinder(w)) <= limit
 
-        if _FIND_TURN == "arc":
-            yield from self._turn_far("turn towards the cylinder", marks)
-        elif _FIND_TURN == "taps":
-            yield from self._turn_taps("turn to the cylinder", marks)
-        else:
-            yield from self._turn_to("turn to the cylinder", self._cylinder_bearing, marks)
+        yield from self._turn_to("turn to the cylinder", self._cylinder_bearing, marks)
         yield from self._pause(marks)
         x, y, _ = self._world().pose
         path = Polyline([(x, y), aim(self._world())])
         yield from self._drive("up to the cylinder", path, near(creep_gap), marks, 40.0, aim=aim)
         yield from self._creep("creep to the cylinder", near(stop_gap), aim, marks, 15.0)
         yield STOP, marks(self._world())
-
-    def _turn_far(self, name: str, marks: MarkRule) -> Iterator:
-        """Spin on the spot only while the cylinder is farther off the
-        heading than the person's spin threshold; the rest of the turn is
-        the drive's arcs (a person following a light steers as it drives)."""
-        record = self._phase(name)
-        limit = math.radians(self.style.spin_threshold_deg)
-        for _ in range(self._stages(20.0)):
-            w = self._world()
-            error = _wrap(self._cylinder_bearing(w) - w.pose.theta)
-            if abs(error) <= limit:
-                self._close(record)
-                return
-            yield (SPIN_LEFT if error > 0 else SPIN_RIGHT), marks(w)
-        self._close(record, timed_out=True)
-
-    def _turn_taps(self, name: str, marks: MarkRule) -> Iterator:
-        """Spin towards the cylinder until it is within a key's reach; once
-        it is within ``_TAP_DEG`` the person taps the key (a spin stage,
-        then a stop stage), so the turn slows as the goal comes round and
-        each next key is chosen with the robot still."""
-        record = self._phase(name)
-        near = math.radians(_TAP_DEG)
-        for _ in range(self._stages(20.0)):
-            w = self._world()
-            error = _wrap(self._cylinder_bearing(w) - w.pose.theta)
-            if abs(error) <= SPIN_TOLERANCE:
-                self._close(record)
-                return
-            yield (SPIN_LEFT if error > 0 else SPIN_RIGHT), marks(w)
-            if abs(error) <= near:
-                yield STOP, marks(self._world())
-        self._close(record, timed_out=True)
 
     def _push(self, marks: MarkRule) -> Iterator:
         """Push the cylinder towards the lamp until it is ``stop_mm`` from it;
