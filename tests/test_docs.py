@@ -40,8 +40,7 @@ def test_the_docs_tell_no_development_history():
     pattern = re.compile(
         r"this round|previous round|rounds? before|the lead|development seeds?", re.IGNORECASE
     )
-    # docs/control.md is being rewritten on its own; every other page is checked.
-    pages = [README] + [p for p in sorted((ROOT / "docs").glob("*.md")) if p.name != "control.md"]
+    pages = [README] + sorted((ROOT / "docs").glob("*.md"))
     told = [
         f"{p.name}: {m.group(0)}"
         for p in pages
