@@ -362,15 +362,12 @@ def test_bench_control_refuses_unknown_names(capsys):
     assert "magic" in capsys.readouterr().err
 
 
-# "spot-turn": a rule removed for buying nothing (issue 22) is refused as
-# any name no rule has.
-@pytest.mark.parametrize("unknown", ["nosuchrule", "spot-turn"])
-def test_bench_control_without_an_unknown_rule_is_one_sentence_and_exit_2(unknown, capsys):
+def test_bench_control_without_an_unknown_rule_is_one_sentence_and_exit_2(capsys):
     from khepera.app.control import RULE_NAMES
 
-    assert main(["bench", "control", "--without", f"settle,{unknown}", "--seeds", "100"]) == 2
+    assert main(["bench", "control", "--without", "settle,nosuchrule", "--seeds", "100"]) == 2
     err = capsys.readouterr().err
-    assert unknown in err and err.count("\n") == 1 and "Traceback" not in err
+    assert "nosuchrule" in err and err.count("\n") == 1 and "Traceback" not in err
     assert all(name in err for name in RULE_NAMES)  # it lists the valid names
     assert "settle'" not in err  # only the unknown one is named as unknown
 

@@ -156,3 +156,43 @@ def test_a_phase_without_hands_lasts_at_least_its_skill_s_longest_own_demonstrat
     # A next skill that waits for hands has its approach library: the clock
     # hands over to it as before.
     assert phase_after(25, RULE_NAMES, plans={"b": {"moving": 5}}) == 1
+
+
+def test_a_phase_before_a_skill_that_turns_on_the_spot_ends_at_its_demonstrated_duration():
+    """spot-turn: the whole-task runs' first phase lasted 10 moving stages,
+    its skill's own demonstrations drove up to 30. Before a next skill that
+    drove forward in its demonstrations (it has a forward limit) own-span
+    holds the phase to 30; before one that never did (it turns on the spot,
+    as laps' turn-around: no forward limit) the phase ends at 10, where the
+    window opens; without spot-turn it is held to 30."""
+    from khepera.app.control import RULE_NAMES, GatedController
+    from khepera.app.control.plans import SkillLimits
+    from khepera.events import Discretizer
+    from khepera.stage import Stage
+    from psl import PSL
+    from psl.recognizers import BayesFilterComparison
+
+    libraries = {name: PSL().fit([["u:5,5", "y:00000000"] * 5]) for name in ("a", "b")}
+
+    def phase_after(moving: int, rules, forward: dict) -> int | None:
+        controller = GatedController(
+            libraries,
+            Discretizer(),
+            gate=BayesFilterComparison(libraries),
+            order=["a", "b"],
+            durations=[10, 10],
+            spans={"a": 30},
+            rules=rules,
+            limits=SkillLimits(forward=forward),
+        )
+        controller.next_action(None)
+        for k in range(moving):
+            controller.next_action(Stage(k=k, t=k / 10, action=(5, 5), proximity=(0,) * 8))
+        return controller.phase
+
+    drives_on, turns_on_the_spot = {"a": 100, "b": 100}, {"a": 100}
+    assert phase_after(25, RULE_NAMES, drives_on) == 0
+    assert phase_after(31, RULE_NAMES, drives_on) == 1
+    assert phase_after(9, RULE_NAMES, turns_on_the_spot) == 0
+    assert phase_after(10, RULE_NAMES, turns_on_the_spot) == 1
+    assert phase_after(25, frozenset(RULE_NAMES) - {"spot-turn"}, turns_on_the_spot) == 0

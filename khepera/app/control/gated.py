@@ -219,6 +219,8 @@ class GatedController(_DrivenByLibraries):
         self.leads = list(leads or []) if "overlap" in self.rules else []
         #: skill -> its own demonstrations' longest drive (rule ``own-span``).
         self.spans = dict(spans or {}) if "own-span" in self.rules else {}
+        #: Rule ``spot-turn`` (see :meth:`_window_end`).
+        self.spot_turn = "spot-turn" in self.rules
         self._start_phase = int(start or 0) if self.order else None
         #: The phase under way (an index into :attr:`order`), or None.
         self.phase: int | None = self._start_phase
@@ -292,11 +294,21 @@ class GatedController(_DrivenByLibraries):
         demonstration: a skill put down farther from its goal than the
         whole-task runs were takes longer, and a next skill without hands
         has no approach library to drive the rest of the way (one with
-        hands has, trained from where its own demonstrations began)."""
-        _, end = window(demonstrated, self._lead_of(phase + 1))
+        hands has, trained from where its own demonstrations began). Rule
+        ``spot-turn``: before a next skill that never drove forward in its
+        own demonstrations (no forward limit, it turns on the spot) the
+        phase ends where the window opens, its demonstrated duration: the
+        window and the hold let the gate choose the moment where it sees
+        the next skill's ground, and such a skill has none on the way (the
+        driving library never does what it does), so waiting only drives
+        the robot past the place the whole-task runs left it at."""
+        opens, end = window(demonstrated, self._lead_of(phase + 1))
         following = self.order[phase + 1] if phase + 1 < len(self.order) else None
         if following is None or self.driver.plans.get(following) is not None:
             return end
+        forward = self.driver.limits.forward
+        if self.spot_turn and forward and following not in forward:
+            return opens
         return max(end, self.spans.get(self.order[phase], 0))
 
     # -- the hand-over

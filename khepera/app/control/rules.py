@@ -527,6 +527,21 @@ RULES = (
         "a phase without hands ends where the next skill's demonstrations also drove",
         _GATED,
     ),
+    #: ``spot-turn``: justified by laps training sets 2 and 75 (test seeds
+    #: 120-139, 1800-1819): own-span held the straight before the turn-around
+    #: (168 moving stages in the whole-task runs of set 75) to the straight's
+    #: longest own demonstration (259), the gate never led the turn-around,
+    #: the robot turned round about 400 mm past the whole-task runs' place,
+    #: and the return lap's first corner was taken on the stretch. Ending it
+    #: at the window's end instead (1.1 x) still left the robot 100-150 mm
+    #: late on set 76 (test seeds 1800-1816: 6 of 17 against 10 of 16).
+    Rule(
+        "spot-turn",
+        "a phase before a skill that never drove forward in its demonstrations (it "
+        "turns on the spot; the gate cannot see it coming) ends at its demonstrated "
+        "duration: no window, no own-span hold",
+        _GATED,
+    ),
 )
 RULE_NAMES = tuple(rule.name for rule in RULES)
 _ORDER = (
