@@ -6,7 +6,7 @@ A rule-off run is made only for the (scenario, seed) units where the
 all-on run shows that the rule acted: its counter in the driver's state
 (``spin-cap``: ``spins_capped``; ``spin-hold``: ``spins_held``;
 ``clear-unseen``: ``steered``, the stages ``keep-clear`` steered, which it
-hides) or, for the removed ``spot-turn``, a stage at which its phase end
+hides) or, for ``spot-turn``, a stage at which its phase end
 differed from the one without it and the phase had reached it. Elsewhere
 the rule changed no action, and the rule-off run is the all-on run (the
 runs are deterministic); ``--check N`` runs N such units anyway and
