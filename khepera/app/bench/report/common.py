@@ -41,11 +41,13 @@ LABELS = {
 BASELINES = ("majority", "uniform")
 
 
-def _heldout_conditions(seeds: str, trains: range, *, jobs: int) -> list[tuple[str, list[str]]]:
+def _heldout_conditions(
+    seeds: str, trains: range, *, jobs: int, noise0: bool = False
+) -> list[tuple[str, list[str]]]:
     """ltu's held-out control runs on test seeds ``seeds`` ("A-B") for each
     training set in ``trains``: every scenario at the default noise, and the
     whole task at noise 3, trained at 1 and tested at 3, and with the casual
-    teacher."""
+    teacher (and at noise 0 with ``noise0``)."""
     return [
         (
             f"control-heldout-{seeds.split('-')[0]}{name}-t{train}",
@@ -55,6 +57,7 @@ def _heldout_conditions(seeds: str, trains: range, *, jobs: int) -> list[tuple[s
         )
         for name, extra in (
             ("", []),
+            *([("-noise0", ["--scenarios", "task", "--noise", "0"])] if noise0 else []),
             ("-noise3", ["--scenarios", "task", "--noise", "3"]),
             ("-testnoise3", ["--scenarios", "task", "--test-noise", "3"]),
             ("-casual", ["--scenarios", "task", "--style", "casual"]),
@@ -175,6 +178,10 @@ RUNS = (
         )
         for train in range(85, 90)
     ]
+    # Held out for the controller of commit b95cb66 (the rules of 5b634da; the code between
+    # them moves and types, no behaviour change), named before any run of them: ltu training
+    # sets 115-119 on test seeds 2900-2919, every condition, noise 0 too (docs/control.md).
+    + _heldout_conditions("2900-2919", range(115, 120), jobs=1, noise0=True)
     # The other tasks, held out: training sets 75-79 on test seeds 1800-1819 and the
     # recognition dataset seeds 2200-2207, named before any run (docs/tasks.md).
     + [
