@@ -228,6 +228,16 @@ RUNS = (
             + ["--jobs", "2"],
         ),
     ]
+    # What each rule buys on lamp: training set 85 (held out on 5b634da, development since),
+    # the whole task on test seeds 2000-2009 in two runs (docs/tasks.md).
+    + [
+        (
+            f"lamp-control-ablation-t85-{seeds}",
+            ["control", "--task", "lamp", "--train-seed", "85", "--seeds", seeds, "--ablation"]
+            + ["--controllers", "gated", "--scenarios", "task", "--jobs", "1"],
+        )
+        for seeds in ("2000-2003", "2004-2009")
+    ]
 )
 
 
