@@ -238,6 +238,14 @@ RUNS = (
         )
         for seeds in ("2000-2003", "2004-2009")
     ]
+    # ... and on laps: training set 85, the whole task on test seeds 2000-2003.
+    + [
+        (
+            "laps-control-ablation-t85-2000-2003",
+            ["control", "--task", "laps", "--train-seed", "85", "--seeds", "2000-2003"]
+            + ["--ablation", "--controllers", "gated", "--scenarios", "task", "--jobs", "1"],
+        )
+    ]
 )
 
 
