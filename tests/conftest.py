@@ -13,6 +13,7 @@ module that needs it.
 from __future__ import annotations
 
 import contextlib
+import inspect
 import io
 import os
 import pickle
@@ -300,8 +301,6 @@ def _training_key(train_on, args, kwargs) -> tuple:
     """What a call of bench control's ``train_on`` is told: its
     demonstrations and validation runs by file name (per skill, in order),
     the seed, the thresholds and the methods (not ``say``)."""
-    import inspect
-
     bound = inspect.signature(train_on).bind(*args, **kwargs)
     bound.apply_defaults()
     call = bound.arguments
@@ -378,8 +377,6 @@ def reuse_control_training(monkeypatch, small_control_bench) -> ControlBench:
     control's budgets are that fixture's (:data:`SHORT_BUDGET_FACTOR`)."""
     from khepera.app import dataset
     from khepera.app.bench.control import runs
-
-    import inspect
 
     small = small_control_bench
     record, train_on = dataset.record_dataset, runs.train_on

@@ -41,27 +41,37 @@ LABELS = {
 BASELINES = ("majority", "uniform")
 
 
+#: ltu's held-out conditions: file-name suffix -> the arguments beyond every
+#: scenario at the default noise ("": none).
+HELDOUT_CONDITIONS = {
+    "": [],
+    "-noise0": ["--scenarios", "task", "--noise", "0"],
+    "-noise3": ["--scenarios", "task", "--noise", "3"],
+    "-testnoise3": ["--scenarios", "task", "--test-noise", "3"],
+    "-casual": ["--scenarios", "task", "--style", "casual"],
+}
+
+
 def _heldout_conditions(
-    seeds: str, trains: range, *, jobs: int, noise0: bool = False
+    seeds: str,
+    trains: range,
+    *,
+    jobs: int,
+    conditions: tuple[str, ...] = ("", "-noise3", "-testnoise3", "-casual"),
 ) -> list[tuple[str, list[str]]]:
     """ltu's held-out control runs on test seeds ``seeds`` ("A-B") for each
-    training set in ``trains``: every scenario at the default noise, and the
-    whole task at noise 3, trained at 1 and tested at 3, and with the casual
-    teacher (and at noise 0 with ``noise0``)."""
+    training set in ``trains`` and each of ``conditions`` (names of
+    :data:`HELDOUT_CONDITIONS`; by default every scenario at the default
+    noise, and the whole task at noise 3, trained at 1 and tested at 3, and
+    with the casual teacher)."""
     return [
         (
             f"control-heldout-{seeds.split('-')[0]}{name}-t{train}",
             ["control", "--seeds", seeds, "--train-seed", str(train)]
             + ["--controllers", "teacher,flat,gated", "--jobs", str(jobs)]
-            + extra,
+            + HELDOUT_CONDITIONS[name],
         )
-        for name, extra in (
-            ("", []),
-            *([("-noise0", ["--scenarios", "task", "--noise", "0"])] if noise0 else []),
-            ("-noise3", ["--scenarios", "task", "--noise", "3"]),
-            ("-testnoise3", ["--scenarios", "task", "--test-noise", "3"]),
-            ("-casual", ["--scenarios", "task", "--style", "casual"]),
-        )
+        for name in conditions
         for train in trains
     ]
 
@@ -157,15 +167,7 @@ RUNS = (
     # named before any run of them: ltu training sets 110-114 on test seeds 2800-2819
     # (every scenario, and the whole task with the casual teacher), laps and lamp training
     # sets 85-89 on test seeds 2000-2019 (docs/control.md, docs/tasks.md).
-    + [
-        (
-            f"control-heldout-2800{name}-t{train}",
-            ["control", "--seeds", "2800-2819", "--train-seed", str(train)]
-            + ["--controllers", "teacher,flat,gated", "--jobs", "1", *extra],
-        )
-        for name, extra in (("", []), ("-casual", ["--scenarios", "task", "--style", "casual"]))
-        for train in range(110, 115)
-    ]
+    + _heldout_conditions("2800-2819", range(110, 115), jobs=1, conditions=("", "-casual"))
     + [
         (
             f"{task}-control-heldout-2000-t{train}",
@@ -181,7 +183,9 @@ RUNS = (
     # Held out for the controller of commit b95cb66 (the rules of 5b634da; the code between
     # them moves and types, no behaviour change), named before any run of them: ltu training
     # sets 115-119 on test seeds 2900-2919, every condition, noise 0 too (docs/control.md).
-    + _heldout_conditions("2900-2919", range(115, 120), jobs=1, noise0=True)
+    + _heldout_conditions(
+        "2900-2919", range(115, 120), jobs=1, conditions=tuple(HELDOUT_CONDITIONS)
+    )
     # The other tasks, held out: training sets 75-79 on test seeds 1800-1819 and the
     # recognition dataset seeds 2200-2207, named before any run (docs/tasks.md).
     + [
@@ -228,23 +232,16 @@ RUNS = (
             + ["--jobs", "2"],
         ),
     ]
-    # What each rule buys on lamp: training set 85 (held out on 5b634da, development since),
-    # the whole task on test seeds 2000-2009 in two runs (docs/tasks.md).
+    # What each rule buys on lamp and laps: training set 85 (held out on 5b634da,
+    # development since), the whole task; lamp on test seeds 2000-2009 in two runs,
+    # laps on 2000-2003 (docs/tasks.md).
     + [
         (
-            f"lamp-control-ablation-t85-{seeds}",
-            ["control", "--task", "lamp", "--train-seed", "85", "--seeds", seeds, "--ablation"]
+            f"{task}-control-ablation-t85-{seeds}",
+            ["control", "--task", task, "--train-seed", "85", "--seeds", seeds, "--ablation"]
             + ["--controllers", "gated", "--scenarios", "task", "--jobs", "1"],
         )
-        for seeds in ("2000-2003", "2004-2009")
-    ]
-    # ... and on laps: training set 85, the whole task on test seeds 2000-2003.
-    + [
-        (
-            "laps-control-ablation-t85-2000-2003",
-            ["control", "--task", "laps", "--train-seed", "85", "--seeds", "2000-2003"]
-            + ["--ablation", "--controllers", "gated", "--scenarios", "task", "--jobs", "1"],
-        )
+        for task, seeds in (("lamp", "2000-2003"), ("lamp", "2004-2009"), ("laps", "2000-2003"))
     ]
 )
 
