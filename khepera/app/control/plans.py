@@ -113,6 +113,8 @@ class SkillLimits:
         (rule ``spin-cap``).
     hold: the shortest first spin (stages) of a skill that is a turn on the
         spot (rule ``spin-hold``).
+    back: ``{view: spin}``, the still views from which its demonstrations
+        mostly turned on the spot when they moved from rest (rule ``turn-back``).
     """
 
     slip: Mapping[str, int] = field(default_factory=dict)
@@ -120,6 +122,7 @@ class SkillLimits:
     side: Mapping[str, int] = field(default_factory=dict)
     spin: Mapping[str, int] = field(default_factory=dict)
     hold: Mapping[str, int] = field(default_factory=dict)
+    back: Mapping[str, Mapping[str, tuple[int, int]]] = field(default_factory=dict)
 
 
 #: No limits: every limit rule leaves every skill alone.
@@ -165,6 +168,10 @@ class TaskPlan:
         hands that only turn on the spot
         (:func:`~khepera.app.control.spins.spin_holds`, rule ``spin-hold``);
         both empty for models stored before them.
+    rest_spins: skill -> ``{view: spin}``, the turns on the spot its
+        demonstrations mostly began from rest at each still view, for the
+        skills without hands (:func:`~khepera.app.control.turnback.rest_spins`,
+        rule ``turn-back``; empty for models stored before it).
     """
 
     plans: Mapping[str, SkillPlan] = field(default_factory=dict)
@@ -179,6 +186,7 @@ class TaskPlan:
     side_limits: Mapping[str, int] = field(default_factory=dict)
     spin_limits: Mapping[str, int] = field(default_factory=dict)
     spin_holds: Mapping[str, int] = field(default_factory=dict)
+    rest_spins: Mapping[str, Mapping[str, tuple[int, int]]] = field(default_factory=dict)
 
     @property
     def limits(self) -> SkillLimits:
@@ -189,6 +197,7 @@ class TaskPlan:
             side=dict(self.side_limits),
             spin=dict(self.spin_limits),
             hold=dict(self.spin_holds),
+            back=dict(self.rest_spins),
         )
 
     @classmethod
@@ -210,8 +219,12 @@ class TaskPlan:
                 side_limits={s: int(n) for s, n in (data.get("side_limits") or {}).items()},
                 spin_limits={s: int(n) for s, n in (data.get("spin_limits") or {}).items()},
                 spin_holds={s: int(n) for s, n in (data.get("spin_holds") or {}).items()},
+                rest_spins={
+                    s: {y: (int(p[0]), int(p[1])) for y, p in views.items()}
+                    for s, views in (data.get("rest_spins") or {}).items()
+                },
             )
-        except (TypeError, ValueError, AttributeError) as error:
+        except (TypeError, ValueError, AttributeError, IndexError) as error:
             raise ModelError(f"the model's task plan is damaged ({error}).") from None
 
     def to_dict(self) -> dict:
@@ -229,4 +242,7 @@ class TaskPlan:
             "side_limits": dict(self.side_limits),
             "spin_limits": dict(self.spin_limits),
             "spin_holds": dict(self.spin_holds),
+            "rest_spins": {
+                s: {y: list(p) for y, p in views.items()} for s, views in self.rest_spins.items()
+            },
         }

@@ -41,6 +41,7 @@ from ._events import (
 )
 from .decision import Decision, LibraryDriver
 from .spins import spin_cap, spin_hold
+from .turnback import turn_back
 
 
 # --- the action rules, in the order the driver applies them ----------------------
@@ -411,6 +412,12 @@ RULES = (
         _LIBRARIES,
     ),
     Rule("settle", "a stopped robot whose view just changed stays stopped", _ALL, settle),
+    Rule(
+        "turn-back",
+        "a spin that stopped past its goal turns back as the still view asks",
+        _LIBRARIES,
+        turn_back,
+    ),
     Rule("deadlock", "a wait nothing ends is left by the best supported move", _ALL, deadlock),
     Rule(
         "keep-clear",
@@ -546,6 +553,7 @@ RULES = (
 RULE_NAMES = tuple(rule.name for rule in RULES)
 _ORDER = (
     "settle",
+    "turn-back",
     "deadlock",
     "idle-start",
     "keep-clear",

@@ -11,6 +11,7 @@ from khepera.app.calibration import StillCalibration
 
 from ._events import STOP
 from .rejudge import PendingStop
+from .turnback import TurnBack
 
 
 @dataclass
@@ -81,6 +82,8 @@ class DriverState:
     spin_run: int = 0
     spins_begun: int = 0
     spin_skill: str | None = None
+    #: The last spin and the turn back after it (rule ``turn-back``).
+    turn_back: TurnBack = field(default_factory=TurnBack)
 
     # -- settle and deadlock
     #: Stages stopped with an unchanged observation, since which observation
