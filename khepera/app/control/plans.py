@@ -113,8 +113,8 @@ class SkillLimits:
         (rule ``spin-cap``).
     hold: the shortest first spin (stages) of a skill that is a turn on the
         spot (rule ``spin-hold``).
-    back: ``{view: spin}``, the still views from which its demonstrations
-        mostly turned on the spot when they moved from rest (rule ``turn-back``).
+    rest: ``{view: spin}``, the still views from which its demonstrations
+        mostly turned on the spot when they moved from rest (rule ``rest-turn``).
     """
 
     slip: Mapping[str, int] = field(default_factory=dict)
@@ -122,7 +122,7 @@ class SkillLimits:
     side: Mapping[str, int] = field(default_factory=dict)
     spin: Mapping[str, int] = field(default_factory=dict)
     hold: Mapping[str, int] = field(default_factory=dict)
-    back: Mapping[str, Mapping[str, tuple[int, int]]] = field(default_factory=dict)
+    rest: Mapping[str, Mapping[str, tuple[int, int]]] = field(default_factory=dict)
 
 
 #: No limits: every limit rule leaves every skill alone.
@@ -170,8 +170,9 @@ class TaskPlan:
         both empty for models stored before them.
     rest_spins: skill -> ``{view: spin}``, the turns on the spot its
         demonstrations mostly began from rest at each still view, for the
-        skills without hands (:func:`~khepera.app.control.turnback.rest_spins`,
-        rule ``turn-back``; empty for models stored before it).
+        skills without hands that drive forward
+        (:func:`~khepera.app.control.restturn.rest_spins`,
+        rule ``rest-turn``; empty for models stored before it).
     """
 
     plans: Mapping[str, SkillPlan] = field(default_factory=dict)
@@ -197,7 +198,7 @@ class TaskPlan:
             side=dict(self.side_limits),
             spin=dict(self.spin_limits),
             hold=dict(self.spin_holds),
-            back=dict(self.rest_spins),
+            rest=dict(self.rest_spins),
         )
 
     @classmethod

@@ -41,7 +41,7 @@ from ._events import (
 )
 from .decision import Decision, LibraryDriver
 from .spins import spin_cap, spin_hold
-from .turnback import turn_back
+from .restturn import rest_turn
 
 
 # --- the action rules, in the order the driver applies them ----------------------
@@ -413,10 +413,10 @@ RULES = (
     ),
     Rule("settle", "a stopped robot whose view just changed stays stopped", _ALL, settle),
     Rule(
-        "turn-back",
-        "a spin that stopped past its goal turns back as the still view asks",
+        "rest-turn",
+        "a spin come to rest turns on as its demonstrations did from rest with the still view",
         _LIBRARIES,
-        turn_back,
+        rest_turn,
     ),
     Rule("deadlock", "a wait nothing ends is left by the best supported move", _ALL, deadlock),
     Rule(
@@ -553,7 +553,7 @@ RULES = (
 RULE_NAMES = tuple(rule.name for rule in RULES)
 _ORDER = (
     "settle",
-    "turn-back",
+    "rest-turn",
     "deadlock",
     "idle-start",
     "keep-clear",

@@ -11,7 +11,7 @@ from khepera.app.calibration import StillCalibration
 
 from ._events import STOP
 from .rejudge import PendingStop
-from .turnback import TurnBack
+from .restturn import RestTurn
 
 
 @dataclass
@@ -82,8 +82,8 @@ class DriverState:
     spin_run: int = 0
     spins_begun: int = 0
     spin_skill: str | None = None
-    #: The last spin and the turn back after it (rule ``turn-back``).
-    turn_back: TurnBack = field(default_factory=TurnBack)
+    #: The last spin and the still view's turn after it (rule ``rest-turn``).
+    rest_turn: RestTurn = field(default_factory=RestTurn)
 
     # -- settle and deadlock
     #: Stages stopped with an unchanged observation, since which observation

@@ -40,7 +40,7 @@ from ._events import (
 )
 from .plans import SkillPlan, TaskPlan
 from .spins import spin_holds, spin_limits
-from .turnback import rest_spins
+from .restturn import rest_spins
 
 if TYPE_CHECKING:
     from khepera.app.recognition import RecognitionModel
@@ -683,7 +683,7 @@ def add_control_libraries(
         side_limits=side_limits(demonstrations, model.skills, model.discretizer, calibration),
         spin_limits=spin_limits(demonstrations, model.skills, plans, forward),
         spin_holds=spin_holds(demonstrations, model.skills, plans, forward),
-        rest_spins=rest_spins(demonstrations, model.skills, plans, model.discretizer),
+        rest_spins=rest_spins(demonstrations, model.skills, plans, forward, model.discretizer),
     )
     model.training["control"] = {
         "approach": approach,
