@@ -1,8 +1,18 @@
-"""Trace a gated run: SC=scenario python tr3.py MODEL SEED NOISE EVERY [WITHOUT]
-prints stage, pose, lamp bearing (deg, + = left of the axis), phase, skill,
-action, observation symbol, deadlock, rest-turn state."""
+"""Trace a gated run of rule ``rest-turn`` (issue 23, development):
 
-import sys, math, os
+    SC=scenario TASK=lamp .venv/bin/python bench/dev-control/trace_restturn.py MODEL SEED NOISE EVERY [WITHOUT]
+
+prints, every EVERY stages and at every stage the rule remembers a spin or
+a deadlock is on: stage, pose, the first light's bearing from the world
+(deg, + = left of the robot's axis; read from the simulator, for the
+analysis only), phase, skill, action, the observation symbol (of the stage
+before: the watcher sees a stage before the driver does), deadlock, the
+rule's state (spin, its stages, way, stages turned, stages changed) and the
+cylinders. From /work/runs/s13/trace/tr2.py."""
+
+import sys
+import math
+import os
 from khepera.app.bench.control import run_one, BUDGET_FACTOR
 from khepera.app.recognition.model import RecognitionModel
 
