@@ -49,7 +49,11 @@ def test_the_views_from_rest_and_the_spins_begun_from_them_are_mined_per_skill_w
             + [((0, 0), AHEAD)] * 3
             + [((5, 5), AHEAD)] * 4
         ),
-        _run([((0, 0), GOAL_RIGHT)] * 4 + [(RIGHT, GOAL_RIGHT)] * 2 + [((5, 5), AHEAD)] * 3),
+        _run(
+            [((0, 0), GOAL_RIGHT)] * 4
+            + [(RIGHT, GOAL_RIGHT)] * 2
+            + [((0, 0), AHEAD), ((5, 5), AHEAD)]
+        ),
         _run(
             [((0, 0), GOAL_LEFT)] * 2
             + [(LEFT, AHEAD)]
@@ -155,9 +159,12 @@ def test_the_still_views_turn_goes_on_while_the_view_asks_and_no_longer_than_the
     assert all(a == (0, 0) for a in actions[turned[-1] + 1 :])
 
 
-def test_a_turn_the_library_ends_by_moving_on_is_left_alone():
-    """The rule acts only on a turn that came to rest in a predicted stop:
-    a library that drives on at once after its turn is not stopped."""
+def test_a_turn_the_library_ends_by_driving_on_ends_at_rest_and_the_view_turns_it_back():
+    """A library that drives on at once after its turn (every demonstrated
+    turn ended in a stop): with the rule the forward key becomes a stop
+    until the robot is at rest, then the still view (the goal's far side)
+    turns it back one stage, and the library drives on facing the goal.
+    Without the rule it drives on one unit past the goal."""
     library = PSL().fit(
         [
             (
@@ -169,14 +176,37 @@ def test_a_turn_the_library_ends_by_moving_on_is_left_alone():
             * 5
         ]
     )
-    driver = LibraryDriver(
-        {"find": library},
-        Discretizer(),
-        noise=SIM_SENSORS,
-        limits=SkillLimits(rest={"find": {GOAL_LEFT: LEFT, GOAL_RIGHT: RIGHT}}),
+
+    def driver(rules=RULE_NAMES):
+        return LibraryDriver(
+            {"find": library},
+            Discretizer(),
+            rules=rules,
+            noise=SIM_SENSORS,
+            limits=SkillLimits(rest={"find": {GOAL_LEFT: LEFT, GOAL_RIGHT: RIGHT}}),
+        )
+
+    headings, actions = _turn(driver())
+    first = actions.index(RIGHT)
+    assert actions[first - AT_REST : first] == [(0, 0)] * AT_REST  # at rest before it
+    assert actions.count(RIGHT) == 1 and (5, 5) in actions[first:] and headings[-1] == 0
+    headings, actions = _turn(driver(rules=without("rest-turn")))
+    assert RIGHT not in actions and headings[-1] == 1 and (0, 0) not in actions[3:]
+
+
+def test_a_skill_whose_demonstrations_turned_and_drove_on_without_a_stop_gets_no_table():
+    turned_and_drove = _run(
+        [((0, 0), GOAL_LEFT)] * 3 + [(LEFT, GOAL_LEFT)] * 3 + [((5, 5), AHEAD)] * 3
     )
-    _, actions = _turn(driver)
-    assert RIGHT not in actions and driver.state.rest_turn.acted == 0
+    stopped = _run([((0, 0), GOAL_LEFT)] * 3 + [(LEFT, GOAL_LEFT)] * 3 + [((0, 0), AHEAD)] * 3)
+    forward = {"find": 90}
+    assert rest_spins({"find": [stopped]}, ["find"], {}, forward, Discretizer()) == {
+        "find": {GOAL_LEFT: LEFT}
+    }
+    assert (
+        rest_spins({"find": [stopped, turned_and_drove]}, ["find"], {}, forward, Discretizer())
+        == {}
+    )
 
 
 def test_the_ltu_demonstrations_give_no_table_so_the_rule_never_acts_there(control_model):

@@ -1,19 +1,19 @@
-"""Rule ``rest-turn`` (docs/control.md): after a turn on the spot that came
-to rest, the still view turns the robot on, one stage at a time, the way
+"""Rule ``rest-turn`` (docs/control.md): a turn on the spot ends at rest,
+and there the still view turns the robot on, one stage at a time, the way
 the skill's demonstrations turned when they moved from rest with that view.
 
 A person turning the robot on the spot towards something they see lets go
-of the key when it faces it; the wheels answer a key a stage late, and a
-learned turn can stop only once its view has changed, so it comes to rest
-a stage or two off (past the goal, or, stopping on a flicker of the view,
-short of it). Standing there, its library predicts a stop (the turn is
-over, as in every demonstration), and the view, read at rest, is one from
-which the demonstrations began a turn on the spot.
+of the key when it faces it, and every turn of theirs ends in a stop; the
+wheels answer a key a stage late, and a learned turn can end only once its
+view has changed, so it comes to a stop, or drives on, a stage or two off
+(past the goal, or, ending on a flicker of the view, short of it). Read at
+rest, the view is then one from which the demonstrations began a turn on
+the spot.
 
-* :func:`rest_spins`: per skill that waits for no hands and drives
-  forward, the still views from which its demonstrations, moving from rest
-  (two stop stages or more, the driver's "at rest"), mostly began a turn on
-  the spot, and that turn.
+* :func:`rest_spins`: per skill that waits for no hands, drives forward and
+  ended every turn on the spot in a stop, the still views from which its
+  demonstrations, moving from rest (two stop stages or more, the driver's
+  "at rest"), mostly began a turn on the spot, and that turn.
 * :func:`rest_turn`: the rule.
 """
 
@@ -60,6 +60,12 @@ def _views_and_moves(runs, discretizer: Discretizer) -> dict[str, list[tuple[int
     return moves
 
 
+def _spins_end_in_stops(run) -> bool:
+    """Every turn on the spot of the demonstration ``run`` ends in a stop."""
+    actions = [(int(a[0]), int(a[1])) for a in (stage.action for stage in run.stages)]
+    return all(b == STOP for a, b in zip(actions, actions[1:]) if is_spin(a) and b != a)
+
+
 def rest_spins(
     demonstrations: Mapping,
     skills: Sequence[str],
@@ -68,7 +74,8 @@ def rest_spins(
     discretizer: Discretizer,
 ) -> dict[str, dict[str, tuple[int, int]]]:
     """Per skill without hands (no plan in ``plans``) that drove forward
-    (an entry in ``forward``, the forward limits): ``{view: spin}`` for
+    (an entry in ``forward``, the forward limits) and whose demonstrations
+    ended every turn on the spot in a stop: ``{view: spin}`` for
     every observation symbol from which more than half of its
     demonstrations' moves from rest were one turn on the spot (one wheel
     pair), that turn (rule ``rest-turn``). A skill with hands moves from
@@ -79,7 +86,10 @@ def rest_spins(
     for skill in skills:
         if plans.get(skill) is not None or skill not in forward:
             continue
-        moves = _views_and_moves(demonstrations.get(skill) or [], discretizer)
+        runs = demonstrations.get(skill) or []
+        if not all(_spins_end_in_stops(run) for run in runs):
+            continue
+        moves = _views_and_moves(runs, discretizer)
         table = {}
         for y, pairs in sorted(moves.items()):
             spin = max(set(pairs), key=lambda p: (pairs.count(p), p))
@@ -116,35 +126,35 @@ def _follow(driver: LibraryDriver, t: RestTurn) -> None:
 
 
 def rest_turn(driver: LibraryDriver, d: Decision) -> None:
-    """``rest-turn``: after a turn on the spot that ended in a predicted
-    stop, at the first stage at rest, a still view from which the skill's
-    demonstrations, moving from rest, mostly turned on the spot
-    (:func:`rest_spins`) becomes that turn for one stage; the robot then
-    stops until it is at rest again and the view is read again; it goes on
-    while the view asks for the same turn, for at most as many stages as
-    the turn just made. *Assumes* a learned turn towards something seen
-    comes to rest a stage or two off it (the wheels answer a key a stage
-    late, and the library stops only once its view has changed), and that
-    what the demonstrations did from rest with a view is what that view
-    asks for. *Justified* by training set 82 of the task with the light
-    (test seeds 1909, 1919, development): the learned turn came to rest
-    7.6 deg past its goal (1919, noise-free: the still view read the far
-    side for all 15 stopped stages, the side from which the demonstrations
-    began their turns that way) or 5.5 deg short of it (1909), and the
-    robot then drove on, off its goal. A model without the table: the rule
-    does nothing."""
+    """``rest-turn``: for a skill with a table (:func:`rest_spins`), a turn
+    on the spot the library ends by anything but a stop (a forward key, say)
+    stops instead, until the robot is at rest; at the first stage at rest
+    after the turn, a still view from which the skill's demonstrations,
+    moving from rest, mostly turned on the spot becomes that turn for one
+    stage; the robot then stops until it is at rest again and the view is
+    read again; it goes on while the view asks for the same turn, for at
+    most as many stages as the turn just made; then the library's move
+    stands. *Assumes* a learned turn towards something seen ends a stage or
+    two off it (the wheels answer a key a stage late, and the library ends
+    it only once its view has changed), and that what the demonstrations
+    did from rest with a view is what that view asks for. *Justified* by
+    training sets 82 and 86 of the task with the light (development): the
+    learned turn came to rest 7.6 deg past its goal (set 82, seed 1919:
+    the still view read the far side for all 15 stopped stages) or 5.5 deg
+    short of it (seed 1909), or drove on at once 12.5 deg past it (set 86,
+    seed 2003), where every demonstrated turn had ended in a stop, and the
+    robot drove off its goal. A model without the table: the rule does
+    nothing."""
     s = driver.state
     t = s.rest_turn
     _follow(driver, t)
     table = driver.limits.rest.get(d.name)
     if not table or t.spin is None or d.held:
         return
-    if t.way is None and d.pair != STOP:
-        t.spin = None  # the library moved on by itself
-        return
+    if t.way is None and d.pair == t.spin and s.spin_pair == t.spin:
+        return  # the library's turn goes on
     if s.stop_run < AT_REST:
-        if t.way is not None:  # between two stages of the turn: wait for rest
-            _take(d, STOP, t)
+        _take(d, STOP, t)  # a turn ends at rest, as every demonstrated one did
         return
     want = table.get(s.observation or "")
     if t.way is None and want is not None:
