@@ -20,7 +20,6 @@ the spot.
 from __future__ import annotations
 
 from collections.abc import Mapping, Sequence
-from dataclasses import dataclass
 from typing import TYPE_CHECKING
 
 from ._events import STOP, STOP_SYMBOL, is_spin
@@ -29,6 +28,7 @@ if TYPE_CHECKING:
     from khepera.events import Discretizer
 
     from .decision import Decision, LibraryDriver
+    from .state import RestTurn
 
 NAME = "rest-turn"
 #: Stop stages in a row after which the robot is at rest: the first stop
@@ -98,20 +98,6 @@ def rest_spins(
         if table:
             out[skill] = table
     return out
-
-
-@dataclass
-class RestTurn:
-    """What the rule remembers: the last turn on the spot the library made
-    (its wheel pair and stages), and, once the rule turns, its way and the
-    stages it has turned."""
-
-    spin: tuple[int, int] | None = None
-    run: int = 0
-    way: tuple[int, int] | None = None
-    taps: int = 0
-    #: Stages the rule changed (a counter for a display or a benchmark).
-    acted: int = 0
 
 
 def _follow(driver: LibraryDriver, t: RestTurn) -> None:

@@ -11,7 +11,20 @@ from khepera.app.calibration import StillCalibration
 
 from ._events import STOP
 from .rejudge import PendingStop
-from .restturn import RestTurn
+
+
+@dataclass
+class RestTurn:
+    """What rule ``rest-turn`` remembers (:mod:`.restturn`): the last turn
+    on the spot the library made (its wheel pair and stages), and, once the
+    rule turns, its way and the stages it has turned."""
+
+    spin: tuple[int, int] | None = None
+    run: int = 0
+    way: tuple[int, int] | None = None
+    taps: int = 0
+    #: Stages the rule changed (a counter for a display or a benchmark).
+    acted: int = 0
 
 
 @dataclass
