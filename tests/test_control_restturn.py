@@ -106,11 +106,13 @@ _LIBRARY = PSL().fit(
 )
 
 
-def _turn(driver, h=-3, stages=20):
+def _turn(driver, h=-3, stages=20, begun=0):
     """Drive the hand-made world: heading ``h`` (one unit a spin stage; the
     goal at 0), moved by each action a stage late (the wheels' lag).
     Returns the headings stage by stage and the actions."""
     driver.reset()
+    if begun:  # the skill has turned before (spins count from its take-over)
+        driver.state.spin_skill, driver.state.spins_begun = "find", begun
     before, action, headings, actions = (0, 0), (0, 0), [], []
     for k in range(stages):
         h += 1 if before == LEFT else -1 if before == RIGHT else 0
@@ -160,8 +162,8 @@ def test_the_still_views_turn_goes_on_while_the_view_asks_and_no_longer_than_the
 
 
 def test_a_turn_the_library_ends_by_driving_on_ends_at_rest_and_the_view_turns_it_back():
-    """A library that drives on at once after its turn (every demonstrated
-    turn ended in a stop): with the rule the forward key becomes a stop
+    """A library that drives on at once after its first turn (every
+    demonstrated turn ended in a stop): with the rule the forward key becomes a stop
     until the robot is at rest, then the still view (the goal's far side)
     turns it back one stage, and the library drives on facing the goal.
     Without the rule it drives on one unit past the goal."""
@@ -191,6 +193,10 @@ def test_a_turn_the_library_ends_by_driving_on_ends_at_rest_and_the_view_turns_i
     assert actions[first - AT_REST : first] == [(0, 0)] * AT_REST  # at rest before it
     assert actions.count(RIGHT) == 1 and (5, 5) in actions[first:] and headings[-1] == 0
     headings, actions = _turn(driver(rules=without("rest-turn")))
+    assert RIGHT not in actions and headings[-1] == 1 and (0, 0) not in actions[3:]
+    # A later turn of the skill (not its first since it took over) that the
+    # library ends by driving on is its own: the rule leaves it.
+    headings, actions = _turn(driver(), begun=1)
     assert RIGHT not in actions and headings[-1] == 1 and (0, 0) not in actions[3:]
 
 

@@ -14,7 +14,10 @@ the spot.
   ended every turn on the spot in a stop, the still views from which its
   demonstrations, moving from rest (two stop stages or more, the driver's
   "at rest"), mostly began a turn on the spot, and that turn.
-* :func:`rest_turn`: the rule.
+* :func:`rest_turn`: the rule. The skill's first turn is the one its
+  demonstrations began from rest (19 of 20 runs of the find of training
+  set 82), and the one held to rest; a later one (a correction at the
+  object, a rule's turn) may end by driving on.
 """
 
 from __future__ import annotations
@@ -112,9 +115,11 @@ def _follow(driver: LibraryDriver, t: RestTurn) -> None:
 
 
 def rest_turn(driver: LibraryDriver, d: Decision) -> None:
-    """``rest-turn``: for a skill with a table (:func:`rest_spins`), a turn
-    on the spot the library ends by anything but a stop (a forward key, say)
-    stops instead, until the robot is at rest; at the first stage at rest
+    """``rest-turn``: for a skill with a table (:func:`rest_spins`), the
+    first turn on the spot since it took over, if the library ends it by
+    anything but a stop (a forward key, say), stops instead, until the
+    robot is at rest (a later turn the library so ends is its own); at the
+    first stage at rest
     after the turn, a still view from which the skill's demonstrations,
     moving from rest, mostly turned on the spot becomes that turn for one
     stage; the robot then stops until it is at rest again and the view is
@@ -140,7 +145,10 @@ def rest_turn(driver: LibraryDriver, d: Decision) -> None:
     if t.way is None and d.pair == t.spin and s.spin_pair == t.spin:
         return  # the library's turn goes on
     if s.stop_run < AT_REST:
-        _take(d, STOP, t)  # a turn ends at rest, as every demonstrated one did
+        if t.way is None and d.pair != STOP and s.spins_begun != 1:
+            t.spin = None  # a later turn the library ends by moving on: its own
+            return
+        _take(d, STOP, t)  # the skill's first turn ends at rest, as every demonstrated one did
         return
     want = table.get(s.observation or "")
     if t.way is None and want is not None:
