@@ -414,7 +414,8 @@ RULES = (
     Rule("settle", "a stopped robot whose view just changed stays stopped", _ALL, settle),
     Rule(
         "rest-turn",
-        "a spin come to rest turns on as its demonstrations did from rest with the still view",
+        "a skill's first spin ends at rest; there the still view turns on as its "
+        "demonstrations did from rest",
         _LIBRARIES,
         rest_turn,
     ),
