@@ -41,6 +41,7 @@ from ._events import (
 )
 from .decision import Decision, LibraryDriver
 from .spins import spin_cap, spin_hold
+from .restturn import rest_turn
 
 
 # --- the action rules, in the order the driver applies them ----------------------
@@ -411,6 +412,13 @@ RULES = (
         _LIBRARIES,
     ),
     Rule("settle", "a stopped robot whose view just changed stays stopped", _ALL, settle),
+    Rule(
+        "rest-turn",
+        "a skill's first spin ends at rest; there the still view turns on as its "
+        "demonstrations did from rest",
+        _LIBRARIES,
+        rest_turn,
+    ),
     Rule("deadlock", "a wait nothing ends is left by the best supported move", _ALL, deadlock),
     Rule(
         "keep-clear",
@@ -546,6 +554,7 @@ RULES = (
 RULE_NAMES = tuple(rule.name for rule in RULES)
 _ORDER = (
     "settle",
+    "rest-turn",
     "deadlock",
     "idle-start",
     "keep-clear",

@@ -14,6 +14,20 @@ from .rejudge import PendingStop
 
 
 @dataclass
+class RestTurn:
+    """What rule ``rest-turn`` remembers (:mod:`.restturn`): the last turn
+    on the spot the library made (its wheel pair and stages), and, once the
+    rule turns, its way and the stages it has turned."""
+
+    spin: tuple[int, int] | None = None
+    run: int = 0
+    way: tuple[int, int] | None = None
+    taps: int = 0
+    #: Stages the rule changed (a counter for a display or a benchmark).
+    acted: int = 0
+
+
+@dataclass
 class DriverState:
     """Everything a :class:`~khepera.app.control.driver.LibraryDriver`
     changes while it drives. Stages are 0.1 s; readings raw IR counts."""
@@ -81,6 +95,8 @@ class DriverState:
     spin_run: int = 0
     spins_begun: int = 0
     spin_skill: str | None = None
+    #: The last spin and the still view's turn after it (rule ``rest-turn``).
+    rest_turn: RestTurn = field(default_factory=RestTurn)
 
     # -- settle and deadlock
     #: Stages stopped with an unchanged observation, since which observation
