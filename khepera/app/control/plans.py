@@ -113,6 +113,8 @@ class SkillLimits:
         (rule ``spin-cap``).
     hold: the shortest first spin (stages) of a skill that is a turn on the
         spot (rule ``spin-hold``).
+    goal: per value of the view's other part, the side its pushes steered
+        to (rule ``aim-past``).
     """
 
     slip: Mapping[str, int] = field(default_factory=dict)
@@ -120,6 +122,7 @@ class SkillLimits:
     side: Mapping[str, int] = field(default_factory=dict)
     spin: Mapping[str, int] = field(default_factory=dict)
     hold: Mapping[str, int] = field(default_factory=dict)
+    goal: Mapping[str, Mapping[str, int]] = field(default_factory=dict)
 
 
 #: No limits: every limit rule leaves every skill alone.
@@ -165,6 +168,9 @@ class TaskPlan:
         hands that only turn on the spot
         (:func:`~khepera.app.control.spins.spin_holds`, rule ``spin-hold``);
         both empty for models stored before them.
+    goal_sides: skill -> {the view's other part: 1 left, -1 right}, where
+        its pushes steered (:func:`~khepera.app.control.aim.goal_sides`,
+        rule ``aim-past``; empty for models stored before it).
     """
 
     plans: Mapping[str, SkillPlan] = field(default_factory=dict)
@@ -179,6 +185,7 @@ class TaskPlan:
     side_limits: Mapping[str, int] = field(default_factory=dict)
     spin_limits: Mapping[str, int] = field(default_factory=dict)
     spin_holds: Mapping[str, int] = field(default_factory=dict)
+    goal_sides: Mapping[str, Mapping[str, int]] = field(default_factory=dict)
 
     @property
     def limits(self) -> SkillLimits:
@@ -189,6 +196,7 @@ class TaskPlan:
             side=dict(self.side_limits),
             spin=dict(self.spin_limits),
             hold=dict(self.spin_holds),
+            goal={s: dict(v) for s, v in self.goal_sides.items()},
         )
 
     @classmethod
@@ -210,6 +218,10 @@ class TaskPlan:
                 side_limits={s: int(n) for s, n in (data.get("side_limits") or {}).items()},
                 spin_limits={s: int(n) for s, n in (data.get("spin_limits") or {}).items()},
                 spin_holds={s: int(n) for s, n in (data.get("spin_holds") or {}).items()},
+                goal_sides={
+                    s: {str(k): int(v) for k, v in sides.items()}
+                    for s, sides in (data.get("goal_sides") or {}).items()
+                },
             )
         except (TypeError, ValueError, AttributeError) as error:
             raise ModelError(f"the model's task plan is damaged ({error}).") from None
@@ -229,4 +241,5 @@ class TaskPlan:
             "side_limits": dict(self.side_limits),
             "spin_limits": dict(self.spin_limits),
             "spin_holds": dict(self.spin_holds),
+            "goal_sides": {s: dict(v) for s, v in self.goal_sides.items()},
         }

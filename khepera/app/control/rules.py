@@ -40,6 +40,7 @@ from ._events import (
     is_spin,
 )
 from .decision import Decision, LibraryDriver
+from .aim import aim_past
 from .spins import spin_cap, spin_hold
 
 
@@ -436,6 +437,13 @@ RULES = (
         _LIBRARIES,
         keep_ahead,
     ),
+    Rule(
+        "aim-past",
+        "a push with the goal seen to one side and the object off to the other "
+        "turns on the spot past the object",
+        _LIBRARIES,
+        aim_past,
+    ),
     #: ``no-closer``: justified by training set 21, test seed 519: in the
     #: right place, creeping up, the approach library drove into the wall
     #: and pushed it for good (front readings 1023; its demonstrations never
@@ -553,6 +561,7 @@ _ORDER = (
     "spin-cap",
     "spin-hold",
     "keep-ahead",
+    "aim-past",
     "turn-away",
     "turn",
     "no-closer",

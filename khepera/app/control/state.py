@@ -49,6 +49,12 @@ class DriverState:
     #: Spins turned into arcs (rule ``spin-cap``) and held (rule ``spin-hold``).
     spins_capped: int = 0
     spins_held: int = 0
+    #: Pushing keys turned to aim past the object, and the turn's way while
+    #: it is held (rule ``aim-past``: 1 left, -1 right, 0 none), and
+    #: whether this push (something close ahead since) has aimed already.
+    aimed: int = 0
+    aiming: int = 0
+    aimed_push: bool = False
     #: Hand episodes seen.
     hand_episodes: int = 0
 

@@ -39,6 +39,7 @@ from ._events import (
     pushing,
 )
 from .plans import SkillPlan, TaskPlan
+from .aim import goal_sides_of
 from .spins import spin_holds, spin_limits
 
 if TYPE_CHECKING:
@@ -682,6 +683,7 @@ def add_control_libraries(
         side_limits=side_limits(demonstrations, model.skills, model.discretizer, calibration),
         spin_limits=spin_limits(demonstrations, model.skills, plans, forward),
         spin_holds=spin_holds(demonstrations, model.skills, plans, forward),
+        goal_sides=goal_sides_of(demonstrations, model.skills, model.discretizer),
     )
     model.training["control"] = {
         "approach": approach,
