@@ -127,10 +127,11 @@ def aim_past(driver: LibraryDriver, d: Decision) -> None:
         s.aiming = 0
         return
     side = object_side(driver)
-    if s.aiming and (side == goal or s.aiming != -goal):
-        s.aiming = 0  # the object is on the goal's side now (or the goal moved)
-    elif not s.aiming and not s.aimed_push and side == -goal:
+    if not s.aiming and not s.aimed_push and side == -goal:
         s.aiming, s.aimed_push = side, True
+        s.aim_from = s.readings[SLIP_SENSORS[0 if goal == LEFT else 1]]
+    elif s.aiming and (s.aiming != -goal or _on_goal_side(driver, goal)):
+        s.aiming = 0  # the object is on the goal's side now (or the goal moved)
     if not s.aiming:
         return
     spins = [p for p in d.actions.pairs if is_spin(p) and (p[1] > 0) == (s.aiming == LEFT)]
@@ -138,6 +139,24 @@ def aim_past(driver: LibraryDriver, d: Decision) -> None:
         d.take_pair(min(spins, key=lambda p: abs(p[0])))
         d.fallback = d.kept_ahead = True
         s.aimed += 1
+
+
+def _on_goal_side(driver: LibraryDriver, goal: int) -> bool:
+    """The turn has brought the object to the goal's side of the axis: the
+    front pair reads it closer on that side, or the 45 deg sensor of that
+    side reads it, risen by more than the noise since the turn began (the
+    two 45 deg sensors read differently with nothing beside the robot, so
+    their difference alone does not say where the object is)."""
+    s = driver.state
+    if _front_side(driver) == goal:
+        return True
+    now = s.readings[SLIP_SENSORS[0 if goal == LEFT else 1]]
+    return now > s.aim_from and driver.moved((now,), (s.aim_from,))
+
+
+def _front_side(driver: LibraryDriver) -> int:
+    p, q = (driver.state.readings[i] for i in FRONT_SENSORS)
+    return (LEFT if p > q else RIGHT) if driver.moved((p,), (q,)) else 0
 
 
 def _close_ahead(driver: LibraryDriver) -> bool:
