@@ -55,10 +55,15 @@ class W:
             print(
                 s.k,
                 f"x={x:.0f} y={y:.0f} th={math.degrees(th):.0f} cyl={cb:+.0f} lamp={lb:+.0f}",
-                f"err={err:+.0f} off={off:+.0f} gap={gap:.0f} c2l={math.hypot(lx-cy.x, ly-cy.y):.0f}",
-                c.phase, c.driving, st.observation, "act", tuple(stage.action),
-                f"ka={st.kept_ahead} fa={st.faced} aim={getattr(st,'aimed',0)}:{getattr(st,'aiming',0)} dl={int(st.in_deadlock)}",
-                "ir", ir[1:5],
+                f"err={err:+.0f} off={off:+.0f} gap={gap:.0f} c2l={math.hypot(lx - cy.x, ly - cy.y):.0f}",
+                c.phase,
+                c.driving,
+                st.observation,
+                "act",
+                tuple(stage.action),
+                f"ka={st.kept_ahead} fa={st.faced} aim={getattr(st, 'aimed', 0)}:{getattr(st, 'aiming', 0)} dl={int(st.in_deadlock)}",
+                "ir",
+                ir[1:5],
                 flush=True,
             )
 
@@ -66,6 +71,15 @@ class W:
         pass
 
 
-o = run_one(SC, seed, "gated", model, budget, noise=noise, watch=lambda w, c, j: W(w, c, j),
-            without=without, task="lamp")
+o = run_one(
+    SC,
+    seed,
+    "gated",
+    model,
+    budget,
+    noise=noise,
+    watch=lambda w, c, j: W(w, c, j),
+    without=without,
+    task="lamp",
+)
 print(o)
