@@ -26,6 +26,8 @@ LIGHT_RIGHT = (460, 460, 380, 380, 300, 300, 470, 470)
 CENTRED = (40, 40, 1000, 1000, 40, 40, 0, 0)
 OFF_RIGHT = (40, 40, 1000, 1000, 120, 40, 0, 0)
 OFF_LEFT = (40, 120, 1000, 1000, 40, 40, 0, 0)
+#: Off to the left further than the slip limit (150) lets it.
+FAR_LEFT = (40, 200, 1000, 1000, 40, 40, 0, 0)
 NOTHING = (40, 40, 60, 60, 40, 40, 0, 0)
 ARC_LEFT, ARC_RIGHT, SPIN_LEFT, SPIN_RIGHT = (3, 5), (5, 3), (-3, 3), (3, -3)
 
@@ -97,14 +99,18 @@ def test_a_push_with_the_goal_to_one_side_and_the_object_off_to_the_other_turns_
     """aim-past: the library drives straight on while the view reads the
     goal on the left and the pushed object is off to the right; with the
     rule the robot turns right on the spot, towards the object, and holds
-    the turn while the object is centred, until it reads on the goal's side;
+    the turn while the object is centred and while it is off to the goal's
+    side no further than the skill's pushes let it slip (its slip limit),
+    until it is further (then keep-ahead turns back after it);
     without the rule, with the object on the goal's side, for a view with
     no goal side or a skill that never pushed, the forward key stays."""
     driver = _driver(RULE_NAMES)
     assert _step(driver, 0, OFF_RIGHT) == SPIN_RIGHT
     assert _step(driver, 1, CENTRED, SPIN_RIGHT) == SPIN_RIGHT  # held past the middle
-    assert _step(driver, 2, OFF_LEFT, SPIN_RIGHT) == (5, 5)  # on the goal's side: push
-    assert driver.state.aimed == 2
+    assert _step(driver, 2, OFF_LEFT, SPIN_RIGHT) == SPIN_RIGHT  # within the slip limit
+    # Further than demonstrated: the turn ends (keep-ahead turns back after it).
+    assert _step(driver, 3, FAR_LEFT, SPIN_RIGHT) == SPIN_LEFT
+    assert driver.state.aimed == 3
     assert _step(_driver(without("aim-past")), 0, OFF_RIGHT) == (5, 5)
     assert _step(_driver(RULE_NAMES), 0, OFF_LEFT) == (5, 5)
     assert _step(_driver(RULE_NAMES), 0, CENTRED) == (5, 5)
@@ -118,10 +124,28 @@ def test_aim_past_turns_once_per_push_and_again_after_letting_go():
     after nothing was close ahead the next push may turn again."""
     driver = _driver(RULE_NAMES)
     _step(driver, 0, OFF_RIGHT)
-    _step(driver, 1, OFF_LEFT, SPIN_RIGHT)
+    _step(driver, 1, FAR_LEFT, SPIN_RIGHT)
     assert _step(driver, 2, OFF_RIGHT) == (5, 5)
     _step(driver, 3, NOTHING)
     assert _step(driver, 4, OFF_RIGHT) == SPIN_RIGHT
+
+
+def test_the_turn_is_held_through_a_view_with_no_goal_side_and_ends_on_the_object_s_side():
+    """A view the demonstrations read no side from (the goal's brightness
+    changed, say) does not end the turn; one that reads the goal on the
+    object's side does."""
+    seen = DISCRETIZER.stage_events(_stage(0, (5, 5)))[1]
+    driver = _driver(RULE_NAMES, goal={other_part(seen): LEFT})
+    assert _step(driver, 0, OFF_RIGHT) == SPIN_RIGHT
+    driver.push(_stage(1, SPIN_RIGHT, CENTRED, ambient=(400,) * 8))
+    assert driver.predict("x", "u:5,5") == SPIN_RIGHT
+    driver = _driver(RULE_NAMES, goal={other_part(seen): LEFT, RIGHT_VIEW: RIGHT})
+    assert _step(driver, 0, OFF_RIGHT) == SPIN_RIGHT
+    driver.push(_stage(1, SPIN_RIGHT, CENTRED, ambient=LIGHT_RIGHT))
+    assert driver.predict("x", "u:5,5") == (5, 5)
+
+
+RIGHT_VIEW = other_part(DISCRETIZER.stage_events(_stage(0, (5, 5), ambient=LIGHT_RIGHT))[1])
 
 
 def test_the_libraries_are_not_shown_the_turn_aim_past_made():

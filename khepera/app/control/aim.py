@@ -104,9 +104,10 @@ def aim_past(driver: LibraryDriver, d: Decision) -> None:
     limit), a forward key or arc with something close ahead, the view's
     other part reading the goal on one side (:func:`goal_sides`) and the
     object off to the other, becomes the turn on the spot towards the
-    object, held until the object reads on the goal's side of the axis, the
-    view reads the goal elsewhere, nothing is close ahead, or the library
-    asks for no forward move; once per push (until nothing is close ahead
+    object, held (through views with no goal side) until the object reads
+    on the goal's side of the axis as far as the skill's pushes let it slip,
+    the view reads the goal on the object's side, nothing is close ahead, or
+    the library asks for no forward move; once per push (until nothing is close ahead
     again): afterwards the slip is on the goal's side and ``keep-ahead``
     follows it there, while beside a push near its end the 45 deg sensors
     see the walls as much as the object. The turn is a correction, kept from the
@@ -123,14 +124,13 @@ def aim_past(driver: LibraryDriver, d: Decision) -> None:
     if limit is None or not _close_ahead(driver):
         s.aiming, s.aimed_push = 0, False  # no push (any more): the next one may aim
         return
-    if goal is None or not is_forward(d.pair) or min(s.readings[i] for i in SLIP_SENSORS) > limit:
+    if not is_forward(d.pair) or min(s.readings[i] for i in SLIP_SENSORS) > limit:
         s.aiming = 0
         return
     side = object_side(driver)
-    if not s.aiming and not s.aimed_push and side == -goal:
+    if not s.aiming and not s.aimed_push and goal is not None and side == -goal:
         s.aiming, s.aimed_push = side, True
-        s.aim_from = s.readings[SLIP_SENSORS[0 if goal == LEFT else 1]]
-    elif s.aiming and (s.aiming != -goal or _on_goal_side(driver, goal)):
+    elif s.aiming and (goal == s.aiming or _on_goal_side(driver, -s.aiming, limit)):
         s.aiming = 0  # the object is on the goal's side now (or the goal moved)
     if not s.aiming:
         return
@@ -141,17 +141,16 @@ def aim_past(driver: LibraryDriver, d: Decision) -> None:
         s.aimed += 1
 
 
-def _on_goal_side(driver: LibraryDriver, goal: int) -> bool:
-    """The turn has brought the object to the goal's side of the axis: the
-    front pair reads it closer on that side, or the 45 deg sensor of that
-    side reads it, risen by more than the noise since the turn began (the
-    two 45 deg sensors read differently with nothing beside the robot, so
-    their difference alone does not say where the object is)."""
-    s = driver.state
+def _on_goal_side(driver: LibraryDriver, goal: int, limit: int) -> bool:
+    """The turn has brought the object to the goal's side of the axis, as
+    far as the skill's pushes ever let it slip: the front pair reads it
+    closer on that side, or the 45 deg sensor of that side reads more than
+    the slip limit (the two 45 deg sensors read differently with nothing
+    beside the robot, so their difference alone does not say where the
+    object is)."""
     if _front_side(driver) == goal:
         return True
-    now = s.readings[SLIP_SENSORS[0 if goal == LEFT else 1]]
-    return now > s.aim_from and driver.moved((now,), (s.aim_from,))
+    return driver.state.readings[SLIP_SENSORS[0 if goal == LEFT else 1]] > limit
 
 
 def _front_side(driver: LibraryDriver) -> int:

@@ -55,8 +55,6 @@ class DriverState:
     aimed: int = 0
     aiming: int = 0
     aimed_push: bool = False
-    #: The goal side's 45 deg reading when the turn began.
-    aim_from: int = 0
     #: Hand episodes seen.
     hand_episodes: int = 0
 
