@@ -33,6 +33,12 @@ for seed in range(a, b + 1):
         return box[-1]
 
     o = run_one(
-        scenario, seed, "gated", model, int(math.ceil(BUDGET_FACTOR * t.stages)), watch=watch, task=task
+        scenario,
+        seed,
+        "gated",
+        model,
+        int(math.ceil(BUDGET_FACTOR * t.stages)),
+        watch=watch,
+        task=task,
     )
     print(seed, "ok" if o.success else o.ended, "aimed", box[-1].aimed, flush=True)
