@@ -115,6 +115,8 @@ class SkillLimits:
         spot (rule ``spin-hold``).
     rest: ``{view: spin}``, the still views from which its demonstrations
         mostly turned on the spot when they moved from rest (rule ``rest-turn``).
+    goal: per value of the view's other part, the side its pushes steered
+        to (rule ``aim-past``).
     """
 
     slip: Mapping[str, int] = field(default_factory=dict)
@@ -123,6 +125,7 @@ class SkillLimits:
     spin: Mapping[str, int] = field(default_factory=dict)
     hold: Mapping[str, int] = field(default_factory=dict)
     rest: Mapping[str, Mapping[str, tuple[int, int]]] = field(default_factory=dict)
+    goal: Mapping[str, Mapping[str, int]] = field(default_factory=dict)
 
 
 #: No limits: every limit rule leaves every skill alone.
@@ -173,6 +176,9 @@ class TaskPlan:
         skills without hands that drive forward
         (:func:`~khepera.app.control.restturn.rest_spins`,
         rule ``rest-turn``; empty for models stored before it).
+    goal_sides: skill -> {the view's other part: 1 left, -1 right}, where
+        its pushes steered (:func:`~khepera.app.control.aim.goal_sides`,
+        rule ``aim-past``; empty for models stored before it).
     """
 
     plans: Mapping[str, SkillPlan] = field(default_factory=dict)
@@ -188,6 +194,7 @@ class TaskPlan:
     spin_limits: Mapping[str, int] = field(default_factory=dict)
     spin_holds: Mapping[str, int] = field(default_factory=dict)
     rest_spins: Mapping[str, Mapping[str, tuple[int, int]]] = field(default_factory=dict)
+    goal_sides: Mapping[str, Mapping[str, int]] = field(default_factory=dict)
 
     @property
     def limits(self) -> SkillLimits:
@@ -199,6 +206,7 @@ class TaskPlan:
             spin=dict(self.spin_limits),
             hold=dict(self.spin_holds),
             rest=dict(self.rest_spins),
+            goal={s: dict(v) for s, v in self.goal_sides.items()},
         )
 
     @classmethod
@@ -224,6 +232,10 @@ class TaskPlan:
                     s: {y: (int(p[0]), int(p[1])) for y, p in views.items()}
                     for s, views in (data.get("rest_spins") or {}).items()
                 },
+                goal_sides={
+                    s: {str(k): int(v) for k, v in sides.items()}
+                    for s, sides in (data.get("goal_sides") or {}).items()
+                },
             )
         except (TypeError, ValueError, AttributeError, IndexError) as error:
             raise ModelError(f"the model's task plan is damaged ({error}).") from None
@@ -246,4 +258,5 @@ class TaskPlan:
             "rest_spins": {
                 s: {y: list(p) for y, p in views.items()} for s, views in self.rest_spins.items()
             },
+            "goal_sides": {s: dict(v) for s, v in self.goal_sides.items()},
         }

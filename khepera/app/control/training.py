@@ -39,6 +39,7 @@ from ._events import (
     pushing,
 )
 from .plans import SkillPlan, TaskPlan
+from .aim import goal_sides_of
 from .spins import spin_holds, spin_limits
 from .restturn import rest_spins
 
@@ -684,6 +685,7 @@ def add_control_libraries(
         spin_limits=spin_limits(demonstrations, model.skills, plans, forward),
         spin_holds=spin_holds(demonstrations, model.skills, plans, forward),
         rest_spins=rest_spins(demonstrations, model.skills, plans, forward, model.discretizer),
+        goal_sides=goal_sides_of(demonstrations, model.skills, model.discretizer),
     )
     model.training["control"] = {
         "approach": approach,
