@@ -186,6 +186,33 @@ RUNS = (
     + _heldout_conditions(
         "2900-2919", range(115, 120), jobs=1, conditions=tuple(HELDOUT_CONDITIONS)
     )
+    # Held out for the controller of commit 014eeae (rest-turn, aim-past), named before any
+    # run of them: lamp training sets 90-94 on test seeds 2100-2119, every scenario, and the
+    # gated controller with both new rules off on the same models (training is
+    # deterministic: the same seed trains the same model); ltu training sets 120-124 on
+    # test seeds 3000-3019, the whole task (docs/tasks.md, docs/control.md).
+    + [
+        (
+            f"lamp-control-heldout-2100{name}-t{train}",
+            ["control", "--task", "lamp", "--train-seed", str(train), "--seeds", "2100-2119"]
+            + ["--controllers", controllers, *extra, "--jobs", "1"],
+        )
+        for name, controllers, extra in (
+            ("", "teacher,flat,per_skill,gated", []),
+            ("-off", "gated", ["--without", "rest-turn,aim-past"]),
+            ("-without-rest-turn", "gated", ["--without", "rest-turn"]),
+            ("-without-aim-past", "gated", ["--without", "aim-past"]),
+        )
+        for train in range(90, 95)
+    ]
+    + [
+        (
+            f"control-heldout-3000-task-t{train}",
+            ["control", "--seeds", "3000-3019", "--train-seed", str(train)]
+            + ["--controllers", "teacher,flat,gated", "--scenarios", "task", "--jobs", "1"],
+        )
+        for train in range(120, 125)
+    ]
     # The other tasks, held out: training sets 75-79 on test seeds 1800-1819 and the
     # recognition dataset seeds 2200-2207, named before any run (docs/tasks.md).
     + [
