@@ -35,6 +35,7 @@ from .rejudge import NAME as REJUDGE_STOP
 from .decision import Decision
 from .rules import ACTION_RULES, RULE_NAMES
 from .state import DriverState
+from .endcue import follow as follow_cue
 from .training import DEADLOCK_STAGES, HAND_STOP_STAGES, SETTLE_STAGES, known_observations
 
 if TYPE_CHECKING:
@@ -331,6 +332,7 @@ class LibraryDriver:
         s.pushed_last = pushing(action, y)
         s.readings = readings
         self._follow_stillness(action == STOP, y, readings)
+        follow_cue(self, action, y)
         if s.in_deadlock and level_steps(y, s.deadlock_from) > FLICKER_STEPS:
             s.in_deadlock = False  # the way out changed what the robot sees
         s.observation = y

@@ -117,6 +117,9 @@ class SkillLimits:
         mostly turned on the spot when they moved from rest (rule ``rest-turn``).
     goal: per value of the view's other part, the side its pushes steered
         to (rule ``aim-past``).
+    end: (the view's other part's values every demonstration ended its
+        drive at, the most stages in a row one drove forward reading them)
+        (rule ``end-cue``).
     """
 
     slip: Mapping[str, int] = field(default_factory=dict)
@@ -126,6 +129,7 @@ class SkillLimits:
     hold: Mapping[str, int] = field(default_factory=dict)
     rest: Mapping[str, Mapping[str, tuple[int, int]]] = field(default_factory=dict)
     goal: Mapping[str, Mapping[str, int]] = field(default_factory=dict)
+    end: Mapping[str, tuple[frozenset[str], int]] = field(default_factory=dict)
 
 
 #: No limits: every limit rule leaves every skill alone.
@@ -179,6 +183,11 @@ class TaskPlan:
     goal_sides: skill -> {the view's other part: 1 left, -1 right}, where
         its pushes steered (:func:`~khepera.app.control.aim.goal_sides`,
         rule ``aim-past``; empty for models stored before it).
+    end_cues: skill -> {"views": the other part's values its
+        demonstrations all ended their drive at, "stretch": the most stages
+        in a row one drove forward reading them}
+        (:func:`~khepera.app.control.endcue.end_cues`, rule ``end-cue``;
+        empty for models stored before it).
     """
 
     plans: Mapping[str, SkillPlan] = field(default_factory=dict)
@@ -195,6 +204,7 @@ class TaskPlan:
     spin_holds: Mapping[str, int] = field(default_factory=dict)
     rest_spins: Mapping[str, Mapping[str, tuple[int, int]]] = field(default_factory=dict)
     goal_sides: Mapping[str, Mapping[str, int]] = field(default_factory=dict)
+    end_cues: Mapping[str, Mapping] = field(default_factory=dict)
 
     @property
     def limits(self) -> SkillLimits:
@@ -207,6 +217,10 @@ class TaskPlan:
             hold=dict(self.spin_holds),
             rest=dict(self.rest_spins),
             goal={s: dict(v) for s, v in self.goal_sides.items()},
+            end={
+                s: (frozenset(str(v) for v in c["views"]), int(c["stretch"]))
+                for s, c in self.end_cues.items()
+            },
         )
 
     @classmethod
@@ -236,6 +250,10 @@ class TaskPlan:
                     s: {str(k): int(v) for k, v in sides.items()}
                     for s, sides in (data.get("goal_sides") or {}).items()
                 },
+                end_cues={
+                    s: {"views": [str(v) for v in c["views"]], "stretch": int(c["stretch"])}
+                    for s, c in (data.get("end_cues") or {}).items()
+                },
             )
         except (TypeError, ValueError, AttributeError, IndexError) as error:
             raise ModelError(f"the model's task plan is damaged ({error}).") from None
@@ -259,4 +277,5 @@ class TaskPlan:
                 s: {y: list(p) for y, p in views.items()} for s, views in self.rest_spins.items()
             },
             "goal_sides": {s: dict(v) for s, v in self.goal_sides.items()},
+            "end_cues": {s: dict(c) for s, c in self.end_cues.items()},
         }

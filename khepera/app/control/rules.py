@@ -43,6 +43,7 @@ from .decision import Decision, LibraryDriver
 from .aim import aim_past
 from .spins import spin_cap, spin_hold
 from .restturn import rest_turn
+from .endcue import end_cue_rule
 
 
 # --- the action rules, in the order the driver applies them ----------------------
@@ -507,6 +508,16 @@ RULES = (
         _LIBRARIES,
         turn_away,
     ),
+    #: ``end-cue`` (:mod:`khepera.app.control.endcue`): justified by lamp
+    #: training set 93, test seeds 2106, 2108, 2110, 2114: the push read
+    #: the lamp's glare, drove on and pinned the cylinder in the corner.
+    Rule(
+        "end-cue",
+        "a forward drive reading the view part every demonstration ended at, "
+        "longer than they drove reading it, stops",
+        _LIBRARIES,
+        end_cue_rule,
+    ),
     Rule("turn", "after the hands, the plan's turn, held one way round", _LIBRARIES, turn),
     Rule(
         "push",
@@ -576,6 +587,7 @@ _ORDER = (
     "no-closer",
     "push",
     "back-off",
+    "end-cue",
 )
 #: The action rules, in the order the driver applies them.
 ACTION_RULES = tuple(next(r for r in RULES if r.name == name) for name in _ORDER)

@@ -69,6 +69,13 @@ class DriverState:
     aimed: int = 0
     aiming: int = 0
     aimed_push: bool = False
+    #: Stages in a row driven forward reading the driving skill's end cue,
+    #: whether rule ``end-cue`` ended the drive (until the cue is no longer
+    #: read), how many drives it ended and how many forward moves it stopped.
+    cue_run: int = 0
+    cue_ended: bool = False
+    cue_ends: int = 0
+    cue_stops: int = 0
     #: Hand episodes seen.
     hand_episodes: int = 0
 

@@ -40,6 +40,7 @@ from ._events import (
 )
 from .plans import SkillPlan, TaskPlan
 from .aim import goal_sides_of
+from .endcue import end_cues
 from .spins import spin_holds, spin_limits
 from .restturn import rest_spins
 
@@ -686,6 +687,7 @@ def add_control_libraries(
         spin_holds=spin_holds(demonstrations, model.skills, plans, forward),
         rest_spins=rest_spins(demonstrations, model.skills, plans, forward, model.discretizer),
         goal_sides=goal_sides_of(demonstrations, model.skills, model.discretizer),
+        end_cues=end_cues(demonstrations, model.skills, model.discretizer),
     )
     model.training["control"] = {
         "approach": approach,
