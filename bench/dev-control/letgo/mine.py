@@ -47,8 +47,13 @@ for skill, runs in demos.items():
         if last is None:
             continue
         # first stage at which the other part read each value, before the end
-        ends.append((ys[last], Counter(y[10:] for y in ys[: last + 1]).most_common(3),
-                     [a for a in acts[last + 1 : last + 60 : 6]]))
+        ends.append(
+            (
+                ys[last],
+                Counter(y[10:] for y in ys[: last + 1]).most_common(3),
+                [a for a in acts[last + 1 : last + 60 : 6]],
+            )
+        )
     print(skill)
     for e in ends:
         print("  ", e)
