@@ -52,14 +52,15 @@ def _push(dim, bright):
 
 def test_the_cue_is_what_every_demonstration_ended_at_and_none_began_at():
     """end_cue: the other part's values at each demonstration's last forward
-    stage, with the most stages in a row one drove forward reading them;
+    stage, with the most stages in a row one drove forward reading them
+    and their first move after it (the stop and wait are no move);
     none where a demonstration began at an end value, for a view without
     another part, or for demonstrations that never drove forward. Stored
     with the task plan and given to the driver as a limit."""
     dim, bright = _part(DIM), _part(BRIGHT)
     assert dim != bright
     runs = [_push(10, 4), _push(6, 7)]
-    assert end_cue(runs, DISCRETIZER) == (frozenset({bright}), 7)
+    assert end_cue(runs, DISCRETIZER) == (frozenset({bright}), 7, BACK)
     # One demonstration began in the bright light: no cue tells the end.
     assert end_cue(runs + [_push(0, 5)], DISCRETIZER) is None
     # One ended its drive in the dim light: no cue (it began there too).
@@ -67,10 +68,10 @@ def test_the_cue_is_what_every_demonstration_ended_at_and_none_began_at():
     assert end_cue(runs, Discretizer()) is None  # proximity only
     assert end_cue([_run([(STOP, DIM)] * 5)], DISCRETIZER) is None
     found = end_cues({"x": runs, "y": runs + [_push(0, 5)]}, ["x", "y"], DISCRETIZER)
-    assert found == {"x": {"views": [bright], "stretch": 7}}
+    assert found == {"x": {"views": [bright], "stretch": 7, "after": list(BACK)}}
     task = TaskPlan(order=("x",), end_cues=found)
     assert TaskPlan.from_dict(task.to_dict()) == task
-    assert task.limits.end == {"x": (frozenset({bright}), 7)}
+    assert task.limits.end == {"x": (frozenset({bright}), 7, BACK)}
     assert TaskPlan.from_dict({"order": ["x"]}).end_cues == {}
 
 
@@ -86,13 +87,14 @@ def test_every_demonstration_ends_in_the_cue_and_none_begins_in_it(demonstration
     cue = end_cue(runs, DISCRETIZER)
     if cue is None:
         return
-    views, stretch = cue
+    views, stretch, after = cue
     for run in runs:
         parts = [other_part(DISCRETIZER.stage_events(s)[1]) for s in run.stages]
         ahead = [i for i, s in enumerate(run.stages) if s.action == FORWARD]
         if ahead:
             assert parts[ahead[-1]] in views and parts[0] not in views
     assert stretch >= 1
+    assert after in (None, FORWARD, BACK)
 
 
 def _driver(rules, cue=None):
@@ -103,11 +105,16 @@ def _driver(rules, cue=None):
         DISCRETIZER,
         rules=rules,
         noise=SIM_SENSORS,
-        limits=SkillLimits(end={"x": (frozenset({bright}), 3)} if cue is None else cue),
+        limits=SkillLimits(end={"x": (frozenset({bright}), 3, BACK)} if cue is None else cue),
+        deadlock_stages=DEADLOCK,
     )
     driver.reset()
     driver.state.moved = True
     return driver
+
+
+#: The driver's deadlock stages: a wait nothing ends.
+DEADLOCK = 4
 
 
 def _step(driver, k, ambient, action=FORWARD):
@@ -142,3 +149,20 @@ def test_a_flicker_out_of_the_cue_starts_the_stretch_again():
     for k, ambient in enumerate([BRIGHT, BRIGHT, DIM, BRIGHT, BRIGHT]):
         assert _step(driver, k, ambient) == FORWARD
     assert _step(driver, 5, BRIGHT) == STOP
+
+
+def test_a_drive_asked_for_after_a_wait_nothing_ends_is_the_demonstrations_next_move():
+    """The library asks to drive on in the cue for ever: after the robot
+    has stood the deadlock stages with one view, its forward move becomes
+    what the demonstrations did after their last forward move (back); with
+    no such move the robot stays stopped."""
+    driver = _driver(RULE_NAMES)
+    drive = [DIM, BRIGHT, BRIGHT, BRIGHT]
+    assert [_step(driver, k, a) for k, a in enumerate(drive)] == [FORWARD] * 3 + [STOP]
+    moves = [_step(driver, k, BRIGHT, STOP) for k in range(4, 4 + DEADLOCK)]
+    assert moves[: DEADLOCK - 1] == [STOP] * (DEADLOCK - 1) and moves[-1] == BACK
+    bright = _part(BRIGHT)
+    stays = _driver(RULE_NAMES, cue={"x": (frozenset({bright}), 3, None)})
+    for k, ambient in enumerate([DIM, BRIGHT, BRIGHT, BRIGHT]):
+        _step(stays, k, ambient)
+    assert [_step(stays, k, BRIGHT, STOP) for k in range(4, 13)] == [STOP] * 9

@@ -12,17 +12,19 @@ its object past the goal into whatever lies beyond.
 
 * :func:`end_cue`: the cue of a skill's demonstrations (the other part's
   values at their last forward move, none of them read at any
-  demonstration's first stage) and its stretch (the most stages in a row
-  any demonstration drove forward reading it).
+  demonstration's first stage), its stretch (the most stages in a row
+  any demonstration drove forward reading it) and what they did next (the
+  first move after their last forward move, the most common one).
 * :func:`end_cue_rule`: the rule.
 """
 
 from __future__ import annotations
 
+from collections import Counter
 from collections.abc import Mapping, Sequence
 from typing import TYPE_CHECKING
 
-from ._events import STOP_SYMBOL, is_forward
+from ._events import STOP, STOP_SYMBOL, is_forward
 from .aim import other_part
 
 if TYPE_CHECKING:
@@ -31,23 +33,32 @@ if TYPE_CHECKING:
 
     from .decision import Decision, LibraryDriver
 
+#: A skill's end cue: its values, its stretch, the move after (or None).
+EndCue = tuple[frozenset[str], int, "tuple[int, int] | None"]
 
-def end_cue(
-    recordings: Sequence[Recording], discretizer: Discretizer
-) -> tuple[frozenset[str], int] | None:
-    """(the cue's values, its stretch) of ``recordings``, or None: the
-    values of the view's other part at each demonstration's last forward
-    stage (both wheels ahead), if none of them is one a demonstration read
-    at its first stage; the stretch is the most stages in a row any of
-    them drove forward with the other part one of those values. None for a
-    view without another part, demonstrations that never drove forward, or
-    an end value some demonstration also began at."""
-    runs = []
+
+def end_cue(recordings: Sequence[Recording], discretizer: Discretizer) -> EndCue | None:
+    """(the cue's values, its stretch, the move after) of ``recordings``,
+    or None: the values of the view's other part at each demonstration's
+    last forward stage (both wheels ahead), if none of them is one a
+    demonstration read at its first stage; the stretch is the most stages
+    in a row any of them drove forward with the other part one of those
+    values; the move after is the most common first move (no stop) after
+    the last forward stage (None if none moved again). None for a view
+    without another part, demonstrations that never drove forward, or an
+    end value some demonstration also began at."""
+    runs: list = []
+    after: Counter[tuple[int, int]] = Counter()
     for run in recordings:
         parts = [other_part(discretizer.stage_events(stage)[1]) for stage in run.stages]
-        forward = [is_forward(tuple(int(v) for v in stage.action)) for stage in run.stages]
+        pairs = [(int(stage.action[0]), int(stage.action[1])) for stage in run.stages]
+        forward = [is_forward(pair) for pair in pairs]
         if parts and any(forward):
             runs.append((parts, forward))
+            last = max(i for i, f in enumerate(forward) if f)
+            moves = [pair for pair in pairs[last + 1 :] if pair != STOP]
+            if moves:
+                after[moves[0]] += 1
     if not runs:
         return None
     ends = frozenset(parts[max(i for i, f in enumerate(fw) if f)] for parts, fw in runs)
@@ -60,20 +71,25 @@ def end_cue(
         for part, ahead in zip(parts, forward):
             current = current + 1 if ahead and part in ends else 0
             stretch = max(stretch, current)
-    return ends, stretch
+    return ends, stretch, (min(after.items(), key=lambda kv: (-kv[1], kv[0]))[0] if after else None)
 
 
 def end_cues(
     demonstrations: Mapping, skills: Sequence[str], discretizer: Discretizer
 ) -> dict[str, dict]:
     """:func:`end_cue` of every skill's demonstrations (``{skill:
-    [Recording]}``) in its stored form ``{"views": [...], "stretch": n}``,
-    for the skills that have one."""
+    [Recording]}``) in its stored form ``{"views": [...], "stretch": n,
+    "after": [left, right] or None}``, for the skills that have one."""
     found = {}
     for skill in skills:
         cue = end_cue(demonstrations.get(skill) or [], discretizer)
         if cue is not None:
-            found[skill] = {"views": sorted(cue[0]), "stretch": cue[1]}
+            views, stretch, after = cue
+            found[skill] = {
+                "views": sorted(views),
+                "stretch": stretch,
+                "after": None if after is None else list(after),
+            }
     return found
 
 
@@ -95,7 +111,12 @@ def end_cue_rule(driver: LibraryDriver, d: Decision) -> None:
     reading it as long as its demonstrations ever did (the stretch), becomes
     a stop, and so does every forward move after it while the cue is read:
     the libraries are shown the stop, and what their demonstrations did
-    after their last forward move follows (a push's: wait, back away).
+    after their last forward move follows (a push's: wait, back away). A
+    forward move asked for after the robot has stood there the driver's
+    deadlock stages (a wait nothing ends, as for rule ``deadlock``) becomes
+    the move the demonstrations made after their last forward move (back),
+    if they made one: a library that asks to drive on for ever would keep
+    the robot standing in contact.
     *Assumes* the other part shows the goal (a light, where the person
     stopped) and every demonstration drove to it. *Justified* by lamp
     training set 93, test seeds 2106, 2108, 2110, 2114 (docs/control.md):
@@ -111,7 +132,11 @@ def end_cue_rule(driver: LibraryDriver, d: Decision) -> None:
         if not s.cue_ended:
             s.cue_ends += 1
         s.cue_ended = True
-        d.take_symbol(STOP_SYMBOL)
+        after = cue[2]
+        if after is not None and after in d.actions and s.still >= driver.deadlock_stages:
+            d.take_pair(after)
+        else:
+            d.take_symbol(STOP_SYMBOL)
         d.fallback = True
         s.cue_stops += 1
 

@@ -17,6 +17,11 @@ def _pair(value) -> tuple[int, int] | None:
     return None if value is None else (int(value[0]), int(value[1]))
 
 
+def _stored_pair(value) -> list[int] | None:
+    pair = _pair(value)
+    return None if pair is None else list(pair)
+
+
 @dataclass(frozen=True)
 class SkillPlan:
     """What a skill's demonstrations do after the person's hands (medians
@@ -118,8 +123,8 @@ class SkillLimits:
     goal: per value of the view's other part, the side its pushes steered
         to (rule ``aim-past``).
     end: (the view's other part's values every demonstration ended its
-        drive at, the most stages in a row one drove forward reading them)
-        (rule ``end-cue``).
+        drive at, the most stages in a row one drove forward reading them,
+        their first move after it or None) (rule ``end-cue``).
     """
 
     slip: Mapping[str, int] = field(default_factory=dict)
@@ -129,7 +134,9 @@ class SkillLimits:
     hold: Mapping[str, int] = field(default_factory=dict)
     rest: Mapping[str, Mapping[str, tuple[int, int]]] = field(default_factory=dict)
     goal: Mapping[str, Mapping[str, int]] = field(default_factory=dict)
-    end: Mapping[str, tuple[frozenset[str], int]] = field(default_factory=dict)
+    end: Mapping[str, tuple[frozenset[str], int, tuple[int, int] | None]] = field(
+        default_factory=dict
+    )
 
 
 #: No limits: every limit rule leaves every skill alone.
@@ -185,7 +192,8 @@ class TaskPlan:
         rule ``aim-past``; empty for models stored before it).
     end_cues: skill -> {"views": the other part's values its
         demonstrations all ended their drive at, "stretch": the most stages
-        in a row one drove forward reading them}
+        in a row one drove forward reading them, "after": their first move
+        after their last forward move, or None}
         (:func:`~khepera.app.control.endcue.end_cues`, rule ``end-cue``;
         empty for models stored before it).
     """
@@ -218,7 +226,7 @@ class TaskPlan:
             rest=dict(self.rest_spins),
             goal={s: dict(v) for s, v in self.goal_sides.items()},
             end={
-                s: (frozenset(str(v) for v in c["views"]), int(c["stretch"]))
+                s: (frozenset(str(v) for v in c["views"]), int(c["stretch"]), _pair(c.get("after")))
                 for s, c in self.end_cues.items()
             },
         )
@@ -251,7 +259,11 @@ class TaskPlan:
                     for s, sides in (data.get("goal_sides") or {}).items()
                 },
                 end_cues={
-                    s: {"views": [str(v) for v in c["views"]], "stretch": int(c["stretch"])}
+                    s: {
+                        "views": [str(v) for v in c["views"]],
+                        "stretch": int(c["stretch"]),
+                        "after": _stored_pair(c.get("after")),
+                    }
                     for s, c in (data.get("end_cues") or {}).items()
                 },
             )
