@@ -213,6 +213,21 @@ RUNS = (
         )
         for train in range(120, 125)
     ]
+    # Held out for the controller of commit a6a868d (end-cue), named before any run of
+    # them: lamp training sets 95-99 on test seeds 2200-2219, every scenario, and the gated
+    # controller without the session's three rules on the same models (docs/tasks.md).
+    + [
+        (
+            f"lamp-control-heldout-2200{name}-t{train}",
+            ["control", "--task", "lamp", "--train-seed", str(train), "--seeds", "2200-2219"]
+            + ["--controllers", controllers, *extra, "--jobs", "1"],
+        )
+        for name, controllers, extra in (
+            ("", "teacher,flat,per_skill,gated", []),
+            ("-off", "gated", ["--without", "rest-turn,aim-past,end-cue"]),
+        )
+        for train in range(95, 100)
+    ]
     # The other tasks, held out: training sets 75-79 on test seeds 1800-1819 and the
     # recognition dataset seeds 2200-2207, named before any run (docs/tasks.md).
     + [
