@@ -44,6 +44,12 @@ def pushing(pair: tuple[int, ...], y: str) -> bool:
     return is_forward(pair) and any(int(y[2 + i]) >= CLOSE_LEVEL for i in FRONT_SENSORS)
 
 
+def actions_of(run) -> list[tuple[int, int]]:
+    """The wheel pairs of a demonstration's (a :class:`~khepera.recording.Recording`'s)
+    stages, in order."""
+    return [stage.action for stage in run.stages]
+
+
 def pairs_of(events: Sequence[str]) -> list[tuple[str, str]]:
     """Events (u_0, y_0, u_1, y_1, ...) as their stages' (u, y) pairs."""
     return [(events[i], events[i + 1]) for i in range(0, len(events) - 1, 2)]

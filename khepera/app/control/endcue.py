@@ -24,7 +24,7 @@ from collections import Counter
 from collections.abc import Mapping, Sequence
 from typing import TYPE_CHECKING
 
-from ._events import STOP, STOP_SYMBOL, is_forward
+from ._events import STOP, STOP_SYMBOL, actions_of, is_forward
 from .aim import other_part
 
 if TYPE_CHECKING:
@@ -51,22 +51,22 @@ def end_cue(recordings: Sequence[Recording], discretizer: Discretizer) -> EndCue
     after: Counter[tuple[int, int]] = Counter()
     for run in recordings:
         parts = [other_part(discretizer.stage_events(stage)[1]) for stage in run.stages]
-        pairs = [(int(stage.action[0]), int(stage.action[1])) for stage in run.stages]
+        pairs = actions_of(run)
         forward = [is_forward(pair) for pair in pairs]
         if parts and any(forward):
-            runs.append((parts, forward))
             last = max(i for i, f in enumerate(forward) if f)
+            runs.append((parts, forward, last))
             moves = [pair for pair in pairs[last + 1 :] if pair != STOP]
             if moves:
                 after[moves[0]] += 1
     if not runs:
         return None
-    ends = frozenset(parts[max(i for i, f in enumerate(fw) if f)] for parts, fw in runs)
-    starts = frozenset(parts[0] for parts, _ in runs)
+    ends = frozenset(parts[last] for parts, _, last in runs)
+    starts = frozenset(parts[0] for parts, _, _ in runs)
     if "" in ends or ends & starts:
         return None
     stretch = 0
-    for parts, forward in runs:
+    for parts, forward, _ in runs:
         current = 0
         for part, ahead in zip(parts, forward):
             current = current + 1 if ahead and part in ends else 0

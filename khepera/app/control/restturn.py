@@ -25,7 +25,7 @@ from __future__ import annotations
 from collections.abc import Mapping, Sequence
 from typing import TYPE_CHECKING
 
-from ._events import STOP, STOP_SYMBOL, is_spin
+from ._events import STOP, STOP_SYMBOL, actions_of, is_spin
 
 if TYPE_CHECKING:
     from khepera.events import Discretizer
@@ -54,10 +54,10 @@ def _moves_from_rest(events: Sequence[tuple[str, tuple[int, int], str]]) -> list
 def _views_and_moves(runs, discretizer: Discretizer) -> dict[str, list[tuple[int, int]]]:
     moves: dict[str, list[tuple[int, int]]] = {}
     for run in runs:
-        events = []
-        for stage in run.stages:
-            u, y = discretizer.stage_events(stage)
-            events.append((u, (int(stage.action[0]), int(stage.action[1])), y))
+        events = [
+            (u, pair, y)
+            for (u, y), pair in zip(map(discretizer.stage_events, run.stages), actions_of(run))
+        ]
         for y, pair in _moves_from_rest(events):
             moves.setdefault(y, []).append(pair)
     return moves
@@ -65,7 +65,7 @@ def _views_and_moves(runs, discretizer: Discretizer) -> dict[str, list[tuple[int
 
 def _spins_end_in_stops(run) -> bool:
     """Every turn on the spot of the demonstration ``run`` ends in a stop."""
-    actions = [(int(a[0]), int(a[1])) for a in (stage.action for stage in run.stages)]
+    actions = actions_of(run)
     return all(b == STOP for a, b in zip(actions, actions[1:]) if is_spin(a) and b != a)
 
 

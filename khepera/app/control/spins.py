@@ -23,11 +23,9 @@ from __future__ import annotations
 from collections.abc import Iterable, Mapping, Sequence
 from typing import TYPE_CHECKING
 
-from ._events import ARC_LEFT_KEY, ARC_RIGHT_KEY, STOP, is_spin
+from ._events import ARC_LEFT_KEY, ARC_RIGHT_KEY, STOP, actions_of, is_spin
 
 if TYPE_CHECKING:
-    from khepera.recording import Recording
-
     from .decision import Decision, LibraryDriver
 
 
@@ -50,10 +48,6 @@ def spin_runs(actions: Iterable[tuple[int, int]]) -> list[int]:
     return runs
 
 
-def _actions(run: Recording) -> list[tuple[int, int]]:
-    return [stage.action for stage in run.stages]
-
-
 def _drives_alone(skill: str, plans: Mapping) -> bool:
     return plans.get(skill) is None
 
@@ -69,7 +63,7 @@ def spin_limits(
     for skill in skills:
         if not _drives_alone(skill, plans) or skill not in forward:
             continue
-        runs = [n for run in demonstrations.get(skill) or [] for n in spin_runs(_actions(run))]
+        runs = [n for run in demonstrations.get(skill) or [] for n in spin_runs(actions_of(run))]
         if runs:
             limits[skill] = max(runs)
     return limits
@@ -94,7 +88,7 @@ def spin_holds(
         runs = demonstrations.get(skill) or []
         if not runs or not _drives_alone(skill, plans) or skill in forward:
             continue
-        firsts = [first_spin(_actions(run)) for run in runs]
+        firsts = [first_spin(actions_of(run)) for run in runs]
         if all(firsts):
             holds[skill] = min(firsts)
     return holds

@@ -76,6 +76,28 @@ def _heldout_conditions(
     ]
 
 
+def _lamp_heldout(
+    seeds: str, trains: range, without: tuple[tuple[str, str], ...]
+) -> list[tuple[str, list[str]]]:
+    """lamp's held-out control runs on test seeds ``seeds`` ("A-B") for each
+    training set in ``trains``: every scenario with the teacher, flat PSL,
+    per skill and gated, then the gated controller with each of ``without``'s
+    rule lists off (``(file name suffix, "rule,rule")``; the same seed trains
+    the same model, so these are the same models with the rules off)."""
+    variants = [("", "teacher,flat,per_skill,gated", [])] + [
+        (suffix, "gated", ["--without", rules]) for suffix, rules in without
+    ]
+    return [
+        (
+            f"lamp-control-heldout-{seeds.split('-')[0]}{name}-t{train}",
+            ["control", "--task", "lamp", "--train-seed", str(train), "--seeds", seeds]
+            + ["--controllers", controllers, *extra, "--jobs", "1"],
+        )
+        for name, controllers, extra in variants
+        for train in trains
+    ]
+
+
 #: The benchmarks ``run-all`` runs: (file name, arguments after ``khepera bench``).
 #: The seeds are the ones the tables of docs/results.md use.
 RUNS = (
@@ -191,20 +213,15 @@ RUNS = (
     # gated controller with both new rules off on the same models (training is
     # deterministic: the same seed trains the same model); ltu training sets 120-124 on
     # test seeds 3000-3019, the whole task (docs/tasks.md, docs/control.md).
-    + [
+    + _lamp_heldout(
+        "2100-2119",
+        range(90, 95),
         (
-            f"lamp-control-heldout-2100{name}-t{train}",
-            ["control", "--task", "lamp", "--train-seed", str(train), "--seeds", "2100-2119"]
-            + ["--controllers", controllers, *extra, "--jobs", "1"],
-        )
-        for name, controllers, extra in (
-            ("", "teacher,flat,per_skill,gated", []),
-            ("-off", "gated", ["--without", "rest-turn,aim-past"]),
-            ("-without-rest-turn", "gated", ["--without", "rest-turn"]),
-            ("-without-aim-past", "gated", ["--without", "aim-past"]),
-        )
-        for train in range(90, 95)
-    ]
+            ("-off", "rest-turn,aim-past"),
+            ("-without-rest-turn", "rest-turn"),
+            ("-without-aim-past", "aim-past"),
+        ),
+    )
     + [
         (
             f"control-heldout-3000-task-t{train}",
@@ -215,19 +232,13 @@ RUNS = (
     ]
     # Held out for the controller of commit a6a868d (end-cue), named before any run of
     # them: lamp training sets 95-99 on test seeds 2200-2219, every scenario, and the gated
-    # controller without the session's three rules on the same models (docs/tasks.md).
-    + [
-        (
-            f"lamp-control-heldout-2200{name}-t{train}",
-            ["control", "--task", "lamp", "--train-seed", str(train), "--seeds", "2200-2219"]
-            + ["--controllers", controllers, *extra, "--jobs", "1"],
-        )
-        for name, controllers, extra in (
-            ("", "teacher,flat,per_skill,gated", []),
-            ("-off", "gated", ["--without", "rest-turn,aim-past,end-cue"]),
-        )
-        for train in range(95, 100)
-    ]
+    # controller without end-cue, and without the session's three rules, on the same models
+    # (docs/tasks.md).
+    + _lamp_heldout(
+        "2200-2219",
+        range(95, 100),
+        (("-off", "rest-turn,aim-past,end-cue"), ("-without-end-cue", "end-cue")),
+    )
     # The other tasks, held out: training sets 75-79 on test seeds 1800-1819 and the
     # recognition dataset seeds 2200-2207, named before any run (docs/tasks.md).
     + [
