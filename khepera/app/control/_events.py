@@ -5,8 +5,12 @@ observation symbols. No state, no I/O."""
 from __future__ import annotations
 
 from collections.abc import Sequence
+from typing import TYPE_CHECKING
 
 from khepera.events import TELEOP_KEYS
+
+if TYPE_CHECKING:
+    from khepera.recording import Recording
 
 STOP = (0, 0)
 STOP_SYMBOL = "u:0,0"
@@ -44,7 +48,7 @@ def pushing(pair: tuple[int, ...], y: str) -> bool:
     return is_forward(pair) and any(int(y[2 + i]) >= CLOSE_LEVEL for i in FRONT_SENSORS)
 
 
-def actions_of(run) -> list[tuple[int, int]]:
+def actions_of(run: Recording) -> list[tuple[int, int]]:
     """The wheel pairs of a demonstration's (a :class:`~khepera.recording.Recording`'s)
     stages, in order."""
     return [stage.action for stage in run.stages]

@@ -84,7 +84,7 @@ def _lamp_heldout(
     per skill and gated, then the gated controller with each of ``without``'s
     rule lists off (``(file name suffix, "rule,rule")``; the same seed trains
     the same model, so these are the same models with the rules off)."""
-    variants = [("", "teacher,flat,per_skill,gated", [])] + [
+    variants: list[tuple[str, str, list[str]]] = [("", "teacher,flat,per_skill,gated", [])] + [
         (suffix, "gated", ["--without", rules]) for suffix, rules in without
     ]
     return [
